@@ -1,0 +1,130 @@
+"""Eq. A.1 bytes at the boundaries, hand-derived (thesis appendix A.2.1)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from components.core.actuation import (
+    ActuationError,
+    ActuationParams,
+    byte_to_speed,
+    byte_to_volts,
+    speed_to_byte,
+    volts_to_byte,
+)
+
+RPM = 2 * math.pi / 60  # rad/s per rpm
+
+
+def test_zero_speed_is_stop_byte():
+    assert speed_to_byte(0.0) == (128, False)
+    assert speed_to_byte(-0.0) == (128, False)
+
+
+def test_plus_w_sat_gives_64():
+    # 128 - 128 * 100 / 200 = 64
+    assert speed_to_byte(100 * RPM) == (64, False)
+
+
+def test_minus_w_sat_gives_192_rounded_half_away():
+    # 128 - 127 * (-100) / 200 = 191.5 -> offset -63.5 rounds away from zero to -64 -> 192
+    assert speed_to_byte(-100 * RPM) == (192, False)
+
+
+def test_beyond_w_sat_saturates():
+    assert speed_to_byte(150 * RPM) == (64, True)
+    assert speed_to_byte(-1e6) == (192, True)
+    assert speed_to_byte(1e300) == (64, True)
+
+
+def test_forward_speed_gives_byte_below_128():
+    byte, _ = speed_to_byte(1.0)  # 1 rad/s = 9.549 rpm -> 128 - 6.11 -> 122
+    assert byte == 122
+
+
+def test_tiny_speeds_round_to_stop():
+    # |offset| < 0.5 <=> |W| < 0.5 * 200/128 = 0.78125 rpm
+    assert speed_to_byte(0.78 * RPM)[0] == 128
+    assert speed_to_byte(-0.78 * RPM)[0] == 128  # 127*0.78/200 = 0.495
+    assert speed_to_byte(0.79 * RPM)[0] == 127
+    assert speed_to_byte(1e-12)[0] == 128
+
+
+def test_full_scale_params_reach_0_and_255():
+    p = ActuationParams(w_sat_rpm=200.0)
+    assert speed_to_byte(200 * RPM, p) == (0, False)
+    assert speed_to_byte(-200 * RPM, p) == (255, False)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, "1.0", None, True, 1j])
+def test_non_finite_or_non_number_speed_raises(bad):
+    with pytest.raises(ActuationError):
+        speed_to_byte(bad)
+    with pytest.raises(ActuationError):
+        volts_to_byte(bad)
+
+
+def test_actuation_error_is_value_error():
+    assert issubclass(ActuationError, ValueError)
+
+
+def test_vectorised_matches_scalar():
+    u = np.array([0.0, 100 * RPM, -100 * RPM, 5.0, -5.0, 50.0])
+    bytes_, sat = speed_to_byte(u)
+    assert bytes_.tolist() == [speed_to_byte(float(x))[0] for x in u]
+    assert sat.tolist() == [False, False, False, False, False, True]
+
+
+def test_vectorised_nan_raises():
+    with pytest.raises(ActuationError):
+        speed_to_byte(np.array([0.0, np.nan]))
+
+
+def test_volts_to_byte():
+    assert volts_to_byte(0.0) == (128, False)
+    assert volts_to_byte(12.0) == (0, False)  # 128 - 128 * 12/12
+    assert volts_to_byte(-12.0) == (255, False)  # 128 + 127
+    assert volts_to_byte(6.0) == (64, False)
+    assert volts_to_byte(-6.0) == (192, False)  # 128 + 63.5 -> 192
+    assert volts_to_byte(20.0) == (0, True)
+    p = ActuationParams(v_sat=6.0)
+    assert volts_to_byte(9.0, p) == (64, True)
+
+
+def test_byte_to_speed_inverse():
+    assert byte_to_speed(128) == 0.0
+    assert byte_to_speed(64) == pytest.approx(100 * RPM)
+    assert byte_to_speed(0) == pytest.approx(200 * RPM)
+    assert byte_to_speed(255) == pytest.approx(-200 * RPM)
+    assert byte_to_volts(0) == pytest.approx(12.0)
+    assert byte_to_volts(255) == pytest.approx(-12.0)
+
+
+def test_round_trip_all_bytes_full_scale():
+    p = ActuationParams(w_sat_rpm=200.0)
+    b = np.arange(256)
+    back, _ = speed_to_byte(byte_to_speed(b, p), p)
+    assert back.tolist() == b.tolist()
+
+
+@pytest.mark.parametrize("bad", [-1, 256, 1.5, math.nan, "a", True])
+def test_bad_byte_raises(bad):
+    with pytest.raises(ActuationError):
+        byte_to_speed(bad)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"w_sat_rpm": 0.0},
+        {"w_sat_rpm": 300.0},
+        {"full_rpm": math.nan},
+        {"v_full": -1.0},
+        {"v_sat": 13.0},
+        {"v_sat": "12"},
+    ],
+)
+def test_bad_params_raise(kwargs):
+    with pytest.raises(ActuationError):
+        ActuationParams(**kwargs)
