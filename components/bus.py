@@ -1,0 +1,352 @@
+"""The one module that imports zenoh: sessions, key expressions, messages, presence, status.
+
+Three deployments are supported (README, "Profiles"):
+
+* one machine: peer sessions with explicit loopback endpoints and multicast scouting off (the
+  default: ``--listen``/``--connect tcp/127.0.0.1:<port>``, no router to install);
+* several machines: ``--mode client`` sessions connecting to a router, which can be a Python
+  process (``--mode router --listen ...``, started by the launcher);
+* a zenoh JSON5 file passed through with ``--zenoh-config FILE`` (TLS, access control, ...);
+  ``--connect``/``--listen``/``--mode`` given on the command line override it.
+
+Messages are MessagePack maps validated by :mod:`components.core.messages`. A message that fails
+validation is counted under ``rejected`` and ``rejected.<reason>``, logged, and dropped: it never
+reaches the handler.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import queue
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+import zenoh
+
+from components.core import messages
+
+log = logging.getLogger(__name__)
+
+DEFAULT_ROBOT = "ddr1"
+MODES = ("peer", "client", "router")
+
+POSE = "vision/pose"
+ESTIMATE = "estimate"
+REFERENCE = "reference"
+CMD_WHEELS = "cmd/wheels"
+GATEWAY_SENT = "gateway/sent"
+TRUTH = "sim/truth"
+
+#: Topics whose publishers block rather than drop under congestion (commands must not vanish
+#: silently inside the transport); everything else is state where the latest value wins.
+_BLOCKING_TOPICS = frozenset({CMD_WHEELS, GATEWAY_SENT})
+
+
+class BusError(RuntimeError):
+    """The bus could not be configured or opened."""
+
+
+def key(robot: str, name: str) -> str:
+    """Key expression ``ddr/<robot>/<name>`` (DESIGN.md section 3)."""
+    return f"ddr/{robot}/{name}"
+
+
+def alive_key(robot: str, component: str) -> str:
+    """Liveliness token of one component."""
+    return key(robot, f"alive/{component}")
+
+
+def status_key(robot: str, component: str) -> str:
+    """Status queryable of one component."""
+    return key(robot, f"{component}/status")
+
+
+@dataclass(frozen=True)
+class BusOptions:
+    """How a process joins the bus.
+
+    Parameters
+    ----------
+    robot : str
+        Robot id, the second segment of every key.
+    mode : str
+        Zenoh session mode: ``peer``, ``client`` or ``router``.
+    connect, listen : tuple of str
+        Zenoh endpoints, e.g. ``tcp/127.0.0.1:7447``.
+    zenoh_config : str or None
+        Path of a zenoh JSON5 config file to start from.
+    """
+
+    robot: str = DEFAULT_ROBOT
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    zenoh_config: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise BusError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if not self.robot or "/" in self.robot or any(c in self.robot for c in "*?$#"):
+            raise BusError(f"robot id must be a plain key segment, got {self.robot!r}")
+        for ep in self.connect + self.listen:
+            if "/" not in ep:
+                raise BusError(f"endpoint must look like tcp/127.0.0.1:7447, got {ep!r}")
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> BusOptions:
+        """Build options from the flags added by :func:`add_bus_args`."""
+        return cls(
+            robot=args.robot,
+            mode=args.mode,
+            connect=tuple(args.connect or ()),
+            listen=tuple(args.listen or ()),
+            zenoh_config=args.zenoh_config,
+        )
+
+
+def add_bus_args(parser: argparse.ArgumentParser) -> None:
+    """Add the bus flags every process shares (like zenoh-python's examples)."""
+    g = parser.add_argument_group("bus")
+    g.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
+    g.add_argument("--mode", choices=MODES, default="peer", help="zenoh session mode")
+    g.add_argument("--connect", "-e", action="append", metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument("--listen", "-l", action="append", metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on (repeatable)")
+    g.add_argument("--zenoh-config", metavar="FILE",
+                   help="zenoh JSON5 config file (TLS, access control, ...)")
+
+
+def zenoh_config(options: BusOptions) -> zenoh.Config:
+    """The zenoh configuration for ``options``.
+
+    Without a config file the session listens only where told (nowhere by default, never on
+    all interfaces), multicast scouting is off and shared memory is off (no /dev/shm files).
+    """
+    if options.zenoh_config:
+        try:
+            cfg = zenoh.Config.from_file(options.zenoh_config)
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot load zenoh config {options.zenoh_config!r}: {exc}") from None
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("transport/shared_memory/enabled", "false")
+    cfg.insert_json5("mode", json.dumps(options.mode))
+    if options.listen:
+        cfg.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+    if options.connect:
+        cfg.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+    if options.mode == "client":
+        # Keep retrying until the router is up instead of failing at once.
+        cfg.insert_json5("connect/timeout_ms", "-1")
+        cfg.insert_json5("connect/exit_on_failure", "false")
+    return cfg
+
+
+class Publisher:
+    """Validates, encodes and puts messages of one topic."""
+
+    def __init__(self, node: Node, topic: str, zpub: zenoh.Publisher) -> None:
+        self._node = node
+        self.topic = topic
+        self._pub = zpub
+
+    def put(self, msg: dict[str, Any]) -> None:
+        """Publish ``msg``; raises :class:`messages.MessageError` if it breaks the schema."""
+        self._pub.put(messages.encode(self.topic, msg))
+        self._node.count("published")
+
+
+class Node:
+    """One process's presence on the bus.
+
+    Opens the session, declares the liveliness token ``ddr/<robot>/alive/<component>`` and the
+    status queryable ``ddr/<robot>/<component>/status``. Use it as a context manager, or call
+    :meth:`close`: a session left open with callback subscribers keeps the interpreter from
+    exiting.
+
+    Parameters
+    ----------
+    component : str
+        Component name (``gateway``, ``controller``, ...).
+    options : BusOptions
+        How to join the bus.
+    config : dict, optional
+        The component's configuration, answered by the status queryable.
+    """
+
+    def __init__(self, component: str, options: BusOptions,
+                 config: dict[str, Any] | None = None) -> None:
+        self.component = component
+        self.options = options
+        self.robot = options.robot
+        self.config = dict(config or {})
+        self.counters: Counter[str] = Counter()
+        self._lock = threading.Lock()
+        self._status_extra: list[Callable[[], dict[str, Any]]] = []
+        self._started = time.time_ns()
+        try:
+            self.session = zenoh.open(zenoh_config(options))
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot open zenoh session: {exc}") from None
+        self._declared: list[Any] = []
+        self._declared.append(
+            self.session.declare_queryable(status_key(self.robot, component), self._on_status))
+        self._token = self.session.liveliness().declare_token(alive_key(self.robot, component))
+
+    # -- counters and status ---------------------------------------------------------------
+    def count(self, name: str, n: int = 1) -> None:
+        """Add ``n`` to counter ``name`` (thread-safe)."""
+        with self._lock:
+            self.counters[name] += n
+
+    def reject(self, reason: str, detail: str = "") -> None:
+        """Count a rejected input under ``rejected`` and ``rejected.<reason>`` and log it."""
+        with self._lock:
+            self.counters["rejected"] += 1
+            self.counters[f"rejected.{reason}"] += 1
+            n = self.counters[f"rejected.{reason}"]
+        # Log the first few of each reason, then every 100th, so a flood cannot fill the disk.
+        if n <= 5 or n % 100 == 0:
+            log.warning("%s rejected input (%s, #%d): %s", self.component, reason, n, detail)
+
+    def add_status(self, provider: Callable[[], dict[str, Any]]) -> None:
+        """Merge ``provider()`` into every status reply (e.g. a watchdog's state)."""
+        self._status_extra.append(provider)
+
+    def status(self) -> dict[str, Any]:
+        """The status answered by the queryable: counters, config and extra fields."""
+        with self._lock:
+            counters = dict(self.counters)
+        out: dict[str, Any] = {
+            "component": self.component, "robot": self.robot, "pid": os.getpid(),
+            "started": self._started, "counters": counters, "config": self.config,
+        }
+        for provider in self._status_extra:
+            out.update(provider())
+        return out
+
+    def _on_status(self, query: zenoh.Query) -> None:
+        payload = msgpack.packb(self.status(), use_bin_type=True, default=str)
+        query.reply(query.key_expr, payload, encoding=zenoh.Encoding("application/msgpack"))
+
+    # -- pub/sub ---------------------------------------------------------------------------
+    def publisher(self, topic: str) -> Publisher:
+        """A publisher for ``topic`` of this robot (express; commands block, state drops)."""
+        congestion = (zenoh.CongestionControl.BLOCK if topic in _BLOCKING_TOPICS
+                      else zenoh.CongestionControl.DROP)
+        zpub = self.session.declare_publisher(
+            key(self.robot, topic), encoding=zenoh.Encoding("application/msgpack"),
+            congestion_control=congestion, priority=zenoh.Priority.REAL_TIME, express=True)
+        self._declared.append(zpub)
+        return Publisher(self, topic, zpub)
+
+    def subscribe(self, topic: str, callback: Callable[[dict[str, Any]], None]) -> None:
+        """Call ``callback(msg)`` for every valid message on ``topic``; count and drop the rest.
+
+        The callback runs on a zenoh-owned thread, one per subscription: keep it short (hand
+        work to a queue, see :meth:`inbox`).
+        """
+        def on_sample(sample: zenoh.Sample) -> None:
+            self.count(f"received.{topic}")
+            try:
+                msg = messages.decode(topic, sample.payload.to_bytes())
+            except messages.MessageError as exc:
+                self.reject(exc.reason, str(exc))
+                return
+            self.count("received")
+            callback(msg)
+
+        self._declared.append(self.session.declare_subscriber(key(self.robot, topic), on_sample))
+
+    def inbox(self, *topics: str, maxsize: int = 64) -> queue.Queue[tuple[str, dict[str, Any]]]:
+        """A queue of ``(topic, msg)`` for the valid messages of ``topics``.
+
+        When the queue is full the oldest entry is dropped (counted as ``dropped``): a
+        control loop wants the newest state, not a backlog.
+        """
+        q: queue.Queue[tuple[str, dict[str, Any]]] = queue.Queue(maxsize=maxsize)
+
+        def enqueue(topic: str, msg: dict[str, Any]) -> None:
+            while True:
+                try:
+                    q.put_nowait((topic, msg))
+                    return
+                except queue.Full:
+                    try:
+                        q.get_nowait()
+                        self.count("dropped")
+                    except queue.Empty:
+                        pass
+
+        for topic in topics:
+            self.subscribe(topic, lambda msg, topic=topic: enqueue(topic, msg))
+        return q
+
+    def subscribe_raw(self, keyexpr: str,
+                      callback: Callable[[str, bytes, int], None]) -> None:
+        """Call ``callback(key, payload, t_receive_ns)`` for every sample on ``keyexpr``."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns())
+
+        self._declared.append(self.session.declare_subscriber(keyexpr, on_sample))
+
+    def watch_alive(self, callback: Callable[[str, bool], None]) -> None:
+        """Call ``callback(component, alive)`` as components of this robot appear and vanish."""
+        prefix = alive_key(self.robot, "")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            component = str(sample.key_expr)[len(prefix):]
+            callback(component, sample.kind == zenoh.SampleKind.PUT)
+
+        self._declared.append(self.session.liveliness().declare_subscriber(
+            alive_key(self.robot, "*"), on_sample, history=True))
+
+    def alive(self, timeout: float = 1.0) -> set[str]:
+        """The components of this robot alive now."""
+        prefix = alive_key(self.robot, "")
+        replies = self.session.liveliness().get(alive_key(self.robot, "*"), timeout=timeout)
+        return {str(r.ok.key_expr)[len(prefix):] for r in replies if r.ok is not None}
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        if self.session.is_closed():
+            return
+        self._token.undeclare()
+        self.session.close()
+
+    def __enter__(self) -> Node:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def query_status(node: Node, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
+    """Ask ``component``'s status queryable; ``None`` if it does not answer."""
+    for reply in node.session.get(status_key(node.robot, component), timeout=timeout):
+        if reply.ok is not None:
+            return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+    return None
+
+
+def wait_alive(node: Node, components: Iterable[str], timeout: float) -> bool:
+    """Wait until every one of ``components`` holds its liveliness token, or ``timeout``."""
+    wanted = set(components)
+    deadline = time.monotonic() + timeout
+    while True:
+        if wanted <= node.alive(timeout=0.5):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.05)

@@ -1,0 +1,197 @@
+"""Bus message schemas (DESIGN.md section 3): MessagePack maps, validated on both sides.
+
+Every message on the bus is a MessagePack map with string keys. ``encode`` checks a message
+before it leaves a process and ``decode`` checks it on arrival; a message that fails either
+raises :class:`MessageError`, whose ``reason`` is a short, countable tag. A bad message is
+never turned into a default value: it is rejected as a whole.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+
+#: Largest payload accepted on any key, in bytes (a truth snapshot is about 400 B).
+MAX_PAYLOAD = 16 * 1024
+
+#: Bound on any length in metres and any speed in m/s or rad/s on the bus: far beyond a
+#: table-top robot, small enough that an absurd value is caught before it reaches the motors.
+MAX_ABS = 1.0e6
+
+
+class MessageError(ValueError):
+    """A message that does not match its topic's schema.
+
+    Parameters
+    ----------
+    reason : str
+        Short tag for counters (``"msgpack"``, ``"missing"``, ``"type"``, ``"nan"``, ...).
+    detail : str
+        What was wrong, naming the field and the value.
+    """
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a schema.
+
+    ``kind`` is one of ``int``, ``time`` (non-negative int ns), ``float`` (finite), ``vec2``
+    (two finite floats), ``vec2_or_nil``, ``bool``, ``str``, ``bytes2`` (two ints 0-255),
+    ``ints`` (list of ints), ``floats`` (list of finite floats), ``map`` (any map).
+    """
+
+    name: str
+    kind: str
+    required: bool = True
+    choices: tuple[str, ...] = ()
+
+
+def _f(name: str, kind: str, required: bool = True, choices: tuple[str, ...] = ()) -> Field:
+    return Field(name, kind, required, choices)
+
+
+SCHEMAS: dict[str, tuple[Field, ...]] = {
+    "vision/pose": (
+        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"),
+        _f("x", "float"), _f("y", "float"), _f("theta", "float"),
+        _f("n_fiducials", "int"), _f("valid", "bool"), _f("held", "bool"),
+    ),
+    "estimate": (
+        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"),
+        _f("a", "vec2"), _f("theta", "float"), _f("a_dot", "vec2"), _f("theta_dot", "float"),
+        _f("p", "vec2"), _f("p_dot", "vec2"), _f("method", "str"),
+        _f("stale", "bool", required=False),
+    ),
+    "reference": (
+        _f("t", "time"), _f("p_d", "vec2"), _f("p_d_dot", "vec2"), _f("p_d_ddot", "vec2"),
+        _f("trajectory", "str"), _f("t_ref", "float", required=False),
+    ),
+    "cmd/wheels": (
+        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"),
+        _f("kind", "str", choices=("velocity", "voltage")),
+        _f("right", "float"), _f("left", "float"), _f("law", "str"),
+        _f("e1", "vec2_or_nil"), _f("e2", "vec2_or_nil"),
+        _f("stopped", "bool", required=False), _f("reason", "str", required=False),
+    ),
+    "gateway/sent": (
+        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"), _f("bytes", "bytes2"),
+        _f("saturated", "bool"), _f("stopped", "bool"), _f("reason", "str", required=False),
+    ),
+    "sim/truth": (
+        _f("t", "time"), _f("x", "float"), _f("y", "float"), _f("theta", "float"),
+        _f("p", "vec2"), _f("wheel_speed", "vec2"), _f("current", "vec2"),
+        _f("voltage", "vec2"), _f("encoder", "ints"), _f("md25", "ints"),
+    ),
+}
+
+
+def _finite(topic: str, name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MessageError("type", f"{topic}.{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise MessageError("nan", f"{topic}.{name} is not finite: {value!r}")
+    if abs(v) > MAX_ABS:
+        raise MessageError("range", f"{topic}.{name} out of range: {value!r}")
+    return v
+
+
+def _vec2(topic: str, name: str, value: Any) -> list[float]:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise MessageError("type", f"{topic}.{name} must be a list of 2 numbers, got {value!r}")
+    return [_finite(topic, f"{name}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _int(topic: str, name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise MessageError("type", f"{topic}.{name} must be an integer, got {value!r}")
+    return value
+
+
+def _check(topic: str, field: Field, value: Any) -> Any:
+    name, kind = field.name, field.kind
+    if kind == "int":
+        return _int(topic, name, value)
+    if kind == "time":
+        if _int(topic, name, value) < 0:
+            raise MessageError("range", f"{topic}.{name} must be >= 0, got {value!r}")
+        return value
+    if kind == "float":
+        return _finite(topic, name, value)
+    if kind == "vec2":
+        return _vec2(topic, name, value)
+    if kind == "vec2_or_nil":
+        return None if value is None else _vec2(topic, name, value)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise MessageError("type", f"{topic}.{name} must be a bool, got {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise MessageError("type", f"{topic}.{name} must be a string, got {value!r}")
+        if field.choices and value not in field.choices:
+            raise MessageError(
+                "range", f"{topic}.{name} must be one of {field.choices}, got {value!r}")
+        return value
+    if kind == "bytes2":
+        if not isinstance(value, list | tuple) or len(value) != 2:
+            raise MessageError("type", f"{topic}.{name} must be 2 integers, got {value!r}")
+        for i, b in enumerate(value):
+            if _int(topic, f"{name}[{i}]", b) not in range(256):
+                raise MessageError("range", f"{topic}.{name}[{i}] must be 0..255, got {b!r}")
+        return list(value)
+    if kind == "ints":
+        if not isinstance(value, list | tuple):
+            raise MessageError("type", f"{topic}.{name} must be a list of integers, got {value!r}")
+        return [_int(topic, f"{name}[{i}]", v) for i, v in enumerate(value)]
+    raise AssertionError(f"unknown field kind {kind!r}")  # a schema bug, not bad input
+
+
+def validate(topic: str, msg: Any) -> dict[str, Any]:
+    """Check ``msg`` against the schema of ``topic``; return it with vectors as lists.
+
+    Fields beyond the schema are kept (forward compatible); missing required fields, wrong
+    types, non-finite or out-of-range numbers raise :class:`MessageError`.
+    """
+    try:
+        schema = SCHEMAS[topic]
+    except KeyError:
+        raise MessageError("topic", f"no schema for topic {topic!r}") from None
+    if not isinstance(msg, dict):
+        raise MessageError("type", f"{topic} message must be a map, got {type(msg).__name__}")
+    out = dict(msg)
+    for field in schema:
+        if field.name not in msg:
+            if field.required:
+                raise MessageError("missing", f"{topic}.{field.name} is missing")
+            continue
+        out[field.name] = _check(topic, field, msg[field.name])
+    return out
+
+
+def encode(topic: str, msg: dict[str, Any]) -> bytes:
+    """Validate ``msg`` and pack it as a MessagePack map."""
+    checked = validate(topic, msg)
+    return msgpack.packb(checked, use_bin_type=True)
+
+
+def decode(topic: str, payload: bytes) -> dict[str, Any]:
+    """Unpack and validate one payload received on ``topic``."""
+    if len(payload) > MAX_PAYLOAD:
+        raise MessageError("size", f"{topic} payload of {len(payload)} B exceeds {MAX_PAYLOAD} B")
+    try:
+        msg = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
+            msgpack.StackError) as exc:
+        raise MessageError("msgpack", f"{topic}: {type(exc).__name__}: {exc}") from None
+    if isinstance(msg, dict) and not all(isinstance(k, str) for k in msg):
+        raise MessageError("type", f"{topic} message keys must be strings")
+    return validate(topic, msg)
