@@ -1,30 +1,9 @@
-"""Shared test helpers: free ports, waiting on conditions with a deadline."""
+"""Shared fixtures; helpers live in ``support.py``."""
 
 from __future__ import annotations
 
-import socket
-import time
-from collections.abc import Callable
-
 import pytest
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    """A port on 127.0.0.1 that is free now (TCP by default, UDP with SOCK_DGRAM)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_until(pred: Callable[[], object], timeout: float, interval: float = 0.02) -> bool:
-    """Poll ``pred`` until it is truthy or ``timeout`` seconds pass; return the last result."""
-    deadline = time.monotonic() + timeout
-    while True:
-        if pred():
-            return True
-        if time.monotonic() >= deadline:
-            return bool(pred())
-        time.sleep(interval)
+from support import free_port
 
 
 @pytest.fixture

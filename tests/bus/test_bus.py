@@ -7,7 +7,7 @@ import time
 
 import msgpack
 import pytest
-from conftest import wait_until
+from support import wait_until
 
 from components import bus
 from components.core import messages
