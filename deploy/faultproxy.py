@@ -111,7 +111,8 @@ class FaultSchedule:
         for ph in phases:
             if not ph.end_s > ph.start_s >= 0.0:
                 raise FaultConfigError(
-                    f"phase needs 0 <= start_s < end_s, got {ph.start_s!r}..{ph.end_s!r}")
+                    f"phase needs 0 <= start_s < end_s, got {ph.start_s!r}..{ph.end_s!r}"
+                )
         self.base = base
         self.phases = tuple(sorted(phases, key=lambda ph: ph.start_s))
 
@@ -263,8 +264,13 @@ class FaultProxy:
     is measured from the proxy's construction.
     """
 
-    def __init__(self, listen: tuple[str, int], forward: tuple[str, int], model: FaultModel,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        listen: tuple[str, int],
+        forward: tuple[str, int],
+        model: FaultModel,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.model = model
         self.forward = forward
         self._clock = clock
@@ -323,19 +329,31 @@ class FaultProxy:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m deploy.faultproxy", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--listen", required=True, metavar="HOST:PORT",
-                    help="address the sender sends to (port 0 picks a free one)")
-    ap.add_argument("--forward", required=True, metavar="HOST:PORT",
-                    help="address of the real receiver")
+    ap = argparse.ArgumentParser(
+        prog="python -m deploy.faultproxy",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--listen",
+        required=True,
+        metavar="HOST:PORT",
+        help="address the sender sends to (port 0 picks a free one)",
+    )
+    ap.add_argument(
+        "--forward", required=True, metavar="HOST:PORT", help="address of the real receiver"
+    )
     ap.add_argument("--loss", type=float, default=0.0, help="drop probability")
     ap.add_argument("--dup", type=float, default=0.0, help="duplication probability")
     ap.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
     ap.add_argument("--delay-ms", type=float, default=0.0, help="constant delay, ms")
     ap.add_argument("--jitter-ms", type=float, default=0.0, help="uniform jitter half-width, ms")
-    ap.add_argument("--reorder-hold-ms", type=float, default=100.0,
-                    help="longest hold of a reordered datagram, ms")
+    ap.add_argument(
+        "--reorder-hold-ms",
+        type=float,
+        default=100.0,
+        help="longest hold of a reordered datagram, ms",
+    )
     ap.add_argument("--seed", type=int, default=0, help="random seed")
     ap.add_argument("--schedule", metavar="FILE.toml", help="time-varying fault settings")
     ap.add_argument("--stats", metavar="FILE.json", help="write the counters here on exit")
@@ -345,11 +363,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        base = FaultParams(loss=args.loss, dup=args.dup, reorder=args.reorder,
-                           delay_ms=args.delay_ms, jitter_ms=args.jitter_ms,
-                           reorder_hold_ms=args.reorder_hold_ms)
-        schedule = (FaultSchedule.from_toml(args.schedule, base) if args.schedule
-                    else FaultSchedule(base))
+        base = FaultParams(
+            loss=args.loss,
+            dup=args.dup,
+            reorder=args.reorder,
+            delay_ms=args.delay_ms,
+            jitter_ms=args.jitter_ms,
+            reorder_hold_ms=args.reorder_hold_ms,
+        )
+        schedule = (
+            FaultSchedule.from_toml(args.schedule, base) if args.schedule else FaultSchedule(base)
+        )
         listen = parse_hostport(args.listen)
         forward = parse_hostport(args.forward)
     except FaultConfigError as exc:
@@ -361,9 +385,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     host, port = proxy.address
     print(f"faultproxy listening {host}:{port} -> {forward[0]}:{forward[1]}", flush=True)
     counters = proxy.run()
-    stats = {k: counters.get(k, 0) for k in
-             ("received", "forwarded", "dropped", "duplicated", "reordered", "delayed",
-              "send_error", "replies")}
+    stats = {
+        k: counters.get(k, 0)
+        for k in (
+            "received",
+            "forwarded",
+            "dropped",
+            "duplicated",
+            "reordered",
+            "delayed",
+            "send_error",
+            "replies",
+        )
+    }
     line = json.dumps({"faultproxy": stats})
     print(line, flush=True)
     if args.stats:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -79,7 +80,7 @@ def test_reorder_rate_and_inversions():
     n, p = 10_000, 0.10
     model = FaultModel(FaultParams(reorder=p), seed=11)
     out = _run(model, n)
-    inversions = sum(1 for a, b in zip(out, out[1:], strict=False) if a > b)
+    inversions = sum(1 for a, b in itertools.pairwise(out) if a > b)
     # A held datagram is held only when none is held already, so the rate is a bit under p.
     assert 0.8 * n * p <= model.counters["reordered"] <= 1.1 * n * p
     assert inversions == model.counters["reordered"]
@@ -130,8 +131,10 @@ def test_schedule_switches_faults_in_time():
 
 def test_schedule_from_toml_inherits_base(tmp_path):
     f = tmp_path / "s.toml"
-    f.write_text("[[phase]]\nstart_s = 5.0\nend_s = 6.0\nloss = 0.5\n\n"
-                 "[[phase]]\nstart_s = 10\ndelay_ms = 30\n")
+    f.write_text(
+        "[[phase]]\nstart_s = 5.0\nend_s = 6.0\nloss = 0.5\n\n"
+        "[[phase]]\nstart_s = 10\ndelay_ms = 30\n"
+    )
     sched = FaultSchedule.from_toml(f, FaultParams(dup=0.1))
     assert sched.at(0.0) == FaultParams(dup=0.1)
     assert sched.at(5.5) == FaultParams(dup=0.1, loss=0.5)
@@ -139,14 +142,17 @@ def test_schedule_from_toml_inherits_base(tmp_path):
     assert sched.at(1e9) == FaultParams(dup=0.1, delay_ms=30)
 
 
-@pytest.mark.parametrize("text", [
-    "[[phase]]\nstart_s = 1\nlos = 0.5\n",
-    "[[phase]]\nend_s = 1\n",
-    "[[phase]]\nstart_s = 2\nend_s = 1\n",
-    "[[phase]]\nstart_s = 0\nloss = 1.5\n",
-    "phases = 3\n",
-    "[[phase]\n",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[[phase]]\nstart_s = 1\nlos = 0.5\n",
+        "[[phase]]\nend_s = 1\n",
+        "[[phase]]\nstart_s = 2\nend_s = 1\n",
+        "[[phase]]\nstart_s = 0\nloss = 1.5\n",
+        "phases = 3\n",
+        "[[phase]\n",
+    ],
+)
 def test_bad_schedule_is_refused_with_a_reason(tmp_path, text):
     f = tmp_path / "bad.toml"
     f.write_text(text)
@@ -154,10 +160,18 @@ def test_bad_schedule_is_refused_with_a_reason(tmp_path, text):
         FaultSchedule.from_toml(f, FaultParams())
 
 
-@pytest.mark.parametrize("kw", [
-    {"loss": -0.1}, {"dup": 1.01}, {"reorder": float("nan")}, {"delay_ms": -1.0},
-    {"jitter_ms": float("inf")}, {"reorder_hold_ms": 0.0}, {"loss": "0.1"},
-])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"loss": -0.1},
+        {"dup": 1.01},
+        {"reorder": float("nan")},
+        {"delay_ms": -1.0},
+        {"jitter_ms": float("inf")},
+        {"reorder_hold_ms": 0.0},
+        {"loss": "0.1"},
+    ],
+)
 def test_bad_params_are_refused(kw):
     with pytest.raises(FaultConfigError):
         FaultParams(**kw)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import signal
@@ -48,9 +49,21 @@ class Sink:
 
 def _start_proxy(forward_port: int, *extra: str) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "deploy.faultproxy", "--listen", "127.0.0.1:0",
-         "--forward", f"127.0.0.1:{forward_port}", *extra],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "deploy.faultproxy",
+            "--listen",
+            "127.0.0.1:0",
+            "--forward",
+            f"127.0.0.1:{forward_port}",
+            *extra,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline()
     assert line.startswith("faultproxy listening"), (line, proc.stderr.read())
     port = int(line.split()[2].rsplit(":", 1)[1])
@@ -83,8 +96,7 @@ def _send(port: int, n: int, gap: float) -> dict[int, float]:
 
 def test_loss_and_duplication_rates_on_loopback(sink):
     n, p_loss, p_dup = 2000, 0.10, 0.05
-    proc, port = _start_proxy(sink.port, "--loss", str(p_loss), "--dup", str(p_dup),
-                              "--seed", "1")
+    proc, port = _start_proxy(sink.port, "--loss", str(p_loss), "--dup", str(p_dup), "--seed", "1")
     try:
         _send(port, n, gap=0.0005)
         wait_until(lambda: len(sink.got) >= n * 0.8, timeout=10.0)
@@ -95,8 +107,10 @@ def test_loss_and_duplication_rates_on_loopback(sink):
     distinct = set(seqs)
     lost = n - len(distinct)
     dups = len(seqs) - len(distinct)
-    print(f"\nloss {lost}/{n} = {lost / n:.3f} (set {p_loss}), dup {dups}/{n - lost} "
-          f"= {dups / (n - lost):.3f} (set {p_dup}), proxy counters {stats}")
+    print(
+        f"\nloss {lost}/{n} = {lost / n:.3f} (set {p_loss}), dup {dups}/{n - lost} "
+        f"= {dups / (n - lost):.3f} (set {p_dup}), proxy counters {stats}"
+    )
     # Binomial 4-sigma bounds: loss 200 +- 54; dup of the 1800 survivors: 90 +- 37.
     assert abs(lost - n * p_loss) <= 4 * math.sqrt(n * p_loss * (1 - p_loss))
     m = n - lost
@@ -116,7 +130,7 @@ def test_reordering_is_observed_on_loopback(sink):
     finally:
         stats = _stop_proxy(proc)
     seqs = [s for _, s in sink.got]
-    inversions = sum(1 for a, b in zip(seqs, seqs[1:], strict=False) if a > b)
+    inversions = sum(1 for a, b in itertools.pairwise(seqs) if a > b)
     print(f"\nreordered {stats['reordered']}, inversions seen {inversions}")
     assert sorted(seqs) == list(range(n))
     assert inversions >= 0.5 * stats["reordered"] > 0
@@ -131,8 +145,10 @@ def test_delay_is_honoured_on_loopback(sink):
     finally:
         stats = _stop_proxy(proc)
     lat = sorted(t - sent[s] for t, s in sink.got)
-    print(f"\ndelay set {delay * 1e3:.0f} ms: min {lat[0] * 1e3:.1f} ms, "
-          f"median {lat[len(lat) // 2] * 1e3:.1f} ms")
+    print(
+        f"\ndelay set {delay * 1e3:.0f} ms: min {lat[0] * 1e3:.1f} ms, "
+        f"median {lat[len(lat) // 2] * 1e3:.1f} ms"
+    )
     assert len(lat) == n
     assert lat[0] >= delay - 0.002  # never early (clock granularity allowance)
     assert lat[len(lat) // 2] < delay + 0.5  # loose: the machine is shared
@@ -153,8 +169,22 @@ def test_schedule_file_switches_loss_on(sink, tmp_path):
 
 
 def test_bad_option_exits_2_with_a_reason():
-    r = subprocess.run([sys.executable, "-m", "deploy.faultproxy", "--listen", "127.0.0.1:0",
-                        "--forward", "127.0.0.1:9", "--loss", "2"],
-                       cwd=REPO, capture_output=True, text=True, timeout=30)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "deploy.faultproxy",
+            "--listen",
+            "127.0.0.1:0",
+            "--forward",
+            "127.0.0.1:9",
+            "--loss",
+            "2",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 2
     assert "loss" in r.stderr
