@@ -1,0 +1,117 @@
+"""The gateway's decisions, without sockets or clocks: command -> bytes, and the watchdog.
+
+Times come in as arguments: ``now_ns`` (wall clock, compared with message stamps) and ``mono``
+(monotonic seconds, for the watchdog), so tests can drive it with any clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from components.core.actuation import STOP_BYTE, ActuationError, speed_to_byte, volts_to_byte
+from components.gateway.config import GatewayConfig
+
+
+class CommandError(ValueError):
+    """A command that must not reach the motors; ``reason`` is the counter tag."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Packet:
+    """One wheel packet to send and what to report about it on ``gateway/sent``.
+
+    ``t_capture`` is the command's camera time, or 0 for a stop the gateway made itself (no
+    camera frame is behind it).
+    """
+
+    right: int
+    left: int
+    seq: int
+    t_capture: int
+    saturated: bool
+    stopped: bool
+    reason: str = ""
+
+
+class GatewayLogic:
+    """Maps commands to MD25 bytes (eq. A.1 / voltage map) and brakes when they go stale.
+
+    A stop packet is due when no valid command arrived for ``watchdog_ms`` (once at the
+    transition, then every ``1/stop_rate_hz``), and at start (until the first command).
+    """
+
+    def __init__(self, config: GatewayConfig) -> None:
+        self.config = config
+        self._params = config.actuation
+        self._watchdog_s = config.watchdog_ms / 1000.0
+        self._stop_period = 1.0 / config.stop_rate_hz
+        self._max_age_ns = int(config.max_age_ms * 1e6)
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_command: float | None = None   # monotonic time of the last valid command
+        self.last_stop: float | None = None      # monotonic time of the last watchdog stop
+        self.last_seq = 0
+        self.stale = True
+
+    def on_command(self, msg: dict, now_ns: int, mono: float) -> Packet:
+        """The packet for one ``cmd/wheels`` message; raises :class:`CommandError`."""
+        kind = msg.get("kind")
+        right, left = msg.get("right"), msg.get("left")
+        for name, v in (("right", right), ("left", left)):
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise CommandError("type", f"{name} must be a number, got {v!r}")
+            if not math.isfinite(v):
+                raise CommandError("nan", f"{name} is not finite: {v!r}")
+        if self._max_age_ns:
+            age = now_ns - int(msg.get("t", 0))
+            if abs(age) > self._max_age_ns:
+                raise CommandError("stale", f"command seq {msg.get('seq')} is {age / 1e6:.0f} ms "
+                                   f"old (max_age_ms {self.config.max_age_ms:g})")
+        if kind == "velocity":
+            to_byte = speed_to_byte
+        elif kind == "voltage":
+            to_byte = volts_to_byte
+        else:
+            raise CommandError("kind", f"kind must be 'velocity' or 'voltage', got {kind!r}")
+        try:
+            b1, s1 = to_byte(float(right), self._params)      # motor 1 = right wheel
+            b2, s2 = to_byte(float(left), self._params)       # motor 2 = left wheel
+        except ActuationError as exc:
+            raise CommandError("actuation", str(exc)) from None
+        self.last_command = mono
+        self.stale = False
+        self.last_seq = int(msg.get("seq", 0))
+        stopped = bool(msg.get("stopped", False))
+        return Packet(b1, b2, self.last_seq, int(msg.get("t_capture", 0)), s1 or s2, stopped,
+                      str(msg.get("reason", "")) if stopped else "")
+
+    def on_tick(self, mono: float) -> Packet | None:
+        """A watchdog stop packet if one is due at ``mono``, else None."""
+        if self.last_command is not None and mono - self.last_command <= self._watchdog_s:
+            return None
+        if self.last_stop is not None and self.stale and mono - self.last_stop < self._stop_period:
+            return None
+        if self.last_command is None:
+            reason = "no command yet"
+        else:
+            reason = f"watchdog: no command for {(mono - self.last_command) * 1e3:.0f} ms"
+        self.stale = True
+        self.last_stop = mono
+        return self.stop_packet(reason)
+
+    def next_deadline(self, mono: float) -> float:
+        """Monotonic time at which :meth:`on_tick` may next have something to send."""
+        if not self.stale and self.last_command is not None:
+            return self.last_command + self._watchdog_s
+        if self.last_stop is None:
+            return mono
+        return self.last_stop + self._stop_period
+
+    def stop_packet(self, reason: str) -> Packet:
+        return Packet(STOP_BYTE, STOP_BYTE, self.last_seq, 0, False, True, reason)

@@ -1,0 +1,105 @@
+"""Helpers the four process shells share: TOML config tables, validation, signals, logging.
+
+A shell's ``--config FILE`` is a TOML file. If it has a table named after the component
+(``[gateway]``, ``[controller]``, ...), that table is used, so one file can configure several
+processes; otherwise the file's top level is the component's table. Unknown keys and bad values
+are errors that name the key and the value (:class:`ConfigError`). Flags given on the command
+line override the file; the defaults live in each component's frozen dataclass.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import sys
+import threading
+import tomllib
+from dataclasses import fields
+from numbers import Real
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration file, key or value that cannot be used."""
+
+
+def load_table(path: str | None, component: str) -> dict[str, Any]:
+    """The component's table of the TOML file at ``path`` (``{}`` when ``path`` is None)."""
+    if path is None:
+        return {}
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {path!r}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path!r} is not valid TOML: {exc}") from None
+    table = data.get(component)
+    if isinstance(table, dict):
+        return dict(table)
+    return data
+
+
+def build(cls: type, table: dict[str, Any], where: str, **overrides: Any) -> Any:
+    """``cls(**table, **overrides)``: unknown keys are errors; ``None`` overrides are ignored."""
+    names = {f.name for f in fields(cls)}
+    for k in table:
+        if k not in names:
+            raise ConfigError(f"{where}: unknown key {k!r} (known: {', '.join(sorted(names))})")
+    kwargs = dict(table)
+    kwargs.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def check_number(where: str, name: str, value: Any, *, minimum: float | None = None,
+                 positive: bool = False, allow_zero: bool = False) -> float:
+    """Return ``value`` as float if it is a finite real within the bounds, else ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{where}.{name} must be finite, got {value!r}")
+    if positive and not (v > 0 or (allow_zero and v == 0)):
+        raise ConfigError(f"{where}.{name} must be > 0, got {value!r}")
+    if minimum is not None and v < minimum:
+        raise ConfigError(f"{where}.{name} must be >= {minimum}, got {value!r}")
+    return v
+
+
+def parse_hostport(text: str, default_port: int) -> tuple[str, int]:
+    """``"host:port"`` or ``"host"`` -> (host, port)."""
+    if not isinstance(text, str) or not text:
+        raise ConfigError(f"address must be 'HOST:PORT', got {text!r}")
+    host, sep, port_s = text.rpartition(":")
+    if not sep:
+        host, port_s = text, str(default_port)
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ConfigError(f"port must be an integer in {text!r}") from None
+    if not host or not 0 < port < 65536:
+        raise ConfigError(f"address must be 'HOST:PORT' with 0 < PORT < 65536, got {text!r}")
+    return host, port
+
+
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    """SIGTERM and SIGINT set ``stop``; the shell's loop then halts cleanly and returns."""
+    def handler(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def setup_logging(level: str) -> None:
+    """Log to stderr with a timestamp (the launcher keeps one log file per process)."""
+    logging.basicConfig(level=level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
