@@ -1,0 +1,124 @@
+"""The run summary of ``deploy/launch --summary FILE.json``: pure functions of the messages.
+
+Tracking error (``e_rms``, ``e_max``, metres): the distance between point p and the reference
+``p_d`` over the second half of the run. The run is the span of the ``reference`` messages
+(the controller's time base: tracking starts with the first reference); the second half starts
+at its midpoint. Each position sample (``sim/truth`` ``p`` when there is truth, else the
+``estimate`` ``p``) at time ``t`` is compared with ``p_d`` linearly interpolated at the same
+``t`` between the reference messages around it; samples outside the reference span are not
+used. ``samples`` is how many position samples entered the error.
+
+Latency (``latency_ms``): ``gateway/sent`` ``t - t_capture`` of every packet that carried a
+command (``stopped`` false), in milliseconds; percentiles are numpy's linear interpolation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+Message = tuple[str, Mapping[str, Any]]
+
+
+def _times_points(msgs: list[Mapping[str, Any]], field: str) -> tuple[np.ndarray, np.ndarray]:
+    t = np.array([m["t"] for m in msgs], dtype=np.int64)
+    p = np.array([m[field] for m in msgs], dtype=float).reshape(-1, 2)
+    order = np.argsort(t, kind="stable")
+    return t[order], p[order]
+
+
+def tracking_error(references: list[Mapping[str, Any]],
+                   positions: list[Mapping[str, Any]]) -> dict[str, Any]:
+    """``{"samples", "e_rms", "e_max"}`` of ``positions[i]["p"]`` against the reference.
+
+    Parameters
+    ----------
+    references : list of dict
+        ``reference`` messages (``t`` ns, ``p_d`` [x, y] m).
+    positions : list of dict
+        Messages with ``t`` (ns) and ``p`` [x, y] (m): ``sim/truth`` or ``estimate``.
+    """
+    empty = {"samples": 0, "e_rms": None, "e_max": None}
+    if len(references) < 2 or not positions:
+        return empty
+    tr, pd = _times_points(references, "p_d")
+    tp, p = _times_points(positions, "p")
+    t_half = tr[0] + (tr[-1] - tr[0]) // 2
+    use = (tp >= t_half) & (tp <= tr[-1])
+    if not use.any():
+        return empty
+    tq = tp[use].astype(float)
+    ref = np.column_stack([np.interp(tq, tr.astype(float), pd[:, i]) for i in range(2)])
+    err = np.hypot(*(p[use] - ref).T)
+    return {"samples": int(err.size), "e_rms": float(np.sqrt(np.mean(err**2))),
+            "e_max": float(err.max())}
+
+
+def latency_ms(sent: list[Mapping[str, Any]]) -> dict[str, float | None]:
+    """``{"p50", "p99", "max"}`` of ``t - t_capture`` (ms) over packets that carried commands."""
+    lat = np.array([(m["t"] - m["t_capture"]) / 1e6 for m in sent
+                    if not m.get("stopped", False) and m.get("t_capture", 0) > 0], dtype=float)
+    if lat.size == 0:
+        return {"p50": None, "p99": None, "max": None}
+    return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
+            "max": float(lat.max())}
+
+
+def frames_from_poses(poses: list[Mapping[str, Any]]) -> dict[str, int | None]:
+    """Frame counts seen on ``vision/pose`` (the bridge's rejections are not on the bus)."""
+    return {"received": len(poses), "held": sum(1 for m in poses if m.get("held")),
+            "rejected": None}
+
+
+def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | None:
+    """Frame counts from the vision bridge's status reply (its counters), if it answered."""
+    if not status or not isinstance(status.get("counters"), Mapping):
+        return None
+    c = status["counters"]
+    return {"received": int(c.get("frames", c.get("received", 0))),
+            "held": int(c.get("held", 0)), "rejected": int(c.get("rejected", 0))}
+
+
+def summarize(messages: Iterable[Message], *, law: str, trajectory: str, duration: float,
+              restarts: int = 0, frames: Mapping[str, Any] | None = None,
+              use_truth: bool = True) -> dict[str, Any]:
+    """The summary dict of one run.
+
+    Parameters
+    ----------
+    messages : iterable of (topic, msg)
+        Every message received during the run (topics as in DESIGN.md section 3).
+    law, trajectory : str
+        What the run tracked.
+    duration : float
+        Seconds the run lasted (after every process was ready).
+    restarts : int
+        Process restarts the launcher performed.
+    frames : dict, optional
+        ``{"received", "held", "rejected"}`` from the vision bridge's status; when None they
+        are counted from ``vision/pose`` messages.
+    use_truth : bool
+        Measure the error on ``sim/truth`` when there is any (else on ``estimate``).
+    """
+    by_topic: dict[str, list[Mapping[str, Any]]] = {}
+    for topic, msg in messages:
+        by_topic.setdefault(topic, []).append(msg)
+    truth = by_topic.get("sim/truth", [])
+    source = "sim/truth" if use_truth and truth else "estimate"
+    err = tracking_error(by_topic.get("reference", []), by_topic.get(source, []))
+    return {
+        "law": law,
+        "trajectory": trajectory,
+        "duration": float(duration),
+        "samples": err["samples"],
+        "e_rms": err["e_rms"],
+        "e_max": err["e_max"],
+        "error_source": source,
+        "latency_ms": latency_ms(by_topic.get("gateway/sent", [])),
+        "frames": dict(frames) if frames is not None
+        else frames_from_poses(by_topic.get("vision/pose", [])),
+        "restarts": int(restarts),
+        "messages": {t: len(v) for t, v in sorted(by_topic.items())},
+    }

@@ -1,0 +1,412 @@
+"""Deploy profiles: one TOML file per deployment (schema in ``deploy/profiles/README.md``).
+
+A profile lists the processes of one deployment (``sim``, ``real``, ``multihost``, ...), the
+bus keys each produces and consumes, their start order, readiness, restart policy and
+arguments. Arguments are templates: ``{robot}``, ``{port}``, ``{law}`` ... are filled from the
+profile's ``[vars]``, overridden by the launcher's command line, plus the derived variables of
+:func:`derived_vars` (``{regulation}``, ``{kind}``, ``{relative_degree}``).
+
+Everything is checked on load (unknown keys, wrong types, unknown topics, a consumed key that
+no process produces, an unknown template variable): a bad profile is a :class:`ProfileError`
+naming the file, the key and the value, before anything starts.
+"""
+
+from __future__ import annotations
+
+import re
+import string
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
+
+#: Bus topics of DESIGN.md section 3 a process may produce or consume.
+TOPICS = frozenset(
+    {"vision/pose", "estimate", "reference", "cmd/wheels", "gateway/sent", "sim/truth"})
+
+READY_KINDS = ("alive", "started", "tcp")
+RESTART_POLICIES = ("no", "on-failure", "always")
+BUS_MODES = ("peer", "client", "router")
+
+#: Laws of relative degree 2 (thesis ch. 4): they drive motor voltages, with the MD25's speed
+#: regulation off. The others (STA, SGN, LIN) command wheel speeds with regulation on.
+RELATIVE_DEGREE_2 = frozenset({"cta", "twa", "ber"})
+LAWS = frozenset({"sta", "sgn", "lin"}) | RELATIVE_DEGREE_2
+
+
+class ProfileError(ValueError):
+    """A profile file that cannot be used; the message names the file, key and value."""
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One process of a profile (a ``[[process]]`` table).
+
+    Parameters
+    ----------
+    name : str
+        Unique name in the profile; also the log file name (``<name>.log``).
+    component : str
+        Bus component name: readiness waits for ``ddr/<robot>/alive/<component>``.
+    entry : str or None
+        ``module:function`` run as ``python -m deploy.run <entry> <args>`` with the launcher's
+        interpreter (the console scripts' ``main(argv) -> int``).
+    command : tuple of str
+        A plain command line instead of ``entry`` (templates allowed in every word).
+    args : tuple of str
+        Arguments (templates).
+    produces, consumes : tuple of str
+        Bus topics of DESIGN.md section 3.
+    ready : str
+        ``alive`` (liveliness token), ``started`` (ready once spawned) or ``tcp`` (a TCP
+        connect to ``ready_endpoint`` succeeds, for a router).
+    ready_endpoint : str
+        Template ``tcp/<host>:<port>`` for ``ready = "tcp"``.
+    ready_timeout_s : float
+        Seconds to wait for readiness before the start counts as failed.
+    restart : str
+        ``no``, ``on-failure`` (a non-zero exit or a signal) or ``always``.
+    max_restarts : int
+        Restarts allowed before the process counts as failed for good.
+    backoff_s, backoff_max_s : float
+        First restart delay; it doubles per restart up to ``backoff_max_s``.
+    critical : bool
+        When it fails for good, the launcher stops everything with an error.
+    host_group : str
+        Machine this process runs on (``--host-group`` starts only that group).
+    rate_hz : float or None
+        Expected publishing rate (documentation, shown by the monitor).
+    env : dict
+        Extra environment variables (templates allowed in values).
+    """
+
+    name: str
+    component: str
+    entry: str | None = None
+    command: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()
+    produces: tuple[str, ...] = ()
+    consumes: tuple[str, ...] = ()
+    ready: str = "alive"
+    ready_endpoint: str = ""
+    ready_timeout_s: float = 30.0
+    restart: str = "on-failure"
+    max_restarts: int = 3
+    backoff_s: float = 0.5
+    backoff_max_s: float = 8.0
+    critical: bool = True
+    host_group: str = "local"
+    rate_hz: float | None = None
+    env: Mapping[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """The launcher's own bus session (readiness, summary, live line): ``[bus]``."""
+
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A loaded, checked profile (templates not yet filled)."""
+
+    name: str
+    path: Path
+    description: str
+    bus: BusSpec
+    vars: Mapping[str, str]
+    processes: tuple[ProcessSpec, ...]
+    summary_truth: bool = False
+
+    def process(self, name: str) -> ProcessSpec:
+        """The process called ``name``."""
+        for p in self.processes:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    @property
+    def host_groups(self) -> tuple[str, ...]:
+        """Host groups in order of first appearance."""
+        return tuple(dict.fromkeys(p.host_group for p in self.processes))
+
+    def select(self, host_group: str | None) -> tuple[ProcessSpec, ...]:
+        """The processes of one host group (all when ``host_group`` is None)."""
+        if host_group is None:
+            return self.processes
+        if host_group not in self.host_groups:
+            raise ProfileError(
+                f"{self.path}: no host group {host_group!r}; groups are {self.host_groups}")
+        return tuple(p for p in self.processes if p.host_group == host_group)
+
+
+_PROFILE_KEYS = {"name", "description", "summary_truth"}
+_BUS_KEYS = {"mode", "listen", "connect"}
+_PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
+_NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
+
+
+def _err(path: Path, where: str, msg: str) -> ProfileError:
+    return ProfileError(f"{path}: {where}: {msg}")
+
+
+def _str_list(path: Path, where: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise _err(path, where, f"must be a list of strings, got {value!r}")
+    return tuple(value)
+
+
+def _typed(path: Path, where: str, value: Any, kind: type | tuple[type, ...]) -> Any:
+    if isinstance(value, bool) and kind is not bool:
+        raise _err(path, where, f"must be {kind}, got {value!r}")
+    if not isinstance(value, kind):
+        raise _err(path, where, f"must be {kind}, got {value!r}")
+    return value
+
+
+def _process(path: Path, i: int, raw: Any) -> ProcessSpec:
+    where = f"process[{i}]"
+    if not isinstance(raw, dict):
+        raise _err(path, where, f"must be a table, got {raw!r}")
+    unknown = set(raw) - _PROCESS_KEYS
+    if unknown:
+        raise _err(path, where, f"unknown keys {sorted(unknown)} (known: {sorted(_PROCESS_KEYS)})")
+    if "name" not in raw:
+        raise _err(path, where, "missing 'name'")
+    name = _typed(path, f"{where}.name", raw["name"], str)
+    if not _NAME_RE.match(name):
+        raise _err(path, f"{where}.name", f"must match {_NAME_RE.pattern}, got {name!r}")
+    where = f"process {name!r}"
+    kw: dict[str, Any] = {"name": name, "component": raw.get("component", name)}
+    _typed(path, f"{where}.component", kw["component"], str)
+    if ("entry" in raw) == ("command" in raw):
+        raise _err(path, where, "needs exactly one of 'entry' (module:function) or 'command'")
+    if "entry" in raw:
+        entry = _typed(path, f"{where}.entry", raw["entry"], str)
+        if not re.match(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$", entry):
+            raise _err(path, f"{where}.entry", f"must be module:function, got {entry!r}")
+        kw["entry"] = entry
+    else:
+        kw["command"] = _str_list(path, f"{where}.command", raw["command"])
+        if not kw["command"]:
+            raise _err(path, f"{where}.command", "must not be empty")
+    for key in ("args", "produces", "consumes"):
+        if key in raw:
+            kw[key] = _str_list(path, f"{where}.{key}", raw[key])
+    for key in ("produces", "consumes"):
+        for topic in kw.get(key, ()):
+            if topic not in TOPICS:
+                raise _err(path, f"{where}.{key}", f"unknown topic {topic!r} ({sorted(TOPICS)})")
+    for key in ("ready", "restart", "ready_endpoint", "host_group"):
+        if key in raw:
+            kw[key] = _typed(path, f"{where}.{key}", raw[key], str)
+    if kw.get("ready", "alive") not in READY_KINDS:
+        raise _err(path, f"{where}.ready", f"must be one of {READY_KINDS}, got {kw['ready']!r}")
+    if kw.get("ready") == "tcp" and not kw.get("ready_endpoint"):
+        raise _err(path, where, "ready = 'tcp' needs ready_endpoint = 'tcp/<host>:<port>'")
+    if kw.get("restart", "on-failure") not in RESTART_POLICIES:
+        raise _err(path, f"{where}.restart",
+                   f"must be one of {RESTART_POLICIES}, got {kw['restart']!r}")
+    for key in ("ready_timeout_s", "backoff_s", "backoff_max_s"):
+        if key in raw:
+            v = float(_typed(path, f"{where}.{key}", raw[key], (int, float)))
+            if not v > 0:
+                raise _err(path, f"{where}.{key}", f"must be > 0, got {raw[key]!r}")
+            kw[key] = v
+    if "rate_hz" in raw:
+        v = float(_typed(path, f"{where}.rate_hz", raw["rate_hz"], (int, float)))
+        if not v > 0:
+            raise _err(path, f"{where}.rate_hz", f"must be > 0, got {raw['rate_hz']!r}")
+        kw["rate_hz"] = v
+    if "max_restarts" in raw:
+        v = _typed(path, f"{where}.max_restarts", raw["max_restarts"], int)
+        if v < 0:
+            raise _err(path, f"{where}.max_restarts", f"must be >= 0, got {v!r}")
+        kw["max_restarts"] = v
+    if "critical" in raw:
+        kw["critical"] = _typed(path, f"{where}.critical", raw["critical"], bool)
+    if "env" in raw:
+        env = _typed(path, f"{where}.env", raw["env"], dict)
+        if not all(isinstance(v, str) for v in env.values()):
+            raise _err(path, f"{where}.env", f"values must be strings, got {env!r}")
+        kw["env"] = dict(env)
+    return ProcessSpec(**kw)
+
+
+def _template_names(text: str) -> set[str]:
+    names = set()
+    for _, fname, _, _ in string.Formatter().parse(text):
+        if fname is not None:
+            if not fname.isidentifier():
+                raise ProfileError(f"bad template field {{{fname}}} in {text!r}")
+            names.add(fname)
+    return names
+
+
+def _templates(spec: ProcessSpec) -> list[str]:
+    return [*spec.command, *spec.args, spec.ready_endpoint, *spec.env.values()]
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    """Load and check a profile: a name in ``deploy/profiles`` or a path to a TOML file."""
+    path = Path(name_or_path)
+    if not path.suffix and not path.exists():
+        path = PROFILE_DIR / f"{name_or_path}.toml"
+    if not path.is_file():
+        known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+        raise ProfileError(f"no profile {str(name_or_path)!r} (known: {known})")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError(f"{path}: not valid TOML: {exc}") from None
+    unknown = set(raw) - {"profile", "bus", "vars", "process"}
+    if unknown:
+        raise _err(path, "top level", f"unknown tables {sorted(unknown)}")
+    head = raw.get("profile", {})
+    if set(head) - _PROFILE_KEYS:
+        raise _err(path, "[profile]", f"unknown keys {sorted(set(head) - _PROFILE_KEYS)}")
+    bus_raw = raw.get("bus", {})
+    if set(bus_raw) - _BUS_KEYS:
+        raise _err(path, "[bus]", f"unknown keys {sorted(set(bus_raw) - _BUS_KEYS)}")
+    mode = bus_raw.get("mode", "peer")
+    if mode not in BUS_MODES:
+        raise _err(path, "[bus].mode", f"must be one of {BUS_MODES}, got {mode!r}")
+    bus = BusSpec(mode=mode,
+                  listen=_str_list(path, "[bus].listen", bus_raw.get("listen", [])),
+                  connect=_str_list(path, "[bus].connect", bus_raw.get("connect", [])))
+    vars_raw = raw.get("vars", {})
+    variables: dict[str, str] = {}
+    for k, v in vars_raw.items():
+        if isinstance(v, bool) or not isinstance(v, str | int | float):
+            raise _err(path, f"[vars].{k}", f"must be a string or number, got {v!r}")
+        variables[k] = str(v)
+    procs_raw = raw.get("process", [])
+    if not isinstance(procs_raw, list) or not procs_raw:
+        raise _err(path, "[[process]]", "a profile needs at least one [[process]]")
+    processes = tuple(_process(path, i, p) for i, p in enumerate(procs_raw))
+    names = [p.name for p in processes]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise _err(path, "[[process]]", f"duplicate names {sorted(dup)}")
+    summary_truth = head.get("summary_truth", False)
+    _typed(path, "[profile].summary_truth", summary_truth, bool)
+    profile = Profile(
+        name=_typed(path, "[profile].name", head.get("name", path.stem), str),
+        path=path,
+        description=_typed(path, "[profile].description", head.get("description", ""), str),
+        bus=bus, vars=variables, processes=processes, summary_truth=summary_truth)
+    check_wiring(profile)
+    check_templates(profile)
+    return profile
+
+
+def check_wiring(profile: Profile) -> None:
+    """Every topic a process consumes is produced by some process of the profile."""
+    produced = {t for p in profile.processes for t in p.produces}
+    for p in profile.processes:
+        missing = [t for t in p.consumes if t not in produced]
+        if missing:
+            raise ProfileError(
+                f"{profile.path}: process {p.name!r} consumes {missing} that no process produces")
+
+
+def known_vars(profile: Profile) -> set[str]:
+    """Template variables available to ``profile`` (its vars, CLI options, derived ones)."""
+    return set(profile.vars) | set(CLI_VARS) | set(DERIVED_VARS) | {"run_dir"}
+
+
+def check_templates(profile: Profile) -> None:
+    """Every ``{name}`` used in a profile is a known variable."""
+    known = known_vars(profile)
+    texts = [*profile.bus.listen, *profile.bus.connect, *profile.vars.values()]
+    for p in profile.processes:
+        texts.extend(_templates(p))
+    for text in texts:
+        unknown = _template_names(text) - known
+        if unknown:
+            raise ProfileError(
+                f"{profile.path}: unknown template variable(s) {sorted(unknown)} in {text!r}"
+                f" (known: {sorted(known)})")
+
+
+#: Variables the launcher's command line sets (``--robot`` -> ``{robot}`` ...).
+CLI_VARS = ("robot", "port", "law", "trajectory", "camera", "fps", "duration")
+#: Variables computed from the others by :func:`derived_vars`.
+DERIVED_VARS = ("regulation", "kind", "relative_degree")
+
+
+def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
+    """Variables derived from the law: MD25 regulation, command kind, relative degree.
+
+    Relative-degree-2 laws (CTA, TWA, BER) command voltages and need the MD25's speed
+    regulation off; the others command wheel speeds with regulation on.
+    """
+    law = variables.get("law", "sta")
+    if law not in LAWS:
+        raise ProfileError(f"unknown law {law!r} (known: {sorted(LAWS)})")
+    rd2 = law in RELATIVE_DEGREE_2
+    return {"regulation": "off" if rd2 else "on", "kind": "voltage" if rd2 else "velocity",
+            "relative_degree": "2" if rd2 else "1"}
+
+
+def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, str]:
+    """The profile's vars with ``overrides`` (None values ignored) and derived vars applied.
+
+    Vars may refer to other vars (``endpoint = "tcp/127.0.0.1:{port}"``); they are filled
+    until nothing changes.
+    """
+    values = dict(profile.vars)
+    values.update({k: str(v) for k, v in overrides.items() if v is not None})
+    values.update(derived_vars(values))
+    for _ in range(10):
+        before = dict(values)
+        values = {k: fill(v, before) for k, v in before.items()}
+        if values == before:
+            return values
+    raise ProfileError(f"{profile.path}: [vars] refer to each other in a cycle")
+
+
+def fill(text: str, values: Mapping[str, str]) -> str:
+    """Fill the ``{name}`` templates of ``text``; an unknown name is a :class:`ProfileError`."""
+    try:
+        return text.format_map(values)
+    except KeyError as exc:
+        raise ProfileError(f"template {text!r} uses unset variable {exc.args[0]!r}") from None
+    except (ValueError, IndexError) as exc:
+        raise ProfileError(f"bad template {text!r}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class ResolvedProcess:
+    """A process with its templates filled: what the supervisor runs."""
+
+    spec: ProcessSpec
+    argv: tuple[str, ...]
+    env: Mapping[str, str]
+    ready_endpoint: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+
+def resolve(profile: Profile, values: Mapping[str, str], python: str,
+            host_group: str | None = None) -> tuple[ResolvedProcess, ...]:
+    """Fill every process's templates; ``python`` runs ``entry`` processes."""
+    out = []
+    for spec in profile.select(host_group):
+        if spec.entry is not None:
+            head: list[str] = [python, "-m", "deploy.run", spec.entry]
+        else:
+            head = [fill(w, values) for w in spec.command]
+        argv = (*head, *(fill(a, values) for a in spec.args))
+        env = {k: fill(v, values) for k, v in spec.env.items()}
+        out.append(ResolvedProcess(spec=spec, argv=tuple(argv), env=env,
+                                   ready_endpoint=fill(spec.ready_endpoint, values)))
+    return tuple(out)
