@@ -1,0 +1,173 @@
+"""The robot body and its world: battery, MD25, two EMG30s, wheels, rigid body, pose.
+
+Wheel dynamics with the body's mass m and yaw inertia I reflected on the wheels (no slip at the
+contacts, centre of mass at point a, wheel forces F_r, F_l)::
+
+    m v_dot = F_r + F_l,   I omega_dot = (F_r - F_l) d / 2,   J w_dot_k = T_k - r F_k
+    => [J + m r^2/4 + I r^2/d^2,  m r^2/4 - I r^2/d^2] [w_dot_r]   [T_r]
+       [m r^2/4 - I r^2/d^2,  J + m r^2/4 + I r^2/d^2] [w_dot_l] = [T_l]
+
+Point a kinematics (thesis eq. 2.1-2.3, d the full distance between the wheels)::
+
+    v = r (w_r + w_l) / 2,   omega = r (w_r - w_l) / d,   x_dot = v cos(theta), y_dot = v sin(theta)
+
+integrated along the arc of one step. Wheel speeds are in the robot's sense (positive rolls the
+robot forward); motor k turns ``polarity[k]`` times the wheel (default -1: MD25 "reverse" drives
+the robot forward, as on the thesis's robot).
+
+Not modelled: wheel traction limits and lateral skid (slip is a kinematic ratio), the caster,
+a centre of mass away from point a, gearbox backlash, motor heating, H-bridge dead time and
+current limit (stall 2.5 A < 2.8 A), I2C electrical faults.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+from firmware_sim.config import BatteryParams, SimConfig
+from firmware_sim.emg30 import EMG30, accelerations, integrate_speed
+from firmware_sim.i2c import I2CBus
+from firmware_sim.md25 import MD25
+
+
+class Battery:
+    """12 V sealed lead-acid: constant ``nominal_v`` without sag; with sag, open-circuit volts
+    linear in the state of charge minus the internal resistance drop."""
+
+    def __init__(self, params: BatteryParams | None = None) -> None:
+        self.params = params or BatteryParams()
+        self.soc = self.params.state_of_charge
+        self.voltage = self.open_circuit()
+        self.current = 0.0
+
+    def open_circuit(self) -> float:
+        p = self.params
+        if not p.sag:
+            return p.nominal_v
+        return p.v_empty + (p.v_full - p.v_empty) * self.soc
+
+    def step(self, load_current: float, dt: float) -> float:
+        """Draw ``load_current`` (A, motors through the H-bridges) for dt; return terminal volts."""
+        p = self.params
+        if not p.sag:
+            self.current = load_current
+            self.voltage = p.nominal_v
+            return self.voltage
+        i = load_current + p.logic_current
+        self.current = i
+        self.soc = max(0.0, self.soc - i * dt / (3600.0 * p.capacity_ah))
+        self.voltage = max(0.0, self.open_circuit() - p.r_internal * i)
+        return self.voltage
+
+
+class World:
+    """The emulated robot, stepped with an explicit dt (no clock inside).
+
+    ``lock`` serialises the physics step with the firmware's I2C transactions when they run in
+    different threads. ``bus`` is the I2C bus with the MD25 on it; its clock is the sim time.
+    """
+
+    def __init__(self, config: SimConfig | None = None) -> None:
+        cfg = config or SimConfig()
+        self.config = cfg
+        self.dt = 1.0 / cfg.physics_hz
+        self.lock = threading.RLock()
+        self.t = 0.0
+        self.steps = 0
+        b = cfg.body
+        self.r, self.d = b.r, b.d
+        self.polarity = b.polarity
+        self.motors = (EMG30(cfg.motor.scaled(cfg.motor_scale[0])),
+                       EMG30(cfg.motor.scaled(cfg.motor_scale[1])))
+        self.battery = Battery(cfg.battery)
+        self.md25 = MD25(cfg.md25)
+        self.bus = I2CBus(lambda: self.t, cfg.espino.i2c_hz)
+        self.bus.attach(self.md25)
+        self.x, self.y, self.theta = cfg.x, cfg.y, cfg.theta
+        self.w = [0.0, 0.0]  # wheel speeds, robot sense, rad/s
+        self.wheel_angle = [0.0, 0.0]  # rad, robot sense
+        m, inertia, r, d = b.mass, b.inertia, b.r, b.d
+        common = m * r * r / 4
+        yaw = inertia * r * r / (d * d)
+        self._m11 = self.motors[0].params.J + common + yaw
+        self._m22 = self.motors[1].params.J + common + yaw
+        self._m12 = common - yaw
+        dist = cfg.disturbance
+        self._load = dist.load_torque
+        self._coulomb = (self.motors[0].params.Tc + dist.rolling_resistance[0],
+                         self.motors[1].params.Tc + dist.rolling_resistance[1])
+        self._grip = (1.0 - dist.slip[0], 1.0 - dist.slip[1])
+        self.md25.update_encoders(self.encoder_edges())
+
+    # --------------------------------------------------------------- state views
+    def motor_angle(self, k: int) -> float:
+        return self.polarity[k] * self.wheel_angle[k]
+
+    def encoder_edges(self) -> tuple[int, int]:
+        return (self.motors[0].counts(self.motor_angle(0)),
+                self.motors[1].counts(self.motor_angle(1)))
+
+    def point_p(self) -> tuple[float, float]:
+        h = self.config.body.h
+        return self.x + h * math.cos(self.theta), self.y + h * math.sin(self.theta)
+
+    # --------------------------------------------------------------- physics
+    def step(self, dt: float | None = None) -> None:
+        """One physics step of ``dt`` seconds (default 1 / physics_hz)."""
+        dt = self.dt if dt is None else dt
+        md, (m1, m2) = self.md25, self.motors
+        pol = self.polarity
+        with self.lock:
+            md.update_encoders(self.encoder_edges())
+            md.sense(self.battery.voltage, (m1.current, m2.current), dt)
+            duty1, duty2 = md.step(self.t)
+            v_bat = self.battery.step(duty1 * m1.current + duty2 * m2.current, dt)
+            w_r, w_l = self.w
+            # motor sense speed = polarity * wheel speed
+            i1 = m1.electrical_step(duty1 * v_bat, pol[0] * w_r, dt)
+            i2 = m2.electrical_step(duty2 * v_bat, pol[1] * w_l, dt)
+            p1, p2 = m1.params, m2.params
+            t_r = pol[0] * p1.Kt * i1 - p1.b * w_r + self._load[0]
+            t_l = pol[1] * p2.Kt * i2 - p2.b * w_l + self._load[1]
+            a_r, a_l = accelerations(self._m11, self._m12, self._m22, t_r, t_l, w_r, w_l,
+                                     self._coulomb[0], self._coulomb[1])
+            w_r = integrate_speed(w_r, a_r, dt)
+            w_l = integrate_speed(w_l, a_l, dt)
+            self.w[0], self.w[1] = w_r, w_l
+            self.wheel_angle[0] += w_r * dt
+            self.wheel_angle[1] += w_l * dt
+            g_r, g_l = self._grip[0] * w_r, self._grip[1] * w_l
+            v = self.r * (g_r + g_l) / 2
+            omega = self.r * (g_r - g_l) / self.d
+            mid = self.theta + omega * dt / 2
+            self.x += v * dt * math.cos(mid)
+            self.y += v * dt * math.sin(mid)
+            self.theta += omega * dt
+            self.t += dt
+            self.steps += 1
+
+    def run_for(self, seconds: float) -> None:
+        """Step until sim time advanced by ``seconds`` (rounded to whole steps)."""
+        for _ in range(round(seconds / self.dt)):
+            self.step()
+
+    def truth(self, t_ns: int) -> dict:
+        """The ``sim/truth`` message (DESIGN.md section 3) stamped ``t_ns``."""
+        with self.lock:
+            m1, m2 = self.motors
+            pol = self.polarity
+            px, py = self.point_p()
+            return {
+                "t": int(t_ns),
+                "x": self.x,
+                "y": self.y,
+                "theta": self.theta,
+                "p": [px, py],
+                "wheel_speed": [self.w[0], self.w[1]],
+                "current": [pol[0] * m1.current, pol[1] * m2.current],
+                "voltage": [pol[0] * m1.voltage, pol[1] * m2.voltage],
+                "encoder": [self.md25.encoder(0), self.md25.encoder(1)],
+                "md25": self.md25.snapshot(),
+                "sim_time": self.t,
+            }
