@@ -1,0 +1,226 @@
+"""Reference trajectories p_d(t) with exact first and second derivatives (thesis ch. 3-4).
+
+A trajectory is callable: ``traj(t) -> Reference(p, p_dot, p_ddot)``, each of shape ``(2,)``
+for a scalar ``t`` [s] and ``(2, N)`` for ``t`` of shape ``(N,)`` (m, m/s, m/s^2).
+Trajectories compose: ``a + b`` sums them, ``traj.offset(dx, dy)`` shifts one, and every
+periodic trajectory takes a start time ``t0`` (its phase is zero at ``t = t0``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "Circle",
+    "Lemniscate",
+    "Line",
+    "Reference",
+    "Regulation",
+    "Sum",
+    "Trajectory",
+    "TrajectoryError",
+    "make_trajectory",
+]
+
+
+class TrajectoryError(ValueError):
+    """Unknown trajectory name or bad trajectory parameter."""
+
+
+class Reference(NamedTuple):
+    """Desired output and its derivatives: p_d [m], p_d' [m/s], p_d'' [m/s^2]."""
+
+    p: np.ndarray
+    p_dot: np.ndarray
+    p_ddot: np.ndarray
+
+
+def _finite(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise TrajectoryError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(name: str, value) -> float:
+    value = _finite(name, value)
+    if value <= 0:
+        raise TrajectoryError(f"{name} must be > 0, got {value!r}")
+    return value
+
+
+class Trajectory:
+    """Base class: subclasses implement ``_eval(t) -> (p, p_dot, p_ddot)`` on float arrays."""
+
+    name = "trajectory"
+
+    def __call__(self, t) -> Reference:
+        t = np.asarray(t, dtype=float)
+        p, v, a = self._eval(t)
+        shape = (2, *t.shape)
+        return Reference(
+            np.broadcast_to(p, shape).copy(),
+            np.broadcast_to(v, shape).copy(),
+            np.broadcast_to(a, shape).copy(),
+        )
+
+    def _eval(self, t: np.ndarray):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __add__(self, other: Trajectory) -> Trajectory:
+        if not isinstance(other, Trajectory):
+            return NotImplemented
+        return Sum(self, other)
+
+    def offset(self, dx: float = 0.0, dy: float = 0.0) -> Trajectory:
+        """This trajectory shifted by the constant vector (dx, dy) [m]."""
+        return Sum(self, Regulation(dx, dy))
+
+
+@dataclass(frozen=True)
+class Regulation(Trajectory):
+    """Goal point (eq. 3.25): p_d = [b_x, b_y], p_d' = p_d'' = 0. Thesis: (0.7, -0.35) m."""
+
+    bx: float = 0.7
+    by: float = -0.35
+    name = "regulation"
+
+    def __post_init__(self) -> None:
+        _finite("bx", self.bx)
+        _finite("by", self.by)
+
+    def _eval(self, t):
+        z = np.zeros_like(t)
+        # eq. 3.25
+        return np.stack([z + self.bx, z + self.by]), np.stack([z, z]), np.stack([z, z])
+
+
+@dataclass(frozen=True)
+class Line(Trajectory):
+    """Straight line (eq. 3.27): p_d = m t + b. Thesis: m = (0.01, 0.01) m/s, b = (0.7, 0.7) m."""
+
+    mx: float = 0.01
+    my: float = 0.01
+    bx: float = 0.7
+    by: float = 0.7
+    t0: float = 0.0
+    name = "line"
+
+    def __post_init__(self) -> None:
+        for key in ("mx", "my", "bx", "by", "t0"):
+            _finite(key, getattr(self, key))
+
+    def _eval(self, t):
+        tt = t - self.t0
+        z = np.zeros_like(t)
+        # eq. 3.27
+        p = np.stack([self.mx * tt + self.bx, self.my * tt + self.by])
+        return p, np.stack([z + self.mx, z + self.my]), np.stack([z, z])
+
+
+@dataclass(frozen=True)
+class Circle(Trajectory):
+    """Circle (eq. 3.50 / 4.34): p_d = c + R [cos wt, sin wt], w = 2 pi / T.
+
+    Thesis: R = 0.7 m, centre (0, 0) m, T = 60 s.
+    """
+
+    radius: float = 0.7
+    period: float = 60.0
+    center: tuple[float, float] = (0.0, 0.0)
+    t0: float = 0.0
+    name = "circle"
+
+    def __post_init__(self) -> None:
+        _positive("radius", self.radius)
+        _positive("period", self.period)
+        _finite("t0", self.t0)
+        if len(self.center) != 2:
+            raise TrajectoryError(f"center must be (x, y), got {self.center!r}")
+        for value in self.center:
+            _finite("center", value)
+
+    def _eval(self, t):
+        R, w = self.radius, 2.0 * math.pi / self.period
+        c, s = np.cos(w * (t - self.t0)), np.sin(w * (t - self.t0))
+        # eq. 4.34
+        p = np.stack([R * c + self.center[0], R * s + self.center[1]])
+        v = np.stack([-R * w * s, R * w * c])
+        a = np.stack([-R * w * w * c, -R * w * w * s])
+        return p, v, a
+
+
+@dataclass(frozen=True)
+class Lemniscate(Trajectory):
+    """Figure-eight (eq. 3.55): x_d = R cos wt + h_c, y_d = 0.5 R sin 2wt + k_c.
+
+    Thesis: R = 0.7 m, T = 60 s (w = 2 pi / T), centre (h_c, k_c) = (0, 0) m.
+    """
+
+    radius: float = 0.7
+    period: float = 60.0
+    center: tuple[float, float] = (0.0, 0.0)
+    t0: float = 0.0
+    name = "lemniscate"
+
+    def __post_init__(self) -> None:
+        Circle.__post_init__(self)  # same checks
+
+    def _eval(self, t):
+        R, w = self.radius, 2.0 * math.pi / self.period
+        tt = t - self.t0
+        c1, s1 = np.cos(w * tt), np.sin(w * tt)
+        c2, s2 = np.cos(2 * w * tt), np.sin(2 * w * tt)
+        # eq. 3.55 and its derivatives
+        p = np.stack([R * c1 + self.center[0], 0.5 * R * s2 + self.center[1]])
+        v = np.stack([-R * w * s1, R * w * c2])
+        a = np.stack([-R * w * w * c1, -2.0 * R * w * w * s2])
+        return p, v, a
+
+
+@dataclass(frozen=True)
+class Sum(Trajectory):
+    """Sum of two trajectories (positions and derivatives add)."""
+
+    first: Trajectory
+    second: Trajectory
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return f"{self.first.name}+{self.second.name}"
+
+    def _eval(self, t):
+        pa, va, aa = self.first._eval(t)
+        pb, vb, ab = self.second._eval(t)
+        return pa + pb, va + vb, aa + ab
+
+
+_FACTORIES = {"regulation": Regulation, "line": Line, "circle": Circle, "lemniscate": Lemniscate}
+
+TRAJECTORY_NAMES = tuple(_FACTORIES)
+
+
+def make_trajectory(name: str, **params) -> Trajectory:
+    """Build a trajectory by name: regulation | line | circle | lemniscate.
+
+    Keyword parameters are the fields of the class (e.g. ``radius``, ``period``, ``center``,
+    ``t0``); an unknown name or keyword raises :class:`TrajectoryError`.
+    """
+    try:
+        factory = _FACTORIES[name]
+    except KeyError:
+        raise TrajectoryError(
+            f"unknown trajectory {name!r}; expected one of {', '.join(TRAJECTORY_NAMES)}"
+        ) from None
+    fields = set(factory.__dataclass_fields__)
+    unknown = set(params) - fields
+    if unknown:
+        raise TrajectoryError(
+            f"unknown parameter(s) {sorted(unknown)} for {name!r}; expected {sorted(fields)}"
+        )
+    if "center" in params:
+        params["center"] = tuple(params["center"])
+    return factory(**params)
