@@ -1,0 +1,140 @@
+"""The controller's decisions, without the bus: estimate -> command + reference, stale -> stop.
+
+Time base (DESIGN.md section 7): the reference time ``t_ref`` [s] starts at 0 with the first
+fresh estimate and runs with the estimates' camera times ``t_capture`` (not with the arrival
+times, so bus jitter does not enter the reference). It only runs while tracking. When tracking
+stops (stale estimate) and restarts, the law's integrators are reset and ``t_ref`` either
+continues from where it stopped (``recovery = "resume"``) or restarts at 0 (``"restart"``).
+
+Wall-clock stamps: the ``reference`` message's ``t`` is the ``t_capture`` of the estimate it was
+computed for, i.e. the wall time at which the robot should be at ``p_d``; compare it with the
+truth at that time.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from components.controller.config import ControllerConfig
+from components.core.tracking import TrackingError
+
+log = logging.getLogger("ddr.controller")
+
+
+class EstimateError(ValueError):
+    """An estimate the controller cannot use; ``reason`` is the counter tag."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+class ControllerLogic:
+    """Tracking state machine: ``waiting`` -> ``tracking`` <-> ``stopped``.
+
+    ``on_estimate(msg, mono)`` returns ``(cmd, reference)`` message bodies (without ``t``
+    for the command, which the shell stamps at publication) or None; ``on_tick(mono)`` returns
+    a stop command when one is due.
+    """
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        self.tracker = config.make_tracker()
+        self.kind = self.tracker.kind
+        self._stale_s = config.stale_ms / 1000.0
+        self._stop_period = 1.0 / config.stop_rate_hz
+        self._first_dt = config.first_dt_ms / 1000.0
+        self.tracking = False
+        self.starts = 0                 # number of tracking (re)starts
+        self.t_ref = 0.0                # reference time of the last command [s]
+        self._t_ref_base = 0.0
+        self._tcap_origin = 0
+        self._last_tcap = 0
+        self._last_fresh: float | None = None
+        self._last_stop: float | None = None
+        self.last_seq = 0
+        self.stop_reason = "waiting for the first estimate"
+
+    # ------------------------------------------------------------------ estimates
+    def on_estimate(self, msg: dict, mono: float) -> tuple[dict, dict] | None:
+        """Command and reference for one ``estimate`` message (None if it cannot be used)."""
+        if msg.get("stale", False):
+            self._stop(mono, f"estimator reports a stale estimate (seq {msg['seq']})")
+            return None
+        tcap = int(msg["t_capture"])
+        if self.tracking:
+            dt = (tcap - self._last_tcap) / 1e9
+            if dt <= 0:
+                raise EstimateError("order", f"estimate seq {msg['seq']} is not newer than the "
+                                    f"last one (dt = {dt * 1e3:.3f} ms)")
+        else:
+            self._start(tcap)
+            dt = self._first_dt
+        t_ref = self._t_ref_base + (tcap - self._tcap_origin) / 1e9
+        try:
+            cmd = self.tracker.update(t_ref, dt, msg["p"], msg["theta"],
+                                      msg["p_dot"], msg["theta_dot"])
+        except TrackingError as exc:
+            raise EstimateError("tracking", str(exc)) from None
+        self._last_tcap = tcap
+        self._last_fresh = mono
+        self.t_ref = t_ref
+        self.last_seq = int(msg["seq"])
+        ref = cmd.reference
+        command = {
+            "seq": self.last_seq, "t_capture": tcap, "kind": cmd.kind,
+            "right": cmd.right, "left": cmd.left, "law": self.tracker.law.name,
+            "e1": [float(v) for v in cmd.e1],
+            "e2": None if cmd.e2 is None else [float(v) for v in cmd.e2],
+            "stopped": False,
+        }
+        reference = {
+            "t": tcap, "p_d": [float(v) for v in ref.p], "p_d_dot": [float(v) for v in ref.p_dot],
+            "p_d_ddot": [float(v) for v in ref.p_ddot], "trajectory": self.config.trajectory,
+            "t_ref": t_ref,
+        }
+        return command, reference
+
+    def _start(self, tcap: int) -> None:
+        self.tracker.reset()  # integrators restart at 0
+        if self.starts == 0 or self.config.recovery == "restart":
+            self._t_ref_base = 0.0
+        else:
+            self._t_ref_base = self.t_ref
+        self._tcap_origin = tcap
+        self.tracking = True
+        self.starts += 1
+        log.info("controller: tracking %s (start %d, t_ref from %.3f s, integrators reset)",
+                 "started" if self.starts == 1 else "restarted", self.starts, self._t_ref_base)
+
+    # ------------------------------------------------------------------ watchdog
+    def _stop(self, mono: float, reason: str) -> None:
+        if self.tracking:
+            log.warning("controller: stopping the wheels: %s", reason)
+            self._last_stop = None  # send the first stop at once
+        self.tracking = False
+        self.stop_reason = reason
+
+    def on_tick(self, mono: float) -> dict | None:
+        """A stop command body if one is due at ``mono`` (without ``t``), else None."""
+        if self.tracking and self._last_fresh is not None:
+            age = mono - self._last_fresh
+            if age > self._stale_s:
+                self._stop(mono, f"no fresh estimate for {age * 1e3:.0f} ms "
+                           f"(stale_ms {self.config.stale_ms:g})")
+        if self.tracking:
+            return None
+        if self._last_stop is not None and mono - self._last_stop < self._stop_period:
+            return None
+        self._last_stop = mono
+        return {"seq": self.last_seq, "t_capture": 0, "kind": self.kind, "right": 0.0,
+                "left": 0.0, "law": self.tracker.law.name, "e1": None, "e2": None,
+                "stopped": True, "reason": self.stop_reason}
+
+    def next_deadline(self, mono: float) -> float:
+        """Monotonic time of the next possible :meth:`on_tick` action."""
+        if self.tracking and self._last_fresh is not None:
+            return self._last_fresh + self._stale_s
+        if self._last_stop is None:
+            return mono
+        return self._last_stop + self._stop_period

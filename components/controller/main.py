@@ -1,0 +1,183 @@
+"""``ddr-controller``: ``estimate`` -> ``cmd/wheels`` + ``reference`` (any law, any trajectory).
+
+Relative-degree-1 laws (sta, sgn, lin) command wheel speeds (``kind: velocity``, rad/s),
+relative-degree-2 laws (cta, twa, ber) command motor voltages (``kind: voltage``, V). The
+reference time starts at the first fresh estimate. Without a fresh estimate for
+``--stale-ms`` (or when the estimator flags its estimate stale) the controller publishes stop
+commands (right = left = 0, ``stopped: true`` and a ``reason``) at ``--stop-rate-hz``; when
+estimates return it resets the law's integrators and tracks again (``--recovery``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import queue
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+from components import bus
+from components.clock import WallClock
+from components.controller.config import RECOVERY, ControllerConfig
+from components.controller.logic import ControllerLogic, EstimateError
+from components.core.laws import LAW_NAMES
+from components.core.trajectories import TRAJECTORY_NAMES
+from components.gateway.shell import (
+    ConfigError,
+    build,
+    install_stop_handlers,
+    load_table,
+    setup_logging,
+)
+
+log = logging.getLogger("ddr.controller")
+
+COMPONENT = "controller"
+_POLL_S = 0.05
+
+
+def _pair(text: str) -> list[float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}") from None
+    return [x, y]
+
+
+def _gain(text: str) -> tuple[str, Any]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
+    try:
+        vals = [float(v) for v in value.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad gain value in {text!r}") from None
+    if len(vals) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
+    return name, vals[0] if len(vals) == 1 else vals
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="ddr-controller", description=__doc__.splitlines()[0])
+    bus.add_bus_args(p)
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML file ([controller] table or top level; gains in [controller.gains])")
+    p.add_argument("--law", choices=LAW_NAMES, help="control law (default sta)")
+    p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, help="reference (default circle)")
+    t = p.add_argument_group("trajectory parameters (defaults: the thesis values)")
+    t.add_argument("--radius", type=float, help="circle/lemniscate radius R [m] (0.7)")
+    t.add_argument("--period", type=float, help="circle/lemniscate period T [s] (60)")
+    t.add_argument("--center", type=_pair, metavar="X,Y", help="circle/lemniscate centre [m]")
+    t.add_argument("--goal", type=_pair, metavar="X,Y", help="regulation goal b [m]")
+    t.add_argument("--slope", type=_pair, metavar="MX,MY", help="line slope m [m/s]")
+    t.add_argument("--start", type=_pair, metavar="BX,BY", help="line start b [m]")
+    p.add_argument("--gain", type=_gain, action="append", metavar="NAME=X[,Y]",
+                   help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)")
+    p.add_argument("--L", type=float, help="disturbance constant for gain scaling (sec. 4.2)")
+    p.add_argument("--h", type=float, help="point-p offset h [m] (default 0.1)")
+    p.add_argument("--stale-ms", type=float, help="stop after this long without a fresh "
+                   "estimate (default 150)")
+    p.add_argument("--stop-rate-hz", type=float, help="stop command rate (default 20)")
+    p.add_argument("--recovery", choices=RECOVERY,
+                   help="reference time after a stop: resume (default) or restart at 0")
+    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    return p.parse_args(argv)
+
+
+def make_config(args: argparse.Namespace) -> ControllerConfig:
+    table = load_table(args.config, COMPONENT)
+    params = dict(table.pop("trajectory_params", {}) or {})
+    for flag, fields in (("radius", ("radius",)), ("period", ("period",)),
+                         ("center", ("center",)), ("goal", ("bx", "by")),
+                         ("slope", ("mx", "my")), ("start", ("bx", "by"))):
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if len(fields) == 1:
+            params[fields[0]] = value
+        else:
+            params.update(zip(fields, value, strict=True))
+    gains = dict(table.pop("gains", {}) or {})
+    gains.update(dict(args.gain or ()))
+    return build(ControllerConfig, table, "controller", law=args.law,
+                 trajectory=args.trajectory, trajectory_params=params, gains=gains, L=args.L,
+                 h=args.h, stale_ms=args.stale_ms, stop_rate_hz=args.stop_rate_hz,
+                 recovery=args.recovery)
+
+
+def run(node: bus.Node, config: ControllerConfig, stop: threading.Event,
+        clock: WallClock | None = None) -> int:
+    """Track until ``stop`` is set; ends with one stop command."""
+    clock = clock or WallClock()
+    logic = ControllerLogic(config)
+    inbox = node.inbox(bus.ESTIMATE, maxsize=64)
+    cmd_pub = node.publisher(bus.CMD_WHEELS)
+    ref_pub = node.publisher(bus.REFERENCE)
+    node.add_status(lambda: {"tracking": logic.tracking, "starts": logic.starts,
+                             "t_ref": logic.t_ref, "stop_reason": logic.stop_reason})
+    log.info("controller: law %s (%s), trajectory %s %s, stale %g ms, recovery %s",
+             config.law, logic.kind, config.trajectory, config.trajectory_params,
+             config.stale_ms, config.recovery)
+    try:
+        while not stop.is_set():
+            mono = clock.monotonic()
+            timeout = min(max(logic.next_deadline(mono) - mono, 0.0), _POLL_S)
+            msg = None
+            try:
+                _, msg = inbox.get(timeout=timeout)
+                while True:  # a control loop wants the newest estimate, not a backlog
+                    _, newer = inbox.get_nowait()
+                    node.count("skipped")
+                    msg = newer
+            except queue.Empty:
+                pass
+            if msg is not None:
+                try:
+                    out = logic.on_estimate(msg, clock.monotonic())
+                except EstimateError as exc:
+                    node.reject(exc.reason, str(exc))
+                    out = None
+                if out is not None:
+                    command, reference = out
+                    command["t"] = clock.now_ns()
+                    cmd_pub.put(command)
+                    ref_pub.put(reference)
+            halt = logic.on_tick(clock.monotonic())
+            if halt is not None:
+                halt["t"] = clock.now_ns()
+                node.count("stop_commands")
+                cmd_pub.put(halt)
+    finally:
+        logic.tracking = False
+        logic.stop_reason = "controller shutting down"
+        halt = logic.on_tick(float("inf"))
+        if halt is not None:
+            halt["t"] = clock.now_ns()
+            cmd_pub.put(halt)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    try:
+        config = make_config(args)
+        options = bus.BusOptions.from_args(args)
+    except (ConfigError, bus.BusError) as exc:
+        print(f"ddr-controller: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    try:
+        with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
+            return run(node, config, stop)
+    except bus.BusError as exc:
+        print(f"ddr-controller: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""``ddr-estimator``: ``vision/pose`` -> ``estimate`` (Kalman filter or Levant differentiator).
+
+Filters x, y, theta of point a (``--method kf`` default, the thesis's choice, or ``levant``),
+and publishes for every pose the filtered a, theta, their rates, and point p and p-dot
+(eq. 3.1-3.2, offset ``--h``), carrying the pose's ``seq`` and ``t_capture``. Through lost or
+held frames it coasts (predicts only) for ``--coast-ms``; after that its estimates carry
+``stale: true`` until a real measurement restarts the filter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import queue
+import sys
+import threading
+from collections.abc import Sequence
+
+from components import bus
+from components.clock import WallClock
+from components.estimator.config import METHODS, EstimatorConfig
+from components.estimator.logic import EstimatorLogic, PoseError
+from components.gateway.shell import (
+    ConfigError,
+    build,
+    install_stop_handlers,
+    load_table,
+    setup_logging,
+)
+
+log = logging.getLogger("ddr.estimator")
+
+COMPONENT = "estimator"
+_POLL_S = 0.1
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="ddr-estimator", description=__doc__.splitlines()[0])
+    bus.add_bus_args(p)
+    p.add_argument("--config", metavar="FILE", help="TOML file ([estimator] table or top level)")
+    p.add_argument("--method", choices=METHODS, help="kf (default) or levant")
+    p.add_argument("--h", type=float, help="point-p offset h [m] (default 0.1)")
+    p.add_argument("--coast-ms", type=float,
+                   help="predict-only time through lost frames before stale (default 200)")
+    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    return p.parse_args(argv)
+
+
+def make_config(args: argparse.Namespace) -> EstimatorConfig:
+    return build(EstimatorConfig, load_table(args.config, COMPONENT), "estimator",
+                 method=args.method, h=args.h, coast_ms=args.coast_ms)
+
+
+def run(node: bus.Node, config: EstimatorConfig, stop: threading.Event,
+        clock: WallClock | None = None) -> int:
+    """Estimate until ``stop`` is set."""
+    clock = clock or WallClock()
+    logic = EstimatorLogic(config)
+    inbox = node.inbox(bus.POSE, maxsize=256)
+    pub = node.publisher(bus.ESTIMATE)
+    node.add_status(lambda: {"stale": logic.stale})
+    log.info("estimator: method %s, h %g m, coast %g ms", config.method, config.h,
+             config.coast_ms)
+    was_stale = True
+    while not stop.is_set():
+        try:
+            _, msg = inbox.get(timeout=_POLL_S)
+        except queue.Empty:
+            continue
+        try:
+            body, event = logic.on_pose(msg)
+        except PoseError as exc:
+            node.reject(exc.reason, str(exc))
+            continue
+        node.count(event)
+        if event == "stale" and not was_stale:
+            log.warning("estimator: no measurement for more than %g ms: estimates are stale",
+                        config.coast_ms)
+        elif event == "restarted":
+            log.info("estimator: measurement (seq %d): filter (re)started", msg["seq"])
+        was_stale = event in ("stale", "no_fix")
+        if body is not None:
+            body["t"] = clock.now_ns()
+            pub.put(body)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    try:
+        config = make_config(args)
+        options = bus.BusOptions.from_args(args)
+    except (ConfigError, bus.BusError) as exc:
+        print(f"ddr-estimator: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    try:
+        with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
+            return run(node, config, stop)
+    except bus.BusError as exc:
+        print(f"ddr-estimator: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""The bridge's decisions, without sockets: datagram -> ``vision/pose`` bodies.
+
+TUIO (reacTIVision, TUIO 1.1 ``/tuio/2Dobj``): one datagram is one bundle
+``[source] alive set* fseq`` (:func:`components.core.wire.parse_tuio`); state is kept per
+``source``. Frames are ordered like the reference TuioClient (TUIO11_CPP): a bundle with
+``fseq > 0`` is applied when ``fseq >= current`` or ``current - fseq > 100`` (wrap-around or a
+restarted tracker), else it is a late frame and is dropped (``rejected.late``); ``fseq <= 0``
+(-1, "immediate") is always applied. At most one pose is published per frame: a second bundle
+of an already published frame is a duplicate (``rejected.duplicate``), unless it carries the
+marker's ``set`` for the first time (reacTIVision splits large frames into several bundles
+with the same fseq). The tracked marker is the ``set`` of class id ``fiducial`` (the lowest
+session id if several; it stays with that session while it is alive). A bundle whose
+``alive`` list lacks the tracked session (and has no other marker of that class) publishes
+``valid: false`` (lost) once per frame.
+
+'M' frames: :func:`components.core.wire.decode_m_frame` with the fig. A.6 resync; ``count``
+(NUM, fiducials detected) 0 means lost.
+
+Every accepted reading is mapped to metres (:class:`BridgeConfig`), theta is unwrapped (fig.
+A.7), and x, y, theta pass the threshold gate (fig. A.8); a held or lost frame carries the
+last accepted value with ``held: true``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from components.core import wire
+from components.core.estimation import OutlierGate, Unwrapper
+from components.vision_bridge.config import BridgeConfig
+
+#: TUIO11_CPP TuioClient: a frame older than this many frames is a restarted tracker.
+_FSEQ_WINDOW = 100
+
+
+class FrameError(ValueError):
+    """A datagram or frame the bridge drops; ``reason`` is the counter tag."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+@dataclass
+class _Source:
+    current: int = 0                  # last applied fseq > 0
+    published: int | None = None      # fseq of the last frame a pose was published for
+    session: int | None = None        # tracked session id
+
+
+class BridgeLogic:
+    """Datagrams in, pose bodies out (``t`` is stamped by the shell)."""
+
+    def __init__(self, config: BridgeConfig) -> None:
+        self.config = config
+        self.gate = OutlierGate(config.gate)
+        self.unwrap = Unwrapper()
+        self._sources: dict[str, _Source] = {}
+        self._seq = 0
+        self._first_theta = True
+        self._last: tuple[float, float, float] | None = None
+        self._last_valid_ns: int | None = None
+        self._reset_ns = int(config.gate_reset_ms * 1e6)
+
+    # ---------------------------------------------------------------- mapping, gate
+    def to_world(self, u: float, v: float, angle: float) -> tuple[float, float, float]:
+        """Pixels and camera angle -> metres and raw theta (inverse of the camera mapping)."""
+        c = self.config
+        x = (u - c.h_a) / c.px_per_m
+        if c.flip_y:
+            y, theta = (c.k_a - v) / c.px_per_m, -angle
+        else:
+            y, theta = (v - c.k_a) / c.px_per_m, angle
+        return x, y, theta + c.theta_offset
+
+    def _pose(self, u: float, v: float, angle: float, n: int, t_ns: int, extra: dict) -> dict:
+        x, y, theta_raw = self.to_world(u, v, angle)
+        if self._first_theta:  # start the unwrapped angle in (-pi, pi]
+            theta_raw = math.atan2(math.sin(theta_raw), math.cos(theta_raw))
+            self._first_theta = False
+        theta = self.unwrap.update(theta_raw)                 # fig. A.7
+        if self._last_valid_ns is not None and t_ns - self._last_valid_ns > self._reset_ns:
+            self.gate.reset()                                 # lost for long: may be elsewhere
+        gated = self.gate.update((x, y, theta))               # fig. A.8
+        self._last_valid_ns = t_ns
+        gx, gy, gt = (float(v) for v in gated.value)
+        self._last = (gx, gy, gt)
+        return self._body(gx, gy, gt, n, True, gated.any_held, t_ns, extra)
+
+    def _lost(self, n: int, t_ns: int, extra: dict) -> dict:
+        x, y, theta = self._last if self._last is not None else (0.0, 0.0, 0.0)
+        return self._body(x, y, theta, n, False, self._last is not None, t_ns, extra)
+
+    def _body(self, x, y, theta, n, valid, held, t_ns, extra) -> dict:
+        self._seq += 1
+        body = {"seq": self._seq, "t_capture": t_ns, "x": x, "y": y, "theta": theta,
+                "n_fiducials": n, "valid": valid, "held": held}
+        body.update(extra)
+        return body
+
+    # ---------------------------------------------------------------- 'M' frames
+    def on_m_frame(self, data: bytes, t_ns: int) -> dict:
+        """One 'M' frame -> one pose; raises :class:`FrameError`."""
+        try:
+            frame = wire.decode_m_frame(data)
+        except wire.WireError as exc:
+            raise FrameError(exc.reason, str(exc)) from None
+        extra = {"resynced": True} if data[:1] != b"M" else {}
+        if frame.count == 0:
+            return self._lost(0, t_ns, extra)
+        return self._pose(frame.x, frame.y, frame.theta, frame.count, t_ns, extra)
+
+    # ---------------------------------------------------------------- TUIO
+    def on_tuio(self, data: bytes, t_ns: int) -> dict | None:
+        """One TUIO datagram -> a pose or None (nothing to publish); raises FrameError."""
+        try:
+            bundle = wire.parse_tuio(data)
+        except wire.WireError as exc:
+            raise FrameError(exc.reason, str(exc)) from None
+        if bundle is None:
+            return None  # another TUIO profile (2Dcur, 2Dblb): not ours
+        name = bundle.source or "localhost"
+        src = self._sources.setdefault(name, _Source())
+        fseq = bundle.fseq
+        if fseq > 0:
+            if not (fseq >= src.current or src.current - fseq > _FSEQ_WINDOW):
+                raise FrameError("late", f"late frame fseq {fseq} < {src.current} from {name}")
+            src.current = fseq
+        fid = self.config.fiducial
+        obj = bundle.objects.get(src.session) if src.session is not None else None
+        if obj is not None and obj.class_id != fid:
+            obj = None
+        if obj is None and src.session in bundle.alive and src.session is not None:
+            return None  # tracked marker alive but not updated in this bundle
+        if obj is None:
+            candidates = sorted(s for s, o in bundle.objects.items() if o.class_id == fid)
+            if candidates:
+                obj = bundle.objects[candidates[0]]
+        extra = {"fseq": fseq, "source": name}
+        if fseq > 0 and src.published == fseq:
+            raise FrameError("duplicate", f"frame fseq {fseq} from {name} already published")
+        if obj is None:
+            src.session = None
+            if fseq > 0:
+                src.published = fseq
+            return self._lost(len(bundle.alive), t_ns, extra)
+        src.session = obj.session_id
+        if fseq > 0:
+            src.published = fseq
+        u = obj.x * self.config.width_px
+        v = obj.y * self.config.height_px
+        return self._pose(u, v, obj.angle, len(bundle.alive), t_ns, extra)
