@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from support import free_port, wait_until
+from support import wait_until
 
 from components import bus
 
@@ -33,25 +33,6 @@ COMPONENTS = (
     "firmware_sim",
     "camera_sim",
 )
-
-
-@pytest.fixture(scope="module")
-def certs(tmp_path_factory) -> tuple[Path, int]:
-    """Certificates and configs for a free port: (directory, port)."""
-    d = tmp_path_factory.mktemp("certs")
-    port = free_port()
-    subprocess.run(
-        [str(GEN_CERTS), str(d), "--port", str(port)], check=True, capture_output=True, timeout=120
-    )
-    return d, port
-
-
-@pytest.fixture(scope="module")
-def router(certs):
-    d, _ = certs
-    session = zenoh.open(zenoh.Config.from_file(str(d / "zenoh" / "router.json5")))
-    yield session
-    session.close()
 
 
 def _config(certs, name: str, **over: object) -> zenoh.Config:
