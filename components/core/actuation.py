@@ -156,10 +156,8 @@ def speed_to_byte(u_rad_s, params: ActuationParams = ActuationParams()):
         If ``u_rad_s`` is not a finite number (or array of finite numbers).
     """
     arr, _ = _as_float_array(u_rad_s, "wheel speed")
-    with np.errstate(over="ignore"):
-        rpm = arr * RPM_PER_RAD_S  # W = u 60 / (2 pi)
-    if not np.all(np.isfinite(rpm)):
-        raise ActuationError(f"wheel speed overflows: {u_rad_s!r}")
+    # clip far beyond any saturation first, so that a huge finite speed cannot overflow
+    rpm = np.clip(arr, -1e9, 1e9) * RPM_PER_RAD_S  # W = u 60 / (2 pi)
     return _to_byte(rpm, params.w_sat_rpm, params.full_rpm, "wheel speed")
 
 
