@@ -122,7 +122,7 @@ class Profile:
     bus: BusSpec
     vars: Mapping[str, str]
     processes: tuple[ProcessSpec, ...]
-    summary_truth: bool = False
+    frames_component: str = ""
 
     def process(self, name: str) -> ProcessSpec:
         """The process called ``name``."""
@@ -146,7 +146,7 @@ class Profile:
         return tuple(p for p in self.processes if p.host_group == host_group)
 
 
-_PROFILE_KEYS = {"name", "description", "summary_truth"}
+_PROFILE_KEYS = {"name", "description", "frames_component"}
 _BUS_KEYS = {"mode", "listen", "connect"}
 _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
@@ -294,13 +294,14 @@ def load_profile(name_or_path: str | Path) -> Profile:
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise _err(path, "[[process]]", f"duplicate names {sorted(dup)}")
-    summary_truth = head.get("summary_truth", False)
-    _typed(path, "[profile].summary_truth", summary_truth, bool)
+    frames_component = _typed(path, "[profile].frames_component",
+                              head.get("frames_component", ""), str)
     profile = Profile(
         name=_typed(path, "[profile].name", head.get("name", path.stem), str),
         path=path,
         description=_typed(path, "[profile].description", head.get("description", ""), str),
-        bus=bus, vars=variables, processes=processes, summary_truth=summary_truth)
+        bus=bus, vars=variables, processes=processes,
+        frames_component=frames_component)
     check_wiring(profile)
     check_templates(profile)
     return profile

@@ -1,0 +1,188 @@
+"""Collecting a robot's messages: decode, keep, record (JSON Lines), live status line.
+
+A recording is JSON Lines, one message per line::
+
+    {"t": 1765640000123456789, "key": "ddr/ddr1/estimate", "msg": {"seq": 1, ...}}
+
+``t`` is the receive time (``time.time_ns()``), ``key`` the zenoh key expression, ``msg`` the
+decoded MessagePack map. ``jq``, pandas (``read_json(lines=True)``) and any JSON reader read it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from collections import Counter, deque
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import msgpack
+
+from components.core import messages
+
+#: Topics shown by the live line, with short labels.
+LIVE_TOPICS = (("vision/pose", "pose"), ("estimate", "est"), ("cmd/wheels", "cmd"),
+               ("gateway/sent", "sent"), ("sim/truth", "truth"))
+
+Entry = tuple[int, str, dict[str, Any]]
+
+
+class RecordingError(ValueError):
+    """A recording line that is not ``{"t": int, "key": str, "msg": map}``."""
+
+
+def topic_of(key: str, robot: str) -> str | None:
+    """``ddr/<robot>/<topic>`` -> ``<topic>`` (None for another robot's key)."""
+    prefix = f"ddr/{robot}/"
+    return key[len(prefix):] if key.startswith(prefix) else None
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, bytes | bytearray):
+        return list(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+class Collector:
+    """Thread-safe sink for raw samples of one robot (``Node.subscribe_raw`` callback).
+
+    Messages of known topics are validated (bad ones are counted under ``rejected`` and
+    dropped); others (``<component>/status`` replies are not samples) are kept if they are
+    MessagePack maps. ``record`` receives every kept message as a JSON line.
+
+    Parameters
+    ----------
+    robot : str
+        Robot id.
+    keep : bool
+        Keep the messages in memory (for the summary and plots).
+    record : text file, optional
+        Where to write the JSON Lines recording.
+    window_s : float
+        Window of the live rates.
+    """
+
+    def __init__(self, robot: str, keep: bool = True, record: IO[str] | None = None,
+                 window_s: float = 2.0) -> None:
+        self.robot = robot
+        self.keep = keep
+        self.window_ns = int(window_s * 1e9)
+        self._record = record
+        self._lock = threading.Lock()
+        self.entries: list[Entry] = []
+        self.counters: Counter[str] = Counter()
+        self.last: dict[str, dict[str, Any]] = {}
+        self._times: dict[str, deque[int]] = {}
+
+    def on_raw(self, key: str, payload: bytes, t_recv: int) -> None:
+        topic = topic_of(key, self.robot)
+        if topic is None:
+            return
+        try:
+            if topic in messages.SCHEMAS:
+                msg = messages.decode(topic, payload)
+            else:
+                msg = msgpack.unpackb(payload, raw=False)
+                if not isinstance(msg, dict):
+                    raise messages.MessageError("type", f"{topic}: not a map")
+        except (messages.MessageError, ValueError, msgpack.ExtraData) as exc:
+            with self._lock:
+                self.counters["rejected"] += 1
+                self.counters[f"rejected.{getattr(exc, 'reason', 'msgpack')}"] += 1
+            return
+        self.add(t_recv, topic, msg, key=key)
+
+    def add(self, t_recv: int, topic: str, msg: dict[str, Any], key: str | None = None) -> None:
+        """Store one decoded message (also used when replaying a recording)."""
+        with self._lock:
+            self.counters["received"] += 1
+            self.counters[topic] += 1
+            self.last[topic] = msg
+            times = self._times.setdefault(topic, deque())
+            times.append(t_recv)
+            while times and times[0] < t_recv - self.window_ns:
+                times.popleft()
+            if self.keep:
+                self.entries.append((t_recv, topic, msg))
+            if self._record is not None:
+                line = {"t": t_recv, "key": key or f"ddr/{self.robot}/{topic}", "msg": msg}
+                self._record.write(json.dumps(line, default=_json_default) + "\n")
+
+    def messages(self) -> list[tuple[str, dict[str, Any]]]:
+        """``(topic, msg)`` of every kept message, in receive order."""
+        with self._lock:
+            return [(topic, msg) for _, topic, msg in self.entries]
+
+    def snapshot(self) -> list[Entry]:
+        with self._lock:
+            return list(self.entries)
+
+    def rate(self, topic: str, now_ns: int) -> float:
+        """Messages per second of ``topic`` over the last window."""
+        with self._lock:
+            times = self._times.get(topic)
+            if not times:
+                return 0.0
+            n = sum(1 for t in times if t >= now_ns - self.window_ns)
+        return n / (self.window_ns / 1e9)
+
+    def status_line(self, now_ns: int, alive: Iterable[str] = (),
+                    expected: Iterable[str] = (), elapsed_s: float | None = None) -> str:
+        """One line: rates, latency, tracking error, last wheel command, who is alive."""
+        parts = []
+        if elapsed_s is not None:
+            parts.append(f"t={elapsed_s:5.1f}s")
+        parts.append(" ".join(f"{label} {self.rate(topic, now_ns):5.1f}Hz"
+                              for topic, label in LIVE_TOPICS))
+        with self._lock:
+            sent = self.last.get("gateway/sent")
+            cmd = self.last.get("cmd/wheels")
+        if sent and sent.get("t_capture"):
+            parts.append(f"lat {(sent['t'] - sent['t_capture']) / 1e6:6.2f}ms")
+        if cmd is not None:
+            e1 = cmd.get("e1")
+            if e1 is not None:
+                parts.append(f"|e1| {1000 * math.hypot(*e1):6.1f}mm")
+            unit = "V" if cmd.get("kind") == "voltage" else "rad/s"
+            parts.append(f"R {cmd['right']:+6.2f} L {cmd['left']:+6.2f} {unit}")
+        if sent is not None:
+            parts.append(f"bytes {tuple(sent['bytes'])}{' STOP' if sent.get('stopped') else ''}")
+        alive_set = set(alive)
+        expected_l = list(expected)
+        if expected_l:
+            missing = [c for c in expected_l if c not in alive_set]
+            parts.append(f"alive {len(expected_l) - len(missing)}/{len(expected_l)}"
+                         + (f" missing {','.join(missing)}" if missing else ""))
+        elif alive_set:
+            parts.append(f"alive {','.join(sorted(alive_set))}")
+        return " | ".join(parts)
+
+
+def load_recording(path: str | Path, robot: str | None = None) -> list[Entry]:
+    """Read a JSON Lines recording: ``[(t_recv, topic, msg), ...]`` in file order.
+
+    ``robot`` keeps only that robot's keys (default: the robot of the first line).
+    """
+    out: list[Entry] = []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise RecordingError(f"{path}:{n}: not JSON: {exc}") from None
+            if (not isinstance(rec, Mapping) or not isinstance(rec.get("t"), int)
+                    or not isinstance(rec.get("key"), str)
+                    or not isinstance(rec.get("msg"), Mapping)):
+                raise RecordingError(f"{path}:{n}: expected {{t: int, key: str, msg: map}}")
+            parts = rec["key"].split("/", 2)
+            if len(parts) != 3 or parts[0] != "ddr":
+                raise RecordingError(f"{path}:{n}: key {rec['key']!r} is not ddr/<robot>/...")
+            if robot is None:
+                robot = parts[1]
+            if parts[1] == robot:
+                out.append((rec["t"], parts[2], dict(rec["msg"])))
+    return out

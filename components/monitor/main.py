@@ -1,0 +1,150 @@
+"""``ddr-monitor``: one robot's topics live in the terminal, recording, plots.
+
+::
+
+    ddr-monitor [--robot ID] [--connect ENDPOINT] [--record FILE.jsonl] [--plots DIR]
+                [--duration S]
+    ddr-monitor plot FILE.jsonl --plots DIR [--summary FILE.json]
+
+The live line shows the rate of each topic, the last end-to-end latency (``gateway/sent``
+``t - t_capture``), the controller's tracking error ``|e1|``, the last wheel command and bytes,
+and which components hold their liveliness token. ``--record`` writes every message as JSON
+Lines ``{"t": ns, "key": ..., "msg": {...}}`` (see :mod:`components.monitor.collect`).
+``--plots`` writes the figures of :mod:`components.monitor.plots` when the monitor stops;
+``plot`` makes them (and optionally a summary) from a recording.
+
+Without ``--connect``/``--listen`` the monitor connects to ``tcp/127.0.0.1:7447``, where the
+launcher's ``sim`` profile meets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+
+
+def _plot_main(argv: Sequence[str]) -> int:
+    p = argparse.ArgumentParser(prog="ddr-monitor plot",
+                                description="plots (and a summary) from a recording")
+    p.add_argument("recording", help="JSON Lines file written by --record")
+    p.add_argument("--plots", required=True, metavar="DIR")
+    p.add_argument("--robot", help="robot id (default: the first key's)")
+    p.add_argument("--summary", metavar="FILE.json", help="also write the run summary")
+    args = p.parse_args(argv)
+    from components.monitor.collect import RecordingError, load_recording
+    from components.monitor.plots import make_plots
+
+    try:
+        entries = load_recording(args.recording, args.robot)
+    except (OSError, RecordingError) as exc:
+        print(f"ddr-monitor: {exc}", file=sys.stderr)
+        return 2
+    for path in make_plots(entries, args.plots):
+        print(path)
+    if args.summary:
+        from components.monitor.summary import summarize
+
+        refs = [m for _, t, m in entries if t == "reference"]
+        cmds = [m for _, t, m in entries if t == "cmd/wheels"]
+        span = (refs[-1]["t"] - refs[0]["t"]) / 1e9 if len(refs) >= 2 else 0.0
+        summary = summarize([(t, m) for _, t, m in entries],
+                            law=cmds[-1]["law"] if cmds else "",
+                            trajectory=refs[-1]["trajectory"] if refs else "", duration=span)
+        Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    from components import bus
+
+    p = argparse.ArgumentParser(prog="ddr-monitor", description=__doc__.splitlines()[0],
+                                epilog="ddr-monitor plot FILE --plots DIR: plots from a "
+                                "recording")
+    bus.add_bus_args(p)
+    p.add_argument("--config", metavar="FILE", help="(accepted for symmetry; unused)")
+    p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
+    p.add_argument("--plots", metavar="DIR", help="write plots when the monitor stops")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="stop after S seconds (0 = until Ctrl-C)")
+    p.add_argument("--interval", type=float, default=0.5, help="seconds between status lines")
+    p.add_argument("--quiet", action="store_true", help="no live line")
+    args = p.parse_args(argv)
+    if not args.connect and not args.listen:
+        args.connect = [DEFAULT_CONNECT]
+    if args.duration < 0 or args.interval <= 0:
+        p.error("--duration must be >= 0 and --interval > 0")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "plot":
+        return _plot_main(argv[1:])
+    args = parse_args(argv)
+    from components import bus
+    from components.monitor.collect import Collector
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    record = None
+    try:
+        options = bus.BusOptions.from_args(args)
+        if args.record:
+            Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+            record = open(args.record, "w")  # noqa: SIM115 - closed in finally
+    except (bus.BusError, OSError) as exc:
+        print(f"ddr-monitor: {exc}", file=sys.stderr)
+        return 2
+    collector = Collector(options.robot, keep=bool(args.plots), record=record)
+    alive: set[str] = set()
+    lock = threading.Lock()
+
+    def on_alive(component: str, up: bool) -> None:
+        with lock:
+            (alive.add if up else alive.discard)(component)
+
+    tty = sys.stdout.isatty()
+    t0 = time.monotonic()
+    try:
+        with bus.Node("monitor", options, {"record": args.record}) as node:
+            node.watch_alive(on_alive)
+            node.subscribe_raw(f"ddr/{options.robot}/**", collector.on_raw)
+            while not stop.is_set():
+                elapsed = time.monotonic() - t0
+                if args.duration and elapsed >= args.duration:
+                    break
+                if not args.quiet:
+                    with lock:
+                        who = {c for c in alive if c != "monitor"}
+                    line = collector.status_line(time.time_ns(), who, elapsed_s=elapsed)
+                    sys.stdout.write(("\r" + line + "\033[K") if tty else line + "\n")
+                    sys.stdout.flush()
+                stop.wait(args.interval)
+    except bus.BusError as exc:
+        print(f"ddr-monitor: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if record is not None:
+            record.close()
+        if tty and not args.quiet:
+            sys.stdout.write("\n")
+    if args.plots:
+        from components.monitor.plots import make_plots
+
+        for path in make_plots(collector.snapshot(), args.plots):
+            print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,328 @@
+"""``deploy/launch <profile>``: start a profile's processes, supervise them, stop them cleanly.
+
+::
+
+    deploy/launch sim --duration 60 --law sta --trajectory circle --summary out/summary.json \\
+        --plots out/plots --live
+
+The profile (a name in ``deploy/profiles`` or a path) lists the processes in start order; each
+is started once the one before it is ready (its liveliness token ``ddr/<robot>/alive/<comp>``,
+seen through the launcher's own bus session). A crashed process is restarted with exponential
+backoff up to its restart limit; a critical process that stays down stops the run with an
+error. Ctrl-C, SIGTERM or the end of ``--duration`` (counted from the moment everything is
+ready) stop every process: SIGTERM to each process group, SIGKILL after ``--grace`` seconds.
+Logs go to ``<run-dir>/logs/<process>.log``.
+
+With ``--summary``, ``--plots``, ``--record`` or ``--live`` the launcher also subscribes to the
+robot's topics during the run (the same collector ``ddr-monitor`` uses) and writes the summary
+JSON (:mod:`components.monitor.summary`) and the plots at the end.
+
+Exit status: 0 after a normal stop, 1 when a process failed or did not start, 2 for bad
+options or a bad profile.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+from deploy.profile import (
+    ProfileError,
+    ResolvedProcess,
+    load_profile,
+    resolve,
+    resolve_vars,
+)
+from deploy.supervisor import StartError, Supervisor
+
+log = logging.getLogger("ddr.launch")
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="deploy/launch", description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("profile", help="profile name in deploy/profiles (sim, real, multihost, ...) "
+                   "or a path to a profile TOML file")
+    p.add_argument("--robot", help="robot id (profile default: ddr1)")
+    p.add_argument("--port", type=int, help="zenoh TCP port where the processes meet "
+                   "(sim default 7447)")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="stop after S seconds once everything is ready (0 = until Ctrl-C)")
+    p.add_argument("--law", choices=("sta", "sgn", "lin", "cta", "twa", "ber"))
+    p.add_argument("--trajectory", choices=("regulation", "line", "circle", "lemniscate"))
+    p.add_argument("--camera", choices=("realistic", "ideal"), help="camera emulator model")
+    p.add_argument("--fps", type=float, help="camera frame rate")
+    p.add_argument("--set", action="append", default=[], metavar="VAR=VALUE",
+                   help="set any profile variable (repeatable), e.g. --set espino=10.0.0.7:8888")
+    p.add_argument("--host-group", help="start only this machine's processes (multihost)")
+    p.add_argument("--summary", metavar="FILE.json", help="write the run summary here")
+    p.add_argument("--plots", metavar="DIR", help="write the run's plots (PNG) here")
+    p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
+    p.add_argument("--live", action="store_true", help="print a live status line")
+    p.add_argument("--run-dir", default="out", help="run directory; logs in <run-dir>/logs "
+                   "(default %(default)s)")
+    p.add_argument("--grace", type=float, default=5.0,
+                   help="seconds between SIGTERM and SIGKILL at stop (default %(default)s)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the resolved command lines and exit")
+    args = p.parse_args(argv)
+    if args.duration < 0 or args.grace < 0:
+        p.error("--duration and --grace must be >= 0")
+    if args.port is not None and not 0 < args.port < 65536:
+        p.error(f"--port must be 1..65535, got {args.port}")
+    return args
+
+
+def overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """Template variables from the command line (``--set`` last, so it wins)."""
+    fps = args.fps
+    values: dict[str, Any] = {
+        "robot": args.robot, "port": args.port, "law": args.law,
+        "trajectory": args.trajectory, "camera": args.camera,
+        "fps": (int(fps) if fps is not None and float(fps).is_integer() else fps),
+        "duration": args.duration, "run_dir": str(Path(args.run_dir).resolve()),
+    }
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or not name.isidentifier():
+            raise ProfileError(f"--set wants VAR=VALUE, got {item!r}")
+        values[name] = value
+    return values
+
+
+class BusWatch:
+    """The launcher's own bus session: liveliness of the components, and the collector.
+
+    Opened on first use (so that a router process in the profile can be started first).
+    """
+
+    def __init__(self, robot: str, mode: str, listen: Sequence[str], connect: Sequence[str],
+                 collector: Any | None = None) -> None:
+        self.robot = robot
+        self.mode = mode
+        self.listen = tuple(listen)
+        self.connect = tuple(connect)
+        self.collector = collector
+        self.node: Any | None = None
+        self._alive: set[str] = set()
+        self._lock = threading.Lock()
+
+    def open(self) -> None:
+        if self.node is not None:
+            return
+        from components import bus  # zenoh only when a bus is needed
+
+        options = bus.BusOptions(robot=self.robot, mode=self.mode, listen=self.listen,
+                                 connect=self.connect)
+        self.node = bus.Node("launcher", options, {"listen": list(self.listen),
+                                                   "connect": list(self.connect)})
+        self.node.watch_alive(self._on_alive)
+        if self.collector is not None:
+            self.node.subscribe_raw(f"ddr/{self.robot}/**", self.collector.on_raw)
+        log.info("bus: %s session, listen %s, connect %s", self.mode, list(self.listen),
+                 list(self.connect))
+
+    def _on_alive(self, component: str, alive: bool) -> None:
+        with self._lock:
+            (self._alive.add if alive else self._alive.discard)(component)
+
+    def alive(self, component: str) -> bool:
+        self.open()
+        with self._lock:
+            return component in self._alive
+
+    def alive_set(self) -> set[str]:
+        with self._lock:
+            return set(self._alive)
+
+    def status(self, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
+        if self.node is None or not component:
+            return None
+        from components import bus
+
+        return bus.query_status(self.node, component, timeout=timeout)
+
+    def close(self) -> None:
+        if self.node is not None:
+            self.node.close()
+            self.node = None
+
+
+class _Live:
+    """The live status line: rewritten in place on a terminal, one line every 5 s otherwise."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.period = 0.5 if self.tty else 5.0
+        self.next = 0.0
+        self.width = 0
+
+    def show(self, line: str, now: float) -> None:
+        if now < self.next:
+            return
+        self.next = now + self.period
+        if self.tty:
+            pad = max(0, self.width - len(line))
+            self.stream.write("\r" + line + " " * pad)
+            self.width = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.tty and self.width:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _install_stop(stop: threading.Event) -> None:
+    def handler(signum: int, _frame: object) -> None:
+        if not stop.is_set():
+            log.info("launch: %s, stopping", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _setup_logging(log_dir: Path) -> None:
+    root = logging.getLogger()
+    root.setLevel(logging.INFO)
+    fmt = logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s")
+    stderr = logging.StreamHandler(sys.stderr)
+    stderr.setFormatter(logging.Formatter("launch: %(message)s"))
+    stderr.setLevel(logging.INFO)
+    filelog = logging.FileHandler(log_dir / "launcher.log")
+    filelog.setFormatter(fmt)
+    root.addHandler(stderr)
+    root.addHandler(filelog)
+
+
+def _write_json(path: str, data: dict[str, Any]) -> None:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Launch, supervise, stop; see the module docstring."""
+    profile = load_profile(args.profile)
+    values = resolve_vars(profile, overrides(args))
+    procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable,
+                                                  args.host_group)
+    if args.dry_run:
+        for p in procs:
+            print(f"{p.name} [{p.spec.ready}]: {' '.join(p.argv)}")
+        return 0
+    run_dir = Path(args.run_dir)
+    log_dir = run_dir / "logs"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    _setup_logging(log_dir)
+
+    collector = None
+    record_file = None
+    observe = bool(args.summary or args.plots or args.record or args.live)
+    if observe:
+        from components.monitor.collect import Collector
+
+        if args.record:
+            Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+            record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
+        collector = Collector(values["robot"], keep=bool(args.summary or args.plots),
+                              record=record_file)
+    from deploy.profile import fill
+
+    watch = BusWatch(values["robot"], profile.bus.mode,
+                     [fill(e, values) for e in profile.bus.listen],
+                     [fill(e, values) for e in profile.bus.connect], collector)
+    stop = threading.Event()
+    _install_stop(stop)
+    sup = Supervisor(procs, log_dir, alive=watch.alive)
+    live = _Live(sys.stderr) if args.live else None
+    expected = [p.spec.component for p in procs]
+    rc = 0
+    started = time.monotonic()
+    t_ready: float | None = None
+    frames = None
+    log.info("launch: profile %s (%s), %d processes, logs in %s", profile.name, profile.path,
+             len(procs), log_dir)
+    try:
+        if sup.start_all(should_stop=stop.is_set):
+            t_ready = time.monotonic()
+            log.info("launch: all %d processes ready in %.1f s", len(procs), t_ready - started)
+            if observe:
+                watch.open()
+            while not stop.is_set():
+                now = time.monotonic()
+                if args.duration and now - t_ready >= args.duration:
+                    log.info("launch: duration %.1f s reached", args.duration)
+                    break
+                sup.poll()
+                failed = sup.failed_critical()
+                if failed:
+                    log.error("launch: critical process(es) down for good: %s", failed)
+                    rc = 1
+                    break
+                if live is not None and collector is not None:
+                    live.show(collector.status_line(time.time_ns(), watch.alive_set(),
+                                                    expected, now - t_ready), now)
+                time.sleep(0.05)
+    except StartError as exc:
+        log.error("launch: %s", exc)
+        rc = 1
+    finally:
+        if live is not None:
+            live.end()
+        elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
+        if args.summary and watch.node is not None:
+            from components.monitor.summary import frames_from_status
+
+            with contextlib.suppress(Exception):  # a silent bridge leaves the pose counts
+                frames = frames_from_status(watch.status(profile.frames_component))
+        codes = sup.stop_all(grace_s=args.grace)
+        log.info("launch: stopped; exit codes %s; restarts %d", codes, sup.restarts)
+        watch.close()
+        if record_file is not None:
+            record_file.close()
+    if collector is not None and args.summary:
+        from components.monitor.summary import summarize
+
+        summary = summarize(collector.messages(), law=values.get("law", ""),
+                            trajectory=values.get("trajectory", ""), duration=elapsed,
+                            restarts=sup.restarts, frames=frames)
+        summary["profile"] = profile.name
+        summary["exit_codes"] = codes
+        _write_json(args.summary, summary)
+        print(json.dumps({k: summary[k] for k in ("law", "trajectory", "duration", "samples",
+                                                  "e_rms", "e_max", "latency_ms", "frames",
+                                                  "restarts")}))
+    if collector is not None and args.plots:
+        from components.monitor.plots import make_plots
+
+        for path in make_plots(collector.snapshot(), args.plots):
+            log.info("launch: wrote %s", path)
+    return rc
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except ProfileError as exc:
+        print(f"deploy/launch: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""Every profile loads, is wired (each consumed key produced), and bad profiles are refused."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+from deploy.profile import (
+    PROFILE_DIR,
+    TOPICS,
+    ProfileError,
+    derived_vars,
+    load_profile,
+    resolve,
+    resolve_vars,
+)
+
+PROFILES = sorted(PROFILE_DIR.glob("*.toml"))
+
+
+def test_the_three_deployments_exist():
+    assert {"sim", "real", "multihost"} <= {p.stem for p in PROFILES}
+
+
+@pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.stem)
+def test_every_consumed_key_is_produced(path: Path):
+    profile = load_profile(path)
+    produced = {t for p in profile.processes for t in p.produces}
+    for proc in profile.processes:
+        assert set(proc.consumes) <= produced, proc.name
+        assert set(proc.produces) | set(proc.consumes) <= TOPICS
+    # The loop of DESIGN.md section 1 is closed: pose -> estimate -> command -> sent.
+    assert {"vision/pose", "estimate", "cmd/wheels", "gateway/sent", "reference"} <= produced
+
+
+@pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.stem)
+def test_every_entry_point_exists(path: Path):
+    for proc in load_profile(path).processes:
+        if proc.entry is None:
+            continue
+        module, func = proc.entry.split(":")
+        spec = importlib.util.find_spec(module)
+        assert spec is not None, f"{proc.name}: no module {module}"
+        mod = importlib.import_module(module)
+        assert callable(getattr(mod, func, None)), f"{proc.name}: no {proc.entry}"
+
+
+@pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.stem)
+def test_every_template_resolves(path: Path):
+    profile = load_profile(path)
+    values = resolve_vars(profile, {"port": 17447, "law": "cta"})
+    for proc in resolve(profile, values, sys.executable):
+        assert not any("{" in a or "}" in a for a in proc.argv), proc.argv
+        if "--robot" in proc.argv:
+            assert proc.argv[proc.argv.index("--robot") + 1] == "ddr1"
+
+
+def test_sim_meets_on_the_port_and_derives_regulation_from_the_law():
+    profile = load_profile("sim")
+    assert profile.bus.mode == "peer"
+    values = resolve_vars(profile, {"port": 17447, "law": "cta"})
+    procs = {p.name: p for p in resolve(profile, values, "python")}
+    assert next(p.spec.name for p in procs.values()) == "firmware-sim"
+    fw = procs["firmware-sim"].argv
+    assert fw[fw.index("--regulation") + 1] == "off"
+    for p in procs.values():
+        assert p.argv[p.argv.index("--connect") + 1] == "tcp/127.0.0.1:17447"
+    values = resolve_vars(profile, {"law": "sta"})
+    fw = resolve(profile, values, "python")[0].argv
+    assert fw[fw.index("--regulation") + 1] == "on"
+    assert fw[fw.index("--connect") + 1] == "tcp/127.0.0.1:7447"
+
+
+def test_derived_vars_follow_the_relative_degree():
+    assert derived_vars({"law": "sta"}) == {"regulation": "on", "kind": "velocity",
+                                            "relative_degree": "1"}
+    for law in ("cta", "twa", "ber"):
+        assert derived_vars({"law": law})["regulation"] == "off"
+    with pytest.raises(ProfileError, match="unknown law 'pid'"):
+        derived_vars({"law": "pid"})
+
+
+def test_real_has_no_emulators_and_multihost_has_host_groups():
+    real = load_profile("real")
+    assert "sim/truth" not in {t for p in real.processes for t in p.produces}
+    assert all(not (p.entry or "").startswith("firmware_sim") for p in real.processes)
+    multi = load_profile("multihost")
+    assert multi.bus.mode == "client"
+    assert set(multi.host_groups) == {"control", "vision", "emulators"}
+    assert next(p.name for p in multi.select("control")) == "router"
+    with pytest.raises(ProfileError, match="no host group 'kitchen'"):
+        multi.select("kitchen")
+
+
+GOOD = """
+[vars]
+robot = "r"
+[[process]]
+name = "a"
+command = ["true"]
+produces = ["estimate"]
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_minimal_profile_loads(tmp_path: Path):
+    profile = load_profile(write(tmp_path, GOOD))
+    assert profile.process("a").ready == "alive" and profile.process("a").component == "a"
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('consumes = ["vision/pose"]', r"consumes \['vision/pose'\] that no process produces"),
+    ('colour = "red"', r"unknown keys \['colour'\]"),
+    ('args = ["{nope}"]', r"unknown template variable\(s\) \['nope'\]"),
+    ('ready = "soon"', "ready: must be one of"),
+    ('restart = "sometimes"', "restart: must be one of"),
+    ("max_restarts = -1", "max_restarts: must be >= 0"),
+    ("backoff_s = 0", "backoff_s: must be > 0"),
+    ('ready = "tcp"', "needs ready_endpoint"),
+])
+def test_bad_profiles_are_refused_with_the_key(tmp_path: Path, extra: str, message: str):
+    with pytest.raises(ProfileError, match=message):
+        load_profile(write(tmp_path, GOOD + extra + "\n"))
+
+
+def test_bad_topic_duplicate_name_and_missing_command_are_refused(tmp_path: Path):
+    with pytest.raises(ProfileError, match="unknown topic 'estimates'"):
+        load_profile(write(tmp_path, GOOD.replace('"estimate"', '"estimates"')))
+    with pytest.raises(ProfileError, match=r"duplicate names \['a'\]"):
+        load_profile(write(tmp_path, GOOD + GOOD.split("[vars]")[1].split('robot = "r"')[1]))
+    with pytest.raises(ProfileError, match="exactly one of 'entry'"):
+        load_profile(write(tmp_path, GOOD.replace('command = ["true"]', "")))
+    with pytest.raises(ProfileError, match="no profile 'nonesuch'"):
+        load_profile("nonesuch")
