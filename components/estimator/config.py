@@ -34,8 +34,6 @@ class EstimatorConfig:
         Kalman tuning, see :class:`components.core.estimation.KalmanParams`.
     levant_l_xy, levant_l_theta : float
         Levant's L for x, y [m/s^3] and theta [rad/s^3].
-    levant_substep_ms : float
-        Largest Euler sub-step of the differentiator [ms].
     """
 
     method: str = "kf"
@@ -48,7 +46,6 @@ class EstimatorConfig:
     p0_velocity: float = KalmanParams.p0_velocity
     levant_l_xy: float = 1.0
     levant_l_theta: float = 10.0
-    levant_substep_ms: float = 1.0
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -68,5 +65,4 @@ class EstimatorConfig:
 
     @property
     def levant(self) -> LevantParams:
-        return LevantParams(L=(self.levant_l_xy, self.levant_l_xy, self.levant_l_theta),
-                            max_substep=self.levant_substep_ms / 1000.0)
+        return LevantParams(L=(self.levant_l_xy, self.levant_l_xy, self.levant_l_theta))

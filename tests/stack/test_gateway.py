@@ -9,6 +9,7 @@ Voltage map, V_FULL = 12 V: +12 V -> 0; -12 V -> 255; +3 V -> 96; -6 V -> 128 + 
 from __future__ import annotations
 
 import math
+import queue
 import signal
 import time
 
@@ -96,7 +97,7 @@ def _wait_sent(inbox, seq, timeout=5.0):
     while time.monotonic() < deadline:
         try:
             _, msg = inbox.get(timeout=0.1)
-        except Exception:  # queue.Empty
+        except queue.Empty:
             continue
         if msg["seq"] == seq and not msg["stopped"]:
             return msg
