@@ -91,6 +91,7 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
         "trajectory": args.trajectory, "camera": args.camera,
         "fps": (int(fps) if fps is not None and float(fps).is_integer() else fps),
         "duration": args.duration, "run_dir": str(Path(args.run_dir).resolve()),
+        "root": str(Path(__file__).resolve().parent.parent),
     }
     for item in args.set:
         name, sep, value = item.partition("=")
@@ -107,12 +108,13 @@ class BusWatch:
     """
 
     def __init__(self, robot: str, mode: str, listen: Sequence[str], connect: Sequence[str],
-                 collector: Any | None = None) -> None:
+                 collector: Any | None = None, zenoh_config: str | None = None) -> None:
         self.robot = robot
         self.mode = mode
         self.listen = tuple(listen)
         self.connect = tuple(connect)
         self.collector = collector
+        self.zenoh_config = zenoh_config or None
         self.node: Any | None = None
         self._alive: set[str] = set()
         self._lock = threading.Lock()
@@ -123,7 +125,7 @@ class BusWatch:
         from components import bus  # zenoh only when a bus is needed
 
         options = bus.BusOptions(robot=self.robot, mode=self.mode, listen=self.listen,
-                                 connect=self.connect)
+                                 connect=self.connect, zenoh_config=self.zenoh_config)
         self.node = bus.Node("launcher", options, {"listen": list(self.listen),
                                                    "connect": list(self.connect)})
         self.node.watch_alive(self._on_alive)
@@ -245,7 +247,8 @@ def run(args: argparse.Namespace) -> int:
 
     watch = BusWatch(values["robot"], profile.bus.mode,
                      [fill(e, values) for e in profile.bus.listen],
-                     [fill(e, values) for e in profile.bus.connect], collector)
+                     [fill(e, values) for e in profile.bus.connect], collector,
+                     zenoh_config=fill(profile.bus.zenoh_config, values))
     stop = threading.Event()
     _install_stop(stop)
     sup = Supervisor(procs, log_dir, alive=watch.alive)

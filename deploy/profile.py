@@ -110,6 +110,7 @@ class BusSpec:
     mode: str = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
+    zenoh_config: str = ""
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ class Profile:
 
 
 _PROFILE_KEYS = {"name", "description", "frames_component"}
-_BUS_KEYS = {"mode", "listen", "connect"}
+_BUS_KEYS = {"mode", "listen", "connect", "zenoh_config"}
 _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
 
@@ -279,7 +280,9 @@ def load_profile(name_or_path: str | Path) -> Profile:
         raise _err(path, "[bus].mode", f"must be one of {BUS_MODES}, got {mode!r}")
     bus = BusSpec(mode=mode,
                   listen=_str_list(path, "[bus].listen", bus_raw.get("listen", [])),
-                  connect=_str_list(path, "[bus].connect", bus_raw.get("connect", [])))
+                  connect=_str_list(path, "[bus].connect", bus_raw.get("connect", [])),
+                  zenoh_config=_typed(path, "[bus].zenoh_config",
+                                      bus_raw.get("zenoh_config", ""), str))
     vars_raw = raw.get("vars", {})
     variables: dict[str, str] = {}
     for k, v in vars_raw.items():
@@ -319,13 +322,14 @@ def check_wiring(profile: Profile) -> None:
 
 def known_vars(profile: Profile) -> set[str]:
     """Template variables available to ``profile`` (its vars, CLI options, derived ones)."""
-    return set(profile.vars) | set(CLI_VARS) | set(DERIVED_VARS) | {"run_dir"}
+    return set(profile.vars) | set(CLI_VARS) | set(DERIVED_VARS) | set(LAUNCH_VARS)
 
 
 def check_templates(profile: Profile) -> None:
     """Every ``{name}`` used in a profile is a known variable."""
     known = known_vars(profile)
-    texts = [*profile.bus.listen, *profile.bus.connect, *profile.vars.values()]
+    texts = [*profile.bus.listen, *profile.bus.connect, profile.bus.zenoh_config,
+             *profile.vars.values()]
     for p in profile.processes:
         texts.extend(_templates(p))
     for text in texts:
@@ -338,6 +342,8 @@ def check_templates(profile: Profile) -> None:
 
 #: Variables the launcher's command line sets (``--robot`` -> ``{robot}`` ...).
 CLI_VARS = ("robot", "port", "law", "trajectory", "camera", "fps", "duration")
+#: Variables the launcher always sets: the run directory and the repository root (absolute).
+LAUNCH_VARS = ("run_dir", "root")
 #: Variables computed from the others by :func:`derived_vars`.
 DERIVED_VARS = ("regulation", "kind", "relative_degree")
 
