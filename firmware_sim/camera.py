@@ -1,0 +1,276 @@
+"""The thesis's camera chain emulated: Microsoft LifeCam Studio + reacTIVision (appendix A.3).
+
+:class:`CameraModel` is pure and steppable: ``capture(t, pose)`` turns the true pose of point a
+into one camera frame (mapping of :class:`~firmware_sim.config.CameraMapping`, Gaussian noise,
+pixel quantisation, image bounds, lost-fiducial bursts, session ids and TUIO velocities).
+:meth:`CameraModel.tuio_bundle` encodes it as reacTIVision does (python-osc, one immediate
+bundle ``source, alive, set*, fseq`` on ``/tuio/2Dobj``), :meth:`CameraModel.m_frame` as the
+thesis's C++ bridge does ('M', x px, y px, theta, count; ``'<cfffB'``, 14 bytes, optionally
+rotated as fig. A.6 shows). :class:`CameraRunner` runs it in real time: frames at ``fps``,
+datagrams sent ``latency_s`` after capture, to UDP 3333 (TUIO) and/or 666 ('M').
+
+reacTIVision behaviour kept (shared/zenoh-tuio-facts.md A2): fseq counts processed camera
+frames and skips frames in which nothing was sent; while the fiducial is visible every frame
+carries its ``set``; when it is lost one bundle with an empty ``alive`` is sent and then nothing
+until it is found again, with a new session id ('every_frame' sends the empty bundle each frame).
+'M' frames are sent every frame; a lost fiducial gives count 0 and x = y = theta = 0.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import socket
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
+from pythonosc.osc_message_builder import OscMessageBuilder
+
+from firmware_sim.config import CameraConfig
+
+TWO_PI = 2 * math.pi
+TUIO_ADDRESS = "/tuio/2Dobj"
+M_FORMAT = "<cfffB"  # thesis table A.2, 14 bytes
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One camera frame. Pixel and normalised values are what is sent (noise + quantisation)."""
+
+    t: float  # capture time, s (runner's clock)
+    fseq: int
+    visible: bool
+    session_id: int
+    u: float = 0.0  # px
+    v: float = 0.0  # px
+    angle: float = 0.0  # rad in [0, 2 pi)
+    x_n: float = 0.0
+    y_n: float = 0.0
+    X: float = 0.0  # TUIO velocities: axis lengths/s, turns/s, accelerations
+    Y: float = 0.0
+    A: float = 0.0
+    m: float = 0.0
+    r: float = 0.0
+    lost_by_loss: bool = False
+
+
+class CameraModel:
+    """Pure camera + tracker model; all randomness from ``random.Random(config.seed)``."""
+
+    def __init__(self, config: CameraConfig | None = None) -> None:
+        self.config = config or CameraConfig()
+        self.rng = random.Random(self.config.seed)
+        self.fseq = 0
+        self.session_id = 0
+        self._burst_left = 0
+        self._prev: Observation | None = None
+        self._was_visible = False
+        self.frames = 0
+        self.lost_frames = 0
+        c = self.config
+        # start probability of a burst so that the long-run lost fraction is loss_rate:
+        # q B / (1 + q B) = L  =>  q = L / (B (1 - L))
+        self._q = c.loss_rate / (c.loss_burst * (1.0 - c.loss_rate)) if c.loss_rate else 0.0
+
+    def _lost(self) -> bool:
+        if self._burst_left > 0:
+            self._burst_left -= 1
+            return True
+        if self._q and self.rng.random() < self._q:
+            self._burst_left = self.config.loss_burst - 1
+            return True
+        return False
+
+    def _quantise(self, value: float) -> float:
+        q = self.config.quant_px
+        return round(value / q) * q if q > 0 else value
+
+    def capture(self, t: float, pose: tuple[float, float, float] | None) -> Observation:
+        """Frame captured at ``t`` of the robot at ``pose`` (x, y, theta of point a), or of an
+        empty scene when ``pose`` is None."""
+        c, mp = self.config, self.config.mapping
+        self.fseq += 1
+        self.frames += 1
+        lost = self._lost()
+        visible = False
+        u = v = angle = 0.0
+        if pose is not None and not lost:
+            u, v, angle = mp.to_pixels(*pose)
+            if c.noise_px:
+                u += self.rng.gauss(0.0, c.noise_px)
+                v += self.rng.gauss(0.0, c.noise_px)
+            if c.noise_rad:
+                angle = (angle + self.rng.gauss(0.0, c.noise_rad)) % TWO_PI
+            u, v = self._quantise(u), self._quantise(v)
+            visible = 0.0 <= u < mp.width_px and 0.0 <= v < mp.height_px
+        if not visible:
+            self.lost_frames += 1
+            self._was_visible = False
+            self._prev = None
+            return Observation(t, self.fseq, False, self.session_id, lost_by_loss=lost)
+        if not self._was_visible and (c.new_session_on_loss or self.session_id == 0):
+            self.session_id += 1
+        self._was_visible = True
+        x_n, y_n = u / mp.width_px, v / mp.height_px
+        X = Y = A = m = r = 0.0
+        prev = self._prev
+        if prev is not None and t > prev.t:
+            dt = t - prev.t
+            X, Y = (x_n - prev.x_n) / dt, (y_n - prev.y_n) / dt
+            da = (angle - prev.angle + math.pi) % TWO_PI - math.pi
+            A = da / TWO_PI / dt
+            m = (math.hypot(X, Y) - math.hypot(prev.X, prev.Y)) / dt
+            r = (A - prev.A) / dt
+        obs = Observation(t, self.fseq, True, self.session_id, u, v, angle, x_n, y_n,
+                          X, Y, A, m, r)
+        self._prev = obs
+        return obs
+
+    # ------------------------------------------------------------------ encodings
+    def tuio_bundle(self, obs: Observation, first_lost: bool = True) -> bytes | None:
+        """The TUIO 1.1 bundle for ``obs``; None when reacTIVision would send nothing (the
+        fiducial is still lost and ``empty_bundles`` is 'once'; pass ``first_lost``)."""
+        if not obs.visible and not first_lost and self.config.empty_bundles == "once":
+            return None
+        bb = OscBundleBuilder(IMMEDIATELY)
+        bb.add_content(_msg(("source", "s"), (self.config.source, "s")))
+        alive = [("alive", "s")] + ([(obs.session_id, "i")] if obs.visible else [])
+        bb.add_content(_msg(*alive))
+        if obs.visible:
+            bb.add_content(_msg(
+                ("set", "s"), (obs.session_id, "i"), (self.config.class_id, "i"),
+                (obs.x_n, "f"), (obs.y_n, "f"), (obs.angle, "f"), (obs.X, "f"), (obs.Y, "f"),
+                (obs.A, "f"), (obs.m, "f"), (obs.r, "f")))
+        bb.add_content(_msg(("fseq", "s"), (obs.fseq, "i")))
+        return bb.build().dgram
+
+    def m_frame(self, obs: Observation) -> bytes:
+        """The thesis's 14-byte 'M' frame (pixels), rotated at ``m_rotate_rate``."""
+        if obs.visible:
+            frame = struct.pack(M_FORMAT, b"M", obs.u, obs.v, obs.angle, 1)
+        else:
+            frame = struct.pack(M_FORMAT, b"M", 0.0, 0.0, 0.0, 0)
+        rate = self.config.m_rotate_rate
+        if rate and self.rng.random() < rate:
+            k = self.rng.randint(1, len(frame) - 1)
+            frame = frame[-k:] + frame[:-k]  # 'M' lands at index k (fig. A.6)
+        return frame
+
+
+def _msg(*args: tuple) -> object:
+    """One /tuio/2Dobj OSC message from (value, type tag) pairs."""
+    b = OscMessageBuilder(address=TUIO_ADDRESS)
+    for value, tag in args:
+        b.add_arg(value, tag)
+    return b.build()
+
+
+class LatestTruth:
+    """Thread-safe holder of the latest ``sim/truth`` pose, stale after ``stale_s``."""
+
+    def __init__(self, stale_s: float = 0.5, monotonic: Callable[[], float] = time.monotonic):
+        self._lock = threading.Lock()
+        self._pose: tuple[float, float, float] | None = None
+        self._at = -math.inf
+        self.stale_s = stale_s
+        self._mono = monotonic
+        self.updates = 0
+
+    def update(self, msg: dict) -> None:
+        with self._lock:
+            self._pose = (float(msg["x"]), float(msg["y"]), float(msg["theta"]))
+            self._at = self._mono()
+            self.updates += 1
+
+    def set_pose(self, pose: tuple[float, float, float]) -> None:
+        with self._lock:
+            self._pose, self._at = pose, math.inf  # never stale
+
+    def get(self) -> tuple[float, float, float] | None:
+        with self._lock:
+            if self._pose is None or self._mono() - self._at > self.stale_s:
+                return None
+            return self._pose
+
+
+class CameraRunner:
+    """Real-time camera: frames at ``fps`` on the monotonic clock, sends after the latency.
+
+    ``pose_source()`` returns the pose to film (or None). Sends TUIO to (host, port) and/or 'M'
+    frames to (host, m_port). Counters in :attr:`counters`.
+    """
+
+    def __init__(self, model: CameraModel, pose_source: Callable[[], tuple | None],
+                 on_frame: Callable[[Observation], None] | None = None) -> None:
+        self.model = model
+        self.pose_source = pose_source
+        self.on_frame = on_frame
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.counters: dict[str, int] = {"frames": 0, "tuio_sent": 0, "m_sent": 0,
+                                         "lost_frames": 0, "send_errors": 0, "late_frames": 0}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self.run, name="camera", daemon=True)
+
+    def start(self) -> CameraRunner:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self.sock.close()
+
+    def _send(self, data: bytes, port: int, counter: str) -> None:
+        try:
+            self.sock.sendto(data, (self.model.config.host, port))
+            self.counters[counter] += 1
+        except OSError:
+            self.counters["send_errors"] += 1
+
+    def run(self) -> None:
+        c = self.model.config
+        period = 1.0 / c.fps
+        pending: deque[tuple[float, bytes, int, str]] = deque()
+        t0 = time.monotonic()
+        next_frame = t0
+        last_send = t0
+        lost_before = False
+        while not self._stop.is_set():
+            now = time.monotonic()
+            while pending and pending[0][0] <= now:
+                _, data, port, counter = pending.popleft()
+                self._send(data, port, counter)
+            if now >= next_frame:
+                if now - next_frame > period:
+                    self.counters["late_frames"] += 1
+                obs = self.model.capture(now - t0, self.pose_source())
+                self.counters["frames"] += 1
+                if not obs.visible:
+                    self.counters["lost_frames"] += 1
+                delay = c.latency_s
+                if c.latency_jitter_s:
+                    delay = max(0.0, delay + self.model.rng.gauss(0.0, c.latency_jitter_s))
+                at = max(now + delay, last_send)  # keep the order
+                last_send = at
+                if c.tuio:
+                    dgram = self.model.tuio_bundle(obs, first_lost=not lost_before)
+                    if dgram is not None:
+                        pending.append((at, dgram, c.port, "tuio_sent"))
+                if c.m_frames:
+                    pending.append((at, self.model.m_frame(obs), c.m_port, "m_sent"))
+                lost_before = not obs.visible
+                if self.on_frame is not None:
+                    self.on_frame(obs)
+                next_frame += period
+                if now - next_frame > 10 * period:
+                    next_frame = now + period  # fell far behind: re-anchor
+            wake = next_frame if not pending else min(next_frame, pending[0][0])
+            wait = wake - time.monotonic()
+            if wait > 0:
+                self._stop.wait(min(wait, 0.05))

@@ -1,0 +1,144 @@
+"""``ddr-camera-sim``: the LifeCam + reacTIVision emulator.
+
+Films the true pose from ``ddr/<robot>/sim/truth`` (or a fixed ``--static X Y THETA`` pose
+without the bus) and sends TUIO 1.1 bundles to UDP 3333 and/or 'M' frames to UDP 666.
+Liveliness ``ddr/<robot>/alive/camera_sim``; status ``ddr/<robot>/camera_sim/status``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import signal
+import sys
+import threading
+from typing import Any
+
+from firmware_sim.camera import CameraModel, CameraRunner, LatestTruth
+from firmware_sim.config import PRESETS, CameraConfig, load_toml
+from firmware_sim.errors import ConfigError
+
+log = logging.getLogger("firmware_sim.camera")
+COMPONENT = "camera_sim"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from components.bus import add_bus_args
+
+    p = argparse.ArgumentParser(prog="ddr-camera-sim",
+                                description="Emulated LifeCam + reacTIVision (TUIO 1.1 / 'M').")
+    add_bus_args(p)
+    p.add_argument("--config", metavar="FILE", help="TOML file with the camera parameters")
+    p.add_argument("--preset", choices=PRESETS, help="realistic (default) or ideal")
+    p.add_argument("--fps", type=float, help="frame rate (realistic 30, ideal 200)")
+    p.add_argument("--host", help="destination host (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="TUIO UDP port (default 3333)")
+    p.add_argument("--no-tuio", action="store_true", help="do not send TUIO")
+    p.add_argument("--m-frames", action="store_true", default=None,
+                   help="also send the thesis's 14-byte 'M' frames")
+    p.add_argument("--m-port", type=int, help="'M' frame UDP port (default 666)")
+    p.add_argument("--m-rotate-rate", type=float, help="fraction of 'M' frames rotated (A.6)")
+    p.add_argument("--class-id", type=int, help="fiducial class id (default 0)")
+    p.add_argument("--noise-px", type=float, help="position noise std, px")
+    p.add_argument("--noise-rad", type=float, help="angle noise std, rad")
+    p.add_argument("--quant-px", type=float, help="pixel quantisation step (0 = none)")
+    p.add_argument("--latency", type=float, help="capture -> send delay, s")
+    p.add_argument("--loss-rate", type=float, help="fraction of frames without the fiducial")
+    p.add_argument("--loss-burst", type=int, help="frames per loss burst")
+    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--px-per-m", type=float, help="scale, pixels per metre (default 300)")
+    p.add_argument("--h-a", type=float, help="pixel column of the world origin (default 318)")
+    p.add_argument("--k-a", type=float, help="pixel row of the world origin (default 225)")
+    p.add_argument("--no-flip-y", action="store_true", default=None,
+                   help="image y along world y (default: image y = -world y)")
+    p.add_argument("--static", type=float, nargs=3, metavar=("X", "Y", "THETA"),
+                   help="film this fixed pose, without the bus")
+    p.add_argument("--duration", type=float, help="stop after S seconds")
+    p.add_argument("--log-level", default="INFO")
+    return p
+
+
+def build_config(args: argparse.Namespace) -> CameraConfig:
+    """Preset <- TOML file <- command line."""
+    data: dict[str, Any] = load_toml(args.config) if args.config else {}
+    mapping = data.pop("mapping", {})
+    if not isinstance(mapping, dict):
+        raise ConfigError("camera config key 'mapping' must be a table")
+    preset = args.preset or data.pop("preset", "realistic")
+    data.pop("preset", None)
+    cli = {
+        "fps": args.fps, "host": args.host, "port": args.port, "m_port": args.m_port,
+        "m_rotate_rate": args.m_rotate_rate, "class_id": args.class_id,
+        "noise_px": args.noise_px, "noise_rad": args.noise_rad, "quant_px": args.quant_px,
+        "latency_s": args.latency, "loss_rate": args.loss_rate, "loss_burst": args.loss_burst,
+        "seed": args.seed, "m_frames": args.m_frames,
+    }
+    data.update({k: v for k, v in cli.items() if v is not None})
+    if args.no_tuio:
+        data["tuio"] = False
+    for key, value in (("px_per_m", args.px_per_m), ("h_a", args.h_a), ("k_a", args.k_a)):
+        if value is not None:
+            mapping[key] = value
+    if args.no_flip_y:
+        mapping["flip_y"] = False
+    if mapping:
+        data["mapping"] = mapping
+    return CameraConfig.from_preset(preset, **data)
+
+
+def run(config: CameraConfig, options, static, duration: float | None,
+        stop: threading.Event) -> int:
+    model = CameraModel(config)
+    truth = LatestTruth()
+    if options is None or static is not None:
+        truth.set_pose(tuple(static) if static is not None else (0.0, 0.0, 0.0))
+        cam = CameraRunner(model, truth.get).start()
+        try:
+            stop.wait(duration)
+        finally:
+            cam.stop()
+        log.info("stopped: %s", cam.counters)
+        return 0
+    from components.bus import TRUTH, Node
+
+    with Node(COMPONENT, options, dataclasses.asdict(config)) as node:
+        node.subscribe(TRUTH, truth.update)
+        cam = CameraRunner(model, truth.get)
+        node.add_status(lambda: {"camera": dict(cam.counters), "truth_updates": truth.updates})
+        cam.start()
+        log.info("camera %s: %.0f fps, TUIO %s -> %s:%d, 'M' %s -> %d", config.preset,
+                 config.fps, "on" if config.tuio else "off", config.host, config.port,
+                 "on" if config.m_frames else "off", config.m_port)
+        try:
+            stop.wait(duration)
+        finally:
+            cam.stop()
+        log.info("stopped: %s", cam.counters)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(),
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    from components.bus import BusError, BusOptions
+
+    try:
+        config = build_config(args)
+        options = None if args.static is not None else BusOptions.from_args(args)
+    except (ConfigError, BusError) as exc:
+        print(f"ddr-camera-sim: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        return run(config, options, args.static, args.duration, stop)
+    except (BusError, OSError) as exc:
+        print(f"ddr-camera-sim: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
