@@ -186,3 +186,16 @@ def test_speed_to_byte_is_monotonic(a, b):
     p = ActuationParams()
     if a <= b:
         assert speed_to_byte(a, p)[0] >= speed_to_byte(b, p)[0]
+
+
+def test_fuzz_script_runs_clean_on_a_small_sample():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "bench" / "fuzz_parsers.py"
+    out = subprocess.run(
+        [sys.executable, str(script), "--n", "3000"], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "OK" in out.stdout and "CRASH" not in out.stdout
