@@ -8,7 +8,7 @@ from deploy.profile import load_profile, resolve_vars
 def test_secure_profile_gives_each_component_its_own_certificate(certs):
     d, _ = certs
     profile = load_profile("secure")
-    values = resolve_vars(profile, {"certs": str(d)})
+    values = resolve_vars(profile, {"certs": str(d), "root": "/repo"})
     assert values["router"] == "tls/localhost:7447"
     for p in profile.processes:
         args = list(p.args)
@@ -26,3 +26,7 @@ def test_secure_profile_gives_each_component_its_own_certificate(certs):
             assert f"{d}/{p.component}.pem" in text and "enable_mtls: true" in text
         assert (d / "zenoh" / cfg.rsplit("/", 1)[1]).is_file()
     assert all("tcp/" not in e for e in profile.bus.connect)
+    # The launcher's own session presents the launcher certificate.
+    assert profile.bus.zenoh_config.format_map(values) == f"{d}/zenoh/launcher.json5"
+    assert (d / "zenoh" / "launcher.json5").is_file()
+    assert resolve_vars(profile, {"root": "/repo"})["certs"] == "/repo/deploy/certs"

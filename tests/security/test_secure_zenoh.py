@@ -32,6 +32,7 @@ COMPONENTS = (
     "monitor",
     "firmware_sim",
     "camera_sim",
+    "launcher",
 )
 
 
