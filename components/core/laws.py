@@ -44,17 +44,23 @@ class LawError(ValueError):
 
 
 def sgn(x):
-    """sign(x) with sign(0) = 0, for floats and arrays."""
-    return 1.0 * (x > 0) - 1.0 * (x < 0)
+    """sign(x) with sign(0) = 0, for floats (fast path) and arrays."""
+    if type(x) is float:
+        return (x > 0.0) - (x < 0.0)
+    return np.sign(x)
 
 
 def sig(x, gamma: float):
     """Signed power [x]^gamma = |x|^gamma sign(x) (eq. 3.17); [x]^0 = sign(x)."""
     if gamma == 0:
         return sgn(x)
-    if gamma == 1:
-        return x
-    return abs(x) ** gamma * sgn(x)
+    if type(x) is float:
+        return _copysign(abs(x) ** gamma, x)
+    return np.sign(x) * np.abs(x) ** gamma
+
+
+_copysign = math.copysign
+_THIRD = 1.0 / 3.0
 
 
 def _pair(name: str, value) -> tuple[float, float]:
@@ -106,6 +112,8 @@ class Law:
         if not isinstance(gains, self.gains_type):
             raise LawError(f"{self.name} needs {self.gains_type.__name__}, got {gains!r}")
         self.gains = gains
+        # flat gains (k1x, k1y, k2x, k2y, ...) for the per-sample code
+        self._k = tuple(v for f in fields(gains) for v in getattr(gains, f.name))
         self.reset()
 
     def reset(self) -> None:
@@ -182,13 +190,15 @@ class STA(Law):
         return {"eta": (self.eta_x, self.eta_y)}
 
     def _step(self, dt, ex, ey, vx, vy):
-        (k1x, k1y), (k2x, k2y) = self.gains.k1, self.gains.k2
+        k1x, k1y, k2x, k2y = self._k
+        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
+        eta_x, eta_y = self.eta_x, self.eta_y
         # eq. 3.17: nu = -K1 [e1]^(1/2) + eta
-        nux = -k1x * sig(ex, 0.5) + self.eta_x
-        nuy = -k1y * sig(ey, 0.5) + self.eta_y
+        nux = eta_x - k1x * abs(ex) ** 0.5 * sx
+        nuy = eta_y - k1y * abs(ey) ** 0.5 * sy
         # eq. 3.17: eta' = -K2 [e1]^0 (forward Euler)
-        self.eta_x = self.eta_x - dt * k2x * sgn(ex)
-        self.eta_y = self.eta_y - dt * k2y * sgn(ey)
+        self.eta_x = eta_x - dt * k2x * sx
+        self.eta_y = eta_y - dt * k2y * sy
         return nux, nuy
 
     def _bound(self, i, a1, a2):
@@ -212,9 +222,9 @@ class SGN(Law):
     gains_type = SGNGains
 
     def _step(self, dt, ex, ey, vx, vy):
-        (k1x, k1y) = self.gains.k1
-        # eq. 3.49
-        return -k1x * sgn(ex), -k1y * sgn(ey)
+        k1x, k1y = self._k
+        # eq. 3.49: nu = -K1 [e1]^0
+        return k1x * ((ex < 0) * 1.0 - (ex > 0) * 1.0), k1y * ((ey < 0) * 1.0 - (ey > 0) * 1.0)
 
     def _bound(self, i, a1, a2):
         return self.gains.k1[i] + 0.0 * a1
@@ -249,7 +259,7 @@ class LIN(Law):
         return {"eta": (self.eta_x, self.eta_y), "prev": (self.prev_x, self.prev_y)}
 
     def _step(self, dt, ex, ey, vx, vy):
-        (k1x, k1y), (k2x, k2y), (k3x, k3y) = self.gains.k1, self.gains.k2, self.gains.k3
+        k1x, k1y, k2x, k2y, k3x, k3y = self._k
         if vx is None:
             vx = 0.0 * ex if self.prev_x is None else (ex - self.prev_x) / dt
             vy = 0.0 * ey if self.prev_y is None else (ey - self.prev_y) / dt
@@ -300,14 +310,16 @@ class CTA(Law):
         return {"eta": (self.eta_x, self.eta_y)}
 
     def _step(self, dt, ex, ey, vx, vy):
-        g = self.gains
-        (k1x, k1y), (k2x, k2y), (k3x, k3y), (k4x, k4y) = g.k1, g.k2, g.k3, g.k4
+        k1x, k1y, k2x, k2y, k3x, k3y, k4x, k4y = self._k
+        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
+        svx, svy = (vx > 0) * 1.0 - (vx < 0) * 1.0, (vy > 0) * 1.0 - (vy < 0) * 1.0  # [e2]^0
+        eta_x, eta_y = self.eta_x, self.eta_y
         # eq. 4.19: nu = -K1 [e1]^(1/3) - K2 [e2]^(1/2) + eta
-        nux = -k1x * sig(ex, 1.0 / 3.0) - k2x * sig(vx, 0.5) + self.eta_x
-        nuy = -k1y * sig(ey, 1.0 / 3.0) - k2y * sig(vy, 0.5) + self.eta_y
+        nux = eta_x - k1x * abs(ex) ** _THIRD * sx - k2x * abs(vx) ** 0.5 * svx
+        nuy = eta_y - k1y * abs(ey) ** _THIRD * sy - k2y * abs(vy) ** 0.5 * svy
         # eq. 4.19: eta' = -K3 [e1]^0 - K4 [e2]^0 (forward Euler)
-        self.eta_x = self.eta_x - dt * (k3x * sgn(ex) + k4x * sgn(vx))
-        self.eta_y = self.eta_y - dt * (k3y * sgn(ey) + k4y * sgn(vy))
+        self.eta_x = eta_x - dt * (k3x * sx + k4x * svx)
+        self.eta_y = eta_y - dt * (k3y * sy + k4y * svy)
         return nux, nuy
 
     def _bound(self, i, a1, a2):
@@ -333,9 +345,11 @@ class TWA(Law):
     gains_type = TWAGains
 
     def _step(self, dt, ex, ey, vx, vy):
-        (k1x, k1y), (k2x, k2y) = self.gains.k1, self.gains.k2
-        # eq. 4.33
-        return -k1x * sgn(ex) - k2x * sgn(vx), -k1y * sgn(ey) - k2y * sgn(vy)
+        k1x, k1y, k2x, k2y = self._k
+        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
+        svx, svy = (vx > 0) * 1.0 - (vx < 0) * 1.0, (vy > 0) * 1.0 - (vy < 0) * 1.0  # [e2]^0
+        # eq. 4.33: nu = -K1 [e1]^0 - K2 [e2]^0
+        return -k1x * sx - k2x * svx, -k1y * sy - k2y * svy
 
     def _bound(self, i, a1, a2):
         return self.gains.k1[i] + self.gains.k2[i] + 0.0 * a1
@@ -358,10 +372,12 @@ class BER(Law):
     gains_type = BERGains
 
     def _step(self, dt, ex, ey, vx, vy):
-        (k1x, k1y), (k2x, k2y) = self.gains.k1, self.gains.k2
-        # eq. 4.32
-        nux = -k1x * sig(ex, 1.0 / 3.0) - k2x * sig(vx, 0.5)
-        nuy = -k1y * sig(ey, 1.0 / 3.0) - k2y * sig(vy, 0.5)
+        k1x, k1y, k2x, k2y = self._k
+        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
+        svx, svy = (vx > 0) * 1.0 - (vx < 0) * 1.0, (vy > 0) * 1.0 - (vy < 0) * 1.0  # [e2]^0
+        # eq. 4.32: nu = -K1 [e1]^(1/3) - K2 [e2]^(1/2)
+        nux = -k1x * abs(ex) ** _THIRD * sx - k2x * abs(vx) ** 0.5 * svx
+        nuy = -k1y * abs(ey) ** _THIRD * sy - k2y * abs(vy) ** 0.5 * svy
         return nux, nuy
 
     def _bound(self, i, a1, a2):

@@ -244,7 +244,7 @@ def simulate(
 def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
     """Plain-float loop of the velocity model (eq. 3.11) with ZOH wheel-speed commands."""
     a1, a2, h = robot.a1, robot.a2, robot.h
-    step, vt, cos, sin = law.step, velocity_transform, math.cos, math.sin
+    step, vt, cos, sin = law._step, velocity_transform, math.cos, math.sin
     pdx, pdy = ref.p.tolist()
     vdx, vdy = ref.p_dot.tolist()
     (r0, rm, re), (l0, lm, le) = parts
@@ -255,7 +255,7 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
     c, s = cos(th), sin(th)
     xa, ya = x0 - h * c, y0 - h * s
     half, k6 = 0.5 * tau, a1 * tau / 6.0
-    e1x, e1y = np.empty(n), np.empty(n)
+    e1x, e1y = [0.0] * n, [0.0] * n
     rec = {key: [] for key in ("p", "a", "theta", "theta_dot", "control", "wheel_speed", "nu")}
     rp, ra = rec["p"].append, rec["a"].append
     rth, rthd = rec["theta"].append, rec["theta_dot"].append
@@ -266,7 +266,7 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
         px, py = xa + h * c, ya + h * s
         ex, ey = px - pdx[k], py - pdy[k]
         e1x[k], e1y[k] = ex, ey
-        nux, nuy = step(tau, ex, ey)
+        nux, nuy = step(tau, ex, ey, None, None)
         # eq. 3.15: u = D^-1 (nu + p_d'), held over [t_k, t_k + tau]
         ur, ul = vt(nux + vdx[k], nuy + vdy[k], c, s, a1, a2, h)
         if k == nxt:
@@ -289,19 +289,22 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
     """Plain-float loop of the voltage model (eq. 4.5/4.10) with ZOH voltage commands."""
     a1, a2, h = robot.a1, robot.a2, robot.h
     dr, dl = motor.d_right, motor.d_left
-    step, volt, cos, sin = law.step, voltage_transform, math.cos, math.sin
+    step, volt, cos, sin = law._step, voltage_transform, math.cos, math.sin
     pdx, pdy = ref.p.tolist()
     vdx, vdy = ref.p_dot.tolist()
     adx, ady = ref.p_ddot.tolist()
     (_, rm, re), (_, lm, le) = parts
-    irm, ire, ilm, ile = rm[1].tolist(), re[1].tolist(), lm[1].tolist(), le[1].tolist()
-    djm, dje = (rm[2] - lm[2]).tolist(), (re[2] - le[2]).tolist()
+    half, k6 = 0.5 * tau, a1 * tau / 6.0
+    # per-step disturbance integrals, pre-multiplied (see the loop's comments)
+    ire, ile = re[1].tolist(), le[1].tolist()
+    sim4 = (4.0 * (rm[1] + lm[1])).tolist()
+    djm, dje = (a2 * (rm[2] - lm[2])).tolist(), (a2 * (re[2] - le[2])).tolist()
+    cm1, cm2, ce1, ce2 = a2 * half, a2 * tau * tau / 8.0, a2 * tau, a2 * tau * tau / 2.0
     x0, y0, th = (float(v) for v in initial)
     c, s = cos(th), sin(th)
     xa, ya = x0 - h * c, y0 - h * s
     wr = wl = 0.0
-    half, k6, hh, tt = 0.5 * tau, a1 * tau / 6.0, tau * tau / 8.0, tau * tau / 2.0
-    e1x, e1y, e2x, e2y = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    e1x, e1y, e2x, e2y = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
     rec = {key: [] for key in ("p", "a", "theta", "theta_dot", "control", "wheel_speed", "nu")}
     rp, ra = rec["p"].append, rec["a"].append
     rth, rthd = rec["theta"].append, rec["theta_dot"].append
@@ -311,10 +314,13 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
         # eq. 3.1, 3.11: p and p' from the state (a, theta, w_r, w_l)
         v, om = a1 * (wr + wl), a2 * (wr - wl)
         px, py = xa + h * c, ya + h * s
-        pxd, pyd = v * c - h * om * s, v * s + h * om * c
+        hom = h * om
+        pxd, pyd = v * c - hom * s, v * s + hom * c
         # eq. 4.14: e1 = p - p_d, e2 = p' - p_d'
-        ex, ey, vx, vy = px - pdx[k], py - pdy[k], pxd - vdx[k], pyd - vdy[k]
-        e1x[k], e1y[k], e2x[k], e2y[k] = ex, ey, vx, vy
+        ex = e1x[k] = px - pdx[k]
+        ey = e1y[k] = py - pdy[k]
+        vx = e2x[k] = pxd - vdx[k]
+        vy = e2y[k] = pyd - vdy[k]
         nux, nuy = step(tau, ex, ey, vx, vy)
         # eq. 4.16-4.17: V = D_m^-1 D^-1 (-f + nu + p_d''), held over the step
         vr, vl = volt(nux, nuy, adx[k], ady[k], pxd, pyd, c, s, om, a1, a2, h, dr, dl)
@@ -322,19 +328,21 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
             nxt += every
             rp((px, py)), ra((xa, ya)), rth(th), rthd(om)
             ru((vr, vl)), rw((wr, wl)), rnu((nux, nuy))
-        # eq. 4.5: w' = d_m V + delta(t): w and theta in closed form, point a by Simpson
+        # eq. 4.5: w' = d_m V + delta(t), so over s in [0, tau]
+        #   w(s) = w + d_m V s + I1(s),  theta(s) = theta + a2 (w_r - w_l) s
+        #   + a2 (d_r V_r - d_l V_l) s^2 / 2 + a2 (I2_r(s) - I2_l(s)); point a by Simpson
         alr, all_ = dr * vr, dl * vl
         wd, ad = wr - wl, alr - all_
-        thm = th + a2 * (wd * half + ad * hh + djm[k])
-        the = th + a2 * (wd * tau + ad * tt + dje[k])
+        thm = th + wd * cm1 + ad * cm2 + djm[k]
+        the = th + wd * ce1 + ad * ce2 + dje[k]
         cm, sm, ce, se = cos(thm), sin(thm), cos(the), sin(the)
-        wre, wle = wr + alr * tau + ire[k], wl + all_ * tau + ile[k]
         v0 = wr + wl
-        vm = 4.0 * (v0 + (alr + all_) * half + irm[k] + ilm[k])
-        ve = wre + wle
+        wr, wl = wr + alr * tau + ire[k], wl + all_ * tau + ile[k]
+        vm = 4.0 * v0 + (alr + all_) * (2.0 * tau) + sim4[k]
+        ve = wr + wl
         xa += k6 * (v0 * c + vm * cm + ve * ce)
         ya += k6 * (v0 * s + vm * sm + ve * se)
-        th, c, s, wr, wl = the, ce, se, wre, wle
+        th, c, s = the, ce, se
     return _pack(rec, (e1x, e1y), (e2x, e2y), every)
 
 
@@ -342,6 +350,6 @@ def _pack(rec, e1, e2, every):
     out = {key: np.asarray(val, dtype=float) for key, val in rec.items()}
     for key in ("p", "a", "control", "wheel_speed", "nu"):
         out[key] = out[key].T.copy()
-    out["e1_full"] = np.stack(e1)
-    out["e2_full"] = None if e2 is None else np.stack(e2)
+    out["e1_full"] = np.array(e1)
+    out["e2_full"] = None if e2 is None else np.array(e2)
     return out

@@ -89,9 +89,11 @@ def voltage_transform(nux, nuy, pddx, pddy, pdot_x, pdot_y, c, s, theta_dot, a1,
     fx = theta_dot * (-s * v - h * c * om)
     fy = theta_dot * (c * v - h * s * om)
     # eq. 4.17: u = -f + nu + p_d''
-    ar, al = velocity_transform(nux + pddx - fx, nuy + pddy - fy, c, s, a1, a2, h)
-    # eq. 4.16: V = D_m^-1 D^-1 u
-    return ar / dr, al / dl
+    qx, qy = nux + pddx - fx, nuy + pddy - fy
+    # eq. 4.16: V = D_m^-1 D^-1 u (D^-1 as in velocity_transform)
+    va = (c * qx + s * qy) / a1
+    oa = (c * qy - s * qx) / (h * a2)
+    return 0.5 * (va + oa) / dr, 0.5 * (va - oa) / dl
 
 
 def _vec(name: str, value) -> np.ndarray:

@@ -1,0 +1,177 @@
+"""Offline runs behind ``ddr-experiment``: scenario sweeps and the precision experiment.
+
+A run is described by a small picklable :class:`Case`; :func:`run_cases` executes cases on
+worker processes (the simulator loop is plain Python, so processes, not threads, use both
+cores) and reports progress on stderr.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+
+import numpy as np
+
+from components.core.laws import make_law
+from components.core.simulate import SimResult, simulate, thesis_initial
+from components.core.trajectories import make_trajectory
+
+__all__ = ["EXPECTED_ORDERS", "Case", "fit_orders", "precision_summary", "run_case", "run_cases"]
+
+#: Theoretical precision orders (tables 3.1 and 4.1); None = disturbance-limited.
+EXPECTED_ORDERS = {
+    "sta": {"e1": 2.0},
+    "sgn": {"e1": 1.0},
+    "lin": {"e1": None},
+    "cta": {"e1": 3.0, "e2": 2.0},
+    "twa": {"e1": 2.0, "e2": 1.0},
+    "ber": {"e1": None, "e2": None},
+}
+
+
+RD2 = ("cta", "twa", "ber")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One closed-loop run: law, sample step tau [s], trajectory, duration [s]."""
+
+    law: str
+    tau: float
+    trajectory: str = "circle"
+    duration: float = 60.0
+    points: int = 4000  # samples kept for plots
+
+    def cost(self) -> float:
+        """Relative run time (steps, relative degree 2 being slower)."""
+        rd2 = self.law in ("cta", "twa", "ber")
+        return self.duration / self.tau * (1.6 if rd2 else 1.0)
+
+
+def run_case(case: Case) -> SimResult:
+    """Simulate one case with the thesis's parameters and initial conditions."""
+    n = max(1, round(case.duration / case.tau))
+    return simulate(
+        make_law(case.law),
+        make_trajectory(case.trajectory),
+        case.tau,
+        case.duration,
+        initial=thesis_initial(case.trajectory),
+        record_every=max(1, n // case.points),
+    )
+
+
+def _timed(case: Case) -> tuple[SimResult, float]:
+    t0 = time.perf_counter()
+    res = run_case(case)
+    return res, time.perf_counter() - t0
+
+
+def run_cases(
+    cases: Sequence[Case],
+    workers: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[SimResult]:
+    """Run cases (longest first) on ``workers`` processes; results in the order given."""
+    if progress is None:
+
+        def progress(msg: str) -> None:
+            print(msg, file=sys.stderr, flush=True)
+
+    workers = min(len(cases), workers or os.cpu_count() or 1)
+    order = sorted(range(len(cases)), key=lambda i: -cases[i].cost())
+    results: list[SimResult | None] = [None] * len(cases)
+    done = 0
+
+    def report(i: int, seconds: float) -> None:
+        c = cases[i]
+        progress(f"[{done}/{len(cases)}] {c.law} tau={c.tau:g} {c.trajectory} ({seconds:.1f} s)")
+
+    if workers <= 1:
+        for i in order:
+            results[i], seconds = _timed(cases[i])
+            done += 1
+            report(i, seconds)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_timed, cases[i]): i for i in order}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                results[i], seconds = fut.result()
+                done += 1
+                report(i, seconds)
+    return results  # type: ignore[return-value]
+
+
+def fit_orders(taus: Sequence[float], errors: Sequence[float]) -> float | None:
+    """Slope of log(error) against log(tau) (least squares); None if undefined."""
+    pts = [(math.log(t), math.log(e)) for t, e in zip(taus, errors, strict=True) if e and e > 0]
+    if len(pts) < 2 or len({p[0] for p in pts}) < 2:
+        return None
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def precision_summary(cases: Sequence[Case], results: Sequence[SimResult]) -> dict:
+    """The precision JSON document: runs, fitted orders per law, disturbance text."""
+    runs, by_law, disturbances = [], {}, {}
+    for case, res in zip(cases, results, strict=True):
+        e1, e2 = res.info["e1_max_half"], res.info["e2_max_half"]
+        runs.append(
+            {
+                "law": case.law,
+                "tau": case.tau,
+                "trajectory": case.trajectory,
+                "duration": case.duration,
+                "e1_max": e1,
+                "e2_max": e2,
+            }
+        )
+        by_law.setdefault(case.law, []).append((case.tau, e1, e2))
+        disturbances[res.kind] = res.info["disturbance"]
+    orders = {}
+    for law, rows in by_law.items():
+        taus = [r[0] for r in rows]
+        orders[law] = {"e1": fit_orders(taus, [r[1] for r in rows])}
+        if rows[0][2] is not None:
+            orders[law]["e2"] = fit_orders(taus, [r[2] for r in rows])
+    text = "; ".join(
+        f"{'relative degree 1' if k == 'velocity' else 'relative degree 2'}: {v}"
+        for k, v in sorted(disturbances.items(), key=lambda kv: kv[0] != "velocity")
+    )
+    return {"runs": runs, "orders": orders, "disturbance": text}
+
+
+def format_tables(summary: dict) -> str:
+    """Tables 3.1 and 4.1 of the thesis from a precision summary."""
+    taus = sorted({r["tau"] for r in summary["runs"]}, reverse=True)
+    cell = {(r["law"], r["tau"]): r for r in summary["runs"]}
+    lines = []
+    for title, laws, keys in (
+        ("Table 3.1: relative degree 1, max |e1| [m]", ("sta", "sgn", "lin"), ("e1",)),
+        ("Table 4.1: relative degree 2, max |e1| [m], |e2| [m/s]", RD2, ("e1", "e2")),
+    ):
+        present = [law for law in laws if law in summary["orders"]]
+        if not present:
+            continue
+        lines.append(title)
+        head = "law  err " + "".join(f"{'tau=' + format(t, 'g'):>14}" for t in taus)
+        lines.append(head + f"{'order':>9}{'theory':>9}")
+        for law in present:
+            for key in keys:
+                vals = "".join(
+                    f"{cell[(law, t)][key + '_max']:>14.3e}" if (law, t) in cell else f"{'-':>14}"
+                    for t in taus
+                )
+                order = summary["orders"][law].get(key)
+                expected = EXPECTED_ORDERS.get(law, {}).get(key)
+                o = "n/a" if order is None else f"{order:.2f}"
+                ex = "bounded" if expected is None else f"{expected:g}"
+                lines.append(f"{law:<4} {key:<3} {vals}{o:>9}{ex:>9}")
+        lines.append("")
+    return "\n".join(lines)
