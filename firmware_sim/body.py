@@ -119,7 +119,6 @@ class World:
         md, (m1, m2) = self.md25, self.motors
         pol = self.polarity
         with self.lock:
-            md.update_encoders(self.encoder_edges())
             md.sense(self.battery.voltage, (m1.current, m2.current), dt)
             duty1, duty2 = md.step(self.t)
             v_bat = self.battery.step(duty1 * m1.current + duty2 * m2.current, dt)
@@ -137,6 +136,7 @@ class World:
             self.w[0], self.w[1] = w_r, w_l
             self.wheel_angle[0] += w_r * dt
             self.wheel_angle[1] += w_l * dt
+            md.update_encoders(self.encoder_edges())
             g_r, g_l = self._grip[0] * w_r, self._grip[1] * w_l
             v = self.r * (g_r + g_l) / 2
             omega = self.r * (g_r - g_l) / self.d
