@@ -1,11 +1,12 @@
-"""Fuzz the three wire parsers of components.core.wire with a deterministic seed.
+"""Fuzz the wire parsers and the bus message decoder with a deterministic seed.
 
-For each parser (``decode_m_frame``, ``decode_wheel_packet``, ``parse_tuio``) it feeds N inputs
+For each parser (``decode_m_frame``, ``decode_wheel_packet``, ``parse_tuio`` of
+components.core.wire, and ``messages.decode`` over every bus topic) it feeds N inputs
 (default 100,000) drawn from a mix of generators: random bytes of random length, mutations of
 valid encodings (byte overwrites, bit flips, truncation, extension, splices, rotations),
 valid encodings with NaN/inf/huge floats written in, and valid encodings. Each input must give
-a valid value or a ``WireError``; any other exception, or an accepted value that breaks the
-parser's guarantees (finite values, ranges, alive/set consistency), is a failure.
+a valid value or a ``WireError`` / ``MessageError``; any other exception, or an accepted value
+that breaks the parser's guarantees (finite values, ranges, alive/set consistency), is a failure.
 
 Prints, per parser, how many inputs were accepted and rejected by reason, and the time taken;
 exits 1 on any failure.
@@ -25,6 +26,10 @@ import time
 from collections import Counter
 from collections.abc import Callable
 
+import msgpack
+
+from components.core import messages
+from components.core.messages import MessageError
 from components.core.wire import (
     M_FRAME_MAX_ABS,
     TUIO_ANGLE_RANGE,
@@ -212,6 +217,50 @@ def gen_tuio(rng: random.Random) -> bytes:
     return rng.randbytes(rng.randrange(0, 300))
 
 
+_MSG_TOPICS = sorted(messages.SCHEMAS)
+_SAMPLE_VALUES = (0, 1, -1, 2**40, 0.5, -3.0, math.nan, math.inf, True, None, "x", "velocity",
+                  [0.1, 0.2], [1], [128, 128], [0.0, math.nan], {}, b"\x00")
+
+
+def _valid_message(rng: random.Random, topic: str) -> dict:
+    msg: dict = {}
+    for f in messages.SCHEMAS[topic]:
+        if not f.required and rng.random() < 0.5:
+            continue
+        msg[f.name] = {
+            "int": rng.randrange(2**31), "time": rng.randrange(2**62),
+            "float": rng.uniform(-10, 10), "vec2": [rng.uniform(-5, 5), rng.uniform(-5, 5)],
+            "vec2_or_nil": rng.choice((None, [rng.random(), rng.random()])),
+            "bool": rng.random() < 0.5,
+            "str": rng.choice(f.choices) if f.choices else rng.choice(("sta", "kf", "circle")),
+            "bytes2": [rng.randrange(256), rng.randrange(256)],
+            "ints": [rng.randrange(-(2**31), 2**31) for _ in range(rng.choice((2, 17)))],
+        }[f.kind]
+    return msg
+
+
+def gen_message(rng: random.Random) -> tuple[str, bytes]:
+    topic = rng.choice(_MSG_TOPICS)
+    msg = _valid_message(rng, topic)
+    kind = rng.random()
+    if kind < 0.15:
+        return topic, msgpack.packb(msg)
+    if kind < 0.55:  # a field replaced by a value of any type, or removed, or added
+        name = rng.choice([*msg, "extra"])
+        if rng.random() < 0.2:
+            msg.pop(name, None)
+        else:
+            msg[name] = rng.choice(_SAMPLE_VALUES)
+        return topic, msgpack.packb(msg)
+    if kind < 0.85:
+        return topic, _mutate(rng, msgpack.packb(msg))
+    return topic, rng.randbytes(rng.randrange(0, 300))
+
+
+def decode_message(data: tuple[str, bytes]) -> dict:
+    return messages.decode(*data)
+
+
 # ---------------------------------------------------------------- invariants of accepted values
 
 
@@ -242,10 +291,22 @@ def check_tuio(data: bytes, bundle) -> None:
     assert isinstance(bundle.fseq, int)
 
 
+def check_message(data: tuple[str, bytes], msg) -> None:
+    topic = data[0]
+    for f in messages.SCHEMAS[topic]:
+        if f.required:
+            assert f.name in msg
+        value = msg.get(f.name)
+        if f.kind in ("float", "vec2", "vec2_or_nil") and value is not None:
+            values = value if isinstance(value, list) else [value]
+            assert all(math.isfinite(v) and abs(v) <= messages.MAX_ABS for v in values)
+
+
 PARSERS: list[tuple[str, Callable, Callable, Callable]] = [
     ("m_frame", gen_m_frame, decode_m_frame, check_m_frame),
     ("wheel_packet", gen_wheel, decode_wheel_packet, check_wheel),
     ("tuio", gen_tuio, parse_tuio, check_tuio),
+    ("bus_message", gen_message, decode_message, check_message),
 ]
 
 
@@ -258,7 +319,7 @@ def fuzz(name, gen, parse, check, n: int, seed: int) -> tuple[Counter, float, li
         data = gen(rng)
         try:
             value = parse(data)
-        except WireError as exc:
+        except (WireError, MessageError) as exc:
             counts[f"rejected.{exc.reason}"] += 1
             continue
         except Exception as exc:  # the point of a fuzz run is to catch these
