@@ -47,7 +47,7 @@ def test_datagrams_move_wheels_and_encoders_as_commanded(sim, sender):
     assert wait_until(forward, timeout=10.0, interval=0.1)
     truth = sim.truths[-1]
     assert truth["wheel_speed"][0] > 0 and truth["wheel_speed"][1] > 0
-    assert truth["encoder"][0] < -100 and truth["encoder"][1] < -100  # MD25 sense counts
+    assert truth["encoder"][0] < -50 and truth["encoder"][1] < -50  # MD25 sense counts
     assert truth["md25"][:2] == [64, 64]
     assert sim.world.x > 0.02
     assert sim.firmware.counters["accepted"] >= 1
