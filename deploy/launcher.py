@@ -191,7 +191,7 @@ class _Live:
 def _install_stop(stop: threading.Event) -> None:
     def handler(signum: int, _frame: object) -> None:
         if not stop.is_set():
-            log.info("launch: %s, stopping", signal.Signals(signum).name)
+            log.info("%s, stopping", signal.Signals(signum).name)
         stop.set()
 
     signal.signal(signal.SIGINT, handler)
@@ -258,23 +258,23 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     t_ready: float | None = None
     frames = None
-    log.info("launch: profile %s (%s), %d processes, logs in %s", profile.name, profile.path,
+    log.info("profile %s (%s), %d processes, logs in %s", profile.name, profile.path,
              len(procs), log_dir)
     try:
         if sup.start_all(should_stop=stop.is_set):
             t_ready = time.monotonic()
-            log.info("launch: all %d processes ready in %.1f s", len(procs), t_ready - started)
+            log.info("all %d processes ready in %.1f s", len(procs), t_ready - started)
             if observe:
                 watch.open()
             while not stop.is_set():
                 now = time.monotonic()
                 if args.duration and now - t_ready >= args.duration:
-                    log.info("launch: duration %.1f s reached", args.duration)
+                    log.info("duration %.1f s reached", args.duration)
                     break
                 sup.poll()
                 failed = sup.failed_critical()
                 if failed:
-                    log.error("launch: critical process(es) down for good: %s", failed)
+                    log.error("critical process(es) down for good: %s", failed)
                     rc = 1
                     break
                 if live is not None and collector is not None:
@@ -282,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
                                                     expected, now - t_ready), now)
                 time.sleep(0.05)
     except StartError as exc:
-        log.error("launch: %s", exc)
+        log.error("%s", exc)
         rc = 1
     finally:
         if live is not None:
@@ -294,7 +294,7 @@ def run(args: argparse.Namespace) -> int:
             with contextlib.suppress(Exception):  # a silent bridge leaves the pose counts
                 frames = frames_from_status(watch.status(profile.frames_component))
         codes = sup.stop_all(grace_s=args.grace)
-        log.info("launch: stopped; exit codes %s; restarts %d", codes, sup.restarts)
+        log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
         watch.close()
         if record_file is not None:
             record_file.close()
@@ -314,7 +314,7 @@ def run(args: argparse.Namespace) -> int:
         from components.monitor.plots import make_plots
 
         for path in make_plots(collector.snapshot(), args.plots):
-            log.info("launch: wrote %s", path)
+            log.info("wrote %s", path)
     return rc
 
 

@@ -389,6 +389,21 @@ def fill(text: str, values: Mapping[str, str]) -> str:
         raise ProfileError(f"bad template {text!r}: {exc}") from None
 
 
+def drop_empty(args: list[str]) -> list[str]:
+    """Drop arguments that resolved to ``""``, with the ``--option`` word just before each.
+
+    So ``["--fps", "{fps}"]`` with ``fps = ""`` leaves the process its own default.
+    """
+    out: list[str] = []
+    for a in args:
+        if a == "":
+            if out and out[-1].startswith("-"):
+                out.pop()
+            continue
+        out.append(a)
+    return out
+
+
 @dataclass(frozen=True)
 class ResolvedProcess:
     """A process with its templates filled: what the supervisor runs."""
@@ -412,7 +427,7 @@ def resolve(profile: Profile, values: Mapping[str, str], python: str,
             head: list[str] = [python, "-m", "deploy.run", spec.entry]
         else:
             head = [fill(w, values) for w in spec.command]
-        argv = (*head, *(fill(a, values) for a in spec.args))
+        argv = (*head, *drop_empty([fill(a, values) for a in spec.args]))
         env = {k: fill(v, values) for k, v in spec.env.items()}
         out.append(ResolvedProcess(spec=spec, argv=tuple(argv), env=env,
                                    ready_endpoint=fill(spec.ready_endpoint, values)))
