@@ -210,7 +210,7 @@ class STA(Law):
 class SGNGains(Gains):
     """SGN gain (eq. 3.49): k1 [m/s]. Scaling: k1 L."""
 
-    k1: tuple[float, float] = (0.1, 0.1)
+    k1: tuple[float, float] = (0.3, 0.3)
     SCALE: ClassVar[dict[str, float]] = {"k1": 1.0}
 
 
@@ -332,8 +332,8 @@ class CTA(Law):
 class TWAGains(Gains):
     """TWA gains (eq. 4.33): k1 > k2 > 0 [m/s^2]. Scaling: k1 L, k2 L."""
 
-    k1: tuple[float, float] = (0.3, 0.3)
-    k2: tuple[float, float] = (0.15, 0.15)
+    k1: tuple[float, float] = (0.6, 0.6)
+    k2: tuple[float, float] = (0.3, 0.3)
     SCALE: ClassVar[dict[str, float]] = {"k1": 1.0, "k2": 1.0}
 
 
@@ -359,8 +359,8 @@ class TWA(Law):
 class BERGains(Gains):
     """BER gains (eq. 4.32). Scaling: k1 L^(2/3), k2 L^(1/2)."""
 
-    k1: tuple[float, float] = (3.0, 3.0)
-    k2: tuple[float, float] = (2.5, 2.5)
+    k1: tuple[float, float] = (1.5, 1.5)
+    k2: tuple[float, float] = (1.5, 1.5)
     SCALE: ClassVar[dict[str, float]] = {"k1": 2.0 / 3.0, "k2": 0.5}
 
 
