@@ -91,7 +91,6 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
         "trajectory": args.trajectory, "camera": args.camera,
         "fps": (int(fps) if fps is not None and float(fps).is_integer() else fps),
         "duration": args.duration, "run_dir": str(Path(args.run_dir).resolve()),
-        "root": str(Path(__file__).resolve().parent.parent),
     }
     for item in args.set:
         name, sep, value = item.partition("=")

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
+ROOT = Path(__file__).resolve().parent.parent
+PROFILE_DIR = ROOT / "deploy" / "profiles"
 
 #: Bus topics of DESIGN.md section 3 a process may produce or consume.
 TOPICS = frozenset(
@@ -368,7 +369,7 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
     Vars may refer to other vars (``endpoint = "tcp/127.0.0.1:{port}"``); they are filled
     until nothing changes.
     """
-    values = dict(profile.vars)
+    values = {"root": str(ROOT), "run_dir": str(Path("out").resolve()), **profile.vars}
     values.update({k: str(v) for k, v in overrides.items() if v is not None})
     values.update(derived_vars(values))
     for _ in range(10):
