@@ -1,0 +1,105 @@
+"""Simulator (eq. 3.11, 4.5/4.10): closed-form plant checks and agreement with the controller."""
+
+import math
+
+import numpy as np
+import pytest
+
+from components.core.laws import make_law
+from components.core.robot import RobotParams
+from components.core.simulate import (
+    DEFAULT_VELOCITY_DISTURBANCE,
+    Disturbance,
+    SimulationError,
+    simulate,
+)
+from components.core.tracking import TrackingController
+from components.core.trajectories import make_trajectory
+
+P = RobotParams()
+
+
+def _still(x, y):
+    return make_trajectory("regulation", bx=x, by=y)
+
+
+def test_constant_wheel_disturbance_drives_straight_exactly():
+    # nu = 0 (zero gain) and p_d' = 0 -> u = 0; both wheels slip forward at 0.5 rad/s
+    dist = Disturbance(offset=(0.5, 0.5))
+    th0 = 0.3
+    res = simulate(make_law("sgn", k1=0.0), _still(0.0, 0.0), 0.01, 2.0,
+                   initial=(0.0, 0.0, th0), disturbance=dist)
+    # v = a1 (0.5 + 0.5) = 0.025 m/s; after the last step t = 2.0 - 0.01 is sampled
+    t = res.t[-1]
+    assert res.p[:, -1] == pytest.approx([0.025 * t * math.cos(th0), 0.025 * t * math.sin(th0)])
+    assert res.theta == pytest.approx(np.full_like(res.t, th0))
+
+
+def test_opposite_wheel_disturbance_spins_about_point_a():
+    dist = Disturbance(offset=(0.5, -0.5))
+    res = simulate(make_law("sgn", k1=0.0), _still(0.0, 0.0), 0.01, 1.0,
+                   initial=(P.h, 0.0, 0.0), disturbance=dist)
+    assert res.theta == pytest.approx(P.a2 * 1.0 * res.t)  # theta' = a2 (0.5 + 0.5)
+    assert res.a == pytest.approx(np.zeros_like(res.a), abs=1e-15)
+
+
+def test_sinusoidal_disturbance_integrated_accurately():
+    # rotation only: theta(t) = theta0 + a2 * int (rho_r - rho_l) in closed form
+    dist = Disturbance(right=((0.4, 3.0, 0.2),), left=((-0.4, 3.0, 0.2),))
+    res = simulate(make_law("sgn", k1=0.0), _still(0.0, 0.0), 0.02, 2.0,
+                   initial=(P.h, 0.0, 0.0), disturbance=dist)
+    expected = P.a2 * 2 * 0.4 / 3.0 * (np.cos(0.2) - np.cos(3.0 * res.t + 0.2))
+    assert res.theta == pytest.approx(expected, abs=1e-12)
+
+
+def test_constant_acceleration_disturbance_relative_degree_2():
+    # V = 0 (zero gains, regulation, no rotation) and w' = 1 rad/s^2 on both wheels
+    dist = Disturbance(offset=(1.0, 1.0))
+    res = simulate(make_law("twa", k1=0.0, k2=0.0), _still(0.0, 0.0), 0.01, 1.0,
+                   initial=(0.0, 0.0, 0.0), disturbance=dist)
+    # x = a1 * (w_r + w_l) integrated = a1 t^2
+    assert res.p[0] == pytest.approx(P.a1 * res.t**2)
+    assert res.wheel_speed[0] == pytest.approx(res.t)
+    assert res.e2 is not None and res.kind == "voltage"
+
+
+def test_disturbance_integrals_match_quadrature():
+    d = DEFAULT_VELOCITY_DISTURBANCE
+    t = np.array([0.3, 5.0])
+    s = 0.25
+    val, i1, i2 = d._parts(0, t, s)
+    grid = np.linspace(0, s, 20001)
+    rho = np.array([d(ti + grid)[0] for ti in t])
+    assert val == pytest.approx(rho[:, -1])
+    assert i1 == pytest.approx(np.trapezoid(rho, grid, axis=1), rel=1e-8)
+    steps = (rho[:, 1:] + rho[:, :-1]) / 2 * np.diff(grid)
+    cum = np.concatenate([np.zeros((2, 1)), np.cumsum(steps, axis=1)], axis=1)
+    assert i2 == pytest.approx(np.trapezoid(cum, grid, axis=1), rel=1e-6)
+    assert d.lipschitz()[0] == pytest.approx(0.4 * 0.5 + 0.15 * 1.3)
+
+
+@pytest.mark.parametrize("name", ["sta", "cta"])
+def test_first_command_equals_the_tracking_controller(name):
+    traj = make_trajectory("circle")
+    res = simulate(make_law(name), traj, 1e-3, 0.01, initial=(-0.7, 0.7, 0.0))
+    ctl = TrackingController(make_law(name), traj)
+    cmd = ctl.update(0.0, 1e-3, [-0.7, 0.7], 0.0, p_dot=[0.0, 0.0], theta_dot=0.0)
+    assert res.control[:, 0] == pytest.approx([cmd.right, cmd.left])
+    # the recorded theta' is the zero dynamics state
+    assert res.theta_dot.shape == res.t.shape
+
+
+def test_sta_converges_on_the_circle_and_records_decimated():
+    res = simulate(make_law("sta"), make_trajectory("circle"), 1e-3, 20.0, record_every=10)
+    assert len(res.t) == 2000
+    assert res.info["e1_max_half"] < 1e-5
+    assert res.info["e2_max_half"] is None
+
+
+def test_bad_arguments_are_rejected():
+    with pytest.raises(SimulationError):
+        simulate(make_law("sta"), _still(0, 0), 0.0, 1.0)
+    with pytest.raises(SimulationError):
+        simulate(make_law("sta"), _still(0, 0), 1e-3, 1.0, record_every=0)
+    with pytest.raises(SimulationError):
+        Disturbance(right=((1.0, -1.0, 0.0),))
