@@ -218,3 +218,38 @@ ready_timeout_s = 30
     assert set(first) == {"t", "key", "msg"} and first["key"].startswith("ddr/ddr1/")
     assert {"xy.png", "outputs.png", "wheels.png", "errors.png"} <= {
         p.name for p in plots.iterdir()}
+
+
+def test_a_crash_is_restarted_and_counted_in_the_summary(tmp_path: Path):
+    marker = tmp_path / "crashed-once"
+    code = braces(
+        "import os, sys, time\n"
+        f"m = {str(marker)!r}\n"
+        "if not os.path.exists(m):\n"
+        "    open(m, 'w').close()\n"
+        "    time.sleep(0.3)\n"
+        "    sys.exit(9)\n"
+        "while True:\n"
+        "    time.sleep(0.1)\n")
+    prof = profile(tmp_path, f"""
+[bus]
+listen = ["tcp/127.0.0.1:{{port}}"]
+[vars]
+robot = "ddr1"
+law = "sta"
+trajectory = "circle"
+[[process]]
+name = "flaky"
+command = ["{sys.executable}", "-c", {code}]
+produces = ["estimate"]
+ready = "started"
+backoff_s = 0.1
+""")
+    summary = tmp_path / "s.json"
+    rc, _, err = finish(launch(str(prof), "--port", str(free_port()), "--duration", "3",
+                               "--run-dir", str(tmp_path / "run"), "--summary", str(summary)))
+    assert rc == 0, err
+    assert "flaky: exited with 9; restart in 0.10 s" in err
+    s = json.loads(summary.read_text())
+    assert s["restarts"] == 1
+    assert s["samples"] == 0 and s["e_max"] is None  # nothing tracked in this run

@@ -1,0 +1,52 @@
+"""multihost: a Python router and client sessions; one launcher per host group, on loopback."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import socket
+import subprocess
+from pathlib import Path
+
+from proc_util import pid_alive
+from support import free_port, wait_until
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_three_host_groups_meet_through_the_router(tmp_path: Path):
+    port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
+    common = ["multihost", "--port", str(port), "--set", f"tuio_port={tuio}",
+              "--set", f"espino_port={espino}"]
+    summary = tmp_path / "summary.json"
+
+    def launch(group: str, *extra: str) -> subprocess.Popen:
+        return subprocess.Popen(
+            [str(ROOT / "deploy" / "launch"), *common, "--host-group", group,
+             "--run-dir", str(tmp_path / group), *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    control = launch("control", "--duration", "12", "--summary", str(summary))
+    others: list[subprocess.Popen] = []
+    outputs: dict[str, str] = {}
+    try:
+        log = tmp_path / "control" / "logs" / "launcher.log"
+        assert wait_until(lambda: log.exists() and "router: ready" in log.read_text(), 60)
+        others = [launch("vision"), launch("emulators")]
+        _, outputs["control"] = control.communicate(timeout=120)
+        assert control.returncode == 0, outputs["control"]
+    finally:
+        for p in [control, *others]:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for name, p in zip(("vision", "emulators"), others, strict=True):
+            _, outputs[name] = p.communicate(timeout=60)
+            assert p.returncode == 0, outputs[name]
+    pids = [int(x) for err in outputs.values() for x in re.findall(r"started pid (\d+)", err)]
+    assert len(pids) == 7
+    assert wait_until(lambda: not any(pid_alive(p) for p in pids), 10)
+    s = json.loads(summary.read_text())
+    assert s["messages"]["sim/truth"] > 100 and s["messages"]["gateway/sent"] > 100
+    assert s["frames"]["received"] > 100  # from the bridge's status, through the router
+    assert s["e_max"] is not None and s["e_max"] < 0.5
