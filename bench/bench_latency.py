@@ -1,0 +1,316 @@
+"""End-to-end latency: camera packet in -> wheel packet out, through the four processes.
+
+    camera (this script) --TUIO/UDP--> ddr-vision-bridge --zenoh--> ddr-estimator --zenoh-->
+    ddr-controller --zenoh--> ddr-gateway --UDP 2 bytes--> sink (this script)
+
+against, in the same run, a chain of four plain UDP forwarder processes between the same two
+sockets (camera -> f1 -> f2 -> f3 -> f4 -> sink). Latency of a frame = arrival of its wheel
+packet at the sink - sending of its camera packet, both on this script's clock.
+
+Frames are matched to wheel packets through the bus: the gateway publishes ``gateway/sent``
+right after each datagram it sends (same order as the datagrams), with the ``seq`` the bridge
+gave the pose; the bridge numbers the poses it publishes 1, 2, ... in arrival order, so the
+frame of seq s is the s-th frame it received (checked: the bridge's ``t_capture`` of seq s
+must lie between the sending of frame s and of frame s + 1 ... within the run).
+
+Usage: ``python bench/bench_latency.py [--seconds S] [--rates 30,500] [--json OUT]``. Prints
+p50/p99/max per path and rate and the ratio to the UDP chain; the goals (p50 < 1 ms and
+p99 < 3 ms at 500 Hz, within 3x the UDP chain) are reported PASS/FAIL; exit status 1 on a
+failed goal only with ``--strict``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from components import bus  # noqa: E402
+from components.core import wire  # noqa: E402
+
+GOAL_P50_MS = 1.0
+GOAL_P99_MS = 3.0
+GOAL_RATIO = 3.0
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def forwarder(in_port: int, out_port: int) -> int:
+    """A plain UDP forwarder: every datagram on ``in_port`` goes on to ``out_port``."""
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", in_port))
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dst = ("127.0.0.1", out_port)
+    while True:
+        data, _ = rx.recvfrom(65535)
+        tx.sendto(data, dst)
+
+
+class Sink:
+    """UDP socket recording the arrival time (time.time_ns) of every datagram."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.arrivals: list[tuple[int, bytes]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, _ = self.sock.recvfrom(2048)
+            except TimeoutError:
+                continue
+            self.arrivals.append((time.time_ns(), data))
+
+    def take(self) -> list[tuple[int, bytes]]:
+        out, self.arrivals = self.arrivals, []
+        return out
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.sock.close()
+
+
+def frame(k: int) -> bytes:
+    """A reacTIVision bundle: marker 0 near the middle of the image, a little motion."""
+    u = 318.0 + 3.0 * math.sin(0.01 * k)
+    obj = wire.TuioObject(1, 0, u / 640.0, 225.0 / 480.0, 0.0)
+    return wire.build_tuio("rtv@127.0.0.1", [obj], k)
+
+
+def send_frames(port: int, rate: float, seconds: float, first: int) -> list[int]:
+    """Send frames first, first + 1, ... at ``rate``; return their send times (ns)."""
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    n = int(rate * seconds)
+    period = 1.0 / rate
+    frames = [frame(first + i) for i in range(n)]
+    sent = []
+    start = time.perf_counter()
+    for i, data in enumerate(frames):
+        target = start + i * period
+        while True:
+            left = target - time.perf_counter()
+            if left <= 0:
+                break
+            time.sleep(left if left > 0.0005 else 0)
+        sent.append(time.time_ns())
+        tx.sendto(data, ("127.0.0.1", port))
+    tx.close()
+    return sent
+
+
+def percentiles(values_ns: list[int]) -> dict[str, float]:
+    v = sorted(values_ns)
+    if not v:
+        return {"n": 0, "p50": math.nan, "p99": math.nan, "max": math.nan}
+
+    def q(p: float) -> float:
+        return v[min(len(v) - 1, round(p * (len(v) - 1)))] / 1e6
+
+    return {"n": len(v), "p50": q(0.5), "p99": q(0.99), "max": v[-1] / 1e6}
+
+
+def start(module: str, *args, logs: Path, name: str) -> subprocess.Popen:
+    log = open(logs / f"{name}.log", "w")  # noqa: SIM115 - lives as long as the process
+    return subprocess.Popen([sys.executable, "-m", module, *map(str, args)], cwd=REPO,
+                            stdout=log, stderr=subprocess.STDOUT)
+
+
+def stop_all(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def run_chain(rate: float, seconds: float, warmup: float, logs: Path) -> dict:
+    sink = Sink()
+    ports = [free_port(socket.SOCK_DGRAM) for _ in range(4)] + [sink.port]
+    procs = [subprocess.Popen([sys.executable, __file__, "--forwarder", str(ports[i]),
+                               str(ports[i + 1])], cwd=REPO) for i in range(4)]
+    try:
+        # Wait until the chain passes a datagram.
+        deadline = time.monotonic() + 20
+        while not sink.arrivals and time.monotonic() < deadline:
+            send_frames(ports[0], 100, 0.05, 0)
+            time.sleep(0.1)
+        time.sleep(0.2)
+        sink.take()
+        sent = send_frames(ports[0], rate, seconds + warmup, 0)
+        time.sleep(0.5)
+        got = sink.take()
+    finally:
+        stop_all(procs)
+        sink.close()
+    skip = int(rate * warmup)
+    lat = [t - s for (t, _), s in zip(got, sent, strict=False)][skip:]
+    out = percentiles(lat)
+    out["lost"] = len(sent) - len(got)
+    return out
+
+
+class Stack:
+    """The four processes on a private bus, a camera socket in and a sink out."""
+
+    def __init__(self, logs: Path) -> None:
+        self.sink = Sink()
+        self.cam_port = free_port(socket.SOCK_DGRAM)
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        self.node = bus.Node("bench", bus.BusOptions(listen=(ep,)))
+        args = ["--connect", ep, "--listen", "tcp/127.0.0.1:0", "--log-level", "WARNING"]
+        self.procs = [
+            start("components.vision_bridge.main", *args, "--udp-port", self.cam_port,
+                  logs=logs, name="vision_bridge"),
+            start("components.estimator.main", *args, logs=logs, name="estimator"),
+            start("components.controller.main", *args, "--trajectory", "regulation",
+                  "--goal", "0.1,0.0", "--stale-ms", "1000", logs=logs, name="controller"),
+            start("components.gateway.main", *args, "--espino", f"127.0.0.1:{self.sink.port}",
+                  "--watchdog-ms", "1000", logs=logs, name="gateway"),
+        ]
+        self.sent_q = self.node.inbox(bus.GATEWAY_SENT, maxsize=100000)
+        if not bus.wait_alive(self.node, ["vision_bridge", "estimator", "controller",
+                                          "gateway"], 30.0):
+            self.close()
+            raise RuntimeError("the stack did not come up (see the logs)")
+        self.frames_sent: list[int] = []   # send time of bridge seq s at index s - 1
+
+    def _sent(self) -> list[dict]:
+        out = []
+        while True:
+            try:
+                out.append(self.sent_q.get_nowait()[1])
+            except queue.Empty:
+                return out
+
+    def warm(self) -> None:
+        """Send frames until commands come out of the gateway."""
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            self.frames_sent += send_frames(self.cam_port, 100, 0.05,
+                                            len(self.frames_sent) + 1)
+            time.sleep(0.05)
+            if any(not m["stopped"] for m in self._sent()):
+                return
+        raise RuntimeError("no command came through the stack")
+
+    def measure(self, rate: float, seconds: float, warmup: float) -> dict:
+        time.sleep(0.5)
+        self._sent()
+        self.sink.take()
+        first = len(self.frames_sent) + 1
+        sent = send_frames(self.cam_port, rate, seconds + warmup, first)
+        self.frames_sent += sent
+        time.sleep(1.0)
+        msgs = self._sent()
+        arrivals = self.sink.take()
+        # k-th datagram at the sink <-> k-th gateway/sent (same order); align on the tail
+        n = min(len(msgs), len(arrivals))
+        msgs, arrivals = msgs[len(msgs) - n:], arrivals[len(arrivals) - n:]
+        lat, bad = [], 0
+        skip_before = first + int(rate * warmup)
+        for m, (t_arr, data) in zip(msgs, arrivals, strict=True):
+            if bytes(m["bytes"]) != data:
+                bad += 1
+                continue
+            if m["stopped"] or m["seq"] < skip_before:
+                continue
+            t_send = self.frames_sent[m["seq"] - 1]
+            if not t_send <= m["t_capture"] <= t_arr:
+                bad += 1
+                continue
+            lat.append(t_arr - t_send)
+        out = percentiles(lat)
+        out["lost"] = int(rate * seconds) - len(lat)
+        out["mismatched"] = bad
+        return out
+
+    def close(self) -> None:
+        stop_all(self.procs)
+        self.node.close()
+        self.sink.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seconds", type=float, default=10.0, help="measured seconds per rate")
+    p.add_argument("--warmup", type=float, default=1.0, help="seconds dropped at each start")
+    p.add_argument("--rates", default="30,500", help="frame rates, Hz (default 30,500)")
+    p.add_argument("--json", metavar="OUT", help="write the figures as JSON")
+    p.add_argument("--logs", default=str(REPO / "out" / "bench"), help="process logs directory")
+    p.add_argument("--strict", action="store_true", help="exit 1 if a goal is missed")
+    p.add_argument("--forwarder", nargs=2, type=int, metavar=("IN", "OUT"),
+                   help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.forwarder:
+        return forwarder(*args.forwarder)
+    rates = [float(r) for r in args.rates.split(",")]
+    logs = Path(args.logs)
+    logs.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict] = {}
+    stack = Stack(logs)
+    try:
+        stack.warm()
+        for rate in rates:
+            results[f"udp_chain@{rate:g}"] = run_chain(rate, args.seconds, args.warmup, logs)
+            results[f"stack@{rate:g}"] = stack.measure(rate, args.seconds, args.warmup)
+    finally:
+        stack.close()
+
+    print(f"{'path':<22}{'rate':>7}{'n':>7}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
+          f"{'lost':>6}")
+    for key, r in results.items():
+        path, rate = key.split("@")
+        label = "UDP chain (4 procs)" if path == "udp_chain" else "DDR stack (4 procs)"
+        print(f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
+              f"{r['max']:>9.3f}{r['lost']:>6}")
+    ok = True
+    for rate in rates:
+        s, c = results[f"stack@{rate:g}"], results[f"udp_chain@{rate:g}"]
+        ratio50, ratio99 = s["p50"] / c["p50"], s["p99"] / c["p99"]
+        results[f"ratio@{rate:g}"] = {"p50": ratio50, "p99": ratio99}
+        print(f"ratio stack / UDP chain at {rate:g} Hz: p50 {ratio50:.2f}x, p99 {ratio99:.2f}x")
+    if 500.0 in rates:
+        s = results["stack@500"]
+        ratio = results["ratio@500"]["p50"]
+        goals = [(f"p50 {s['p50']:.3f} ms < {GOAL_P50_MS} ms at 500 Hz", s["p50"] < GOAL_P50_MS),
+                 (f"p99 {s['p99']:.3f} ms < {GOAL_P99_MS} ms at 500 Hz", s["p99"] < GOAL_P99_MS),
+                 (f"p50 ratio {ratio:.2f}x <= {GOAL_RATIO}x the UDP chain", ratio <= GOAL_RATIO)]
+        for text, passed in goals:
+            print(f"{'PASS' if passed else 'FAIL'}  {text}")
+            ok &= passed
+        results["goals_met"] = ok
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2))
+    return 0 if ok or not args.strict else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
