@@ -31,8 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--physics-hz", type=float, default=1000.0)
     ap.add_argument("--truth-hz", type=float, default=200.0)
     ap.add_argument("--spin-us", type=float, default=300.0)
-    ap.add_argument("--switch-interval-ms", type=float, default=0.5,
-                    help="sys.setswitchinterval (ddr-firmware-sim sets 0.5 ms)")
+    ap.add_argument("--switch-interval-ms", type=float, default=5.0,
+                    help="sys.setswitchinterval in ms (Python's default 5)")
     ap.add_argument("--no-bus", action="store_true", help="physics + UDP only, no zenoh")
     args = ap.parse_args(argv)
     sys.setswitchinterval(args.switch_interval_ms * 1e-3)
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from firmware_sim.main import FirmwareSim
 
     cfg = SimConfig(physics_hz=args.physics_hz, truth_hz=args.truth_hz,
-                    espino=EspinoConfig(udp_port=0))
+                    spin_us=args.spin_us, espino=EspinoConfig(udp_port=0))
     node = None
     publish = None
     received = [0]
@@ -54,7 +54,6 @@ def main(argv: list[str] | None = None) -> int:
         sub.subscribe(TRUTH, lambda msg: received.__setitem__(0, received[0] + 1))
         publish = node.publisher(TRUTH).put
     sim = FirmwareSim(cfg, publish)
-    sim.runner.spin_s = args.spin_us * 1e-6
     stop = threading.Event()
 
     def gateway() -> None:

@@ -57,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: count and drop them)")
     p.add_argument("--physics-hz", type=float, help="physics step rate (default 1000)")
     p.add_argument("--truth-hz", type=float, help="sim/truth publish rate (default 200)")
+    p.add_argument("--spin-us", type=float,
+                   help="yield-poll this long before each step deadline (default 300; 0 = sleep)")
     p.add_argument("--i2c-hz", type=float, help="I2C clock (default 100000)")
     p.add_argument("--x", type=float, help="initial x of point a, m (default 0)")
     p.add_argument("--y", type=float, help="initial y of point a, m (default 0)")
@@ -111,6 +113,7 @@ def build_config(args: argparse.Namespace) -> SimConfig:
     put("espino", "i2c_hz", args.i2c_hz)
     put(None, "physics_hz", args.physics_hz)
     put(None, "truth_hz", args.truth_hz)
+    put(None, "spin_us", args.spin_us)
     put(None, "x", args.x)
     put(None, "y", args.y)
     put(None, "theta", args.theta)
@@ -134,7 +137,8 @@ class FirmwareSim:
                                        config.espino.compat, self.world.lock)
         self.firmware.setup(config.md25)
         self.server = EspinoServer(self.firmware, config.espino.host, config.espino.udp_port)
-        self.runner = RealTimeRunner(self.world, publish, config.truth_hz)
+        self.runner = RealTimeRunner(self.world, publish, config.truth_hz,
+                                     spin_s=config.spin_us * 1e-6)
 
     def start(self) -> FirmwareSim:
         self.runner.start()
