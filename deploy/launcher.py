@@ -24,7 +24,6 @@ options or a bad profile.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import logging
 import signal
@@ -123,10 +122,13 @@ class BusWatch:
             return
         from components import bus  # zenoh only when a bus is needed
 
-        options = bus.BusOptions(robot=self.robot, mode=self.mode, listen=self.listen,
-                                 connect=self.connect, zenoh_config=self.zenoh_config)
-        self.node = bus.Node("launcher", options, {"listen": list(self.listen),
-                                                   "connect": list(self.connect)})
+        try:
+            options = bus.BusOptions(robot=self.robot, mode=self.mode, listen=self.listen,
+                                     connect=self.connect, zenoh_config=self.zenoh_config)
+            self.node = bus.Node("launcher", options, {"listen": list(self.listen),
+                                                       "connect": list(self.connect)})
+        except bus.BusError as exc:
+            raise StartError(f"the launcher's bus session: {exc}") from None
         self.node.watch_alive(self._on_alive)
         if self.collector is not None:
             self.node.subscribe_raw(f"ddr/{self.robot}/**", self.collector.on_raw)
@@ -287,16 +289,20 @@ def run(args: argparse.Namespace) -> int:
         if live is not None:
             live.end()
         elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
-        if args.summary and watch.node is not None:
-            from components.monitor.summary import frames_from_status
+        try:
+            if args.summary and watch.node is not None:
+                from components.monitor.summary import frames_from_status
 
-            with contextlib.suppress(Exception):  # a silent bridge leaves the pose counts
-                frames = frames_from_status(watch.status(profile.frames_component))
-        codes = sup.stop_all(grace_s=args.grace)
-        log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
-        watch.close()
-        if record_file is not None:
-            record_file.close()
+                try:
+                    frames = frames_from_status(watch.status(profile.frames_component))
+                except (ValueError, RuntimeError) as exc:  # then the pose counts are used
+                    log.warning("no status from %s: %s", profile.frames_component, exc)
+        finally:
+            codes = sup.stop_all(grace_s=args.grace)
+            log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
+            watch.close()
+            if record_file is not None:
+                record_file.close()
     if collector is not None and args.summary:
         from components.monitor.summary import summarize
 

@@ -369,7 +369,8 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
     Vars may refer to other vars (``endpoint = "tcp/127.0.0.1:{port}"``); they are filled
     until nothing changes.
     """
-    values = {"root": str(ROOT), "run_dir": str(Path("out").resolve()), **profile.vars}
+    values = {"robot": "ddr1", "root": str(ROOT), "run_dir": str(Path("out").resolve()),
+              **profile.vars}
     values.update({k: str(v) for k, v in overrides.items() if v is not None})
     values.update(derived_vars(values))
     for _ in range(10):

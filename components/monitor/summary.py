@@ -6,7 +6,8 @@ Tracking error (``e_rms``, ``e_max``, metres): the distance between point p and 
 at its midpoint. Each position sample (``sim/truth`` ``p`` when there is truth, else the
 ``estimate`` ``p``) at time ``t`` is compared with ``p_d`` linearly interpolated at the same
 ``t`` between the reference messages around it; samples outside the reference span are not
-used. ``samples`` is how many position samples entered the error.
+used. ``samples`` is how many position samples entered the error; ``tracked_s`` is the span of
+the reference in seconds (shorter than the run when the controller stopped tracking).
 
 Latency (``latency_ms``): ``gateway/sent`` ``t - t_capture`` of every packet that carried a
 command (``stopped`` false), in milliseconds; percentiles are numpy's linear interpolation.
@@ -31,7 +32,9 @@ def _times_points(msgs: list[Mapping[str, Any]], field: str) -> tuple[np.ndarray
 
 def tracking_error(references: list[Mapping[str, Any]],
                    positions: list[Mapping[str, Any]]) -> dict[str, Any]:
-    """``{"samples", "e_rms", "e_max"}`` of ``positions[i]["p"]`` against the reference.
+    """``{"samples", "e_rms", "e_max", "tracked_s"}`` of ``positions[i]["p"]`` vs the reference.
+
+    ``tracked_s`` is the span of the reference messages in seconds.
 
     Parameters
     ----------
@@ -40,10 +43,11 @@ def tracking_error(references: list[Mapping[str, Any]],
     positions : list of dict
         Messages with ``t`` (ns) and ``p`` [x, y] (m): ``sim/truth`` or ``estimate``.
     """
-    empty = {"samples": 0, "e_rms": None, "e_max": None}
+    empty: dict[str, Any] = {"samples": 0, "e_rms": None, "e_max": None, "tracked_s": 0.0}
     if len(references) < 2 or not positions:
         return empty
     tr, pd = _times_points(references, "p_d")
+    empty["tracked_s"] = float(tr[-1] - tr[0]) / 1e9
     tp, p = _times_points(positions, "p")
     t_half = tr[0] + (tr[-1] - tr[0]) // 2
     use = (tp >= t_half) & (tp <= tr[-1])
@@ -53,7 +57,7 @@ def tracking_error(references: list[Mapping[str, Any]],
     ref = np.column_stack([np.interp(tq, tr.astype(float), pd[:, i]) for i in range(2)])
     err = np.hypot(*(p[use] - ref).T)
     return {"samples": int(err.size), "e_rms": float(np.sqrt(np.mean(err**2))),
-            "e_max": float(err.max())}
+            "e_max": float(err.max()), "tracked_s": empty["tracked_s"]}
 
 
 def latency_ms(sent: list[Mapping[str, Any]]) -> dict[str, float | None]:
@@ -116,6 +120,7 @@ def summarize(messages: Iterable[Message], *, law: str, trajectory: str, duratio
         "e_rms": err["e_rms"],
         "e_max": err["e_max"],
         "error_source": source,
+        "tracked_s": err["tracked_s"],
         "latency_ms": latency_ms(by_topic.get("gateway/sent", [])),
         "frames": dict(frames) if frames is not None
         else frames_from_poses(by_topic.get("vision/pose", [])),

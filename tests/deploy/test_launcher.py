@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -253,3 +254,25 @@ backoff_s = 0.1
     s = json.loads(summary.read_text())
     assert s["restarts"] == 1
     assert s["samples"] == 0 and s["e_max"] is None  # nothing tracked in this run
+
+
+def test_a_taken_port_is_a_clear_start_error(tmp_path: Path):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        prof = profile(tmp_path, f"""
+[bus]
+listen = ["tcp/127.0.0.1:{{port}}"]
+[[process]]
+name = "sleeper"
+command = ["{sys.executable}", "-c", "import time; time.sleep(600)"]
+""")
+        rc, _, err = finish(launch(str(prof), "--port", str(port), "--run-dir",
+                                   str(tmp_path / "run")))
+    assert rc == 1
+    assert "the launcher's bus session: cannot open zenoh session" in err
+    pids = [int(p) for p in re.findall(r"started pid (\d+)", err)]
+    assert pids and wait_until(lambda: not any(pid_alive(p) for p in pids), 5)

@@ -42,6 +42,7 @@ def test_error_over_the_second_half_against_the_interpolated_reference():
     assert s["e_rms"] == pytest.approx(0.0075, abs=1e-9)
     assert s["e_max"] == pytest.approx(0.01, abs=1e-9)
     assert s["error_source"] == "sim/truth"
+    assert s["tracked_s"] == pytest.approx(40.0)
     assert (s["law"], s["trajectory"], s["duration"], s["restarts"]) == ("sta", "line", 40.0, 1)
     json.dumps(s)  # serialisable as is
 
@@ -58,7 +59,7 @@ def test_without_truth_the_estimate_is_used():
 
 def test_no_reference_gives_no_error():
     assert tracking_error([], [truth(1, 0, 0)[1]]) == {"samples": 0, "e_rms": None,
-                                                       "e_max": None}
+                                                       "e_max": None, "tracked_s": 0.0}
 
 
 def test_latency_percentiles_skip_stop_packets():
