@@ -85,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  physics step rate    {st['step_rate_hz']:8.1f} Hz  ({st['steps']} steps)")
     print(f"  late steps           {st['late']:8d}     ({100 * st['late_fraction']:.2f} %), "
           f"overruns {st['overruns']}, worst {st['max_late_ms']:.2f} ms")
+    print(f"  late by > 5 ms       {st['late_5ms']:8d}     "
+          f"({100 * st['late_5ms'] / max(1, st['steps']):.2f} %)")
     print(f"  truth published      {st['truth_published'] / st['elapsed_s']:8.1f} Hz"
           + ("" if args.no_bus else f"  (received {received[0] / st['elapsed_s']:.1f} Hz)"))
     print(f"  CPU physics thread   {100 * st['cpu_fraction']:8.1f} %   "

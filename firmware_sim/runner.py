@@ -37,6 +37,7 @@ class RealTimeRunner:
         self.spin_s = spin_s  # sleep until deadline - spin_s, then poll (less jitter, more CPU)
         self.steps = 0
         self.late = 0
+        self.late_5ms = 0  # steps that finished more than 5 ms after their slot
         self.overruns = 0
         self.truth_published = 0
         self.truth_errors = 0
@@ -60,6 +61,7 @@ class RealTimeRunner:
         return {
             "steps": self.steps, "late": self.late, "overruns": self.overruns,
             "late_fraction": self.late / self.steps if self.steps else 0.0,
+            "late_5ms": self.late_5ms,
             "max_late_ms": 1e3 * self.max_late_s, "step_rate_hz": rate,
             "truth_published": self.truth_published, "truth_errors": self.truth_errors,
             "cpu_s": self.cpu_s, "elapsed_s": self.elapsed_s,
@@ -91,6 +93,8 @@ class RealTimeRunner:
             lateness = done - (deadline + dt)
             if lateness > 0:
                 self.late += 1
+                if lateness > 0.005:
+                    self.late_5ms += 1
                 self.max_late_s = max(self.max_late_s, lateness)
             deadline += dt
             if done - deadline > self.max_lag_s:
