@@ -1,0 +1,108 @@
+"""The whole emulated stack under the secure profile: the loop runs through the TLS router, and
+a component with a valid certificate of another identity cannot drive the robot."""
+
+from __future__ import annotations
+
+import importlib.util
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import msgpack
+import pytest
+from support import free_port, wait_until
+
+from components import bus
+
+REPO = Path(__file__).resolve().parents[2]
+COMPONENTS = ("gateway", "estimator", "controller", "vision_bridge", "firmware_sim", "camera_sim")
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+if importlib.util.find_spec("firmware_sim.camera_main") is None:
+    pytestmark.append(pytest.mark.skip(reason="firmware_sim.camera_main is missing"))
+
+
+def _cmd(seq: int, w: float) -> dict:
+    now = time.time_ns()
+    return dict(
+        seq=seq,
+        t_capture=now,
+        t=now,
+        kind="velocity",
+        right=w,
+        left=w,
+        law="sta",
+        e1=[0.0, 0.0],
+        e2=None,
+    )
+
+
+def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
+    d, _ = certs
+    port = free_port()
+    ep = f"tls/localhost:{port}"
+    sets = [
+        f"--set=certs={d}",
+        f"--set=tuio_port={free_port(socket.SOCK_DGRAM)}",
+        f"--set=espino_port={free_port(socket.SOCK_DGRAM)}",
+    ]
+    log = open(tmp_path / "launch.log", "w")  # noqa: SIM115 - closed below
+    launch = subprocess.Popen(
+        [
+            str(REPO / "deploy" / "launch"),
+            "secure",
+            "--port",
+            str(port),
+            "--run-dir",
+            str(tmp_path),
+            *sets,
+        ],
+        cwd=REPO,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    sent: list[dict] = []
+
+    def on_sent(_key: str, payload: bytes, _t: int) -> None:
+        sent.append(msgpack.unpackb(payload, raw=False))
+
+    try:
+        opts = bus.BusOptions(
+            mode="client", connect=(ep,), zenoh_config=str(d / "zenoh" / "monitor.json5")
+        )
+        with bus.Node("monitor", opts) as mon:
+            mon.subscribe_raw("ddr/ddr1/gateway/sent", on_sent)
+            assert bus.wait_alive(mon, COMPONENTS, timeout=90.0), mon.alive()
+            # The loop runs: the controller's commands reach the gateway through the router.
+            assert wait_until(lambda: any(not m["stopped"] for m in sent), timeout=60.0)
+            attacker = bus.BusOptions(
+                mode="client", connect=(ep,), zenoh_config=str(d / "zenoh" / "camera_sim.json5")
+            )
+            with bus.Node("camera_sim", attacker) as cam:
+                pub = cam.publisher(bus.CMD_WHEELS)
+                end = time.monotonic() + 2.0
+                while time.monotonic() < end:
+                    pub.put(_cmd(987_654, -5.0))
+                    time.sleep(0.05)
+            time.sleep(0.5)
+            status = bus.query_status(mon, "gateway", timeout=3.0)
+    finally:
+        launch.send_signal(signal.SIGTERM)
+        try:
+            launch.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            launch.kill()
+            launch.wait()
+        log.close()
+    moving = [m for m in sent if not m["stopped"]]
+    forged = [m for m in sent if m["seq"] == 987_654]
+    print(
+        f"\nsecure stack: {len(moving)} commanded packets from the controller, "
+        f"{len(forged)} from the attacker; gateway counters "
+        f"{status and status['counters']}"
+    )
+    assert moving
+    assert forged == []
+    assert launch.returncode == 0, (tmp_path / "launch.log").read_text()[-3000:]
