@@ -62,7 +62,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--camera", choices=("realistic", "ideal"), help="camera emulator model")
     p.add_argument("--fps", type=float, help="camera frame rate")
     p.add_argument("--set", action="append", default=[], metavar="VAR=VALUE",
-                   help="set any profile variable (repeatable), e.g. --set espino=10.0.0.7:8888")
+                   help="set any profile variable (repeatable), e.g. --set espino_host=10.0.0.7")
     p.add_argument("--host-group", help="start only this machine's processes (multihost)")
     p.add_argument("--summary", metavar="FILE.json", help="write the run summary here")
     p.add_argument("--plots", metavar="DIR", help="write the run's plots (PNG) here")

@@ -59,3 +59,12 @@ def test_relative_degree_two_law_runs_with_regulation_off(tmp_path: Path, law: s
     assert "--regulation off" in log.splitlines()[0]
     assert s["messages"]["cmd/wheels"] > 100
     assert s["e_max"] is not None
+
+
+def test_ideal_camera_runs_at_its_preset_rate(tmp_path: Path):
+    s, _ = run_sim(tmp_path, "--camera", "ideal", duration=6.0)
+    log = (tmp_path / "run" / "logs" / "camera-sim.log").read_text()
+    assert "--preset ideal" in log.splitlines()[0] and "--fps" not in log.splitlines()[0]
+    # The ideal preset's 200 fps: well over the realistic camera's 30 fps x 6 s = 180 frames
+    # (a loose bound, the machine is shared).
+    assert s["frames"]["received"] > 400
