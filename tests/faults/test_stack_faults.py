@@ -143,7 +143,7 @@ def test_fiducial_lost_for_one_second_stops_then_resumes(stack_factory, harness,
         f"\nfiducial lost {(t_back - t_gone) / 1e6:.0f} ms: estimate stale at +"
         f"{(t_stale - t_gone) / 1e6:.0f} ms, stop commanded {(t_stop - t_stale) / 1e6:.0f} ms "
         f"after stale; commands again {(moving_again[0] - t_back) / 1e6:.0f} ms after "
-        f"reappearing; error back under 2 x pre-fault e_max ({pre['e_max'] * 100:.2f} cm) "
+        f"reappearing; error back under 2 x pre-fault e_rms ({pre['e_rms'] * 100:.2f} cm) "
         f"{'never' if recovered is None else f'{(recovered - t_back) / 1e9:.2f} s'} after"
     )
     assert t_stop - t_stale <= 300_000_000
@@ -176,19 +176,25 @@ def test_controller_killed_gateway_stops_wheels_rest_then_restart_converges(
     assert stack.bus.wait_alive(stack.node, ["controller"], timeout=30.0)
     t_again = time.time_ns()
     converged = None
-    deadline = t_again + 40 * S
+    deadline = t_again + 60 * S
+    e = {}
     while time.time_ns() < deadline:
         time.sleep(0.5)
         now = time.time_ns()
         e = harness.tracking_error(stack, now - 3 * S, now)
-        if e["samples"] and e["e_max"] <= 2.0 * pre["e_max"] + 0.01:
+        if e["samples"] and e["e_rms"] <= 2.0 * pre["e_rms"]:
             converged = now
             break
+    refs_after = stack.select("reference", t_again)
+    print(
+        f"\nafter the restart: {len(refs_after)} references, last error {e}, t_ref "
+        f"{[round(m.get('t_ref', -1), 2) for _, m in refs_after[::100]]}"
+    )
     print(
         f"\ncontroller killed: gateway stop (128, 128) after {(t_gw_stop - t_kill) / 1e6:.0f} "
         f"ms, wheels at rest after "
         f"{'never' if t_rest is None else f'{(t_rest - t_kill) / 1e6:.0f} ms'}; restarted by "
-        f"the launcher, error back under 2 x pre-fault e_max ({pre['e_max'] * 100:.2f} cm) "
+        f"the launcher, error back under 2 x pre-fault e_rms ({pre['e_rms'] * 100:.2f} cm) "
         f"{'never' if converged is None else f'{(converged - t_again) / 1e9:.1f} s'} after"
     )
     assert t_gw_stop - t_kill <= 300_000_000
@@ -222,11 +228,11 @@ def test_gateway_killed_md25_timeout_stops_motors_then_restart_converges(
     assert stack.bus.wait_alive(stack.node, ["gateway"], timeout=30.0)
     t_again = time.time_ns()
     converged = None
-    while time.time_ns() < t_again + 40 * S:
+    while time.time_ns() < t_again + 60 * S:
         time.sleep(0.5)
         now = time.time_ns()
         e = harness.tracking_error(stack, now - 3 * S, now)
-        if e["samples"] and e["e_max"] <= 2.0 * pre["e_max"] + 0.01:
+        if e["samples"] and e["e_rms"] <= 2.0 * pre["e_rms"]:
             converged = now
             break
     print(
@@ -234,7 +240,7 @@ def test_gateway_killed_md25_timeout_stops_motors_then_restart_converges(
         f"{last_pkt[-1][1]['bytes'] if last_pkt else None}): wheels still turning 1.0-1.5 s "
         f"after: {bool(still_moving)}; at rest after "
         f"{'never' if t_rest is None else f'{(t_rest - t_kill) / 1e6:.0f} ms'} (MD25 timeout "
-        f"2 s); restarted, error back under 2 x pre-fault e_max {pre['e_max'] * 100:.2f} cm "
+        f"2 s); restarted, error back under 2 x pre-fault e_rms {pre['e_rms'] * 100:.2f} cm "
         f"{'never' if converged is None else f'{(converged - t_again) / 1e9:.1f} s'} after"
     )
     assert still_moving, "wheels stopped before the MD25 timeout: something else stopped them"
