@@ -143,7 +143,7 @@ def test_fiducial_lost_for_one_second_stops_then_resumes(stack_factory, harness,
         f"\nfiducial lost {(t_back - t_gone) / 1e6:.0f} ms: estimate stale at +"
         f"{(t_stale - t_gone) / 1e6:.0f} ms, stop commanded {(t_stop - t_stale) / 1e6:.0f} ms "
         f"after stale; commands again {(moving_again[0] - t_back) / 1e6:.0f} ms after "
-        f"reappearing; error back under 2 x pre-fault e_rms ({pre['e_rms'] * 100:.2f} cm) "
+        f"reappearing; error back under 2 x pre-fault e_max + 1 cm ({pre['e_max'] * 100:.2f} cm) "
         f"{'never' if recovered is None else f'{(recovered - t_back) / 1e9:.2f} s'} after"
     )
     assert t_stop - t_stale <= 300_000_000
