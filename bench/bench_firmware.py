@@ -31,8 +31,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--physics-hz", type=float, default=1000.0)
     ap.add_argument("--truth-hz", type=float, default=200.0)
     ap.add_argument("--spin-us", type=float, default=300.0)
-    ap.add_argument("--switch-interval-ms", type=float, default=5.0,
-                    help="sys.setswitchinterval in ms (Python's default 5)")
+    ap.add_argument(
+        "--switch-interval-ms",
+        type=float,
+        default=5.0,
+        help="sys.setswitchinterval in ms (Python's default 5)",
+    )
     ap.add_argument("--no-bus", action="store_true", help="physics + UDP only, no zenoh")
     args = ap.parse_args(argv)
     sys.setswitchinterval(args.switch_interval_ms * 1e-3)
@@ -40,8 +44,12 @@ def main(argv: list[str] | None = None) -> int:
     from firmware_sim.config import EspinoConfig, SimConfig
     from firmware_sim.main import FirmwareSim
 
-    cfg = SimConfig(physics_hz=args.physics_hz, truth_hz=args.truth_hz,
-                    spin_us=args.spin_us, espino=EspinoConfig(udp_port=0))
+    cfg = SimConfig(
+        physics_hz=args.physics_hz,
+        truth_hz=args.truth_hz,
+        spin_us=args.spin_us,
+        espino=EspinoConfig(udp_port=0),
+    )
     node = None
     publish = None
     received = [0]
@@ -79,18 +87,28 @@ def main(argv: list[str] | None = None) -> int:
         time.sleep(0.2)
         sub.close()
         node.close()
-    print(f"bench_firmware: {args.seconds:.0f} s at {args.physics_hz:.0f} Hz target, "
-          f"truth {args.truth_hz:.0f} Hz ({'no bus' if args.no_bus else 'zenoh loopback'}), "
-          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print(
+        f"bench_firmware: {args.seconds:.0f} s at {args.physics_hz:.0f} Hz target, "
+        f"truth {args.truth_hz:.0f} Hz ({'no bus' if args.no_bus else 'zenoh loopback'}), "
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs"
+    )
     print(f"  physics step rate    {st['step_rate_hz']:8.1f} Hz  ({st['steps']} steps)")
-    print(f"  late steps           {st['late']:8d}     ({100 * st['late_fraction']:.2f} %), "
-          f"overruns {st['overruns']}, worst {st['max_late_ms']:.2f} ms")
-    print(f"  late by > 5 ms       {st['late_5ms']:8d}     "
-          f"({100 * st['late_5ms'] / max(1, st['steps']):.2f} %)")
-    print(f"  truth published      {st['truth_published'] / st['elapsed_s']:8.1f} Hz"
-          + ("" if args.no_bus else f"  (received {received[0] / st['elapsed_s']:.1f} Hz)"))
-    print(f"  CPU physics thread   {100 * st['cpu_fraction']:8.1f} %   "
-          f"process {100 * proc_cpu / st['elapsed_s']:.1f} % of one core")
+    print(
+        f"  late steps           {st['late']:8d}     ({100 * st['late_fraction']:.2f} %), "
+        f"overruns {st['overruns']}, worst {st['max_late_ms']:.2f} ms"
+    )
+    print(
+        f"  late by > 5 ms       {st['late_5ms']:8d}     "
+        f"({100 * st['late_5ms'] / max(1, st['steps']):.2f} %)"
+    )
+    print(
+        f"  truth published      {st['truth_published'] / st['elapsed_s']:8.1f} Hz"
+        + ("" if args.no_bus else f"  (received {received[0] / st['elapsed_s']:.1f} Hz)")
+    )
+    print(
+        f"  CPU physics thread   {100 * st['cpu_fraction']:8.1f} %   "
+        f"process {100 * proc_cpu / st['elapsed_s']:.1f} % of one core"
+    )
     print(f"  datagrams accepted   {sim.firmware.counters['accepted']:8d}")
     goal = st["step_rate_hz"] >= 0.99 * args.physics_hz and st["late_fraction"] < 0.01
     print(f"  goal (>= 99 % of rate, < 1 % late): {'met' if goal else 'NOT met'}")

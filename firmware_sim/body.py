@@ -78,8 +78,10 @@ class World:
         b = cfg.body
         self.r, self.d = b.r, b.d
         self.polarity = b.polarity
-        self.motors = (EMG30(cfg.motor.scaled(cfg.motor_scale[0])),
-                       EMG30(cfg.motor.scaled(cfg.motor_scale[1])))
+        self.motors = (
+            EMG30(cfg.motor.scaled(cfg.motor_scale[0])),
+            EMG30(cfg.motor.scaled(cfg.motor_scale[1])),
+        )
         self.battery = Battery(cfg.battery)
         self.md25 = MD25(cfg.md25)
         self.bus = I2CBus(lambda: self.t, cfg.espino.i2c_hz)
@@ -95,8 +97,10 @@ class World:
         self._m12 = common - yaw
         dist = cfg.disturbance
         self._load = dist.load_torque
-        self._coulomb = (self.motors[0].params.Tc + dist.rolling_resistance[0],
-                         self.motors[1].params.Tc + dist.rolling_resistance[1])
+        self._coulomb = (
+            self.motors[0].params.Tc + dist.rolling_resistance[0],
+            self.motors[1].params.Tc + dist.rolling_resistance[1],
+        )
         self._grip = (1.0 - dist.slip[0], 1.0 - dist.slip[1])
         self.md25.update_encoders(self.encoder_edges())
 
@@ -105,8 +109,10 @@ class World:
         return self.polarity[k] * self.wheel_angle[k]
 
     def encoder_edges(self) -> tuple[int, int]:
-        return (self.motors[0].counts(self.motor_angle(0)),
-                self.motors[1].counts(self.motor_angle(1)))
+        return (
+            self.motors[0].counts(self.motor_angle(0)),
+            self.motors[1].counts(self.motor_angle(1)),
+        )
 
     def point_p(self) -> tuple[float, float]:
         h = self.config.body.h
@@ -129,8 +135,17 @@ class World:
             p1, p2 = m1.params, m2.params
             t_r = pol[0] * p1.Kt * i1 - p1.b * w_r + self._load[0]
             t_l = pol[1] * p2.Kt * i2 - p2.b * w_l + self._load[1]
-            a_r, a_l = accelerations(self._m11, self._m12, self._m22, t_r, t_l, w_r, w_l,
-                                     self._coulomb[0], self._coulomb[1])
+            a_r, a_l = accelerations(
+                self._m11,
+                self._m12,
+                self._m22,
+                t_r,
+                t_l,
+                w_r,
+                w_l,
+                self._coulomb[0],
+                self._coulomb[1],
+            )
             w_r = integrate_speed(w_r, a_r, dt)
             w_l = integrate_speed(w_l, a_l, dt)
             self.w[0], self.w[1] = w_r, w_l

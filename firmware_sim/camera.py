@@ -126,8 +126,7 @@ class CameraModel:
             A = da / TWO_PI / dt
             m = (math.hypot(X, Y) - math.hypot(prev.X, prev.Y)) / dt
             r = (A - prev.A) / dt
-        obs = Observation(t, self.fseq, True, self.session_id, u, v, angle, x_n, y_n,
-                          X, Y, A, m, r)
+        obs = Observation(t, self.fseq, True, self.session_id, u, v, angle, x_n, y_n, X, Y, A, m, r)
         self._prev = obs
         return obs
 
@@ -142,10 +141,21 @@ class CameraModel:
         alive = [("alive", "s")] + ([(obs.session_id, "i")] if obs.visible else [])
         bb.add_content(_msg(*alive))
         if obs.visible:
-            bb.add_content(_msg(
-                ("set", "s"), (obs.session_id, "i"), (self.config.class_id, "i"),
-                (obs.x_n, "f"), (obs.y_n, "f"), (obs.angle, "f"), (obs.X, "f"), (obs.Y, "f"),
-                (obs.A, "f"), (obs.m, "f"), (obs.r, "f")))
+            bb.add_content(
+                _msg(
+                    ("set", "s"),
+                    (obs.session_id, "i"),
+                    (self.config.class_id, "i"),
+                    (obs.x_n, "f"),
+                    (obs.y_n, "f"),
+                    (obs.angle, "f"),
+                    (obs.X, "f"),
+                    (obs.Y, "f"),
+                    (obs.A, "f"),
+                    (obs.m, "f"),
+                    (obs.r, "f"),
+                )
+            )
         bb.add_content(_msg(("fseq", "s"), (obs.fseq, "i")))
         return bb.build().dgram
 
@@ -205,14 +215,24 @@ class CameraRunner:
     frames to (host, m_port). Counters in :attr:`counters`.
     """
 
-    def __init__(self, model: CameraModel, pose_source: Callable[[], tuple | None],
-                 on_frame: Callable[[Observation], None] | None = None) -> None:
+    def __init__(
+        self,
+        model: CameraModel,
+        pose_source: Callable[[], tuple | None],
+        on_frame: Callable[[Observation], None] | None = None,
+    ) -> None:
         self.model = model
         self.pose_source = pose_source
         self.on_frame = on_frame
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.counters: dict[str, int] = {"frames": 0, "tuio_sent": 0, "m_sent": 0,
-                                         "lost_frames": 0, "send_errors": 0, "late_frames": 0}
+        self.counters: dict[str, int] = {
+            "frames": 0,
+            "tuio_sent": 0,
+            "m_sent": 0,
+            "lost_frames": 0,
+            "send_errors": 0,
+            "late_frames": 0,
+        }
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self.run, name="camera", daemon=True)
 

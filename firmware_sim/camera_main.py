@@ -26,8 +26,9 @@ COMPONENT = "camera_sim"
 def build_parser() -> argparse.ArgumentParser:
     from components.bus import add_bus_args
 
-    p = argparse.ArgumentParser(prog="ddr-camera-sim",
-                                description="Emulated LifeCam + reacTIVision (TUIO 1.1 / 'M').")
+    p = argparse.ArgumentParser(
+        prog="ddr-camera-sim", description="Emulated LifeCam + reacTIVision (TUIO 1.1 / 'M')."
+    )
     add_bus_args(p)
     p.add_argument("--config", metavar="FILE", help="TOML file with the camera parameters")
     p.add_argument("--preset", choices=PRESETS, help="realistic (default) or ideal")
@@ -35,8 +36,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", help="destination host (default 127.0.0.1)")
     p.add_argument("--port", type=int, help="TUIO UDP port (default 3333)")
     p.add_argument("--no-tuio", action="store_true", help="do not send TUIO")
-    p.add_argument("--m-frames", action="store_true", default=None,
-                   help="also send the thesis's 14-byte 'M' frames")
+    p.add_argument(
+        "--m-frames",
+        action="store_true",
+        default=None,
+        help="also send the thesis's 14-byte 'M' frames",
+    )
     p.add_argument("--m-port", type=int, help="'M' frame UDP port (default 666)")
     p.add_argument("--m-rotate-rate", type=float, help="fraction of 'M' frames rotated (A.6)")
     p.add_argument("--class-id", type=int, help="fiducial class id (default 0)")
@@ -50,10 +55,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--px-per-m", type=float, help="scale, pixels per metre (default 300)")
     p.add_argument("--h-a", type=float, help="pixel column of the world origin (default 318)")
     p.add_argument("--k-a", type=float, help="pixel row of the world origin (default 225)")
-    p.add_argument("--no-flip-y", action="store_true", default=None,
-                   help="image y along world y (default: image y = -world y)")
-    p.add_argument("--static", type=float, nargs=3, metavar=("X", "Y", "THETA"),
-                   help="film this fixed pose, without the bus")
+    p.add_argument(
+        "--no-flip-y",
+        action="store_true",
+        default=None,
+        help="image y along world y (default: image y = -world y)",
+    )
+    p.add_argument(
+        "--static",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "THETA"),
+        help="film this fixed pose, without the bus",
+    )
     p.add_argument("--duration", type=float, help="stop after S seconds")
     p.add_argument("--log-level", default="INFO")
     return p
@@ -68,11 +82,20 @@ def build_config(args: argparse.Namespace) -> CameraConfig:
     preset = args.preset or data.pop("preset", "realistic")
     data.pop("preset", None)
     cli = {
-        "fps": args.fps, "host": args.host, "port": args.port, "m_port": args.m_port,
-        "m_rotate_rate": args.m_rotate_rate, "class_id": args.class_id,
-        "noise_px": args.noise_px, "noise_rad": args.noise_rad, "quant_px": args.quant_px,
-        "latency_s": args.latency, "loss_rate": args.loss_rate, "loss_burst": args.loss_burst,
-        "seed": args.seed, "m_frames": args.m_frames,
+        "fps": args.fps,
+        "host": args.host,
+        "port": args.port,
+        "m_port": args.m_port,
+        "m_rotate_rate": args.m_rotate_rate,
+        "class_id": args.class_id,
+        "noise_px": args.noise_px,
+        "noise_rad": args.noise_rad,
+        "quant_px": args.quant_px,
+        "latency_s": args.latency,
+        "loss_rate": args.loss_rate,
+        "loss_burst": args.loss_burst,
+        "seed": args.seed,
+        "m_frames": args.m_frames,
     }
     data.update({k: v for k, v in cli.items() if v is not None})
     if args.no_tuio:
@@ -87,8 +110,9 @@ def build_config(args: argparse.Namespace) -> CameraConfig:
     return CameraConfig.from_preset(preset, **data)
 
 
-def run(config: CameraConfig, options, static, duration: float | None,
-        stop: threading.Event) -> int:
+def run(
+    config: CameraConfig, options, static, duration: float | None, stop: threading.Event
+) -> int:
     model = CameraModel(config)
     truth = LatestTruth()
     if options is None or static is not None:
@@ -107,9 +131,16 @@ def run(config: CameraConfig, options, static, duration: float | None,
         cam = CameraRunner(model, truth.get)
         node.add_status(lambda: {"camera": dict(cam.counters), "truth_updates": truth.updates})
         cam.start()
-        log.info("camera %s: %.0f fps, TUIO %s -> %s:%d, 'M' %s -> %d", config.preset,
-                 config.fps, "on" if config.tuio else "off", config.host, config.port,
-                 "on" if config.m_frames else "off", config.m_port)
+        log.info(
+            "camera %s: %.0f fps, TUIO %s -> %s:%d, 'M' %s -> %d",
+            config.preset,
+            config.fps,
+            "on" if config.tuio else "off",
+            config.host,
+            config.port,
+            "on" if config.m_frames else "off",
+            config.m_port,
+        )
         try:
             stop.wait(duration)
         finally:
@@ -120,8 +151,9 @@ def run(config: CameraConfig, options, static, duration: float | None,
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level.upper(),
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
     from components.bus import BusError, BusOptions
 
     try:

@@ -126,8 +126,9 @@ class BatteryParams:
         for name in ("r_internal", "logic_current"):
             _non_negative(f"BatteryParams.{name}", getattr(self, name))
         if not (0.0 <= self.state_of_charge <= 1.0):
-            raise ConfigError(f"BatteryParams.state_of_charge must be in [0, 1], got "
-                              f"{self.state_of_charge!r}")
+            raise ConfigError(
+                f"BatteryParams.state_of_charge must be in [0, 1], got {self.state_of_charge!r}"
+            )
         if not isinstance(self.sag, bool):
             raise ConfigError(f"BatteryParams.sag must be a bool, got {self.sag!r}")
 
@@ -247,11 +248,15 @@ class SimConfig:
         _positive("SimConfig.truth_hz", self.truth_hz)
         _non_negative("SimConfig.spin_us", self.spin_us)
         if self.spin_us >= 1e6 / self.physics_hz:
-            raise ConfigError(f"SimConfig.spin_us ({self.spin_us}) must be below one step "
-                              f"({1e6 / self.physics_hz:.0f} us)")
+            raise ConfigError(
+                f"SimConfig.spin_us ({self.spin_us}) must be below one step "
+                f"({1e6 / self.physics_hz:.0f} us)"
+            )
         if self.truth_hz > self.physics_hz:
-            raise ConfigError(f"SimConfig.truth_hz ({self.truth_hz}) must not exceed "
-                              f"physics_hz ({self.physics_hz})")
+            raise ConfigError(
+                f"SimConfig.truth_hz ({self.truth_hz}) must not exceed "
+                f"physics_hz ({self.physics_hz})"
+            )
         for name in ("x", "y", "theta"):
             _finite(f"SimConfig.{name}", getattr(self, name))
         _pair("SimConfig.motor_scale", self.motor_scale, _positive)
@@ -367,11 +372,14 @@ class CameraConfig:
             if not (isinstance(v, int | float) and 0.0 <= v < 1.0):
                 raise ConfigError(f"CameraConfig.{name} must be in [0, 1), got {v!r}")
         if not (isinstance(self.loss_burst, int) and self.loss_burst >= 1):
-            raise ConfigError(f"CameraConfig.loss_burst must be an int >= 1, got "
-                              f"{self.loss_burst!r}")
+            raise ConfigError(
+                f"CameraConfig.loss_burst must be an int >= 1, got {self.loss_burst!r}"
+            )
         if self.empty_bundles not in ("once", "every_frame"):
-            raise ConfigError(f"CameraConfig.empty_bundles must be 'once' or 'every_frame', got "
-                              f"{self.empty_bundles!r}")
+            raise ConfigError(
+                f"CameraConfig.empty_bundles must be 'once' or 'every_frame', got "
+                f"{self.empty_bundles!r}"
+            )
         if not (self.tuio or self.m_frames):
             raise ConfigError("CameraConfig: enable tuio or m_frames (or both)")
 
@@ -382,8 +390,15 @@ class CameraConfig:
             raise ConfigError(f"camera preset must be one of {PRESETS}, got {preset!r}")
         base: dict[str, Any] = {"preset": preset}
         if preset == "ideal":
-            base.update(fps=200.0, quant_px=0.0, noise_px=0.0, noise_rad=0.0, latency_s=0.0,
-                        latency_jitter_s=0.0, loss_rate=0.0)
+            base.update(
+                fps=200.0,
+                quant_px=0.0,
+                noise_px=0.0,
+                noise_rad=0.0,
+                latency_s=0.0,
+                latency_jitter_s=0.0,
+                loss_rate=0.0,
+            )
         base.update(overrides)
         return from_mapping(cls, base, "camera")
 
@@ -401,8 +416,9 @@ def from_mapping(cls: type, data: dict[str, Any], where: str) -> Any:
             raise ConfigError(f"unknown key {where}.{key} (= {value!r}); known: {sorted(names)}")
         hint = hints[key]
         if dataclasses.is_dataclass(hint):
-            kwargs[key] = value if isinstance(value, hint) else from_mapping(hint, value,
-                                                                            f"{where}.{key}")
+            kwargs[key] = (
+                value if isinstance(value, hint) else from_mapping(hint, value, f"{where}.{key}")
+            )
             continue
         kwargs[key] = _coerce(hint, value, f"{where}.{key}")
     try:
@@ -432,8 +448,10 @@ def _coerce(hint: Any, value: Any, name: str) -> Any:
     if origin is tuple:
         if not isinstance(value, list | tuple) or len(value) != len(hint.__args__):
             raise ConfigError(f"{name} must be a list of {len(hint.__args__)}, got {value!r}")
-        return tuple(_coerce(h, v, f"{name}[{i}]")
-                     for i, (h, v) in enumerate(zip(hint.__args__, value, strict=True)))
+        return tuple(
+            _coerce(h, v, f"{name}[{i}]")
+            for i, (h, v) in enumerate(zip(hint.__args__, value, strict=True))
+        )
     return value  # pragma: no cover
 
 

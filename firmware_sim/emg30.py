@@ -55,8 +55,17 @@ def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
-def accelerations(m11: float, m12: float, m22: float, t1: float, t2: float,
-                  w1: float, w2: float, c1: float, c2: float) -> tuple[float, float]:
+def accelerations(
+    m11: float,
+    m12: float,
+    m22: float,
+    t1: float,
+    t2: float,
+    w1: float,
+    w2: float,
+    c1: float,
+    c2: float,
+) -> tuple[float, float]:
     """Accelerations of two coupled shafts with Coulomb friction and stiction.
 
     ``M [a1, a2] = [t1, t2] - friction`` with the symmetric inertia matrix M = [[m11, m12],
@@ -119,7 +128,6 @@ class MotorRig:
         p = self.motor.params
         i = self.motor.electrical_step(voltage, self.omega, dt)
         drive = p.Kt * i - p.b * self.omega
-        a, _ = accelerations(self.inertia, 0.0, 1.0, drive, 0.0, self.omega, 0.0,
-                             p.Tc + load, 0.0)
+        a, _ = accelerations(self.inertia, 0.0, 1.0, drive, 0.0, self.omega, 0.0, p.Tc + load, 0.0)
         self.omega = integrate_speed(self.omega, a, dt)
         self.angle += self.omega * dt

@@ -49,8 +49,13 @@ class EspinoFirmware:
     ``lock`` (optional) is held around every bus access, to serialise with the physics thread.
     """
 
-    def __init__(self, bus: I2CBus, address: int = 0x58, compat: bool = False,
-                 lock: threading.RLock | None = None) -> None:
+    def __init__(
+        self,
+        bus: I2CBus,
+        address: int = 0x58,
+        compat: bool = False,
+        lock: threading.RLock | None = None,
+    ) -> None:
         self.bus = bus
         self.address = address
         self.compat = compat

@@ -40,37 +40,61 @@ def build_parser() -> argparse.ArgumentParser:
     from components.bus import add_bus_args
 
     p = argparse.ArgumentParser(
-        prog="ddr-firmware-sim", conflict_handler="resolve",
-        description="Emulated DDR hardware: ESPino UDP firmware, I2C, MD25, EMG30s, robot body.")
+        prog="ddr-firmware-sim",
+        conflict_handler="resolve",
+        description="Emulated DDR hardware: ESPino UDP firmware, I2C, MD25, EMG30s, robot body.",
+    )
     add_bus_args(p)
-    p.add_argument("--mode", action="append", default=[], metavar="0-3|peer|client|router",
-                   help="MD25 mode 0..3 (default 0) and/or zenoh session mode (default peer); "
-                        "repeatable, e.g. --mode 0 --mode client")
+    p.add_argument(
+        "--mode",
+        action="append",
+        default=[],
+        metavar="0-3|peer|client|router",
+        help="MD25 mode 0..3 (default 0) and/or zenoh session mode (default peer); "
+        "repeatable, e.g. --mode 0 --mode client",
+    )
     p.add_argument("--config", metavar="FILE", help="TOML file with this process's parameters")
     p.add_argument("--udp-port", type=int, help="ESPino UDP port (default 8888; 0 = free port)")
     p.add_argument("--udp-host", help="address the ESPino binds (default 127.0.0.1)")
     p.add_argument("--accel", type=int, help="MD25 acceleration register 1..10 (default 5)")
     p.add_argument("--regulation", type=_on_off, metavar="on|off", help="MD25 speed regulation")
     p.add_argument("--timeout", type=_on_off, metavar="on|off", help="MD25 2 s timeout")
-    p.add_argument("--espino-compat", action="store_true", default=None,
-                   help="faithful read(buf,2) handling of datagrams that are not 2 bytes "
-                        "(default: count and drop them)")
+    p.add_argument(
+        "--espino-compat",
+        action="store_true",
+        default=None,
+        help="faithful read(buf,2) handling of datagrams that are not 2 bytes "
+        "(default: count and drop them)",
+    )
     p.add_argument("--physics-hz", type=float, help="physics step rate (default 1000)")
     p.add_argument("--truth-hz", type=float, help="sim/truth publish rate (default 200)")
-    p.add_argument("--spin-us", type=float,
-                   help="yield-poll this long before each step deadline (default 300; 0 = sleep)")
+    p.add_argument(
+        "--spin-us",
+        type=float,
+        help="yield-poll this long before each step deadline (default 300; 0 = sleep)",
+    )
     p.add_argument("--i2c-hz", type=float, help="I2C clock (default 100000)")
     p.add_argument("--x", type=float, help="initial x of point a, m (default 0)")
     p.add_argument("--y", type=float, help="initial y of point a, m (default 0)")
     p.add_argument("--theta", type=float, help="initial heading, rad (default 0)")
     p.add_argument("--h", type=float, help="point p offset for sim/truth p, m (default 0.1)")
-    p.add_argument("--battery-sag", action="store_true", default=None,
-                   help="12 V lead-acid battery with internal resistance and discharge")
+    p.add_argument(
+        "--battery-sag",
+        action="store_true",
+        default=None,
+        help="12 V lead-acid battery with internal resistance and discharge",
+    )
     p.add_argument("--slip", type=float, nargs=2, metavar=("R", "L"), help="wheel slip ratios")
-    p.add_argument("--load-torque", type=float, nargs=2, metavar=("R", "L"),
-                   help="external wheel torques, N m (robot sense)")
-    p.add_argument("--duration", type=float, help="stop after S seconds (default: run until "
-                                                   "SIGINT/SIGTERM)")
+    p.add_argument(
+        "--load-torque",
+        type=float,
+        nargs=2,
+        metavar=("R", "L"),
+        help="external wheel torques, N m (robot sense)",
+    )
+    p.add_argument(
+        "--duration", type=float, help="stop after S seconds (default: run until SIGINT/SIGTERM)"
+    )
     p.add_argument("--no-bus", action="store_true", help="run without zenoh (no truth)")
     p.add_argument("--log-level", default="INFO")
     return p
@@ -133,12 +157,14 @@ class FirmwareSim:
     def __init__(self, config: SimConfig, publish=None) -> None:
         self.config = config
         self.world = World(config)
-        self.firmware = EspinoFirmware(self.world.bus, config.md25.address,
-                                       config.espino.compat, self.world.lock)
+        self.firmware = EspinoFirmware(
+            self.world.bus, config.md25.address, config.espino.compat, self.world.lock
+        )
         self.firmware.setup(config.md25)
         self.server = EspinoServer(self.firmware, config.espino.host, config.espino.udp_port)
-        self.runner = RealTimeRunner(self.world, publish, config.truth_hz,
-                                     spin_s=config.spin_us * 1e-6)
+        self.runner = RealTimeRunner(
+            self.world, publish, config.truth_hz, spin_s=config.spin_us * 1e-6
+        )
 
     def start(self) -> FirmwareSim:
         self.runner.start()
@@ -153,10 +179,12 @@ class FirmwareSim:
         with self.world.lock:
             return {
                 "espino": dict(self.firmware.counters),
-                "md25": {**dict(self.world.md25.counters),
-                         "address": self.world.md25.address,
-                         "timed_out": self.world.md25.timed_out,
-                         "registers": self.world.md25.snapshot()},
+                "md25": {
+                    **dict(self.world.md25.counters),
+                    "address": self.world.md25.address,
+                    "timed_out": self.world.md25.timed_out,
+                    "registers": self.world.md25.snapshot(),
+                },
                 "i2c": {**dict(self.world.bus.counters), "busy_s": self.world.bus.busy_s},
                 "physics": self.runner.stats(),
                 "udp_port": self.server.port,
@@ -180,8 +208,13 @@ def run(config: SimConfig, options, duration: float | None, stop: threading.Even
         sim = FirmwareSim(config, pub.put)
         node.add_status(sim.status)
         sim.start()
-        log.info("ESPino listening on udp %s:%d, physics %.0f Hz, truth %.0f Hz",
-                 config.espino.host, sim.server.port, config.physics_hz, config.truth_hz)
+        log.info(
+            "ESPino listening on udp %s:%d, physics %.0f Hz, truth %.0f Hz",
+            config.espino.host,
+            sim.server.port,
+            config.physics_hz,
+            config.truth_hz,
+        )
         try:
             stop.wait(duration)
         finally:
@@ -201,16 +234,25 @@ def _jsonable(obj: Any) -> Any:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=args.log_level.upper(),
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
     from components.bus import BusError, BusOptions
 
     try:
         config = build_config(args)
         _, zmode = split_modes(args.mode)
-        options = None if args.no_bus else BusOptions(
-            robot=args.robot, mode=zmode, connect=tuple(args.connect or ()),
-            listen=tuple(args.listen or ()), zenoh_config=args.zenoh_config)
+        options = (
+            None
+            if args.no_bus
+            else BusOptions(
+                robot=args.robot,
+                mode=zmode,
+                connect=tuple(args.connect or ()),
+                listen=tuple(args.listen or ()),
+                zenoh_config=args.zenoh_config,
+            )
+        )
     except (ConfigError, BusError) as exc:
         print(f"ddr-firmware-sim: {exc}", file=sys.stderr)
         return 2

@@ -23,10 +23,16 @@ log = logging.getLogger(__name__)
 
 
 class RealTimeRunner:
-    def __init__(self, world: World, on_truth: Callable[[dict[str, Any]], None] | None = None,
-                 truth_hz: float | None = None, monotonic: Callable[[], float] = time.monotonic,
-                 wall_ns: Callable[[], int] = time.time_ns, max_lag_s: float = 0.1,
-                 spin_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        world: World,
+        on_truth: Callable[[dict[str, Any]], None] | None = None,
+        truth_hz: float | None = None,
+        monotonic: Callable[[], float] = time.monotonic,
+        wall_ns: Callable[[], int] = time.time_ns,
+        max_lag_s: float = 0.1,
+        spin_s: float = 0.0,
+    ) -> None:
         self.world = world
         self.on_truth = on_truth
         hz = truth_hz if truth_hz is not None else world.config.truth_hz
@@ -59,12 +65,17 @@ class RealTimeRunner:
     def stats(self) -> dict[str, Any]:
         rate = self.steps / self.elapsed_s if self.elapsed_s > 0 else 0.0
         return {
-            "steps": self.steps, "late": self.late, "overruns": self.overruns,
+            "steps": self.steps,
+            "late": self.late,
+            "overruns": self.overruns,
             "late_fraction": self.late / self.steps if self.steps else 0.0,
             "late_5ms": self.late_5ms,
-            "max_late_ms": 1e3 * self.max_late_s, "step_rate_hz": rate,
-            "truth_published": self.truth_published, "truth_errors": self.truth_errors,
-            "cpu_s": self.cpu_s, "elapsed_s": self.elapsed_s,
+            "max_late_ms": 1e3 * self.max_late_s,
+            "step_rate_hz": rate,
+            "truth_published": self.truth_published,
+            "truth_errors": self.truth_errors,
+            "cpu_s": self.cpu_s,
+            "elapsed_s": self.elapsed_s,
             "cpu_fraction": self.cpu_s / self.elapsed_s if self.elapsed_s > 0 else 0.0,
             "sim_time_s": self.world.t,
         }

@@ -55,8 +55,9 @@ def test_truth_message_fields():
     drive(world, 64, 64, 0.5)
     msg = world.truth(123)
     assert msg["t"] == 123
-    assert msg["p"] == pytest.approx([msg["x"] + 0.1 * math.cos(msg["theta"]),
-                                      msg["y"] + 0.1 * math.sin(msg["theta"])])
+    assert msg["p"] == pytest.approx(
+        [msg["x"] + 0.1 * math.cos(msg["theta"]), msg["y"] + 0.1 * math.sin(msg["theta"])]
+    )
     assert len(msg["md25"]) == 17 and all(0 <= v <= 255 for v in msg["md25"])
     assert msg["encoder"][0] < 0 < msg["wheel_speed"][0]  # MD25 counts vs robot sense
     assert msg["current"][0] > 0  # robot sense

@@ -77,8 +77,9 @@ def test_realistic_pose_is_within_half_a_pixel():
 
 
 def test_noise_has_the_configured_spread():
-    cfg = CameraConfig.from_preset("realistic", noise_px=2.0, quant_px=0.0, loss_rate=0.0,
-                                   noise_rad=0.01)
+    cfg = CameraConfig.from_preset(
+        "realistic", noise_px=2.0, quant_px=0.0, loss_rate=0.0, noise_rad=0.01
+    )
     cam = CameraModel(cfg)
     obs = [cam.capture(k / 30, (0.0, 0.0, 0.0)) for k in range(4000)]
     us = [o.u - MAP.h_a for o in obs]
@@ -117,7 +118,10 @@ def test_lost_fiducial_sends_one_empty_bundle_then_nothing_and_a_new_session():
     assert seen.session_id == 1
     gone = cam.capture(0.01, None)
     assert parse(cam.tuio_bundle(gone, first_lost=True)) == [
-        ["source", "rtv@127.0.0.1"], ["alive"], ["fseq", 2]]
+        ["source", "rtv@127.0.0.1"],
+        ["alive"],
+        ["fseq", 2],
+    ]
     assert cam.tuio_bundle(cam.capture(0.02, None), first_lost=False) is None
     back = cam.capture(0.03, (0.0, 0.0, 0.0))
     assert back.session_id == 2 and back.fseq == 4  # fseq counts every camera frame
@@ -126,8 +130,9 @@ def test_lost_fiducial_sends_one_empty_bundle_then_nothing_and_a_new_session():
 
 
 def test_m_frames_decode_to_pixels_and_count():
-    cfg = CameraConfig.from_preset("realistic", noise_px=0.0, noise_rad=0.0, loss_rate=0.0,
-                                   m_frames=True)
+    cfg = CameraConfig.from_preset(
+        "realistic", noise_px=0.0, noise_rad=0.0, loss_rate=0.0, m_frames=True
+    )
     cam = CameraModel(cfg)
     obs = cam.capture(0.0, (0.25, 0.1, 0.5))
     frame = cam.m_frame(obs)
@@ -165,13 +170,14 @@ def _receive(sock: socket.socket, seconds: float) -> list[tuple[float, bytes]]:
 
 def test_real_udp_frame_rate_and_pose(udp_port):
     m_port = udp_port + 1 if udp_port < 65535 else udp_port - 1
-    cfg = CameraConfig.from_preset("ideal", fps=50.0, port=udp_port, m_frames=True,
-                                   m_port=m_port)
+    cfg = CameraConfig.from_preset("ideal", fps=50.0, port=udp_port, m_frames=True, m_port=m_port)
     truth = LatestTruth()
     truth.update({"x": -0.4, "y": 0.3, "theta": 2.0})
     truth.stale_s = math.inf
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, \
-            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as mrx:
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as mrx,
+    ):
         rx.bind(("127.0.0.1", udp_port))
         mrx.bind(("127.0.0.1", m_port))
         cam = CameraRunner(CameraModel(cfg), truth.get).start()
@@ -191,8 +197,9 @@ def test_real_udp_frame_rate_and_pose(udp_port):
 
 
 def test_loss_over_udp_matches_the_runner_counters(udp_port):
-    cfg = CameraConfig.from_preset("realistic", fps=100.0, port=udp_port, loss_rate=0.3,
-                                   loss_burst=2, latency_s=0.0)
+    cfg = CameraConfig.from_preset(
+        "realistic", fps=100.0, port=udp_port, loss_rate=0.3, loss_burst=2, latency_s=0.0
+    )
     truth = LatestTruth()
     truth.set_pose((0.0, 0.0, 0.0))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
@@ -210,20 +217,46 @@ def test_console_script_films_the_truth_from_zenoh(udp_port, tcp_port):
     from components.bus import TRUTH, BusOptions, Node, wait_alive
 
     endpoint = f"tcp/127.0.0.1:{tcp_port}"
-    with Node("test_truth", BusOptions(listen=(endpoint,))) as node, \
-            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
+    with (
+        Node("test_truth", BusOptions(listen=(endpoint,))) as node,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
+    ):
         rx.bind(("127.0.0.1", udp_port))
         rx.settimeout(0.1)
         proc = subprocess.Popen(
-            [sys.executable, "-m", "firmware_sim.camera_main", "--connect", endpoint,
-             "--preset", "ideal", "--fps", "50", "--port", str(udp_port),
-             "--log-level", "WARNING"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            [
+                sys.executable,
+                "-m",
+                "firmware_sim.camera_main",
+                "--connect",
+                endpoint,
+                "--preset",
+                "ideal",
+                "--fps",
+                "50",
+                "--port",
+                str(udp_port),
+                "--log-level",
+                "WARNING",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         try:
             assert wait_alive(node, ["camera_sim"], timeout=20.0)
             pub = node.publisher(TRUTH)
-            truth = {"t": time.time_ns(), "x": 0.2, "y": -0.1, "theta": -0.3, "p": [0.0, 0.0],
-                     "wheel_speed": [0.0, 0.0], "current": [0.0, 0.0], "voltage": [0.0, 0.0],
-                     "encoder": [0, 0], "md25": [0] * 17}
+            truth = {
+                "t": time.time_ns(),
+                "x": 0.2,
+                "y": -0.1,
+                "theta": -0.3,
+                "p": [0.0, 0.0],
+                "wheel_speed": [0.0, 0.0],
+                "current": [0.0, 0.0],
+                "voltage": [0.0, 0.0],
+                "encoder": [0, 0],
+                "md25": [0] * 17,
+            }
             found: list = []
 
             def filmed() -> bool:

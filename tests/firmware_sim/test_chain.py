@@ -37,20 +37,60 @@ def test_forward_bytes_move_the_filmed_fiducial_along_plus_x(tcp_port):
     tuio = free_port(socket.SOCK_DGRAM)
     mp = CameraMapping()
     procs: list[subprocess.Popen] = []
-    with Node("test_chain", BusOptions(listen=(endpoint,))) as node, \
-            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, \
-            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+    with (
+        Node("test_chain", BusOptions(listen=(endpoint,))) as node,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx,
+    ):
         rx.bind(("127.0.0.1", tuio))
         rx.settimeout(0.1)
         try:
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "firmware_sim.main", "--connect", endpoint, "--listen", PEER,
-                 "--udp-port", str(espino), "--x", "-0.5", "--y", "0.2", "--log-level",
-                 "WARNING"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "firmware_sim.camera_main", "--connect", endpoint,
-                 "--listen", PEER, "--preset", "ideal", "--fps", "50", "--port", str(tuio),
-                 "--log-level", "WARNING"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "firmware_sim.main",
+                        "--connect",
+                        endpoint,
+                        "--listen",
+                        PEER,
+                        "--udp-port",
+                        str(espino),
+                        "--x",
+                        "-0.5",
+                        "--y",
+                        "0.2",
+                        "--log-level",
+                        "WARNING",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.PIPE,
+                )
+            )
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "firmware_sim.camera_main",
+                        "--connect",
+                        endpoint,
+                        "--listen",
+                        PEER,
+                        "--preset",
+                        "ideal",
+                        "--fps",
+                        "50",
+                        "--port",
+                        str(tuio),
+                        "--log-level",
+                        "WARNING",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.PIPE,
+                )
+            )
             assert wait_alive(node, ["firmware_sim", "camera_sim"], timeout=30.0)
             seen: list[tuple[float, float, float]] = []
 
@@ -69,8 +109,7 @@ def test_forward_bytes_move_the_filmed_fiducial_along_plus_x(tcp_port):
             assert wait_until(lambda: filmed(lambda p: True), timeout=20.0, interval=0.0)
             x0 = seen[-1][0]
             assert x0 == pytest.approx(-0.5, abs=0.05)
-            assert wait_until(lambda: filmed(lambda p: p[0] > x0 + 0.1), timeout=20.0,
-                              interval=0.0)
+            assert wait_until(lambda: filmed(lambda p: p[0] > x0 + 0.1), timeout=20.0, interval=0.0)
             _, y, theta = seen[-1]
             assert y == pytest.approx(0.2, abs=0.01) and abs(theta) < 0.05
         finally:

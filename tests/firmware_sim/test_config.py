@@ -36,11 +36,27 @@ def test_bad_values_are_errors():
 
 def test_toml_file_and_command_line(tmp_path):
     f = tmp_path / "fw.toml"
-    f.write_text('physics_hz = 500.0\nx = -0.7\n[md25]\naccel = 3\n[disturbance]\n'
-                 'slip = [0.1, 0.0]\n')
+    f.write_text(
+        "physics_hz = 500.0\nx = -0.7\n[md25]\naccel = 3\n[disturbance]\nslip = [0.1, 0.0]\n"
+    )
     args = fw_main.build_parser().parse_args(
-        ["--config", str(f), "--mode", "1", "--mode", "client", "--regulation", "off",
-         "--timeout", "off", "--udp-port", "0", "--y", "0.7"])
+        [
+            "--config",
+            str(f),
+            "--mode",
+            "1",
+            "--mode",
+            "client",
+            "--regulation",
+            "off",
+            "--timeout",
+            "off",
+            "--udp-port",
+            "0",
+            "--y",
+            "0.7",
+        ]
+    )
     cfg = fw_main.build_config(args)
     assert cfg.physics_hz == 500.0 and cfg.x == -0.7 and cfg.y == 0.7
     assert cfg.md25 == MD25Config(mode=1, accel=3, regulation=False, timeout=False)
@@ -59,12 +75,18 @@ def test_camera_presets_and_options(tmp_path):
     assert ideal.fps == 200.0 and ideal.noise_px == 0.0 and ideal.latency_s == 0.0
     assert ideal.quant_px == 0.0 and ideal.loss_rate == 0.0
     f = tmp_path / "cam.toml"
-    f.write_text('loss_burst = 4\n[mapping]\npx_per_m = 250.0\n')
+    f.write_text("loss_burst = 4\n[mapping]\npx_per_m = 250.0\n")
     args = camera_main.build_parser().parse_args(
-        ["--config", str(f), "--fps", "60", "--m-frames", "--no-flip-y", "--class-id", "7"])
+        ["--config", str(f), "--fps", "60", "--m-frames", "--no-flip-y", "--class-id", "7"]
+    )
     cfg = camera_main.build_config(args)
     assert (cfg.preset, cfg.fps, cfg.loss_burst, cfg.class_id, cfg.m_frames) == (
-        "realistic", 60.0, 4, 7, True)
+        "realistic",
+        60.0,
+        4,
+        7,
+        True,
+    )
     assert cfg.mapping == CameraMapping(px_per_m=250.0, flip_y=False)
     with pytest.raises(ConfigError, match=r"camera\.bogus"):
         CameraConfig.from_preset("ideal", bogus=1)

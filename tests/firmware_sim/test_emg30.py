@@ -13,8 +13,9 @@ RPM = math.pi / 30
 RATED_TORQUE = 1.5 * 9.80665 / 100  # 1.5 kg cm in N m
 
 
-def settle(load: float, volts: float = 12.0, params: EMG30Params | None = None,
-           seconds: float = 3.0) -> MotorRig:
+def settle(
+    load: float, volts: float = 12.0, params: EMG30Params | None = None, seconds: float = 3.0
+) -> MotorRig:
     rig = MotorRig(params)
     for _ in range(round(seconds / 1e-3)):
         rig.step(volts, 1e-3, load)

@@ -68,7 +68,11 @@ def test_bad_datagrams_are_counted_and_dropped(sim, sender):
     c = sim.firmware.counters
     assert wait_until(lambda: c["datagrams"] == 5, 5.0)
     assert (c["rejected"], c["rejected.empty"], c["rejected.short"], c["rejected.long"]) == (
-        4, 1, 1, 2)
+        4,
+        1,
+        1,
+        2,
+    )
     assert sim.world.md25.speed == [100, 150]  # the last good command stands
     sender.sendto(bytes([120, 130]), addr)  # still serving
     assert wait_until(lambda: sim.world.md25.speed == [120, 130], 5.0)
@@ -86,8 +90,11 @@ def test_compat_mode_uses_first_two_bytes_and_a_stale_second_byte():
     assert fw.handle_datagram(b"\x40")  # buf[1] stale
     assert world.md25.speed == [0x40, 0x20]
     assert not fw.handle_datagram(b"")  # parsePacket() == 0
-    assert (fw.counters["truncated"], fw.counters["stale_byte"], fw.counters["rejected.empty"]) \
-        == (1, 1, 1)
+    assert (fw.counters["truncated"], fw.counters["stale_byte"], fw.counters["rejected.empty"]) == (
+        1,
+        1,
+        1,
+    )
 
 
 def test_boot_configuration_is_written_over_i2c():
@@ -113,18 +120,33 @@ def test_console_script_publishes_truth_on_zenoh(udp_port, tcp_port):
 
     endpoint = f"tcp/127.0.0.1:{tcp_port}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "firmware_sim.main", "--listen", endpoint,
-         "--udp-port", str(udp_port), "--truth-hz", "100", "--log-level", "WARNING"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "firmware_sim.main",
+            "--listen",
+            endpoint,
+            "--udp-port",
+            str(udp_port),
+            "--truth-hz",
+            "100",
+            "--log-level",
+            "WARNING",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     truths: list[dict] = []
     try:
         with Node("test_listener", BusOptions(connect=(endpoint,))) as node:
             node.subscribe(TRUTH, truths.append)
             assert wait_alive(node, ["firmware_sim"], timeout=20.0)
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+
                 def moving() -> bool:
                     s.sendto(bytes([64, 64]), ("127.0.0.1", udp_port))
                     return bool(truths) and truths[-1]["wheel_speed"][0] > 50 * RPM
+
                 assert wait_until(moving, timeout=20.0, interval=0.1)
                 s.sendto(b"\x01", ("127.0.0.1", udp_port))
             assert truths[-1]["encoder"][0] < 0 and len(truths[-1]["md25"]) == 17
@@ -134,6 +156,7 @@ def test_console_script_publishes_truth_on_zenoh(udp_port, tcp_port):
                 nonlocal status
                 status = query_status(node, "firmware_sim")
                 return bool(status) and status["espino"].get("rejected.short") == 1
+
             assert wait_until(has_status, timeout=10.0, interval=0.2)
             assert status["udp_port"] == udp_port
     finally:

@@ -236,8 +236,12 @@ def test_command_0x20_resets_the_encoders():
 
 # ----------------------------------------------------------------------------- analogue, info
 def test_battery_and_current_registers():
-    world = World(SimConfig(md25=MD25Config(regulation=False),
-                            disturbance=DisturbanceParams(rolling_resistance=(5.0, 5.0))))
+    world = World(
+        SimConfig(
+            md25=MD25Config(regulation=False),
+            disturbance=DisturbanceParams(rolling_resistance=(5.0, 5.0)),
+        )
+    )
     drive(world, 0, 255, 1.5)  # full power against a torque the motors cannot beat: stall
     assert world.w == [0.0, 0.0]
     raw = world.bus.read_registers(ADDR, 10, 4)
@@ -248,8 +252,13 @@ def test_battery_and_current_registers():
 
 def test_battery_sag_lowers_the_battery_register():
     sag = BatteryParams(sag=True, state_of_charge=0.5)
-    world = World(SimConfig(battery=sag, md25=MD25Config(regulation=False),
-                            disturbance=DisturbanceParams(rolling_resistance=(5.0, 5.0))))
+    world = World(
+        SimConfig(
+            battery=sag,
+            md25=MD25Config(regulation=False),
+            disturbance=DisturbanceParams(rolling_resistance=(5.0, 5.0)),
+        )
+    )
     drive(world, 0, 255, 1.5)
     # open circuit 11.8 + 0.9 * 0.5 = 12.25 V, minus 0.05 ohm x (2 x 2.5 A + 0.1 A) = 12.0 V
     assert world.battery.voltage == pytest.approx(12.25 - 0.05 * 5.1, abs=0.02)
