@@ -11,7 +11,8 @@ Over one sample the wheel speeds and theta are integrated in closed form (the di
 is a sum of sinusoids with closed-form integrals) and point a by Simpson's rule, so the
 plant is accurate to O(tau^5) per step: the sampled controller, not the integrator, sets
 the precision. The controller sees exact p, p', theta, theta' at each sample and runs the
-same law object and the same transform functions as :class:`TrackingController`.
+same law object as :class:`TrackingController`; its transforms (eq. 3.15, 4.16-4.17) are
+inlined here for speed and tested to agree with ``velocity_transform``/``voltage_transform``.
 
 The loop runs on plain Python floats (one scenario); :func:`run_many` spreads scenarios
 over worker processes.
@@ -27,7 +28,7 @@ import numpy as np
 
 from components.core.laws import Law
 from components.core.robot import RobotParams
-from components.core.tracking import MotorParams, velocity_transform, voltage_transform
+from components.core.tracking import MotorParams
 from components.core.trajectories import Trajectory
 
 __all__ = [
@@ -244,7 +245,8 @@ def simulate(
 def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
     """Plain-float loop of the velocity model (eq. 3.11) with ZOH wheel-speed commands."""
     a1, a2, h = robot.a1, robot.a2, robot.h
-    step, vt, cos, sin = law._step, velocity_transform, math.cos, math.sin
+    step, cos, sin = law._step, math.cos, math.sin
+    ia1, iha2 = 1.0 / a1, 1.0 / (h * a2)
     pdx, pdy = ref.p.tolist()
     vdx, vdy = ref.p_dot.tolist()
     (r0, rm, re), (l0, lm, le) = parts
@@ -267,8 +269,10 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
         ex, ey = px - pdx[k], py - pdy[k]
         e1x[k], e1y[k] = ex, ey
         nux, nuy = step(tau, ex, ey, None, None)
-        # eq. 3.15: u = D^-1 (nu + p_d'), held over [t_k, t_k + tau]
-        ur, ul = vt(nux + vdx[k], nuy + vdy[k], c, s, a1, a2, h)
+        # eq. 3.15: u = D^-1 (nu + p_d'), held over [t_k, t_k + tau] (= velocity_transform)
+        qx, qy = nux + vdx[k], nuy + vdy[k]
+        va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2
+        ur, ul = 0.5 * (va + oa), 0.5 * (va - oa)
         if k == nxt:
             nxt += every
             wr, wl = ur + rho_r[k], ul + rho_l[k]
@@ -289,7 +293,8 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
     """Plain-float loop of the voltage model (eq. 4.5/4.10) with ZOH voltage commands."""
     a1, a2, h = robot.a1, robot.a2, robot.h
     dr, dl = motor.d_right, motor.d_left
-    step, volt, cos, sin = law._step, voltage_transform, math.cos, math.sin
+    step, cos, sin = law._step, math.cos, math.sin
+    ia1, iha2, idr, idl = 1.0 / a1, 1.0 / (h * a2), 1.0 / dr, 1.0 / dl
     pdx, pdy = ref.p.tolist()
     vdx, vdy = ref.p_dot.tolist()
     adx, ady = ref.p_ddot.tolist()
@@ -322,8 +327,12 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
         vx = e2x[k] = pxd - vdx[k]
         vy = e2y[k] = pyd - vdy[k]
         nux, nuy = step(tau, ex, ey, vx, vy)
-        # eq. 4.16-4.17: V = D_m^-1 D^-1 (-f + nu + p_d''), held over the step
-        vr, vl = volt(nux, nuy, adx[k], ady[k], pxd, pyd, c, s, om, a1, a2, h, dr, dl)
+        # eq. 4.16-4.17: V = D_m^-1 D^-1 (-f + nu + p_d''), held over the step; f = D' D^-1 p'
+        # = om [-s v - h c om, c v - h s om] with v, om of the state (= voltage_transform)
+        qx = nux + adx[k] + om * (s * v + hom * c)
+        qy = nuy + ady[k] - om * (c * v - hom * s)
+        va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2
+        vr, vl = 0.5 * (va + oa) * idr, 0.5 * (va - oa) * idl
         if k == nxt:
             nxt += every
             rp((px, py)), ra((xa, ya)), rth(th), rthd(om)

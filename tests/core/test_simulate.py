@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from components.core.laws import make_law
-from components.core.robot import RobotParams
+from components.core.robot import D, RobotParams
 from components.core.simulate import (
     DEFAULT_VELOCITY_DISTURBANCE,
     Disturbance,
@@ -87,6 +87,20 @@ def test_first_command_equals_the_tracking_controller(name):
     assert res.control[:, 0] == pytest.approx([cmd.right, cmd.left])
     # the recorded theta' is the zero dynamics state
     assert res.theta_dot.shape == res.t.shape
+
+
+@pytest.mark.parametrize("name", ["sgn", "ber"])
+def test_every_command_equals_the_tracking_controller_for_memoryless_laws(name):
+    traj = make_trajectory("lemniscate")
+    res = simulate(make_law(name), traj, 1e-3, 3.0, record_every=97)
+    ctl = TrackingController(make_law(name), traj)
+    for k in range(len(res.t)):
+        th = res.theta[k]
+        p_dot = D(th, P) @ res.wheel_speed[:, k]
+        cmd = ctl.update(res.t[k], 1e-3, res.p[:, k], th, p_dot=p_dot,
+                         theta_dot=res.theta_dot[k])
+        assert res.control[:, k] == pytest.approx([cmd.right, cmd.left], rel=1e-9, abs=1e-12)
+        assert res.nu[:, k] == pytest.approx(cmd.nu, rel=1e-9, abs=1e-12)
 
 
 def test_sta_converges_on_the_circle_and_records_decimated():
