@@ -11,6 +11,7 @@ quantisation, noise, 30 ms latency, lost frames) < 20 mm; STA with an ideal came
 from __future__ import annotations
 
 import json
+import os
 import socket
 import threading
 import time
@@ -29,6 +30,12 @@ DURATION_S = 36.0
 START = ("--x", "0.6", "--y", "0.0", "--theta", "1.5707963")
 
 
+# The thesis's simulation gains (k1 = 1, k2 = 0.5) drive the emulated MD25 (acceleration
+# register 5: 5 speed steps per 25 ms, 1 step = 1.56 rpm) into a ~1 Hz limit cycle of 40-100 mm;
+# as the thesis did for its experiments (section 5), the live gains are scaled down.
+STA_LIVE_GAINS = "[controller.gains]\nk1 = 0.5\nk2 = 0.1"
+
+
 class Recorder:
     """Keeps (t, p) of sim/truth and (t, p_d) of reference, and gateway/sent stamps."""
 
@@ -38,6 +45,9 @@ class Recorder:
         self.ref: list[tuple[int, float, float]] = []
         self.latency: list[int] = []
         self.stops = 0
+        self.cmd: list[tuple[int, int, float, float, float, float]] = []
+        self.wheels: list[tuple[int, float, float, float]] = []
+        node.subscribe(bus.CMD_WHEELS, self._cmd)
         node.subscribe(bus.TRUTH, self._truth)
         node.subscribe(bus.REFERENCE, self._ref)
         node.subscribe(bus.GATEWAY_SENT, self._sent)
@@ -45,6 +55,12 @@ class Recorder:
     def _truth(self, m: dict) -> None:
         with self.lock:
             self.truth.append((m["t"], m["p"][0], m["p"][1]))
+            self.wheels.append((m["t"], *m["wheel_speed"], m["theta"]))
+
+    def _cmd(self, m: dict) -> None:
+        if not m["stopped"]:
+            with self.lock:
+                self.cmd.append((m["t"], m["t_capture"], m["right"], m["left"], *m["e1"]))
 
     def _ref(self, m: dict) -> None:
         with self.lock:
@@ -71,7 +87,7 @@ class Recorder:
 
 
 def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
-              duration: float = DURATION_S) -> dict:
+              duration: float = DURATION_S, estimator: str = "", controller: str = "") -> dict:
     esp_port = free_port(socket.SOCK_DGRAM)
     cam_port = free_port(socket.SOCK_DGRAM)
     rec = Recorder(hub)
@@ -79,9 +95,11 @@ def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
     procs("firmware_sim", "firmware_sim.main", *args, "--udp-port", esp_port,
           "--regulation", regulation, *START)
     procs("gateway", "components.gateway.main", *args, "--espino", f"127.0.0.1:{esp_port}")
-    procs("controller", "components.controller.main", *args, "--law", law,
+    cfg = procs.logs / "stack.toml"
+    cfg.write_text(f"[estimator]\n{estimator}\n[controller]\n{controller}\n")
+    procs("controller", "components.controller.main", *args, "--config", cfg, "--law", law,
           "--trajectory", "circle", "--radius", "0.7", "--period", "60")
-    procs("estimator", "components.estimator.main", *args)
+    procs("estimator", "components.estimator.main", *args, "--config", cfg)
     procs("vision_bridge", "components.vision_bridge.main", *args, "--udp-port", cam_port)
     names = ["firmware_sim", "gateway", "controller", "estimator", "vision_bridge"]
     assert bus.wait_alive(hub, names, 30.0), f"not alive: {set(names) - hub.alive()}"
@@ -93,7 +111,8 @@ def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
     time.sleep(duration)
     with rec.lock:
         np.savez(procs.logs / "run.npz", truth=np.array(rec.truth, dtype=float),
-                 ref=np.array(rec.ref, dtype=float), t_start=t_start)
+                 ref=np.array(rec.ref, dtype=float), t_start=t_start,
+                 cmd=np.array(rec.cmd, dtype=float), wheels=np.array(rec.wheels, dtype=float))
     _, e = rec.errors(t_start + int(duration / 2 * 1e9))
     lat = np.array(rec.latency, dtype=float) / 1e6
     status = {n: bus.query_status(hub, n) for n in ("vision_bridge", "controller", "gateway")}
@@ -125,7 +144,7 @@ def _save(tmp_path, out):
 
 
 def test_sta_circle_realistic_camera_within_20_mm(hub, procs, tmp_path):
-    out = run_stack(hub, procs, "sta", "realistic", 30, "on")
+    out = run_stack(hub, procs, "sta", "realistic", 30, "on", controller=STA_LIVE_GAINS)
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
     assert out["e_max"] < 0.020, out
@@ -133,14 +152,15 @@ def test_sta_circle_realistic_camera_within_20_mm(hub, procs, tmp_path):
 
 
 def test_sta_circle_ideal_camera_200_hz_within_2_mm(hub, procs, tmp_path):
-    out = run_stack(hub, procs, "sta", "ideal", 200, "on")
+    out = run_stack(hub, procs, "sta", "ideal", 200, "on", controller=STA_LIVE_GAINS)
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 200
     assert out["e_max"] < 0.002, out
 
 
 def test_cta_circle_voltages_kalman_within_30_mm(hub, procs, tmp_path):
-    out = run_stack(hub, procs, "cta", "realistic", 30, "off")
+    out = run_stack(hub, procs, "cta", "realistic", 30, "off",
+                    controller=os.environ.get("H5_CTL", ""))
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
     assert out["e_max"] < 0.030, out
