@@ -85,9 +85,26 @@ ready = "started"
 """)
 
 
-def launch(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen([str(LAUNCH), *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+@pytest.fixture
+def launch():
+    """Start ``deploy/launch`` with args; at teardown stop whatever is still running."""
+    started: list[subprocess.Popen] = []
+
+    def start(*args: str) -> subprocess.Popen:
+        p = subprocess.Popen([str(LAUNCH), *args], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)  # the launcher stops its own children
+            try:
+                p.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
 
 
 def pids_written(run_dir: Path) -> bool:
@@ -112,7 +129,7 @@ def finish(p: subprocess.Popen, timeout: float = 60) -> tuple[int, str, str]:
     return p.returncode, out, err
 
 
-def test_duration_stops_every_process_and_grandchild(tmp_path: Path):
+def test_duration_stops_every_process_and_grandchild(tmp_path: Path, launch):
     run = tmp_path / "run"
     rc, _, err = finish(launch(str(dummy_profile(tmp_path)), "--duration", "1",
                                "--run-dir", str(run)))
@@ -125,7 +142,7 @@ def test_duration_stops_every_process_and_grandchild(tmp_path: Path):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_stops_everything_cleanly(tmp_path: Path, sig: int):
+def test_a_signal_stops_everything_cleanly(tmp_path: Path, launch, sig: int):
     run = tmp_path / "run"
     p = launch(str(dummy_profile(tmp_path)), "--run-dir", str(run))
     assert wait_until(lambda: pids_written(run), 30)
@@ -136,7 +153,7 @@ def test_a_signal_stops_everything_cleanly(tmp_path: Path, sig: int):
     assert wait_until(lambda: not any(pid_alive(x) for x in pids), 5)
 
 
-def test_children_die_with_a_killed_launcher(tmp_path: Path):
+def test_children_die_with_a_killed_launcher(tmp_path: Path, launch):
     run = tmp_path / "run"
     p = launch(str(dummy_profile(tmp_path)), "--run-dir", str(run))
     assert wait_until(lambda: pids_written(run), 30)
@@ -151,7 +168,7 @@ def test_children_die_with_a_killed_launcher(tmp_path: Path):
             os.kill(x, signal.SIGKILL)
 
 
-def test_a_critical_process_that_keeps_crashing_fails_the_run(tmp_path: Path):
+def test_a_critical_process_that_keeps_crashing_fails_the_run(tmp_path: Path, launch):
     extra = f"""
 [[process]]
 name = "crash"
@@ -171,12 +188,12 @@ backoff_s = 0.1
     assert wait_until(lambda: not any(pid_alive(x) for x in pids), 5)
 
 
-def test_bad_profile_is_exit_2(tmp_path: Path):
+def test_bad_profile_is_exit_2(tmp_path: Path, launch):
     rc, _, err = finish(launch(str(profile(tmp_path, "[[process]]\nname = 'x'\n"))))
     assert rc == 2 and "exactly one of 'entry'" in err
 
 
-def test_alive_readiness_and_summary_over_the_bus(tmp_path: Path):
+def test_alive_readiness_and_summary_over_the_bus(tmp_path: Path, launch):
     port = free_port()
     code = braces(BUS_CHILD)
     prof = profile(tmp_path, f"""
@@ -221,7 +238,7 @@ ready_timeout_s = 30
         p.name for p in plots.iterdir()}
 
 
-def test_a_crash_is_restarted_and_counted_in_the_summary(tmp_path: Path):
+def test_a_crash_is_restarted_and_counted_in_the_summary(tmp_path: Path, launch):
     marker = tmp_path / "crashed-once"
     code = braces(
         "import os, sys, time\n"
@@ -256,7 +273,7 @@ backoff_s = 0.1
     assert s["samples"] == 0 and s["e_max"] is None  # nothing tracked in this run
 
 
-def test_a_taken_port_is_a_clear_start_error(tmp_path: Path):
+def test_a_taken_port_is_a_clear_start_error(tmp_path: Path, launch):
     import socket
 
     with socket.socket() as taken:
