@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shutil
 import signal
 import sys
 import threading
@@ -176,8 +177,8 @@ class _Live:
             return
         self.next = now + self.period
         if self.tty:
-            pad = max(0, self.width - len(line))
-            self.stream.write("\r" + line + " " * pad)
+            cols = shutil.get_terminal_size((120, 24)).columns
+            self.stream.write("\r" + line[: max(cols - 1, 20)] + "\033[K")
             self.width = len(line)
         else:
             self.stream.write(line + "\n")
@@ -199,11 +200,20 @@ def _install_stop(stop: threading.Event) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+class _ClearLineHandler(logging.StreamHandler):  # type: ignore[type-arg]
+    """On a terminal, clear the live status line before a log line (it is redrawn after)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self.stream.isatty():
+            self.stream.write("\r\033[K")
+        super().emit(record)
+
+
 def _setup_logging(log_dir: Path) -> None:
     root = logging.getLogger()
     root.setLevel(logging.INFO)
     fmt = logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s")
-    stderr = logging.StreamHandler(sys.stderr)
+    stderr = _ClearLineHandler(sys.stderr)
     stderr.setFormatter(logging.Formatter("launch: %(message)s"))
     stderr.setLevel(logging.INFO)
     filelog = logging.FileHandler(log_dir / "launcher.log")

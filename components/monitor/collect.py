@@ -130,12 +130,10 @@ class Collector:
 
     def status_line(self, now_ns: int, alive: Iterable[str] = (),
                     expected: Iterable[str] = (), elapsed_s: float | None = None) -> str:
-        """One line: rates, latency, tracking error, last wheel command, who is alive."""
+        """One line: error, latency, last wheel command and bytes, who is alive, rates."""
         parts = []
         if elapsed_s is not None:
             parts.append(f"t={elapsed_s:5.1f}s")
-        parts.append(" ".join(f"{label} {self.rate(topic, now_ns):5.1f}Hz"
-                              for topic, label in LIVE_TOPICS))
         with self._lock:
             sent = self.last.get("gateway/sent")
             cmd = self.last.get("cmd/wheels")
@@ -157,6 +155,8 @@ class Collector:
                          + (f" missing {','.join(missing)}" if missing else ""))
         elif alive_set:
             parts.append(f"alive {','.join(sorted(alive_set))}")
+        parts.append(" ".join(f"{label} {self.rate(topic, now_ns):3.0f}Hz"
+                              for topic, label in LIVE_TOPICS))
         return " | ".join(parts)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import signal
 import sys
 import threading
@@ -127,7 +128,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     with lock:
                         who = {c for c in alive if c != "monitor"}
                     line = collector.status_line(time.time_ns(), who, elapsed_s=elapsed)
-                    sys.stdout.write(("\r" + line + "\033[K") if tty else line + "\n")
+                    if tty:
+                        cols = shutil.get_terminal_size((120, 24)).columns
+                        line = "\r" + line[: max(cols - 1, 20)] + "\033[K"
+                    else:
+                        line += "\n"
+                    sys.stdout.write(line)
                     sys.stdout.flush()
                 stop.wait(args.interval)
     except bus.BusError as exc:

@@ -54,7 +54,7 @@ def test_rates_over_the_window_and_the_status_line():
     c.add(now, "gateway/sent", sent(now))
     line = c.status_line(now, alive={"gateway", "controller"},
                          expected=["controller", "gateway", "estimator"], elapsed_s=3.0)
-    assert "pose  20.0Hz" in line
+    assert "pose  20Hz" in line
     assert "lat   2.50ms" in line               # t - t_capture = 2.5 ms
     assert "|e1|    5.0mm" in line              # hypot(3, 4) mm
     assert "R  +1.50 L  -0.25 rad/s" in line
