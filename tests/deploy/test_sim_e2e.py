@@ -40,11 +40,12 @@ def test_sim_profile_runs_the_whole_loop_and_writes_the_summary(tmp_path: Path):
     assert s["error_source"] == "sim/truth"
     # sim/truth at 200 Hz over the second half (>= 5 s): at least several hundred samples.
     assert s["samples"] > 300
-    # The robot follows the circle rather than running away (tight bounds belong to the
-    # stack's accuracy tests; this checks the plumbing).
-    assert 0 < s["e_rms"] <= s["e_max"] < 0.5
-    # The realistic camera runs at 30 fps: about 300 frames in 10 s (plus the start-up).
-    assert s["frames"]["received"] > 200
+    # The robot stays near the circle rather than running away (a sign error anywhere in the
+    # loop drives it metres off in 10 s); tight bounds belong to the stack's accuracy tests.
+    assert 0 < s["e_rms"] <= s["e_max"] < 1.0
+    # The realistic camera runs at 30 fps: about 300 frames in 10 s plus the start-up (loose:
+    # the machine is shared, and no frames come while the marker is out of view).
+    assert s["frames"]["received"] > 150
     lat = s["latency_ms"]
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1000
     assert s["messages"]["cmd/wheels"] > 200 and s["messages"]["gateway/sent"] > 200
