@@ -24,7 +24,7 @@ from components.core.laws import make_law
 from components.core.robot import RobotParams
 from components.core.tracking import MotorParams, TrackingController
 from components.core.trajectories import make_trajectory
-from components.gateway.shell import ConfigError, check_number
+from components.shell import ConfigError, check_number
 
 RECOVERY = ("resume", "restart")
 

@@ -25,7 +25,7 @@ from components.controller.config import RECOVERY, ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.gateway.shell import (
+from components.shell import (
     ConfigError,
     build,
     install_stop_handlers,

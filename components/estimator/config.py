@@ -9,7 +9,7 @@ from components.core.estimation import (
     KalmanParams,
     LevantParams,
 )
-from components.gateway.shell import ConfigError, check_number
+from components.shell import ConfigError, check_number
 
 METHODS = ("kf", "levant")
 

@@ -21,7 +21,7 @@ from components import bus
 from components.clock import WallClock
 from components.estimator.config import METHODS, EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
-from components.gateway.shell import (
+from components.shell import (
     ConfigError,
     build,
     install_stop_handlers,

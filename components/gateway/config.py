@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.actuation import ActuationError, ActuationParams
-from components.gateway.shell import ConfigError, check_number, parse_hostport
+from components.shell import ConfigError, check_number, parse_hostport
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from components.clock import WallClock
 from components.core import wire
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
-from components.gateway.shell import (
+from components.shell import (
     ConfigError,
     build,
     install_stop_handlers,

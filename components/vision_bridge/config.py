@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.estimation import EstimationError, GateParams
-from components.gateway.shell import ConfigError, check_number
+from components.shell import ConfigError, check_number
 
 FORMATS = ("tuio", "m")
 DEFAULT_PORTS = {"tuio": 3333, "m": 666}

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 from components import bus
 from components.clock import WallClock
-from components.gateway.shell import (
+from components.shell import (
     ConfigError,
     build,
     install_stop_handlers,

@@ -20,7 +20,7 @@ from support import wait_until
 from components import bus
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic
-from components.gateway.shell import ConfigError
+from components.shell import ConfigError
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
 MODULE = "components.gateway.main"
