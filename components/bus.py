@@ -333,10 +333,16 @@ class Node:
 
 
 def query_status(node: Node, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
-    """Ask ``component``'s status queryable; ``None`` if it does not answer."""
-    for reply in node.session.get(status_key(node.robot, component), timeout=timeout):
-        if reply.ok is not None:
-            return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+    """Ask ``component``'s status queryable; ``None`` if it does not answer.
+
+    Raises :class:`BusError` if the session cannot query (closed, or access denied).
+    """
+    try:
+        for reply in node.session.get(status_key(node.robot, component), timeout=timeout):
+            if reply.ok is not None:
+                return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+    except zenoh.ZError as exc:
+        raise BusError(f"status query to {component!r} failed: {exc}") from None
     return None
 
 
