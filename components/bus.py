@@ -77,8 +77,9 @@ class BusOptions:
     ----------
     robot : str
         Robot id, the second segment of every key.
-    mode : str
-        Zenoh session mode: ``peer``, ``client`` or ``router``.
+    mode : str or None
+        Zenoh session mode: ``peer``, ``client`` or ``router``; ``None`` keeps the mode of the
+        config file, or ``peer`` without one.
     connect, listen : tuple of str
         Zenoh endpoints, e.g. ``tcp/127.0.0.1:7447``.
     zenoh_config : str or None
@@ -86,13 +87,13 @@ class BusOptions:
     """
 
     robot: str = DEFAULT_ROBOT
-    mode: str = "peer"
+    mode: str | None = None
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     zenoh_config: str | None = None
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
+        if self.mode is not None and self.mode not in MODES:
             raise BusError(f"mode must be one of {MODES}, got {self.mode!r}")
         if not self.robot or "/" in self.robot or any(c in self.robot for c in "*?$#"):
             raise BusError(f"robot id must be a plain key segment, got {self.robot!r}")
@@ -116,7 +117,8 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
     """Add the bus flags every process shares (like zenoh-python's examples)."""
     g = parser.add_argument_group("bus")
     g.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
-    g.add_argument("--mode", choices=MODES, default="peer", help="zenoh session mode")
+    g.add_argument("--mode", choices=MODES, default=None,
+                   help="zenoh session mode (default: the config file's, else peer)")
     g.add_argument("--connect", "-e", action="append", metavar="ENDPOINT",
                    help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
     g.add_argument("--listen", "-l", action="append", metavar="ENDPOINT",
@@ -141,16 +143,23 @@ def zenoh_config(options: BusOptions) -> zenoh.Config:
         cfg.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
         cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("transport/shared_memory/enabled", "false")
-    cfg.insert_json5("mode", json.dumps(options.mode))
+    if options.mode is not None:
+        cfg.insert_json5("mode", json.dumps(options.mode))
     if options.listen:
         cfg.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
     if options.connect:
         cfg.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
-    if options.mode == "client":
+    if options.mode == "client" or (options.mode is None and _mode_of(cfg) == "client"):
         # Keep retrying until the router is up instead of failing at once.
         cfg.insert_json5("connect/timeout_ms", "-1")
         cfg.insert_json5("connect/exit_on_failure", "false")
     return cfg
+
+
+def _mode_of(cfg: zenoh.Config) -> str:
+    """The session mode a config asks for (zenoh's own default is peer)."""
+    mode = json.loads(cfg.get_json("mode"))
+    return mode if isinstance(mode, str) else "peer"
 
 
 class Publisher:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import msgpack
@@ -100,3 +101,20 @@ def test_inbox_keeps_the_newest_when_full(zenoh_port):
         seqs = [inbox.get_nowait()[1]["seq"] for _ in range(inbox.qsize())]
         assert seqs[-1] == 10 and len(seqs) <= 2
         assert a.counters["dropped"] >= 8
+
+
+def test_config_file_keeps_its_mode_unless_the_flag_overrides(tmp_path):
+    path = tmp_path / "client.json5"
+    path.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:9"] },'
+                    ' scouting: { multicast: { enabled: false } } }')
+    from_file = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path)))
+    assert json.loads(from_file.get_json("mode")) == "client"
+    assert json.loads(from_file.get_json("connect/timeout_ms")) == -1  # keeps retrying
+    forced = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path), mode="peer"))
+    assert json.loads(forced.get_json("mode")) == "peer"
+
+
+def test_default_session_listens_only_where_told():
+    cfg = bus.zenoh_config(bus.BusOptions())
+    assert json.loads(cfg.get_json("listen/endpoints")) == []
+    assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
