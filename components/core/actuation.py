@@ -118,7 +118,31 @@ def _round_half_away(x: np.ndarray) -> np.ndarray:
     return np.sign(x) * np.floor(np.abs(x) + 0.5)
 
 
+def _scalar_to_byte(w: float, sat: float, full: float) -> tuple[int, bool]:
+    """The scalar path of :func:`_to_byte` in plain floats (a gateway converts two numbers per
+    command; numpy costs about 50 us per call on scalars). Same operations, same order, so the
+    same result as the array path (tested on every byte boundary)."""
+    saturated = abs(w) > sat  # |W| > W_SAT
+    w = min(max(w, -sat), sat)  # W <- sat(W)
+    offset = 128.0 * w / full if w >= 0 else 127.0 * w / full
+    rounded = math.floor(abs(offset) + 0.5)  # halves away from zero
+    byte = 128 - (rounded if offset > 0 else -rounded if offset < 0 else 0)  # eq. A.1
+    return min(max(byte, 0), 255), saturated
+
+
+def _plain_number(value) -> float | None:
+    """``value`` as float if it is a plain finite Python int/float, else None (slow path)."""
+    if type(value) is float or type(value) is int:
+        v = float(value)
+        if math.isfinite(v):
+            return v
+    return None
+
+
 def _to_byte(value, sat: float, full: float, what: str):
+    v = _plain_number(value)
+    if v is not None:
+        return _scalar_to_byte(v, sat, full)
     arr, scalar = _as_float_array(value, what)
     saturated = np.abs(arr) > sat  # |W| > W_SAT
     w = np.clip(arr, -sat, sat)  # W <- sat(W)
@@ -155,6 +179,10 @@ def speed_to_byte(u_rad_s, params: ActuationParams = ActuationParams()):
     ActuationError
         If ``u_rad_s`` is not a finite number (or array of finite numbers).
     """
+    u = _plain_number(u_rad_s)
+    if u is not None:
+        rpm = min(max(u, -1e9), 1e9) * RPM_PER_RAD_S  # W = u 60 / (2 pi)
+        return _scalar_to_byte(rpm, params.w_sat_rpm, params.full_rpm)
     arr, _ = _as_float_array(u_rad_s, "wheel speed")
     # clip far beyond any saturation first, so that a huge finite speed cannot overflow
     rpm = np.clip(arr, -1e9, 1e9) * RPM_PER_RAD_S  # W = u 60 / (2 pi)
