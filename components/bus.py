@@ -4,10 +4,13 @@ Three deployments are supported (README, "Profiles"):
 
 * one machine: peer sessions with explicit loopback endpoints and multicast scouting off (the
   default: ``--listen``/``--connect tcp/127.0.0.1:<port>``, no router to install);
-* several machines: ``--mode client`` sessions connecting to a router, which can be a Python
-  process (``--mode router --listen ...``, started by the launcher);
+* several machines: ``--zenoh-mode client`` sessions connecting to a router, which can be a
+  Python process (``--zenoh-mode router --listen ...``, started by the launcher);
 * a zenoh JSON5 file passed through with ``--zenoh-config FILE`` (TLS, access control, ...);
-  ``--connect``/``--listen``/``--mode`` given on the command line override it.
+  ``--connect``/``--listen``/``--zenoh-mode`` given on the command line override it.
+
+The session-mode flag is ``--zenoh-mode`` (not zenoh's usual ``--mode``) because DESIGN.md gives
+``--mode 0-3`` to the emulated firmware for the MD25's mode register.
 
 Messages are MessagePack maps validated by :mod:`components.core.messages`. A message that fails
 validation is counted under ``rejected`` and ``rejected.<reason>``, logged, and dropped: it never
@@ -106,7 +109,7 @@ class BusOptions:
         """Build options from the flags added by :func:`add_bus_args`."""
         return cls(
             robot=args.robot,
-            mode=args.mode,
+            mode=args.zenoh_mode,
             connect=tuple(args.connect or ()),
             listen=tuple(args.listen or ()),
             zenoh_config=args.zenoh_config,
@@ -117,7 +120,7 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
     """Add the bus flags every process shares (like zenoh-python's examples)."""
     g = parser.add_argument_group("bus")
     g.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
-    g.add_argument("--mode", choices=MODES, default=None,
+    g.add_argument("--zenoh-mode", choices=MODES, default=None,
                    help="zenoh session mode (default: the config file's, else peer)")
     g.add_argument("--connect", "-e", action="append", metavar="ENDPOINT",
                    help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")

@@ -231,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--robot", default="ddr1")
     ap.add_argument("--connect", action="append", metavar="ENDPOINT")
     ap.add_argument("--zenoh-config", metavar="FILE")
-    ap.add_argument("--mode", default="peer", choices=("peer", "client"))
+    ap.add_argument("--zenoh-mode", default="peer", choices=("peer", "client"))
     args = ap.parse_args(argv)
     try:
         actions = [ChaosAction.parse(a) for a in args.at or ()]
@@ -254,7 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "chaos",
             bus.BusOptions(
                 robot=args.robot,
-                mode=args.mode,
+                mode=args.zenoh_mode,
                 connect=tuple(args.connect or ()),
                 zenoh_config=args.zenoh_config,
             ),

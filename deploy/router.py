@@ -19,7 +19,7 @@ from components import bus
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m deploy.router", description=__doc__.splitlines()[0])
     bus.add_bus_args(p)
-    p.set_defaults(mode="router")
+    p.set_defaults(zenoh_mode="router")
     args = p.parse_args(argv)
     if not args.listen and not args.zenoh_config:
         p.error("a router needs --listen ENDPOINT (e.g. tcp/0.0.0.0:7447) or --zenoh-config")

@@ -27,7 +27,6 @@ from firmware_sim.runner import RealTimeRunner
 
 log = logging.getLogger("firmware_sim")
 COMPONENT = "firmware_sim"
-ZENOH_MODES = ("peer", "client", "router")
 
 
 def _on_off(value: str) -> bool:
@@ -41,17 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(
         prog="ddr-firmware-sim",
-        conflict_handler="resolve",
         description="Emulated DDR hardware: ESPino UDP firmware, I2C, MD25, EMG30s, robot body.",
     )
     add_bus_args(p)
     p.add_argument(
-        "--mode",
-        action="append",
-        default=[],
-        metavar="0-3|peer|client|router",
-        help="MD25 mode 0..3 (default 0) and/or zenoh session mode (default peer); "
-        "repeatable, e.g. --mode 0 --mode client",
+        "--mode", type=int, choices=range(4), metavar="0-3", help="MD25 mode register (default 0)"
     )
     p.add_argument("--config", metavar="FILE", help="TOML file with this process's parameters")
     p.add_argument("--udp-port", type=int, help="ESPino UDP port (default 8888; 0 = free port)")
@@ -100,24 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def split_modes(values: list[str]) -> tuple[int | None, str]:
-    """``--mode`` values -> (MD25 mode or None, zenoh mode)."""
-    md25_mode: int | None = None
-    zmode = "peer"
-    for v in values:
-        if v in ZENOH_MODES:
-            zmode = v
-        elif v in ("0", "1", "2", "3"):
-            md25_mode = int(v)
-        else:
-            raise ConfigError(f"--mode must be 0..3 or one of {ZENOH_MODES}, got {v!r}")
-    return md25_mode, zmode
-
-
 def build_config(args: argparse.Namespace) -> SimConfig:
     """Defaults <- TOML file <- command line; every value validated."""
     data: dict[str, Any] = load_toml(args.config) if args.config else {}
-    md25_mode, _ = split_modes(args.mode)
 
     def put(table: str | None, key: str, value: Any) -> None:
         if value is None:
@@ -127,7 +105,7 @@ def build_config(args: argparse.Namespace) -> SimConfig:
             raise ConfigError(f"config key {table} must be a table")
         target[key] = value
 
-    put("md25", "mode", md25_mode)
+    put("md25", "mode", args.mode)
     put("md25", "accel", args.accel)
     put("md25", "regulation", args.regulation)
     put("md25", "timeout", args.timeout)
@@ -241,18 +219,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         config = build_config(args)
-        _, zmode = split_modes(args.mode)
-        options = (
-            None
-            if args.no_bus
-            else BusOptions(
-                robot=args.robot,
-                mode=zmode,
-                connect=tuple(args.connect or ()),
-                listen=tuple(args.listen or ()),
-                zenoh_config=args.zenoh_config,
-            )
-        )
+        options = None if args.no_bus else BusOptions.from_args(args)
     except (ConfigError, BusError) as exc:
         print(f"ddr-firmware-sim: {exc}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from components.bus import BusOptions
 from firmware_sim import camera_main
 from firmware_sim import main as fw_main
 from firmware_sim.config import (
@@ -45,7 +46,7 @@ def test_toml_file_and_command_line(tmp_path):
             str(f),
             "--mode",
             "1",
-            "--mode",
+            "--zenoh-mode",
             "client",
             "--regulation",
             "off",
@@ -61,11 +62,13 @@ def test_toml_file_and_command_line(tmp_path):
     assert cfg.physics_hz == 500.0 and cfg.x == -0.7 and cfg.y == 0.7
     assert cfg.md25 == MD25Config(mode=1, accel=3, regulation=False, timeout=False)
     assert cfg.disturbance.slip == (0.1, 0.0)
-    assert fw_main.split_modes(args.mode) == (1, "client")
+    assert BusOptions.from_args(args).mode == "client"
 
 
 def test_firmware_bad_option_exits_2(capsys):
-    assert fw_main.main(["--no-bus", "--mode", "9"]) == 2
+    with pytest.raises(SystemExit) as exit_:
+        fw_main.main(["--no-bus", "--mode", "9"])
+    assert exit_.value.code == 2
     assert fw_main.main(["--no-bus", "--accel", "0"]) == 2
     assert "accel" in capsys.readouterr().err
 

@@ -81,7 +81,7 @@ def gateway_proc(certs, router, tmp_path):
             sys.executable,
             "-m",
             "components.gateway.main",
-            "--mode",
+            "--zenoh-mode",
             "client",
             "--zenoh-config",
             str(d / "zenoh" / "gateway.json5"),

@@ -19,7 +19,7 @@ def test_secure_profile_gives_each_component_its_own_certificate(certs):
             assert "{router_listen}" in args
         else:
             assert cfg == f"{d}/zenoh/{p.component}.json5"
-            assert args[args.index("--mode") + 1] == "client"
+            assert args[args.index("--zenoh-mode") + 1] == "client"
             assert "{router}" in args
             # The rendered config presents the component's certificate, mTLS on.
             text = (d / "zenoh" / f"{p.component}.json5").read_text()
