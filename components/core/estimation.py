@@ -2,8 +2,9 @@
 
 * :class:`PoseKalman`: the discrete Kalman filter of eq. 3.52-3.54 (a double integrator per
   signal, process noise covariance Q_k = a [[dt^3/3, dt^2/2], [dt^2/2, dt]]) applied to each of
-  x, y, theta ("the same KF is applied to each signal"), built on ``filterpy``; variable dt and
-  a predict-only (coasting) step for lost frames. :func:`kf_step` is the same step as a pure
+  x, y, theta ("the same KF is applied to each signal"), written out per signal in plain
+  floats and tested against ``filterpy``'s ``KalmanFilter``; variable dt and a predict-only
+  (coasting) step for lost frames. :func:`kf_step` is the same step as a pure
   numpy function (one signal), tested to agree with the filterpy form.
 * :class:`LevantDifferentiator`: Levant's second-order sliding-mode differentiator (eq. 3.51).
 * :class:`Unwrapper`: the theta unwrap of fig. A.7 (Simulink Unwrap, tolerance pi), streaming.
@@ -21,7 +22,6 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 __all__ = [
     "EstimationError",
@@ -55,6 +55,17 @@ def _dt(dt) -> float:
     if isinstance(dt, bool) or not isinstance(dt, Real) or not math.isfinite(dt) or dt < 0:
         raise EstimationError(f"time step must be a finite number >= 0 s, got {dt!r}")
     return float(dt)
+
+
+def _finite3(z, what: str) -> tuple[float, float, float]:
+    """Three finite numbers as a tuple of floats (plain-Python fast path of :func:`_finite`)."""
+    if (type(z) is tuple or type(z) is list) and len(z) == 3 and all(
+            type(v) is float or type(v) is int for v in z):
+        a, b, c = float(z[0]), float(z[1]), float(z[2])
+        if math.isfinite(a) and math.isfinite(b) and math.isfinite(c):
+            return a, b, c
+    arr = _finite(z, (3,), what)
+    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _finite(z, shape: tuple[int, ...] | None, what: str) -> np.ndarray:
@@ -136,21 +147,26 @@ def kf_step(x, P, z, dt: float, a: float, r: float):
 
 
 class PoseKalman:
-    """Eq. 3.53-3.54 applied to x, y and theta: one 6-state filterpy ``KalmanFilter``.
+    """Eq. 3.53-3.54 applied to x, y and theta: three independent 2-state filters.
 
-    State [x, x', y, y', theta, theta'] (block-diagonal F and Q, the three signals independent
-    as in the thesis). The first :meth:`update` initialises the position to the measurement
-    and the velocity to 0 with variance ``p0_velocity``. :meth:`update` predicts over ``dt``
-    then corrects; :meth:`coast` only predicts (a lost or held frame).
+    State per signal [position, velocity] (block-diagonal F, Q and R: the three signals are
+    independent, as in the thesis). The first :meth:`update` initialises the position to the
+    measurement and the velocity to 0 with variance ``p0_velocity``. :meth:`update` predicts
+    over ``dt`` then corrects; :meth:`coast` only predicts (a lost or held frame).
+
+    The step is written out per signal in plain floats (a 6-state filterpy ``KalmanFilter``
+    with the block-diagonal model of :meth:`model` took about 100 us per step, most of it
+    numpy on 6x6 matrices; this takes a few us). It is the same filter: filterpy's predict
+    ``x = F x, P = F P F' + Q`` and update with the Joseph form
+    ``P = (I - K H) P (I - K H)' + K R K'``, multiplied out for F = [[1, dt], [0, 1]],
+    H = [1 0]; the tests run a filterpy ``KalmanFilter`` on :meth:`model` alongside and check
+    that both agree.
     """
 
     def __init__(self, params: KalmanParams = KalmanParams()) -> None:
         self.params = params
-        self._a = np.array([params.a_xy, params.a_xy, params.a_theta])
-        self._r = np.array([params.r_xy, params.r_xy, params.r_theta])
-        self.kf = KalmanFilter(dim_x=6, dim_z=3)
-        self.kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal (3.53)
-        self.kf.R = np.diag(self._r)
+        self._a = (float(params.a_xy), float(params.a_xy), float(params.a_theta))
+        self._r = (float(params.r_xy), float(params.r_xy), float(params.r_theta))
         self.reset()
 
     @property
@@ -158,45 +174,88 @@ class PoseKalman:
         return self._initialised
 
     def reset(self) -> None:
-        self.kf.x = np.zeros((6, 1))
-        self.kf.P = np.eye(6)
+        # per signal i: state [pos, vel], covariance [[p00, p01], [p01, p11]], last gain k0, k1
+        self._x = [[0.0, 0.0] for _ in range(3)]
+        self._P = [[1.0, 0.0, 1.0] for _ in range(3)]
+        self._K = [[0.0, 0.0] for _ in range(3)]
         self._initialised = False
 
-    def _set_model(self, dt: float) -> None:
-        self.kf.F = np.kron(np.eye(3), _F(dt))
+    def model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The 6-state (F, Q) of eq. 3.53-3.54 over ``dt``, state [x, x', y, y', theta, theta']
+        (block-diagonal; the reference the tests run filterpy on)."""
+        dt = _dt(dt)
+        F = np.kron(np.eye(3), _F(dt))
         Q = np.zeros((6, 6))
         for i, a in enumerate(self._a):
             Q[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = _Q(dt, a)
-        self.kf.Q = Q
+        return F, Q
+
+    @property
+    def P(self) -> np.ndarray:
+        """The 6x6 (block-diagonal) state covariance."""
+        out = np.zeros((6, 6))
+        for i, (p00, p01, p11) in enumerate(self._P):
+            out[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [[p00, p01], [p01, p11]]
+        return out
+
+    @property
+    def K(self) -> np.ndarray:
+        """The 6x3 Kalman gain of the last correction."""
+        out = np.zeros((6, 3))
+        for i, (k0, k1) in enumerate(self._K):
+            out[2 * i, i], out[2 * i + 1, i] = k0, k1
+        return out
+
+    def _predict(self, dt: float) -> None:
+        dt2 = dt * dt
+        for i in range(3):
+            x, P, a = self._x[i], self._P[i], self._a[i]
+            p00, p01, p11 = P
+            x[0] += dt * x[1]  # x- = F x, F = [[1, dt], [0, 1]]              (3.53)
+            # P- = F P F' + Q, Q = a [[dt^3/3, dt^2/2], [dt^2/2, dt]]            (3.54)
+            P[0] = p00 + dt * (p01 + p01) + dt2 * p11 + a * (dt2 * dt / 3.0)
+            P[1] = p01 + dt * p11 + a * (dt2 / 2.0)
+            P[2] = p11 + a * dt
 
     def coast(self, dt: float) -> PoseEstimate:
         """Predict only over ``dt`` seconds (no measurement)."""
         dt = _dt(dt)
         if not self._initialised:
             raise EstimationError("coast() before the first measurement")
-        self._set_model(dt)
-        self.kf.predict()
+        self._predict(dt)
         return self.estimate()
 
     def update(self, dt: float, z) -> PoseEstimate:
         """Predict over ``dt`` seconds, then correct with z = [x, y, theta] (theta unwrapped)."""
         dt = _dt(dt)
-        z = _finite(z, (3,), "measurement [x, y, theta]")
+        z = _finite3(z, "measurement [x, y, theta]")
         if not self._initialised:
-            self.kf.x = np.zeros((6, 1))
-            self.kf.x[0::2, 0] = z
-            self.kf.P = np.diag(np.repeat(self._r, 2))
-            self.kf.P[1::2, 1::2] = np.eye(3) * self.params.p0_velocity
+            p0v = float(self.params.p0_velocity)
+            self._x = [[z[i], 0.0] for i in range(3)]
+            self._P = [[self._r[i], 0.0, p0v] for i in range(3)]
             self._initialised = True
             return self.estimate()
-        self._set_model(dt)
-        self.kf.predict()
-        self.kf.update(z.reshape(3, 1))
+        self._predict(dt)
+        for i in range(3):
+            x, P, r = self._x[i], self._P[i], self._r[i]
+            p00, p01, p11 = P
+            s = p00 + r  # S = H P- H' + R, H = [1 0]
+            k0, k1 = p00 / s, p01 / s  # K = P- H' S^-1
+            y = z[i] - x[0]  # innovation z - H x-
+            x[0] += k0 * y
+            x[1] += k1 * y
+            # Joseph form (I - K H) P- (I - K H)' + K R K', multiplied out (as filterpy)
+            c = 1.0 - k0
+            P[0] = c * c * p00 + r * k0 * k0
+            P[1] = c * (p01 - k1 * p00) + r * k0 * k1
+            P[2] = k1 * k1 * p00 - 2.0 * k1 * p01 + p11 + r * k1 * k1
+            self._K[i] = [k0, k1]
         return self.estimate()
 
     def estimate(self) -> PoseEstimate:
-        x = self.kf.x[:, 0]
-        return PoseEstimate(position=x[0::2].copy(), velocity=x[1::2].copy())
+        x = self._x
+        return PoseEstimate(position=np.array([x[0][0], x[1][0], x[2][0]]),
+                            velocity=np.array([x[0][1], x[1][1], x[2][1]]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -294,7 +353,10 @@ class Unwrapper:
         self._out = 0.0
 
     def update(self, theta_raw: float) -> float:
-        theta_raw = float(_finite(theta_raw, (), "theta_raw"))
+        if type(theta_raw) is float and math.isfinite(theta_raw):
+            pass  # plain float: skip the numpy check
+        else:
+            theta_raw = float(_finite(theta_raw, (), "theta_raw"))
         if self._raw is None:
             self._raw, self._out = theta_raw, theta_raw
             return self._out
@@ -354,19 +416,32 @@ class OutlierGate:
     def __init__(self, params: GateParams = GateParams()) -> None:
         self.params = params
         self._thr = np.asarray(params.thresholds, dtype=float)
+        self._thr_list = [float(v) for v in self._thr]
         self.reset()
 
     def reset(self) -> None:
-        self._accepted: np.ndarray | None = None
-        self._count = np.zeros(self._thr.size, dtype=int)
+        self._accepted: list[float] | None = None
+        self._count = [0] * self._thr.size
 
     def update(self, z) -> GateResult:
-        z = _finite(z, self._thr.shape, "gate input")
+        n = self._thr.size
+        if (type(z) is tuple or type(z) is list) and len(z) == n and all(
+                type(v) is float and math.isfinite(v) for v in z):
+            zs = list(z)  # plain floats: the same test without numpy (a few us per frame)
+        else:
+            zs = [float(v) for v in _finite(z, self._thr.shape, "gate input")]
         if self._accepted is None:
-            self._accepted = z.copy()
-            return GateResult(z.copy(), np.zeros(z.shape, dtype=bool))
-        jump = np.abs(z - self._accepted) > self._thr  # threshold condition broken (A.8)
-        held = jump & (self._count < self.params.max_hold)
-        self._count = np.where(held, self._count + 1, 0)
-        self._accepted = np.where(held, self._accepted, z)
-        return GateResult(self._accepted.copy(), held)
+            self._accepted = zs
+            return GateResult(np.array(zs), np.zeros(n, dtype=bool))
+        held = [False] * n
+        thr, acc, count, max_hold = self._thr_list, self._accepted, self._count, \
+            self.params.max_hold
+        for i in range(n):
+            jump = abs(zs[i] - acc[i]) > thr[i]  # threshold condition broken (A.8)
+            if jump and count[i] < max_hold:
+                held[i] = True
+                count[i] += 1
+            else:
+                count[i] = 0
+                acc[i] = zs[i]
+        return GateResult(np.array(acc), np.array(held))

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import KalmanFilter
 
 from components.core.estimation import (
     EstimationError,
@@ -25,20 +26,55 @@ DT = 1 / 30  # camera frame period
 
 def _steady_gains(kf: PoseKalman) -> tuple[float, float]:
     """alpha, beta of the equivalent alpha-beta filter from the x channel's gain."""
-    return kf.kf.K[0, 0], kf.kf.K[1, 0] * DT
+    return kf.K[0, 0], kf.K[1, 0] * DT
 
 
 def test_q_matrix_is_eq_3_54():
     kf = PoseKalman(KalmanParams(a_xy=2.0, a_theta=5.0))
-    kf.update(0.0, [0.0, 0.0, 0.0])
-    kf.coast(0.1)
-    q = kf.kf.Q
+    F, q = kf.model(0.1)
     assert q[0:2, 0:2] == pytest.approx(2.0 * np.array([[1e-3 / 3, 1e-2 / 2], [1e-2 / 2, 0.1]]))
     assert q[4:6, 4:6] == pytest.approx(5.0 * np.array([[1e-3 / 3, 1e-2 / 2], [1e-2 / 2, 0.1]]))
-    assert kf.kf.F[0:2, 0:2].tolist() == [[1.0, 0.1], [0.0, 1.0]]
+    assert F[0:2, 0:2].tolist() == [[1.0, 0.1], [0.0, 1.0]]
+    assert F[0:2, 2:6].tolist() == [[0.0] * 4] * 2 and q[0:2, 2:6].tolist() == [[0.0] * 4] * 2
 
 
-def test_filterpy_filter_agrees_with_pure_kf_step():
+def _filterpy_reference(p: KalmanParams, z0) -> KalmanFilter:
+    """The reference: a 6-state filterpy KalmanFilter on PoseKalman.model, same start."""
+    kf = KalmanFilter(dim_x=6, dim_z=3)
+    kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal (3.53)
+    kf.R = np.diag([p.r_xy, p.r_xy, p.r_theta])
+    kf.x = np.zeros((6, 1))
+    kf.x[0::2, 0] = z0
+    kf.P = np.diag([p.r_xy, p.p0_velocity, p.r_xy, p.p0_velocity, p.r_theta, p.p0_velocity])
+    return kf
+
+
+def test_plain_float_filter_equals_filterpy():
+    # Random walk measured with variable dt, with coasting runs (lost frames) in between; the
+    # written-out per-signal step must give filterpy's state, covariance and gain.
+    rng = np.random.default_rng(3)
+    p = KalmanParams(a_xy=0.3, a_theta=2.0)
+    kf = PoseKalman(p)
+    zs = np.cumsum(rng.normal(0, 0.01, size=(400, 3)), axis=0)
+    ref = _filterpy_reference(p, zs[0])
+    kf.update(0.0, tuple(float(v) for v in zs[0]))
+    for k in range(1, 400):
+        dt = float(rng.uniform(0.001, 0.05))
+        ref.F, ref.Q = kf.model(dt)
+        ref.predict()
+        if k % 37 < 3:  # coast
+            est = kf.coast(dt)
+        else:
+            z = zs[k] if k % 2 else [float(v) for v in zs[k]]  # array and list inputs
+            ref.update(np.asarray(z).reshape(3, 1))
+            est = kf.update(dt, z)
+            assert pytest.approx(ref.K, rel=1e-9, abs=1e-15) == kf.K
+        assert est.position == pytest.approx(ref.x[0::2, 0], rel=1e-9, abs=1e-12)
+        assert est.velocity == pytest.approx(ref.x[1::2, 0], rel=1e-9, abs=1e-10)
+        assert pytest.approx(ref.P, rel=1e-9, abs=1e-15) == kf.P
+
+
+def test_pose_kalman_agrees_with_pure_kf_step():
     rng = np.random.default_rng(1)
     p = KalmanParams()
     kf = PoseKalman(p)
@@ -52,7 +88,7 @@ def test_filterpy_filter_agrees_with_pure_kf_step():
         x, P = kf_step(x, P, z[1], dt, p.a_xy, p.r_xy)
         assert est.position[1] == pytest.approx(x[0], abs=1e-12)
         assert est.velocity[1] == pytest.approx(x[1], abs=1e-10)
-    assert kf.kf.P[2:4, 2:4] == pytest.approx(P, rel=1e-9)
+    assert kf.P[2:4, 2:4] == pytest.approx(P, rel=1e-9)
 
 
 def test_ramp_is_tracked_without_error():
@@ -100,8 +136,8 @@ def test_noisy_quantised_sinusoid_within_hand_bound():
             err_v.append(abs(est.velocity[0] + A * w * math.sin(w * t)))
     alpha, beta = _steady_gains(kf)
     acc = A * w**2
-    bound_p = (1 - alpha) * acc * DT**2 / beta + 5 * math.sqrt(kf.kf.P[0, 0])
-    bound_v = (alpha - beta / 2) * acc * DT / beta + 5 * math.sqrt(kf.kf.P[1, 1])
+    bound_p = (1 - alpha) * acc * DT**2 / beta + 5 * math.sqrt(kf.P[0, 0])
+    bound_v = (alpha - beta / 2) * acc * DT / beta + 5 * math.sqrt(kf.P[1, 1])
     assert max(err_p) < bound_p
     assert max(err_v) < bound_v
     assert bound_p < 0.01 and bound_v < 0.25  # the bound itself is small (1 cm, 0.25 m/s)
@@ -111,12 +147,12 @@ def test_coast_predicts_with_the_velocity_and_grows_covariance():
     kf = PoseKalman()
     for k in range(300):
         kf.update(DT, [0.2 * k * DT, 0.0, 0.0])
-    p_before = kf.kf.P[0, 0]
+    p_before = kf.P[0, 0]
     x_last = 0.2 * 299 * DT
     for _ in range(10):
         est = kf.coast(DT)
     assert est.position[0] == pytest.approx(x_last + 0.2 * 10 * DT, abs=1e-9)
-    assert kf.kf.P[0, 0] > p_before
+    assert kf.P[0, 0] > p_before
 
 
 def test_reset_forgets_state():
@@ -298,3 +334,15 @@ def test_gate_reset_and_bad_input():
     for kwargs in ({"thresholds": (0.0,)}, {"max_hold": 0}, {"max_hold": 1.5}, {"thresholds": ()}):
         with pytest.raises(EstimationError):
             GateParams(**kwargs)
+
+
+def test_gate_plain_floats_and_arrays_agree():
+    # Tuples of floats take a pure-Python path, arrays the numpy check: same decisions.
+    rng = np.random.default_rng(5)
+    zs = np.cumsum(rng.normal(0, 0.05, size=(500, 3)), axis=0)
+    zs[rng.random(500) < 0.1] += 1.0  # outliers
+    a, b = OutlierGate(GateParams(max_hold=3)), OutlierGate(GateParams(max_hold=3))
+    for z in zs:
+        ra, rb = a.update(tuple(float(v) for v in z)), b.update(z)
+        assert ra.value.tolist() == rb.value.tolist()
+        assert ra.held.tolist() == rb.held.tolist()
