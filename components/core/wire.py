@@ -5,8 +5,10 @@
   ``'M'`` and rotates a shifted frame back (thesis fig. A.6).
 * Wheel packets (gateway -> ESPino, port 8888): exactly 2 bytes ``[motor1, motor2]``,
   MD25 mode-0 speed bytes, motor 1 = right wheel.
-* TUIO 1.1 ``/tuio/2Dobj`` bundles (reacTIVision -> bridge, port 3333), parsed and built with
-  python-osc, layout ``[source] alive set* fseq`` exactly as reacTIVision's TuioServer writes.
+* TUIO 1.1 ``/tuio/2Dobj`` bundles (reacTIVision -> bridge, port 3333), layout
+  ``[source] alive set* fseq`` exactly as reacTIVision's TuioServer writes: parsed with
+  ``struct`` (python-osc is the reference parser the tests compare with), built with
+  python-osc.
 
 Every decoder takes arbitrary bytes and either returns a valid value or raises
 :class:`WireError` whose ``reason`` is one of :data:`REASONS` (a short machine-readable word
@@ -45,6 +47,7 @@ __all__ = [
     "encode_m_frame",
     "encode_wheel_packet",
     "parse_tuio",
+    "parse_tuio_osc",
 ]
 
 #: Every value a :class:`WireError` ``reason`` can take.
@@ -250,8 +253,9 @@ def _osc_string(elem: bytes, start: int) -> tuple[bytes, int]:
     return elem[start:end], nxt
 
 
-def _split_bundle(dgram: bytes) -> list[tuple[str, str]]:
-    """Check the bundle framing; return (address, type tags) of each element.
+def _split_bundle(dgram: bytes) -> list[tuple[str, str, bytes, int]]:
+    """Check the bundle framing; return (address, type tags, element, index of the first
+    argument) of each element.
 
     Done before python-osc sees the datagram: python-osc 1.10 loops forever on a negative
     element size, recurses on nested bundles, and logs a warning per unknown type tag.
@@ -280,9 +284,10 @@ def _split_bundle(dgram: bytes) -> list[tuple[str, str]]:
         if not (address.isascii() and tags.isascii() and tags.startswith(b",")):
             raise WireError("osc_parse", "OSC address or type tags not ASCII / no ','")
         tags = tags[1:].decode("ascii")
+        argpos = pos + (len(tags) + 1 + 4) // 4 * 4
         if tags and set(tags) <= {"s", "i", "f"}:
-            _check_arg_bytes(elem, pos + (len(tags) + 1 + 4) // 4 * 4, tags)
-        heads.append((address.decode("ascii"), tags))
+            _check_arg_bytes(elem, argpos, tags)
+        heads.append((address.decode("ascii"), tags, elem, argpos))
     return heads
 
 
@@ -324,8 +329,45 @@ def _make_object(params: list) -> TuioObject:
     return obj
 
 
+def _check_heads(dgram) -> list[tuple[str, str, bytes, int]] | None:
+    """Framing, profile and command pre-checks shared by both parsers (None: not 2Dobj)."""
+    dgram = _as_bytes(dgram)
+    heads = _split_bundle(dgram)
+    addresses = {h[0] for h in heads}
+    if not addresses:
+        raise WireError("missing_alive", "empty bundle")
+    if len(addresses) > 1 or not next(iter(addresses)).startswith("/tuio/"):
+        raise WireError("address", f"not one TUIO profile: {sorted(addresses)!r}")
+    if addresses != {TUIO_2DOBJ}:
+        return None
+    for _, tags, _, _ in heads:  # so that no parser ever meets odd tags
+        if not tags.startswith("s") or set(tags) - set("sif"):
+            raise WireError("command", f"/tuio/2Dobj message without command: ,{tags}")
+    return heads
+
+
+_SET_ARGS = struct.Struct(">ii8f")
+
+
+def _struct_params(elem: bytes, pos: int, tags: str) -> list:
+    """Decode the arguments of one message (tags in s, i, f; their bytes checked to fill the
+    element exactly by :func:`_split_bundle`), as python-osc would: strings UTF-8, big-endian
+    int32 and float32."""
+    if tags == _SET_TAGS and elem[pos : pos + 4] == b"set\x00":
+        return ["set", *_SET_ARGS.unpack_from(elem, pos + 4)]  # the hot path: one struct call
+    params: list = []
+    for tag in tags:
+        if tag == "s":
+            raw, pos = _osc_string(elem, pos)
+            params.append(raw.decode("utf-8"))
+        else:
+            params.append(struct.unpack_from(">i" if tag == "i" else ">f", elem, pos)[0])
+            pos += 4
+    return params
+
+
 def parse_tuio(dgram) -> TuioBundle | None:
-    """Parse one TUIO 1.1 datagram (an OSC bundle) with python-osc.
+    """Parse one TUIO 1.1 datagram (an OSC bundle) with ``struct``.
 
     Returns a :class:`TuioBundle` for a ``/tuio/2Dobj`` bundle, and ``None`` for a well-framed
     bundle of another TUIO profile (``/tuio/2Dcur``, ``/tuio/2Dblb``, ...: reacTIVision sends
@@ -336,25 +378,34 @@ def parse_tuio(dgram) -> TuioBundle | None:
     :data:`TUIO_ANGLE_RANGE`; ids unique in ``alive``, each ``set`` id alive and set once.
     The bundle's time tag is ignored (reacTIVision sends "immediately").
 
+    The OSC framing is decoded here with ``struct`` (about 4x faster than python-osc's
+    ``OscBundle``, which the bridge paid on every camera frame); :func:`parse_tuio_osc` is the
+    same parser on python-osc, and the tests check that both agree, on valid bundles and on
+    mutated ones.
+
     Raises
     ------
     WireError
         For anything else; never another exception, whatever the bytes.
     """
-    dgram = _as_bytes(dgram)
-    heads = _split_bundle(dgram)
-    addresses = {address for address, _ in heads}
-    if not addresses:
-        raise WireError("missing_alive", "empty bundle")
-    if len(addresses) > 1 or not next(iter(addresses)).startswith("/tuio/"):
-        raise WireError("address", f"not one TUIO profile: {sorted(addresses)!r}")
-    if addresses != {TUIO_2DOBJ}:
+    heads = _check_heads(dgram)
+    if heads is None:
         return None
     try:
-        for _, tags in heads:  # pre-check so that python-osc never meets odd tags
-            if not tags.startswith("s") or set(tags) - set("sif"):
-                raise WireError("command", f"/tuio/2Dobj message without command: ,{tags}")
-        messages = list(osc_bundle.OscBundle(dgram))
+        params = [_struct_params(elem, pos, tags) for _, tags, elem, pos in heads]
+    except (UnicodeDecodeError, struct.error) as exc:
+        raise WireError("osc_parse", f"OSC arguments: {exc}") from exc
+    return _interpret(params, heads)
+
+
+def parse_tuio_osc(dgram) -> TuioBundle | None:
+    """:func:`parse_tuio` with python-osc decoding the messages (the reference parser)."""
+    heads = _check_heads(dgram)
+    if heads is None:
+        return None
+    dgram = _as_bytes(dgram)
+    try:
+        params = [msg.params for msg in osc_bundle.OscBundle(dgram)]
     except (
         osc_bundle.ParseError,
         osc_message.ParseError,
@@ -365,17 +416,16 @@ def parse_tuio(dgram) -> TuioBundle | None:
         OverflowError,
     ) as exc:
         raise WireError("osc_parse", f"python-osc: {exc}") from exc
-    return _interpret(messages, heads)
+    return _interpret(params, heads)
 
 
-def _interpret(messages: list, heads: list[tuple[str, str]]) -> TuioBundle:
+def _interpret(messages: list[list], heads: list[tuple[str, str, bytes, int]]) -> TuioBundle:
     source: str | None = None
     alive: tuple[int, ...] | None = None
     objects: dict[int, TuioObject] = {}
     fseq: int | None = None
     seen_source = False
-    for msg, (_, tags) in zip(messages, heads, strict=True):
-        params = msg.params
+    for params, (_, tags, _, _) in zip(messages, heads, strict=True):
         command = params[0]
         _check_tags(command, tags)
         if fseq is not None:

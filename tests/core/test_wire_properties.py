@@ -18,6 +18,7 @@ from components.core.wire import (
     encode_m_frame,
     encode_wheel_packet,
     parse_tuio,
+    parse_tuio_osc,
 )
 
 settings.register_profile(
@@ -199,3 +200,47 @@ def test_fuzz_script_runs_clean_on_a_small_sample():
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "OK" in out.stdout and "CRASH" not in out.stdout
+
+
+# ---------------------------------------------------------------- struct vs python-osc TUIO
+
+
+def _outcome(parse, data: bytes):
+    try:
+        return parse(data)
+    except WireError as exc:
+        return ("error", exc.reason)
+
+
+def test_struct_tuio_parser_agrees_with_python_osc_on_fuzzed_input():
+    # parse_tuio decodes with struct, parse_tuio_osc with python-osc: same bundle or same
+    # rejection reason, on the fuzz script's generator (valid bundles, mutations, reshuffled
+    # messages, random OSC) with a fixed seed.
+    import importlib.util
+    import logging
+    import random
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "bench" / "fuzz_parsers.py"
+    spec = importlib.util.spec_from_file_location("fuzz_parsers", script)
+    fuzz = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fuzz)
+    rng = random.Random(2017)
+    logging.disable(logging.WARNING)  # python-osc warns on unknown type tags
+    try:
+        accepted = 0
+        for _ in range(5000):
+            data = fuzz.gen_tuio(rng)
+            got, ref = _outcome(parse_tuio, data), _outcome(parse_tuio_osc, data)
+            assert got == ref, data
+            accepted += isinstance(got, TuioBundle)
+    finally:
+        logging.disable(logging.NOTSET)
+    assert accepted > 500  # the sample exercises the accepting path too
+
+
+@given(sources, st.lists(objects, max_size=8, unique_by=lambda o: o.session_id), i32)
+def test_struct_tuio_parser_agrees_with_python_osc_on_valid_bundles(source, objs, fseq):
+    data = build_tuio(source, objs, fseq)
+    assert parse_tuio(data) == parse_tuio_osc(data)
+    assert parse_tuio(data).objects.keys() == {o.session_id for o in objs}
