@@ -155,6 +155,33 @@ def _check(topic: str, field: Field, value: Any) -> Any:
     raise AssertionError(f"unknown field kind {kind!r}")  # a schema bug, not bad input
 
 
+def _fast_float(v: Any) -> bool:
+    # finite (v - v is NaN for NaN and +-inf) and within MAX_ABS; plain float or int only
+    t = type(v)
+    return (t is float or t is int) and v - v == 0 and -MAX_ABS <= v <= MAX_ABS
+
+
+def _fast_ok(field: Field, value: Any) -> bool:
+    """True if ``value`` is certainly valid for ``field`` and :func:`_check` would return it
+    unchanged (floats as float, vectors as a list of floats): the common case, checked
+    without building error messages; anything else goes through :func:`_check`."""
+    kind, t = field.kind, type(value)
+    if kind == "float":
+        return t is float and _fast_float(value)
+    if kind == "int":
+        return t is int
+    if kind == "time":
+        return t is int and value >= 0
+    if kind == "bool":
+        return t is bool
+    if kind == "str":
+        return t is str and (not field.choices or value in field.choices)
+    if kind == "vec2" or (kind == "vec2_or_nil" and value is not None):
+        return (t is list and len(value) == 2 and type(value[0]) is float
+                and type(value[1]) is float and _fast_float(value[0]) and _fast_float(value[1]))
+    return kind == "vec2_or_nil" and value is None
+
+
 def validate(topic: str, msg: Any) -> dict[str, Any]:
     """Check ``msg`` against the schema of ``topic``; return it with vectors as lists.
 
@@ -169,11 +196,14 @@ def validate(topic: str, msg: Any) -> dict[str, Any]:
         raise MessageError("type", f"{topic} message must be a map, got {type(msg).__name__}")
     out = dict(msg)
     for field in schema:
-        if field.name not in msg:
+        name = field.name
+        if name not in msg:
             if field.required:
-                raise MessageError("missing", f"{topic}.{field.name} is missing")
+                raise MessageError("missing", f"{topic}.{name} is missing")
             continue
-        out[field.name] = _check(topic, field, msg[field.name])
+        value = msg[name]
+        if not _fast_ok(field, value):
+            out[name] = _check(topic, field, value)
     return out
 
 

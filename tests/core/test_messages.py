@@ -113,3 +113,39 @@ def test_any_field_mutation_is_valid_or_rejected(topic, field, value):
         if f.kind in ("float", "vec2") and f.name in out:
             vals = out[f.name] if isinstance(out[f.name], list) else [out[f.name]]
             assert all(math.isfinite(v) for v in vals)
+
+
+def _validate_slow(topic, msg):
+    """The reference: every field through the full check (validate skips it when certain)."""
+    out = dict(msg)
+    for f in m.SCHEMAS[topic]:
+        if f.name in msg:
+            out[f.name] = m._check(topic, f, msg[f.name])
+        elif f.required:
+            raise m.MessageError("missing", f.name)
+    return out
+
+
+@settings(max_examples=2000, derandomize=True, deadline=None)
+@given(topic=st.sampled_from(sorted(GOOD)), field=st.text(max_size=12), value=json_like)
+def test_validate_fast_path_equals_the_full_check(topic, field, value):
+    name = field if field else next(iter(GOOD[topic]))
+    for msg in (dict(GOOD[topic], **{name: value}), GOOD[topic]):
+        try:
+            ref = _validate_slow(topic, msg)
+        except m.MessageError as exc:
+            with pytest.raises(m.MessageError) as got:
+                m.validate(topic, msg)
+            assert got.value.reason == exc.reason
+            continue
+        out = m.validate(topic, msg)
+        assert out == ref
+        assert [type(v) for v in out.values()] == [type(v) for v in ref.values()]
+
+
+def test_validate_converts_ints_and_tuples_like_the_full_check():
+    msg = dict(GOOD["estimate"], theta=1, a=(1, 2.0), p_dot=[0, 0])
+    out = m.validate("estimate", msg)
+    assert out["theta"] == 1.0 and type(out["theta"]) is float
+    assert out["a"] == [1.0, 2.0] and out["p_dot"] == [0.0, 0.0]
+    assert all(type(v) is float for v in out["a"] + out["p_dot"])
