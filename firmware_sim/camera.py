@@ -14,10 +14,18 @@ frames and skips frames in which nothing was sent; while the fiducial is visible
 carries its ``set``; when it is lost one bundle with an empty ``alive`` is sent and then nothing
 until it is found again, with a new session id ('every_frame' sends the empty bundle each frame).
 'M' frames are sent every frame; a lost fiducial gives count 0 and x = y = theta = 0.
+
+Fault switches (:class:`~firmware_sim.config.CameraConfig`), times in seconds since the camera
+started streaming (``t`` of :meth:`CameraModel.capture`, 0 at the runner's first frame):
+``occlude_at``/``occlude_for`` hide the fiducial for the frames captured in [at, at + for),
+through the same path as a random loss (one empty-alive bundle, then nothing, a new session id
+when it reappears); ``jump_at``/``jump_m``/``jump_frames`` add (dx, dy[, dtheta]) to the pose of
+the first ``jump_frames`` visible frames captured at or after ``jump_at`` (an outlier reading).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 import socket
@@ -57,6 +65,8 @@ class Observation:
     m: float = 0.0
     r: float = 0.0
     lost_by_loss: bool = False
+    occluded: bool = False  # hidden by the occlusion fault
+    jumped: bool = False  # reported with the jump fault's offset
 
 
 class CameraModel:
@@ -72,6 +82,9 @@ class CameraModel:
         self._was_visible = False
         self.frames = 0
         self.lost_frames = 0
+        self.occluded_frames = 0
+        self.jumped_frames = 0
+        self._jumps_left = self.config.jump_frames if self.config.jump_at is not None else 0
         c = self.config
         # start probability of a burst so that the long-run lost fraction is loss_rate:
         # q B / (1 + q B) = L  =>  q = L / (B (1 - L))
@@ -96,10 +109,18 @@ class CameraModel:
         c, mp = self.config, self.config.mapping
         self.fseq += 1
         self.frames += 1
-        lost = self._lost()
+        lost = self._lost()  # drawn every frame, so the faults do not shift the random stream
+        occluded = c.occlude_at is not None and c.occlude_at <= t < c.occlude_at + c.occlude_for
+        if occluded:
+            self.occluded_frames += 1
+        jumped = False
+        if pose is not None and self._jumps_left and t >= c.jump_at and not (lost or occluded):
+            dx, dy, dth = c.jump
+            pose = (pose[0] + dx, pose[1] + dy, pose[2] + dth)
+            jumped = True
         visible = False
         u = v = angle = 0.0
-        if pose is not None and not lost:
+        if pose is not None and not lost and not occluded:
             u, v, angle = mp.to_pixels(*pose)
             if c.noise_px:
                 u += self.rng.gauss(0.0, c.noise_px)
@@ -108,11 +129,22 @@ class CameraModel:
                 angle = (angle + self.rng.gauss(0.0, c.noise_rad)) % TWO_PI
             u, v = self._quantise(u), self._quantise(v)
             visible = 0.0 <= u < mp.width_px and 0.0 <= v < mp.height_px
+        if jumped:  # counted even if the offset pose falls outside the image
+            self._jumps_left -= 1
+            self.jumped_frames += 1
         if not visible:
             self.lost_frames += 1
             self._was_visible = False
             self._prev = None
-            return Observation(t, self.fseq, False, self.session_id, lost_by_loss=lost)
+            return Observation(
+                t,
+                self.fseq,
+                False,
+                self.session_id,
+                lost_by_loss=lost,
+                occluded=occluded,
+                jumped=jumped,
+            )
         if not self._was_visible and (c.new_session_on_loss or self.session_id == 0):
             self.session_id += 1
         self._was_visible = True
@@ -127,6 +159,8 @@ class CameraModel:
             m = (math.hypot(X, Y) - math.hypot(prev.X, prev.Y)) / dt
             r = (A - prev.A) / dt
         obs = Observation(t, self.fseq, True, self.session_id, u, v, angle, x_n, y_n, X, Y, A, m, r)
+        if jumped:
+            obs = dataclasses.replace(obs, jumped=True)
         self._prev = obs
         return obs
 
@@ -232,6 +266,8 @@ class CameraRunner:
             "lost_frames": 0,
             "send_errors": 0,
             "late_frames": 0,
+            "occluded_frames": 0,
+            "jumped_frames": 0,
         }
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self.run, name="camera", daemon=True)
@@ -273,6 +309,10 @@ class CameraRunner:
                 self.counters["frames"] += 1
                 if not obs.visible:
                     self.counters["lost_frames"] += 1
+                if obs.occluded:
+                    self.counters["occluded_frames"] += 1
+                if obs.jumped:
+                    self.counters["jumped_frames"] += 1
                 delay = c.latency_s
                 if c.latency_jitter_s:
                     delay = max(0.0, delay + self.model.rng.gauss(0.0, c.latency_jitter_s))

@@ -16,7 +16,7 @@ import threading
 from typing import Any
 
 from firmware_sim.camera import CameraModel, CameraRunner, LatestTruth
-from firmware_sim.config import PRESETS, CameraConfig, load_toml
+from firmware_sim.config import PRESETS, CameraConfig, load_toml, log_level
 from firmware_sim.errors import ConfigError
 
 log = logging.getLogger("firmware_sim.camera")
@@ -68,9 +68,32 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="film this fixed pose, without the bus",
     )
+    f = p.add_argument_group(
+        "faults", "times are seconds since the camera started streaming (its first frame)"
+    )
+    f.add_argument("--occlude-at", type=float, metavar="S", help="hide the fiducial at S ...")
+    f.add_argument("--occlude-for", type=float, metavar="S", help="... for S seconds (default 1)")
+    f.add_argument("--jump-at", type=float, metavar="S", help="report an offset pose from S on ...")
+    f.add_argument(
+        "--jump-m",
+        type=_jump,
+        metavar="DX,DY[,DTHETA]",
+        help="... offset by DX, DY metres (and DTHETA rad) ...",
+    )
+    f.add_argument("--jump-frames", type=int, metavar="N", help="... for N frames (default 1)")
     p.add_argument("--duration", type=float, help="stop after S seconds")
-    p.add_argument("--log-level", default="INFO")
+    p.add_argument("--log-level", type=log_level, default="INFO", help="logging level")
     return p
+
+
+def _jump(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected DX,DY[,DTHETA], got {text!r}") from None
+    if len(values) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected DX,DY[,DTHETA], got {text!r}")
+    return values
 
 
 def build_config(args: argparse.Namespace) -> CameraConfig:
@@ -96,6 +119,11 @@ def build_config(args: argparse.Namespace) -> CameraConfig:
         "loss_burst": args.loss_burst,
         "seed": args.seed,
         "m_frames": args.m_frames,
+        "occlude_at": args.occlude_at,
+        "occlude_for": args.occlude_for,
+        "jump_at": args.jump_at,
+        "jump_m": args.jump_m,
+        "jump_frames": args.jump_frames,
     }
     data.update({k: v for k, v in cli.items() if v is not None})
     if args.no_tuio:

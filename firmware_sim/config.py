@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import types
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -36,6 +38,38 @@ def _pair(name: str, value: tuple, check=_finite) -> None:
         raise ConfigError(f"{name} must be a pair [right, left], got {value!r}")
     for i, v in enumerate(value):
         check(f"{name}[{i}]", v)
+
+
+def _host(name: str, value: object) -> None:
+    """A host name or address: a non-empty string without spaces, ':' only inside [IPv6]."""
+    if not (isinstance(value, str) and value and value.isprintable()) or any(
+        c.isspace() for c in value
+    ):
+        raise ConfigError(f"{name} must be a host name or address, got {value!r}")
+    if len(value) > 253:
+        raise ConfigError(f"{name} is longer than 253 characters: {value[:40]!r}...")
+
+
+def parse_source(name: str, text: object) -> tuple[str, int | None]:
+    """``"HOST"`` or ``"HOST:PORT"`` (``"[::1]:PORT"`` for IPv6) -> (host, port or None)."""
+    if not isinstance(text, str):
+        raise ConfigError(f"{name} must be 'HOST' or 'HOST:PORT', got {text!r}")
+    host, port_s = text, ""
+    if text.startswith("["):
+        end = text.find("]")
+        if end < 0 or (end + 1 < len(text) and text[end + 1] != ":"):
+            raise ConfigError(f"{name} must be 'HOST' or 'HOST:PORT', got {text!r}")
+        host, port_s = text[1:end], text[end + 2 :]
+    elif text.count(":") == 1:
+        host, port_s = text.split(":")
+        if not port_s:
+            raise ConfigError(f"{name}: missing port after ':' in {text!r}")
+    _host(name, host)
+    if port_s == "":
+        return host, None
+    if not (port_s.isdigit() and 0 < int(port_s) <= 65535):
+        raise ConfigError(f"{name}: port must be 1..65535, got {port_s!r} in {text!r}")
+    return host, int(port_s)
 
 
 @dataclass(frozen=True)
@@ -211,10 +245,20 @@ class EspinoConfig:
     host: str = "127.0.0.1"
     compat: bool = False
     i2c_hz: float = 100_000.0  # Wire default on the ESP8266 (hardware-facts 3.2)
+    allow_from: tuple[str, ...] = ()  # "HOST" or "HOST:PORT" sources; empty = any source
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.udp_port, int) and 0 <= self.udp_port <= 65535):
+        if isinstance(self.udp_port, bool) or not (
+            isinstance(self.udp_port, int) and 0 <= self.udp_port <= 65535
+        ):
             raise ConfigError(f"EspinoConfig.udp_port must be 0..65535, got {self.udp_port!r}")
+        _host("EspinoConfig.host", self.host)
+        if not isinstance(self.allow_from, tuple | list):
+            raise ConfigError(
+                f"EspinoConfig.allow_from must be a list of 'HOST[:PORT]', got {self.allow_from!r}"
+            )
+        for i, item in enumerate(self.allow_from):
+            parse_source(f"EspinoConfig.allow_from[{i}]", item)
         _positive("EspinoConfig.i2c_hz", self.i2c_hz)
         if not (1_000 <= self.i2c_hz <= 800_000):
             raise ConfigError(f"EspinoConfig.i2c_hz must be 1 kHz..800 kHz, got {self.i2c_hz!r}")
@@ -351,6 +395,12 @@ class CameraConfig:
     new_session_on_loss: bool = True  # reacTIVision gives a new session id when re-found
     empty_bundles: str = "once"
     seed: int = 0
+    # fault switches; times are seconds since the camera started streaming (its first frame)
+    occlude_at: float | None = None  # the fiducial disappears at this time ...
+    occlude_for: float = 1.0  # ... for this long (frames captured in [at, at + for))
+    jump_at: float | None = None  # the first frame(s) captured at or after this time ...
+    jump_m: tuple[float, ...] = (0.0, 0.0, 0.0)  # ... report the pose + (dx m, dy m[, dtheta])
+    jump_frames: int = 1  # ... for this many visible frames
     mapping: CameraMapping = field(default_factory=CameraMapping)
 
     def __post_init__(self) -> None:
@@ -382,6 +432,39 @@ class CameraConfig:
             )
         if not (self.tuio or self.m_frames):
             raise ConfigError("CameraConfig: enable tuio or m_frames (or both)")
+        _host("CameraConfig.host", self.host)
+        if not isinstance(self.source, str):
+            raise ConfigError(f"CameraConfig.source must be a string, got {self.source!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ConfigError(f"CameraConfig.seed must be an integer, got {self.seed!r}")
+        for name in ("occlude_at", "jump_at"):
+            if getattr(self, name) is not None:
+                _non_negative(f"CameraConfig.{name}", getattr(self, name))
+        _positive("CameraConfig.occlude_for", self.occlude_for)
+        if not (isinstance(self.jump_m, tuple | list) and len(self.jump_m) in (2, 3)):
+            raise ConfigError(
+                f"CameraConfig.jump_m must be [dx, dy] or [dx, dy, dtheta], got {self.jump_m!r}"
+            )
+        for i, v in enumerate(self.jump_m):
+            _finite(f"CameraConfig.jump_m[{i}]", v)
+            if isinstance(v, bool):
+                raise ConfigError(f"CameraConfig.jump_m[{i}] must be a number, got {v!r}")
+        if abs(self.jump_m[0]) > 100 or abs(self.jump_m[1]) > 100:
+            raise ConfigError(f"CameraConfig.jump_m must be within +-100 m, got {self.jump_m!r}")
+        if self.jump_at is not None and not any(self.jump_m):
+            raise ConfigError("CameraConfig.jump_at is set but jump_m is zero: give the jump")
+        if isinstance(self.jump_frames, bool) or not (
+            isinstance(self.jump_frames, int) and self.jump_frames >= 1
+        ):
+            raise ConfigError(
+                f"CameraConfig.jump_frames must be an int >= 1, got {self.jump_frames!r}"
+            )
+
+    @property
+    def jump(self) -> tuple[float, float, float]:
+        """(dx m, dy m, dtheta rad) of the jump fault."""
+        dx, dy, *rest = self.jump_m
+        return float(dx), float(dy), float(rest[0]) if rest else 0.0
 
     @classmethod
     def from_preset(cls, preset: str = "realistic", **overrides: Any) -> CameraConfig:
@@ -428,7 +511,12 @@ def from_mapping(cls: type, data: dict[str, Any], where: str) -> Any:
 
 
 def _coerce(hint: Any, value: Any, name: str) -> Any:
-    origin = getattr(hint, "__origin__", None)
+    origin = typing.get_origin(hint)
+    if origin in (types.UnionType, typing.Union):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(args[0], value, name)
     if hint is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{name} must be true/false, got {value!r}")
@@ -445,6 +533,10 @@ def _coerce(hint: Any, value: Any, name: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{name} must be a string, got {value!r}")
         return value
+    if origin is tuple and len(hint.__args__) == 2 and hint.__args__[1] is Ellipsis:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{name} must be a list, got {value!r}")
+        return tuple(_coerce(hint.__args__[0], v, f"{name}[{i}]") for i, v in enumerate(value))
     if origin is tuple:
         if not isinstance(value, list | tuple) or len(value) != len(hint.__args__):
             raise ConfigError(f"{name} must be a list of {len(hint.__args__)}, got {value!r}")
@@ -464,3 +556,15 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {path}: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"bad TOML in {path}: {exc}") from exc
+
+
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+
+
+def log_level(text: str) -> str:
+    """argparse type for ``--log-level``: a logging level name (any case)."""
+    import argparse
+
+    if not isinstance(text, str) or text.upper() not in LOG_LEVELS:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(LOG_LEVELS)}, got {text!r}")
+    return text.upper()

@@ -15,6 +15,12 @@ its last speeds. ``compat=True`` reproduces a typical ``read(buf, 2)`` firmware:
 datagram uses its first 2 bytes (counted ``truncated``), a 1-byte datagram overwrites buf[0]
 and reuses a stale buf[1] (counted ``stale_byte``), an empty one is ignored because
 ``parsePacket()`` returns 0 (counted ``rejected.empty``).
+
+Sources: ``allow`` (from ``--allow-from HOST[:PORT]``, resolved by :func:`resolve_sources`)
+lists the senders whose datagrams are handled; any other sender's datagram is counted under
+``rejected.source`` and dropped before it is read, so it never reaches the MD25. Empty (the
+default) accepts any sender, as the real firmware does. Counters add up:
+``datagrams = accepted + rejected + write_failed``.
 """
 
 from __future__ import annotations
@@ -25,7 +31,8 @@ import socket
 import threading
 from collections import Counter
 
-from firmware_sim.config import MD25Config
+from firmware_sim.config import MD25Config, parse_source
+from firmware_sim.errors import ConfigError
 from firmware_sim.i2c import OK, I2CBus
 from firmware_sim.md25 import (
     CMD_REGULATION_OFF,
@@ -42,6 +49,26 @@ from firmware_sim.md25 import (
 
 log = logging.getLogger(__name__)
 
+#: Resolved allow-list: (IPv4 address, port or None for any port).
+Sources = frozenset[tuple[str, int | None]]
+
+
+def resolve_sources(items: tuple[str, ...] | list[str]) -> Sources:
+    """``"HOST[:PORT]"`` strings -> the IPv4 (address, port) pairs they name.
+
+    A host that does not resolve is a :class:`ConfigError` naming it."""
+    out: set[tuple[str, int | None]] = set()
+    for i, item in enumerate(items):
+        host, port = parse_source(f"allow_from[{i}]", item)
+        try:
+            infos = socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)
+        except (OSError, UnicodeError) as exc:
+            raise ConfigError(
+                f"allow_from[{i}] = {item!r}: cannot resolve {host!r}: {exc}"
+            ) from None
+        out.update((info[4][0], port) for info in infos)
+    return frozenset(out)
+
 
 class EspinoFirmware:
     """Firmware logic: boot configuration and one datagram -> two register writes.
@@ -55,8 +82,10 @@ class EspinoFirmware:
         address: int = 0x58,
         compat: bool = False,
         lock: threading.RLock | None = None,
+        allow: Sources | None = None,
     ) -> None:
         self.bus = bus
+        self.allow: Sources = frozenset(allow or ())
         self.address = address
         self.compat = compat
         self._lock = lock or contextlib.nullcontext()
@@ -90,9 +119,21 @@ class EspinoFirmware:
             self._write(REG_COMMAND, CMD_TIMEOUT_ON if boot.timeout else CMD_TIMEOUT_OFF)
         return rev != b""
 
-    def handle_datagram(self, data: bytes) -> bool:
-        """One received datagram; True if speeds were written to the MD25."""
+    def allowed(self, source: tuple[str, int] | None) -> bool:
+        """True if datagrams from ``source`` (address, port) are handled."""
+        if not self.allow:
+            return True
+        if source is None:
+            return False
+        host, port = source[0], source[1]
+        return (host, port) in self.allow or (host, None) in self.allow
+
+    def handle_datagram(self, data: bytes, source: tuple[str, int] | None = None) -> bool:
+        """One received datagram from ``source``; True if speeds were written to the MD25."""
         self.counters["datagrams"] += 1
+        if not self.allowed(source):
+            self._reject("source", f"from {source[0]}:{source[1]}" if source else "")
+            return False
         n = len(data)
         if n == 0:
             self._reject("empty")
@@ -116,15 +157,19 @@ class EspinoFirmware:
         if c1 == OK and c2 == OK:
             self.counters["accepted"] += 1
             return True
+        self.counters["write_failed"] += 1
         return False
 
-    def _reject(self, why: str) -> None:
+    def _reject(self, why: str, detail: str = "") -> None:
         self.counters["rejected"] += 1
-        self.counters["rejected.length"] += 1
+        if why != "source":
+            self.counters["rejected.length"] += 1
         self.counters[f"rejected.{why}"] += 1
         n = self.counters[f"rejected.{why}"]
         if n <= 5 or n % 100 == 0:
-            log.warning("ESPino dropped a datagram (%s, #%d)", why, n)
+            log.warning(
+                "ESPino dropped a datagram (%s%s, #%d)", why, f" {detail}" if detail else "", n
+            )
 
 
 class EspinoServer:
@@ -149,7 +194,7 @@ class EspinoServer:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                data, _addr = self.sock.recvfrom(65536)
+                data, addr = self.sock.recvfrom(65536)
             except TimeoutError:
                 continue
             except OSError:
@@ -157,7 +202,7 @@ class EspinoServer:
                     return
                 self.firmware.counters["socket_errors"] += 1
                 continue
-            self.firmware.handle_datagram(data)
+            self.firmware.handle_datagram(data, addr)
 
     def stop(self) -> None:
         self._stop.set()

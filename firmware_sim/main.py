@@ -20,9 +20,9 @@ import threading
 from typing import Any
 
 from firmware_sim.body import World
-from firmware_sim.config import SimConfig, from_mapping, load_toml
+from firmware_sim.config import SimConfig, from_mapping, load_toml, log_level
 from firmware_sim.errors import ConfigError
-from firmware_sim.espino import EspinoFirmware, EspinoServer
+from firmware_sim.espino import EspinoFirmware, EspinoServer, resolve_sources
 from firmware_sim.runner import RealTimeRunner
 
 log = logging.getLogger("firmware_sim")
@@ -88,8 +88,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--duration", type=float, help="stop after S seconds (default: run until SIGINT/SIGTERM)"
     )
+    p.add_argument(
+        "--allow-from",
+        action="append",
+        metavar="HOST[:PORT]",
+        help="accept wheel packets only from this source (repeatable; default: any source); "
+        "others are counted under rejected.source and dropped",
+    )
     p.add_argument("--no-bus", action="store_true", help="run without zenoh (no truth)")
-    p.add_argument("--log-level", default="INFO")
+    p.add_argument("--log-level", type=log_level, default="INFO", help="logging level")
     return p
 
 
@@ -113,6 +120,7 @@ def build_config(args: argparse.Namespace) -> SimConfig:
     put("espino", "host", args.udp_host)
     put("espino", "compat", args.espino_compat)
     put("espino", "i2c_hz", args.i2c_hz)
+    put("espino", "allow_from", args.allow_from)
     put(None, "physics_hz", args.physics_hz)
     put(None, "truth_hz", args.truth_hz)
     put(None, "spin_us", args.spin_us)
@@ -136,7 +144,11 @@ class FirmwareSim:
         self.config = config
         self.world = World(config)
         self.firmware = EspinoFirmware(
-            self.world.bus, config.md25.address, config.espino.compat, self.world.lock
+            self.world.bus,
+            config.md25.address,
+            config.espino.compat,
+            self.world.lock,
+            allow=resolve_sources(config.espino.allow_from),
         )
         self.firmware.setup(config.md25)
         self.server = EspinoServer(self.firmware, config.espino.host, config.espino.udp_port)
@@ -166,6 +178,7 @@ class FirmwareSim:
                 "i2c": {**dict(self.world.bus.counters), "busy_s": self.world.bus.busy_s},
                 "physics": self.runner.stats(),
                 "udp_port": self.server.port,
+                "allow_from": list(self.config.espino.allow_from) or "any",
             }
 
 
@@ -219,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         config = build_config(args)
+        resolve_sources(config.espino.allow_from)  # an unknown host is a config error
         options = None if args.no_bus else BusOptions.from_args(args)
     except (ConfigError, BusError) as exc:
         print(f"ddr-firmware-sim: {exc}", file=sys.stderr)
