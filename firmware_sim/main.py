@@ -5,8 +5,8 @@ receive loop (port 8888) and zenoh's; ``ddr/<robot>/sim/truth`` is published fro
 thread every ``physics_hz / truth_hz`` steps. Liveliness ``ddr/<robot>/alive/firmware_sim``,
 status queryable ``ddr/<robot>/firmware_sim/status`` (ESPino, MD25, I2C and timing counters).
 
-``--mode`` is shared by two contracts: ``0..3`` sets the MD25 mode (DESIGN.md section 5),
-``peer|client|router`` the zenoh session mode (components.bus); both may be given.
+``--mode 0..3`` sets the MD25 mode (DESIGN.md section 5); the zenoh session mode is
+``--zenoh-mode``. ``--allow-from HOST[:PORT]`` (repeatable) obeys only those senders.
 """
 
 from __future__ import annotations
