@@ -35,6 +35,8 @@ def load_table(path: str | None, component: str) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {path!r}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path!r} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config file {path!r} is not valid TOML (not UTF-8: {exc})") from None
     table = data.get(component)
     if isinstance(table, dict):
         return dict(table)
@@ -79,13 +81,21 @@ def parse_hostport(text: str, default_port: int) -> tuple[str, int]:
     host, sep, port_s = text.rpartition(":")
     if not sep:
         host, port_s = text, str(default_port)
-    try:
-        port = int(port_s)
-    except ValueError:
-        raise ConfigError(f"port must be an integer in {text!r}") from None
+    if not port_s.isascii() or not port_s.isdigit():
+        raise ConfigError(f"port must be an integer in {text!r}")
+    port = int(port_s)
     if not host or not 0 < port < 65536:
         raise ConfigError(f"address must be 'HOST:PORT' with 0 < PORT < 65536, got {text!r}")
+    check_host("address", host)
     return host, port
+
+
+def check_host(name: str, host: Any) -> str:
+    """A host name or address: printable, no spaces, at most 253 characters."""
+    if (not isinstance(host, str) or not host or len(host) > 253 or not host.isprintable()
+            or any(c.isspace() for c in host)):
+        raise ConfigError(f"{name} must be a host name or address, got {host!r}")
+    return host
 
 
 
@@ -99,7 +109,17 @@ def install_stop_handlers(stop: threading.Event) -> None:
     signal.signal(signal.SIGINT, handler)
 
 
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+
+
 def setup_logging(level: str) -> None:
-    """Log to stderr with a timestamp (the launcher keeps one log file per process)."""
+    """Log to stderr with a timestamp (the launcher keeps one log file per process).
+
+    An unknown level name is a usage error: message on stderr and exit status 2 (as argparse)."""
+    if not isinstance(level, str) or level.upper() not in LOG_LEVELS:
+        prog = sys.argv[0].rsplit("/", 1)[-1] or "ddr"
+        print(f"{prog}: --log-level must be one of {', '.join(LOG_LEVELS)}, got {level!r}",
+              file=sys.stderr)
+        raise SystemExit(2)
     logging.basicConfig(level=level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")

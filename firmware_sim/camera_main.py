@@ -16,7 +16,15 @@ import threading
 from typing import Any
 
 from firmware_sim.camera import CameraModel, CameraRunner, LatestTruth
-from firmware_sim.config import PRESETS, CameraConfig, load_toml, log_level
+from firmware_sim.config import (
+    PRESETS,
+    CameraConfig,
+    component_table,
+    finite_float,
+    load_toml,
+    log_level,
+    seconds,
+)
 from firmware_sim.errors import ConfigError
 
 log = logging.getLogger("firmware_sim.camera")
@@ -63,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--static",
-        type=float,
+        type=finite_float,
         nargs=3,
         metavar=("X", "Y", "THETA"),
         help="film this fixed pose, without the bus",
@@ -81,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="... offset by DX, DY metres (and DTHETA rad) ...",
     )
     f.add_argument("--jump-frames", type=int, metavar="N", help="... for N frames (default 1)")
-    p.add_argument("--duration", type=float, help="stop after S seconds")
+    p.add_argument("--duration", type=seconds, help="stop after S seconds")
     p.add_argument("--log-level", type=log_level, default="INFO", help="logging level")
     return p
 
@@ -98,7 +106,7 @@ def _jump(text: str) -> list[float]:
 
 def build_config(args: argparse.Namespace) -> CameraConfig:
     """Preset <- TOML file <- command line."""
-    data: dict[str, Any] = load_toml(args.config) if args.config else {}
+    data: dict[str, Any] = component_table(load_toml(args.config), COMPONENT) if args.config else {}
     mapping = data.pop("mapping", {})
     if not isinstance(mapping, dict):
         raise ConfigError("camera config key 'mapping' must be a table")

@@ -556,6 +556,15 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {path}: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"bad TOML in {path}: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"bad TOML in {path} (not UTF-8): {exc}") from None
+
+
+def component_table(data: dict[str, Any], component: str) -> dict[str, Any]:
+    """The ``[component]`` table of a shared TOML file, or the whole file without one (the
+    convention of every process, see components/shell.py)."""
+    table = data.get(component)
+    return dict(table) if isinstance(table, dict) else data
 
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
@@ -568,3 +577,26 @@ def log_level(text: str) -> str:
     if not isinstance(text, str) or text.upper() not in LOG_LEVELS:
         raise argparse.ArgumentTypeError(f"expected one of {', '.join(LOG_LEVELS)}, got {text!r}")
     return text.upper()
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number (``nan``/``inf`` are refused)."""
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def seconds(text: str) -> float:
+    """argparse type: a finite duration >= 0 s."""
+    import argparse
+
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {text!r}")
+    return value

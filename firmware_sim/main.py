@@ -20,7 +20,14 @@ import threading
 from typing import Any
 
 from firmware_sim.body import World
-from firmware_sim.config import SimConfig, from_mapping, load_toml, log_level
+from firmware_sim.config import (
+    SimConfig,
+    component_table,
+    from_mapping,
+    load_toml,
+    log_level,
+    seconds,
+)
 from firmware_sim.errors import ConfigError
 from firmware_sim.espino import EspinoFirmware, EspinoServer, resolve_sources
 from firmware_sim.runner import RealTimeRunner
@@ -86,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="external wheel torques, N m (robot sense)",
     )
     p.add_argument(
-        "--duration", type=float, help="stop after S seconds (default: run until SIGINT/SIGTERM)"
+        "--duration", type=seconds, help="stop after S seconds (default: run until SIGINT/SIGTERM)"
     )
     p.add_argument(
         "--allow-from",
@@ -102,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def build_config(args: argparse.Namespace) -> SimConfig:
     """Defaults <- TOML file <- command line; every value validated."""
-    data: dict[str, Any] = load_toml(args.config) if args.config else {}
+    data: dict[str, Any] = component_table(load_toml(args.config), COMPONENT) if args.config else {}
 
     def put(table: str | None, key: str, value: Any) -> None:
         if value is None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import signal
 import sys
@@ -71,7 +72,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                                 epilog="ddr-monitor plot FILE --plots DIR: plots from a "
                                 "recording")
     bus.add_bus_args(p)
-    p.add_argument("--config", metavar="FILE", help="(accepted for symmetry; unused)")
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML file (checked; the monitor has no parameters of its own)")
     p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
     p.add_argument("--plots", metavar="DIR", help="write plots when the monitor stops")
     p.add_argument("--duration", type=float, default=0.0,
@@ -81,9 +83,40 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if not args.connect and not args.listen:
         args.connect = [DEFAULT_CONNECT]
-    if args.duration < 0 or args.interval <= 0:
-        p.error("--duration must be >= 0 and --interval > 0")
+    if not (math.isfinite(args.duration) and args.duration >= 0):
+        p.error(f"--duration must be a finite number >= 0, got {args.duration}")
+    if not (math.isfinite(args.interval) and args.interval > 0):
+        p.error(f"--interval must be a finite number > 0, got {args.interval}")
+    if args.config is not None:
+        try:
+            _check_config(args.config)
+        except ValueError as exc:
+            p.error(str(exc))
     return args
+
+
+def _check_config(path: str) -> None:
+    """The monitor has no parameters of its own: ``--config`` must be a readable TOML file with
+    no top-level keys and an empty (or no) ``[monitor]`` table; other tables are ignored (one
+    file can configure several processes)."""
+    import tomllib
+
+    from components.shell import ConfigError
+
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {path!r}: {exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {path!r} is not valid TOML: {exc}") from None
+    table = data.get("monitor", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: monitor must be a table, got {table!r}")
+    unknown = sorted(table) + sorted(k for k, v in data.items() if not isinstance(v, dict))
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) for monitor: {unknown} "
+                          "(the monitor takes its options on the command line)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

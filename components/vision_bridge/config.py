@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.estimation import EstimationError, GateParams
-from components.shell import ConfigError, check_number
+from components.shell import ConfigError, check_host, check_number
 
 FORMATS = ("tuio", "m")
 DEFAULT_PORTS = {"tuio": 3333, "m": 666}
@@ -77,8 +77,7 @@ class BridgeConfig:
         where = "vision_bridge"
         if self.format not in FORMATS:
             raise ConfigError(f"{where}.format must be one of {FORMATS}, got {self.format!r}")
-        if not isinstance(self.udp_host, str) or not self.udp_host:
-            raise ConfigError(f"{where}.udp_host must be an address, got {self.udp_host!r}")
+        check_host(f"{where}.udp_host", self.udp_host)
         if self.udp_port is not None and not (
                 isinstance(self.udp_port, int) and not isinstance(self.udp_port, bool)
                 and 0 <= self.udp_port < 65536):
