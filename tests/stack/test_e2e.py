@@ -3,11 +3,14 @@ processes on loopback (free ports), tracking the thesis circle (R = 0.7 m, T = 6
 
 The error is the true point p (``sim/truth``, 200 Hz, interpolated) against the reference
 ``p_d`` at the reference's wall time ``t`` (the camera time of the frame it was computed for),
-over the second half of the run. Bounds: STA with the realistic camera (30 fps, 1 px
+over the second half of the run. Bounds (issue 4): STA with the realistic camera (30 fps, 1 px
 quantisation, noise, 30 ms latency, lost frames) < 20 mm; STA with an ideal camera at 200 Hz
-< 2 mm (not met yet: xfail, see the test); CTA through voltages (MD25 regulation off) with
-the Kalman filter < 15 mm. Live gains below (the thesis's simulation gains are too aggressive for
-the emulated MD25's acceleration ramp).
+< 2 mm; CTA through voltages (MD25 regulation off) with the Kalman filter < 12 mm (measured
+7.4-7.7 mm; the issue asks for a stated bound).
+
+The processes get the sim profile's live tuning (``deploy/config``: controller gains per law,
+estimator per camera; the reasons are in deploy/config/README.md), its camera scale and its
+start pose, so these tests measure what ``make run`` runs.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import json
 import socket
 import threading
 import time
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,19 +30,15 @@ from components import bus
 
 pytestmark = pytest.mark.slow
 
-DURATION_S = 36.0
-# The robot starts at rest at point a = (0.6, 0), heading pi/2: p = (0.6, 0.1), 0.14 m
-# from p_d(0) = (0.7, 0).
-START = ("--x", "0.6", "--y", "0.0", "--theta", "1.5707963")
-
-
-# The thesis's simulation gains (k1 = 1, k2 = 0.5) drive the emulated MD25 (acceleration
-# register 5: 5 speed steps per 25 ms, 1 step = 1.56 rpm) into a ~1 Hz limit cycle of 40-100 mm;
-# as the thesis did for its experiments (section 5), the live gains are scaled down.
-STA_LIVE_GAINS = "[controller.gains]\nk1 = 0.5\nk2 = 0.1"
-# CTA with the thesis's normalised gains scaled homogeneously (section 4.2) by L = 8: enough
-# voltage to break the EMG30s' Coulomb friction (about 0.7 V) and hold the circle.
-CTA_LIVE_GAINS = "L = 8.0"
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "deploy" / "config"
+_VARS = tomllib.loads((ROOT / "deploy" / "profiles" / "sim.toml").read_text())["vars"]
+# Second half of a 30 s run: 15 s, a quarter of the circle.
+DURATION_S = 30.0
+# The sim profile's start: at rest, point p on p_d(0) = (0.7, 0), heading +y.
+START = ("--x", str(_VARS["x0"]), "--y", str(_VARS["y0"]), "--theta", str(_VARS["theta0"]))
+# The sim profile's camera scale, given to the camera and the bridge alike.
+SCALE = ("--px-per-m", str(_VARS["px_per_m"]))
 
 
 class Recorder:
@@ -91,7 +92,7 @@ class Recorder:
 
 
 def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
-              duration: float = DURATION_S, estimator: str = "", controller: str = "") -> dict:
+              duration: float = DURATION_S) -> dict:
     esp_port = free_port(socket.SOCK_DGRAM)
     cam_port = free_port(socket.SOCK_DGRAM)
     rec = Recorder(hub)
@@ -99,17 +100,18 @@ def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
     procs("firmware_sim", "firmware_sim.main", *args, "--udp-port", esp_port,
           "--regulation", regulation, *START)
     procs("gateway", "components.gateway.main", *args, "--espino", f"127.0.0.1:{esp_port}")
-    cfg = procs.logs / "stack.toml"
-    cfg.write_text(f"[estimator]\n{estimator}\n[controller]\n{controller}\n")
-    procs("controller", "components.controller.main", *args, "--config", cfg, "--law", law,
+    procs("controller", "components.controller.main", *args,
+          "--config", CONFIG / f"controller-sim-{law}.toml", "--law", law,
           "--trajectory", "circle", "--radius", "0.7", "--period", "60")
-    procs("estimator", "components.estimator.main", *args, "--config", cfg)
-    procs("vision_bridge", "components.vision_bridge.main", *args, "--udp-port", cam_port)
+    procs("estimator", "components.estimator.main", *args,
+          "--config", CONFIG / f"estimator-sim-{camera}.toml")
+    procs("vision_bridge", "components.vision_bridge.main", *args, "--udp-port", cam_port,
+          *SCALE)
     names = ["firmware_sim", "gateway", "controller", "estimator", "vision_bridge"]
     assert bus.wait_alive(hub, names, 30.0), f"not alive: {set(names) - hub.alive()}"
     # The camera last: tracking starts with its first frame.
     procs("camera_sim", "firmware_sim.camera_main", *args, "--preset", camera, "--fps", fps,
-          "--port", cam_port)
+          "--port", cam_port, *SCALE)
     assert wait_until(lambda: rec.ref, 30.0), "no reference: the loop did not start"
     t_start = rec.ref[0][0]
     time.sleep(duration)
@@ -148,25 +150,22 @@ def _save(tmp_path, out):
 
 
 def test_sta_circle_realistic_camera_within_20_mm(hub, procs, tmp_path):
-    out = run_stack(hub, procs, "sta", "realistic", 30, "on", controller=STA_LIVE_GAINS)
+    out = run_stack(hub, procs, "sta", "realistic", 30, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
-    assert out["e_max"] < 0.020, out
+    assert out["e_max"] < 0.020, out                          # measured 7-8 mm
     assert out["controller_starts"] >= 1
 
 
-@pytest.mark.xfail(strict=False, reason="measured 2.4-2.9 mm in quiet windows (MD25 speed "
-                   "quantum 1.56 rpm with accel 5) and 15-18 mm after 40-80 ms scheduling stalls "
-                   "of a loaded 2-core machine; the 2 mm goal is not met yet")
 def test_sta_circle_ideal_camera_200_hz_within_2_mm(hub, procs, tmp_path):
-    out = run_stack(hub, procs, "sta", "ideal", 200, "on", controller=STA_LIVE_GAINS)
+    out = run_stack(hub, procs, "sta", "ideal", 200, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 200
-    assert out["e_max"] < 0.002, out
+    assert out["e_max"] < 0.002, out                          # measured 1.0-1.8 mm
 
 
 def test_cta_circle_voltages_kalman_within_15_mm(hub, procs, tmp_path):
-    out = run_stack(hub, procs, "cta", "realistic", 30, "off", controller=CTA_LIVE_GAINS)
+    out = run_stack(hub, procs, "cta", "realistic", 30, "off")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
-    assert out["e_max"] < 0.015, out                          # measured 6.7 mm
+    assert out["e_max"] < 0.012, out                          # measured 7.4-7.7 mm
