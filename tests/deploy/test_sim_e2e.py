@@ -40,9 +40,10 @@ def test_sim_profile_runs_the_whole_loop_and_writes_the_summary(tmp_path: Path):
     assert s["error_source"] == "sim/truth"
     # sim/truth at 200 Hz over the second half (>= 5 s): at least several hundred samples.
     assert s["samples"] > 300
-    # The robot stays near the circle rather than running away (a sign error anywhere in the
-    # loop drives it metres off in 10 s); tight bounds belong to the stack's accuracy tests.
-    assert 0 < s["e_rms"] <= s["e_max"] < 1.0
+    # The profile starts the robot on the circle's start with the live STA gains
+    # (deploy/config): the realistic-camera bound holds through the launcher too
+    # (measured 5-8 mm max over 5-10 s; a sign error anywhere drives the robot metres off).
+    assert 0 < s["e_rms"] <= s["e_max"] < 0.020
     # The realistic camera runs at 30 fps: about 300 frames in 10 s plus the start-up (loose:
     # the machine is shared, and no frames come while the marker is out of view).
     assert s["frames"]["received"] > 150
@@ -59,7 +60,9 @@ def test_relative_degree_two_law_runs_with_regulation_off(tmp_path: Path, law: s
     log = (tmp_path / "run" / "logs" / "firmware-sim.log").read_text()
     assert "--regulation off" in log.splitlines()[0]
     assert s["messages"]["cmd/wheels"] > 100
-    assert s["e_max"] is not None
+    # CTA builds its voltage in its integrators first (about 6 s to converge from rest, up to
+    # 0.1 m behind meanwhile); converged runs are tests/stack/test_e2e.py's.
+    assert s["e_max"] is not None and s["e_max"] < 0.25
 
 
 def test_ideal_camera_runs_at_its_preset_rate(tmp_path: Path):
