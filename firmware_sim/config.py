@@ -7,6 +7,7 @@ numbers, the thesis's table A.1, or "estimate" where nobody published a figure).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import types
@@ -486,12 +487,17 @@ class CameraConfig:
         return from_mapping(cls, base, "camera")
 
 
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return get_type_hints(cls)
+
+
 def from_mapping(cls: type, data: dict[str, Any], where: str) -> Any:
     """Build dataclass ``cls`` from a (TOML) mapping; nested dataclasses from sub-tables.
     Unknown keys and wrong types are :class:`ConfigError` naming the key and value."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where} must be a table, got {data!r}")
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
