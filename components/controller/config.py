@@ -62,6 +62,11 @@ class ControllerConfig:
         law's integrators are reset. The first tracking start is always at t = 0.
     first_dt_ms : float
         Time step given to the law on the first sample after a (re)start [ms].
+    actuator : str
+        Bus component that drives the wheels (default ``gateway``; empty: not watched). Once
+        its liveliness token has been seen, losing it stops tracking (the law would otherwise
+        integrate the growing error of a robot that cannot move, and wind up); its return
+        restarts tracking as after a stale estimate (integrators reset, ``recovery``).
     """
 
     law: str = "sta"
@@ -78,6 +83,7 @@ class ControllerConfig:
     stop_rate_hz: float = 20.0
     recovery: str = "resume"
     first_dt_ms: float = 10.0
+    actuator: str = "gateway"
 
     def __post_init__(self) -> None:
         for name in ("stale_ms", "stop_rate_hz", "first_dt_ms"):
@@ -85,6 +91,9 @@ class ControllerConfig:
         if self.recovery not in RECOVERY:
             raise ConfigError(f"controller.recovery must be one of {RECOVERY}, "
                               f"got {self.recovery!r}")
+        if not isinstance(self.actuator, str):
+            raise ConfigError(f"controller.actuator must be a component name, got "
+                              f"{self.actuator!r}")
         for name in ("trajectory_params", "gains"):
             if not isinstance(getattr(self, name), dict):
                 raise ConfigError(f"controller.{name} must be a table, got "

@@ -6,6 +6,10 @@ times, so bus jitter does not enter the reference). It only runs while tracking.
 stops (stale estimate) and restarts, the law's integrators are reset and ``t_ref`` either
 continues from where it stopped (``recovery = "resume"``) or restarts at 0 (``"restart"``).
 
+Actuator watch: once the ``actuator`` component's (the gateway's) liveliness token has been
+seen, its loss stops tracking until it returns; a controller that kept tracking a robot
+nobody drives would wind its integrators up on an error that grows with the reference.
+
 Wall-clock stamps: the ``reference`` message's ``t`` is the ``t_capture`` of the estimate it was
 computed for, i.e. the wall time at which the robot should be at ``p_d``; compare it with the
 truth at that time.
@@ -54,12 +58,29 @@ class ControllerLogic:
         self._last_stop: float | None = None
         self.last_seq = 0
         self.stop_reason = "waiting for the first estimate"
+        self.actuator_down = False
+
+    # ------------------------------------------------------------------ actuator
+    def on_alive(self, component: str, alive: bool, mono: float) -> None:
+        """Liveliness change of ``component``; only the configured actuator matters."""
+        if not self.config.actuator or component != self.config.actuator:
+            return
+        if alive:
+            if self.actuator_down:
+                log.info("controller: %s is back; tracking resumes with the next estimate",
+                         component)
+            self.actuator_down = False
+        else:
+            self.actuator_down = True
+            self._stop(mono, f"{component} is not alive (no one drives the wheels)")
 
     # ------------------------------------------------------------------ estimates
     def on_estimate(self, msg: dict, mono: float) -> tuple[dict, dict] | None:
         """Command and reference for one ``estimate`` message (None if it cannot be used)."""
         if msg.get("stale", False):
             self._stop(mono, f"estimator reports a stale estimate (seq {msg['seq']})")
+            return None
+        if self.actuator_down:
             return None
         tcap = int(msg["t_capture"])
         if self.tracking:

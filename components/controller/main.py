@@ -83,6 +83,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--stop-rate-hz", type=float, help="stop command rate (default 20)")
     p.add_argument("--recovery", choices=RECOVERY,
                    help="reference time after a stop: resume (default) or restart at 0")
+    p.add_argument("--actuator", metavar="COMPONENT",
+                   help="stop while this component's liveliness token is gone (default "
+                   "gateway; '' disables)")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
 
@@ -105,7 +108,7 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
     return build(ControllerConfig, table, "controller", law=args.law,
                  trajectory=args.trajectory, trajectory_params=params, gains=gains, L=args.L,
                  h=args.h, stale_ms=args.stale_ms, stop_rate_hz=args.stop_rate_hz,
-                 recovery=args.recovery)
+                 recovery=args.recovery, actuator=args.actuator)
 
 
 def run(node: bus.Node, config: ControllerConfig, stop: threading.Event,
@@ -117,12 +120,19 @@ def run(node: bus.Node, config: ControllerConfig, stop: threading.Event,
     cmd_pub = node.publisher(bus.CMD_WHEELS)
     ref_pub = node.publisher(bus.REFERENCE)
     node.add_status(lambda: {"tracking": logic.tracking, "starts": logic.starts,
-                             "t_ref": logic.t_ref, "stop_reason": logic.stop_reason})
+                             "t_ref": logic.t_ref, "stop_reason": logic.stop_reason,
+                             "actuator_down": logic.actuator_down})
+    # Liveliness changes arrive on zenoh's thread; the loop hands them to the logic.
+    alive_events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
+    if config.actuator:
+        node.watch_alive(lambda comp, alive: alive_events.put((comp, alive)))
     log.info("controller: law %s (%s), trajectory %s %s, stale %g ms, recovery %s",
              config.law, logic.kind, config.trajectory, config.trajectory_params,
              config.stale_ms, config.recovery)
     try:
         while not stop.is_set():
+            while not alive_events.empty():
+                logic.on_alive(*alive_events.get_nowait(), clock.monotonic())
             mono = clock.monotonic()
             timeout = min(max(logic.next_deadline(mono) - mono, 0.0), _POLL_S)
             msg = None
