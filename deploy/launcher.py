@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import shutil
 import signal
 import sys
@@ -76,8 +77,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--dry-run", action="store_true",
                    help="print the resolved command lines and exit")
     args = p.parse_args(argv)
-    if args.duration < 0 or args.grace < 0:
-        p.error("--duration and --grace must be >= 0")
+    # 'nan < 0' is False: check finiteness first, so NaN/inf never reach the run loop.
+    for opt, value in (("--duration", args.duration), ("--grace", args.grace)):
+        if not math.isfinite(value) or value < 0:
+            p.error(f"{opt} must be a finite number >= 0, got {value!r}")
+    if args.fps is not None and not (math.isfinite(args.fps) and 0 < args.fps <= 1000):
+        p.error(f"--fps must be a finite number in (0, 1000], got {args.fps!r}")
     if args.port is not None and not 0 < args.port < 65536:
         p.error(f"--port must be 1..65535, got {args.port}")
     return args

@@ -13,6 +13,7 @@ naming the file, the key and the value, before anything starts.
 
 from __future__ import annotations
 
+import math
 import re
 import string
 import tomllib
@@ -215,17 +216,12 @@ def _process(path: Path, i: int, raw: Any) -> ProcessSpec:
     if kw.get("restart", "on-failure") not in RESTART_POLICIES:
         raise _err(path, f"{where}.restart",
                    f"must be one of {RESTART_POLICIES}, got {kw['restart']!r}")
-    for key in ("ready_timeout_s", "backoff_s", "backoff_max_s"):
+    for key in ("ready_timeout_s", "backoff_s", "backoff_max_s", "rate_hz"):
         if key in raw:
             v = float(_typed(path, f"{where}.{key}", raw[key], (int, float)))
-            if not v > 0:
-                raise _err(path, f"{where}.{key}", f"must be > 0, got {raw[key]!r}")
+            if not math.isfinite(v) or not v > 0:
+                raise _err(path, f"{where}.{key}", f"must be > 0 and finite, got {raw[key]!r}")
             kw[key] = v
-    if "rate_hz" in raw:
-        v = float(_typed(path, f"{where}.rate_hz", raw["rate_hz"], (int, float)))
-        if not v > 0:
-            raise _err(path, f"{where}.rate_hz", f"must be > 0, got {raw['rate_hz']!r}")
-        kw["rate_hz"] = v
     if "max_restarts" in raw:
         v = _typed(path, f"{where}.max_restarts", raw["max_restarts"], int)
         if v < 0:
@@ -241,12 +237,18 @@ def _process(path: Path, i: int, raw: Any) -> ProcessSpec:
     return ProcessSpec(**kw)
 
 
-def _template_names(text: str) -> set[str]:
+def _template_names(text: str, path: Path | None = None) -> set[str]:
+    at = f"{path}: " if path is not None else ""
     names = set()
-    for _, fname, _, _ in string.Formatter().parse(text):
+    try:
+        fields = [fname for _, fname, _, _ in string.Formatter().parse(text)]
+    except ValueError as exc:  # a lone '{' or '}': write '{{' / '}}' for a literal brace
+        raise ProfileError(f"{at}bad template {text!r}: {exc} (write a literal brace as "
+                           "'{{' or '}}')") from None
+    for fname in fields:
         if fname is not None:
             if not fname.isidentifier():
-                raise ProfileError(f"bad template field {{{fname}}} in {text!r}")
+                raise ProfileError(f"{at}bad template field {{{fname}}} in {text!r}")
             names.add(fname)
     return names
 
@@ -264,12 +266,19 @@ def load_profile(name_or_path: str | Path) -> Profile:
         known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
         raise ProfileError(f"no profile {str(name_or_path)!r} (known: {known})")
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ProfileError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ProfileError(f"{path}: not UTF-8 text: {exc}") from None
+    except OSError as exc:
+        raise ProfileError(f"{path}: cannot read: {exc}") from None
     unknown = set(raw) - {"profile", "bus", "vars", "process"}
     if unknown:
         raise _err(path, "top level", f"unknown tables {sorted(unknown)}")
+    for section in ("profile", "bus", "vars"):
+        if not isinstance(raw.get(section, {}), dict):
+            raise _err(path, f"[{section}]", f"must be a table, got {raw[section]!r}")
     head = raw.get("profile", {})
     if set(head) - _PROFILE_KEYS:
         raise _err(path, "[profile]", f"unknown keys {sorted(set(head) - _PROFILE_KEYS)}")
@@ -289,6 +298,8 @@ def load_profile(name_or_path: str | Path) -> Profile:
     for k, v in vars_raw.items():
         if isinstance(v, bool) or not isinstance(v, str | int | float):
             raise _err(path, f"[vars].{k}", f"must be a string or number, got {v!r}")
+        if isinstance(v, float) and not math.isfinite(v):
+            raise _err(path, f"[vars].{k}", f"must be a finite number, got {v!r}")
         variables[k] = str(v)
     procs_raw = raw.get("process", [])
     if not isinstance(procs_raw, list) or not procs_raw:
@@ -334,7 +345,7 @@ def check_templates(profile: Profile) -> None:
     for p in profile.processes:
         texts.extend(_templates(p))
     for text in texts:
-        unknown = _template_names(text) - known
+        unknown = _template_names(text, profile.path) - known
         if unknown:
             raise ProfileError(
                 f"{profile.path}: unknown template variable(s) {sorted(unknown)} in {text!r}"

@@ -305,22 +305,18 @@ CASES = [
     ("launch", ["sim", "--dry-run", "--law", "pid"], None, "'pid'"),
     ("launch", ["{cfg}", "--dry-run"], "x = ", "not valid TOML"),
     ("launch", ["{cfg}", "--dry-run"], "bogus = 1", "unknown tables ['bogus']"),
-    pytest.param("launch", ["sim", "--dry-run", "--duration", "nan"], None, "--duration",
-                 marks=xfail("deploy/launcher.py", "'nan < 0' is False: --duration nan is "
-                             "accepted and the run never ends")),
-    pytest.param("launch", ["sim", "--dry-run", "--grace", "inf"], None, "--grace",
-                 marks=xfail("deploy/launcher.py", "--grace inf accepted: SIGKILL never comes")),
-    pytest.param("launch", ["sim", "--dry-run", "--fps", "nan"], None, "--fps",
-                 marks=xfail("deploy/launcher.py", "--fps nan is passed on to the camera "
-                             "unchecked (the camera then refuses it at start: exit 1)")),
-    pytest.param("launch", ["sim", "--dry-run", "--fps", "-5"], None, "--fps",
-                 marks=xfail("deploy/launcher.py", "--fps -5 is passed on unchecked")),
-    pytest.param("launch", ["{cfg}", "--dry-run"], NOT_UTF8, "UTF-8",
-                 marks=xfail("deploy/profile.py", "load_profile: read_text() of a non-UTF-8 "
-                             "file raises UnicodeDecodeError (traceback)")),
-    pytest.param("launch", ["{cfg}", "--dry-run"], "profile = 5", "profile",
-                 marks=xfail("deploy/profile.py", "set(5) of a non-table [profile]: TypeError "
-                             "traceback")),
+    ("launch", ["sim", "--dry-run", "--duration", "nan"], None, "--duration"),
+    ("launch", ["sim", "--dry-run", "--grace", "inf"], None, "--grace"),
+    ("launch", ["sim", "--dry-run", "--fps", "nan"], None, "--fps"),
+    ("launch", ["sim", "--dry-run", "--fps", "-5"], None, "--fps"),
+    ("launch", ["{cfg}", "--dry-run"], NOT_UTF8, "UTF-8"),
+    ("launch", ["{cfg}", "--dry-run"], "profile = 5", "profile"),
+    ("launch", ["{cfg}", "--dry-run"], "[vars]\nx = 2020-01-01", "[vars].x"),
+    ("launch", ["{cfg}", "--dry-run"], "vars = 2020-01-01", "[vars]"),
+    ("launch", ["{cfg}", "--dry-run"],
+     "[[process]]\nname = 'a'\nentry = 'a:b'\nargs = ['x{']", "bad template 'x{'"),
+    ("launch", ["{cfg}", "--dry-run"],
+     "[[process]]\nname = 'a'\nentry = 'a:b'\nrate_hz = inf", "rate_hz"),
 ]
 # fmt: on
 

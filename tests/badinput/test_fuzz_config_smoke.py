@@ -56,13 +56,7 @@ def _xfail(owner: str, why: str):
                 "gains / trajectory_params that are not tables: TypeError/ValueError",
             ),
         ),
-        pytest.param(
-            "deploy_profile",
-            marks=_xfail(
-                "deploy/profile.py",
-                "non-UTF-8 file, non-table sections, '{' in values: untyped exceptions",
-            ),
-        ),
+        "deploy_profile",
     ],
 )
 def test_small_fuzz_gives_valid_configs_or_typed_errors(name, all_loaders, fuzz_module):
