@@ -60,6 +60,16 @@ def make_config(args: argparse.Namespace) -> GatewayConfig:
                  stop_rate_hz=args.stop_rate_hz, max_age_ms=args.max_age_ms)
 
 
+def resolve_espino(config: GatewayConfig) -> tuple[str, int]:
+    """The ESPino's IPv4 (address, port), looked up once at start: a host that does not
+    resolve is a :class:`ConfigError` naming it (exit 2), not a traceback inside the loop."""
+    host, port = config.address
+    try:
+        return socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4][:2]
+    except (OSError, UnicodeError) as exc:  # socket.gaierror is an OSError
+        raise ConfigError(f"gateway: espino host {host!r} does not resolve: {exc}") from None
+
+
 def _send(node: bus.Node, sock: socket.socket, addr: tuple, pub: bus.Publisher, pkt: Packet,
           clock: WallClock) -> None:
     data = wire.encode_wheel_packet(pkt.right, pkt.left)
@@ -82,12 +92,14 @@ def _send(node: bus.Node, sock: socket.socket, addr: tuple, pub: bus.Publisher, 
 
 
 def run(node: bus.Node, config: GatewayConfig, stop: threading.Event,
-        clock: WallClock | None = None, sock: socket.socket | None = None) -> int:
-    """Forward commands until ``stop`` is set; always ends by sending stop (128, 128)."""
+        clock: WallClock | None = None, sock: socket.socket | None = None,
+        addr: tuple[str, int] | None = None) -> int:
+    """Forward commands until ``stop`` is set; always ends by sending stop (128, 128).
+
+    ``addr`` is the resolved ESPino address (:func:`resolve_espino` when None)."""
     clock = clock or WallClock()
     logic = GatewayLogic(config)
-    host, port = config.address
-    addr = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
+    addr = addr or resolve_espino(config)
     own_sock = sock is None
     sock = sock or socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     inbox = node.inbox(bus.CMD_WHEELS, maxsize=64)
@@ -135,6 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         config = make_config(args)
         options = bus.BusOptions.from_args(args)
+        addr = resolve_espino(config)
     except (ConfigError, bus.BusError) as exc:
         print(f"ddr-gateway: {exc}", file=sys.stderr)
         return 2
@@ -142,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     install_stop_handlers(stop)
     try:
         with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
-            return run(node, config, stop)
+            return run(node, config, stop, addr=addr)
     except bus.BusError as exc:
         print(f"ddr-gateway: {exc}", file=sys.stderr)
         return 1

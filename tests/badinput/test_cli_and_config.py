@@ -124,9 +124,7 @@ CASES = [
     ("gateway", ["--espino", ":8888"], None, "':8888'"),
     ("gateway", ["--espino", "a b:8888"], None, "'a b'"),
     ("gateway", ["--espino", "host:+88"], None, "'host:+88'"),
-    pytest.param("gateway", ["--espino", "no-such-host.invalid:8888"], None, "no-such-host",
-                 marks=xfail("components/gateway/main.py", "getaddrinfo() of the ESPino host "
-                             "runs inside run(); socket.gaierror is not caught (traceback)")),
+    ("gateway", ["--espino", "no-such-host.invalid:8888"], None, "no-such-host"),
     ("gateway", ["--config", "{cfg}"], "bogus = 1", "unknown key 'bogus'"),
     ("gateway", ["--config", "{cfg}"], "[gateway]\nwatchdog_ms = 'fast'", "watchdog_ms"),
     ("gateway", ["--config", "{cfg}"], "[gateway]\nwatchdog_ms = true", "got True"),
