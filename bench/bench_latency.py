@@ -5,13 +5,22 @@
 
 against, in the same run, a chain of four plain UDP forwarder processes between the same two
 sockets (camera -> f1 -> f2 -> f3 -> f4 -> sink). Latency of a frame = arrival of its wheel
-packet at the sink - sending of its camera packet, both on this script's clock.
+packet at the sink - sending of its camera packet, both on this script's wall clock
+(``time.time_ns()`` just before ``sendto``; the kernel's receive stamp, SO_TIMESTAMPNS, at the
+sink). The sender sleeps between frames instead of spinning, so that it does not take CPU from
+the processes under test on a small machine; the first ``--warmup`` seconds of each rate are
+dropped.
 
 Frames are matched to wheel packets through the bus: the gateway publishes ``gateway/sent``
 right after each datagram it sends (same order as the datagrams), with the ``seq`` the bridge
 gave the pose; the bridge numbers the poses it publishes 1, 2, ... in arrival order, so the
 frame of seq s is the s-th frame it received (checked: the bridge's ``t_capture`` of seq s
 must lie between the sending of frame s and of frame s + 1 ... within the run).
+
+``--stages`` also subscribes to ``vision/pose``, ``estimate`` and ``cmd/wheels`` and prints the
+time between the stamps ``t`` of one frame's messages (each stage = one bus hop + one
+process's work); the extra subscribers cost each publisher one more delivery, so the
+end-to-end figures of such a run are slightly pessimistic.
 
 Usage: ``python bench/bench_latency.py [--seconds S] [--rates 30,500] [--json OUT]``. Prints
 p50/p99/max per path and rate and the ratio to the UDP chain; the goals (p50 < 1 ms and
@@ -27,6 +36,7 @@ import math
 import queue
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -62,13 +72,31 @@ def forwarder(in_port: int, out_port: int) -> int:
         tx.sendto(data, dst)
 
 
+#: Linux SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): the kernel stamps each datagram on arrival with
+#: CLOCK_REALTIME, the clock of time.time_ns() (not exported by Python's socket module).
+_SO_TIMESTAMPNS = 35
+_TIMESPEC = struct.Struct("@qq")
+
+
 class Sink:
-    """UDP socket recording the arrival time (time.time_ns) of every datagram."""
+    """UDP socket recording the arrival time of every datagram (ns, wall clock).
+
+    The time is the kernel's receive stamp (SO_TIMESTAMPNS) where available, so it does not
+    include the wake-up of this thread or its wait for the GIL (the bench's own zenoh
+    subscriber decodes ``gateway/sent`` messages in the same process while the stack runs,
+    which would otherwise delay the stamps of the stack's packets and not the UDP chain's).
+    Elsewhere it falls back to ``time.time_ns()`` after ``recvfrom``.
+    """
 
     def __init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+            self.kernel_stamps = sys.platform.startswith("linux")
+        except OSError:
+            self.kernel_stamps = False
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
         self.arrivals: list[tuple[int, bytes]] = []
@@ -79,10 +107,16 @@ class Sink:
     def _loop(self) -> None:
         while not self._stop.is_set():
             try:
-                data, _ = self.sock.recvfrom(2048)
+                data, anc, _, _ = self.sock.recvmsg(2048, 64)
             except TimeoutError:
                 continue
-            self.arrivals.append((time.time_ns(), data))
+            t = time.time_ns()
+            for level, kind, raw in anc:
+                if (level, kind) == (socket.SOL_SOCKET, _SO_TIMESTAMPNS) and \
+                        len(raw) >= _TIMESPEC.size:
+                    sec, nsec = _TIMESPEC.unpack_from(raw)
+                    t = sec * 1_000_000_000 + nsec
+            self.arrivals.append((t, data))
 
     def take(self) -> list[tuple[int, bytes]]:
         out, self.arrivals = self.arrivals, []
@@ -110,12 +144,12 @@ def send_frames(port: int, rate: float, seconds: float, first: int) -> list[int]
     sent = []
     start = time.perf_counter()
     for i, data in enumerate(frames):
-        target = start + i * period
-        while True:
-            left = target - time.perf_counter()
-            if left <= 0:
-                break
-            time.sleep(left if left > 0.0005 else 0)
+        # Plain sleep, no busy wait: on a 2-core machine a spinning sender takes CPU from the
+        # processes under test. The send time is taken after the sleep, so oversleeping only
+        # shifts the frame, it does not enter the latency.
+        left = start + i * period - time.perf_counter()
+        if left > 0:
+            time.sleep(left)
         sent.append(time.time_ns())
         tx.sendto(data, ("127.0.0.1", port))
     tx.close()
@@ -177,10 +211,21 @@ def run_chain(rate: float, seconds: float, warmup: float, logs: Path) -> dict:
     return out
 
 
+#: Stages of one frame for ``--stages``: (name, from stamp, to stamp).
+_STAGES = (
+    ("camera -> bridge recv", "send", "capture"),
+    ("bridge recv -> pose put", "capture", "vision/pose"),
+    ("pose put -> estimate put", "vision/pose", "estimate"),
+    ("estimate put -> cmd put", "estimate", "cmd/wheels"),
+    ("cmd put -> wheel sent", "cmd/wheels", "sent"),
+    ("sent stamp -> sink", "sent", "sink"),  # < 0: the gateway stamps after sendto
+)
+
+
 class Stack:
     """The four processes on a private bus, a camera socket in and a sink out."""
 
-    def __init__(self, logs: Path) -> None:
+    def __init__(self, logs: Path, stages: bool = False) -> None:
         self.sink = Sink()
         self.cam_port = free_port(socket.SOCK_DGRAM)
         ep = f"tcp/127.0.0.1:{free_port()}"
@@ -196,6 +241,13 @@ class Stack:
                   "--watchdog-ms", "1000", logs=logs, name="gateway"),
         ]
         self.sent_q = self.node.inbox(bus.GATEWAY_SENT, maxsize=100000)
+        # --stages: (topic, seq) -> publication stamp t of the intermediate messages. These
+        # extra subscribers cost each publisher one more delivery, so they are off by default.
+        self.stamps: dict[tuple[str, int], int] = {}
+        if stages:
+            for topic in (bus.POSE, bus.ESTIMATE, bus.CMD_WHEELS):
+                self.node.subscribe(topic, lambda m, topic=topic: self.stamps.__setitem__(
+                    (topic, m["seq"]), m["t"]))
         if not bus.wait_alive(self.node, ["vision_bridge", "estimator", "controller",
                                           "gateway"], 30.0):
             self.close()
@@ -235,6 +287,7 @@ class Stack:
         n = min(len(msgs), len(arrivals))
         msgs, arrivals = msgs[len(msgs) - n:], arrivals[len(arrivals) - n:]
         lat, bad = [], 0
+        hops: dict[str, list[int]] = {name: [] for name, _, _ in _STAGES}
         skip_before = first + int(rate * warmup)
         for m, (t_arr, data) in zip(msgs, arrivals, strict=True):
             if bytes(m["bytes"]) != data:
@@ -247,7 +300,14 @@ class Stack:
                 bad += 1
                 continue
             lat.append(t_arr - t_send)
+            times = {"send": t_send, "capture": m["t_capture"], "sent": m["t"], "sink": t_arr}
+            for topic in (bus.POSE, bus.ESTIMATE, bus.CMD_WHEELS):
+                times[topic] = self.stamps.get((topic, m["seq"]))
+            for name, a, b in _STAGES:
+                if times[a] is not None and times[b] is not None:
+                    hops[name].append(times[b] - times[a])
         out = percentiles(lat)
+        out["stages"] = {name: percentiles(v) for name, v in hops.items() if v}
         out["lost"] = int(rate * seconds) - len(lat)
         out["mismatched"] = bad
         return out
@@ -265,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rates", default="30,500", help="frame rates, Hz (default 30,500)")
     p.add_argument("--json", metavar="OUT", help="write the figures as JSON")
     p.add_argument("--logs", default=str(REPO / "out" / "bench"), help="process logs directory")
+    p.add_argument("--stages", action="store_true",
+                   help="also subscribe to the intermediate topics and print per-stage times")
     p.add_argument("--strict", action="store_true", help="exit 1 if a goal is missed")
     p.add_argument("--forwarder", nargs=2, type=int, metavar=("IN", "OUT"),
                    help=argparse.SUPPRESS)
@@ -275,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     logs = Path(args.logs)
     logs.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
-    stack = Stack(logs)
+    stack = Stack(logs, stages=args.stages)
     try:
         stack.warm()
         for rate in rates:
@@ -291,6 +353,9 @@ def main(argv: list[str] | None = None) -> int:
         label = "UDP chain (4 procs)" if path == "udp_chain" else "DDR stack (4 procs)"
         print(f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
               f"{r['max']:>9.3f}{r['lost']:>6}")
+    for key, r in results.items() if args.stages else ():
+        for name, st in r.get("stages", {}).items():
+            print(f"  {key:<12} {name:<26} p50 {st['p50']:7.3f} ms  p99 {st['p99']:7.3f} ms")
     ok = True
     for rate in rates:
         s, c = results[f"stack@{rate:g}"], results[f"udp_chain@{rate:g}"]
