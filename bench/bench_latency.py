@@ -307,9 +307,21 @@ class Stack:
                 if times[a] is not None and times[b] is not None:
                     hops[name].append(times[b] - times[a])
         out = percentiles(lat)
+        out["drops"] = self._drops()
         out["stages"] = {name: percentiles(v) for name, v in hops.items() if v}
         out["lost"] = int(rate * seconds) - len(lat)
         out["mismatched"] = bad
+        return out
+
+    def _drops(self) -> dict[str, int]:
+        """Where frames were dropped so far: the components' drop counters (cumulative)."""
+        out = {}
+        for comp in ("vision_bridge", "estimator", "controller", "gateway"):
+            status = bus.query_status(self.node, comp, timeout=2.0) or {}
+            for name, n in status.get("counters", {}).items():
+                if name in ("dropped", "skipped", "held", "rejected") or name.startswith(
+                        "rejected."):
+                    out[f"{comp}.{name}"] = n
         return out
 
     def close(self) -> None:
@@ -353,6 +365,10 @@ def main(argv: list[str] | None = None) -> int:
         label = "UDP chain (4 procs)" if path == "udp_chain" else "DDR stack (4 procs)"
         print(f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
               f"{r['max']:>9.3f}{r['lost']:>6}")
+    for key, r in results.items():
+        if r.get("drops"):
+            print(f"  {key:<12} drop counters so far: "
+                  + ", ".join(f"{k} {v}" for k, v in sorted(r["drops"].items())))
     for key, r in results.items() if args.stages else ():
         for name, st in r.get("stages", {}).items():
             print(f"  {key:<12} {name:<26} p50 {st['p50']:7.3f} ms  p99 {st['p99']:7.3f} ms")
