@@ -92,7 +92,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def make_config(args: argparse.Namespace) -> ControllerConfig:
     table = load_table(args.config, COMPONENT)
-    params = dict(table.pop("trajectory_params", {}) or {})
+    for key, known in (("law", LAW_NAMES), ("trajectory", TRAJECTORY_NAMES)):
+        if key in table and not isinstance(table[key], str):  # a list/table is unhashable
+            raise ConfigError(f"controller.{key}: unknown {key} {table[key]!r}; expected one "
+                              f"of {', '.join(known)}")
+    for key in ("trajectory_params", "gains"):
+        if key in table and not isinstance(table[key], dict):
+            raise ConfigError(f"controller.{key} must be a table, got {table[key]!r}")
+    params = dict(table.pop("trajectory_params", {}))
     for flag, fields in (("radius", ("radius",)), ("period", ("period",)),
                          ("center", ("center",)), ("goal", ("bx", "by")),
                          ("slope", ("mx", "my")), ("start", ("bx", "by"))):
@@ -103,7 +110,7 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
             params[fields[0]] = value
         else:
             params.update(zip(fields, value, strict=True))
-    gains = dict(table.pop("gains", {}) or {})
+    gains = dict(table.pop("gains", {}))
     gains.update(dict(args.gain or ()))
     return build(ControllerConfig, table, "controller", law=args.law,
                  trajectory=args.trajectory, trajectory_params=params, gains=gains, L=args.L,

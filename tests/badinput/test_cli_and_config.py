@@ -164,13 +164,13 @@ CASES = [
     ("controller", ["--config", "{cfg}"], "[controller.trajectory_params]\nradius = nan",
      "radius"),
     ("controller", ["--config", "{cfg}"], "[controller.trajectory_params]\nbogus = 1", "bogus"),
-    pytest.param("controller", ["--config", "{cfg}"], "[controller]\ngains = 5", "gains",
-                 marks=xfail("components/controller/main.py (H9)", "make_config does "
-                             "dict(table.pop('gains')): TypeError traceback for a non-table")),
-    pytest.param("controller", ["--config", "{cfg}"], "[controller]\ntrajectory_params = 'x'",
-                 "trajectory_params",
-                 marks=xfail("components/controller/main.py (H9)", "dict('x') in make_config: "
-                             "ValueError traceback for a non-table")),
+    ("controller", ["--config", "{cfg}"], "[controller]\ngains = 5", "gains"),
+    ("controller", ["--config", "{cfg}"], "[controller]\ngains = false", "gains"),
+    ("controller", ["--config", "{cfg}"], "[controller]\ntrajectory_params = 'x'",
+     "trajectory_params"),
+    ("controller", ["--config", "{cfg}"], "[controller]\nlaw = [1]", "controller.law"),
+    ("controller", ["--config", "{cfg}"], "[controller]\ntrajectory = {a = 1}",
+     "controller.trajectory"),
     # ---------------------------------------------------------------- ddr-estimator
     ("estimator", ["--coast-ms", "-1"], None, "coast_ms must be > 0"),
     ("estimator", ["--coast-ms", "nan"], None, "coast_ms must be finite, got nan"),

@@ -49,13 +49,7 @@ def _xfail(owner: str, why: str):
         "gateway",
         "vision_bridge",
         "estimator",
-        pytest.param(
-            "controller",
-            marks=_xfail(
-                "components/controller/main.py (H9)",
-                "gains / trajectory_params that are not tables: TypeError/ValueError",
-            ),
-        ),
+        "controller",
         "deploy_profile",
     ],
 )
