@@ -72,6 +72,29 @@ def status_key(robot: str, component: str) -> str:
     return key(robot, f"{component}/status")
 
 
+#: Protocols whose locator is ``<host>:<port>`` (zenoh endpoint ``<proto>/<host>:<port>``).
+_HOSTPORT_PROTOCOLS = ("tcp", "udp", "tls", "quic")
+
+
+def _check_endpoint(ep: str) -> None:
+    """``<proto>/<address>[?metadata][#config]``; for tcp/udp/tls/quic the address is
+    ``<host>:<port>`` (IPv6 in brackets) with an integer port 0..65535."""
+    bad = f"endpoint must look like tcp/127.0.0.1:7447, got {ep!r}"
+    if not isinstance(ep, str):
+        raise BusError(bad)
+    proto, sep, address = ep.partition("/")
+    address = address.partition("?")[0].partition("#")[0]
+    if not sep or not proto or not address:
+        raise BusError(bad)
+    if proto not in _HOSTPORT_PROTOCOLS:
+        return
+    host, colon, port = address.rpartition(":")
+    if not colon or not host or host in ("[", "[]") or any(c.isspace() for c in host):
+        raise BusError(bad)
+    if not (port.isascii() and port.isdigit() and int(port) <= 65535):
+        raise BusError(f"endpoint {ep!r}: port must be an integer 0..65535, got {port!r}")
+
+
 @dataclass(frozen=True)
 class BusOptions:
     """How a process joins the bus.
@@ -101,8 +124,13 @@ class BusOptions:
         if not self.robot or "/" in self.robot or any(c in self.robot for c in "*?$#"):
             raise BusError(f"robot id must be a plain key segment, got {self.robot!r}")
         for ep in self.connect + self.listen:
-            if "/" not in ep:
-                raise BusError(f"endpoint must look like tcp/127.0.0.1:7447, got {ep!r}")
+            _check_endpoint(ep)
+        if self.zenoh_config is not None:
+            # Found here (exit 2), not when the session opens (exit 1).
+            if not os.path.isfile(self.zenoh_config):
+                raise BusError(f"zenoh config {self.zenoh_config!r} is not a file")
+            if not os.access(self.zenoh_config, os.R_OK):
+                raise BusError(f"zenoh config {self.zenoh_config!r} is not readable")
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> BusOptions:

@@ -93,12 +93,11 @@ CASES = [
     ("gateway", ["--robot", "a/b"], None, "'a/b'"),
     ("controller", ["--robot", "r*"], None, "'r*'"),
     ("gateway", ["--zenoh-mode", "boss"], None, "boss"),
-    pytest.param("gateway", ["--connect", "tcp/127.0.0.1:99999"], None, "99999",
-                 marks=xfail("components/bus.py (H8)", "BusOptions only checks that an endpoint "
-                             "has a '/'; a bad port is found by zenoh at open: exit 1, not 2")),
-    pytest.param("estimator", ["--zenoh-config", "/nonexistent/z.json5"], None, "z.json5",
-                 marks=xfail("components/bus.py (H8)", "a missing --zenoh-config file is found "
-                             "at session open: exit 1, not 2")),
+    ("gateway", ["--connect", "tcp/127.0.0.1:99999"], None, "99999"),
+    ("estimator", ["--zenoh-config", "/nonexistent/z.json5"], None, "z.json5"),
+    ("controller", ["--listen", "tcp/127.0.0.1:x"], None, "'tcp/127.0.0.1:x'"),
+    ("vision_bridge", ["--connect", "tcp/:7447"], None, "'tcp/:7447'"),
+    ("monitor", ["--zenoh-config", "/"], None, "'/'"),
     # ---------------------------------------------------------------- every process: config file
     *[(e, ["--config", "{cfg}"], "x = ", "not valid TOML") for e in
       ("gateway", "controller", "estimator", "vision_bridge", "monitor")],
