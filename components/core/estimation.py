@@ -2,10 +2,9 @@
 
 * :class:`PoseKalman`: the discrete Kalman filter of eq. 3.52-3.54 (a double integrator per
   signal, process noise covariance Q_k = a [[dt^3/3, dt^2/2], [dt^2/2, dt]]) applied to each of
-  x, y, theta ("the same KF is applied to each signal"), written out per signal in plain
-  floats and tested against ``filterpy``'s ``KalmanFilter``; variable dt and a predict-only
-  (coasting) step for lost frames. :func:`kf_step` is the same step as a pure
-  numpy function (one signal), tested to agree with the filterpy form.
+  x, y, theta ("the same KF is applied to each signal") with ``filterpy``'s ``KalmanFilter``;
+  variable dt and a predict-only (coasting) step for lost frames. :func:`kf_step` is the same
+  step as a pure numpy function (one signal), tested to agree with the filterpy form.
 * :class:`LevantDifferentiator`: Levant's second-order sliding-mode differentiator (eq. 3.51).
 * :class:`Unwrapper`: the theta unwrap of fig. A.7 (Simulink Unwrap, tolerance pi), streaming.
 * :class:`OutlierGate`: the threshold error correction of fig. A.8, with a maximum hold.
@@ -22,6 +21,7 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
+from filterpy.kalman import KalmanFilter
 
 __all__ = [
     "EstimationError",
@@ -147,82 +147,66 @@ def kf_step(x, P, z, dt: float, a: float, r: float):
 
 
 class PoseKalman:
-    """Eq. 3.53-3.54 applied to x, y and theta: three independent 2-state filters.
+    """Eq. 3.53-3.54 applied to x, y and theta: one 6-state filterpy ``KalmanFilter``.
 
-    State per signal [position, velocity] (block-diagonal F, Q and R: the three signals are
-    independent, as in the thesis). The first :meth:`update` initialises the position to the
-    measurement and the velocity to 0 with variance ``p0_velocity``. :meth:`update` predicts
-    over ``dt`` then corrects; :meth:`coast` only predicts (a lost or held frame).
-
-    The step is written out per signal in plain floats (a 6-state filterpy ``KalmanFilter``
-    with the block-diagonal model of :meth:`model` took about 100 us per step, most of it
-    numpy on 6x6 matrices; this takes a few us). It is the same filter: filterpy's predict
-    ``x = F x, P = F P F' + Q`` and update with the Joseph form
-    ``P = (I - K H) P (I - K H)' + K R K'``, multiplied out for F = [[1, dt], [0, 1]],
-    H = [1 0]; the tests run a filterpy ``KalmanFilter`` on :meth:`model` alongside and check
-    that both agree.
+    State [x, x', y, y', theta, theta'] with block-diagonal F, Q and R (the three signals are
+    independent, as in the thesis: "the same KF is applied to each signal"). The first
+    :meth:`update` initialises the position to the measurement and the velocity to 0 with
+    variance ``p0_velocity``. :meth:`update` predicts over ``dt`` then corrects; :meth:`coast`
+    only predicts (a lost or held frame). F and Q are rewritten in place for each ``dt`` (the
+    frame intervals jitter), so a step costs filterpy's own predict and update only.
     """
 
     def __init__(self, params: KalmanParams = KalmanParams()) -> None:
         self.params = params
         self._a = (float(params.a_xy), float(params.a_xy), float(params.a_theta))
         self._r = (float(params.r_xy), float(params.r_xy), float(params.r_theta))
+        self.kf = KalmanFilter(dim_x=6, dim_z=3)
+        self.kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal    (3.53)
+        self.kf.R = np.diag(self._r)
+        self._dt = math.nan
         self.reset()
 
     @property
     def initialised(self) -> bool:
         return self._initialised
 
-    def reset(self) -> None:
-        # per signal i: state [pos, vel], covariance [[p00, p01], [p01, p11]], last gain k0, k1
-        self._x = [[0.0, 0.0] for _ in range(3)]
-        self._P = [[1.0, 0.0, 1.0] for _ in range(3)]
-        self._K = [[0.0, 0.0] for _ in range(3)]
-        self._initialised = False
-
-    def model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """The 6-state (F, Q) of eq. 3.53-3.54 over ``dt``, state [x, x', y, y', theta, theta']
-        (block-diagonal; the reference the tests run filterpy on)."""
-        dt = _dt(dt)
-        F = np.kron(np.eye(3), _F(dt))
-        Q = np.zeros((6, 6))
-        for i, a in enumerate(self._a):
-            Q[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = _Q(dt, a)
-        return F, Q
-
     @property
     def P(self) -> np.ndarray:
-        """The 6x6 (block-diagonal) state covariance."""
-        out = np.zeros((6, 6))
-        for i, (p00, p01, p11) in enumerate(self._P):
-            out[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [[p00, p01], [p01, p11]]
-        return out
+        """The 6x6 state covariance."""
+        return self.kf.P
 
     @property
     def K(self) -> np.ndarray:
         """The 6x3 Kalman gain of the last correction."""
-        out = np.zeros((6, 3))
-        for i, (k0, k1) in enumerate(self._K):
-            out[2 * i, i], out[2 * i + 1, i] = k0, k1
-        return out
+        return self.kf.K
 
-    def _predict(self, dt: float) -> None:
-        dt2 = dt * dt
-        for i in range(3):
-            x, P, a = self._x[i], self._P[i], self._a[i]
-            p00, p01, p11 = P
-            x[0] += dt * x[1]  # x- = F x, F = [[1, dt], [0, 1]]              (3.53)
-            # P- = F P F' + Q, Q = a [[dt^3/3, dt^2/2], [dt^2/2, dt]]            (3.54)
-            P[0] = p00 + dt * (p01 + p01) + dt2 * p11 + a * (dt2 * dt / 3.0)
-            P[1] = p01 + dt * p11 + a * (dt2 / 2.0)
-            P[2] = p11 + a * dt
+    def reset(self) -> None:
+        self.kf.x = np.zeros((6, 1))
+        self.kf.P = np.eye(6)
+        self._initialised = False
+
+    def model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The (F, Q) of eq. 3.53-3.54 over ``dt`` seconds, state [x, x', y, y', theta, theta']."""
+        dt = _dt(dt)
+        if dt != self._dt:
+            F, Q = self.kf.F, self.kf.Q
+            for i, a in enumerate(self._a):
+                j = 2 * i
+                F[j, j + 1] = dt  # psi_{k+1} = [[1, dt], [0, 1]] psi_k               (3.53)
+                # Q_k = a [[dt^3/3, dt^2/2], [dt^2/2, dt]]                          (3.54)
+                Q[j, j] = a * dt**3 / 3.0
+                Q[j, j + 1] = Q[j + 1, j] = a * dt**2 / 2.0
+                Q[j + 1, j + 1] = a * dt
+            self._dt = dt
+        return self.kf.F, self.kf.Q
 
     def coast(self, dt: float) -> PoseEstimate:
         """Predict only over ``dt`` seconds (no measurement)."""
-        dt = _dt(dt)
         if not self._initialised:
             raise EstimationError("coast() before the first measurement")
-        self._predict(dt)
+        self.model(dt)
+        self.kf.predict()  # x- = F x, P- = F P F' + Q
         return self.estimate()
 
     def update(self, dt: float, z) -> PoseEstimate:
@@ -230,32 +214,19 @@ class PoseKalman:
         dt = _dt(dt)
         z = _finite3(z, "measurement [x, y, theta]")
         if not self._initialised:
+            self.kf.x = np.array([[z[0]], [0.0], [z[1]], [0.0], [z[2]], [0.0]])
             p0v = float(self.params.p0_velocity)
-            self._x = [[z[i], 0.0] for i in range(3)]
-            self._P = [[self._r[i], 0.0, p0v] for i in range(3)]
+            self.kf.P = np.diag([self._r[0], p0v, self._r[1], p0v, self._r[2], p0v])
             self._initialised = True
             return self.estimate()
-        self._predict(dt)
-        for i in range(3):
-            x, P, r = self._x[i], self._P[i], self._r[i]
-            p00, p01, p11 = P
-            s = p00 + r  # S = H P- H' + R, H = [1 0]
-            k0, k1 = p00 / s, p01 / s  # K = P- H' S^-1
-            y = z[i] - x[0]  # innovation z - H x-
-            x[0] += k0 * y
-            x[1] += k1 * y
-            # Joseph form (I - K H) P- (I - K H)' + K R K', multiplied out (as filterpy)
-            c = 1.0 - k0
-            P[0] = c * c * p00 + r * k0 * k0
-            P[1] = c * (p01 - k1 * p00) + r * k0 * k1
-            P[2] = k1 * k1 * p00 - 2.0 * k1 * p01 + p11 + r * k1 * k1
-            self._K[i] = [k0, k1]
+        self.model(dt)
+        self.kf.predict()  # x- = F x, P- = F P F' + Q
+        self.kf.update(np.array([[z[0]], [z[1]], [z[2]]]))  # K = P- H' S^-1, x = x- + K (z - H x-)
         return self.estimate()
 
     def estimate(self) -> PoseEstimate:
-        x = self._x
-        return PoseEstimate(position=np.array([x[0][0], x[1][0], x[2][0]]),
-                            velocity=np.array([x[0][1], x[1][1], x[2][1]]))
+        x = self.kf.x[:, 0]
+        return PoseEstimate(position=x[0::2].copy(), velocity=x[1::2].copy())
 
 
 # --------------------------------------------------------------------------------------------

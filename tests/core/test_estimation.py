@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from filterpy.kalman import KalmanFilter
 
 from components.core.estimation import (
     EstimationError,
@@ -38,57 +37,27 @@ def test_q_matrix_is_eq_3_54():
     assert F[0:2, 2:6].tolist() == [[0.0] * 4] * 2 and q[0:2, 2:6].tolist() == [[0.0] * 4] * 2
 
 
-def _filterpy_reference(p: KalmanParams, z0) -> KalmanFilter:
-    """The reference: a 6-state filterpy KalmanFilter on PoseKalman.model, same start."""
-    kf = KalmanFilter(dim_x=6, dim_z=3)
-    kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal (3.53)
-    kf.R = np.diag([p.r_xy, p.r_xy, p.r_theta])
-    kf.x = np.zeros((6, 1))
-    kf.x[0::2, 0] = z0
-    kf.P = np.diag([p.r_xy, p.p0_velocity, p.r_xy, p.p0_velocity, p.r_theta, p.p0_velocity])
-    return kf
-
-
-def test_plain_float_filter_equals_filterpy():
-    # Random walk measured with variable dt, with coasting runs (lost frames) in between; the
-    # written-out per-signal step must give filterpy's state, covariance and gain.
-    rng = np.random.default_rng(3)
+def test_pose_kalman_agrees_with_pure_kf_step():
+    # The filterpy-backed class and the pure one-signal form (kf_step) on every signal, with
+    # variable dt, coasting runs (lost frames) in between, and array and list inputs.
+    rng = np.random.default_rng(1)
     p = KalmanParams(a_xy=0.3, a_theta=2.0)
     kf = PoseKalman(p)
-    zs = np.cumsum(rng.normal(0, 0.01, size=(400, 3)), axis=0)
-    ref = _filterpy_reference(p, zs[0])
-    kf.update(0.0, tuple(float(v) for v in zs[0]))
-    for k in range(1, 400):
-        dt = float(rng.uniform(0.001, 0.05))
-        ref.F, ref.Q = kf.model(dt)
-        ref.predict()
-        if k % 37 < 3:  # coast
-            est = kf.coast(dt)
-        else:
-            z = zs[k] if k % 2 else [float(v) for v in zs[k]]  # array and list inputs
-            ref.update(np.asarray(z).reshape(3, 1))
-            est = kf.update(dt, z)
-            assert pytest.approx(ref.K, rel=1e-9, abs=1e-15) == kf.K
-        assert est.position == pytest.approx(ref.x[0::2, 0], rel=1e-9, abs=1e-12)
-        assert est.velocity == pytest.approx(ref.x[1::2, 0], rel=1e-9, abs=1e-10)
-        assert pytest.approx(ref.P, rel=1e-9, abs=1e-15) == kf.P
-
-
-def test_pose_kalman_agrees_with_pure_kf_step():
-    rng = np.random.default_rng(1)
-    p = KalmanParams()
-    kf = PoseKalman(p)
-    zs = np.cumsum(rng.normal(0, 0.01, size=(200, 3)), axis=0)
-    dts = rng.uniform(0.02, 0.05, size=200)
+    zs = np.cumsum(rng.normal(0, 0.01, size=(300, 3)), axis=0)
     kf.update(0.0, zs[0])
-    x = np.array([zs[0, 1], 0.0])
-    P = np.diag([p.r_xy, p.p0_velocity])
-    for z, dt in zip(zs[1:], dts[1:], strict=True):
-        est = kf.update(dt, z)
-        x, P = kf_step(x, P, z[1], dt, p.a_xy, p.r_xy)
-        assert est.position[1] == pytest.approx(x[0], abs=1e-12)
-        assert est.velocity[1] == pytest.approx(x[1], abs=1e-10)
-    assert kf.P[2:4, 2:4] == pytest.approx(P, rel=1e-9)
+    a, r = (p.a_xy, p.a_xy, p.a_theta), (p.r_xy, p.r_xy, p.r_theta)
+    xs = [np.array([zs[0, i], 0.0]) for i in range(3)]
+    Ps = [np.diag([r[i], p.p0_velocity]) for i in range(3)]
+    for k in range(1, 300):
+        dt = float(rng.uniform(0.001, 0.05))
+        coast = k % 37 < 3
+        z = None if coast else (zs[k] if k % 2 else [float(v) for v in zs[k]])
+        est = kf.coast(dt) if coast else kf.update(dt, z)
+        for i in range(3):
+            xs[i], Ps[i] = kf_step(xs[i], Ps[i], None if coast else z[i], dt, a[i], r[i])
+            assert est.position[i] == pytest.approx(xs[i][0], rel=1e-9, abs=1e-12)
+            assert est.velocity[i] == pytest.approx(xs[i][1], rel=1e-9, abs=1e-10)
+            assert kf.P[2 * i:2 * i + 2, 2 * i:2 * i + 2] == pytest.approx(Ps[i], rel=1e-9)
 
 
 def test_ramp_is_tracked_without_error():
