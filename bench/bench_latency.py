@@ -112,8 +112,9 @@ class Sink:
                 continue
             t = time.time_ns()
             for level, kind, raw in anc:
-                if (level, kind) == (socket.SOL_SOCKET, _SO_TIMESTAMPNS) and \
-                        len(raw) >= _TIMESPEC.size:
+                if (level, kind) == (socket.SOL_SOCKET, _SO_TIMESTAMPNS) and len(
+                    raw
+                ) >= _TIMESPEC.size:
                     sec, nsec = _TIMESPEC.unpack_from(raw)
                     t = sec * 1_000_000_000 + nsec
             self.arrivals.append((t, data))
@@ -169,8 +170,12 @@ def percentiles(values_ns: list[int]) -> dict[str, float]:
 
 def start(module: str, *args, logs: Path, name: str) -> subprocess.Popen:
     log = open(logs / f"{name}.log", "w")  # noqa: SIM115 - lives as long as the process
-    return subprocess.Popen([sys.executable, "-m", module, *map(str, args)], cwd=REPO,
-                            stdout=log, stderr=subprocess.STDOUT)
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *map(str, args)],
+        cwd=REPO,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
 
 
 def stop_all(procs: list[subprocess.Popen]) -> None:
@@ -188,8 +193,12 @@ def stop_all(procs: list[subprocess.Popen]) -> None:
 def run_chain(rate: float, seconds: float, warmup: float, logs: Path) -> dict:
     sink = Sink()
     ports = [free_port(socket.SOCK_DGRAM) for _ in range(4)] + [sink.port]
-    procs = [subprocess.Popen([sys.executable, __file__, "--forwarder", str(ports[i]),
-                               str(ports[i + 1])], cwd=REPO) for i in range(4)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, __file__, "--forwarder", str(ports[i]), str(ports[i + 1])], cwd=REPO
+        )
+        for i in range(4)
+    ]
     try:
         # Wait until the chain passes a datagram.
         deadline = time.monotonic() + 20
@@ -232,13 +241,37 @@ class Stack:
         self.node = bus.Node("bench", bus.BusOptions(listen=(ep,)))
         args = ["--connect", ep, "--listen", "tcp/127.0.0.1:0", "--log-level", "WARNING"]
         self.procs = [
-            start("components.vision_bridge.main", *args, "--udp-port", self.cam_port,
-                  logs=logs, name="vision_bridge"),
+            start(
+                "components.vision_bridge.main",
+                *args,
+                "--udp-port",
+                self.cam_port,
+                logs=logs,
+                name="vision_bridge",
+            ),
             start("components.estimator.main", *args, logs=logs, name="estimator"),
-            start("components.controller.main", *args, "--trajectory", "regulation",
-                  "--goal", "0.1,0.0", "--stale-ms", "1000", logs=logs, name="controller"),
-            start("components.gateway.main", *args, "--espino", f"127.0.0.1:{self.sink.port}",
-                  "--watchdog-ms", "1000", logs=logs, name="gateway"),
+            start(
+                "components.controller.main",
+                *args,
+                "--trajectory",
+                "regulation",
+                "--goal",
+                "0.1,0.0",
+                "--stale-ms",
+                "1000",
+                logs=logs,
+                name="controller",
+            ),
+            start(
+                "components.gateway.main",
+                *args,
+                "--espino",
+                f"127.0.0.1:{self.sink.port}",
+                "--watchdog-ms",
+                "1000",
+                logs=logs,
+                name="gateway",
+            ),
         ]
         self.sent_q = self.node.inbox(bus.GATEWAY_SENT, maxsize=100000)
         # --stages: (topic, seq) -> publication stamp t of the intermediate messages. These
@@ -246,13 +279,15 @@ class Stack:
         self.stamps: dict[tuple[str, int], int] = {}
         if stages:
             for topic in (bus.POSE, bus.ESTIMATE, bus.CMD_WHEELS):
-                self.node.subscribe(topic, lambda m, topic=topic: self.stamps.__setitem__(
-                    (topic, m["seq"]), m["t"]))
-        if not bus.wait_alive(self.node, ["vision_bridge", "estimator", "controller",
-                                          "gateway"], 30.0):
+                self.node.subscribe(
+                    topic, lambda m, topic=topic: self.stamps.__setitem__((topic, m["seq"]), m["t"])
+                )
+        if not bus.wait_alive(
+            self.node, ["vision_bridge", "estimator", "controller", "gateway"], 30.0
+        ):
             self.close()
             raise RuntimeError("the stack did not come up (see the logs)")
-        self.frames_sent: list[int] = []   # send time of bridge seq s at index s - 1
+        self.frames_sent: list[int] = []  # send time of bridge seq s at index s - 1
 
     def _sent(self) -> list[dict]:
         out = []
@@ -266,8 +301,7 @@ class Stack:
         """Send frames until commands come out of the gateway."""
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
-            self.frames_sent += send_frames(self.cam_port, 100, 0.05,
-                                            len(self.frames_sent) + 1)
+            self.frames_sent += send_frames(self.cam_port, 100, 0.05, len(self.frames_sent) + 1)
             time.sleep(0.05)
             if any(not m["stopped"] for m in self._sent()):
                 return
@@ -285,7 +319,7 @@ class Stack:
         arrivals = self.sink.take()
         # k-th datagram at the sink <-> k-th gateway/sent (same order); align on the tail
         n = min(len(msgs), len(arrivals))
-        msgs, arrivals = msgs[len(msgs) - n:], arrivals[len(arrivals) - n:]
+        msgs, arrivals = msgs[len(msgs) - n :], arrivals[len(arrivals) - n :]
         lat, bad = [], 0
         hops: dict[str, list[int]] = {name: [] for name, _, _ in _STAGES}
         skip_before = first + int(rate * warmup)
@@ -320,7 +354,8 @@ class Stack:
             status = bus.query_status(self.node, comp, timeout=2.0) or {}
             for name, n in status.get("counters", {}).items():
                 if name in ("dropped", "skipped", "held", "rejected") or name.startswith(
-                        "rejected."):
+                    "rejected."
+                ):
                     out[f"{comp}.{name}"] = n
         return out
 
@@ -337,11 +372,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rates", default="30,500", help="frame rates, Hz (default 30,500)")
     p.add_argument("--json", metavar="OUT", help="write the figures as JSON")
     p.add_argument("--logs", default=str(REPO / "out" / "bench"), help="process logs directory")
-    p.add_argument("--stages", action="store_true",
-                   help="also subscribe to the intermediate topics and print per-stage times")
+    p.add_argument(
+        "--stages",
+        action="store_true",
+        help="also subscribe to the intermediate topics and print per-stage times",
+    )
     p.add_argument("--strict", action="store_true", help="exit 1 if a goal is missed")
-    p.add_argument("--forwarder", nargs=2, type=int, metavar=("IN", "OUT"),
-                   help=argparse.SUPPRESS)
+    p.add_argument("--forwarder", nargs=2, type=int, metavar=("IN", "OUT"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.forwarder:
         return forwarder(*args.forwarder)
@@ -358,17 +395,20 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stack.close()
 
-    print(f"{'path':<22}{'rate':>7}{'n':>7}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
-          f"{'lost':>6}")
+    print(f"{'path':<22}{'rate':>7}{'n':>7}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'lost':>6}")
     for key, r in results.items():
         path, rate = key.split("@")
         label = "UDP chain (4 procs)" if path == "udp_chain" else "DDR stack (4 procs)"
-        print(f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
-              f"{r['max']:>9.3f}{r['lost']:>6}")
+        print(
+            f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
+            f"{r['max']:>9.3f}{r['lost']:>6}"
+        )
     for key, r in results.items():
         if r.get("drops"):
-            print(f"  {key:<12} drop counters so far: "
-                  + ", ".join(f"{k} {v}" for k, v in sorted(r["drops"].items())))
+            print(
+                f"  {key:<12} drop counters so far: "
+                + ", ".join(f"{k} {v}" for k, v in sorted(r["drops"].items()))
+            )
     for key, r in results.items() if args.stages else ():
         for name, st in r.get("stages", {}).items():
             print(f"  {key:<12} {name:<26} p50 {st['p50']:7.3f} ms  p99 {st['p99']:7.3f} ms")
@@ -381,9 +421,11 @@ def main(argv: list[str] | None = None) -> int:
     if 500.0 in rates:
         s = results["stack@500"]
         ratio = results["ratio@500"]["p50"]
-        goals = [(f"p50 {s['p50']:.3f} ms < {GOAL_P50_MS} ms at 500 Hz", s["p50"] < GOAL_P50_MS),
-                 (f"p99 {s['p99']:.3f} ms < {GOAL_P99_MS} ms at 500 Hz", s["p99"] < GOAL_P99_MS),
-                 (f"p50 ratio {ratio:.2f}x <= {GOAL_RATIO}x the UDP chain", ratio <= GOAL_RATIO)]
+        goals = [
+            (f"p50 {s['p50']:.3f} ms < {GOAL_P50_MS} ms at 500 Hz", s["p50"] < GOAL_P50_MS),
+            (f"p99 {s['p99']:.3f} ms < {GOAL_P99_MS} ms at 500 Hz", s["p99"] < GOAL_P99_MS),
+            (f"p50 ratio {ratio:.2f}x <= {GOAL_RATIO}x the UDP chain", ratio <= GOAL_RATIO),
+        ]
         for text, passed in goals:
             print(f"{'PASS' if passed else 'FAIL'}  {text}")
             ok &= passed

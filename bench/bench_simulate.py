@@ -55,8 +55,10 @@ def numpy_loop(law, traj, tau, duration, params=None, motor=None):
     tt = np.arange(n) * tau
     R = traj(tt)
     # P[j] = (rho, I1, I2) at s = 0, tau/2, tau, each of shape (2 wheels, n)
-    P = [tuple(np.stack([dist._parts(m, tt, s)[q] for m in (0, 1)]) for q in range(3))
-         for s in (0.0, tau / 2, tau)]
+    P = [
+        tuple(np.stack([dist._parts(m, tt, s)[q] for m in (0, 1)]) for q in range(3))
+        for s in (0.0, tau / 2, tau)
+    ]
     for k in range(n):
         ref = type(R)(R.p[:, k], R.p_dot[:, k], R.p_ddot[:, k])
         p = rb.point_p(a, th, params.h)
@@ -83,8 +85,9 @@ def numpy_loop(law, traj, tau, duration, params=None, motor=None):
                 ws.append(u + rho)
                 ths.append(th + phi @ (u * s + i1))
         ths = ths[1:]
-        vel = [params.a1 * ws[j].sum() * np.array([np.cos(ths[j]), np.sin(ths[j])])
-               for j in range(3)]
+        vel = [
+            params.a1 * ws[j].sum() * np.array([np.cos(ths[j]), np.sin(ths[j])]) for j in range(3)
+        ]
         a = a + tau / 6.0 * (vel[0] + 4.0 * vel[1] + vel[2])
         th = ths[2]
         if rd2:
@@ -101,8 +104,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     traj = make_trajectory("circle")
     base_s = DURATION if args.full else args.baseline_seconds
-    print(f"circle 60 s at tau = {TAU:g} ({round(DURATION / TAU)} samples); numpy loop over "
-          f"{base_s:g} s{'' if args.full else ', extrapolated'}")
+    print(
+        f"circle 60 s at tau = {TAU:g} ({round(DURATION / TAU)} samples); numpy loop over "
+        f"{base_s:g} s{'' if args.full else ', extrapolated'}"
+    )
     print("times are CPU seconds of this process (robust to other load on the machine)")
     print(f"{'law':<5}{'fast [s]':>10}{'numpy [s]':>11}{'ratio':>8}{'max|de1|':>11}")
     ratios = []
@@ -116,19 +121,31 @@ def main(argv=None) -> int:
         diff = float(np.max(np.abs(e1 - res.e1[:, : e1.shape[1]])))
         ratios.append(slow / fast)
         print(f"{name:<5}{fast:>10.2f}{slow:>11.1f}{slow / fast:>8.1f}{diff:>11.1e}", flush=True)
-    print(f"ratio: min {min(ratios):.1f}x, geometric mean "
-          f"{math.exp(sum(map(math.log, ratios)) / len(ratios)):.1f}x (goal >= 20x)")
+    print(
+        f"ratio: min {min(ratios):.1f}x, geometric mean "
+        f"{math.exp(sum(map(math.log, ratios)) / len(ratios)):.1f}x (goal >= 20x)"
+    )
     if not args.skip_precision:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "p.json"
             t0 = time.perf_counter()
             subprocess.run(
-                [sys.executable, "-m", "components.experiment.cli", "precision", "--json",
-                 str(out)],
-                check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                [
+                    sys.executable,
+                    "-m",
+                    "components.experiment.cli",
+                    "precision",
+                    "--json",
+                    str(out),
+                ],
+                check=True,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
             )
-            print(f"default precision experiment (12 runs, 2 taus x 6 laws, no plots): "
-                  f"{time.perf_counter() - t0:.1f} s wall (goal < 15 s)")
+            print(
+                f"default precision experiment (12 runs, 2 taus x 6 laws, no plots): "
+                f"{time.perf_counter() - t0:.1f} s wall (goal < 15 s)"
+            )
     return 0
 
 

@@ -99,11 +99,48 @@ def dumps(doc: dict[str, Any]) -> str:
 # ---------------------------------------------------------------------------- mutations
 
 NASTY: list[Any] = [
-    math.nan, math.inf, -math.inf, 0, 0.0, -0.0, -1, -1.5, 1, 2**31, 2**63 - 1, -(2**63),
-    5e-324, 1e308, True, False, "", " ", "nan", "inf", "1.0", "127.0.0.1:8888", "a b",
-    "x" * 300, "\u00e9\u00e8", "tcp/127.0.0.1:7447", "127.0.0.1:0", ":", "[::1]:9",
-    [], [1], [1, 2], [1, 2, 3], [math.nan, 0], ["a", "b"], [[1, 2]], {}, {"k": 1},
-    {"x": math.nan}, dt.datetime(2020, 1, 1, 12, 0), dt.date(2020, 1, 1), dt.time(12, 0),
+    math.nan,
+    math.inf,
+    -math.inf,
+    0,
+    0.0,
+    -0.0,
+    -1,
+    -1.5,
+    1,
+    2**31,
+    2**63 - 1,
+    -(2**63),
+    5e-324,
+    1e308,
+    True,
+    False,
+    "",
+    " ",
+    "nan",
+    "inf",
+    "1.0",
+    "127.0.0.1:8888",
+    "a b",
+    "x" * 300,
+    "\u00e9\u00e8",
+    "tcp/127.0.0.1:7447",
+    "127.0.0.1:0",
+    ":",
+    "[::1]:9",
+    [],
+    [1],
+    [1, 2],
+    [1, 2, 3],
+    [math.nan, 0],
+    ["a", "b"],
+    [[1, 2]],
+    {},
+    {"k": 1},
+    {"x": math.nan},
+    dt.datetime(2020, 1, 1, 12, 0),
+    dt.date(2020, 1, 1),
+    dt.time(12, 0),
 ]
 UNKNOWN_KEYS = ["bogus", "mode", "x", "", "Port", "__class__", "gain", "espino ", "é"]
 
@@ -149,16 +186,27 @@ def _get(node: Any, path: tuple) -> Any:
 
 
 def _numeric(rng: random.Random, v: float) -> Any:
-    return rng.choice([-v, v * 1e6, v * 1e-6, v + 1e-9, v - 1, int(v) if math.isfinite(v) else v,
-                       float(v), v * 1e300])
+    return rng.choice(
+        [
+            -v,
+            v * 1e6,
+            v * 1e-6,
+            v + 1e-9,
+            v - 1,
+            int(v) if math.isfinite(v) else v,
+            float(v),
+            v * 1e300,
+        ]
+    )
 
 
 def _container(x: Any) -> Any:
     return dict(x) if isinstance(x, dict) else list(x)
 
 
-def mutate_value(rng: random.Random, doc: dict[str, Any], paths: list[tuple],
-                 tables: list[tuple]) -> dict[str, Any]:
+def mutate_value(
+    rng: random.Random, doc: dict[str, Any], paths: list[tuple], tables: list[tuple]
+) -> dict[str, Any]:
     """One mutation of ``doc`` at a path of the base document; copy-on-write along the path
     (``doc`` is not modified). A path that an earlier mutation removed leaves ``doc`` as is."""
     op = rng.random()
@@ -186,8 +234,18 @@ def mutate_value(rng: random.Random, doc: dict[str, Any], paths: list[tuple],
     elif op < 0.45:  # wrap in a list / a table
         node[key] = rng.choice([[old], {"v": old}])
     elif op < 0.50 and isinstance(old, str):
-        node[key] = rng.choice([old + " ", " " + old, old[: len(old) // 2], old * 40,
-                                old.upper(), old.replace(".", ":"), old + ":0", old + ":99999"])
+        node[key] = rng.choice(
+            [
+                old + " ",
+                " " + old,
+                old[: len(old) // 2],
+                old * 40,
+                old.upper(),
+                old.replace(".", ":"),
+                old + ":0",
+                old + ":99999",
+            ]
+        )
     else:  # replace with a nasty value
         node[key] = _copy(rng.choice(NASTY))
     return root
@@ -214,7 +272,7 @@ def mutate_bytes(rng: random.Random, text: bytes) -> bytes:
     elif op == 5:
         b[i:i] = rng.choice([b"\xff\xfe", b"\xc3", b"\xed\xa0\x80"])  # not UTF-8
     else:
-        b[i:i] = rng.choice([b"nan", b"inf", b"-", b"1e999", b"0x", b"true", b"\"\"\""])
+        b[i:i] = rng.choice([b"nan", b"inf", b"-", b"1e999", b"0x", b"true", b'"""'])
     return bytes(b)
 
 
@@ -283,27 +341,57 @@ def loaders(tmp: Path) -> list[Loader]:
     fw_args = firmware_main.build_parser().parse_args([*cfg, "--no-bus"])
     cam_args = camera_main.build_parser().parse_args(cfg)
     controller_base = {
-        "law": "sta", "trajectory": "circle", "stale_ms": 150.0, "stop_rate_hz": 20.0,
-        "recovery": "resume", "first_dt_ms": 10.0, "h": 0.1, "r": 0.05, "d": 0.272,
-        "d_right": 187.0, "d_left": 187.0, "L": 8.0,
+        "law": "sta",
+        "trajectory": "circle",
+        "stale_ms": 150.0,
+        "stop_rate_hz": 20.0,
+        "recovery": "resume",
+        "first_dt_ms": 10.0,
+        "h": 0.1,
+        "r": 0.05,
+        "d": 0.272,
+        "d_right": 187.0,
+        "d_left": 187.0,
+        "L": 8.0,
         "trajectory_params": {"radius": 0.7, "period": 60.0, "center": [0.0, 0.0]},
         "gains": {"k1": [1.5, 1.5], "k2": 0.5},
     }
     return [
-        Loader("firmware_sim", _plain(dataclasses.asdict(SimConfig())),
-               lambda: firmware_main.build_config(fw_args), (SimConfigError,)),
-        Loader("camera_sim", {**_plain(dataclasses.asdict(CameraConfig())), "occlude_at": 2.0,
-                              "jump_at": 1.0, "jump_m": [0.3, 0.0, 0.1]},
-               lambda: camera_main.build_config(cam_args), (SimConfigError,)),
+        Loader(
+            "firmware_sim",
+            _plain(dataclasses.asdict(SimConfig())),
+            lambda: firmware_main.build_config(fw_args),
+            (SimConfigError,),
+        ),
+        Loader(
+            "camera_sim",
+            {
+                **_plain(dataclasses.asdict(CameraConfig())),
+                "occlude_at": 2.0,
+                "jump_at": 1.0,
+                "jump_m": [0.3, 0.0, 0.1],
+            },
+            lambda: camera_main.build_config(cam_args),
+            (SimConfigError,),
+        ),
         shell_loader("gateway", gateway_main, GatewayConfig, "gateway"),
-        shell_loader("vision_bridge", bridge_main, BridgeConfig, "vision_bridge",
-                     {**_plain(dataclasses.asdict(BridgeConfig())), "udp_port": 3333}),
+        shell_loader(
+            "vision_bridge",
+            bridge_main,
+            BridgeConfig,
+            "vision_bridge",
+            {**_plain(dataclasses.asdict(BridgeConfig())), "udp_port": 3333},
+        ),
         shell_loader("estimator", estimator_main, EstimatorConfig, "estimator"),
-        shell_loader("controller", controller_main, ControllerConfig, "controller",
-                     controller_base),
-        Loader("deploy_profile",
-               tomllib.loads((ROOT / "deploy/profiles/sim.toml").read_text()),
-               lambda: profile.load_profile(dummy), (profile.ProfileError,)),
+        shell_loader(
+            "controller", controller_main, ControllerConfig, "controller", controller_base
+        ),
+        Loader(
+            "deploy_profile",
+            tomllib.loads((ROOT / "deploy/profiles/sim.toml").read_text()),
+            lambda: profile.load_profile(dummy),
+            (profile.ProfileError,),
+        ),
     ]
 
 

@@ -218,8 +218,26 @@ def gen_tuio(rng: random.Random) -> bytes:
 
 
 _MSG_TOPICS = sorted(messages.SCHEMAS)
-_SAMPLE_VALUES = (0, 1, -1, 2**40, 0.5, -3.0, math.nan, math.inf, True, None, "x", "velocity",
-                  [0.1, 0.2], [1], [128, 128], [0.0, math.nan], {}, b"\x00")
+_SAMPLE_VALUES = (
+    0,
+    1,
+    -1,
+    2**40,
+    0.5,
+    -3.0,
+    math.nan,
+    math.inf,
+    True,
+    None,
+    "x",
+    "velocity",
+    [0.1, 0.2],
+    [1],
+    [128, 128],
+    [0.0, math.nan],
+    {},
+    b"\x00",
+)
 
 
 def _valid_message(rng: random.Random, topic: str) -> dict:
@@ -228,8 +246,10 @@ def _valid_message(rng: random.Random, topic: str) -> dict:
         if not f.required and rng.random() < 0.5:
             continue
         msg[f.name] = {
-            "int": rng.randrange(2**31), "time": rng.randrange(2**62),
-            "float": rng.uniform(-10, 10), "vec2": [rng.uniform(-5, 5), rng.uniform(-5, 5)],
+            "int": rng.randrange(2**31),
+            "time": rng.randrange(2**62),
+            "float": rng.uniform(-10, 10),
+            "vec2": [rng.uniform(-5, 5), rng.uniform(-5, 5)],
             "vec2_or_nil": rng.choice((None, [rng.random(), rng.random()])),
             "bool": rng.random() < 0.5,
             "str": rng.choice(f.choices) if f.choices else rng.choice(("sta", "kf", "circle")),

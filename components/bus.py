@@ -148,14 +148,29 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
     """Add the bus flags every process shares (like zenoh-python's examples)."""
     g = parser.add_argument_group("bus")
     g.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
-    g.add_argument("--zenoh-mode", choices=MODES, default=None,
-                   help="zenoh session mode (default: the config file's, else peer)")
-    g.add_argument("--connect", "-e", action="append", metavar="ENDPOINT",
-                   help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    g.add_argument("--listen", "-l", action="append", metavar="ENDPOINT",
-                   help="zenoh endpoint to listen on (repeatable)")
-    g.add_argument("--zenoh-config", metavar="FILE",
-                   help="zenoh JSON5 config file (TLS, access control, ...)")
+    g.add_argument(
+        "--zenoh-mode",
+        choices=MODES,
+        default=None,
+        help="zenoh session mode (default: the config file's, else peer)",
+    )
+    g.add_argument(
+        "--connect",
+        "-e",
+        action="append",
+        metavar="ENDPOINT",
+        help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--listen",
+        "-l",
+        action="append",
+        metavar="ENDPOINT",
+        help="zenoh endpoint to listen on (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-config", metavar="FILE", help="zenoh JSON5 config file (TLS, access control, ...)"
+    )
 
 
 def zenoh_config(options: BusOptions) -> zenoh.Config:
@@ -225,8 +240,9 @@ class Node:
         The component's configuration, answered by the status queryable.
     """
 
-    def __init__(self, component: str, options: BusOptions,
-                 config: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self, component: str, options: BusOptions, config: dict[str, Any] | None = None
+    ) -> None:
         self.component = component
         self.options = options
         self.robot = options.robot
@@ -241,7 +257,8 @@ class Node:
             raise BusError(f"cannot open zenoh session: {exc}") from None
         self._declared: list[Any] = []
         self._declared.append(
-            self.session.declare_queryable(status_key(self.robot, component), self._on_status))
+            self.session.declare_queryable(status_key(self.robot, component), self._on_status)
+        )
         self._token = self.session.liveliness().declare_token(alive_key(self.robot, component))
 
     # -- counters and status ---------------------------------------------------------------
@@ -269,8 +286,12 @@ class Node:
         with self._lock:
             counters = dict(self.counters)
         out: dict[str, Any] = {
-            "component": self.component, "robot": self.robot, "pid": os.getpid(),
-            "started": self._started, "counters": counters, "config": self.config,
+            "component": self.component,
+            "robot": self.robot,
+            "pid": os.getpid(),
+            "started": self._started,
+            "counters": counters,
+            "config": self.config,
         }
         for provider in self._status_extra:
             out.update(provider())
@@ -283,11 +304,18 @@ class Node:
     # -- pub/sub ---------------------------------------------------------------------------
     def publisher(self, topic: str) -> Publisher:
         """A publisher for ``topic`` of this robot (express; commands block, state drops)."""
-        congestion = (zenoh.CongestionControl.BLOCK if topic in _BLOCKING_TOPICS
-                      else zenoh.CongestionControl.DROP)
+        congestion = (
+            zenoh.CongestionControl.BLOCK
+            if topic in _BLOCKING_TOPICS
+            else zenoh.CongestionControl.DROP
+        )
         zpub = self.session.declare_publisher(
-            key(self.robot, topic), encoding=zenoh.Encoding("application/msgpack"),
-            congestion_control=congestion, priority=zenoh.Priority.REAL_TIME, express=True)
+            key(self.robot, topic),
+            encoding=zenoh.Encoding("application/msgpack"),
+            congestion_control=congestion,
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+        )
         self._declared.append(zpub)
         return Publisher(self, topic, zpub)
 
@@ -297,6 +325,7 @@ class Node:
         The callback runs on a zenoh-owned thread, one per subscription: keep it short (hand
         work to a queue, see :meth:`inbox`).
         """
+
         def on_sample(sample: zenoh.Sample) -> None:
             self.count(f"received.{topic}")
             try:
@@ -333,9 +362,9 @@ class Node:
             self.subscribe(topic, lambda msg, topic=topic: enqueue(topic, msg))
         return q
 
-    def subscribe_raw(self, keyexpr: str,
-                      callback: Callable[[str, bytes, int], None]) -> None:
+    def subscribe_raw(self, keyexpr: str, callback: Callable[[str, bytes, int], None]) -> None:
         """Call ``callback(key, payload, t_receive_ns)`` for every sample on ``keyexpr``."""
+
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns())
 
@@ -346,17 +375,20 @@ class Node:
         prefix = alive_key(self.robot, "")
 
         def on_sample(sample: zenoh.Sample) -> None:
-            component = str(sample.key_expr)[len(prefix):]
+            component = str(sample.key_expr)[len(prefix) :]
             callback(component, sample.kind == zenoh.SampleKind.PUT)
 
-        self._declared.append(self.session.liveliness().declare_subscriber(
-            alive_key(self.robot, "*"), on_sample, history=True))
+        self._declared.append(
+            self.session.liveliness().declare_subscriber(
+                alive_key(self.robot, "*"), on_sample, history=True
+            )
+        )
 
     def alive(self, timeout: float = 1.0) -> set[str]:
         """The components of this robot alive now."""
         prefix = alive_key(self.robot, "")
         replies = self.session.liveliness().get(alive_key(self.robot, "*"), timeout=timeout)
-        return {str(r.ok.key_expr)[len(prefix):] for r in replies if r.ok is not None}
+        return {str(r.ok.key_expr)[len(prefix) :] for r in replies if r.ok is not None}
 
     def close(self) -> None:
         """Undeclare everything and close the session (idempotent)."""

@@ -59,8 +59,15 @@ def build(cls: type, table: dict[str, Any], where: str, **overrides: Any) -> Any
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def check_number(where: str, name: str, value: Any, *, minimum: float | None = None,
-                 positive: bool = False, allow_zero: bool = False) -> float:
+def check_number(
+    where: str,
+    name: str,
+    value: Any,
+    *,
+    minimum: float | None = None,
+    positive: bool = False,
+    allow_zero: bool = False,
+) -> float:
     """Return ``value`` as float if it is a finite real within the bounds, else ConfigError."""
     if isinstance(value, bool) or not isinstance(value, Real):
         raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
@@ -92,16 +99,20 @@ def parse_hostport(text: str, default_port: int) -> tuple[str, int]:
 
 def check_host(name: str, host: Any) -> str:
     """A host name or address: printable, no spaces, at most 253 characters."""
-    if (not isinstance(host, str) or not host or len(host) > 253 or not host.isprintable()
-            or any(c.isspace() for c in host)):
+    if (
+        not isinstance(host, str)
+        or not host
+        or len(host) > 253
+        or not host.isprintable()
+        or any(c.isspace() for c in host)
+    ):
         raise ConfigError(f"{name} must be a host name or address, got {host!r}")
     return host
 
 
-
-
 def install_stop_handlers(stop: threading.Event) -> None:
     """SIGTERM and SIGINT set ``stop``; the shell's loop then halts cleanly and returns."""
+
     def handler(signum, frame):
         stop.set()
 
@@ -118,8 +129,13 @@ def setup_logging(level: str) -> None:
     An unknown level name is a usage error: message on stderr and exit status 2 (as argparse)."""
     if not isinstance(level, str) or level.upper() not in LOG_LEVELS:
         prog = sys.argv[0].rsplit("/", 1)[-1] or "ddr"
-        print(f"{prog}: --log-level must be one of {', '.join(LOG_LEVELS)}, got {level!r}",
-              file=sys.stderr)
+        print(
+            f"{prog}: --log-level must be one of {', '.join(LOG_LEVELS)}, got {level!r}",
+            file=sys.stderr,
+        )
         raise SystemExit(2)
-    logging.basicConfig(level=level.upper(), stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=level.upper(),
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )

@@ -50,32 +50,55 @@ log = logging.getLogger("ddr.launch")
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
-        prog="deploy/launch", description=__doc__.splitlines()[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("profile", help="profile name in deploy/profiles (sim, real, multihost, ...) "
-                   "or a path to a profile TOML file")
+        prog="deploy/launch",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "profile",
+        help="profile name in deploy/profiles (sim, real, multihost, ...) "
+        "or a path to a profile TOML file",
+    )
     p.add_argument("--robot", help="robot id (profile default: ddr1)")
-    p.add_argument("--port", type=int, help="zenoh TCP port where the processes meet "
-                   "(sim default 7447)")
-    p.add_argument("--duration", type=float, default=0.0,
-                   help="stop after S seconds once everything is ready (0 = until Ctrl-C)")
+    p.add_argument(
+        "--port", type=int, help="zenoh TCP port where the processes meet (sim default 7447)"
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
+    )
     p.add_argument("--law", choices=("sta", "sgn", "lin", "cta", "twa", "ber"))
     p.add_argument("--trajectory", choices=("regulation", "line", "circle", "lemniscate"))
     p.add_argument("--camera", choices=("realistic", "ideal"), help="camera emulator model")
     p.add_argument("--fps", type=float, help="camera frame rate")
-    p.add_argument("--set", action="append", default=[], metavar="VAR=VALUE",
-                   help="set any profile variable (repeatable), e.g. --set espino_host=10.0.0.7")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="VAR=VALUE",
+        help="set any profile variable (repeatable), e.g. --set espino_host=10.0.0.7",
+    )
     p.add_argument("--host-group", help="start only this machine's processes (multihost)")
     p.add_argument("--summary", metavar="FILE.json", help="write the run summary here")
     p.add_argument("--plots", metavar="DIR", help="write the run's plots (PNG) here")
     p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
     p.add_argument("--live", action="store_true", help="print a live status line")
-    p.add_argument("--run-dir", default="out", help="run directory; logs in <run-dir>/logs "
-                   "(default %(default)s)")
-    p.add_argument("--grace", type=float, default=5.0,
-                   help="seconds between SIGTERM and SIGKILL at stop (default %(default)s)")
-    p.add_argument("--dry-run", action="store_true",
-                   help="print the resolved command lines and exit")
+    p.add_argument(
+        "--run-dir",
+        default="out",
+        help="run directory; logs in <run-dir>/logs (default %(default)s)",
+    )
+    p.add_argument(
+        "--grace",
+        type=float,
+        default=5.0,
+        help="seconds between SIGTERM and SIGKILL at stop (default %(default)s)",
+    )
+    p.add_argument(
+        "--dry-run", action="store_true", help="print the resolved command lines and exit"
+    )
     args = p.parse_args(argv)
     # 'nan < 0' is False: check finiteness first, so NaN/inf never reach the run loop.
     for opt, value in (("--duration", args.duration), ("--grace", args.grace)):
@@ -92,10 +115,14 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     """Template variables from the command line (``--set`` last, so it wins)."""
     fps = args.fps
     values: dict[str, Any] = {
-        "robot": args.robot, "port": args.port, "law": args.law,
-        "trajectory": args.trajectory, "camera": args.camera,
+        "robot": args.robot,
+        "port": args.port,
+        "law": args.law,
+        "trajectory": args.trajectory,
+        "camera": args.camera,
         "fps": (int(fps) if fps is not None and float(fps).is_integer() else fps),
-        "duration": args.duration, "run_dir": str(Path(args.run_dir).resolve()),
+        "duration": args.duration,
+        "run_dir": str(Path(args.run_dir).resolve()),
     }
     for item in args.set:
         name, sep, value = item.partition("=")
@@ -111,8 +138,15 @@ class BusWatch:
     Opened on first use (so that a router process in the profile can be started first).
     """
 
-    def __init__(self, robot: str, mode: str, listen: Sequence[str], connect: Sequence[str],
-                 collector: Any | None = None, zenoh_config: str | None = None) -> None:
+    def __init__(
+        self,
+        robot: str,
+        mode: str,
+        listen: Sequence[str],
+        connect: Sequence[str],
+        collector: Any | None = None,
+        zenoh_config: str | None = None,
+    ) -> None:
         self.robot = robot
         self.mode = mode
         self.listen = tuple(listen)
@@ -129,17 +163,27 @@ class BusWatch:
         from components import bus  # zenoh only when a bus is needed
 
         try:
-            options = bus.BusOptions(robot=self.robot, mode=self.mode, listen=self.listen,
-                                     connect=self.connect, zenoh_config=self.zenoh_config)
-            self.node = bus.Node("launcher", options, {"listen": list(self.listen),
-                                                       "connect": list(self.connect)})
+            options = bus.BusOptions(
+                robot=self.robot,
+                mode=self.mode,
+                listen=self.listen,
+                connect=self.connect,
+                zenoh_config=self.zenoh_config,
+            )
+            self.node = bus.Node(
+                "launcher", options, {"listen": list(self.listen), "connect": list(self.connect)}
+            )
         except bus.BusError as exc:
             raise StartError(f"the launcher's bus session: {exc}") from None
         self.node.watch_alive(self._on_alive)
         if self.collector is not None:
             self.node.subscribe_raw(f"ddr/{self.robot}/**", self.collector.on_raw)
-        log.info("bus: %s session, listen %s, connect %s", self.mode, list(self.listen),
-                 list(self.connect))
+        log.info(
+            "bus: %s session, listen %s, connect %s",
+            self.mode,
+            list(self.listen),
+            list(self.connect),
+        )
 
     def _on_alive(self, component: str, alive: bool) -> None:
         with self._lock:
@@ -237,8 +281,7 @@ def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
     values = resolve_vars(profile, overrides(args))
-    procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable,
-                                                  args.host_group)
+    procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable, args.host_group)
     if args.dry_run:
         for p in procs:
             print(f"{p.name} [{p.spec.ready}]: {' '.join(p.argv)}")
@@ -257,14 +300,19 @@ def run(args: argparse.Namespace) -> int:
         if args.record:
             Path(args.record).parent.mkdir(parents=True, exist_ok=True)
             record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
-        collector = Collector(values["robot"], keep=bool(args.summary or args.plots),
-                              record=record_file)
+        collector = Collector(
+            values["robot"], keep=bool(args.summary or args.plots), record=record_file
+        )
     from deploy.profile import fill
 
-    watch = BusWatch(values["robot"], profile.bus.mode,
-                     [fill(e, values) for e in profile.bus.listen],
-                     [fill(e, values) for e in profile.bus.connect], collector,
-                     zenoh_config=fill(profile.bus.zenoh_config, values))
+    watch = BusWatch(
+        values["robot"],
+        profile.bus.mode,
+        [fill(e, values) for e in profile.bus.listen],
+        [fill(e, values) for e in profile.bus.connect],
+        collector,
+        zenoh_config=fill(profile.bus.zenoh_config, values),
+    )
     stop = threading.Event()
     _install_stop(stop)
     sup = Supervisor(procs, log_dir, alive=watch.alive)
@@ -274,8 +322,9 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     t_ready: float | None = None
     frames = None
-    log.info("profile %s (%s), %d processes, logs in %s", profile.name, profile.path,
-             len(procs), log_dir)
+    log.info(
+        "profile %s (%s), %d processes, logs in %s", profile.name, profile.path, len(procs), log_dir
+    )
     try:
         if sup.start_all(should_stop=stop.is_set):
             t_ready = time.monotonic()
@@ -294,8 +343,12 @@ def run(args: argparse.Namespace) -> int:
                     rc = 1
                     break
                 if live is not None and collector is not None:
-                    live.show(collector.status_line(time.time_ns(), watch.alive_set(),
-                                                    expected, now - t_ready), now)
+                    live.show(
+                        collector.status_line(
+                            time.time_ns(), watch.alive_set(), expected, now - t_ready
+                        ),
+                        now,
+                    )
                 time.sleep(0.05)
     except StartError as exc:
         log.error("%s", exc)
@@ -321,15 +374,35 @@ def run(args: argparse.Namespace) -> int:
     if collector is not None and args.summary:
         from components.monitor.summary import summarize
 
-        summary = summarize(collector.messages(), law=values.get("law", ""),
-                            trajectory=values.get("trajectory", ""), duration=elapsed,
-                            restarts=sup.restarts, frames=frames)
+        summary = summarize(
+            collector.messages(),
+            law=values.get("law", ""),
+            trajectory=values.get("trajectory", ""),
+            duration=elapsed,
+            restarts=sup.restarts,
+            frames=frames,
+        )
         summary["profile"] = profile.name
         summary["exit_codes"] = codes
         _write_json(args.summary, summary)
-        print(json.dumps({k: summary[k] for k in ("law", "trajectory", "duration", "samples",
-                                                  "e_rms", "e_max", "latency_ms", "frames",
-                                                  "restarts")}))
+        print(
+            json.dumps(
+                {
+                    k: summary[k]
+                    for k in (
+                        "law",
+                        "trajectory",
+                        "duration",
+                        "samples",
+                        "e_rms",
+                        "e_max",
+                        "latency_ms",
+                        "frames",
+                        "restarts",
+                    )
+                }
+            )
+        )
     if collector is not None and args.plots:
         from components.monitor.plots import make_plots
 

@@ -27,7 +27,8 @@ PROFILE_DIR = ROOT / "deploy" / "profiles"
 
 #: Bus topics of DESIGN.md section 3 a process may produce or consume.
 TOPICS = frozenset(
-    {"vision/pose", "estimate", "reference", "cmd/wheels", "gateway/sent", "sim/truth"})
+    {"vision/pose", "estimate", "reference", "cmd/wheels", "gateway/sent", "sim/truth"}
+)
 
 READY_KINDS = ("alive", "started", "tcp")
 RESTART_POLICIES = ("no", "on-failure", "always")
@@ -145,7 +146,8 @@ class Profile:
             return self.processes
         if host_group not in self.host_groups:
             raise ProfileError(
-                f"{self.path}: no host group {host_group!r}; groups are {self.host_groups}")
+                f"{self.path}: no host group {host_group!r}; groups are {self.host_groups}"
+            )
         return tuple(p for p in self.processes if p.host_group == host_group)
 
 
@@ -214,8 +216,9 @@ def _process(path: Path, i: int, raw: Any) -> ProcessSpec:
     if kw.get("ready") == "tcp" and not kw.get("ready_endpoint"):
         raise _err(path, where, "ready = 'tcp' needs ready_endpoint = 'tcp/<host>:<port>'")
     if kw.get("restart", "on-failure") not in RESTART_POLICIES:
-        raise _err(path, f"{where}.restart",
-                   f"must be one of {RESTART_POLICIES}, got {kw['restart']!r}")
+        raise _err(
+            path, f"{where}.restart", f"must be one of {RESTART_POLICIES}, got {kw['restart']!r}"
+        )
     for key in ("ready_timeout_s", "backoff_s", "backoff_max_s", "rate_hz"):
         if key in raw:
             v = float(_typed(path, f"{where}.{key}", raw[key], (int, float)))
@@ -243,8 +246,9 @@ def _template_names(text: str, path: Path | None = None) -> set[str]:
     try:
         fields = [fname for _, fname, _, _ in string.Formatter().parse(text)]
     except ValueError as exc:  # a lone '{' or '}': write '{{' / '}}' for a literal brace
-        raise ProfileError(f"{at}bad template {text!r}: {exc} (write a literal brace as "
-                           "'{{' or '}}')") from None
+        raise ProfileError(
+            f"{at}bad template {text!r}: {exc} (write a literal brace as '{{{{' or '}}}}')"
+        ) from None
     for fname in fields:
         if fname is not None:
             if not fname.isidentifier():
@@ -288,11 +292,12 @@ def load_profile(name_or_path: str | Path) -> Profile:
     mode = bus_raw.get("mode", "peer")
     if mode not in BUS_MODES:
         raise _err(path, "[bus].mode", f"must be one of {BUS_MODES}, got {mode!r}")
-    bus = BusSpec(mode=mode,
-                  listen=_str_list(path, "[bus].listen", bus_raw.get("listen", [])),
-                  connect=_str_list(path, "[bus].connect", bus_raw.get("connect", [])),
-                  zenoh_config=_typed(path, "[bus].zenoh_config",
-                                      bus_raw.get("zenoh_config", ""), str))
+    bus = BusSpec(
+        mode=mode,
+        listen=_str_list(path, "[bus].listen", bus_raw.get("listen", [])),
+        connect=_str_list(path, "[bus].connect", bus_raw.get("connect", [])),
+        zenoh_config=_typed(path, "[bus].zenoh_config", bus_raw.get("zenoh_config", ""), str),
+    )
     vars_raw = raw.get("vars", {})
     variables: dict[str, str] = {}
     for k, v in vars_raw.items():
@@ -309,14 +314,18 @@ def load_profile(name_or_path: str | Path) -> Profile:
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise _err(path, "[[process]]", f"duplicate names {sorted(dup)}")
-    frames_component = _typed(path, "[profile].frames_component",
-                              head.get("frames_component", ""), str)
+    frames_component = _typed(
+        path, "[profile].frames_component", head.get("frames_component", ""), str
+    )
     profile = Profile(
         name=_typed(path, "[profile].name", head.get("name", path.stem), str),
         path=path,
         description=_typed(path, "[profile].description", head.get("description", ""), str),
-        bus=bus, vars=variables, processes=processes,
-        frames_component=frames_component)
+        bus=bus,
+        vars=variables,
+        processes=processes,
+        frames_component=frames_component,
+    )
     check_wiring(profile)
     check_templates(profile)
     return profile
@@ -329,7 +338,8 @@ def check_wiring(profile: Profile) -> None:
         missing = [t for t in p.consumes if t not in produced]
         if missing:
             raise ProfileError(
-                f"{profile.path}: process {p.name!r} consumes {missing} that no process produces")
+                f"{profile.path}: process {p.name!r} consumes {missing} that no process produces"
+            )
 
 
 def known_vars(profile: Profile) -> set[str]:
@@ -340,8 +350,12 @@ def known_vars(profile: Profile) -> set[str]:
 def check_templates(profile: Profile) -> None:
     """Every ``{name}`` used in a profile is a known variable."""
     known = known_vars(profile)
-    texts = [*profile.bus.listen, *profile.bus.connect, profile.bus.zenoh_config,
-             *profile.vars.values()]
+    texts = [
+        *profile.bus.listen,
+        *profile.bus.connect,
+        profile.bus.zenoh_config,
+        *profile.vars.values(),
+    ]
     for p in profile.processes:
         texts.extend(_templates(p))
     for text in texts:
@@ -349,7 +363,8 @@ def check_templates(profile: Profile) -> None:
         if unknown:
             raise ProfileError(
                 f"{profile.path}: unknown template variable(s) {sorted(unknown)} in {text!r}"
-                f" (known: {sorted(known)})")
+                f" (known: {sorted(known)})"
+            )
 
 
 #: Variables the launcher's command line sets (``--robot`` -> ``{robot}`` ...).
@@ -370,8 +385,11 @@ def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
     if law not in LAWS:
         raise ProfileError(f"unknown law {law!r} (known: {sorted(LAWS)})")
     rd2 = law in RELATIVE_DEGREE_2
-    return {"regulation": "off" if rd2 else "on", "kind": "voltage" if rd2 else "velocity",
-            "relative_degree": "2" if rd2 else "1"}
+    return {
+        "regulation": "off" if rd2 else "on",
+        "kind": "voltage" if rd2 else "velocity",
+        "relative_degree": "2" if rd2 else "1",
+    }
 
 
 def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, str]:
@@ -380,8 +398,12 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
     Vars may refer to other vars (``endpoint = "tcp/127.0.0.1:{port}"``); they are filled
     until nothing changes.
     """
-    values = {"robot": "ddr1", "root": str(ROOT), "run_dir": str(Path("out").resolve()),
-              **profile.vars}
+    values = {
+        "robot": "ddr1",
+        "root": str(ROOT),
+        "run_dir": str(Path("out").resolve()),
+        **profile.vars,
+    }
     values.update({k: str(v) for k, v in overrides.items() if v is not None})
     values.update(derived_vars(values))
     for _ in range(10):
@@ -431,8 +453,9 @@ class ResolvedProcess:
         return self.spec.name
 
 
-def resolve(profile: Profile, values: Mapping[str, str], python: str,
-            host_group: str | None = None) -> tuple[ResolvedProcess, ...]:
+def resolve(
+    profile: Profile, values: Mapping[str, str], python: str, host_group: str | None = None
+) -> tuple[ResolvedProcess, ...]:
     """Fill every process's templates; ``python`` runs ``entry`` processes."""
     out = []
     for spec in profile.select(host_group):
@@ -442,6 +465,12 @@ def resolve(profile: Profile, values: Mapping[str, str], python: str,
             head = [fill(w, values) for w in spec.command]
         argv = (*head, *drop_empty([fill(a, values) for a in spec.args]))
         env = {k: fill(v, values) for k, v in spec.env.items()}
-        out.append(ResolvedProcess(spec=spec, argv=tuple(argv), env=env,
-                                   ready_endpoint=fill(spec.ready_endpoint, values)))
+        out.append(
+            ResolvedProcess(
+                spec=spec,
+                argv=tuple(argv),
+                env=env,
+                ready_endpoint=fill(spec.ready_endpoint, values),
+            )
+        )
     return tuple(out)

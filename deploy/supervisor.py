@@ -100,10 +100,14 @@ class Supervisor:
         Monotonic seconds.
     """
 
-    def __init__(self, procs: Sequence[ResolvedProcess], run_dir: Path,
-                 alive: Callable[[str], bool] | None = None,
-                 env: dict[str, str] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        procs: Sequence[ResolvedProcess],
+        run_dir: Path,
+        alive: Callable[[str], bool] | None = None,
+        env: dict[str, str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         names = [p.name for p in procs]
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate process names in {names}")
@@ -130,8 +134,11 @@ class Supervisor:
 
     def failed_critical(self) -> list[str]:
         """Critical processes that are down for good (failed, or exited and not restarted)."""
-        return [c.name for c in self.children
-                if c.proc.spec.critical and c.state in ("failed", "exited")]
+        return [
+            c.name
+            for c in self.children
+            if c.proc.spec.critical and c.state in ("failed", "exited")
+        ]
 
     def running_pids(self) -> list[int]:
         return [c.pid for c in self.children if c.popen is not None and c.popen.poll() is None]
@@ -161,23 +168,31 @@ class Supervisor:
             logf = open(child.log_path, "ab")  # noqa: SIM115 - kept open for the run
             self._logs[child.name] = logf
         env = {**self._env, "PYTHONUNBUFFERED": "1", **child.proc.env}
-        header = (f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} start #{len(child.pids) + 1}: "
-                  f"{' '.join(child.proc.argv)}\n")
+        header = (
+            f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} start #{len(child.pids) + 1}: "
+            f"{' '.join(child.proc.argv)}\n"
+        )
         logf.write(header.encode())
         logf.flush()
         try:
             child.popen = subprocess.Popen(
-                list(child.proc.argv), stdin=subprocess.DEVNULL, stdout=logf,
-                stderr=subprocess.STDOUT, env=env, start_new_session=True,
-                preexec_fn=_set_pdeathsig if sys.platform.startswith("linux") else None)
+                list(child.proc.argv),
+                stdin=subprocess.DEVNULL,
+                stdout=logf,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+                preexec_fn=_set_pdeathsig if sys.platform.startswith("linux") else None,
+            )
         except OSError as exc:
             raise StartError(f"{child.name}: cannot run {child.proc.argv[0]!r}: {exc}") from None
         child.pids.append(child.popen.pid)
         child.state = "starting"
         self._event(f"{child.name}: started pid {child.popen.pid}")
 
-    def start_all(self, should_stop: Callable[[], bool] = lambda: False,
-                  interval: float = 0.05) -> bool:
+    def start_all(
+        self, should_stop: Callable[[], bool] = lambda: False, interval: float = 0.05
+    ) -> bool:
         """Start every process in order, each waiting for readiness of the one before.
 
         A process that exits while starting is restarted by its policy (with backoff).
@@ -198,11 +213,13 @@ class Supervisor:
                 if child.state in ("failed", "exited"):
                     raise StartError(
                         f"{child.name}: exited during start (codes {child.exits}); "
-                        f"see {child.log_path}")
+                        f"see {child.log_path}"
+                    )
                 if self._clock() > deadline:
                     raise StartError(
                         f"{child.name}: not ready after {child.proc.spec.ready_timeout_s} s "
-                        f"(ready = {child.proc.spec.ready!r}); see {child.log_path}")
+                        f"(ready = {child.proc.spec.ready!r}); see {child.log_path}"
+                    )
                 time.sleep(interval)
         return True
 
@@ -223,8 +240,9 @@ class Supervisor:
                     self._event(f"{child.name}: exited with {rc}")
                 elif child.restarts >= spec.max_restarts:
                     child.state = "failed"
-                    self._event(f"{child.name}: exited with {rc}; restart limit "
-                                f"{spec.max_restarts} reached")
+                    self._event(
+                        f"{child.name}: exited with {rc}; restart limit {spec.max_restarts} reached"
+                    )
                 else:
                     delay = backoff_delay(child.restarts, spec.backoff_s, spec.backoff_max_s)
                     child.state = "backoff"
@@ -240,8 +258,9 @@ class Supervisor:
 
         Returns the last exit code of each process (None if it never ran).
         """
-        live = [c for c in reversed(self.children)
-                if c.popen is not None and c.popen.poll() is None]
+        live = [
+            c for c in reversed(self.children) if c.popen is not None and c.popen.poll() is None
+        ]
         for c in live:
             _kill_group(c.popen.pid, signal.SIGTERM)  # type: ignore[union-attr]
         deadline = time.monotonic() + grace_s
@@ -264,8 +283,9 @@ class Supervisor:
         for f in self._logs.values():
             f.close()
         self._logs.clear()
-        return {c.name: (c.popen.returncode if c.popen is not None else None)
-                for c in self.children}
+        return {
+            c.name: (c.popen.returncode if c.popen is not None else None) for c in self.children
+        }
 
 
 def _kill_group(pgid: int, sig: int) -> None:

@@ -6,8 +6,12 @@ import pytest
 
 from components.experiment.cli import main
 
-EXPECTED = {"sta": {"e1": 2}, "sgn": {"e1": 1}, "cta": {"e1": 3, "e2": 2},
-            "twa": {"e1": 2, "e2": 1}}
+EXPECTED = {
+    "sta": {"e1": 2},
+    "sgn": {"e1": 1},
+    "cta": {"e1": 3, "e2": 2},
+    "twa": {"e1": 2, "e2": 1},
+}
 
 
 def _check_orders(doc, taus):
@@ -57,24 +61,77 @@ def test_default_precision_experiment(tmp_path):
 
 def test_precision_writes_the_figures(tmp_path):
     plots = tmp_path / "plots"
-    assert main(["precision", "--plots", str(plots), "--duration", "2", "--taus", "2e-3,1e-3",
-                 "--laws", "sta,cta", "--workers", "1"]) == 0
+    assert (
+        main(
+            [
+                "precision",
+                "--plots",
+                str(plots),
+                "--duration",
+                "2",
+                "--taus",
+                "2e-3,1e-3",
+                "--laws",
+                "sta,cta",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     names = {p.name for p in plots.glob("*.png")}
     for tag in ("rd1_circle", "rd2_circle"):
-        for fig in ("xy", "outputs", "theta", "controls", "errors", "errors_converged",
-                    "precision"):
+        for fig in (
+            "xy",
+            "outputs",
+            "theta",
+            "controls",
+            "errors",
+            "errors_converged",
+            "precision",
+        ):
             assert f"{tag}_{fig}.png" in names
 
 
 def test_scenario_and_zero_dynamics_subcommands(tmp_path, capsys):
     out = tmp_path / "s.json"
-    assert main(["regulation", "--laws", "sta,lin", "--duration", "2", "--json", str(out),
-                 "--plots", str(tmp_path), "--workers", "1"]) == 0
+    assert (
+        main(
+            [
+                "regulation",
+                "--laws",
+                "sta,lin",
+                "--duration",
+                "2",
+                "--json",
+                str(out),
+                "--plots",
+                str(tmp_path),
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     doc = json.loads(out.read_text())
     assert set(doc["laws"]) == {"sta", "lin"}
     assert (tmp_path / "rd1_regulation_xy.png").exists()
-    assert main(["zero-dynamics", "--plots", str(tmp_path), "--ratios", "0.5,1.5",
-                 "--duration", "3", "--tau", "2e-3"]) == 0
+    assert (
+        main(
+            [
+                "zero-dynamics",
+                "--plots",
+                str(tmp_path),
+                "--ratios",
+                "0.5,1.5",
+                "--duration",
+                "3",
+                "--tau",
+                "2e-3",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "zero_dynamics_theta.png").exists()
     assert (tmp_path / "zero_dynamics_xy.png").exists()
 

@@ -89,15 +89,16 @@ class ControllerConfig:
         for name in ("stale_ms", "stop_rate_hz", "first_dt_ms"):
             check_number("controller", name, getattr(self, name), positive=True)
         if self.recovery not in RECOVERY:
-            raise ConfigError(f"controller.recovery must be one of {RECOVERY}, "
-                              f"got {self.recovery!r}")
+            raise ConfigError(
+                f"controller.recovery must be one of {RECOVERY}, got {self.recovery!r}"
+            )
         if not isinstance(self.actuator, str):
-            raise ConfigError(f"controller.actuator must be a component name, got "
-                              f"{self.actuator!r}")
+            raise ConfigError(
+                f"controller.actuator must be a component name, got {self.actuator!r}"
+            )
         for name in ("trajectory_params", "gains"):
             if not isinstance(getattr(self, name), dict):
-                raise ConfigError(f"controller.{name} must be a table, got "
-                                  f"{getattr(self, name)!r}")
+                raise ConfigError(f"controller.{name} must be a table, got {getattr(self, name)!r}")
         self.make_tracker()  # validates law, gains, trajectory and model
 
     def make_tracker(self) -> TrackingController:

@@ -49,8 +49,8 @@ class ControllerLogic:
         self._stop_period = 1.0 / config.stop_rate_hz
         self._first_dt = config.first_dt_ms / 1000.0
         self.tracking = False
-        self.starts = 0                 # number of tracking (re)starts
-        self.t_ref = 0.0                # reference time of the last command [s]
+        self.starts = 0  # number of tracking (re)starts
+        self.t_ref = 0.0  # reference time of the last command [s]
         self._t_ref_base = 0.0
         self._tcap_origin = 0
         self._last_tcap = 0
@@ -67,8 +67,9 @@ class ControllerLogic:
             return
         if alive:
             if self.actuator_down:
-                log.info("controller: %s is back; tracking resumes with the next estimate",
-                         component)
+                log.info(
+                    "controller: %s is back; tracking resumes with the next estimate", component
+                )
             self.actuator_down = False
         else:
             self.actuator_down = True
@@ -86,15 +87,19 @@ class ControllerLogic:
         if self.tracking:
             dt = (tcap - self._last_tcap) / 1e9
             if dt <= 0:
-                raise EstimateError("order", f"estimate seq {msg['seq']} is not newer than the "
-                                    f"last one (dt = {dt * 1e3:.3f} ms)")
+                raise EstimateError(
+                    "order",
+                    f"estimate seq {msg['seq']} is not newer than the "
+                    f"last one (dt = {dt * 1e3:.3f} ms)",
+                )
         else:
             self._start(tcap)
             dt = self._first_dt
         t_ref = self._t_ref_base + (tcap - self._tcap_origin) / 1e9
         try:
-            cmd = self.tracker.update(t_ref, dt, msg["p"], msg["theta"],
-                                      msg["p_dot"], msg["theta_dot"])
+            cmd = self.tracker.update(
+                t_ref, dt, msg["p"], msg["theta"], msg["p_dot"], msg["theta_dot"]
+            )
         except TrackingError as exc:
             raise EstimateError("tracking", str(exc)) from None
         self._last_tcap = tcap
@@ -103,15 +108,22 @@ class ControllerLogic:
         self.last_seq = int(msg["seq"])
         ref = cmd.reference
         command = {
-            "seq": self.last_seq, "t_capture": tcap, "kind": cmd.kind,
-            "right": cmd.right, "left": cmd.left, "law": self.tracker.law.name,
+            "seq": self.last_seq,
+            "t_capture": tcap,
+            "kind": cmd.kind,
+            "right": cmd.right,
+            "left": cmd.left,
+            "law": self.tracker.law.name,
             "e1": [float(v) for v in cmd.e1],
             "e2": None if cmd.e2 is None else [float(v) for v in cmd.e2],
             "stopped": False,
         }
         reference = {
-            "t": tcap, "p_d": [float(v) for v in ref.p], "p_d_dot": [float(v) for v in ref.p_dot],
-            "p_d_ddot": [float(v) for v in ref.p_ddot], "trajectory": self.config.trajectory,
+            "t": tcap,
+            "p_d": [float(v) for v in ref.p],
+            "p_d_dot": [float(v) for v in ref.p_dot],
+            "p_d_ddot": [float(v) for v in ref.p_ddot],
+            "trajectory": self.config.trajectory,
             "t_ref": t_ref,
         }
         return command, reference
@@ -125,8 +137,12 @@ class ControllerLogic:
         self._tcap_origin = tcap
         self.tracking = True
         self.starts += 1
-        log.info("controller: tracking %s (start %d, t_ref from %.3f s, integrators reset)",
-                 "started" if self.starts == 1 else "restarted", self.starts, self._t_ref_base)
+        log.info(
+            "controller: tracking %s (start %d, t_ref from %.3f s, integrators reset)",
+            "started" if self.starts == 1 else "restarted",
+            self.starts,
+            self._t_ref_base,
+        )
 
     # ------------------------------------------------------------------ watchdog
     def _stop(self, mono: float, reason: str) -> None:
@@ -141,16 +157,27 @@ class ControllerLogic:
         if self.tracking and self._last_fresh is not None:
             age = mono - self._last_fresh
             if age > self._stale_s:
-                self._stop(mono, f"no fresh estimate for {age * 1e3:.0f} ms "
-                           f"(stale_ms {self.config.stale_ms:g})")
+                self._stop(
+                    mono,
+                    f"no fresh estimate for {age * 1e3:.0f} ms (stale_ms {self.config.stale_ms:g})",
+                )
         if self.tracking:
             return None
         if self._last_stop is not None and mono - self._last_stop < self._stop_period:
             return None
         self._last_stop = mono
-        return {"seq": self.last_seq, "t_capture": 0, "kind": self.kind, "right": 0.0,
-                "left": 0.0, "law": self.tracker.law.name, "e1": None, "e2": None,
-                "stopped": True, "reason": self.stop_reason}
+        return {
+            "seq": self.last_seq,
+            "t_capture": 0,
+            "kind": self.kind,
+            "right": 0.0,
+            "left": 0.0,
+            "law": self.tracker.law.name,
+            "e1": None,
+            "e2": None,
+            "stopped": True,
+            "reason": self.stop_reason,
+        }
 
     def next_deadline(self, mono: float) -> float:
         """Monotonic time of the next possible :meth:`on_tick` action."""

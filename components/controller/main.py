@@ -63,8 +63,11 @@ def _gain(text: str) -> tuple[str, Any]:
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="ddr-controller", description=__doc__.splitlines()[0])
     bus.add_bus_args(p)
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML file ([controller] table or top level; gains in [controller.gains])")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="TOML file ([controller] table or top level; gains in [controller.gains])",
+    )
     p.add_argument("--law", choices=LAW_NAMES, help="control law (default sta)")
     p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, help="reference (default circle)")
     t = p.add_argument_group("trajectory parameters (defaults: the thesis values)")
@@ -74,18 +77,29 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     t.add_argument("--goal", type=_pair, metavar="X,Y", help="regulation goal b [m]")
     t.add_argument("--slope", type=_pair, metavar="MX,MY", help="line slope m [m/s]")
     t.add_argument("--start", type=_pair, metavar="BX,BY", help="line start b [m]")
-    p.add_argument("--gain", type=_gain, action="append", metavar="NAME=X[,Y]",
-                   help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)")
+    p.add_argument(
+        "--gain",
+        type=_gain,
+        action="append",
+        metavar="NAME=X[,Y]",
+        help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)",
+    )
     p.add_argument("--L", type=float, help="disturbance constant for gain scaling (sec. 4.2)")
     p.add_argument("--h", type=float, help="point-p offset h [m] (default 0.1)")
-    p.add_argument("--stale-ms", type=float, help="stop after this long without a fresh "
-                   "estimate (default 150)")
+    p.add_argument(
+        "--stale-ms", type=float, help="stop after this long without a fresh estimate (default 150)"
+    )
     p.add_argument("--stop-rate-hz", type=float, help="stop command rate (default 20)")
-    p.add_argument("--recovery", choices=RECOVERY,
-                   help="reference time after a stop: resume (default) or restart at 0")
-    p.add_argument("--actuator", metavar="COMPONENT",
-                   help="stop while this component's liveliness token is gone (default "
-                   "gateway; '' disables)")
+    p.add_argument(
+        "--recovery",
+        choices=RECOVERY,
+        help="reference time after a stop: resume (default) or restart at 0",
+    )
+    p.add_argument(
+        "--actuator",
+        metavar="COMPONENT",
+        help="stop while this component's liveliness token is gone (default gateway; '' disables)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
 
@@ -94,15 +108,22 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
     table = load_table(args.config, COMPONENT)
     for key, known in (("law", LAW_NAMES), ("trajectory", TRAJECTORY_NAMES)):
         if key in table and not isinstance(table[key], str):  # a list/table is unhashable
-            raise ConfigError(f"controller.{key}: unknown {key} {table[key]!r}; expected one "
-                              f"of {', '.join(known)}")
+            raise ConfigError(
+                f"controller.{key}: unknown {key} {table[key]!r}; expected one "
+                f"of {', '.join(known)}"
+            )
     for key in ("trajectory_params", "gains"):
         if key in table and not isinstance(table[key], dict):
             raise ConfigError(f"controller.{key} must be a table, got {table[key]!r}")
     params = dict(table.pop("trajectory_params", {}))
-    for flag, fields in (("radius", ("radius",)), ("period", ("period",)),
-                         ("center", ("center",)), ("goal", ("bx", "by")),
-                         ("slope", ("mx", "my")), ("start", ("bx", "by"))):
+    for flag, fields in (
+        ("radius", ("radius",)),
+        ("period", ("period",)),
+        ("center", ("center",)),
+        ("goal", ("bx", "by")),
+        ("slope", ("mx", "my")),
+        ("start", ("bx", "by")),
+    ):
         value = getattr(args, flag)
         if value is None:
             continue
@@ -112,30 +133,54 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
             params.update(zip(fields, value, strict=True))
     gains = dict(table.pop("gains", {}))
     gains.update(dict(args.gain or ()))
-    return build(ControllerConfig, table, "controller", law=args.law,
-                 trajectory=args.trajectory, trajectory_params=params, gains=gains, L=args.L,
-                 h=args.h, stale_ms=args.stale_ms, stop_rate_hz=args.stop_rate_hz,
-                 recovery=args.recovery, actuator=args.actuator)
+    return build(
+        ControllerConfig,
+        table,
+        "controller",
+        law=args.law,
+        trajectory=args.trajectory,
+        trajectory_params=params,
+        gains=gains,
+        L=args.L,
+        h=args.h,
+        stale_ms=args.stale_ms,
+        stop_rate_hz=args.stop_rate_hz,
+        recovery=args.recovery,
+        actuator=args.actuator,
+    )
 
 
-def run(node: bus.Node, config: ControllerConfig, stop: threading.Event,
-        clock: WallClock | None = None) -> int:
+def run(
+    node: bus.Node, config: ControllerConfig, stop: threading.Event, clock: WallClock | None = None
+) -> int:
     """Track until ``stop`` is set; ends with one stop command."""
     clock = clock or WallClock()
     logic = ControllerLogic(config)
     inbox = node.inbox(bus.ESTIMATE, maxsize=64)
     cmd_pub = node.publisher(bus.CMD_WHEELS)
     ref_pub = node.publisher(bus.REFERENCE)
-    node.add_status(lambda: {"tracking": logic.tracking, "starts": logic.starts,
-                             "t_ref": logic.t_ref, "stop_reason": logic.stop_reason,
-                             "actuator_down": logic.actuator_down})
+    node.add_status(
+        lambda: {
+            "tracking": logic.tracking,
+            "starts": logic.starts,
+            "t_ref": logic.t_ref,
+            "stop_reason": logic.stop_reason,
+            "actuator_down": logic.actuator_down,
+        }
+    )
     # Liveliness changes arrive on zenoh's thread; the loop hands them to the logic.
     alive_events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
     if config.actuator:
         node.watch_alive(lambda comp, alive: alive_events.put((comp, alive)))
-    log.info("controller: law %s (%s), trajectory %s %s, stale %g ms, recovery %s",
-             config.law, logic.kind, config.trajectory, config.trajectory_params,
-             config.stale_ms, config.recovery)
+    log.info(
+        "controller: law %s (%s), trajectory %s %s, stale %g ms, recovery %s",
+        config.law,
+        logic.kind,
+        config.trajectory,
+        config.trajectory_params,
+        config.stale_ms,
+        config.recovery,
+    )
     try:
         while not stop.is_set():
             while not alive_events.empty():

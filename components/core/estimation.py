@@ -59,8 +59,11 @@ def _dt(dt) -> float:
 
 def _finite3(z, what: str) -> tuple[float, float, float]:
     """Three finite numbers as a tuple of floats (plain-Python fast path of :func:`_finite`)."""
-    if (type(z) is tuple or type(z) is list) and len(z) == 3 and all(
-            type(v) is float or type(v) is int for v in z):
+    if (
+        (type(z) is tuple or type(z) is list)
+        and len(z) == 3
+        and all(type(v) is float or type(v) is int for v in z)
+    ):
         a, b, c = float(z[0]), float(z[1]), float(z[2])
         if math.isfinite(a) and math.isfinite(b) and math.isfinite(c):
             return a, b, c
@@ -396,8 +399,11 @@ class OutlierGate:
 
     def update(self, z) -> GateResult:
         n = self._thr.size
-        if (type(z) is tuple or type(z) is list) and len(z) == n and all(
-                type(v) is float and math.isfinite(v) for v in z):
+        if (
+            (type(z) is tuple or type(z) is list)
+            and len(z) == n
+            and all(type(v) is float and math.isfinite(v) for v in z)
+        ):
             zs = list(z)  # plain floats: the same test without numpy (a few us per frame)
         else:
             zs = [float(v) for v in _finite(z, self._thr.shape, "gate input")]
@@ -405,8 +411,12 @@ class OutlierGate:
             self._accepted = zs
             return GateResult(np.array(zs), np.zeros(n, dtype=bool))
         held = [False] * n
-        thr, acc, count, max_hold = self._thr_list, self._accepted, self._count, \
-            self.params.max_hold
+        thr, acc, count, max_hold = (
+            self._thr_list,
+            self._accepted,
+            self._count,
+            self.params.max_hold,
+        )
         for i in range(n):
             jump = abs(zs[i] - acc[i]) > thr[i]  # threshold condition broken (A.8)
             if jump and count[i] < max_hold:

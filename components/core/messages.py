@@ -60,35 +60,70 @@ def _f(name: str, kind: str, required: bool = True, choices: tuple[str, ...] = (
 
 SCHEMAS: dict[str, tuple[Field, ...]] = {
     "vision/pose": (
-        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"),
-        _f("x", "float"), _f("y", "float"), _f("theta", "float"),
-        _f("n_fiducials", "int"), _f("valid", "bool"), _f("held", "bool"),
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("x", "float"),
+        _f("y", "float"),
+        _f("theta", "float"),
+        _f("n_fiducials", "int"),
+        _f("valid", "bool"),
+        _f("held", "bool"),
     ),
     "estimate": (
-        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"),
-        _f("a", "vec2"), _f("theta", "float"), _f("a_dot", "vec2"), _f("theta_dot", "float"),
-        _f("p", "vec2"), _f("p_dot", "vec2"), _f("method", "str"),
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("a", "vec2"),
+        _f("theta", "float"),
+        _f("a_dot", "vec2"),
+        _f("theta_dot", "float"),
+        _f("p", "vec2"),
+        _f("p_dot", "vec2"),
+        _f("method", "str"),
         _f("stale", "bool", required=False),
     ),
     "reference": (
-        _f("t", "time"), _f("p_d", "vec2"), _f("p_d_dot", "vec2"), _f("p_d_ddot", "vec2"),
-        _f("trajectory", "str"), _f("t_ref", "float", required=False),
+        _f("t", "time"),
+        _f("p_d", "vec2"),
+        _f("p_d_dot", "vec2"),
+        _f("p_d_ddot", "vec2"),
+        _f("trajectory", "str"),
+        _f("t_ref", "float", required=False),
     ),
     "cmd/wheels": (
-        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"),
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
         _f("kind", "str", choices=("velocity", "voltage")),
-        _f("right", "float"), _f("left", "float"), _f("law", "str"),
-        _f("e1", "vec2_or_nil"), _f("e2", "vec2_or_nil"),
-        _f("stopped", "bool", required=False), _f("reason", "str", required=False),
+        _f("right", "float"),
+        _f("left", "float"),
+        _f("law", "str"),
+        _f("e1", "vec2_or_nil"),
+        _f("e2", "vec2_or_nil"),
+        _f("stopped", "bool", required=False),
+        _f("reason", "str", required=False),
     ),
     "gateway/sent": (
-        _f("seq", "int"), _f("t_capture", "time"), _f("t", "time"), _f("bytes", "bytes2"),
-        _f("saturated", "bool"), _f("stopped", "bool"), _f("reason", "str", required=False),
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("bytes", "bytes2"),
+        _f("saturated", "bool"),
+        _f("stopped", "bool"),
+        _f("reason", "str", required=False),
     ),
     "sim/truth": (
-        _f("t", "time"), _f("x", "float"), _f("y", "float"), _f("theta", "float"),
-        _f("p", "vec2"), _f("wheel_speed", "vec2"), _f("current", "vec2"),
-        _f("voltage", "vec2"), _f("encoder", "ints"), _f("md25", "ints"),
+        _f("t", "time"),
+        _f("x", "float"),
+        _f("y", "float"),
+        _f("theta", "float"),
+        _f("p", "vec2"),
+        _f("wheel_speed", "vec2"),
+        _f("current", "vec2"),
+        _f("voltage", "vec2"),
+        _f("encoder", "ints"),
+        _f("md25", "ints"),
     ),
 }
 
@@ -139,7 +174,8 @@ def _check(topic: str, field: Field, value: Any) -> Any:
             raise MessageError("type", f"{topic}.{name} must be a string, got {value!r}")
         if field.choices and value not in field.choices:
             raise MessageError(
-                "range", f"{topic}.{name} must be one of {field.choices}, got {value!r}")
+                "range", f"{topic}.{name} must be one of {field.choices}, got {value!r}"
+            )
         return value
     if kind == "bytes2":
         if not isinstance(value, list | tuple) or len(value) != 2:
@@ -177,8 +213,14 @@ def _fast_ok(field: Field, value: Any) -> bool:
     if kind == "str":
         return t is str and (not field.choices or value in field.choices)
     if kind == "vec2" or (kind == "vec2_or_nil" and value is not None):
-        return (t is list and len(value) == 2 and type(value[0]) is float
-                and type(value[1]) is float and _fast_float(value[0]) and _fast_float(value[1]))
+        return (
+            t is list
+            and len(value) == 2
+            and type(value[0]) is float
+            and type(value[1]) is float
+            and _fast_float(value[0])
+            and _fast_float(value[1])
+        )
     return kind == "vec2_or_nil" and value is None
 
 
@@ -219,8 +261,13 @@ def decode(topic: str, payload: bytes) -> dict[str, Any]:
         raise MessageError("size", f"{topic} payload of {len(payload)} B exceeds {MAX_PAYLOAD} B")
     try:
         msg = msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
-            msgpack.StackError) as exc:
+    except (
+        ValueError,
+        TypeError,
+        msgpack.ExtraData,
+        msgpack.FormatError,
+        msgpack.StackError,
+    ) as exc:
         raise MessageError("msgpack", f"{topic}: {type(exc).__name__}: {exc}") from None
     if isinstance(msg, dict) and not all(isinstance(k, str) for k in msg):
         raise MessageError("type", f"{topic} message keys must be strings")

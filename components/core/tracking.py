@@ -179,8 +179,20 @@ class TrackingController:
             e2 = p_dot - ref.p_dot
             nux, nuy = self.law.step(dt, float(e1[0]), float(e1[1]), float(e2[0]), float(e2[1]))
             right, left = voltage_transform(
-                nux, nuy, ref.p_ddot[0], ref.p_ddot[1], p_dot[0], p_dot[1], c, s, theta_dot,
-                r.a1, r.a2, r.h, self.motor.d_right, self.motor.d_left,
+                nux,
+                nuy,
+                ref.p_ddot[0],
+                ref.p_ddot[1],
+                p_dot[0],
+                p_dot[1],
+                c,
+                s,
+                theta_dot,
+                r.a1,
+                r.a2,
+                r.h,
+                self.motor.d_right,
+                self.motor.d_left,
             )
         return Command(
             kind=self.kind,

@@ -60,8 +60,13 @@ class EstimatorConfig:
 
     @property
     def kalman(self) -> KalmanParams:
-        return KalmanParams(a_xy=self.a_xy, a_theta=self.a_theta, r_xy=self.r_xy,
-                            r_theta=self.r_theta, p0_velocity=self.p0_velocity)
+        return KalmanParams(
+            a_xy=self.a_xy,
+            a_theta=self.a_theta,
+            r_xy=self.r_xy,
+            r_theta=self.r_theta,
+            p0_velocity=self.p0_velocity,
+        )
 
     @property
     def levant(self) -> LevantParams:

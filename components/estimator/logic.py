@@ -83,9 +83,9 @@ class EstimatorLogic:
         self.filter = _Kalman(config) if config.method == "kf" else _Levant(config)
         self._coast_ns = int(config.coast_ms * 1e6)
         self.stale = True
-        self._last_tcap: int | None = None   # last pose processed
-        self._last_meas: int | None = None   # last real measurement
-        self._last: dict | None = None       # last estimate body
+        self._last_tcap: int | None = None  # last pose processed
+        self._last_meas: int | None = None  # last real measurement
+        self._last: dict | None = None  # last estimate body
 
     def on_pose(self, msg: dict) -> tuple[dict | None, str]:
         """(estimate body or None, what happened: measured|restarted|coasted|stale|no_fix)."""
@@ -129,14 +129,19 @@ class EstimatorLogic:
         h = self.config.h
         a, theta = pos[:2], float(pos[2])
         a_dot, theta_dot = vel[:2], float(vel[2])
-        p = point_p(a, theta, h)                       # eq. 3.1
-        pd = p_dot(a_dot, theta, theta_dot, h)         # eq. 3.2
+        p = point_p(a, theta, h)  # eq. 3.1
+        pd = p_dot(a_dot, theta, theta_dot, h)  # eq. 3.2
         return {
-            "seq": int(msg["seq"]), "t_capture": int(msg["t_capture"]),
-            "a": [float(a[0]), float(a[1])], "theta": theta,
-            "a_dot": [float(a_dot[0]), float(a_dot[1])], "theta_dot": theta_dot,
-            "p": [float(p[0]), float(p[1])], "p_dot": [float(pd[0]), float(pd[1])],
-            "method": self.config.method, "stale": False,
+            "seq": int(msg["seq"]),
+            "t_capture": int(msg["t_capture"]),
+            "a": [float(a[0]), float(a[1])],
+            "theta": theta,
+            "a_dot": [float(a_dot[0]), float(a_dot[1])],
+            "theta_dot": theta_dot,
+            "p": [float(p[0]), float(p[1])],
+            "p_dot": [float(pd[0]), float(pd[1])],
+            "method": self.config.method,
+            "stale": False,
         }
 
     def _stale_body(self, msg: dict) -> dict:

@@ -41,27 +41,36 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--config", metavar="FILE", help="TOML file ([estimator] table or top level)")
     p.add_argument("--method", choices=METHODS, help="kf (default) or levant")
     p.add_argument("--h", type=float, help="point-p offset h [m] (default 0.1)")
-    p.add_argument("--coast-ms", type=float,
-                   help="predict-only time through lost frames before stale (default 200)")
+    p.add_argument(
+        "--coast-ms",
+        type=float,
+        help="predict-only time through lost frames before stale (default 200)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
 
 
 def make_config(args: argparse.Namespace) -> EstimatorConfig:
-    return build(EstimatorConfig, load_table(args.config, COMPONENT), "estimator",
-                 method=args.method, h=args.h, coast_ms=args.coast_ms)
+    return build(
+        EstimatorConfig,
+        load_table(args.config, COMPONENT),
+        "estimator",
+        method=args.method,
+        h=args.h,
+        coast_ms=args.coast_ms,
+    )
 
 
-def run(node: bus.Node, config: EstimatorConfig, stop: threading.Event,
-        clock: WallClock | None = None) -> int:
+def run(
+    node: bus.Node, config: EstimatorConfig, stop: threading.Event, clock: WallClock | None = None
+) -> int:
     """Estimate until ``stop`` is set."""
     clock = clock or WallClock()
     logic = EstimatorLogic(config)
     inbox = node.inbox(bus.POSE, maxsize=256)
     pub = node.publisher(bus.ESTIMATE)
     node.add_status(lambda: {"stale": logic.stale})
-    log.info("estimator: method %s, h %g m, coast %g ms", config.method, config.h,
-             config.coast_ms)
+    log.info("estimator: method %s, h %g m, coast %g ms", config.method, config.h, config.coast_ms)
     was_stale = True
     while not stop.is_set():
         try:
@@ -75,8 +84,10 @@ def run(node: bus.Node, config: EstimatorConfig, stop: threading.Event,
             continue
         node.count(event)
         if event == "stale" and not was_stale:
-            log.warning("estimator: no measurement for more than %g ms: estimates are stale",
-                        config.coast_ms)
+            log.warning(
+                "estimator: no measurement for more than %g ms: estimates are stale",
+                config.coast_ms,
+            )
         elif event == "restarted":
             log.info("estimator: measurement (seq %d): filter (re)started", msg["seq"])
         was_stale = event in ("stale", "no_fix")

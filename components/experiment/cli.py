@@ -38,9 +38,7 @@ def _laws(text: str) -> list[str]:
     names = [s.strip().lower() for s in text.split(",") if s.strip()]
     bad = [n for n in names if n not in LAW_NAMES]
     if bad or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown law(s) {bad}; choose from {','.join(LAW_NAMES)}"
-        )
+        raise argparse.ArgumentTypeError(f"unknown law(s) {bad}; choose from {','.join(LAW_NAMES)}")
     return names
 
 
@@ -123,15 +121,25 @@ def _scenario(args) -> int:
     laws = args.laws or list(LAW_NAMES)
     cases = [Case(law, args.tau, args.command, args.duration) for law in laws]
     results = run_cases(cases, workers=args.workers or None)
-    table = {r.law: {"e1_max": r.info["e1_max_half"], "e2_max": r.info["e2_max_half"]}
-             for r in results}
+    table = {
+        r.law: {"e1_max": r.info["e1_max_half"], "e2_max": r.info["e2_max_half"]} for r in results
+    }
     for law, row in table.items():
         e2 = "" if row["e2_max"] is None else f"  max|e2| = {row['e2_max']:.3e} m/s"
         print(f"{law:<4} max|e1| (second half) = {row['e1_max']:.3e} m{e2}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"scenario": args.command, "tau": args.tau,
-                                         "duration": args.duration, "laws": table}, indent=2))
+        args.json.write_text(
+            json.dumps(
+                {
+                    "scenario": args.command,
+                    "tau": args.tau,
+                    "duration": args.duration,
+                    "laws": table,
+                },
+                indent=2,
+            )
+        )
     if args.plots:
         from components.experiment.plots import scenario_figures
 
@@ -146,8 +154,15 @@ def zero_dynamics_case(ratio: float, tau: float, duration: float) -> dict:
     """Track the thesis circle with STA at h = ratio * R; theta against eq. 3.45-3.46."""
     traj = make_trajectory("circle")
     robot = RobotParams(h=ratio * traj.radius)
-    res = simulate(make_law("sta"), traj, tau, duration, robot=robot,
-                   initial=thesis_initial("circle"), record_every=max(1, round(0.01 / tau)))
+    res = simulate(
+        make_law("sta"),
+        traj,
+        tau,
+        duration,
+        robot=robot,
+        initial=thesis_initial("circle"),
+        record_every=max(1, round(0.01 / tau)),
+    )
     ref = traj(res.t)
     (xd, yd), (xdd, ydd) = ref.p_dot, ref.p_ddot
     f = np.hypot(xd, yd)  # f_d of eq. 3.35 (>= 0)
@@ -160,9 +175,14 @@ def zero_dynamics_case(ratio: float, tau: float, duration: float) -> dict:
     eps2 = (f * th_d_ddot - f_dot * th_d_dot) / f**3
     h = robot.h
     return {
-        "t": res.t, "theta": res.theta, "theta_d": theta_d,
-        "theta_1": theta_d + h * eps1, "theta_2": theta_d + h * eps1 + h**2 * eps2,  # eq. 3.46
-        "p": res.p, "a": res.a, "p_d": res.p_d,
+        "t": res.t,
+        "theta": res.theta,
+        "theta_d": theta_d,
+        "theta_1": theta_d + h * eps1,
+        "theta_2": theta_d + h * eps1 + h**2 * eps2,  # eq. 3.46
+        "p": res.p,
+        "a": res.a,
+        "p_d": res.p_d,
     }
 
 

@@ -65,8 +65,13 @@ def scenario_figures(
                 if data is None:
                     continue
                 k0 = int(len(r.t) * start)
-                axes[j].plot(r.t[k0:], data[j, k0:], color=colors[i % len(colors)], lw=0.8,
-                             label=r.law.upper())
+                axes[j].plot(
+                    r.t[k0:],
+                    data[j, k0:],
+                    color=colors[i % len(colors)],
+                    lw=0.8,
+                    label=r.law.upper(),
+                )
             if key == "p":
                 axes[j].plot(ref.t, ref.p_d[j], "k--", lw=0.8, label="ref")
             axes[j].set_ylabel(ylabel.format(ch=ch))
@@ -92,8 +97,9 @@ def scenario_figures(
     unit = "rad/s" if ref.kind == "velocity" else "V"
     for j, wheel in enumerate(("right", "left")):
         for i, r in enumerate(results):
-            axes[j].plot(r.t, r.control[j], color=colors[i % len(colors)], lw=0.8,
-                         label=r.law.upper())
+            axes[j].plot(
+                r.t, r.control[j], color=colors[i % len(colors)], lw=0.8, label=r.law.upper()
+            )
         axes[j].set_ylabel(f"{wheel} [{unit}]")
     axes[0].set_title("Control signals (wheel speeds)" if unit == "rad/s" else "Motor voltages")
     axes[1].set_xlabel("t [s]")
@@ -107,8 +113,9 @@ def precision_figure(results: Sequence[SimResult], out: Path, prefix: str) -> Pa
     out.mkdir(parents=True, exist_ok=True)
     laws = list(dict.fromkeys(r.law for r in results))
     keys = ["e1"] + (["e2"] if any(r.e2 is not None for r in results) else [])
-    fig, axes = plt.subplots(len(keys), len(laws), figsize=(4 * len(laws), 3 * len(keys)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(keys), len(laws), figsize=(4 * len(laws), 3 * len(keys)), squeeze=False
+    )
     for col, law in enumerate(laws):
         for row, key in enumerate(keys):
             ax = axes[row][col]

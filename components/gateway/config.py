@@ -53,5 +53,6 @@ class GatewayConfig:
 
     @property
     def actuation(self) -> ActuationParams:
-        return ActuationParams(w_sat_rpm=self.w_sat_rpm, full_rpm=self.full_rpm,
-                               v_full=self.v_full, v_sat=self.v_sat)
+        return ActuationParams(
+            w_sat_rpm=self.w_sat_rpm, full_rpm=self.full_rpm, v_full=self.v_full, v_sat=self.v_sat
+        )

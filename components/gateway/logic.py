@@ -54,8 +54,8 @@ class GatewayLogic:
         self.reset()
 
     def reset(self) -> None:
-        self.last_command: float | None = None   # monotonic time of the last valid command
-        self.last_stop: float | None = None      # monotonic time of the last watchdog stop
+        self.last_command: float | None = None  # monotonic time of the last valid command
+        self.last_stop: float | None = None  # monotonic time of the last watchdog stop
         self.last_seq = 0
         self.stale = True
 
@@ -71,8 +71,11 @@ class GatewayLogic:
         if self._max_age_ns:
             age = now_ns - int(msg.get("t", 0))
             if abs(age) > self._max_age_ns:
-                raise CommandError("stale", f"command seq {msg.get('seq')} is {age / 1e6:.0f} ms "
-                                   f"old (max_age_ms {self.config.max_age_ms:g})")
+                raise CommandError(
+                    "stale",
+                    f"command seq {msg.get('seq')} is {age / 1e6:.0f} ms "
+                    f"old (max_age_ms {self.config.max_age_ms:g})",
+                )
         if kind == "velocity":
             to_byte = speed_to_byte
         elif kind == "voltage":
@@ -80,16 +83,23 @@ class GatewayLogic:
         else:
             raise CommandError("kind", f"kind must be 'velocity' or 'voltage', got {kind!r}")
         try:
-            b1, s1 = to_byte(float(right), self._params)      # motor 1 = right wheel
-            b2, s2 = to_byte(float(left), self._params)       # motor 2 = left wheel
+            b1, s1 = to_byte(float(right), self._params)  # motor 1 = right wheel
+            b2, s2 = to_byte(float(left), self._params)  # motor 2 = left wheel
         except ActuationError as exc:
             raise CommandError("actuation", str(exc)) from None
         self.last_command = mono
         self.stale = False
         self.last_seq = int(msg.get("seq", 0))
         stopped = bool(msg.get("stopped", False))
-        return Packet(b1, b2, self.last_seq, int(msg.get("t_capture", 0)), s1 or s2, stopped,
-                      str(msg.get("reason", "")) if stopped else "")
+        return Packet(
+            b1,
+            b2,
+            self.last_seq,
+            int(msg.get("t_capture", 0)),
+            s1 or s2,
+            stopped,
+            str(msg.get("reason", "")) if stopped else "",
+        )
 
     def on_tick(self, mono: float) -> Packet | None:
         """A watchdog stop packet if one is due at ``mono``, else None."""

@@ -43,21 +43,32 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="ddr-gateway", description=__doc__.splitlines()[0])
     bus.add_bus_args(p)
     p.add_argument("--config", metavar="FILE", help="TOML file ([gateway] table or top level)")
-    p.add_argument("--espino", metavar="HOST:PORT",
-                   help="wheel-packet destination (default 127.0.0.1:8888)")
-    p.add_argument("--watchdog-ms", type=float, help="stop after this long without a command "
-                   "(default 200)")
+    p.add_argument(
+        "--espino", metavar="HOST:PORT", help="wheel-packet destination (default 127.0.0.1:8888)"
+    )
+    p.add_argument(
+        "--watchdog-ms", type=float, help="stop after this long without a command (default 200)"
+    )
     p.add_argument("--stop-rate-hz", type=float, help="stop packet rate while stale (default 10)")
-    p.add_argument("--max-age-ms", type=float,
-                   help="reject commands stamped older than this, 0 = off (default 1000)")
+    p.add_argument(
+        "--max-age-ms",
+        type=float,
+        help="reject commands stamped older than this, 0 = off (default 1000)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
 
 
 def make_config(args: argparse.Namespace) -> GatewayConfig:
-    return build(GatewayConfig, load_table(args.config, COMPONENT), "gateway",
-                 espino=args.espino, watchdog_ms=args.watchdog_ms,
-                 stop_rate_hz=args.stop_rate_hz, max_age_ms=args.max_age_ms)
+    return build(
+        GatewayConfig,
+        load_table(args.config, COMPONENT),
+        "gateway",
+        espino=args.espino,
+        watchdog_ms=args.watchdog_ms,
+        stop_rate_hz=args.stop_rate_hz,
+        max_age_ms=args.max_age_ms,
+    )
 
 
 def resolve_espino(config: GatewayConfig) -> tuple[str, int]:
@@ -70,8 +81,14 @@ def resolve_espino(config: GatewayConfig) -> tuple[str, int]:
         raise ConfigError(f"gateway: espino host {host!r} does not resolve: {exc}") from None
 
 
-def _send(node: bus.Node, sock: socket.socket, addr: tuple, pub: bus.Publisher, pkt: Packet,
-          clock: WallClock) -> None:
+def _send(
+    node: bus.Node,
+    sock: socket.socket,
+    addr: tuple,
+    pub: bus.Publisher,
+    pkt: Packet,
+    clock: WallClock,
+) -> None:
     data = wire.encode_wheel_packet(pkt.right, pkt.left)
     try:
         sock.sendto(data, addr)
@@ -84,16 +101,27 @@ def _send(node: bus.Node, sock: socket.socket, addr: tuple, pub: bus.Publisher, 
         node.count("stopped")
     if pkt.saturated:
         node.count("saturated")
-    msg = {"seq": pkt.seq, "t_capture": pkt.t_capture, "t": clock.now_ns(),
-           "bytes": [pkt.right, pkt.left], "saturated": pkt.saturated, "stopped": pkt.stopped}
+    msg = {
+        "seq": pkt.seq,
+        "t_capture": pkt.t_capture,
+        "t": clock.now_ns(),
+        "bytes": [pkt.right, pkt.left],
+        "saturated": pkt.saturated,
+        "stopped": pkt.stopped,
+    }
     if pkt.reason:
         msg["reason"] = pkt.reason
     pub.put(msg)
 
 
-def run(node: bus.Node, config: GatewayConfig, stop: threading.Event,
-        clock: WallClock | None = None, sock: socket.socket | None = None,
-        addr: tuple[str, int] | None = None) -> int:
+def run(
+    node: bus.Node,
+    config: GatewayConfig,
+    stop: threading.Event,
+    clock: WallClock | None = None,
+    sock: socket.socket | None = None,
+    addr: tuple[str, int] | None = None,
+) -> int:
     """Forward commands until ``stop`` is set; always ends by sending stop (128, 128).
 
     ``addr`` is the resolved ESPino address (:func:`resolve_espino` when None)."""
@@ -105,8 +133,9 @@ def run(node: bus.Node, config: GatewayConfig, stop: threading.Event,
     inbox = node.inbox(bus.CMD_WHEELS, maxsize=64)
     pub = node.publisher(bus.GATEWAY_SENT)
     node.add_status(lambda: {"stale": logic.stale, "espino": f"{addr[0]}:{addr[1]}"})
-    log.info("gateway: cmd/wheels -> udp %s:%d, watchdog %g ms", addr[0], addr[1],
-             config.watchdog_ms)
+    log.info(
+        "gateway: cmd/wheels -> udp %s:%d, watchdog %g ms", addr[0], addr[1], config.watchdog_ms
+    )
     was_stale = True
     try:
         while not stop.is_set():

@@ -23,8 +23,13 @@ import msgpack
 from components.core import messages
 
 #: Topics shown by the live line, with short labels.
-LIVE_TOPICS = (("vision/pose", "pose"), ("estimate", "est"), ("cmd/wheels", "cmd"),
-               ("gateway/sent", "sent"), ("sim/truth", "truth"))
+LIVE_TOPICS = (
+    ("vision/pose", "pose"),
+    ("estimate", "est"),
+    ("cmd/wheels", "cmd"),
+    ("gateway/sent", "sent"),
+    ("sim/truth", "truth"),
+)
 
 Entry = tuple[int, str, dict[str, Any]]
 
@@ -36,7 +41,7 @@ class RecordingError(ValueError):
 def topic_of(key: str, robot: str) -> str | None:
     """``ddr/<robot>/<topic>`` -> ``<topic>`` (None for another robot's key)."""
     prefix = f"ddr/{robot}/"
-    return key[len(prefix):] if key.startswith(prefix) else None
+    return key[len(prefix) :] if key.startswith(prefix) else None
 
 
 def _json_default(obj: Any) -> Any:
@@ -64,8 +69,9 @@ class Collector:
         Window of the live rates.
     """
 
-    def __init__(self, robot: str, keep: bool = True, record: IO[str] | None = None,
-                 window_s: float = 2.0) -> None:
+    def __init__(
+        self, robot: str, keep: bool = True, record: IO[str] | None = None, window_s: float = 2.0
+    ) -> None:
         self.robot = robot
         self.keep = keep
         self.window_ns = int(window_s * 1e9)
@@ -128,8 +134,13 @@ class Collector:
             n = sum(1 for t in times if t >= now_ns - self.window_ns)
         return n / (self.window_ns / 1e9)
 
-    def status_line(self, now_ns: int, alive: Iterable[str] = (),
-                    expected: Iterable[str] = (), elapsed_s: float | None = None) -> str:
+    def status_line(
+        self,
+        now_ns: int,
+        alive: Iterable[str] = (),
+        expected: Iterable[str] = (),
+        elapsed_s: float | None = None,
+    ) -> str:
         """One line: error, latency, last wheel command and bytes, who is alive, rates."""
         parts = []
         if elapsed_s is not None:
@@ -151,12 +162,15 @@ class Collector:
         expected_l = list(expected)
         if expected_l:
             missing = [c for c in expected_l if c not in alive_set]
-            parts.append(f"alive {len(expected_l) - len(missing)}/{len(expected_l)}"
-                         + (f" missing {','.join(missing)}" if missing else ""))
+            parts.append(
+                f"alive {len(expected_l) - len(missing)}/{len(expected_l)}"
+                + (f" missing {','.join(missing)}" if missing else "")
+            )
         elif alive_set:
             parts.append(f"alive {','.join(sorted(alive_set))}")
-        parts.append(" ".join(f"{label} {self.rate(topic, now_ns):3.0f}Hz"
-                              for topic, label in LIVE_TOPICS))
+        parts.append(
+            " ".join(f"{label} {self.rate(topic, now_ns):3.0f}Hz" for topic, label in LIVE_TOPICS)
+        )
         return " | ".join(parts)
 
 
@@ -174,9 +188,12 @@ def load_recording(path: str | Path, robot: str | None = None) -> list[Entry]:
                 rec = json.loads(line)
             except json.JSONDecodeError as exc:
                 raise RecordingError(f"{path}:{n}: not JSON: {exc}") from None
-            if (not isinstance(rec, Mapping) or not isinstance(rec.get("t"), int)
-                    or not isinstance(rec.get("key"), str)
-                    or not isinstance(rec.get("msg"), Mapping)):
+            if (
+                not isinstance(rec, Mapping)
+                or not isinstance(rec.get("t"), int)
+                or not isinstance(rec.get("key"), str)
+                or not isinstance(rec.get("msg"), Mapping)
+            ):
                 raise RecordingError(f"{path}:{n}: expected {{t: int, key: str, msg: map}}")
             parts = rec["key"].split("/", 2)
             if len(parts) != 3 or parts[0] != "ddr":

@@ -34,8 +34,9 @@ DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
 
 def _plot_main(argv: Sequence[str]) -> int:
-    p = argparse.ArgumentParser(prog="ddr-monitor plot",
-                                description="plots (and a summary) from a recording")
+    p = argparse.ArgumentParser(
+        prog="ddr-monitor plot", description="plots (and a summary) from a recording"
+    )
     p.add_argument("recording", help="JSON Lines file written by --record")
     p.add_argument("--plots", required=True, metavar="DIR")
     p.add_argument("--robot", help="robot id (default: the first key's)")
@@ -57,9 +58,12 @@ def _plot_main(argv: Sequence[str]) -> int:
         refs = [m for _, t, m in entries if t == "reference"]
         cmds = [m for _, t, m in entries if t == "cmd/wheels"]
         span = (refs[-1]["t"] - refs[0]["t"]) / 1e9 if len(refs) >= 2 else 0.0
-        summary = summarize([(t, m) for _, t, m in entries],
-                            law=cmds[-1]["law"] if cmds else "",
-                            trajectory=refs[-1]["trajectory"] if refs else "", duration=span)
+        summary = summarize(
+            [(t, m) for _, t, m in entries],
+            law=cmds[-1]["law"] if cmds else "",
+            trajectory=refs[-1]["trajectory"] if refs else "",
+            duration=span,
+        )
         Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
         Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
     return 0
@@ -68,16 +72,22 @@ def _plot_main(argv: Sequence[str]) -> int:
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     from components import bus
 
-    p = argparse.ArgumentParser(prog="ddr-monitor", description=__doc__.splitlines()[0],
-                                epilog="ddr-monitor plot FILE --plots DIR: plots from a "
-                                "recording")
+    p = argparse.ArgumentParser(
+        prog="ddr-monitor",
+        description=__doc__.splitlines()[0],
+        epilog="ddr-monitor plot FILE --plots DIR: plots from a recording",
+    )
     bus.add_bus_args(p)
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML file (checked; the monitor has no parameters of its own)")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="TOML file (checked; the monitor has no parameters of its own)",
+    )
     p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
     p.add_argument("--plots", metavar="DIR", help="write plots when the monitor stops")
-    p.add_argument("--duration", type=float, default=0.0,
-                   help="stop after S seconds (0 = until Ctrl-C)")
+    p.add_argument(
+        "--duration", type=float, default=0.0, help="stop after S seconds (0 = until Ctrl-C)"
+    )
     p.add_argument("--interval", type=float, default=0.5, help="seconds between status lines")
     p.add_argument("--quiet", action="store_true", help="no live line")
     args = p.parse_args(argv)
@@ -115,8 +125,10 @@ def _check_config(path: str) -> None:
         raise ConfigError(f"{path}: monitor must be a table, got {table!r}")
     unknown = sorted(table) + sorted(k for k, v in data.items() if not isinstance(v, dict))
     if unknown:
-        raise ConfigError(f"{path}: unknown key(s) for monitor: {unknown} "
-                          "(the monitor takes its options on the command line)")
+        raise ConfigError(
+            f"{path}: unknown key(s) for monitor: {unknown} "
+            "(the monitor takes its options on the command line)"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

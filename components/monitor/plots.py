@@ -31,8 +31,9 @@ def _series(entries: Sequence[Entry], topic: str) -> list[dict[str, Any]]:
 
 
 def _vec(msgs: list[dict[str, Any]], field: str) -> np.ndarray:
-    return np.array([m[field] if m.get(field) is not None else [np.nan, np.nan] for m in msgs],
-                    dtype=float).reshape(-1, 2)
+    return np.array(
+        [m[field] if m.get(field) is not None else [np.nan, np.nan] for m in msgs], dtype=float
+    ).reshape(-1, 2)
 
 
 def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
@@ -56,8 +57,9 @@ def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
     everything = ref or truth or est or cmd or sent
     if not everything:
         return []
-    t0 = (ref[0] if ref else min((s[0] for s in (truth, est, cmd, sent) if s),
-                                key=lambda m: m["t"]))["t"]
+    t0 = (
+        ref[0] if ref else min((s[0] for s in (truth, est, cmd, sent) if s), key=lambda m: m["t"])
+    )["t"]
 
     def ts(msgs: list[dict[str, Any]]) -> np.ndarray:
         return (np.array([m["t"] for m in msgs], dtype=np.int64) - t0) / 1e9
@@ -139,8 +141,9 @@ def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
             inside = (tt >= tr[0]) & (tt <= tr[-1])
             p = _vec(truth, "p")[inside]
             tq = tt[inside]
-            e = np.hypot(p[:, 0] - np.interp(tq, tr, pd[:, 0]),
-                         p[:, 1] - np.interp(tq, tr, pd[:, 1]))
+            e = np.hypot(
+                p[:, 0] - np.interp(tq, tr, pd[:, 0]), p[:, 1] - np.interp(tq, tr, pd[:, 1])
+            )
             tq_s = (tq - t0) / 1e9
             keep = tq_s >= t_from
             ax.plot(tq_s[keep], 1000 * e[keep], "C0", lw=1, label="$|p - p_d|$ (truth)")

@@ -30,8 +30,9 @@ def _times_points(msgs: list[Mapping[str, Any]], field: str) -> tuple[np.ndarray
     return t[order], p[order]
 
 
-def tracking_error(references: list[Mapping[str, Any]],
-                   positions: list[Mapping[str, Any]]) -> dict[str, Any]:
+def tracking_error(
+    references: list[Mapping[str, Any]], positions: list[Mapping[str, Any]]
+) -> dict[str, Any]:
     """``{"samples", "e_rms", "e_max", "tracked_s"}`` of ``positions[i]["p"]`` vs the reference.
 
     ``tracked_s`` is the span of the reference messages in seconds.
@@ -56,24 +57,40 @@ def tracking_error(references: list[Mapping[str, Any]],
     tq = tp[use].astype(float)
     ref = np.column_stack([np.interp(tq, tr.astype(float), pd[:, i]) for i in range(2)])
     err = np.hypot(*(p[use] - ref).T)
-    return {"samples": int(err.size), "e_rms": float(np.sqrt(np.mean(err**2))),
-            "e_max": float(err.max()), "tracked_s": empty["tracked_s"]}
+    return {
+        "samples": int(err.size),
+        "e_rms": float(np.sqrt(np.mean(err**2))),
+        "e_max": float(err.max()),
+        "tracked_s": empty["tracked_s"],
+    }
 
 
 def latency_ms(sent: list[Mapping[str, Any]]) -> dict[str, float | None]:
     """``{"p50", "p99", "max"}`` of ``t - t_capture`` (ms) over packets that carried commands."""
-    lat = np.array([(m["t"] - m["t_capture"]) / 1e6 for m in sent
-                    if not m.get("stopped", False) and m.get("t_capture", 0) > 0], dtype=float)
+    lat = np.array(
+        [
+            (m["t"] - m["t_capture"]) / 1e6
+            for m in sent
+            if not m.get("stopped", False) and m.get("t_capture", 0) > 0
+        ],
+        dtype=float,
+    )
     if lat.size == 0:
         return {"p50": None, "p99": None, "max": None}
-    return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
-            "max": float(lat.max())}
+    return {
+        "p50": float(np.percentile(lat, 50)),
+        "p99": float(np.percentile(lat, 99)),
+        "max": float(lat.max()),
+    }
 
 
 def frames_from_poses(poses: list[Mapping[str, Any]]) -> dict[str, int | None]:
     """Frame counts seen on ``vision/pose`` (the bridge's rejections are not on the bus)."""
-    return {"received": len(poses), "held": sum(1 for m in poses if m.get("held")),
-            "rejected": None}
+    return {
+        "received": len(poses),
+        "held": sum(1 for m in poses if m.get("held")),
+        "rejected": None,
+    }
 
 
 def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | None:
@@ -81,13 +98,23 @@ def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | Non
     if not status or not isinstance(status.get("counters"), Mapping):
         return None
     c = status["counters"]
-    return {"received": int(c.get("frames", c.get("received", 0))),
-            "held": int(c.get("held", 0)), "rejected": int(c.get("rejected", 0))}
+    return {
+        "received": int(c.get("frames", c.get("received", 0))),
+        "held": int(c.get("held", 0)),
+        "rejected": int(c.get("rejected", 0)),
+    }
 
 
-def summarize(messages: Iterable[Message], *, law: str, trajectory: str, duration: float,
-              restarts: int = 0, frames: Mapping[str, Any] | None = None,
-              use_truth: bool = True) -> dict[str, Any]:
+def summarize(
+    messages: Iterable[Message],
+    *,
+    law: str,
+    trajectory: str,
+    duration: float,
+    restarts: int = 0,
+    frames: Mapping[str, Any] | None = None,
+    use_truth: bool = True,
+) -> dict[str, Any]:
     """The summary dict of one run.
 
     Parameters
@@ -122,7 +149,8 @@ def summarize(messages: Iterable[Message], *, law: str, trajectory: str, duratio
         "error_source": source,
         "tracked_s": err["tracked_s"],
         "latency_ms": latency_ms(by_topic.get("gateway/sent", [])),
-        "frames": dict(frames) if frames is not None
+        "frames": dict(frames)
+        if frames is not None
         else frames_from_poses(by_topic.get("vision/pose", [])),
         "restarts": int(restarts),
         "messages": {t: len(v) for t, v in sorted(by_topic.items())},

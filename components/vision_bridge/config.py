@@ -79,13 +79,18 @@ class BridgeConfig:
             raise ConfigError(f"{where}.format must be one of {FORMATS}, got {self.format!r}")
         check_host(f"{where}.udp_host", self.udp_host)
         if self.udp_port is not None and not (
-                isinstance(self.udp_port, int) and not isinstance(self.udp_port, bool)
-                and 0 <= self.udp_port < 65536):
+            isinstance(self.udp_port, int)
+            and not isinstance(self.udp_port, bool)
+            and 0 <= self.udp_port < 65536
+        ):
             raise ConfigError(f"{where}.udp_port must be 0..65535, got {self.udp_port!r}")
         for name in ("fiducial", "width_px", "height_px", "gate_max_hold"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name == "fiducial"
-                                                                     else 1):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int)
+                or v < (0 if name == "fiducial" else 1)
+            ):
                 raise ConfigError(f"{where}.{name} must be a positive integer, got {v!r}")
         for name in ("h_a", "k_a", "theta_offset"):
             check_number(where, name, getattr(self, name))
@@ -104,5 +109,7 @@ class BridgeConfig:
 
     @property
     def gate(self) -> GateParams:
-        return GateParams(thresholds=(self.gate_xy_m, self.gate_xy_m, self.gate_theta_rad),
-                          max_hold=self.gate_max_hold)
+        return GateParams(
+            thresholds=(self.gate_xy_m, self.gate_xy_m, self.gate_theta_rad),
+            max_hold=self.gate_max_hold,
+        )

@@ -44,9 +44,9 @@ class FrameError(ValueError):
 
 @dataclass
 class _Source:
-    current: int = 0                  # last applied fseq > 0
-    published: int | None = None      # fseq of the last frame a pose was published for
-    session: int | None = None        # tracked session id
+    current: int = 0  # last applied fseq > 0
+    published: int | None = None  # fseq of the last frame a pose was published for
+    session: int | None = None  # tracked session id
 
 
 class BridgeLogic:
@@ -79,10 +79,10 @@ class BridgeLogic:
         if self._first_theta:  # start the unwrapped angle in (-pi, pi]
             theta_raw = math.atan2(math.sin(theta_raw), math.cos(theta_raw))
             self._first_theta = False
-        theta = self.unwrap.update(theta_raw)                 # fig. A.7
+        theta = self.unwrap.update(theta_raw)  # fig. A.7
         if self._last_valid_ns is not None and t_ns - self._last_valid_ns > self._reset_ns:
-            self.gate.reset()                                 # lost for long: may be elsewhere
-        gated = self.gate.update((x, y, theta))               # fig. A.8
+            self.gate.reset()  # lost for long: may be elsewhere
+        gated = self.gate.update((x, y, theta))  # fig. A.8
         self._last_valid_ns = t_ns
         gx, gy, gt = (float(v) for v in gated.value)
         self._last = (gx, gy, gt)
@@ -94,8 +94,16 @@ class BridgeLogic:
 
     def _body(self, x, y, theta, n, valid, held, t_ns, extra) -> dict:
         self._seq += 1
-        body = {"seq": self._seq, "t_capture": t_ns, "x": x, "y": y, "theta": theta,
-                "n_fiducials": n, "valid": valid, "held": held}
+        body = {
+            "seq": self._seq,
+            "t_capture": t_ns,
+            "x": x,
+            "y": y,
+            "theta": theta,
+            "n_fiducials": n,
+            "valid": valid,
+            "held": held,
+        }
         body.update(extra)
         return body
 

@@ -39,8 +39,9 @@ _MAX_DGRAM = 65535
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="ddr-vision-bridge", description=__doc__.splitlines()[0])
     bus.add_bus_args(p)
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML file ([vision_bridge] table or top level)")
+    p.add_argument(
+        "--config", metavar="FILE", help="TOML file ([vision_bridge] table or top level)"
+    )
     p.add_argument("--format", choices=FORMATS, help="tuio (default) or m ('M' frames)")
     p.add_argument("--udp-host", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--udp-port", type=int, help="UDP port (default 3333 tuio, 666 m)")
@@ -53,9 +54,18 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def make_config(args: argparse.Namespace) -> BridgeConfig:
-    return build(BridgeConfig, load_table(args.config, COMPONENT), "vision_bridge",
-                 format=args.format, udp_host=args.udp_host, udp_port=args.udp_port,
-                 fiducial=args.fiducial, h_a=args.h_a, k_a=args.k_a, px_per_m=args.px_per_m)
+    return build(
+        BridgeConfig,
+        load_table(args.config, COMPONENT),
+        "vision_bridge",
+        format=args.format,
+        udp_host=args.udp_host,
+        udp_port=args.udp_port,
+        fiducial=args.fiducial,
+        h_a=args.h_a,
+        k_a=args.k_a,
+        px_per_m=args.px_per_m,
+    )
 
 
 def open_socket(config: BridgeConfig) -> socket.socket:
@@ -65,8 +75,13 @@ def open_socket(config: BridgeConfig) -> socket.socket:
     return sock
 
 
-def run(node: bus.Node, config: BridgeConfig, stop: threading.Event,
-        clock: WallClock | None = None, sock: socket.socket | None = None) -> int:
+def run(
+    node: bus.Node,
+    config: BridgeConfig,
+    stop: threading.Event,
+    clock: WallClock | None = None,
+    sock: socket.socket | None = None,
+) -> int:
     """Receive and publish until ``stop`` is set."""
     clock = clock or WallClock()
     logic = BridgeLogic(config)
@@ -77,8 +92,13 @@ def run(node: bus.Node, config: BridgeConfig, stop: threading.Event,
     handle = logic.on_tuio if config.format == "tuio" else logic.on_m_frame
     host, port = sock.getsockname()[:2]
     node.add_status(lambda: {"udp": f"{host}:{port}", "format": config.format})
-    log.info("vision_bridge: %s on udp %s:%d, fiducial %d -> vision/pose", config.format,
-             host, port, config.fiducial)
+    log.info(
+        "vision_bridge: %s on udp %s:%d, fiducial %d -> vision/pose",
+        config.format,
+        host,
+        port,
+        config.fiducial,
+    )
     valid = None
     try:
         while not stop.is_set():
@@ -125,8 +145,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         sock = open_socket(config)
     except OSError as exc:
-        print(f"ddr-vision-bridge: cannot listen on udp {config.udp_host}:{config.port}: {exc}",
-              file=sys.stderr)
+        print(
+            f"ddr-vision-bridge: cannot listen on udp {config.udp_host}:{config.port}: {exc}",
+            file=sys.stderr,
+        )
         return 1
     try:
         with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:

@@ -5,8 +5,6 @@ Each console entry point's ``main(argv)`` runs in-process with a bad input and m
 bus, the emulators' run loops and the launcher's supervisor are replaced by a guard that
 raises :class:`Reached`: an input that is wrongly accepted shows up as ``'reached'`` instead of
 starting a process. A few cases run as real subprocesses, to see what a user sees.
-
-Failures that belong to other people's files are ``xfail(strict=True)`` with the reason.
 """
 
 from __future__ import annotations
@@ -77,10 +75,6 @@ def config_file(tmp_path: Path, content: str | bytes) -> str:
     path = tmp_path / "bad.toml"
     path.write_bytes(content if isinstance(content, bytes) else content.encode())
     return str(path)
-
-
-def xfail(owner: str, why: str):
-    return pytest.mark.xfail(strict=True, reason=f"{owner}: {why}")
 
 
 # (entry, argv, config file content or None -> '{cfg}' in argv, words the message must hold)

@@ -37,10 +37,6 @@ def all_loaders(fuzz_module, tmp_path_factory):
         shell.tomllib, fs_config.tomllib, profile.tomllib = saved
 
 
-def _xfail(owner: str, why: str):
-    return pytest.mark.xfail(strict=True, reason=f"{owner}: {why}")
-
-
 @pytest.mark.parametrize(
     "name",
     [

@@ -22,8 +22,17 @@ def _pair(port: int, robot: str = "ddr1"):
 
 
 def _cmd(**over):
-    msg = dict(seq=1, t_capture=10, t=20, kind="velocity", right=1.5, left=-1.5, law="sta",
-               e1=[0.01, -0.02], e2=None)
+    msg = dict(
+        seq=1,
+        t_capture=10,
+        t=20,
+        kind="velocity",
+        right=1.5,
+        left=-1.5,
+        law="sta",
+        e1=[0.01, -0.02],
+        e2=None,
+    )
     msg.update(over)
     return msg
 
@@ -37,8 +46,10 @@ def test_flags_build_options():
     assert bus.key("r7", bus.CMD_WHEELS) == "ddr/r7/cmd/wheels"
 
 
-@pytest.mark.parametrize("bad", [dict(robot="a/b"), dict(robot="*"), dict(mode="broker"),
-                                 dict(connect=("127.0.0.1:7447",))])
+@pytest.mark.parametrize(
+    "bad",
+    [dict(robot="a/b"), dict(robot="*"), dict(mode="broker"), dict(connect=("127.0.0.1:7447",))],
+)
 def test_bad_options_are_refused(bad):
     with pytest.raises(bus.BusError):
         bus.BusOptions(**bad)
@@ -105,8 +116,10 @@ def test_inbox_keeps_the_newest_when_full(zenoh_port):
 
 def test_config_file_keeps_its_mode_unless_the_flag_overrides(tmp_path):
     path = tmp_path / "client.json5"
-    path.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:9"] },'
-                    ' scouting: { multicast: { enabled: false } } }')
+    path.write_text(
+        '{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:9"] },'
+        " scouting: { multicast: { enabled: false } } }"
+    )
     from_file = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path)))
     assert json.loads(from_file.get_json("mode")) == "client"
     assert json.loads(from_file.get_json("connect/timeout_ms")) == -1  # keeps retrying

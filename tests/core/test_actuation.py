@@ -140,12 +140,15 @@ def test_scalar_fast_path_equals_the_array_path():
     u = rpm / RPM
     b_arr, s_arr = speed_to_byte(u, p)
     assert [speed_to_byte(float(x), p) for x in u] == list(
-        zip(b_arr.tolist(), s_arr.tolist(), strict=True))
+        zip(b_arr.tolist(), s_arr.tolist(), strict=True)
+    )
     assert [speed_to_byte(np.float32(x), p)[0] for x in u[:50]] == [
-        speed_to_byte(float(np.float32(x)), p)[0] for x in u[:50]]
+        speed_to_byte(float(np.float32(x)), p)[0] for x in u[:50]
+    ]
     v = rpm * 12.0 / 200.0
     b_arr, s_arr = volts_to_byte(v, p)
     assert [volts_to_byte(float(x), p) for x in v] == list(
-        zip(b_arr.tolist(), s_arr.tolist(), strict=True))
+        zip(b_arr.tolist(), s_arr.tolist(), strict=True)
+    )
     assert speed_to_byte(3) == speed_to_byte(3.0) and volts_to_byte(-6) == (192, False)
     assert isinstance(speed_to_byte(1.0)[0], int) and isinstance(speed_to_byte(1.0)[1], bool)

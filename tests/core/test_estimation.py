@@ -57,7 +57,7 @@ def test_pose_kalman_agrees_with_pure_kf_step():
             xs[i], Ps[i] = kf_step(xs[i], Ps[i], None if coast else z[i], dt, a[i], r[i])
             assert est.position[i] == pytest.approx(xs[i][0], rel=1e-9, abs=1e-12)
             assert est.velocity[i] == pytest.approx(xs[i][1], rel=1e-9, abs=1e-10)
-            assert kf.P[2 * i:2 * i + 2, 2 * i:2 * i + 2] == pytest.approx(Ps[i], rel=1e-9)
+            assert kf.P[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] == pytest.approx(Ps[i], rel=1e-9)
 
 
 def test_ramp_is_tracked_without_error():

@@ -12,19 +12,48 @@ from hypothesis import strategies as st
 from components.core import messages as m
 
 GOOD = {
-    "vision/pose": dict(seq=3, t_capture=1, t=2, x=0.1, y=-0.2, theta=7.0, n_fiducials=1,
-                        valid=True, held=False),
-    "estimate": dict(seq=3, t_capture=1, t=2, a=[0.1, 0.2], theta=0.3, a_dot=[0.0, 0.1],
-                     theta_dot=0.0, p=[0.2, 0.2], p_dot=[0.0, 0.1], method="kf"),
-    "reference": dict(t=5, p_d=[0.7, 0.0], p_d_dot=[0.0, 0.07], p_d_ddot=[-0.007, 0.0],
-                      trajectory="circle"),
-    "cmd/wheels": dict(seq=1, t_capture=1, t=2, kind="voltage", right=3.0, left=-2.5,
-                       law="cta", e1=[0.01, 0.0], e2=[0.0, 0.0]),
-    "gateway/sent": dict(seq=1, t_capture=1, t=3, bytes=[64, 191], saturated=True,
-                         stopped=False),
-    "sim/truth": dict(t=9, x=0.0, y=0.0, theta=0.0, p=[0.1, 0.0], wheel_speed=[1.0, 1.0],
-                      current=[0.2, 0.2], voltage=[3.0, 3.0], encoder=[-5, 12],
-                      md25=[128] * 17),
+    "vision/pose": dict(
+        seq=3, t_capture=1, t=2, x=0.1, y=-0.2, theta=7.0, n_fiducials=1, valid=True, held=False
+    ),
+    "estimate": dict(
+        seq=3,
+        t_capture=1,
+        t=2,
+        a=[0.1, 0.2],
+        theta=0.3,
+        a_dot=[0.0, 0.1],
+        theta_dot=0.0,
+        p=[0.2, 0.2],
+        p_dot=[0.0, 0.1],
+        method="kf",
+    ),
+    "reference": dict(
+        t=5, p_d=[0.7, 0.0], p_d_dot=[0.0, 0.07], p_d_ddot=[-0.007, 0.0], trajectory="circle"
+    ),
+    "cmd/wheels": dict(
+        seq=1,
+        t_capture=1,
+        t=2,
+        kind="voltage",
+        right=3.0,
+        left=-2.5,
+        law="cta",
+        e1=[0.01, 0.0],
+        e2=[0.0, 0.0],
+    ),
+    "gateway/sent": dict(seq=1, t_capture=1, t=3, bytes=[64, 191], saturated=True, stopped=False),
+    "sim/truth": dict(
+        t=9,
+        x=0.0,
+        y=0.0,
+        theta=0.0,
+        p=[0.1, 0.0],
+        wheel_speed=[1.0, 1.0],
+        current=[0.2, 0.2],
+        voltage=[3.0, 3.0],
+        encoder=[-5, 12],
+        md25=[128] * 17,
+    ),
 }
 
 
@@ -33,19 +62,22 @@ def test_valid_message_round_trips(topic):
     assert m.decode(topic, m.encode(topic, GOOD[topic])) == GOOD[topic]
 
 
-@pytest.mark.parametrize(("topic", "field", "value", "reason"), [
-    ("cmd/wheels", "right", math.nan, "nan"),
-    ("cmd/wheels", "left", math.inf, "nan"),
-    ("cmd/wheels", "right", "1.0", "type"),
-    ("cmd/wheels", "right", True, "type"),
-    ("cmd/wheels", "kind", "torque", "range"),
-    ("cmd/wheels", "e1", [0.0], "type"),
-    ("cmd/wheels", "t", -1, "range"),
-    ("cmd/wheels", "right", 1e9, "range"),
-    ("gateway/sent", "bytes", [128, 256], "range"),
-    ("vision/pose", "valid", 1, "type"),
-    ("estimate", "p", [0.0, math.nan], "nan"),
-])
+@pytest.mark.parametrize(
+    ("topic", "field", "value", "reason"),
+    [
+        ("cmd/wheels", "right", math.nan, "nan"),
+        ("cmd/wheels", "left", math.inf, "nan"),
+        ("cmd/wheels", "right", "1.0", "type"),
+        ("cmd/wheels", "right", True, "type"),
+        ("cmd/wheels", "kind", "torque", "range"),
+        ("cmd/wheels", "e1", [0.0], "type"),
+        ("cmd/wheels", "t", -1, "range"),
+        ("cmd/wheels", "right", 1e9, "range"),
+        ("gateway/sent", "bytes", [128, 256], "range"),
+        ("vision/pose", "valid", 1, "type"),
+        ("estimate", "p", [0.0, math.nan], "nan"),
+    ],
+)
 def test_bad_field_is_rejected_with_its_reason(topic, field, value, reason):
     msg = dict(GOOD[topic], **{field: value})
     payload = msgpack.packb(msg)
@@ -64,11 +96,17 @@ def test_missing_field_is_named():
         m.decode("cmd/wheels", msgpack.packb(msg))
 
 
-@pytest.mark.parametrize(("payload", "reason"), [
-    (b"", "msgpack"), (b"\xc1", "msgpack"), (msgpack.packb([1, 2]), "type"),
-    (msgpack.packb({1: 2}), "msgpack"), (msgpack.packb(GOOD["estimate"]) + b"\x00", "msgpack"),
-    (b"\x00" * (m.MAX_PAYLOAD + 1), "size"),
-])
+@pytest.mark.parametrize(
+    ("payload", "reason"),
+    [
+        (b"", "msgpack"),
+        (b"\xc1", "msgpack"),
+        (msgpack.packb([1, 2]), "type"),
+        (msgpack.packb({1: 2}), "msgpack"),
+        (msgpack.packb(GOOD["estimate"]) + b"\x00", "msgpack"),
+        (b"\x00" * (m.MAX_PAYLOAD + 1), "size"),
+    ],
+)
 def test_malformed_payload_is_rejected(payload, reason):
     with pytest.raises(m.MessageError) as err:
         m.decode("estimate", payload)
@@ -92,11 +130,16 @@ def test_any_bytes_decode_or_raise_message_error(topic, payload):
 
 
 json_like = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats()
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**63), 2**64 - 1)
+    | st.floats()
     | st.text(max_size=5),
-    lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=5), kids,
-                                                              max_size=3),
-    max_leaves=8)
+    lambda kids: (
+        st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=5), kids, max_size=3)
+    ),
+    max_leaves=8,
+)
 
 
 @settings(max_examples=2000, derandomize=True, deadline=None)

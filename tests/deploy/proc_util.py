@@ -28,8 +28,13 @@ def pid_alive(pid: int) -> bool:
 
 def dummy(name: str, code: str, **spec: object) -> ResolvedProcess:
     """A supervised ``python -c code`` process."""
-    ps = ProcessSpec(name=name, component=name, command=(PY, "-c", code),
-                     ready=str(spec.pop("ready", "started")), **spec)  # type: ignore[arg-type]
+    ps = ProcessSpec(
+        name=name,
+        component=name,
+        command=(PY, "-c", code),
+        ready=str(spec.pop("ready", "started")),
+        **spec,
+    )  # type: ignore[arg-type]
     return ResolvedProcess(spec=ps, argv=(PY, "-c", code), env={})
 
 

@@ -68,7 +68,9 @@ def profile(tmp_path: Path, body: str, name: str = "test") -> Path:
 
 def dummy_profile(tmp_path: Path, extra: str = "") -> Path:
     code = braces(PIDS_CHILD)
-    return profile(tmp_path, f"""
+    return profile(
+        tmp_path,
+        f"""
 [vars]
 robot = "ddr1"
 [[process]]
@@ -82,7 +84,8 @@ command = ["{sys.executable}", "-c", {code}, "{{run_dir}}", "two"]
 consumes = ["estimate"]
 ready = "started"
 {extra}
-""")
+""",
+    )
 
 
 @pytest.fixture
@@ -91,8 +94,9 @@ def launch():
     started: list[subprocess.Popen] = []
 
     def start(*args: str) -> subprocess.Popen:
-        p = subprocess.Popen([str(LAUNCH), *args], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen(
+            [str(LAUNCH), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
         started.append(p)
         return p
 
@@ -131,8 +135,9 @@ def finish(p: subprocess.Popen, timeout: float = 60) -> tuple[int, str, str]:
 
 def test_duration_stops_every_process_and_grandchild(tmp_path: Path, launch):
     run = tmp_path / "run"
-    rc, _, err = finish(launch(str(dummy_profile(tmp_path)), "--duration", "1",
-                               "--run-dir", str(run)))
+    rc, _, err = finish(
+        launch(str(dummy_profile(tmp_path)), "--duration", "1", "--run-dir", str(run))
+    )
     assert rc == 0, err
     pids = read_pids(run, ("one", "two"))
     assert len(pids) == 4
@@ -196,7 +201,9 @@ def test_bad_profile_is_exit_2(tmp_path: Path, launch):
 def test_alive_readiness_and_summary_over_the_bus(tmp_path: Path, launch):
     port = free_port()
     code = braces(BUS_CHILD)
-    prof = profile(tmp_path, f"""
+    prof = profile(
+        tmp_path,
+        f"""
 [profile]
 name = "fake"
 [bus]
@@ -213,14 +220,29 @@ command = ["{sys.executable}", "-c", {code}, "{{robot}}", "tcp/127.0.0.1:{{port}
 produces = ["reference", "sim/truth", "gateway/sent", "vision/pose", "estimate", "cmd/wheels"]
 ready = "alive"
 ready_timeout_s = 30
-""")
+""",
+    )
     summary = tmp_path / "summary.json"
     record = tmp_path / "rec.jsonl"
     plots = tmp_path / "plots"
-    rc, _out, err = finish(launch(str(prof), "--port", str(port), "--duration", "3",
-                                 "--run-dir", str(tmp_path / "run"), "--summary", str(summary),
-                                 "--record", str(record), "--plots", str(plots)),
-                          timeout=120)
+    rc, _out, err = finish(
+        launch(
+            str(prof),
+            "--port",
+            str(port),
+            "--duration",
+            "3",
+            "--run-dir",
+            str(tmp_path / "run"),
+            "--summary",
+            str(summary),
+            "--record",
+            str(record),
+            "--plots",
+            str(plots),
+        ),
+        timeout=120,
+    )
     assert rc == 0, err
     assert "fake-robot: ready" in err
     s = json.loads(summary.read_text())
@@ -235,7 +257,8 @@ ready_timeout_s = 30
     first = json.loads(lines[0])
     assert set(first) == {"t", "key", "msg"} and first["key"].startswith("ddr/ddr1/")
     assert {"xy.png", "outputs.png", "wheels.png", "errors.png"} <= {
-        p.name for p in plots.iterdir()}
+        p.name for p in plots.iterdir()
+    }
 
 
 def test_a_crash_is_restarted_and_counted_in_the_summary(tmp_path: Path, launch):
@@ -248,8 +271,11 @@ def test_a_crash_is_restarted_and_counted_in_the_summary(tmp_path: Path, launch)
         "    time.sleep(0.3)\n"
         "    sys.exit(9)\n"
         "while True:\n"
-        "    time.sleep(0.1)\n")
-    prof = profile(tmp_path, f"""
+        "    time.sleep(0.1)\n"
+    )
+    prof = profile(
+        tmp_path,
+        f"""
 [bus]
 listen = ["tcp/127.0.0.1:{{port}}"]
 [vars]
@@ -262,10 +288,22 @@ command = ["{sys.executable}", "-c", {code}]
 produces = ["estimate"]
 ready = "started"
 backoff_s = 0.1
-""")
+""",
+    )
     summary = tmp_path / "s.json"
-    rc, _, err = finish(launch(str(prof), "--port", str(free_port()), "--duration", "3",
-                               "--run-dir", str(tmp_path / "run"), "--summary", str(summary)))
+    rc, _, err = finish(
+        launch(
+            str(prof),
+            "--port",
+            str(free_port()),
+            "--duration",
+            "3",
+            "--run-dir",
+            str(tmp_path / "run"),
+            "--summary",
+            str(summary),
+        )
+    )
     assert rc == 0, err
     assert "flaky: exited with 9; restart in 0.10 s" in err
     s = json.loads(summary.read_text())
@@ -280,15 +318,19 @@ def test_a_taken_port_is_a_clear_start_error(tmp_path: Path, launch):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        prof = profile(tmp_path, f"""
+        prof = profile(
+            tmp_path,
+            f"""
 [bus]
 listen = ["tcp/127.0.0.1:{{port}}"]
 [[process]]
 name = "sleeper"
 command = ["{sys.executable}", "-c", "import time; time.sleep(600)"]
-""")
-        rc, _, err = finish(launch(str(prof), "--port", str(port), "--run-dir",
-                                   str(tmp_path / "run")))
+""",
+        )
+        rc, _, err = finish(
+            launch(str(prof), "--port", str(port), "--run-dir", str(tmp_path / "run"))
+        )
     assert rc == 1
     assert "the launcher's bus session: cannot open zenoh session" in err
     pids = [int(p) for p in re.findall(r"started pid (\d+)", err)]

@@ -17,15 +17,32 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_three_host_groups_meet_through_the_router(tmp_path: Path):
     port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
-    common = ["multihost", "--port", str(port), "--set", f"tuio_port={tuio}",
-              "--set", f"espino_port={espino}"]
+    common = [
+        "multihost",
+        "--port",
+        str(port),
+        "--set",
+        f"tuio_port={tuio}",
+        "--set",
+        f"espino_port={espino}",
+    ]
     summary = tmp_path / "summary.json"
 
     def launch(group: str, *extra: str) -> subprocess.Popen:
         return subprocess.Popen(
-            [str(ROOT / "deploy" / "launch"), *common, "--host-group", group,
-             "--run-dir", str(tmp_path / group), *extra],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                str(ROOT / "deploy" / "launch"),
+                *common,
+                "--host-group",
+                group,
+                "--run-dir",
+                str(tmp_path / group),
+                *extra,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
 
     control = launch("control", "--duration", "12", "--summary", str(summary))
     others: list[subprocess.Popen] = []

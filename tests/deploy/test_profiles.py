@@ -75,8 +75,11 @@ def test_sim_meets_on_the_port_and_derives_regulation_from_the_law():
 
 
 def test_derived_vars_follow_the_relative_degree():
-    assert derived_vars({"law": "sta"}) == {"regulation": "on", "kind": "velocity",
-                                            "relative_degree": "1"}
+    assert derived_vars({"law": "sta"}) == {
+        "regulation": "on",
+        "kind": "velocity",
+        "relative_degree": "1",
+    }
     for law in ("cta", "twa", "ber"):
         assert derived_vars({"law": law})["regulation"] == "off"
     with pytest.raises(ProfileError, match="unknown law 'pid'"):
@@ -116,16 +119,19 @@ def test_a_minimal_profile_loads(tmp_path: Path):
     assert profile.process("a").ready == "alive" and profile.process("a").component == "a"
 
 
-@pytest.mark.parametrize("extra, message", [
-    ('consumes = ["vision/pose"]', r"consumes \['vision/pose'\] that no process produces"),
-    ('colour = "red"', r"unknown keys \['colour'\]"),
-    ('args = ["{nope}"]', r"unknown template variable\(s\) \['nope'\]"),
-    ('ready = "soon"', "ready: must be one of"),
-    ('restart = "sometimes"', "restart: must be one of"),
-    ("max_restarts = -1", "max_restarts: must be >= 0"),
-    ("backoff_s = 0", "backoff_s: must be > 0"),
-    ('ready = "tcp"', "needs ready_endpoint"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ('consumes = ["vision/pose"]', r"consumes \['vision/pose'\] that no process produces"),
+        ('colour = "red"', r"unknown keys \['colour'\]"),
+        ('args = ["{nope}"]', r"unknown template variable\(s\) \['nope'\]"),
+        ('ready = "soon"', "ready: must be one of"),
+        ('restart = "sometimes"', "restart: must be one of"),
+        ("max_restarts = -1", "max_restarts: must be >= 0"),
+        ("backoff_s = 0", "backoff_s: must be > 0"),
+        ('ready = "tcp"', "needs ready_endpoint"),
+    ],
+)
 def test_bad_profiles_are_refused_with_the_key(tmp_path: Path, extra: str, message: str):
     with pytest.raises(ProfileError, match=message):
         load_profile(write(tmp_path, GOOD + extra + "\n"))

@@ -13,16 +13,30 @@ from proc_util import pid_alive
 from support import free_port, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
-COMPONENTS = {"firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator",
-              "controller"}
+COMPONENTS = {"firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller"}
 
 
 def run_sim(tmp_path: Path, *extra: str, duration: float = 10.0) -> tuple[dict, str]:
     port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
     summary = tmp_path / "summary.json"
-    cmd = [str(ROOT / "deploy" / "launch"), "sim", "--port", str(port), "--set",
-           f"tuio_port={tuio}", "--set", f"espino_port={espino}", "--duration", str(duration),
-           "--run-dir", str(tmp_path / "run"), "--summary", str(summary), "--live", *extra]
+    cmd = [
+        str(ROOT / "deploy" / "launch"),
+        "sim",
+        "--port",
+        str(port),
+        "--set",
+        f"tuio_port={tuio}",
+        "--set",
+        f"espino_port={espino}",
+        "--duration",
+        str(duration),
+        "--run-dir",
+        str(tmp_path / "run"),
+        "--summary",
+        str(summary),
+        "--live",
+        *extra,
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=duration + 120)
     pids = [int(p) for p in re.findall(r"started pid (\d+)", proc.stderr)]
     assert wait_until(lambda: not any(pid_alive(p) for p in pids), 10), "a process survived"
@@ -33,8 +47,17 @@ def run_sim(tmp_path: Path, *extra: str, duration: float = 10.0) -> tuple[dict, 
 
 def test_sim_profile_runs_the_whole_loop_and_writes_the_summary(tmp_path: Path):
     s, err = run_sim(tmp_path)
-    assert set(s) >= {"law", "trajectory", "duration", "samples", "e_rms", "e_max",
-                      "latency_ms", "frames", "restarts"}
+    assert set(s) >= {
+        "law",
+        "trajectory",
+        "duration",
+        "samples",
+        "e_rms",
+        "e_max",
+        "latency_ms",
+        "frames",
+        "restarts",
+    }
     assert (s["law"], s["trajectory"], s["restarts"]) == ("sta", "circle", 0)
     assert s["duration"] >= 10.0
     assert s["error_source"] == "sim/truth"

@@ -27,9 +27,11 @@ def test_backoff_doubles_and_caps():
 
 def test_start_in_order_and_stop_leaves_no_process(tmp_path: Path, supervisors):
     stamp = tmp_path / "order.txt"
-    code = ("import sys, time\n"
-            f"open({str(stamp)!r}, 'a').write(sys.argv[1] + '\\n')\n"
-            "while True: time.sleep(0.1)")
+    code = (
+        "import sys, time\n"
+        f"open({str(stamp)!r}, 'a').write(sys.argv[1] + '\\n')\n"
+        "while True: time.sleep(0.1)"
+    )
     procs = []
     for name in ("a", "b", "c"):
         p = dummy(name, code)
@@ -48,10 +50,12 @@ def test_start_in_order_and_stop_leaves_no_process(tmp_path: Path, supervisors):
 
 def test_alive_readiness_waits_for_the_token(tmp_path: Path, supervisors):
     flag = tmp_path / "alive"
-    code = ("import time\n"
-            "time.sleep(0.3)\n"
-            f"open({str(flag)!r}, 'w').write('1')\n"
-            "while True: time.sleep(0.1)")
+    code = (
+        "import time\n"
+        "time.sleep(0.3)\n"
+        f"open({str(flag)!r}, 'w').write('1')\n"
+        "while True: time.sleep(0.1)"
+    )
     first = dummy("first", code, ready="alive")
     second = dummy("second", SLEEPER)
     sup = Supervisor([first, second], tmp_path, alive=lambda component: flag.exists())
@@ -72,11 +76,20 @@ def test_not_ready_in_time_is_a_start_error(tmp_path: Path, supervisors):
 
 def test_crashing_process_is_restarted_with_backoff_up_to_the_limit(tmp_path: Path, supervisors):
     starts = tmp_path / "starts.txt"
-    code = ("import sys, time\n"
-            f"open({str(starts)!r}, 'a').write(repr(time.monotonic()) + '\\n')\n"
-            "sys.exit(3)")
-    p = dummy("crasher", code, ready="started", max_restarts=2, backoff_s=0.2,
-              backoff_max_s=5.0, restart="on-failure")
+    code = (
+        "import sys, time\n"
+        f"open({str(starts)!r}, 'a').write(repr(time.monotonic()) + '\\n')\n"
+        "sys.exit(3)"
+    )
+    p = dummy(
+        "crasher",
+        code,
+        ready="started",
+        max_restarts=2,
+        backoff_s=0.2,
+        backoff_max_s=5.0,
+        restart="on-failure",
+    )
     sup = Supervisor([p], tmp_path)
     supervisors.append(sup)
     assert sup.start_all()
@@ -128,8 +141,7 @@ def test_always_restarts_a_clean_exit(tmp_path: Path, supervisors):
 
 
 def test_exit_during_start_without_restart_is_a_start_error(tmp_path: Path, supervisors):
-    p = dummy("dies", "import time, sys\ntime.sleep(0.1)\nsys.exit(7)", ready="alive",
-              restart="no")
+    p = dummy("dies", "import time, sys\ntime.sleep(0.1)\nsys.exit(7)", ready="alive", restart="no")
     sup = Supervisor([p], tmp_path, alive=lambda component: False)
     supervisors.append(sup)
     with pytest.raises(StartError, match=r"dies: exited during start \(codes \[7\]\)"):

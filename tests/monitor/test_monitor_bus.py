@@ -29,15 +29,30 @@ with bus.Node("controller", opts) as node:
 
 def test_monitor_shows_rates_alive_and_records(tmp_path: Path):
     ep = f"tcp/127.0.0.1:{free_port()}"
-    pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, ep], stdout=subprocess.PIPE,
-                           text=True)
+    pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, ep], stdout=subprocess.PIPE, text=True)
     try:
         assert pub.stdout is not None and pub.stdout.readline().strip() == "up"
         rec = tmp_path / "rec.jsonl"
         mon = subprocess.run(
-            [sys.executable, "-m", "components.monitor.main", "--connect", ep, "--duration",
-             "3", "--interval", "0.5", "--record", str(rec), "--plots", str(tmp_path / "p")],
-            capture_output=True, text=True, timeout=60)
+            [
+                sys.executable,
+                "-m",
+                "components.monitor.main",
+                "--connect",
+                ep,
+                "--duration",
+                "3",
+                "--interval",
+                "0.5",
+                "--record",
+                str(rec),
+                "--plots",
+                str(tmp_path / "p"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert mon.returncode == 0, mon.stderr
         lines = mon.stdout.splitlines()
         assert any("alive controller" in ln for ln in lines), mon.stdout

@@ -13,8 +13,13 @@ S = 1_000_000_000  # ns per s
 
 def ref(t_s: float) -> tuple[str, dict]:
     # p_d moves along x at 0.1 m/s: p_d(t) = (0.1 t, 0).
-    return "reference", {"t": int(t_s * S), "p_d": [0.1 * t_s, 0.0], "p_d_dot": [0.1, 0.0],
-                         "p_d_ddot": [0.0, 0.0], "trajectory": "line"}
+    return "reference", {
+        "t": int(t_s * S),
+        "p_d": [0.1 * t_s, 0.0],
+        "p_d_dot": [0.1, 0.0],
+        "p_d_ddot": [0.0, 0.0],
+        "trajectory": "line",
+    }
 
 
 def truth(t_s: float, dx: float, dy: float) -> tuple[str, dict]:
@@ -25,12 +30,12 @@ def stream() -> list[tuple[str, dict]]:
     msgs = [ref(t) for t in (0, 10, 20, 30, 40)]
     # Reference span 0..40 s: the second half is 20..40 s.
     msgs += [
-        truth(5, 1.0, 1.0),          # first half: not used
-        truth(20, 0.003, 0.004),     # |e| = 0.005
-        truth(25, 0.0, 0.01),        # p_d interpolated at 25 s = (2.5, 0): |e| = 0.01
-        truth(35, 0.006, -0.008),    # |e| = 0.01
-        truth(40, 0.0, 0.0),         # |e| = 0
-        truth(45, 1.0, 1.0),         # after the last reference: not used
+        truth(5, 1.0, 1.0),  # first half: not used
+        truth(20, 0.003, 0.004),  # |e| = 0.005
+        truth(25, 0.0, 0.01),  # p_d interpolated at 25 s = (2.5, 0): |e| = 0.01
+        truth(35, 0.006, -0.008),  # |e| = 0.01
+        truth(40, 0.0, 0.0),  # |e| = 0
+        truth(45, 1.0, 1.0),  # after the last reference: not used
     ]
     return msgs
 
@@ -58,13 +63,19 @@ def test_without_truth_the_estimate_is_used():
 
 
 def test_no_reference_gives_no_error():
-    assert tracking_error([], [truth(1, 0, 0)[1]]) == {"samples": 0, "e_rms": None,
-                                                       "e_max": None, "tracked_s": 0.0}
+    assert tracking_error([], [truth(1, 0, 0)[1]]) == {
+        "samples": 0,
+        "e_rms": None,
+        "e_max": None,
+        "tracked_s": 0.0,
+    }
 
 
 def test_latency_percentiles_skip_stop_packets():
-    sent = [{"t": 10 * S + k * 1_000_000, "t_capture": 10 * S, "stopped": False}
-            for k in (1, 2, 3, 4, 5)]
+    sent = [
+        {"t": 10 * S + k * 1_000_000, "t_capture": 10 * S, "stopped": False}
+        for k in (1, 2, 3, 4, 5)
+    ]
     sent.append({"t": 20 * S + 100_000_000, "t_capture": 20 * S, "stopped": True})
     sent.append({"t": 30 * S, "t_capture": 0, "stopped": False})  # no capture stamp
     lat = latency_ms(sent)
@@ -82,6 +93,7 @@ def test_frames_from_poses_or_from_the_bridge_status():
     status = {"counters": {"frames": 9, "held": 2, "rejected": 3, "published": 9}}
     assert frames_from_status(status) == {"received": 9, "held": 2, "rejected": 3}
     assert frames_from_status(None) is None
-    s = summarize(poses, law="sta", trajectory="circle", duration=1.0,
-                  frames=frames_from_status(status))
+    s = summarize(
+        poses, law="sta", trajectory="circle", duration=1.0, frames=frames_from_status(status)
+    )
     assert s["frames"] == {"received": 9, "held": 2, "rejected": 3}

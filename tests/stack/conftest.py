@@ -38,8 +38,12 @@ def procs(tmp_path):
 
     def start(name: str, module: str, *args: str) -> subprocess.Popen:
         log = open(tmp_path / f"{name}.log", "w")  # noqa: SIM115 - closed at teardown
-        p = subprocess.Popen([sys.executable, "-m", module, *map(str, args)], cwd=REPO,
-                             stdout=log, stderr=subprocess.STDOUT)
+        p = subprocess.Popen(
+            [sys.executable, "-m", module, *map(str, args)],
+            cwd=REPO,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
         started.append((name, p, log))
         return p
 

@@ -26,8 +26,16 @@ MODULE = "components.vision_bridge.main"
 TAU = 2 * math.pi
 
 
-def _tuio(fseq, u=468.0, v=285.0, angle=TAU - 0.3, session=7, class_id=0, alive=None,
-          source="rtv@127.0.0.1"):
+def _tuio(
+    fseq,
+    u=468.0,
+    v=285.0,
+    angle=TAU - 0.3,
+    session=7,
+    class_id=0,
+    alive=None,
+    source="rtv@127.0.0.1",
+):
     objs = [] if u is None else [wire.TuioObject(session, class_id, u / 640, v / 480, angle)]
     return wire.build_tuio(source, objs, fseq, alive=alive)
 
@@ -45,7 +53,7 @@ def test_m_frame_maps_and_resyncs():
     frame = wire.encode_m_frame(468.0, 285.0, TAU - 0.3, 1)
     pose = logic.on_m_frame(frame, 1)
     assert (pose["x"], pose["y"], pose["theta"]) == pytest.approx((0.5, -0.2, 0.3), abs=1e-5)
-    rotated = frame[5:] + frame[:5]                     # fig. A.6: 'M' at index 9
+    rotated = frame[5:] + frame[:5]  # fig. A.6: 'M' at index 9
     pose = logic.on_m_frame(rotated, 2)
     assert pose["resynced"] and pose["x"] == pytest.approx(0.5, abs=1e-5)
     lost = logic.on_m_frame(wire.encode_m_frame(0.0, 0.0, 0.0, 0), 3)
@@ -68,9 +76,9 @@ def test_theta_is_unwrapped_through_two_pi():
 def test_gate_holds_an_outlier_and_flags_it():
     logic = BridgeLogic(BridgeConfig())
     logic.on_tuio(_tuio(1), 0)
-    jump = logic.on_tuio(_tuio(2, u=468.0 + 90.0), 1)        # 0.3 m jump > 0.1 m threshold
+    jump = logic.on_tuio(_tuio(2, u=468.0 + 90.0), 1)  # 0.3 m jump > 0.1 m threshold
     assert jump["held"] and jump["valid"] and jump["x"] == pytest.approx(0.5, abs=1e-5)
-    ok = logic.on_tuio(_tuio(3, u=468.0 + 3.0), 2)           # 1 cm: accepted
+    ok = logic.on_tuio(_tuio(3, u=468.0 + 3.0), 2)  # 1 cm: accepted
     assert not ok["held"] and ok["x"] == pytest.approx(0.51, abs=1e-5)
 
 
@@ -81,12 +89,12 @@ def test_lost_marker_late_and_duplicate_frames():
     assert not lost["valid"] and lost["held"] and lost["n_fiducials"] == 0
     assert lost["x"] == pytest.approx(0.5, abs=1e-5)
     with pytest.raises(FrameError) as err:
-        logic.on_tuio(_tuio(199), 2)                            # late (TuioClient rule)
+        logic.on_tuio(_tuio(199), 2)  # late (TuioClient rule)
     assert err.value.reason == "late"
     with pytest.raises(FrameError) as err:
-        logic.on_tuio(_tuio(201), 3)                           # frame 201 already published
+        logic.on_tuio(_tuio(201), 3)  # frame 201 already published
     assert err.value.reason == "duplicate"
-    back = logic.on_tuio(_tuio(202, session=8), 4)             # new session id when re-found
+    back = logic.on_tuio(_tuio(202, session=8), 4)  # new session id when re-found
     assert back["valid"] and back["seq"] == 3
     # A restarted tracker (fseq far behind) is accepted, like TuioClient's "> 100" rule.
     assert logic.on_tuio(_tuio(1, session=9), 5)["valid"]
@@ -103,8 +111,16 @@ def test_bad_datagrams_are_rejected_with_reasons():
         logic.on_tuio(_tuio(1)[:-4], 0)
 
 
-@pytest.mark.parametrize("bad", [dict(format="png"), dict(px_per_m=0.0), dict(udp_port=70000),
-                                 dict(gate_max_hold=0), dict(flip_y="yes")])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(format="png"),
+        dict(px_per_m=0.0),
+        dict(udp_port=70000),
+        dict(gate_max_hold=0),
+        dict(flip_y="yes"),
+    ],
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ConfigError):
         BridgeConfig(**bad)
@@ -146,20 +162,19 @@ def test_bridge_process_publishes_poses_from_udp(hub, procs, fmt):
         return not inbox.empty()
 
     assert wait_until(first, 10.0, interval=0.05)
-    time.sleep(0.3)                                           # let the in-flight poses land
+    time.sleep(0.3)  # let the in-flight poses land
     while not inbox.empty():
         inbox.get()
     t0 = time.time_ns()
-    tx.sendto(frame(k + 1, u=471.0), ("127.0.0.1", port))     # 1 cm further in x
+    tx.sendto(frame(k + 1, u=471.0), ("127.0.0.1", port))  # 1 cm further in x
     tx.sendto(b"garbage", ("127.0.0.1", port))
-    tx.sendto(frame(k + 2, count=0), ("127.0.0.1", port))     # marker lost
+    tx.sendto(frame(k + 2, count=0), ("127.0.0.1", port))  # marker lost
     got = _drain(inbox, 2, 5.0)
     t1 = time.time_ns()
     tx.close()
     assert len(got) == 2
     assert got[0]["valid"] and not got[0]["held"]
-    assert (got[0]["x"], got[0]["y"], got[0]["theta"]) == pytest.approx((0.51, -0.2, 0.3),
-                                                                       abs=1e-5)
+    assert (got[0]["x"], got[0]["y"], got[0]["theta"]) == pytest.approx((0.51, -0.2, 0.3), abs=1e-5)
     assert t0 <= got[0]["t_capture"] <= got[0]["t"] <= t1
     assert not got[1]["valid"] and got[1]["held"]
     assert got[1]["x"] == pytest.approx(0.51, abs=1e-5)

@@ -24,9 +24,19 @@ DT_NS = 10_000_000
 
 
 def _est(k, p=(0.75, 0.02), theta=math.pi / 2, stale=False, t0=T0):
-    return dict(seq=k, t_capture=t0 + k * DT_NS, t=t0 + k * DT_NS, a=[p[0], p[1] - 0.1],
-                theta=theta, a_dot=[0.0, 0.0], theta_dot=0.0, p=list(p), p_dot=[0.0, 0.07],
-                method="kf", stale=stale)
+    return dict(
+        seq=k,
+        t_capture=t0 + k * DT_NS,
+        t=t0 + k * DT_NS,
+        a=[p[0], p[1] - 0.1],
+        theta=theta,
+        a_dot=[0.0, 0.0],
+        theta_dot=0.0,
+        p=list(p),
+        p_dot=[0.0, 0.07],
+        method="kf",
+        stale=stale,
+    )
 
 
 def _fresh(config, t_ref, dt, msg):
@@ -47,7 +57,7 @@ def test_reference_time_starts_at_first_estimate():
     assert (cmd["right"], cmd["left"]) == (expected.right, expected.left)
     assert cmd["kind"] == "velocity" and cmd["law"] == "sta" and cmd["e2"] is None
     _, ref = logic.on_estimate(_est(50), 0.5)
-    assert ref["t_ref"] == pytest.approx(0.5)                 # camera time, not arrival time
+    assert ref["t_ref"] == pytest.approx(0.5)  # camera time, not arrival time
     # STA integrator after two steps (k2 = 0.5), eta = -k2 (sgn(e1_0) dt_0 + sgn(e1_1) dt_1):
     # x: e1 = +0.05 twice; y: e1 = +0.02, then 0.02 - 0.7 sin(2 pi 0.5 / 60) = -0.0166 < 0
     assert logic.tracker.law.state["eta"] == pytest.approx((-0.5 * 0.51, -0.5 * 0.01 + 0.25))
@@ -58,11 +68,11 @@ def test_stale_estimate_stops_then_recovery_resets_integrators():
     logic = ControllerLogic(cfg)
     for k in range(100):
         logic.on_estimate(_est(k), k * 0.01)
-    assert logic.on_tick(0.99 + 0.149) is None                # still fresh
+    assert logic.on_tick(0.99 + 0.149) is None  # still fresh
     stop = logic.on_tick(0.99 + 0.151)
     assert stop["stopped"] and (stop["right"], stop["left"]) == (0.0, 0.0)
     assert "no fresh estimate" in stop["reason"] and stop["kind"] == "velocity"
-    assert logic.on_tick(1.16) is None                        # then at 20 Hz
+    assert logic.on_tick(1.16) is None  # then at 20 Hz
     assert logic.on_tick(1.191)["stopped"]
     # Estimates return: tracking resumes where the reference stopped, integrators at 0.
     t_ref_stop = logic.t_ref
@@ -79,7 +89,7 @@ def test_restart_recovery_restarts_the_reference_time():
     logic = ControllerLogic(ControllerConfig(recovery="restart"))
     for k in range(100):
         logic.on_estimate(_est(k), k * 0.01)
-    logic.on_estimate(_est(100, stale=True), 1.0)             # estimator says stale: stop now
+    logic.on_estimate(_est(100, stale=True), 1.0)  # estimator says stale: stop now
     assert not logic.tracking and "stale" in logic.on_tick(1.0)["reason"]
     _, ref = logic.on_estimate(_est(400), 4.0)
     assert ref["t_ref"] == 0.0 and ref["p_d"] == pytest.approx([0.7, 0.0])
@@ -90,8 +100,9 @@ def test_waiting_controller_sends_stops_and_voltage_laws_command_volts():
     stop = logic.on_tick(0.0)
     assert stop["kind"] == "voltage" and stop["stopped"] and "first estimate" in stop["reason"]
     cmd, _ = logic.on_estimate(_est(0), 0.0)
-    assert cmd["kind"] == "voltage" and cmd["e2"] == pytest.approx([0.0, 0.07 - 0.7 * 2 * math.pi
-                                                                    / 60])
+    assert cmd["kind"] == "voltage" and cmd["e2"] == pytest.approx(
+        [0.0, 0.07 - 0.7 * 2 * math.pi / 60]
+    )
 
 
 def test_out_of_order_estimate_is_rejected():
@@ -102,9 +113,17 @@ def test_out_of_order_estimate_is_rejected():
     assert err.value.reason == "order"
 
 
-@pytest.mark.parametrize("bad", [dict(law="pid"), dict(trajectory="spiral"),
-                                 dict(gains={"k9": 1.0}), dict(stale_ms=0),
-                                 dict(recovery="maybe"), dict(trajectory_params={"radius": -1})])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(law="pid"),
+        dict(trajectory="spiral"),
+        dict(gains={"k9": 1.0}),
+        dict(stale_ms=0),
+        dict(recovery="maybe"),
+        dict(trajectory_params={"radius": -1}),
+    ],
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ConfigError):
         ControllerConfig(**bad)
@@ -125,8 +144,23 @@ def _get(inbox, pred, timeout):
 def test_controller_process_stops_on_stale_estimate_and_restarts(hub, procs, tmp_path):
     cfg_file = tmp_path / "controller.toml"
     cfg_file.write_text('[controller]\nlaw = "sta"\n[controller.gains]\nk1 = [1.5, 1.5]\n')
-    procs("controller", MODULE, *hub.args, "--config", cfg_file, "--trajectory", "circle",
-          "--radius", "0.7", "--period", "60", "--stale-ms", "150", "--stop-rate-hz", "20")
+    procs(
+        "controller",
+        MODULE,
+        *hub.args,
+        "--config",
+        cfg_file,
+        "--trajectory",
+        "circle",
+        "--radius",
+        "0.7",
+        "--period",
+        "60",
+        "--stale-ms",
+        "150",
+        "--stop-rate-hz",
+        "20",
+    )
     assert bus.wait_alive(hub, ["controller"], 20.0)
     inbox = hub.inbox(bus.CMD_WHEELS, bus.REFERENCE, maxsize=5000)
     pub = hub.publisher(bus.ESTIMATE)
@@ -142,15 +176,21 @@ def test_controller_process_stops_on_stale_estimate_and_restarts(hub, procs, tmp
         pub.put(_est(k, t0=t0))
         k += 1
 
-    assert wait_until(lambda: (send(), _get(inbox, lambda t, m: t == bus.CMD_WHEELS
-                                            and not m["stopped"], 0.02)[1])[1], 10.0)
+    assert wait_until(
+        lambda: (
+            send(),
+            _get(inbox, lambda t, m: t == bus.CMD_WHEELS and not m["stopped"], 0.02)[1],
+        )[1],
+        10.0,
+    )
     for _ in range(30):
         send()
         time.sleep(0.01)
     t_last = time.monotonic()
     last_seq = k - 1
-    _, last_ref = _get(inbox, lambda t, m: t == bus.REFERENCE and m["t"] == t0 + last_seq * DT_NS,
-                       5.0)
+    _, last_ref = _get(
+        inbox, lambda t, m: t == bus.REFERENCE and m["t"] == t0 + last_seq * DT_NS, 5.0
+    )
     assert last_ref is not None
     t_stop, stop = _get(inbox, lambda t, m: t == bus.CMD_WHEELS and m["stopped"], 3.0)
     assert stop is not None and "no fresh estimate" in stop["reason"]
@@ -166,6 +206,5 @@ def test_controller_process_stops_on_stale_estimate_and_restarts(hub, procs, tmp
     assert cmd is not None and cmd["seq"] == msg["seq"]
     cfg = ControllerConfig(gains={"k1": [1.5, 1.5]})
     expected = _fresh(cfg, last_ref["t_ref"], cfg.first_dt_ms / 1000, msg)
-    assert (cmd["right"], cmd["left"]) == pytest.approx((expected.right, expected.left),
-                                                       rel=1e-12)
+    assert (cmd["right"], cmd["left"]) == pytest.approx((expected.right, expected.left), rel=1e-12)
     assert bus.query_status(hub, "controller")["starts"] == 2

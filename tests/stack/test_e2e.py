@@ -91,45 +91,94 @@ class Recorder:
         return ref[:, 0], np.hypot(px - ref[:, 1], py - ref[:, 2])
 
 
-def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
-              duration: float = DURATION_S) -> dict:
+def run_stack(
+    hub, procs, law: str, camera: str, fps: int, regulation: str, duration: float = DURATION_S
+) -> dict:
     esp_port = free_port(socket.SOCK_DGRAM)
     cam_port = free_port(socket.SOCK_DGRAM)
     rec = Recorder(hub)
     args = hub.args
-    procs("firmware_sim", "firmware_sim.main", *args, "--udp-port", esp_port,
-          "--regulation", regulation, *START)
+    procs(
+        "firmware_sim",
+        "firmware_sim.main",
+        *args,
+        "--udp-port",
+        esp_port,
+        "--regulation",
+        regulation,
+        *START,
+    )
     procs("gateway", "components.gateway.main", *args, "--espino", f"127.0.0.1:{esp_port}")
-    procs("controller", "components.controller.main", *args,
-          "--config", CONFIG / f"controller-sim-{law}.toml", "--law", law,
-          "--trajectory", "circle", "--radius", "0.7", "--period", "60")
-    procs("estimator", "components.estimator.main", *args,
-          "--config", CONFIG / f"estimator-sim-{camera}.toml")
-    procs("vision_bridge", "components.vision_bridge.main", *args, "--udp-port", cam_port,
-          *SCALE)
+    procs(
+        "controller",
+        "components.controller.main",
+        *args,
+        "--config",
+        CONFIG / f"controller-sim-{law}.toml",
+        "--law",
+        law,
+        "--trajectory",
+        "circle",
+        "--radius",
+        "0.7",
+        "--period",
+        "60",
+    )
+    procs(
+        "estimator",
+        "components.estimator.main",
+        *args,
+        "--config",
+        CONFIG / f"estimator-sim-{camera}.toml",
+    )
+    procs("vision_bridge", "components.vision_bridge.main", *args, "--udp-port", cam_port, *SCALE)
     names = ["firmware_sim", "gateway", "controller", "estimator", "vision_bridge"]
     assert bus.wait_alive(hub, names, 30.0), f"not alive: {set(names) - hub.alive()}"
     # The camera last: tracking starts with its first frame.
-    procs("camera_sim", "firmware_sim.camera_main", *args, "--preset", camera, "--fps", fps,
-          "--port", cam_port, *SCALE)
+    procs(
+        "camera_sim",
+        "firmware_sim.camera_main",
+        *args,
+        "--preset",
+        camera,
+        "--fps",
+        fps,
+        "--port",
+        cam_port,
+        *SCALE,
+    )
     assert wait_until(lambda: rec.ref, 30.0), "no reference: the loop did not start"
     t_start = rec.ref[0][0]
     time.sleep(duration)
     with rec.lock:
-        np.savez(procs.logs / "run.npz", truth=np.array(rec.truth, dtype=float),
-                 ref=np.array(rec.ref, dtype=float), t_start=t_start,
-                 cmd=np.array(rec.cmd, dtype=float), wheels=np.array(rec.wheels, dtype=float))
+        np.savez(
+            procs.logs / "run.npz",
+            truth=np.array(rec.truth, dtype=float),
+            ref=np.array(rec.ref, dtype=float),
+            t_start=t_start,
+            cmd=np.array(rec.cmd, dtype=float),
+            wheels=np.array(rec.wheels, dtype=float),
+        )
     _, e = rec.errors(t_start + int(duration / 2 * 1e9))
     lat = np.array(rec.latency, dtype=float) / 1e6
     status = {n: bus.query_status(hub, n) for n in ("vision_bridge", "controller", "gateway")}
     out = {
-        "law": law, "camera": camera, "fps": fps, "duration": duration, "samples": int(e.size),
+        "law": law,
+        "camera": camera,
+        "fps": fps,
+        "duration": duration,
+        "samples": int(e.size),
         "e_max": float(e.max()) if e.size else float("inf"),
         "e_rms": float(np.sqrt(np.mean(e**2))) if e.size else float("inf"),
-        "latency_ms": {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
-                       "max": float(lat.max())},
-        "frames": {k: status["vision_bridge"]["counters"].get(k, 0)
-                   for k in ("received", "held", "rejected", "lost")},
+        "latency_ms": {
+            "p50": float(np.percentile(lat, 50)),
+            "p99": float(np.percentile(lat, 99)),
+            "max": float(lat.max()),
+        },
+        "frames": {
+            k: status["vision_bridge"]["counters"].get(k, 0)
+            for k in ("received", "held", "rejected", "lost")
+        },
         "controller_starts": status["controller"]["starts"],
         "gateway_stops": rec.stops,
     }
@@ -140,8 +189,10 @@ def run_stack(hub, procs, law: str, camera: str, fps: int, regulation: str,
     for a in range(0, int(duration), 3):
         m = (t_all >= a) & (t_all < a + 3)
         if m.any():
-            print(f"  {a:3d}-{a + 3:3d} s: e_max {e_all[m].max() * 1e3:8.2f} mm, "
-                  f"e_mean {e_all[m].mean() * 1e3:7.2f} mm")
+            print(
+                f"  {a:3d}-{a + 3:3d} s: e_max {e_all[m].max() * 1e3:8.2f} mm, "
+                f"e_mean {e_all[m].mean() * 1e3:7.2f} mm"
+            )
     return out
 
 
@@ -153,7 +204,7 @@ def test_sta_circle_realistic_camera_within_20_mm(hub, procs, tmp_path):
     out = run_stack(hub, procs, "sta", "realistic", 30, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
-    assert out["e_max"] < 0.020, out                          # measured 7-8 mm
+    assert out["e_max"] < 0.020, out  # measured 7-8 mm
     assert out["controller_starts"] >= 1
 
 
@@ -161,11 +212,11 @@ def test_sta_circle_ideal_camera_200_hz_within_2_mm(hub, procs, tmp_path):
     out = run_stack(hub, procs, "sta", "ideal", 200, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 200
-    assert out["e_max"] < 0.002, out                          # measured 1.0-1.8 mm
+    assert out["e_max"] < 0.002, out  # measured 1.0-1.8 mm
 
 
 def test_cta_circle_voltages_kalman_within_15_mm(hub, procs, tmp_path):
     out = run_stack(hub, procs, "cta", "realistic", 30, "off")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
-    assert out["e_max"] < 0.012, out                          # measured 7.4-7.7 mm
+    assert out["e_max"] < 0.012, out  # measured 7.4-7.7 mm

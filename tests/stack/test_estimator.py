@@ -24,8 +24,17 @@ DT_NS = 10_000_000  # 100 Hz camera
 
 
 def _pose(k, x, y, theta, valid=True, held=False, t0=1_000_000_000):
-    return dict(seq=k, t_capture=t0 + k * DT_NS, t=t0 + k * DT_NS, x=x, y=y, theta=theta,
-                n_fiducials=1 if valid else 0, valid=valid, held=held)
+    return dict(
+        seq=k,
+        t_capture=t0 + k * DT_NS,
+        t=t0 + k * DT_NS,
+        x=x,
+        y=y,
+        theta=theta,
+        n_fiducials=1 if valid else 0,
+        valid=valid,
+        held=held,
+    )
 
 
 def _run(logic, n, vx=0.1, theta0=math.pi / 2, wz=0.0, start=0):
@@ -39,7 +48,7 @@ def _run(logic, n, vx=0.1, theta0=math.pi / 2, wz=0.0, start=0):
 @pytest.mark.parametrize("method", ["kf", "levant"])
 def test_estimate_gives_p_and_p_dot_of_eq_3_1_3_2(method):
     logic = EstimatorLogic(EstimatorConfig(method=method))
-    body = _run(logic, 300)                                   # 3 s at 100 Hz
+    body = _run(logic, 300)  # 3 s at 100 Hz
     t = 299 * DT_NS / 1e9
     a = (0.2 + 0.1 * t, -0.1)
     assert body["a"] == pytest.approx(a, abs=1e-3)
@@ -54,15 +63,16 @@ def test_rotation_enters_p_dot():
     theta = math.pi / 2 + 0.5 * 2.99
     assert body["theta_dot"] == pytest.approx(0.5, abs=5e-3)
     # eq. 3.2 at theta: p' = h theta' (-sin, cos)
-    assert body["p_dot"] == pytest.approx((-0.05 * math.sin(theta), 0.05 * math.cos(theta)),
-                                          abs=2e-3)
+    assert body["p_dot"] == pytest.approx(
+        (-0.05 * math.sin(theta), 0.05 * math.cos(theta)), abs=2e-3
+    )
 
 
 def test_coasts_then_flags_stale_then_restarts():
     logic = EstimatorLogic(EstimatorConfig(coast_ms=200))
     _run(logic, 100)
     events = []
-    for k in range(100, 130):                                 # 300 ms without the marker
+    for k in range(100, 130):  # 300 ms without the marker
         body, event = logic.on_pose(_pose(k, 0.0, 0.0, 0.0, valid=False, held=True))
         events.append((event, body["stale"]))
     # 100 ms per 10 frames: frames up to 200 ms after the last measurement (k = 99) coast.
@@ -71,7 +81,7 @@ def test_coasts_then_flags_stale_then_restarts():
     # Coasting predicted along the motion: a_x kept growing at 0.1 m/s.
     body, event = logic.on_pose(_pose(130, 0.5, 0.5, 0.0))
     assert event == "restarted" and not body["stale"]
-    assert body["a"] == pytest.approx((0.5, 0.5))             # restarted from the measurement
+    assert body["a"] == pytest.approx((0.5, 0.5))  # restarted from the measurement
     assert body["a_dot"] == pytest.approx((0.0, 0.0))
 
 
@@ -88,8 +98,9 @@ def test_nothing_before_the_first_fix():
     assert logic.on_pose(_pose(1, 0.0, 0.0, 0.0, valid=False)) == (None, "no_fix")
 
 
-@pytest.mark.parametrize("bad", [dict(method="ukf"), dict(h=0.0), dict(coast_ms=-1.0),
-                                 dict(r_xy=0.0)])
+@pytest.mark.parametrize(
+    "bad", [dict(method="ukf"), dict(h=0.0), dict(coast_ms=-1.0), dict(r_xy=0.0)]
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ConfigError):
         EstimatorConfig(**bad)
@@ -126,7 +137,7 @@ def test_estimator_process_publishes_p_and_p_dot(hub, procs):
             break
     assert last is not None and last["seq"] == k - 1
     t = (k - 1) * DT_NS / 1e9
-    assert last["t_capture"] == t0 + (k - 1) * DT_NS          # carried unchanged
+    assert last["t_capture"] == t0 + (k - 1) * DT_NS  # carried unchanged
     assert last["p"] == pytest.approx((0.2 + 0.1 * t, 0.0), abs=2e-3)
     assert last["p_dot"] == pytest.approx((0.1, 0.0), abs=1e-2)
     status = bus.query_status(hub, "estimator")

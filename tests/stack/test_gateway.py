@@ -27,8 +27,17 @@ MODULE = "components.gateway.main"
 
 
 def _cmd(seq, right, left, kind="velocity", **over):
-    msg = dict(seq=seq, t_capture=time.time_ns(), t=time.time_ns(), kind=kind, right=right,
-               left=left, law="sta", e1=[0.0, 0.0], e2=None)
+    msg = dict(
+        seq=seq,
+        t_capture=time.time_ns(),
+        t=time.time_ns(),
+        kind=kind,
+        right=right,
+        left=left,
+        law="sta",
+        e1=[0.0, 0.0],
+        e2=None,
+    )
     msg.update(over)
     return msg
 
@@ -56,33 +65,45 @@ def test_logic_maps_commands_by_eq_a1(command, expected):
 
 def test_logic_watchdog_schedule():
     logic = GatewayLogic(GatewayConfig(watchdog_ms=200, stop_rate_hz=10))
-    assert logic.on_tick(0.0).stopped                        # nothing yet: stop at once
-    assert logic.on_tick(0.05) is None                       # then at 10 Hz
+    assert logic.on_tick(0.0).stopped  # nothing yet: stop at once
+    assert logic.on_tick(0.05) is None  # then at 10 Hz
     assert logic.on_tick(0.101) is not None
     logic.on_command(_cmd(1, 1.0, 1.0), time.time_ns(), 1.0)
-    assert logic.on_tick(1.199) is None                      # fresh for 200 ms
+    assert logic.on_tick(1.199) is None  # fresh for 200 ms
     assert logic.next_deadline(1.1) == pytest.approx(1.2)
-    stop = logic.on_tick(1.201)                              # stale: stop at once
+    stop = logic.on_tick(1.201)  # stale: stop at once
     assert (stop.right, stop.left, stop.stopped, stop.t_capture) == (128, 128, True, 0)
     assert logic.on_tick(1.25) is None
     assert logic.on_tick(1.302) is not None
 
 
-@pytest.mark.parametrize(("over", "reason"), [
-    (dict(right=float("nan")), "nan"), (dict(left=float("inf")), "nan"),
-    (dict(kind="torque"), "kind"), (dict(right="1"), "type"),
-    (dict(t=time.time_ns() - 5 * 10**9), "stale"),
-])
+@pytest.mark.parametrize(
+    ("over", "reason"),
+    [
+        (dict(right=float("nan")), "nan"),
+        (dict(left=float("inf")), "nan"),
+        (dict(kind="torque"), "kind"),
+        (dict(right="1"), "type"),
+        (dict(t=time.time_ns() - 5 * 10**9), "stale"),
+    ],
+)
 def test_logic_rejects_bad_commands(over, reason):
     logic = GatewayLogic(GatewayConfig())
     with pytest.raises(CommandError) as err:
         logic.on_command({**_cmd(1, 1.0, 1.0), **over}, time.time_ns(), 0.0)
     assert err.value.reason == reason
-    assert logic.stale                                       # a bad command is not fresh
+    assert logic.stale  # a bad command is not fresh
 
 
-@pytest.mark.parametrize("bad", [dict(watchdog_ms=0), dict(espino="localhost:99999"),
-                                 dict(w_sat_rpm=300.0), dict(stop_rate_hz=float("nan"))])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(watchdog_ms=0),
+        dict(espino="localhost:99999"),
+        dict(w_sat_rpm=300.0),
+        dict(stop_rate_hz=float("nan")),
+    ],
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ConfigError):
         GatewayConfig(**bad)
@@ -105,8 +126,17 @@ def _wait_sent(inbox, seq, timeout=5.0):
 
 
 def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):
-    p = procs("gateway", MODULE, *hub.args, "--espino", f"127.0.0.1:{udp_sink.port}",
-              "--watchdog-ms", "200", "--stop-rate-hz", "10")
+    p = procs(
+        "gateway",
+        MODULE,
+        *hub.args,
+        "--espino",
+        f"127.0.0.1:{udp_sink.port}",
+        "--watchdog-ms",
+        "200",
+        "--stop-rate-hz",
+        "10",
+    )
     assert bus.wait_alive(hub, ["gateway"], 20.0), "gateway did not come up"
     # Before any command the gateway holds the wheels with stop packets.
     assert wait_until(lambda: udp_sink.snapshot(), 5.0)
@@ -121,16 +151,18 @@ def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):
         msg = _wait_sent(sent, i)
         assert msg is not None, f"no gateway/sent for seq {i}"
         assert (msg["bytes"], msg["saturated"]) == ([b1, b2], sat)
-        assert wait_until(lambda b=bytes((b1, b2)): any(d == b for _, d in udp_sink.snapshot()),
-                          2.0)
+        assert wait_until(
+            lambda b=bytes((b1, b2)): any(d == b for _, d in udp_sink.snapshot()), 2.0
+        )
     # Every datagram is exactly two bytes.
     assert {len(d) for _, d in udp_sink.snapshot()} == {2}
 
     # Commands cease: the first stop arrives within the watchdog time (+ scheduling slack).
     last = CASES[-1][1][:2]
     t_last = max(t for t, d in udp_sink.snapshot() if d == bytes(last))
-    assert wait_until(lambda: any(t > t_last and d == b"\x80\x80"
-                                  for t, d in udp_sink.snapshot()), 2.0)
+    assert wait_until(
+        lambda: any(t > t_last and d == b"\x80\x80" for t, d in udp_sink.snapshot()), 2.0
+    )
     t_stop = min(t for t, d in udp_sink.snapshot() if t > t_last and d == b"\x80\x80")
     assert 0.15 <= t_stop - t_last <= 0.45, t_stop - t_last
     # ... and keeps coming at about 10 Hz while stale.
@@ -143,12 +175,16 @@ def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):
     before = len(udp_sink.snapshot())
     raw.put(msgpack.packb(_cmd(90, float("nan"), 1.0)))
     raw.put(msgpack.packb(_cmd(91, 1.0, 1.0, kind="torque")))
-    pub.put(_cmd(92, 1.0, 1.0, t=time.time_ns() - 10**10))   # stamped 10 s ago
-    assert wait_until(lambda: (bus.query_status(hub, "gateway") or {}).get("counters", {})
-                      .get("rejected", 0) >= 3, 5.0)
+    pub.put(_cmd(92, 1.0, 1.0, t=time.time_ns() - 10**10))  # stamped 10 s ago
+    assert wait_until(
+        lambda: (
+            (bus.query_status(hub, "gateway") or {}).get("counters", {}).get("rejected", 0) >= 3
+        ),
+        5.0,
+    )
     counters = bus.query_status(hub, "gateway")["counters"]
     assert counters["rejected.nan"] == 1
-    assert counters["rejected.range"] == 1                    # kind outside the schema
+    assert counters["rejected.range"] == 1  # kind outside the schema
     assert counters["rejected.stale"] == 1
     assert all(d == b"\x80\x80" for _, d in udp_sink.snapshot()[before:])
 
@@ -158,6 +194,7 @@ def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):
     t_term = time.monotonic()
     p.send_signal(signal.SIGTERM)
     assert p.wait(timeout=10) == 0
-    assert wait_until(lambda: any(t > t_term and d == b"\x80\x80"
-                                  for t, d in udp_sink.snapshot()), 2.0)
+    assert wait_until(
+        lambda: any(t > t_term and d == b"\x80\x80" for t, d in udp_sink.snapshot()), 2.0
+    )
     assert udp_sink.snapshot()[-1][1] == b"\x80\x80"
