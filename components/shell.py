@@ -9,15 +9,21 @@ line override the file; the defaults live in each component's frozen dataclass.
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import dataclasses
 import logging
 import math
 import signal
 import sys
 import threading
 import tomllib
+from collections.abc import Callable, Sequence
 from dataclasses import fields
 from numbers import Real
 from typing import Any
+
+from components import bus
 
 
 class ConfigError(ValueError):
@@ -139,3 +145,43 @@ def setup_logging(level: str) -> None:
         stream=sys.stderr,
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
     )
+
+
+def shell_main(
+    prog: str,
+    component: str,
+    argv: Sequence[str] | None,
+    parse_args: Callable[[Sequence[str] | None], argparse.Namespace],
+    make_config: Callable[[argparse.Namespace], Any],
+    run: Callable[..., int],
+    prepare: Callable[[Any, contextlib.ExitStack], dict[str, Any]] | None = None,
+) -> int:
+    """The ``main`` every shell shares: flags -> config -> bus node -> ``run``.
+
+    A bad flag, config value or bus option prints one line naming it and returns 2, before
+    anything opens; ``prepare(config, stack)`` opens what ``run`` needs besides the bus (a
+    socket, an address; closed by ``stack``) and returns it as keyword arguments of ``run``:
+    a :class:`ConfigError` there is also 2, an ``OSError`` 1. SIGTERM and SIGINT stop ``run``
+    through its ``stop`` event; a bus that cannot open returns 1.
+    """
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    with contextlib.ExitStack() as stack:
+        try:
+            config = make_config(args)
+            options = bus.BusOptions.from_args(args)
+            extra = prepare(config, stack) if prepare else {}
+        except (ConfigError, bus.BusError) as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 1
+        stop = threading.Event()
+        install_stop_handlers(stop)
+        try:
+            with bus.Node(component, options, dataclasses.asdict(config)) as node:
+                return run(node, config, stop, **extra)
+        except bus.BusError as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 1

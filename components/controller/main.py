@@ -11,7 +11,6 @@ estimates return it resets the law's integrators and tracks again (``--recovery`
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import queue
 import sys
@@ -25,13 +24,7 @@ from components.controller.config import RECOVERY, ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.shell import (
-    ConfigError,
-    build,
-    install_stop_handlers,
-    load_table,
-    setup_logging,
-)
+from components.shell import ConfigError, build, load_table, shell_main
 
 log = logging.getLogger("ddr.controller")
 
@@ -223,22 +216,7 @@ def run(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    try:
-        config = make_config(args)
-        options = bus.BusOptions.from_args(args)
-    except (ConfigError, bus.BusError) as exc:
-        print(f"ddr-controller: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    install_stop_handlers(stop)
-    try:
-        with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
-            return run(node, config, stop)
-    except bus.BusError as exc:
-        print(f"ddr-controller: {exc}", file=sys.stderr)
-        return 1
+    return shell_main("ddr-controller", COMPONENT, argv, parse_args, make_config, run)
 
 
 if __name__ == "__main__":

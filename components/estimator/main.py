@@ -10,7 +10,6 @@ held frames it coasts (predicts only) for ``--coast-ms``; after that its estimat
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import queue
 import sys
@@ -21,13 +20,7 @@ from components import bus
 from components.clock import WallClock
 from components.estimator.config import METHODS, EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
-from components.shell import (
-    ConfigError,
-    build,
-    install_stop_handlers,
-    load_table,
-    setup_logging,
-)
+from components.shell import build, load_table, shell_main
 
 log = logging.getLogger("ddr.estimator")
 
@@ -98,22 +91,7 @@ def run(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    try:
-        config = make_config(args)
-        options = bus.BusOptions.from_args(args)
-    except (ConfigError, bus.BusError) as exc:
-        print(f"ddr-estimator: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    install_stop_handlers(stop)
-    try:
-        with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
-            return run(node, config, stop)
-    except bus.BusError as exc:
-        print(f"ddr-estimator: {exc}", file=sys.stderr)
-        return 1
+    return shell_main("ddr-estimator", COMPONENT, argv, parse_args, make_config, run)
 
 
 if __name__ == "__main__":

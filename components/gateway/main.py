@@ -11,7 +11,6 @@ on shutdown. Every packet sent is published on ``gateway/sent``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import queue
 import socket
@@ -24,13 +23,7 @@ from components.clock import WallClock
 from components.core import wire
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
-from components.shell import (
-    ConfigError,
-    build,
-    install_stop_handlers,
-    load_table,
-    setup_logging,
-)
+from components.shell import ConfigError, build, load_table, shell_main
 
 log = logging.getLogger("ddr.gateway")
 
@@ -171,23 +164,15 @@ def run(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    try:
-        config = make_config(args)
-        options = bus.BusOptions.from_args(args)
-        addr = resolve_espino(config)
-    except (ConfigError, bus.BusError) as exc:
-        print(f"ddr-gateway: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    install_stop_handlers(stop)
-    try:
-        with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
-            return run(node, config, stop, addr=addr)
-    except bus.BusError as exc:
-        print(f"ddr-gateway: {exc}", file=sys.stderr)
-        return 1
+    return shell_main(
+        "ddr-gateway",
+        COMPONENT,
+        argv,
+        parse_args,
+        make_config,
+        run,
+        prepare=lambda config, _stack: {"addr": resolve_espino(config)},
+    )
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ marker is lost. ``t_capture`` is the time the datagram was received (ns).
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import contextlib
 import logging
 import socket
 import sys
@@ -19,13 +19,7 @@ from collections.abc import Sequence
 
 from components import bus
 from components.clock import WallClock
-from components.shell import (
-    ConfigError,
-    build,
-    install_stop_handlers,
-    load_table,
-    setup_logging,
-)
+from components.shell import build, load_table, shell_main
 from components.vision_bridge.config import FORMATS, BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 
@@ -131,33 +125,17 @@ def run(
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
+def _prepare(config: BridgeConfig, stack: contextlib.ExitStack) -> dict:
     try:
-        config = make_config(args)
-        options = bus.BusOptions.from_args(args)
-    except (ConfigError, bus.BusError) as exc:
-        print(f"ddr-vision-bridge: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    install_stop_handlers(stop)
-    try:
-        sock = open_socket(config)
+        return {"sock": stack.enter_context(open_socket(config))}
     except OSError as exc:
-        print(
-            f"ddr-vision-bridge: cannot listen on udp {config.udp_host}:{config.port}: {exc}",
-            file=sys.stderr,
-        )
-        return 1
-    try:
-        with bus.Node(COMPONENT, options, dataclasses.asdict(config)) as node:
-            return run(node, config, stop, sock=sock)
-    except bus.BusError as exc:
-        print(f"ddr-vision-bridge: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        sock.close()
+        raise OSError(f"cannot listen on udp {config.udp_host}:{config.port}: {exc}") from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return shell_main(
+        "ddr-vision-bridge", COMPONENT, argv, parse_args, make_config, run, prepare=_prepare
+    )
 
 
 if __name__ == "__main__":
