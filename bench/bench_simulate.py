@@ -6,8 +6,13 @@ model, same Simpson step, same law objects through their array ``update``; refer
 disturbance precomputed as arrays for both), in the same process. The numpy loop is timed
 over the first ``--baseline-seconds`` of simulated time (default 6 s) and extrapolated to
 60 s unless ``--full`` is given; both loops must agree on the errors over that stretch.
-Times are CPU seconds. Then the default ``precision`` experiment is timed end to end, wall
-clock (``--skip-precision`` leaves it out).
+Times are CPU seconds. Then the batched simulator (``simulate_batch``: N scenarios of one
+law in one numpy loop, here with per-scenario gains, initial poses and disturbance phases)
+is timed for N = 1, 64, 512 over the first ``--batch-seconds`` (default 2 s) and its
+throughput in scenario-steps per second is given as a ratio to the numpy loop and to the
+scalar fast loop of the table above (``--batch-sizes``, ``--skip-batch``). Then the
+default ``precision`` experiment is timed end to end, wall clock (``--skip-precision``
+leaves it out).
 
 Run: ``.venv/bin/python bench/bench_simulate.py``.
 """
@@ -29,7 +34,9 @@ from components.core.laws import LAW_NAMES, make_law
 from components.core.simulate import (
     DEFAULT_ACCEL_DISTURBANCE,
     DEFAULT_VELOCITY_DISTURBANCE,
+    Disturbance,
     simulate,
+    simulate_batch,
 )
 from components.core.tracking import MotorParams
 from components.core.trajectories import make_trajectory
@@ -95,12 +102,34 @@ def numpy_loop(law, traj, tau, duration, params=None, motor=None):
     return e1s
 
 
+def batch_sweep(name, size):
+    """N scenarios for the batch benchmark: gains L, initial pose and disturbance phases vary."""
+    q = np.linspace(0.0, 1.0, size)
+    laws = [make_law(name, L=1.0 + 0.5 * v) for v in q]
+    initial = np.stack([-0.7 + 0.2 * q, 0.7 - 0.2 * q, 0.5 * q])
+    base = (
+        DEFAULT_ACCEL_DISTURBANCE if laws[0].relative_degree == 2 else DEFAULT_VELOCITY_DISTURBANCE
+    )
+    dists = [
+        Disturbance(
+            right=tuple((a, w, phi + 2.0 * v) for a, w, phi in base.right),
+            left=tuple((a, w, phi - 1.0 * v) for a, w, phi in base.left),
+            offset=base.offset,
+        )
+        for v in q
+    ]
+    return laws, initial, dists
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--laws", default=",".join(LAW_NAMES))
     parser.add_argument("--baseline-seconds", type=float, default=6.0)
     parser.add_argument("--full", action="store_true", help="run the numpy loop for 60 s too")
     parser.add_argument("--skip-precision", action="store_true")
+    parser.add_argument("--skip-batch", action="store_true")
+    parser.add_argument("--batch-sizes", default="1,64,512")
+    parser.add_argument("--batch-seconds", type=float, default=2.0)
     args = parser.parse_args(argv)
     traj = make_trajectory("circle")
     base_s = DURATION if args.full else args.baseline_seconds
@@ -110,7 +139,7 @@ def main(argv=None) -> int:
     )
     print("times are CPU seconds of this process (robust to other load on the machine)")
     print(f"{'law':<5}{'fast [s]':>10}{'numpy [s]':>11}{'ratio':>8}{'max|de1|':>11}")
-    ratios = []
+    ratios, rates = [], {}
     for name in args.laws.split(","):
         t0 = time.process_time()
         res = simulate(make_law(name), traj, TAU, DURATION, initial=INITIAL, record_every=1)
@@ -120,11 +149,42 @@ def main(argv=None) -> int:
         slow = (time.process_time() - t0) * DURATION / base_s
         diff = float(np.max(np.abs(e1 - res.e1[:, : e1.shape[1]])))
         ratios.append(slow / fast)
+        rates[name] = (round(DURATION / TAU) / fast, e1.shape[1] / (slow * base_s / DURATION))
         print(f"{name:<5}{fast:>10.2f}{slow:>11.1f}{slow / fast:>8.1f}{diff:>11.1e}", flush=True)
     print(
         f"ratio: min {min(ratios):.1f}x, geometric mean "
         f"{math.exp(sum(map(math.log, ratios)) / len(ratios)):.1f}x (goal >= 20x)"
     )
+    if not args.skip_batch:
+        sizes = [int(v) for v in args.batch_sizes.split(",")]
+        steps = round(args.batch_seconds / TAU)
+        print(
+            f"batched simulate_batch over {args.batch_seconds:g} s ({steps} steps), per-scenario "
+            "gains/initial pose/disturbance phases; throughput in scenario-steps/s (CPU), "
+            "ratio to the numpy loop and to the scalar fast loop above"
+        )
+        print(f"{'law':<5}{'N':>5}{'time [s]':>10}{'steps/s':>11}{'x numpy':>9}{'x fast':>8}")
+        for name in args.laws.split(","):
+            fast_rate, numpy_rate = rates[name]
+            for size in sizes:
+                laws, initial, dists = batch_sweep(name, size)
+                t0 = time.process_time()
+                simulate_batch(
+                    laws,
+                    traj,
+                    TAU,
+                    args.batch_seconds,
+                    initial=initial,
+                    disturbance=dists,
+                    record_every=steps,
+                )
+                dt = time.process_time() - t0
+                rate = steps * size / dt
+                print(
+                    f"{name:<5}{size:>5}{dt:>10.2f}{rate:>11.3g}{rate / numpy_rate:>9.1f}"
+                    f"{rate / fast_rate:>8.2f}",
+                    flush=True,
+                )
     if not args.skip_precision:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "p.json"

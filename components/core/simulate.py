@@ -14,12 +14,17 @@ the precision. The controller sees exact p, p', theta, theta' at each sample and
 same law object as :class:`TrackingController`; its transforms (eq. 3.15, 4.16-4.17) are
 inlined here for speed and tested to agree with ``velocity_transform``/``voltage_transform``.
 
-The loop runs on plain Python floats (one scenario); :func:`run_many` spreads scenarios
-over worker processes.
+:func:`simulate` runs one scenario on plain Python floats. :func:`simulate_batch` runs N
+scenarios of one law (per-scenario gains, initial pose, disturbance; shared trajectory, tau,
+duration) in one numpy loop over arrays (N,) per channel, with the same law object (its
+``_step`` broadcasts) and the same plant operations; it is tested to agree with
+:func:`simulate` scenario by scenario. (``components.experiment.runs.run_cases`` spreads
+single runs over worker processes.)
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,10 +39,12 @@ from components.core.trajectories import Trajectory
 __all__ = [
     "DEFAULT_ACCEL_DISTURBANCE",
     "DEFAULT_VELOCITY_DISTURBANCE",
+    "BatchResult",
     "Disturbance",
     "SimResult",
     "SimulationError",
     "simulate",
+    "simulate_batch",
     "thesis_initial",
 ]
 
@@ -362,3 +369,354 @@ def _pack(rec, e1, e2, every):
     out["e1_full"] = np.array(e1)
     out["e2_full"] = None if e2 is None else np.array(e2)
     return out
+
+
+# ---------------------------------------------------------------- batch of scenarios
+
+
+@dataclass
+class BatchResult:
+    """Sampled trajectories of N scenarios run together (one law class, one tau).
+
+    ``t`` (m,) and ``p_d`` (2, m) are shared; p, a, e1, e2 (None for relative degree 1),
+    control, wheel_speed, nu have shape (2, N, m); theta, theta_dot (N, m). ``e1_max_half``
+    and ``e2_max_half`` (N,) are the largest |e| over both channels in the second half of the
+    run, from every sample (as ``SimResult.info``). :meth:`scenario` gives scenario i as a
+    :class:`SimResult`.
+    """
+
+    law: str
+    kind: str
+    tau: float
+    t: np.ndarray
+    p: np.ndarray
+    a: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    p_d: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray | None
+    control: np.ndarray
+    wheel_speed: np.ndarray
+    nu: np.ndarray
+    e1_max_half: np.ndarray
+    e2_max_half: np.ndarray | None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def size(self) -> int:
+        """Number of scenarios N."""
+        return self.theta.shape[0]
+
+    def scenario(self, i: int) -> SimResult:
+        """Scenario i alone, in the form :func:`simulate` returns."""
+        info = dict(self.info)
+        info["e1_max_half"] = float(self.e1_max_half[i])
+        info["e2_max_half"] = None if self.e2_max_half is None else float(self.e2_max_half[i])
+        info["disturbance"] = self.info["disturbance"][i]
+        return SimResult(
+            law=self.law,
+            kind=self.kind,
+            tau=self.tau,
+            t=self.t,
+            p=self.p[:, i],
+            a=self.a[:, i],
+            theta=self.theta[i],
+            theta_dot=self.theta_dot[i],
+            p_d=self.p_d,
+            e1=self.e1[:, i],
+            e2=None if self.e2 is None else self.e2[:, i],
+            control=self.control[:, i],
+            wheel_speed=self.wheel_speed[:, i],
+            nu=self.nu[:, i],
+            info=info,
+        )
+
+
+def _batched_law(law) -> Law:
+    """One law object for N scenarios: a Law (shared gains) or N laws of one class.
+
+    N laws give a copy of the first whose per-sample gains are arrays (N,); the law code
+    itself (``_step``) is unchanged, it broadcasts over the scenarios.
+    """
+    if isinstance(law, Law):
+        return law
+    laws = list(law)
+    if not laws or not all(isinstance(x, Law) for x in laws):
+        raise SimulationError(f"law must be a Law or a non-empty sequence of Laws, got {law!r}")
+    if len({type(x) for x in laws}) != 1:
+        raise SimulationError("a batch runs one law class; got " + ", ".join(x.name for x in laws))
+    out = copy.copy(laws[0])
+    out._k = tuple(np.array(ks) for ks in zip(*(x._k for x in laws), strict=True))
+    return out
+
+
+def _batch_disturbance(disturbance, n: int, default: Disturbance):
+    """(list of N Disturbance, padded term arrays) for a shared or per-scenario disturbance."""
+    if disturbance is None or isinstance(disturbance, Disturbance):
+        dists = [default if disturbance is None else disturbance]
+    else:
+        dists = list(disturbance)
+        if len(dists) != n or not all(isinstance(d, Disturbance) for d in dists):
+            raise SimulationError(f"disturbance must be a Disturbance or {n} of them")
+    wheels = []
+    for m in (0, 1):
+        terms = [(d.right, d.left)[m] for d in dists]
+        nt = max((len(tt) for tt in terms), default=0)
+        # pad with zero-amplitude terms (w = 1) after each scenario's own terms
+        arr = np.zeros((3, nt, len(dists)))
+        arr[1] = 1.0
+        for j, tt in enumerate(terms):
+            for i, term in enumerate(tt):
+                arr[:, i, j] = term
+        off = np.array([d.offset[m] for d in dists], dtype=float)
+        wheels.append((off, arr))
+    return dists, wheels
+
+
+def _chunk_parts(wheel, t: np.ndarray, s: float):
+    """``Disturbance._parts`` for all scenarios at once: arrays (len(t), N or 1).
+
+    Same operations in the same order as the scalar path (bit-for-bit the same values).
+    """
+    off, (amp, om, ph) = wheel
+    tt = t[:, None]
+    val = np.broadcast_to(off, (len(t), len(off))).copy()
+    i1 = val * s
+    i2 = val * s * s / 2.0
+    for a, w, phi in zip(amp, om, ph, strict=True):
+        x0, x1 = w * tt + phi, w * (tt + s) + phi
+        sx0, sx1 = np.sin(x0), np.sin(x1)
+        cx0, cx1 = np.cos(x0), np.cos(x1)
+        val += a * sx1
+        aw = a / w
+        i1 += aw * (cx0 - cx1)
+        i2 += aw * (s * cx0 - (sx1 - sx0) / w)
+    return val, i1, i2
+
+
+def simulate_batch(
+    law,
+    trajectory: Trajectory,
+    tau: float,
+    duration: float,
+    *,
+    robot: RobotParams | None = None,
+    motor: MotorParams | None = None,
+    initial=(-0.7, 0.7, 0.0),
+    disturbance=None,
+    size: int | None = None,
+    record_every: int = 1,
+    chunk: int = 1024,
+) -> BatchResult:
+    """Run N closed loops of one law together, vectorised over the scenarios.
+
+    Same model, same law code and same plant integration (closed form + Simpson) as
+    :func:`simulate`; scenario i of the result equals ``simulate`` of scenario i up to
+    rounding (numpy's sin/cos/pow against ``math``'s). Shared: trajectory, tau, duration,
+    robot, motor. Per scenario:
+
+    law : Law or sequence of N Laws of one class
+        N laws give per-scenario gains (the law object is copied, the given ones untouched).
+    initial : (3,) or (3, N)
+        Initial (x, y, theta) of point p.
+    disturbance : Disturbance or sequence of N Disturbances, optional
+        Defaults as in :func:`simulate`.
+    size : int, optional
+        N when nothing above says it (all shared).
+    chunk : int
+        Samples per block of precomputed disturbance integrals (memory ~ 20 chunk N floats).
+    """
+    if not (tau > 0 and math.isfinite(tau)) or not (duration > 0 and math.isfinite(duration)):
+        raise SimulationError(f"tau and duration must be > 0, got {tau!r}, {duration!r}")
+    if not isinstance(record_every, int) or record_every < 1:
+        raise SimulationError(f"record_every must be an int >= 1, got {record_every!r}")
+    if not isinstance(chunk, int) or chunk < 1:
+        raise SimulationError(f"chunk must be an int >= 1, got {chunk!r}")
+    blaw = _batched_law(law)
+    init = np.asarray(initial, dtype=float)
+    if init.shape[:1] != (3,) or init.ndim > 2 or not np.all(np.isfinite(init)):
+        raise SimulationError(f"initial must have shape (3,) or (3, N), got {init.shape}")
+    sizes = {len(blaw._k[0])} if isinstance(blaw._k[0], np.ndarray) else set()
+    if init.ndim == 2:
+        sizes.add(init.shape[1])
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        sizes.add(len(disturbance))
+    if size is not None:
+        sizes.add(size)
+    if len(sizes) > 1:
+        raise SimulationError(f"scenario counts disagree: {sorted(sizes)}")
+    nsc = sizes.pop() if sizes else 1
+    if nsc < 1:
+        raise SimulationError("a batch needs at least one scenario")
+    init = np.broadcast_to(init.reshape(3, -1), (3, nsc))
+    robot = RobotParams() if robot is None else robot
+    motor = MotorParams() if motor is None else motor
+    rd = blaw.relative_degree
+    default = DEFAULT_VELOCITY_DISTURBANCE if rd == 1 else DEFAULT_ACCEL_DISTURBANCE
+    dists, wheels = _batch_disturbance(disturbance, nsc, default)
+    n = max(1, round(duration / tau))
+    t = np.arange(n) * tau
+    ref = trajectory(t)
+    blaw.reset()
+    runner = _batch_rd1 if rd == 1 else _batch_rd2
+    out = runner(blaw, ref, wheels, t, tau, n, nsc, robot, motor, init, record_every, chunk)
+    if len(dists) == 1:
+        dists = dists * nsc
+    ks = slice(0, n, record_every)
+    return BatchResult(
+        law=blaw.name,
+        kind="velocity" if rd == 1 else "voltage",
+        tau=tau,
+        t=t[ks],
+        p_d=ref.p[:, ks],
+        info={"disturbance": [d.description for d in dists], "steps": n, "scenarios": nsc},
+        **out,
+    )
+
+
+def _batch_state(init, h):
+    x0, y0, th = (np.array(v) for v in init)
+    c, s = np.cos(th), np.sin(th)
+    return x0 - h * c, y0 - h * s, th, c, s
+
+
+class _Recorder:
+    """Decimated samples and the second-half error maxima of a batch run."""
+
+    def __init__(self, names, n, nsc, every, chunk, rd2):
+        self.lists = {key: [] for key in names}
+        self.k0, self.every, self.rd2 = n // 2, every, rd2
+        self.buf = np.empty((4 if rd2 else 2, chunk, nsc))
+        self.emax = np.zeros((2, nsc))
+
+    def flush(self, start, stop):
+        """Fold the error buffer of samples [start, stop) into the maxima."""
+        j0 = max(0, self.k0 - start)
+        if j0 < stop - start:
+            seg = np.abs(self.buf[:, j0 : stop - start])
+            m1 = seg[:2].max(axis=(0, 1))
+            np.maximum(self.emax[0], m1, out=self.emax[0])
+            if self.rd2:
+                np.maximum(self.emax[1], seg[2:].max(axis=(0, 1)), out=self.emax[1])
+
+    def pack(self):
+        out = {}
+        for key, val in self.lists.items():
+            arr = np.array(val, dtype=float)  # (m, 2, N) or (m, N)
+            out[key] = np.moveaxis(arr, 0, -1).copy()
+        out["e1_max_half"] = self.emax[0].copy()
+        out["e2_max_half"] = self.emax[1].copy() if self.rd2 else None
+        if not self.rd2:
+            out["e2"] = None
+        return out
+
+
+_REC = ("p", "a", "theta", "theta_dot", "control", "wheel_speed", "nu", "e1")
+
+
+def _batch_rd1(law, ref, wheels, t, tau, n, nsc, robot, motor, init, every, chunk):
+    """Vectorised twin of :func:`_loop_rd1` (same operations, arrays (N,) per channel)."""
+    a1, a2, h = robot.a1, robot.a2, robot.h
+    step, cos, sin = law._step, np.cos, np.sin
+    ia1, iha2 = 1.0 / a1, 1.0 / (h * a2)
+    pdx, pdy = ref.p.tolist()
+    vdx, vdy = ref.p_dot.tolist()
+    xa, ya, th, c, s = _batch_state(init, h)
+    half, k6 = 0.5 * tau, a1 * tau / 6.0
+    rec = _Recorder(_REC, n, nsc, every, chunk, False)
+    L, bx, by = rec.lists, rec.buf[0], rec.buf[1]
+    nxt = 0
+    for start in range(0, n, chunk):
+        stop = min(n, start + chunk)
+        tc = t[start:stop]
+        (r0, rm, re), (l0, lm, le) = (
+            [_chunk_parts(w, tc, q) for q in (0.0, tau / 2.0, tau)] for w in wheels
+        )
+        rho_r, rho_l = r0[0], l0[0]
+        sum0, summ, sume = r0[0] + l0[0], rm[0] + lm[0], re[0] + le[0]
+        dim, die = rm[1] - lm[1], re[1] - le[1]
+        for j, k in enumerate(range(start, stop)):
+            px, py = xa + h * c, ya + h * s
+            ex, ey = px - pdx[k], py - pdy[k]
+            bx[j], by[j] = ex, ey
+            nux, nuy = step(tau, ex, ey, None, None)
+            qx, qy = nux + vdx[k], nuy + vdy[k]
+            va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2
+            ur, ul = 0.5 * (va + oa), 0.5 * (va - oa)
+            if k == nxt:
+                nxt += every
+                wr, wl = ur + rho_r[j], ul + rho_l[j]
+                vals = ((px, py), (xa, ya), th, a2 * (wr - wl), (ur, ul), (wr, wl), (nux, nuy))
+                for key, val in zip(_REC, (*vals, (ex, ey)), strict=True):
+                    L[key].append(np.broadcast_arrays(*val) if isinstance(val, tuple) else val)
+            us, ud = ur + ul, ur - ul
+            thm, the = th + a2 * (ud * half + dim[j]), th + a2 * (ud * tau + die[j])
+            cm, sm, ce, se = cos(thm), sin(thm), cos(the), sin(the)
+            v0, vm, ve = us + sum0[j], 4.0 * (us + summ[j]), us + sume[j]
+            xa = xa + k6 * (v0 * c + vm * cm + ve * ce)
+            ya = ya + k6 * (v0 * s + vm * sm + ve * se)
+            th, c, s = the, ce, se
+        rec.flush(start, stop)
+    return rec.pack()
+
+
+def _batch_rd2(law, ref, wheels, t, tau, n, nsc, robot, motor, init, every, chunk):
+    """Vectorised twin of :func:`_loop_rd2` (same operations, arrays (N,) per channel)."""
+    a1, a2, h = robot.a1, robot.a2, robot.h
+    dr, dl = motor.d_right, motor.d_left
+    step, cos, sin = law._step, np.cos, np.sin
+    ia1, iha2, idr, idl = 1.0 / a1, 1.0 / (h * a2), 1.0 / dr, 1.0 / dl
+    pdx, pdy = ref.p.tolist()
+    vdx, vdy = ref.p_dot.tolist()
+    adx, ady = ref.p_ddot.tolist()
+    half, k6 = 0.5 * tau, a1 * tau / 6.0
+    cm1, cm2, ce1, ce2 = a2 * half, a2 * tau * tau / 8.0, a2 * tau, a2 * tau * tau / 2.0
+    xa, ya, th, c, s = _batch_state(init, h)
+    wr = wl = np.zeros(nsc)
+    rec = _Recorder((*_REC, "e2"), n, nsc, every, chunk, True)
+    L, bx, by, bvx, bvy = rec.lists, rec.buf[0], rec.buf[1], rec.buf[2], rec.buf[3]
+    nxt = 0
+    for start in range(0, n, chunk):
+        stop = min(n, start + chunk)
+        tc = t[start:stop]
+        (rm, re), (lm, le) = ([_chunk_parts(w, tc, q) for q in (tau / 2.0, tau)] for w in wheels)
+        ire, ile = re[1], le[1]
+        sim4 = 4.0 * (rm[1] + lm[1])
+        djm, dje = a2 * (rm[2] - lm[2]), a2 * (re[2] - le[2])
+        for j, k in enumerate(range(start, stop)):
+            v, om = a1 * (wr + wl), a2 * (wr - wl)
+            px, py = xa + h * c, ya + h * s
+            hom = h * om
+            pxd, pyd = v * c - hom * s, v * s + hom * c
+            ex, ey = px - pdx[k], py - pdy[k]
+            vx, vy = pxd - vdx[k], pyd - vdy[k]
+            bx[j], by[j], bvx[j], bvy[j] = ex, ey, vx, vy
+            nux, nuy = step(tau, ex, ey, vx, vy)
+            qx = nux + adx[k] + om * (s * v + hom * c)
+            qy = nuy + ady[k] - om * (c * v - hom * s)
+            va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2
+            vr, vl = 0.5 * (va + oa) * idr, 0.5 * (va - oa) * idl
+            if k == nxt:
+                nxt += every
+                for key, val in zip(
+                    _REC,
+                    ((px, py), (xa, ya), th, om, (vr, vl), (wr, wl), (nux, nuy), (ex, ey)),
+                    strict=True,
+                ):
+                    L[key].append(np.broadcast_arrays(*val) if isinstance(val, tuple) else val)
+                L["e2"].append((vx, vy))
+            alr, all_ = dr * vr, dl * vl
+            wd, ad = wr - wl, alr - all_
+            thm = th + wd * cm1 + ad * cm2 + djm[j]
+            the = th + wd * ce1 + ad * ce2 + dje[j]
+            cm, sm, ce, se = cos(thm), sin(thm), cos(the), sin(the)
+            v0 = wr + wl
+            wr, wl = wr + alr * tau + ire[j], wl + all_ * tau + ile[j]
+            vm = 4.0 * v0 + (alr + all_) * (2.0 * tau) + sim4[j]
+            ve = wr + wl
+            xa = xa + k6 * (v0 * c + vm * cm + ve * ce)
+            ya = ya + k6 * (v0 * s + vm * sm + ve * se)
+            th, c, s = the, ce, se
+        rec.flush(start, stop)
+    return rec.pack()

@@ -8,10 +8,12 @@ import pytest
 from components.core.laws import make_law
 from components.core.robot import D, RobotParams
 from components.core.simulate import (
+    DEFAULT_ACCEL_DISTURBANCE,
     DEFAULT_VELOCITY_DISTURBANCE,
     Disturbance,
     SimulationError,
     simulate,
+    simulate_batch,
 )
 from components.core.tracking import TrackingController
 from components.core.trajectories import make_trajectory
@@ -140,3 +142,86 @@ def test_bad_arguments_are_rejected():
         simulate(make_law("sta"), _still(0, 0), 1e-3, 1.0, record_every=0)
     with pytest.raises(SimulationError):
         Disturbance(right=((1.0, -1.0, 0.0),))
+
+
+# ---------------------------------------------------------------- batch of scenarios
+
+_FIELDS = ("t", "p", "a", "theta", "theta_dot", "p_d", "e1", "e2", "control", "wheel_speed", "nu")
+
+
+def _batch_case(name):
+    """Three scenarios: gains (L scaling), initial pose and disturbance all differ."""
+    base = DEFAULT_VELOCITY_DISTURBANCE if name in ("sta", "sgn", "lin") else None
+    base = DEFAULT_ACCEL_DISTURBANCE if base is None else base
+    dists = [
+        base,
+        Disturbance(right=((0.3, 0.9, 0.5),), offset=(0.1, 0.0)),  # fewer terms: padded
+        Disturbance(right=base.right, left=(*base.left, (0.1, 2.0, 0.3)), offset=(0.0, 0.2)),
+    ]
+    initial = np.array([[-0.7, -0.6, -0.5], [0.7, 0.6, 0.8], [0.0, 0.2, -0.3]])
+    return [1.0, 1.3, 1.6], initial, dists
+
+
+@pytest.mark.parametrize("name", ["sta", "sgn", "lin", "cta", "twa", "ber"])
+def test_batch_scenario_equals_the_scalar_simulation(name):
+    # 2 s at tau = 1e-3 on the circle: the transient (|e1| ~ 0.1 m), before the chattering
+    # regime where the last-bit differences of numpy's pow against math's can grow to the
+    # chattering amplitude (see the next test)
+    traj = make_trajectory("circle")
+    Ls, initial, dists = _batch_case(name)
+    laws = [make_law(name, L=L) for L in Ls]
+    batch = simulate_batch(
+        laws, traj, 1e-3, 2.0, initial=initial, disturbance=dists, record_every=7, chunk=333
+    )
+    assert batch.size == 3 and batch.p.shape == (2, 3, len(batch.t))
+    for i, L in enumerate(Ls):
+        ref = simulate(
+            make_law(name, L=L),
+            traj,
+            1e-3,
+            2.0,
+            initial=initial[:, i],
+            disturbance=dists[i],
+            record_every=7,
+        )
+        got = batch.scenario(i)
+        for key in _FIELDS:
+            want, have = getattr(ref, key), getattr(got, key)
+            if want is None:
+                assert have is None, key
+                continue
+            assert have.shape == want.shape, key
+            assert np.max(np.abs(have - want)) <= 1e-12 * max(1.0, np.max(np.abs(want))), key
+        for key in ("e1_max_half", "e2_max_half"):
+            if ref.info[key] is None:
+                assert got.info[key] is None, key
+            else:
+                assert got.info[key] == pytest.approx(ref.info[key], rel=1e-9, abs=1e-15), key
+        assert got.info["disturbance"] == dists[i].description
+    # the given law objects are not the ones run (a copy carries the per-scenario gains)
+    assert all(law.state == make_law(name).state for law in laws)
+
+
+@pytest.mark.parametrize("name", ["sta", "cta"])
+def test_batch_shared_settings_and_converged_precision(name):
+    traj = make_trajectory("circle")
+    batch = simulate_batch(make_law(name), traj, 1e-3, 10.0, size=2, record_every=100)
+    ref = simulate(make_law(name), traj, 1e-3, 10.0, record_every=100)
+    assert batch.e1.shape == (2, 2, 100)
+    # identical scenarios; the second-half maxima agree with the scalar run to the chattering
+    np.testing.assert_array_equal(batch.e1_max_half[0], batch.e1_max_half[1])
+    assert batch.e1_max_half[0] == pytest.approx(ref.info["e1_max_half"], rel=0.1)
+
+
+def test_batch_bad_arguments_are_rejected():
+    traj = _still(0, 0)
+    with pytest.raises(SimulationError):
+        simulate_batch([make_law("sta"), make_law("sgn")], traj, 1e-3, 0.1)
+    with pytest.raises(SimulationError):
+        simulate_batch([make_law("sta")] * 2, traj, 1e-3, 0.1, initial=np.zeros((3, 3)))
+    with pytest.raises(SimulationError):
+        simulate_batch(make_law("sta"), traj, 1e-3, 0.1, disturbance=[Disturbance()] * 2, size=3)
+    with pytest.raises(SimulationError):
+        simulate_batch(make_law("sta"), traj, 1e-3, 0.1, initial=(0.0, 0.0))
+    with pytest.raises(SimulationError):
+        simulate_batch([], traj, 1e-3, 0.1)
