@@ -257,7 +257,6 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
     pdx, pdy = ref.p.tolist()
     vdx, vdy = ref.p_dot.tolist()
     (r0, rm, re), (l0, lm, le) = parts
-    rho_r, rho_l = r0[0].tolist(), l0[0].tolist()
     sum0, summ, sume = (r0[0] + l0[0]).tolist(), (rm[0] + lm[0]).tolist(), (re[0] + le[0]).tolist()
     dim, die = (rm[1] - lm[1]).tolist(), (re[1] - le[1]).tolist()
     x0, y0, th = (float(v) for v in initial)
@@ -265,10 +264,10 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
     xa, ya = x0 - h * c, y0 - h * s
     half, k6 = 0.5 * tau, a1 * tau / 6.0
     e1x, e1y = [0.0] * n, [0.0] * n
-    rec = {key: [] for key in ("p", "a", "theta", "theta_dot", "control", "wheel_speed", "nu")}
-    rp, ra = rec["p"].append, rec["a"].append
-    rth, rthd = rec["theta"].append, rec["theta_dot"].append
-    ru, rw, rnu = rec["control"].append, rec["wheel_speed"].append, rec["nu"].append
+    # recorded samples as flat float lists (packing lists of tuples costs more than the loop)
+    lpx, lpy, lxa, lya, lth, lur, lul, lnx, lny = ([] for _ in range(9))
+    rpx, rpy, rxa, rya, rth = lpx.append, lpy.append, lxa.append, lya.append, lth.append
+    rur, rul, rnx, rny = lur.append, lul.append, lnx.append, lny.append
     nxt = 0
     for k in range(n):
         # eq. 3.1 and 3.13: e1 = p - p_d
@@ -282,9 +281,8 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
         ur, ul = 0.5 * (va + oa), 0.5 * (va - oa)
         if k == nxt:
             nxt += every
-            wr, wl = ur + rho_r[k], ul + rho_l[k]
-            rp((px, py)), ra((xa, ya)), rth(th), rthd(a2 * (wr - wl))
-            ru((ur, ul)), rw((wr, wl)), rnu((nux, nuy))
+            rpx(px), rpy(py), rxa(xa), rya(ya), rth(th)
+            rur(ur), rul(ul), rnx(nux), rny(nuy)
         # eq. 3.11 over one step: theta in closed form, point a by Simpson's rule
         us, ud = ur + ul, ur - ul
         thm, the = th + a2 * (ud * half + dim[k]), th + a2 * (ud * tau + die[k])
@@ -293,6 +291,19 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
         xa += k6 * (v0 * c + vm * cm + ve * ce)
         ya += k6 * (v0 * s + vm * sm + ve * se)
         th, c, s = the, ce, se
+    # w = u + rho and theta' = a2 (w_r - w_l) at the recorded samples (same float operations)
+    ks = slice(0, n, every)
+    ur_, ul_ = np.array(lur), np.array(lul)
+    wr_, wl_ = ur_ + r0[0][ks], ul_ + l0[0][ks]
+    rec = {
+        "p": (lpx, lpy),
+        "a": (lxa, lya),
+        "theta": lth,
+        "theta_dot": a2 * (wr_ - wl_),
+        "control": (ur_, ul_),
+        "wheel_speed": (wr_, wl_),
+        "nu": (lnx, lny),
+    }
     return _pack(rec, (e1x, e1y), None, every)
 
 
@@ -317,10 +328,11 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
     xa, ya = x0 - h * c, y0 - h * s
     wr = wl = 0.0
     e1x, e1y, e2x, e2y = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
-    rec = {key: [] for key in ("p", "a", "theta", "theta_dot", "control", "wheel_speed", "nu")}
-    rp, ra = rec["p"].append, rec["a"].append
-    rth, rthd = rec["theta"].append, rec["theta_dot"].append
-    ru, rw, rnu = rec["control"].append, rec["wheel_speed"].append, rec["nu"].append
+    # recorded samples as flat float lists (packing lists of tuples costs more than the loop)
+    lists = tuple([] for _ in range(12))
+    lpx, lpy, lxa, lya, lth, lom, lvr, lvl, lwr, lwl, lnx, lny = lists
+    rpx, rpy, rxa, rya, rth, rom = (x.append for x in lists[:6])
+    rvr, rvl, rwr, rwl, rnx, rny = (x.append for x in lists[6:])
     nxt = 0
     for k in range(n):
         # eq. 3.1, 3.11: p and p' from the state (a, theta, w_r, w_l)
@@ -342,8 +354,8 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
         vr, vl = 0.5 * (va + oa) * idr, 0.5 * (va - oa) * idl
         if k == nxt:
             nxt += every
-            rp((px, py)), ra((xa, ya)), rth(th), rthd(om)
-            ru((vr, vl)), rw((wr, wl)), rnu((nux, nuy))
+            rpx(px), rpy(py), rxa(xa), rya(ya), rth(th), rom(om)
+            rvr(vr), rvl(vl), rwr(wr), rwl(wl), rnx(nux), rny(nuy)
         # eq. 4.5: w' = d_m V + delta(t), so over s in [0, tau]
         #   w(s) = w + d_m V s + I1(s),  theta(s) = theta + a2 (w_r - w_l) s
         #   + a2 (d_r V_r - d_l V_l) s^2 / 2 + a2 (I2_r(s) - I2_l(s)); point a by Simpson
@@ -359,13 +371,26 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
         xa += k6 * (v0 * c + vm * cm + ve * ce)
         ya += k6 * (v0 * s + vm * sm + ve * se)
         th, c, s = the, ce, se
+    rec = {
+        "p": (lpx, lpy),
+        "a": (lxa, lya),
+        "theta": lth,
+        "theta_dot": lom,
+        "control": (lvr, lvl),
+        "wheel_speed": (lwr, lwl),
+        "nu": (lnx, lny),
+    }
     return _pack(rec, (e1x, e1y), (e2x, e2y), every)
 
 
 def _pack(rec, e1, e2, every):
-    out = {key: np.asarray(val, dtype=float) for key, val in rec.items()}
-    for key in ("p", "a", "control", "wheel_speed", "nu"):
-        out[key] = out[key].T.copy()
+    """Arrays (2, m) from pairs of per-channel sequences, (m,) from single ones."""
+    out = {}
+    for key, val in rec.items():
+        if isinstance(val, tuple):
+            out[key] = np.stack([np.asarray(v, dtype=float) for v in val])
+        else:
+            out[key] = np.asarray(val, dtype=float)
     out["e1_full"] = np.array(e1)
     out["e2_full"] = None if e2 is None else np.array(e2)
     return out
