@@ -141,4 +141,8 @@ def test_estimator_process_publishes_p_and_p_dot(hub, procs):
     assert last["p"] == pytest.approx((0.2 + 0.1 * t, 0.0), abs=2e-3)
     assert last["p_dot"] == pytest.approx((0.1, 0.0), abs=1e-2)
     status = bus.query_status(hub, "estimator")
-    assert status["counters"]["published"] >= 290
+    # One estimate for every pose that arrived and was not dropped as stale by the inbox
+    # (state topics are latest-value-wins), and nearly all of them arrived.
+    counters = status["counters"]
+    assert counters["published"] + counters.get("dropped", 0) == counters["received"]
+    assert counters["received"] >= 0.9 * k
