@@ -26,3 +26,19 @@ def wait_until(pred: Callable[[], object], timeout: float, interval: float = 0.0
         if time.monotonic() >= deadline:
             return bool(pred())
         time.sleep(interval)
+
+
+def velocity_command(seq: int, w: float) -> dict:
+    """A valid ``cmd/wheels`` message asking both wheels for ``w`` rad/s, stamped now."""
+    now = time.time_ns()
+    return dict(
+        seq=seq,
+        t_capture=now,
+        t=now,
+        kind="velocity",
+        right=w,
+        left=w,
+        law="sta",
+        e1=[0.0, 0.0],
+        e2=None,
+    )

@@ -17,7 +17,6 @@ Slow (a minute or more each): ``pytest -m slow tests/faults``.
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 import time
 
@@ -27,27 +26,23 @@ from deploy.chaos import ChaosAction, ChaosRunner
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
-_missing = next(
-    (
-        m
-        for m in (
-            "firmware_sim.main",
-            "firmware_sim.camera_main",
-            "components.vision_bridge.main",
-            "components.estimator.main",
-            "components.controller.main",
-            "components.gateway.main",
-            "deploy.launcher",
-        )
-        if importlib.util.find_spec(m) is None
-    ),
-    None,
-)
-if _missing:
-    pytestmark.append(pytest.mark.skip(reason=f"stack not complete: {_missing} is missing"))
-
 S = 1_000_000_000  # ns per second
 SETTLE_S = 15.0  # initial transient excluded from the error windows
+
+
+def _converged_after(stack, harness, t0: int, pre_rms: float) -> tuple[int | None, dict]:
+    """First time within 60 s of ``t0`` that the last 3 s track within 2 x ``pre_rms``
+    (``None`` if never), and the last 3 s error seen."""
+    e: dict = {}
+    while time.time_ns() < t0 + 60 * S:
+        time.sleep(0.5)
+        now = time.time_ns()
+        e = harness.tracking_error(stack, now - 3 * S, now)
+        if e["samples"] and e["e_rms"] <= 2.0 * pre_rms:
+            return now, e
+    return None, e
+
+
 WINDOW_S = 20.0  # error window length
 
 
@@ -175,16 +170,7 @@ def test_controller_killed_gateway_stops_wheels_rest_then_restart_converges(
     # The launcher restarts it after its 4 s backoff; the loop must converge again.
     assert stack.bus.wait_alive(stack.node, ["controller"], timeout=30.0)
     t_again = time.time_ns()
-    converged = None
-    deadline = t_again + 60 * S
-    e = {}
-    while time.time_ns() < deadline:
-        time.sleep(0.5)
-        now = time.time_ns()
-        e = harness.tracking_error(stack, now - 3 * S, now)
-        if e["samples"] and e["e_rms"] <= 2.0 * pre["e_rms"]:
-            converged = now
-            break
+    converged, e = _converged_after(stack, harness, t_again, pre["e_rms"])
     refs_after = stack.select("reference", t_again)
     print(
         f"\nafter the restart: {len(refs_after)} references, last error {e}, t_ref "
@@ -227,14 +213,7 @@ def test_gateway_killed_md25_timeout_stops_motors_then_restart_converges(
     ]
     assert stack.bus.wait_alive(stack.node, ["gateway"], timeout=30.0)
     t_again = time.time_ns()
-    converged = None
-    while time.time_ns() < t_again + 60 * S:
-        time.sleep(0.5)
-        now = time.time_ns()
-        e = harness.tracking_error(stack, now - 3 * S, now)
-        if e["samples"] and e["e_rms"] <= 2.0 * pre["e_rms"]:
-            converged = now
-            break
+    converged, _ = _converged_after(stack, harness, t_again, pre["e_rms"])
     print(
         f"\ngateway killed while moving (last bytes "
         f"{last_pkt[-1][1]['bytes'] if last_pkt else None}): wheels still turning 1.0-1.5 s "

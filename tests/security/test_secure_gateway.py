@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import free_port
+from support import free_port, velocity_command
 
 from components import bus
 
@@ -54,21 +54,6 @@ def _node(certs, component: str) -> bus.Node:
     d, _ = certs
     opts = bus.BusOptions(mode="client", zenoh_config=str(d / "zenoh" / f"{component}.json5"))
     return bus.Node(component, opts)
-
-
-def _cmd(seq: int, w: float) -> dict:
-    now = time.time_ns()
-    return dict(
-        seq=seq,
-        t_capture=now,
-        t=now,
-        kind="velocity",
-        right=w,
-        left=w,
-        law="sta",
-        e1=[0.0, 0.0],
-        e2=None,
-    )
 
 
 @pytest.fixture
@@ -121,7 +106,7 @@ def test_real_gateway_obeys_only_the_controller(certs, gateway_proc):
         seq = 0
         while time.monotonic() < end:
             seq += 1
-            pub_cam.put(_cmd(seq, -5.0))
+            pub_cam.put(velocity_command(seq, -5.0))
             time.sleep(0.05)
         during_attack = sink.packets[n0:]
         # The controller drives it.
@@ -131,7 +116,7 @@ def test_real_gateway_obeys_only_the_controller(certs, gateway_proc):
         s = 1000
         while time.monotonic() < deadline and not ok:
             s += 1
-            pub.put(_cmd(s, 2.0))
+            pub.put(velocity_command(s, 2.0))
             time.sleep(0.05)
             ok = (116, 116) in sink.packets
         status = bus.query_status(mon, "gateway", timeout=3.0)

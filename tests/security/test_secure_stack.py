@@ -3,7 +3,6 @@ a component with a valid certificate of another identity cannot drive the robot.
 
 from __future__ import annotations
 
-import importlib.util
 import signal
 import socket
 import subprocess
@@ -12,7 +11,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from support import free_port, wait_until
+from support import free_port, velocity_command, wait_until
 
 from components import bus
 
@@ -20,23 +19,6 @@ REPO = Path(__file__).resolve().parents[2]
 COMPONENTS = ("gateway", "estimator", "controller", "vision_bridge", "firmware_sim", "camera_sim")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
-if importlib.util.find_spec("firmware_sim.camera_main") is None:
-    pytestmark.append(pytest.mark.skip(reason="firmware_sim.camera_main is missing"))
-
-
-def _cmd(seq: int, w: float) -> dict:
-    now = time.time_ns()
-    return dict(
-        seq=seq,
-        t_capture=now,
-        t=now,
-        kind="velocity",
-        right=w,
-        left=w,
-        law="sta",
-        e1=[0.0, 0.0],
-        e2=None,
-    )
 
 
 def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
@@ -84,7 +66,7 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
                 pub = cam.publisher(bus.CMD_WHEELS)
                 end = time.monotonic() + 2.0
                 while time.monotonic() < end:
-                    pub.put(_cmd(987_654, -5.0))
+                    pub.put(velocity_command(987_654, -5.0))
                     time.sleep(0.05)
             time.sleep(0.5)
             status = bus.query_status(mon, "gateway", timeout=3.0)
