@@ -47,27 +47,20 @@ def procs(tmp_path):
         started.append((name, p, log))
         return p
 
-    def stop_all() -> None:
-        """SIGTERM every process started so far (SIGKILL after 10 s) and wait for it."""
-        for _, p, _ in reversed(started):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for name, p, log in reversed(started):
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-            log.close()
-            if p.returncode not in (0, -signal.SIGTERM):
-                text = (tmp_path / f"{name}.log").read_text()
-                print(f"--- {name} exited {p.returncode}:\n{text}")
-        started.clear()
-
     start.logs = tmp_path
-    start.stop_all = stop_all
     yield start
-    stop_all()
+    for _, p, _ in reversed(started):
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for name, p, log in reversed(started):
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+        log.close()
+        if p.returncode not in (0, -signal.SIGTERM):
+            print(f"--- {name} exited {p.returncode}:\n{(tmp_path / f'{name}.log').read_text()}")
 
 
 class UdpSink:

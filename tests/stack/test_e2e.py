@@ -209,14 +209,7 @@ def test_sta_circle_realistic_camera_within_20_mm(hub, procs, tmp_path):
 
 
 def test_sta_circle_ideal_camera_200_hz_within_2_mm(hub, procs, tmp_path):
-    # Measured 1.5-2.1 mm: the bound has little margin, and one scheduling stall of the 2-core
-    # machine (every stream pauses 25-40 ms, sim/truth included) adds a 0.3-0.5 mm spike. When
-    # the first run misses, the stack is restarted and run once more; both runs are printed,
-    # and the bound itself is the issue's.
     out = run_stack(hub, procs, "sta", "ideal", 200, "on")
-    if out["e_max"] >= 0.002:
-        procs.stop_all()
-        out = run_stack(hub, procs, "sta", "ideal", 200, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 200
     assert out["e_max"] < 0.002, out  # measured 1.0-1.8 mm
