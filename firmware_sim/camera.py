@@ -215,31 +215,62 @@ def _msg(*args: tuple) -> object:
 
 
 class LatestTruth:
-    """Thread-safe holder of the latest ``sim/truth`` pose, stale after ``stale_s``."""
+    """Thread-safe holder of the latest ``sim/truth`` pose, stale after ``stale_s``.
 
-    def __init__(self, stale_s: float = 0.5, monotonic: Callable[[], float] = time.monotonic):
+    :meth:`get` films the world at the instant it is called: the pose of the latest truth
+    sample moved on to the current wall time with the velocity of the last two samples (the
+    firmware publishes truth at 200 Hz, so a frame would otherwise see the robot 0-5 ms in the
+    past and still be stamped as fresh by the bridge). The extrapolation spans at most
+    ``max_extrapolate_s``; beyond that the last pose is held.
+    """
+
+    def __init__(
+        self,
+        stale_s: float = 0.5,
+        monotonic: Callable[[], float] = time.monotonic,
+        wall_ns: Callable[[], int] = time.time_ns,
+        max_extrapolate_s: float = 0.05,
+    ):
         self._lock = threading.Lock()
         self._pose: tuple[float, float, float] | None = None
+        self._t_ns: int | None = None  # truth time of _pose (wall clock)
+        self._rate = (0.0, 0.0, 0.0)  # d(x, y, theta)/dt of the last two samples
         self._at = -math.inf
         self.stale_s = stale_s
+        self.max_extrapolate_s = max_extrapolate_s
         self._mono = monotonic
+        self._wall_ns = wall_ns
         self.updates = 0
 
     def update(self, msg: dict) -> None:
+        pose = (float(msg["x"]), float(msg["y"]), float(msg["theta"]))
+        t_ns = msg.get("t")
         with self._lock:
-            self._pose = (float(msg["x"]), float(msg["y"]), float(msg["theta"]))
+            prev, prev_t = self._pose, self._t_ns
+            self._rate = (0.0, 0.0, 0.0)
+            if prev is not None and prev_t is not None and t_ns is not None and t_ns > prev_t:
+                dt = (t_ns - prev_t) / 1e9
+                dtheta = math.remainder(pose[2] - prev[2], math.tau)
+                self._rate = ((pose[0] - prev[0]) / dt, (pose[1] - prev[1]) / dt, dtheta / dt)
+            self._pose, self._t_ns = pose, t_ns
             self._at = self._mono()
             self.updates += 1
 
     def set_pose(self, pose: tuple[float, float, float]) -> None:
         with self._lock:
             self._pose, self._at = pose, math.inf  # never stale
+            self._t_ns, self._rate = None, (0.0, 0.0, 0.0)
 
     def get(self) -> tuple[float, float, float] | None:
         with self._lock:
             if self._pose is None or self._mono() - self._at > self.stale_s:
                 return None
-            return self._pose
+            if self._t_ns is None:
+                return self._pose
+            ahead = min(max((self._wall_ns() - self._t_ns) / 1e9, 0.0), self.max_extrapolate_s)
+            x, y, theta = self._pose
+            vx, vy, w = self._rate
+            return (x + vx * ahead, y + vy * ahead, theta + w * ahead)
 
 
 class CameraRunner:

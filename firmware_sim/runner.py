@@ -6,7 +6,9 @@ once and counts the step *late* when it finishes after the next deadline (it mis
 (less wake-up jitter for a little CPU). When the runner falls more than ``max_lag_s`` behind it
 stops catching up, re-anchors the schedule and counts an *overrun* (sim time then lags wall time
 by the skipped amount). Every ``physics_hz / truth_hz`` steps ``on_truth(world.truth(t_ns))`` is
-called (the publisher).
+called (the publisher), with ``t_ns`` the wall time of the end of the step's slot (not of the
+publication): after a stall of the process the steps that catch up carry the times their states
+belong to, so ``sim/truth`` (and the camera filming it) keeps the robot's true timeline.
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ class RealTimeRunner:
         world, dt, mono = self.world, self.world.dt, self._mono
         cpu0 = time.thread_time()
         t_start = mono()
+        wall_offset_ns = self._wall() - int(t_start * 1e9)  # wall = mono + offset
         deadline = t_start
         end = None if duration is None else t_start + duration
         while not self._stop.is_set():
@@ -99,7 +102,7 @@ class RealTimeRunner:
             world.step()
             self.steps += 1
             if self.steps % self.truth_every == 0 and self.on_truth is not None:
-                self._publish()
+                self._publish(wall_offset_ns + int((deadline + dt) * 1e9))
             done = mono()
             lateness = done - (deadline + dt)
             if lateness > 0:
@@ -117,9 +120,9 @@ class RealTimeRunner:
         self.elapsed_s = mono() - t_start
         self.cpu_s = time.thread_time() - cpu0
 
-    def _publish(self) -> None:
+    def _publish(self, t_ns: int) -> None:
         try:
-            self.on_truth(self.world.truth(self._wall()))
+            self.on_truth(self.world.truth(t_ns))
             self.truth_published += 1
         except (ValueError, RuntimeError, OSError) as exc:  # a failed put must not stop physics
             self.truth_errors += 1
