@@ -62,6 +62,11 @@ class ControllerConfig:
         law's integrators are reset. The first tracking start is always at t = 0.
     first_dt_ms : float
         Time step given to the law on the first sample after a (re)start [ms].
+    predict_ms : float
+        Capture-to-action delay tau compensated by prediction [ms], 0 (default, the thesis's
+        controller) to 1000; wheel-speed laws only. The law gets the pose predicted for
+        t_capture + tau from the commands not yet acting and tracks p_d(t + tau)
+        (:mod:`components.core.prediction`).
     actuator : str
         Bus component that drives the wheels (default ``gateway``; empty: not watched). Once
         its liveliness token has been seen, losing it stops tracking (the law would otherwise
@@ -84,10 +89,13 @@ class ControllerConfig:
     recovery: str = "resume"
     first_dt_ms: float = 10.0
     actuator: str = "gateway"
+    predict_ms: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("stale_ms", "stop_rate_hz", "first_dt_ms"):
             check_number("controller", name, getattr(self, name), positive=True)
+        if check_number("controller", "predict_ms", self.predict_ms, minimum=0.0) > 1000.0:
+            raise ConfigError(f"controller.predict_ms must be <= 1000, got {self.predict_ms!r}")
         if self.recovery not in RECOVERY:
             raise ConfigError(
                 f"controller.recovery must be one of {RECOVERY}, got {self.recovery!r}"
@@ -99,7 +107,12 @@ class ControllerConfig:
         for name in ("trajectory_params", "gains"):
             if not isinstance(getattr(self, name), dict):
                 raise ConfigError(f"controller.{name} must be a table, got {getattr(self, name)!r}")
-        self.make_tracker()  # validates law, gains, trajectory and model
+        tracker = self.make_tracker()  # validates law, gains, trajectory and model
+        if self.predict_ms > 0 and tracker.kind != "velocity":
+            raise ConfigError(
+                f"controller.predict_ms applies to the wheel-speed laws (sta, sgn, lin), "
+                f"not to {self.law!r} (a voltage does not fix the velocity)"
+            )
 
     def make_tracker(self) -> TrackingController:
         """A fresh tracking controller for these parameters (ConfigError if they are bad)."""

@@ -10,9 +10,13 @@ Actuator watch: once the ``actuator`` component's (the gateway's) liveliness tok
 seen, its loss stops tracking until it returns; a controller that kept tracking a robot
 nobody drives would wind its integrators up on an error that grows with the reference.
 
-Wall-clock stamps: the ``reference`` message's ``t`` is the ``t_capture`` of the estimate it was
-computed for, i.e. the wall time at which the robot should be at ``p_d``; compare it with the
-truth at that time.
+Delay compensation (``predict_ms`` > 0, wheel-speed laws): the command for the frame captured
+at t acts at t + tau, so the law is given the pose predicted for t + tau
+(:class:`~components.core.prediction.DelayPredictor`) and the reference p_d(t_ref + tau).
+
+Wall-clock stamps: the ``reference`` message's ``t`` is the wall time at which the robot should
+be at ``p_d``: the ``t_capture`` of the estimate it was computed for, plus tau; compare it with
+the truth at that time.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from __future__ import annotations
 import logging
 
 from components.controller.config import ControllerConfig
+from components.core.prediction import DelayPredictor
 from components.core.tracking import TrackingError
 
 log = logging.getLogger("ddr.controller")
@@ -45,6 +50,8 @@ class ControllerLogic:
         self.config = config
         self.tracker = config.make_tracker()
         self.kind = self.tracker.kind
+        self.predictor = DelayPredictor(config.predict_ms / 1000.0, self.tracker.robot)
+        self._predict_ns = int(config.predict_ms * 1e6)
         self._stale_s = config.stale_ms / 1000.0
         self._stop_period = 1.0 / config.stop_rate_hz
         self._first_dt = config.first_dt_ms / 1000.0
@@ -96,12 +103,15 @@ class ControllerLogic:
             self._start(tcap)
             dt = self._first_dt
         t_ref = self._t_ref_base + (tcap - self._tcap_origin) / 1e9
+        # the pose when this command will act (the measured one without delay compensation)
+        px, py, theta = self.predictor.predict(t_ref, msg["p"], msg["theta"])
+        t_act = t_ref + self.predictor.delay
         try:
-            cmd = self.tracker.update(
-                t_ref, dt, msg["p"], msg["theta"], msg["p_dot"], msg["theta_dot"]
-            )
+            cmd = self.tracker.update(t_act, dt, (px, py), theta, msg["p_dot"], msg["theta_dot"])
         except TrackingError as exc:
             raise EstimateError("tracking", str(exc)) from None
+        if self.kind == "velocity":
+            self.predictor.record(t_ref, cmd.right, cmd.left, theta)
         self._last_tcap = tcap
         self._last_fresh = mono
         self.t_ref = t_ref
@@ -119,17 +129,18 @@ class ControllerLogic:
             "stopped": False,
         }
         reference = {
-            "t": tcap,
+            "t": tcap + self._predict_ns,
             "p_d": [float(v) for v in ref.p],
             "p_d_dot": [float(v) for v in ref.p_dot],
             "p_d_ddot": [float(v) for v in ref.p_ddot],
             "trajectory": self.config.trajectory,
-            "t_ref": t_ref,
+            "t_ref": t_act,
         }
         return command, reference
 
     def _start(self, tcap: int) -> None:
         self.tracker.reset()  # integrators restart at 0
+        self.predictor.reset()
         if self.starts == 0 or self.config.recovery == "restart":
             self._t_ref_base = 0.0
         else:

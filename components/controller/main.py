@@ -89,6 +89,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="reference time after a stop: resume (default) or restart at 0",
     )
     p.add_argument(
+        "--predict-ms",
+        type=float,
+        help="capture-to-action delay compensated by prediction, ms (default 0: off; "
+        "wheel-speed laws)",
+    )
+    p.add_argument(
         "--actuator",
         metavar="COMPONENT",
         help="stop while this component's liveliness token is gone (default gateway; '' disables)",
@@ -140,6 +146,7 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
         stop_rate_hz=args.stop_rate_hz,
         recovery=args.recovery,
         actuator=args.actuator,
+        predict_ms=args.predict_ms,
     )
 
 

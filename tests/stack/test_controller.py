@@ -208,3 +208,35 @@ def test_controller_process_stops_on_stale_estimate_and_restarts(hub, procs, tmp
     expected = _fresh(cfg, last_ref["t_ref"], cfg.first_dt_ms / 1000, msg)
     assert (cmd["right"], cmd["left"]) == pytest.approx((expected.right, expected.left), rel=1e-12)
     assert bus.query_status(hub, "controller")["starts"] == 2
+
+
+def test_delay_compensation_tracks_the_reference_at_capture_plus_tau():
+    cfg = ControllerConfig(predict_ms=50.0)
+    logic = ControllerLogic(cfg)
+    cmd0, ref0 = logic.on_estimate(_est(0), 0.0)
+    # no command acts yet: the pose is the measured one, the reference is p_d(0.05)
+    assert ref0["t"] == T0 + 50_000_000 and ref0["t_ref"] == pytest.approx(0.05)
+    expected = _fresh(cfg, 0.05, cfg.first_dt_ms / 1000, _est(0))
+    assert (cmd0["right"], cmd0["left"]) == (expected.right, expected.left)
+    # 10 ms later: the first command, held for 10 ms, moves the predicted pose on
+    _, ref1 = logic.on_estimate(_est(1), 0.01)
+    assert ref1["t"] == T0 + DT_NS + 50_000_000
+    px, py, theta = logic.predictor.predict(0.01, (0.75, 0.02), math.pi / 2)
+    v = cfg.r / 2 * (cmd0["right"] + cmd0["left"])  # eq. 2.2
+    om = cfg.r / cfg.d * (cmd0["right"] - cmd0["left"])
+    # heading +y: a moves along +y at v, p = a + h (cos, sin) theta turns about a (eq. 3.2)
+    assert (px, py, theta) == pytest.approx(
+        (0.75 - cfg.h * om * 0.01, 0.02 + v * 0.01, math.pi / 2 + om * 0.01), rel=1e-9
+    )
+    # a restart forgets the commands of the previous tracking
+    logic.on_estimate(_est(2, stale=True), 0.02)
+    logic.on_estimate(_est(3), 0.03)
+    assert len(logic.predictor._history) == 1
+
+
+def test_delay_compensation_is_refused_for_voltage_laws():
+    with pytest.raises(ConfigError, match="wheel-speed laws"):
+        ControllerConfig(law="cta", predict_ms=50.0)
+    for bad in (-1.0, 1001.0, math.nan):
+        with pytest.raises(ConfigError, match="predict_ms"):
+            ControllerConfig(predict_ms=bad)
