@@ -55,6 +55,11 @@ class BridgeConfig:
     gate_reset_ms : float
         After the fiducial was lost for this long, the gate restarts (the first reading is
         accepted): the robot may reappear elsewhere.
+    latency_ms : float
+        The camera's latency, capture to datagram [ms] (default 0), 0-1000: ``t_capture`` is
+        the receive time minus it, so every later stage knows when the pose was true
+        (reacTIVision on the thesis's LifeCam: about 30 ms; firmware_sim's ``realistic``
+        camera: 30 ms).
     """
 
     format: str = "tuio"
@@ -72,6 +77,7 @@ class BridgeConfig:
     gate_theta_rad: float = 0.5
     gate_max_hold: int = 10
     gate_reset_ms: float = 500.0
+    latency_ms: float = 0.0
 
     def __post_init__(self) -> None:
         where = "vision_bridge"
@@ -96,6 +102,8 @@ class BridgeConfig:
             check_number(where, name, getattr(self, name))
         for name in ("px_per_m", "gate_xy_m", "gate_theta_rad", "gate_reset_ms"):
             check_number(where, name, getattr(self, name), positive=True)
+        if check_number(where, "latency_ms", self.latency_ms, minimum=0.0) > 1000.0:
+            raise ConfigError(f"{where}.latency_ms must be <= 1000, got {self.latency_ms!r}")
         if not isinstance(self.flip_y, bool):
             raise ConfigError(f"{where}.flip_y must be true or false, got {self.flip_y!r}")
         try:

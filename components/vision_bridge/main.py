@@ -4,7 +4,8 @@ Listens on UDP (``--udp-port``, default 3333 for ``--format tuio``, 666 for ``--
 selects the robot's marker (``--fiducial``), maps pixels or normalised coordinates to metres
 (centring h_a, k_a and scale of appendix A.3.3), unwraps theta (fig. A.7), holds outliers with
 the threshold gate (fig. A.8) and publishes one pose per frame, ``valid: false`` when the
-marker is lost. ``t_capture`` is the time the datagram was received (ns).
+marker is lost. ``t_capture`` is the time the datagram was received minus the camera's latency
+(``--latency-ms``, default 0), in ns of the wall clock.
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--h-a", type=float, help="centring h_a [px] (default 318)")
     p.add_argument("--k-a", type=float, help="centring k_a [px] (default 225)")
     p.add_argument("--px-per-m", type=float, help="scale [px/m] (default 300)")
+    p.add_argument(
+        "--latency-ms",
+        type=float,
+        help="camera latency, capture to datagram [ms]: t_capture = receive time - it (default 0)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
 
@@ -59,6 +65,7 @@ def make_config(args: argparse.Namespace) -> BridgeConfig:
         h_a=args.h_a,
         k_a=args.k_a,
         px_per_m=args.px_per_m,
+        latency_ms=args.latency_ms,
     )
 
 
@@ -93,6 +100,7 @@ def run(
         port,
         config.fiducial,
     )
+    latency_ns = int(config.latency_ms * 1e6)
     valid = None
     try:
         while not stop.is_set():
@@ -100,10 +108,10 @@ def run(
                 data, _ = sock.recvfrom(_MAX_DGRAM)
             except TimeoutError:
                 continue
-            t_recv = clock.now_ns()
+            t_capture = clock.now_ns() - latency_ns
             node.count("received")
             try:
-                body = handle(data, t_recv)
+                body = handle(data, t_capture)
             except FrameError as exc:
                 node.reject(exc.reason, str(exc))
                 continue

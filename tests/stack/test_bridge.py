@@ -119,6 +119,8 @@ def test_bad_datagrams_are_rejected_with_reasons():
         dict(udp_port=70000),
         dict(gate_max_hold=0),
         dict(flip_y="yes"),
+        dict(latency_ms=-1.0),
+        dict(latency_ms=2000.0),
     ],
 )
 def test_bad_config_is_refused(bad):
@@ -139,10 +141,12 @@ def _drain(inbox, n, timeout):
     return got
 
 
-@pytest.mark.parametrize("fmt", ["tuio", "m"])
-def test_bridge_process_publishes_poses_from_udp(hub, procs, fmt):
+@pytest.mark.parametrize(("fmt", "latency_ms"), [("tuio", 0), ("m", 0), ("tuio", 40)])
+def test_bridge_process_publishes_poses_from_udp(hub, procs, fmt, latency_ms):
     port = free_port(socket.SOCK_DGRAM)
-    procs("bridge", MODULE, *hub.args, "--format", fmt, "--udp-port", port)
+    procs(
+        "bridge", MODULE, *hub.args, "--format", fmt, "--udp-port", port, "--latency-ms", latency_ms
+    )
     assert bus.wait_alive(hub, ["vision_bridge"], 20.0)
     inbox = _poses(hub)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -175,7 +179,10 @@ def test_bridge_process_publishes_poses_from_udp(hub, procs, fmt):
     assert len(got) == 2
     assert got[0]["valid"] and not got[0]["held"]
     assert (got[0]["x"], got[0]["y"], got[0]["theta"]) == pytest.approx((0.51, -0.2, 0.3), abs=1e-5)
-    assert t0 <= got[0]["t_capture"] <= got[0]["t"] <= t1
+    # t_capture: the receive time less the camera's latency
+    latency_ns = latency_ms * 1_000_000
+    assert t0 - latency_ns <= got[0]["t_capture"]
+    assert got[0]["t_capture"] + latency_ns <= got[0]["t"] <= t1
     assert not got[1]["valid"] and got[1]["held"]
     assert got[1]["x"] == pytest.approx(0.51, abs=1e-5)
     status = bus.query_status(hub, "vision_bridge")
