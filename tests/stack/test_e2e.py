@@ -2,15 +2,17 @@
 processes on loopback (free ports), tracking the thesis circle (R = 0.7 m, T = 60 s).
 
 The error is the true point p (``sim/truth``, 200 Hz, interpolated) against the reference
-``p_d`` at the reference's wall time ``t`` (the camera time of the frame it was computed for),
-over the second half of the run. Bounds (issue 4): STA with the realistic camera (30 fps, 1 px
-quantisation, noise, 30 ms latency, lost frames) < 20 mm; STA with an ideal camera at 200 Hz
-< 2 mm; CTA through voltages (MD25 regulation off) with the Kalman filter < 12 mm (measured
-7.4-7.7 mm; the issue asks for a stated bound).
+``p_d`` at the reference's wall time ``t`` (the capture time of the frame it was computed for,
+plus the controller's prediction horizon ``predict_ms``), over the second half of the run.
+Bounds (issue 4): STA with the realistic camera (30 fps, 1 px quantisation, noise, 30 ms
+latency, lost frames) < 20 mm; STA with an ideal camera at 200 Hz < 2 mm; CTA through voltages
+(MD25 regulation off) with the Kalman filter < 12 mm (measured 6.3-7.7 mm; the issue asks for
+a stated bound).
 
-The processes get the sim profile's live tuning (``deploy/config``: controller gains per law,
-estimator per camera; the reasons are in deploy/config/README.md), its camera scale and its
-start pose, so these tests measure what ``make run`` runs.
+The processes get the sim profile's live tuning (``deploy/config``: controller gains and
+prediction per law, estimator and bridge latency per camera; the reasons are in
+deploy/config/README.md), its camera scale and its start pose, so these tests measure what
+``make run`` runs.
 """
 
 from __future__ import annotations
@@ -131,7 +133,16 @@ def run_stack(
         "--config",
         CONFIG / f"estimator-sim-{camera}.toml",
     )
-    procs("vision_bridge", "components.vision_bridge.main", *args, "--udp-port", cam_port, *SCALE)
+    procs(
+        "vision_bridge",
+        "components.vision_bridge.main",
+        *args,
+        "--config",
+        CONFIG / f"bridge-sim-{camera}.toml",
+        "--udp-port",
+        cam_port,
+        *SCALE,
+    )
     names = ["firmware_sim", "gateway", "controller", "estimator", "vision_bridge"]
     assert bus.wait_alive(hub, names, 30.0), f"not alive: {set(names) - hub.alive()}"
     # The camera last: tracking starts with its first frame.
@@ -204,20 +215,15 @@ def test_sta_circle_realistic_camera_within_20_mm(hub, procs, tmp_path):
     out = run_stack(hub, procs, "sta", "realistic", 30, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 30
-    assert out["e_max"] < 0.020, out  # measured 7-8 mm
+    assert out["e_max"] < 0.020, out  # measured 2.9-3.3 mm
     assert out["controller_starts"] >= 1
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 4's 2 mm bound is not met reliably on this 2-core machine: 1.5-2.3 mm "
-    "measured (scheduling stalls add 0.3-0.5 mm spikes); the bound is kept and reported",
-)
 def test_sta_circle_ideal_camera_200_hz_within_2_mm(hub, procs, tmp_path):
     out = run_stack(hub, procs, "sta", "ideal", 200, "on")
     _save(tmp_path, out)
     assert out["samples"] > 0.4 * DURATION_S * 200
-    assert out["e_max"] < 0.002, out  # measured 1.0-1.8 mm
+    assert out["e_max"] < 0.002, out  # measured 0.4-0.6 mm
 
 
 def test_cta_circle_voltages_kalman_within_15_mm(hub, procs, tmp_path):
