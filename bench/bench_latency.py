@@ -4,7 +4,10 @@
     ddr-controller --zenoh--> ddr-gateway --UDP 2 bytes--> sink (this script)
 
 against, in the same run, a chain of four plain UDP forwarder processes between the same two
-sockets (camera -> f1 -> f2 -> f3 -> f4 -> sink). Latency of a frame = arrival of its wheel
+sockets (camera -> f1 -> f2 -> f3 -> f4 -> sink), and a chain of four bare zenoh forwarders
+with the stack's topology and session settings (camera -UDP-> z1 -zenoh-> z2 -zenoh-> z3
+-zenoh-> z4 -UDP-> sink: no decoding, no validation, no logic), which is the floor any stack
+of four zenoh-python processes has on this machine. Latency of a frame = arrival of its wheel
 packet at the sink - sending of its camera packet, both on this script's wall clock
 (``time.time_ns()`` just before ``sendto``; the kernel's receive stamp, SO_TIMESTAMPNS, at the
 sink). The sender sleeps between frames instead of spinning, so that it does not take CPU from
@@ -190,15 +193,62 @@ def stop_all(procs: list[subprocess.Popen]) -> None:
             p.wait()
 
 
-def run_chain(rate: float, seconds: float, warmup: float, logs: Path) -> dict:
+def zenoh_forwarder(endpoint: str, stage: int, in_port: int, out_port: int) -> int:
+    """Stage 0..3 of the bare zenoh chain: 0 reads UDP ``in_port`` and puts, 1-2 forward,
+    3 sends UDP to ``out_port``. Sessions and publishers as :mod:`components.bus` makes them
+    (peer, explicit loopback endpoints, express, real-time priority)."""
+    import zenoh
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    options = bus.BusOptions(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))
+    with zenoh.open(bus.zenoh_config(options)) as session:
+        if stage < 3:
+            pub = session.declare_publisher(
+                f"bench/zchain/{stage}",
+                congestion_control=zenoh.CongestionControl.DROP,
+                priority=zenoh.Priority.REAL_TIME,
+                express=True,
+            )
+        if stage == 0:
+            rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            rx.bind(("127.0.0.1", in_port))
+            rx.settimeout(0.2)
+            while not stop.is_set():
+                try:
+                    pub.put(rx.recvfrom(65535)[0])
+                except TimeoutError:
+                    continue
+            return 0
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        dst = ("127.0.0.1", out_port)
+
+        def on_sample(sample) -> None:
+            data = sample.payload.to_bytes()
+            if stage == 3:
+                tx.sendto(data, dst)
+            else:
+                pub.put(data)
+
+        session.declare_subscriber(f"bench/zchain/{stage - 1}", on_sample)
+        stop.wait()
+    return 0
+
+
+def run_chain(
+    rate: float, seconds: float, warmup: float, logs: Path, zenoh_endpoint: str | None = None
+) -> dict:
+    """The UDP forwarder chain, or with ``zenoh_endpoint`` the bare zenoh chain."""
     sink = Sink()
     ports = [free_port(socket.SOCK_DGRAM) for _ in range(4)] + [sink.port]
-    procs = [
-        subprocess.Popen(
-            [sys.executable, __file__, "--forwarder", str(ports[i]), str(ports[i + 1])], cwd=REPO
-        )
-        for i in range(4)
-    ]
+    if zenoh_endpoint is None:
+        cmds = [["--forwarder", str(ports[i]), str(ports[i + 1])] for i in range(4)]
+    else:
+        cmds = [
+            ["--zenoh-forwarder", zenoh_endpoint, str(i), str(ports[0]), str(sink.port)]
+            for i in range(4)
+        ]
+    procs = [subprocess.Popen([sys.executable, __file__, *c], cwd=REPO) for c in cmds]
     try:
         # Wait until the chain passes a datagram.
         deadline = time.monotonic() + 20
@@ -213,8 +263,10 @@ def run_chain(rate: float, seconds: float, warmup: float, logs: Path) -> dict:
     finally:
         stop_all(procs)
         sink.close()
+    # frames are unique (their fseq): match each arrival to its frame's send time
+    sent_at = {frame(i): t for i, t in enumerate(sent)}
     skip = int(rate * warmup)
-    lat = [t - s for (t, _), s in zip(got, sent, strict=False)][skip:]
+    lat = [t - sent_at[data] for t, data in got if data in sent_at and sent_at[data] >= sent[skip]]
     out = percentiles(lat)
     out["lost"] = len(sent) - len(got)
     return out
@@ -237,7 +289,7 @@ class Stack:
     def __init__(self, logs: Path, stages: bool = False) -> None:
         self.sink = Sink()
         self.cam_port = free_port(socket.SOCK_DGRAM)
-        ep = f"tcp/127.0.0.1:{free_port()}"
+        ep = self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.node = bus.Node("bench", bus.BusOptions(listen=(ep,)))
         args = ["--connect", ep, "--listen", "tcp/127.0.0.1:0", "--log-level", "WARNING"]
         self.procs = [
@@ -379,9 +431,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--strict", action="store_true", help="exit 1 if a goal is missed")
     p.add_argument("--forwarder", nargs=2, type=int, metavar=("IN", "OUT"), help=argparse.SUPPRESS)
+    p.add_argument(
+        "--zenoh-forwarder", nargs=4, metavar=("EP", "STAGE", "IN", "OUT"), help=argparse.SUPPRESS
+    )
     args = p.parse_args(argv)
     if args.forwarder:
         return forwarder(*args.forwarder)
+    if args.zenoh_forwarder:
+        ep, stage, in_port, out_port = args.zenoh_forwarder
+        return zenoh_forwarder(ep, int(stage), int(in_port), int(out_port))
     rates = [float(r) for r in args.rates.split(",")]
     logs = Path(args.logs)
     logs.mkdir(parents=True, exist_ok=True)
@@ -391,6 +449,9 @@ def main(argv: list[str] | None = None) -> int:
         stack.warm()
         for rate in rates:
             results[f"udp_chain@{rate:g}"] = run_chain(rate, args.seconds, args.warmup, logs)
+            results[f"zenoh_chain@{rate:g}"] = run_chain(
+                rate, args.seconds, args.warmup, logs, stack.endpoint
+            )
             results[f"stack@{rate:g}"] = stack.measure(rate, args.seconds, args.warmup)
     finally:
         stack.close()
@@ -398,7 +459,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'path':<22}{'rate':>7}{'n':>7}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'lost':>6}")
     for key, r in results.items():
         path, rate = key.split("@")
-        label = "UDP chain (4 procs)" if path == "udp_chain" else "DDR stack (4 procs)"
+        label = {"udp_chain": "UDP chain", "zenoh_chain": "zenoh chain", "stack": "DDR stack"}[
+            path
+        ] + " (4 procs)"
         print(
             f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
             f"{r['max']:>9.3f}{r['lost']:>6}"
@@ -418,6 +481,13 @@ def main(argv: list[str] | None = None) -> int:
         ratio50, ratio99 = s["p50"] / c["p50"], s["p99"] / c["p99"]
         results[f"ratio@{rate:g}"] = {"p50": ratio50, "p99": ratio99}
         print(f"ratio stack / UDP chain at {rate:g} Hz: p50 {ratio50:.2f}x, p99 {ratio99:.2f}x")
+        z = results[f"zenoh_chain@{rate:g}"]
+        results[f"ratio_zenoh@{rate:g}"] = {"p50": s["p50"] / z["p50"], "p99": s["p99"] / z["p99"]}
+        print(
+            f"ratio stack / bare zenoh chain at {rate:g} Hz: p50 {s['p50'] / z['p50']:.2f}x, "
+            f"p99 {s['p99'] / z['p99']:.2f}x; zenoh chain / UDP chain p50 "
+            f"{z['p50'] / c['p50']:.2f}x"
+        )
     if 500.0 in rates:
         s = results["stack@500"]
         ratio = results["ratio@500"]["p50"]
