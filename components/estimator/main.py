@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import queue
 import sys
 import threading
 from collections.abc import Sequence
@@ -25,7 +24,6 @@ from components.shell import build, load_table, shell_main
 log = logging.getLogger("ddr.estimator")
 
 COMPONENT = "estimator"
-_POLL_S = 0.1
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -60,21 +58,18 @@ def run(
     """Estimate until ``stop`` is set."""
     clock = clock or WallClock()
     logic = EstimatorLogic(config)
-    inbox = node.inbox(bus.POSE, maxsize=256)
     pub = node.publisher(bus.ESTIMATE)
     node.add_status(lambda: {"stale": logic.stale})
     log.info("estimator: method %s, h %g m, coast %g ms", config.method, config.h, config.coast_ms)
     was_stale = True
-    while not stop.is_set():
-        try:
-            _, msg = inbox.get(timeout=_POLL_S)
-        except queue.Empty:
-            continue
+
+    def on_pose(msg: dict) -> None:
+        nonlocal was_stale
         try:
             body, event = logic.on_pose(msg)
         except PoseError as exc:
             node.reject(exc.reason, str(exc))
-            continue
+            return
         node.count(event)
         if event == "stale" and not was_stale:
             log.warning(
@@ -87,6 +82,11 @@ def run(
         if body is not None:
             body["t"] = clock.now_ns()
             pub.put(body)
+
+    # Every pose is filtered, in arrival order, on the subscription's own thread: one thread
+    # wake-up less per frame than handing it to this one (bench/bench_latency.py --stages).
+    node.subscribe(bus.POSE, on_pose)
+    stop.wait()
     return 0
 
 
