@@ -26,6 +26,7 @@ Times are the reference times of the frames [s]; pure Python on floats (no I/O, 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 
@@ -74,8 +75,10 @@ class DelayPredictor:
         h = self._history
         while len(h) > 1 and h[1][0] <= lo:  # commands wholly before the window
             h.popleft()
-        for k, (tk, vx, vy, om) in enumerate(h):
-            t_end = h[k + 1][0] if k + 1 < len(h) else t  # held until the next command
+        if not h:
+            return px, py, theta
+        ends = itertools.chain(itertools.islice(h, 1, None), ((t,),))  # held to the next one
+        for (tk, vx, vy, om), (t_end, *_) in zip(h, ends, strict=True):
             span = min(t_end, t) - max(tk, lo)
             if span > 0:
                 px += vx * span
