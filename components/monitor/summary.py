@@ -3,11 +3,12 @@
 Tracking error (``e_rms``, ``e_max``, metres): the distance between point p and the reference
 ``p_d`` over the second half of the run. The run is the span of the ``reference`` messages
 (the controller's time base: tracking starts with the first reference); the second half starts
-at its midpoint. Each position sample (``sim/truth`` ``p`` when there is truth, else the
-``estimate`` ``p``) at time ``t`` is compared with ``p_d`` linearly interpolated at the same
-``t`` between the reference messages around it; samples outside the reference span are not
-used. ``samples`` is how many position samples entered the error; ``tracked_s`` is the span of
-the reference in seconds (shorter than the run when the controller stopped tracking).
+at its midpoint. Each position sample (``sim/truth`` ``p`` at its ``t`` when there is truth,
+else the ``estimate`` ``p`` at its ``t_capture``, when the pose was true) is compared with
+``p_d`` linearly interpolated at the same time between the reference messages around it;
+samples outside the reference span are not used. ``samples`` is how many position samples
+entered the error; ``tracked_s`` is the span of the reference in seconds (shorter than the run
+when the controller stopped tracking).
 
 Latency (``latency_ms``): ``gateway/sent`` ``t - t_capture`` of every packet that carried a
 command (``stopped`` false), in milliseconds; percentiles are numpy's linear interpolation.
@@ -23,8 +24,10 @@ import numpy as np
 Message = tuple[str, Mapping[str, Any]]
 
 
-def _times_points(msgs: list[Mapping[str, Any]], field: str) -> tuple[np.ndarray, np.ndarray]:
-    t = np.array([m["t"] for m in msgs], dtype=np.int64)
+def _times_points(
+    msgs: list[Mapping[str, Any]], field: str, time_field: str = "t"
+) -> tuple[np.ndarray, np.ndarray]:
+    t = np.array([m[time_field] for m in msgs], dtype=np.int64)
     p = np.array([m[field] for m in msgs], dtype=float).reshape(-1, 2)
     order = np.argsort(t, kind="stable")
     return t[order], p[order]
@@ -42,14 +45,16 @@ def tracking_error(
     references : list of dict
         ``reference`` messages (``t`` ns, ``p_d`` [x, y] m).
     positions : list of dict
-        Messages with ``t`` (ns) and ``p`` [x, y] (m): ``sim/truth`` or ``estimate``.
+        Messages with a time (ns) and ``p`` [x, y] (m): ``sim/truth`` (``t``) or ``estimate``
+        (``t_capture``, when the pose was true; its ``t`` is when it was published).
     """
     empty: dict[str, Any] = {"samples": 0, "e_rms": None, "e_max": None, "tracked_s": 0.0}
     if len(references) < 2 or not positions:
         return empty
     tr, pd = _times_points(references, "p_d")
     empty["tracked_s"] = float(tr[-1] - tr[0]) / 1e9
-    tp, p = _times_points(positions, "p")
+    time_field = "t_capture" if "t_capture" in positions[0] else "t"
+    tp, p = _times_points(positions, "p", time_field)
     t_half = tr[0] + (tr[-1] - tr[0]) // 2
     use = (tp >= t_half) & (tp <= tr[-1])
     if not use.any():

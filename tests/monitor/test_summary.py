@@ -54,7 +54,8 @@ def test_error_over_the_second_half_against_the_interpolated_reference():
 
 def test_without_truth_the_estimate_is_used():
     msgs = [m for m in stream() if m[0] != "sim/truth"]
-    msgs += [("estimate", {"t": 30 * S, "p": [3.0 + 0.02, 0.0]})]
+    # the pose was true at t_capture = 30 s; published at 30.5 s (p_d(30.5) would give 0.03)
+    msgs += [("estimate", {"t_capture": 30 * S, "t": 30 * S + S // 2, "p": [3.0 + 0.02, 0.0]})]
     s = summarize(msgs, law="cta", trajectory="line", duration=40.0)
     assert s["error_source"] == "estimate"
     assert s["samples"] == 1
