@@ -71,6 +71,7 @@ def check_number(
     value: Any,
     *,
     minimum: float | None = None,
+    maximum: float | None = None,
     positive: bool = False,
     allow_zero: bool = False,
 ) -> float:
@@ -84,6 +85,8 @@ def check_number(
         raise ConfigError(f"{where}.{name} must be > 0, got {value!r}")
     if minimum is not None and v < minimum:
         raise ConfigError(f"{where}.{name} must be >= {minimum}, got {value!r}")
+    if maximum is not None and v > maximum:
+        raise ConfigError(f"{where}.{name} must be <= {maximum:g}, got {value!r}")
     return v
 
 

@@ -94,8 +94,7 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         for name in ("stale_ms", "stop_rate_hz", "first_dt_ms"):
             check_number("controller", name, getattr(self, name), positive=True)
-        if check_number("controller", "predict_ms", self.predict_ms, minimum=0.0) > 1000.0:
-            raise ConfigError(f"controller.predict_ms must be <= 1000, got {self.predict_ms!r}")
+        check_number("controller", "predict_ms", self.predict_ms, minimum=0.0, maximum=1000.0)
         if self.recovery not in RECOVERY:
             raise ConfigError(
                 f"controller.recovery must be one of {RECOVERY}, got {self.recovery!r}"

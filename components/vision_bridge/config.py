@@ -102,8 +102,7 @@ class BridgeConfig:
             check_number(where, name, getattr(self, name))
         for name in ("px_per_m", "gate_xy_m", "gate_theta_rad", "gate_reset_ms"):
             check_number(where, name, getattr(self, name), positive=True)
-        if check_number(where, "latency_ms", self.latency_ms, minimum=0.0) > 1000.0:
-            raise ConfigError(f"{where}.latency_ms must be <= 1000, got {self.latency_ms!r}")
+        check_number(where, "latency_ms", self.latency_ms, minimum=0.0, maximum=1000.0)
         if not isinstance(self.flip_y, bool):
             raise ConfigError(f"{where}.flip_y must be true or false, got {self.flip_y!r}")
         try:
