@@ -110,8 +110,7 @@ class ControllerLogic:
             cmd = self.tracker.update(t_act, dt, (px, py), theta, msg["p_dot"], msg["theta_dot"])
         except TrackingError as exc:
             raise EstimateError("tracking", str(exc)) from None
-        if self.kind == "velocity":
-            self.predictor.record(t_ref, cmd.right, cmd.left, theta)
+        self.predictor.record(t_ref, cmd.right, cmd.left, theta)  # no-op without prediction
         self._last_tcap = tcap
         self._last_fresh = mono
         self.t_ref = t_ref

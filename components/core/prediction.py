@@ -57,7 +57,13 @@ class DelayPredictor:
         self._history.clear()
 
     def record(self, t: float, right: float, left: float, theta: float) -> None:
-        """The wheel-speed command [rad/s] issued for the frame of time ``t`` at heading theta."""
+        """The wheel-speed command [rad/s] issued for the frame of time ``t`` at heading theta.
+
+        Kept only while it can still act within the window of a later :meth:`predict`; with
+        no delay nothing is kept.
+        """
+        if self.delay == 0.0:
+            return
         r = self.robot
         v = r.a1 * (right + left)  # eq. 2.2: forward speed of point a
         om = r.a2 * (right - left)  # and the rate of theta

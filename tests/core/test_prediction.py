@@ -60,6 +60,17 @@ def test_zero_delay_is_the_measured_pose():
     assert pred.predict(0.05, (0.1, 0.2), 0.3) == (0.1, 0.2, 0.3)
 
 
+def test_history_holds_only_the_commands_of_the_window():
+    off = DelayPredictor(0.0, ROBOT)  # the default controller: nothing is kept
+    on = DelayPredictor(0.05, ROBOT)
+    for k in range(10_000):  # 50 s at 200 Hz
+        for pred in (off, on):
+            pred.predict(k * 0.005, (0.0, 0.0), 0.0)
+            pred.record(k * 0.005, 1.0, 1.0, 0.0)
+    assert len(off._history) == 0
+    assert len(on._history) <= 0.05 / 0.005 + 2  # the window and the command before it
+
+
 def test_straight_line_moves_on_by_the_commands_not_yet_acting():
     pred = DelayPredictor(0.05, ROBOT)
     for k in range(20):  # 2 rad/s on both wheels at heading 0, every 5 ms
