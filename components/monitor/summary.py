@@ -33,8 +33,14 @@ def _times_points(
     return t[order], p[order]
 
 
+#: The time at which each position source's ``p`` was true.
+POSITION_TIME = {"sim/truth": "t", "estimate": "t_capture"}
+
+
 def tracking_error(
-    references: list[Mapping[str, Any]], positions: list[Mapping[str, Any]]
+    references: list[Mapping[str, Any]],
+    positions: list[Mapping[str, Any]],
+    time_field: str = "t",
 ) -> dict[str, Any]:
     """``{"samples", "e_rms", "e_max", "tracked_s"}`` of ``positions[i]["p"]`` vs the reference.
 
@@ -45,15 +51,16 @@ def tracking_error(
     references : list of dict
         ``reference`` messages (``t`` ns, ``p_d`` [x, y] m).
     positions : list of dict
-        Messages with a time (ns) and ``p`` [x, y] (m): ``sim/truth`` (``t``) or ``estimate``
-        (``t_capture``, when the pose was true; its ``t`` is when it was published).
+        Messages with a time (ns) and ``p`` [x, y] (m): ``sim/truth`` or ``estimate``.
+    time_field : str
+        The positions' time key: when their ``p`` was true (:data:`POSITION_TIME`: an
+        estimate's ``t`` is when it was published, its ``t_capture`` when the pose was true).
     """
     empty: dict[str, Any] = {"samples": 0, "e_rms": None, "e_max": None, "tracked_s": 0.0}
     if len(references) < 2 or not positions:
         return empty
     tr, pd = _times_points(references, "p_d")
     empty["tracked_s"] = float(tr[-1] - tr[0]) / 1e9
-    time_field = "t_capture" if "t_capture" in positions[0] else "t"
     tp, p = _times_points(positions, "p", time_field)
     t_half = tr[0] + (tr[-1] - tr[0]) // 2
     use = (tp >= t_half) & (tp <= tr[-1])
@@ -143,7 +150,9 @@ def summarize(
         by_topic.setdefault(topic, []).append(msg)
     truth = by_topic.get("sim/truth", [])
     source = "sim/truth" if use_truth and truth else "estimate"
-    err = tracking_error(by_topic.get("reference", []), by_topic.get(source, []))
+    err = tracking_error(
+        by_topic.get("reference", []), by_topic.get(source, []), POSITION_TIME[source]
+    )
     return {
         "law": law,
         "trajectory": trajectory,
