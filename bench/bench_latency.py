@@ -405,9 +405,7 @@ class Stack:
         for comp in ("vision_bridge", "estimator", "controller", "gateway"):
             status = bus.query_status(self.node, comp, timeout=2.0) or {}
             for name, n in status.get("counters", {}).items():
-                if name in ("dropped", "skipped", "held", "rejected") or name.startswith(
-                    "rejected."
-                ):
+                if name in ("dropped", "held", "rejected") or name.startswith("rejected."):
                     out[f"{comp}.{name}"] = n
         return out
 

@@ -187,21 +187,21 @@ def run(
                 logic.on_alive(*alive_events.get_nowait(), clock.monotonic())
             mono = clock.monotonic()
             timeout = min(max(logic.next_deadline(mono) - mono, 0.0), _POLL_S)
-            msg = None
+            # Every estimate that waits is a sample of the discrete-time law: it is used, in
+            # order (the inbox drops the oldest, counted, if the loop ever falls 64 behind).
+            backlog = []
             try:
-                _, msg = inbox.get(timeout=timeout)
-                while True:  # a control loop wants the newest estimate, not a backlog
-                    _, newer = inbox.get_nowait()
-                    node.count("skipped")
-                    msg = newer
+                backlog.append(inbox.get(timeout=timeout)[1])
+                while True:
+                    backlog.append(inbox.get_nowait()[1])
             except queue.Empty:
                 pass
-            if msg is not None:
+            for msg in backlog:
                 try:
                     out = logic.on_estimate(msg, clock.monotonic())
                 except EstimateError as exc:
                     node.reject(exc.reason, str(exc))
-                    out = None
+                    continue
                 if out is not None:
                     command, reference = out
                     command["t"] = clock.now_ns()
