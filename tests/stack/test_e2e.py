@@ -191,6 +191,7 @@ def run_stack(
             for k in ("received", "held", "rejected", "lost")
         },
         "controller_starts": status["controller"]["starts"],
+        "controller_dropped": status["controller"]["counters"].get("dropped", 0),
         "gateway_stops": rec.stops,
     }
     print(json.dumps(out, indent=2))
