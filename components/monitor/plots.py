@@ -6,13 +6,15 @@ file                      content                                               
 ``xy.png``                point p in the XY plane: reference, truth, estimate     fig. 3.30
 ``outputs.png``           x(t), y(t) of point p against the reference             fig. 3.31
 ``theta.png``             theta(t): truth and estimate (measured output)          fig. 3.32
-``errors.png``            e1 = p - p_d (controller) and the truth error |p - p_d|  fig. 3.34
-``errors_converged.png``  the same over the second half of the run                fig. 3.35
+``errors.png``            e1 = p - p_d (controller) and the error |p - p_d|        fig. 3.34
+``errors_converged.png``  the same over the summary's window (second half)        fig. 3.35
 ``wheels.png``            wheel commands (rad/s or V) and the MD25 bytes sent     fig. 3.36
 ========================  ======================================================  ===========
 
 Time is seconds since the first ``reference`` message (tracking start), or since the first
-message when there is no reference.
+message when there is no reference. The error |p - p_d| is the run summary's, per sample
+(:func:`components.core.metrics.tracking_error`): truth when there is any, else the estimate
+at its ``t_capture``.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from components.core import metrics
+from components.monitor.summary import POSITION_TIME
 
 Entry = tuple[int, str, dict[str, Any]]
 
@@ -123,30 +128,29 @@ def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
         ax.set_title("Tracking: measured output theta")
         save(fig, "theta.png")
 
-    # fig. 3.34 / 3.35: errors
-    def errors(name: str, t_from: float) -> None:
+    # fig. 3.34 / 3.35: errors. The position error is the run summary's (same source, same
+    # definition: components.core.metrics); the converged figure is its window.
+    source, positions = ("truth", truth) if truth else ("estimate", est)
+    time_field = POSITION_TIME["sim/truth" if truth else "estimate"]
+    positions = [m for m in positions if m.get(time_field) is not None and m.get("p") is not None]
+    references = [m for m in ref if m.get("p_d") is not None]
+
+    def errors(name: str, window: tuple[float, float]) -> None:
         fig, ax = plt.subplots(figsize=(8, 3.5))
         drew = False
+        err = metrics.tracking_error_of(references, positions, time_field, window=window)
         if cmd:
+            t_ns = np.array([m["t"] for m in cmd], dtype=np.int64)
+            keep = np.ones(t_ns.size, dtype=bool)
+            if window != metrics.WHOLE_SPAN and err.window_ns is not None:
+                keep = (t_ns >= err.window_ns[0]) & (t_ns <= err.window_ns[1])
             t = ts(cmd)
             e1 = _vec(cmd, "e1")
-            keep = t >= t_from
             ax.plot(t[keep], 1000 * e1[keep, 0], "C2", lw=0.8, label="$e_{1,x}$ (controller)")
             ax.plot(t[keep], 1000 * e1[keep, 1], "C3", lw=0.8, label="$e_{1,y}$ (controller)")
             drew = True
-        if truth and len(ref) >= 2:
-            tr = np.array([m["t"] for m in ref], dtype=float)
-            pd = _vec(ref, "p_d")
-            tt = np.array([m["t"] for m in truth], dtype=float)
-            inside = (tt >= tr[0]) & (tt <= tr[-1])
-            p = _vec(truth, "p")[inside]
-            tq = tt[inside]
-            e = np.hypot(
-                p[:, 0] - np.interp(tq, tr, pd[:, 0]), p[:, 1] - np.interp(tq, tr, pd[:, 1])
-            )
-            tq_s = (tq - t0) / 1e9
-            keep = tq_s >= t_from
-            ax.plot(tq_s[keep], 1000 * e[keep], "C0", lw=1, label="$|p - p_d|$ (truth)")
+        if err.samples:
+            ax.plot((err.t - t0) / 1e9, 1000 * err.e, "C0", lw=1, label=f"$|p - p_d|$ ({source})")
             drew = True
         if not drew:
             plt.close(fig)
@@ -155,12 +159,13 @@ def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
         ax.set_ylabel("error [mm]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-        ax.set_title("Tracking: error signals" + (" (after convergence)" if t_from > 0 else ""))
+        converged = window != metrics.WHOLE_SPAN
+        ax.set_title("Tracking: error signals" + (" (after convergence)" if converged else ""))
         save(fig, name)
 
-    errors("errors.png", -np.inf)
+    errors("errors.png", metrics.WHOLE_SPAN)
     if ref:
-        errors("errors_converged.png", float(ts(ref)[-1]) / 2)
+        errors("errors_converged.png", metrics.SECOND_HALF)
 
     # fig. 3.36: wheel commands
     if cmd or sent:

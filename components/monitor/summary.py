@@ -8,7 +8,8 @@ else the ``estimate`` ``p`` at its ``t_capture``, when the pose was true) is com
 ``p_d`` linearly interpolated at the same time between the reference messages around it;
 samples outside the reference span are not used. ``samples`` is how many position samples
 entered the error; ``tracked_s`` is the span of the reference in seconds (shorter than the run
-when the controller stopped tracking).
+when the controller stopped tracking). The definition is
+:func:`components.core.metrics.tracking_error`, shared with the plots and the tests.
 
 Latency (``latency_ms``): ``gateway/sent`` ``t - t_capture`` of every packet that carried a
 command (``stopped`` false), in milliseconds; percentiles are numpy's linear interpolation.
@@ -21,16 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from components.core import metrics
+
 Message = tuple[str, Mapping[str, Any]]
-
-
-def _times_points(
-    msgs: list[Mapping[str, Any]], field: str, time_field: str = "t"
-) -> tuple[np.ndarray, np.ndarray]:
-    t = np.array([m[time_field] for m in msgs], dtype=np.int64)
-    p = np.array([m[field] for m in msgs], dtype=float).reshape(-1, 2)
-    order = np.argsort(t, kind="stable")
-    return t[order], p[order]
 
 
 #: The time at which each position source's ``p`` was true.
@@ -44,7 +38,9 @@ def tracking_error(
 ) -> dict[str, Any]:
     """``{"samples", "e_rms", "e_max", "tracked_s"}`` of ``positions[i]["p"]`` vs the reference.
 
-    ``tracked_s`` is the span of the reference messages in seconds.
+    The figures of :func:`components.core.metrics.tracking_error_of` over the second half of
+    the reference span (the module doc); ``tracked_s`` is the span of the reference messages in
+    seconds.
 
     Parameters
     ----------
@@ -56,25 +52,7 @@ def tracking_error(
         The positions' time key: when their ``p`` was true (:data:`POSITION_TIME`: an
         estimate's ``t`` is when it was published, its ``t_capture`` when the pose was true).
     """
-    empty: dict[str, Any] = {"samples": 0, "e_rms": None, "e_max": None, "tracked_s": 0.0}
-    if len(references) < 2 or not positions:
-        return empty
-    tr, pd = _times_points(references, "p_d")
-    empty["tracked_s"] = float(tr[-1] - tr[0]) / 1e9
-    tp, p = _times_points(positions, "p", time_field)
-    t_half = tr[0] + (tr[-1] - tr[0]) // 2
-    use = (tp >= t_half) & (tp <= tr[-1])
-    if not use.any():
-        return empty
-    tq = tp[use].astype(float)
-    ref = np.column_stack([np.interp(tq, tr.astype(float), pd[:, i]) for i in range(2)])
-    err = np.hypot(*(p[use] - ref).T)
-    return {
-        "samples": int(err.size),
-        "e_rms": float(np.sqrt(np.mean(err**2))),
-        "e_max": float(err.max()),
-        "tracked_s": empty["tracked_s"],
-    }
+    return metrics.tracking_error_of(references, positions, time_field).figures()
 
 
 def latency_ms(sent: list[Mapping[str, Any]]) -> dict[str, float | None]:

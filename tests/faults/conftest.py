@@ -21,9 +21,10 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
-import numpy as np
 import pytest
 from support import free_port
+
+from components.core import metrics
 
 REPO = Path(__file__).resolve().parents[2]
 SIM = REPO / "deploy" / "profiles" / "sim.toml"
@@ -225,31 +226,19 @@ class Stack:
 
 
 def tracking_error(stack: Stack, t0: int, t1: int) -> dict[str, float]:
-    """|p_truth - p_d| over truth samples in [t0, t1) (arrival times), p_d interpolated.
+    """``{"samples", "e_rms", "e_max"}`` of the truth samples true in ``[t0, t1)`` (ns).
 
-    Same definition as the run summary (components.monitor.summary): truth ``p`` at its ``t``
-    against the ``reference`` ``p_d`` linearly interpolated at that ``t``.
+    The run summary's definition (:func:`components.core.metrics.tracking_error`): truth ``p``
+    at its ``t`` against the ``reference`` ``p_d`` linearly interpolated at that ``t``, inside
+    the reference span; the window is the whole span bounded by ``t0 <= t < t1`` instead of
+    the summary's second half. No sample gives NaN errors.
     """
-    refs = stack.select("reference")
-    truth = stack.select("sim/truth", t0, t1)
-    if len(refs) < 2 or not truth:
+    refs = [m for _, m in stack.select("reference")]
+    truth = [m for _, m in stack.select("sim/truth")]
+    err = metrics.tracking_error_of(refs, truth, window=metrics.WHOLE_SPAN, t_from=t0, t_until=t1)
+    if not err.samples:
         return {"samples": 0, "e_rms": float("nan"), "e_max": float("nan")}
-    tr = np.array([m["t"] for _, m in refs], dtype=float)
-    pd = np.array([m["p_d"] for _, m in refs], dtype=float)
-    order = np.argsort(tr)
-    tr, pd = tr[order], pd[order]
-    tp = np.array([m["t"] for _, m in truth], dtype=float)
-    p = np.array([m["p"] for _, m in truth], dtype=float)
-    use = (tp >= tr[0]) & (tp <= tr[-1])
-    ref = np.column_stack([np.interp(tp[use], tr, pd[:, i]) for i in range(2)])
-    err = np.hypot(*(p[use] - ref).T)
-    if err.size == 0:
-        return {"samples": 0, "e_rms": float("nan"), "e_max": float("nan")}
-    return {
-        "samples": int(err.size),
-        "e_rms": float(np.sqrt(np.mean(err**2))),
-        "e_max": float(err.max()),
-    }
+    return {"samples": err.samples, "e_rms": err.e_rms, "e_max": err.e_max}
 
 
 def wheels_at_rest_since(stack: Stack, t0: int, tol: float = 0.05) -> int | None:
