@@ -275,10 +275,10 @@ def run_chain(
 #: Stages of one frame for ``--stages``: (name, from stamp, to stamp).
 _STAGES = (
     ("camera -> bridge recv", "send", "capture"),
-    ("bridge recv -> pose put", "capture", "vision/pose"),
-    ("pose put -> estimate put", "vision/pose", "estimate"),
-    ("estimate put -> cmd put", "estimate", "cmd/wheels"),
-    ("cmd put -> wheel sent", "cmd/wheels", "sent"),
+    ("bridge recv -> pose put", "capture", bus.POSE),
+    ("pose put -> estimate put", bus.POSE, bus.ESTIMATE),
+    ("estimate put -> cmd put", bus.ESTIMATE, bus.CMD_WHEELS),
+    ("cmd put -> wheel sent", bus.CMD_WHEELS, "sent"),
     ("sent stamp -> sink", "sent", "sink"),  # < 0: the gateway stamps after sendto
 )
 

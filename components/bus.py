@@ -34,19 +34,27 @@ from typing import Any
 import msgpack
 import zenoh
 
+# The topics and the key layout are the contract's; re-exported as bus.POSE, bus.key, ...
+from components.contract import (  # noqa: F401
+    CMD_WHEELS,
+    DEFAULT_ROBOT,
+    ESTIMATE,
+    GATEWAY_SENT,
+    POSE,
+    REFERENCE,
+    TOPICS,
+    TRUTH,
+    alive_key,
+    key,
+    robot_keys,
+    status_key,
+    topic_of,
+)
 from components.core import messages
 
 log = logging.getLogger(__name__)
 
-DEFAULT_ROBOT = "ddr1"
 MODES = ("peer", "client", "router")
-
-POSE = "vision/pose"
-ESTIMATE = "estimate"
-REFERENCE = "reference"
-CMD_WHEELS = "cmd/wheels"
-GATEWAY_SENT = "gateway/sent"
-TRUTH = "sim/truth"
 
 #: Topics whose publishers block rather than drop under congestion (commands must not vanish
 #: silently inside the transport); everything else is state where the latest value wins.
@@ -55,21 +63,6 @@ _BLOCKING_TOPICS = frozenset({CMD_WHEELS, GATEWAY_SENT})
 
 class BusError(RuntimeError):
     """The bus could not be configured or opened."""
-
-
-def key(robot: str, name: str) -> str:
-    """Key expression ``ddr/<robot>/<name>`` (DESIGN.md section 3)."""
-    return f"ddr/{robot}/{name}"
-
-
-def alive_key(robot: str, component: str) -> str:
-    """Liveliness token of one component."""
-    return key(robot, f"alive/{component}")
-
-
-def status_key(robot: str, component: str) -> str:
-    """Status queryable of one component."""
-    return key(robot, f"{component}/status")
 
 
 #: Protocols whose locator is ``<host>:<port>`` (zenoh endpoint ``<proto>/<host>:<port>``).

@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
+from components import contract
 from deploy.profile import (
     ProfileError,
     ResolvedProcess,
@@ -69,8 +70,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=0.0,
         help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
     )
-    p.add_argument("--law", choices=("sta", "sgn", "lin", "cta", "twa", "ber"))
-    p.add_argument("--trajectory", choices=("regulation", "line", "circle", "lemniscate"))
+    p.add_argument("--law", choices=contract.LAW_NAMES)
+    p.add_argument("--trajectory", choices=contract.TRAJECTORY_NAMES)
     p.add_argument("--camera", choices=("realistic", "ideal"), help="camera emulator model")
     p.add_argument("--fps", type=float, help="camera frame rate")
     p.add_argument(
@@ -177,7 +178,7 @@ class BusWatch:
             raise StartError(f"the launcher's bus session: {exc}") from None
         self.node.watch_alive(self._on_alive)
         if self.collector is not None:
-            self.node.subscribe_raw(f"ddr/{self.robot}/**", self.collector.on_raw)
+            self.node.subscribe_raw(contract.robot_keys(self.robot), self.collector.on_raw)
         log.info(
             "bus: %s session, listen %s, connect %s",
             self.mode,

@@ -22,22 +22,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from components import contract
+
 ROOT = Path(__file__).resolve().parent.parent
 PROFILE_DIR = ROOT / "deploy" / "profiles"
 
 #: Bus topics of DESIGN.md section 3 a process may produce or consume.
-TOPICS = frozenset(
-    {"vision/pose", "estimate", "reference", "cmd/wheels", "gateway/sent", "sim/truth"}
-)
+TOPICS = frozenset(contract.TOPICS)
 
 READY_KINDS = ("alive", "started", "tcp")
 RESTART_POLICIES = ("no", "on-failure", "always")
 BUS_MODES = ("peer", "client", "router")
 
+#: Law names (the contract's registry, :data:`components.contract.LAWS`).
+LAWS = frozenset(contract.LAW_NAMES)
 #: Laws of relative degree 2 (thesis ch. 4): they drive motor voltages, with the MD25's speed
 #: regulation off. The others (STA, SGN, LIN) command wheel speeds with regulation on.
-RELATIVE_DEGREE_2 = frozenset({"cta", "twa", "ber"})
-LAWS = frozenset({"sta", "sgn", "lin"}) | RELATIVE_DEGREE_2
+RELATIVE_DEGREE_2 = frozenset(n for n, law in contract.LAWS.items() if law.relative_degree == 2)
 
 
 class ProfileError(ValueError):
@@ -381,14 +382,14 @@ def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
     Relative-degree-2 laws (CTA, TWA, BER) command voltages and need the MD25's speed
     regulation off; the others command wheel speeds with regulation on.
     """
-    law = variables.get("law", "sta")
-    if law not in LAWS:
-        raise ProfileError(f"unknown law {law!r} (known: {sorted(LAWS)})")
-    rd2 = law in RELATIVE_DEGREE_2
+    name = variables.get("law", "sta")
+    law = contract.LAWS.get(name)
+    if law is None:
+        raise ProfileError(f"unknown law {name!r} (known: {sorted(LAWS)})")
     return {
-        "regulation": "off" if rd2 else "on",
-        "kind": "voltage" if rd2 else "velocity",
-        "relative_degree": "2" if rd2 else "1",
+        "regulation": "on" if law.command == "velocity" else "off",
+        "kind": law.command,
+        "relative_degree": str(law.relative_degree),
     }
 
 
@@ -399,7 +400,7 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
     until nothing changes.
     """
     values = {
-        "robot": "ddr1",
+        "robot": contract.DEFAULT_ROBOT,
         "root": str(ROOT),
         "run_dir": str(Path("out").resolve()),
         **profile.vars,

@@ -1,7 +1,7 @@
 """Parameters of the emulated hardware: frozen dataclasses with validation, loaded from TOML.
 
 Every value has a unit in its name or its comment and a source (``hardware-facts.md`` section
-numbers, the thesis's table A.1, or "estimate" where nobody published a figure).
+numbers, the thesis's table A.1, or "(estimate)" where nobody published a figure).
 """
 
 from __future__ import annotations

@@ -23,6 +23,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from components import contract
+
 __all__ = [
     "BER",
     "CTA",
@@ -386,7 +388,9 @@ class BER(Law):
 
 
 _LAWS = {cls.name: cls for cls in (STA, SGN, LIN, CTA, TWA, BER)}
-LAW_NAMES = tuple(_LAWS)
+#: The contract's law names (:data:`components.contract.LAW_NAMES`); every one has a class here
+#: of the registry's relative degree (tests/core/test_contract.py).
+LAW_NAMES = contract.LAW_NAMES
 
 
 def make_law(name: str, L=None, **gains) -> Law:

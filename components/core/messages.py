@@ -1,4 +1,7 @@
-"""Bus message schemas (DESIGN.md section 3): MessagePack maps, validated on both sides.
+"""Bus message checks (DESIGN.md section 3): MessagePack maps, validated on both sides.
+
+The schemas themselves (:class:`Field`, :data:`SCHEMAS`) are the contract's
+(:mod:`components.contract`); they are re-exported here.
 
 Every message on the bus is a MessagePack map with string keys. ``encode`` checks a message
 before it leaves a process and ``decode`` checks it on arrival; a message that fails either
@@ -9,10 +12,22 @@ never turned into a default value: it is rejected as a whole.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import msgpack
+
+from components.contract import SCHEMAS, Field
+
+__all__ = [
+    "MAX_ABS",
+    "MAX_PAYLOAD",
+    "SCHEMAS",
+    "Field",
+    "MessageError",
+    "decode",
+    "encode",
+    "validate",
+]
 
 #: Largest payload accepted on any key, in bytes (a truth snapshot is about 400 B).
 MAX_PAYLOAD = 16 * 1024
@@ -37,95 +52,6 @@ class MessageError(ValueError):
         super().__init__(f"{reason}: {detail}")
         self.reason = reason
         self.detail = detail
-
-
-@dataclass(frozen=True)
-class Field:
-    """One field of a schema.
-
-    ``kind`` is one of ``int``, ``time`` (non-negative int ns), ``float`` (finite), ``vec2``
-    (two finite floats), ``vec2_or_nil``, ``bool``, ``str``, ``bytes2`` (two ints 0-255),
-    ``ints`` (list of ints), ``floats`` (list of finite floats), ``map`` (any map).
-    """
-
-    name: str
-    kind: str
-    required: bool = True
-    choices: tuple[str, ...] = ()
-
-
-def _f(name: str, kind: str, required: bool = True, choices: tuple[str, ...] = ()) -> Field:
-    return Field(name, kind, required, choices)
-
-
-SCHEMAS: dict[str, tuple[Field, ...]] = {
-    "vision/pose": (
-        _f("seq", "int"),
-        _f("t_capture", "time"),
-        _f("t", "time"),
-        _f("x", "float"),
-        _f("y", "float"),
-        _f("theta", "float"),
-        _f("n_fiducials", "int"),
-        _f("valid", "bool"),
-        _f("held", "bool"),
-    ),
-    "estimate": (
-        _f("seq", "int"),
-        _f("t_capture", "time"),
-        _f("t", "time"),
-        _f("a", "vec2"),
-        _f("theta", "float"),
-        _f("a_dot", "vec2"),
-        _f("theta_dot", "float"),
-        _f("p", "vec2"),
-        _f("p_dot", "vec2"),
-        _f("method", "str"),
-        _f("stale", "bool", required=False),
-    ),
-    "reference": (
-        _f("t", "time"),
-        _f("p_d", "vec2"),
-        _f("p_d_dot", "vec2"),
-        _f("p_d_ddot", "vec2"),
-        _f("trajectory", "str"),
-        _f("t_ref", "float", required=False),
-    ),
-    "cmd/wheels": (
-        _f("seq", "int"),
-        _f("t_capture", "time"),
-        _f("t", "time"),
-        _f("kind", "str", choices=("velocity", "voltage")),
-        _f("right", "float"),
-        _f("left", "float"),
-        _f("law", "str"),
-        _f("e1", "vec2_or_nil"),
-        _f("e2", "vec2_or_nil"),
-        _f("stopped", "bool", required=False),
-        _f("reason", "str", required=False),
-    ),
-    "gateway/sent": (
-        _f("seq", "int"),
-        _f("t_capture", "time"),
-        _f("t", "time"),
-        _f("bytes", "bytes2"),
-        _f("saturated", "bool"),
-        _f("stopped", "bool"),
-        _f("reason", "str", required=False),
-    ),
-    "sim/truth": (
-        _f("t", "time"),
-        _f("x", "float"),
-        _f("y", "float"),
-        _f("theta", "float"),
-        _f("p", "vec2"),
-        _f("wheel_speed", "vec2"),
-        _f("current", "vec2"),
-        _f("voltage", "vec2"),
-        _f("encoder", "ints"),
-        _f("md25", "ints"),
-    ),
-}
 
 
 def _finite(topic: str, name: str, value: Any) -> float:

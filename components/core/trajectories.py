@@ -14,6 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from components import contract
+
 __all__ = [
     "Circle",
     "Lemniscate",
@@ -200,7 +202,9 @@ class Sum(Trajectory):
 
 _FACTORIES = {"regulation": Regulation, "line": Line, "circle": Circle, "lemniscate": Lemniscate}
 
-TRAJECTORY_NAMES = tuple(_FACTORIES)
+#: The contract's trajectory names (:data:`components.contract.TRAJECTORY_NAMES`); every one
+#: has a factory here (tests/core/test_contract.py).
+TRAJECTORY_NAMES = contract.TRAJECTORY_NAMES
 
 
 def make_trajectory(name: str, **params) -> Trajectory:

@@ -20,15 +20,25 @@ from typing import IO, Any
 
 import msgpack
 
+from components.contract import (
+    CMD_WHEELS,
+    ESTIMATE,
+    GATEWAY_SENT,
+    POSE,
+    TRUTH,
+    parse_key,
+    topic_of,
+)
+from components.contract import key as _key
 from components.core import messages
 
 #: Topics shown by the live line, with short labels.
 LIVE_TOPICS = (
-    ("vision/pose", "pose"),
-    ("estimate", "est"),
-    ("cmd/wheels", "cmd"),
-    ("gateway/sent", "sent"),
-    ("sim/truth", "truth"),
+    (POSE, "pose"),
+    (ESTIMATE, "est"),
+    (CMD_WHEELS, "cmd"),
+    (GATEWAY_SENT, "sent"),
+    (TRUTH, "truth"),
 )
 
 Entry = tuple[int, str, dict[str, Any]]
@@ -36,12 +46,6 @@ Entry = tuple[int, str, dict[str, Any]]
 
 class RecordingError(ValueError):
     """A recording line that is not ``{"t": int, "key": str, "msg": map}``."""
-
-
-def topic_of(key: str, robot: str) -> str | None:
-    """``ddr/<robot>/<topic>`` -> ``<topic>`` (None for another robot's key)."""
-    prefix = f"ddr/{robot}/"
-    return key[len(prefix) :] if key.startswith(prefix) else None
 
 
 def _json_default(obj: Any) -> Any:
@@ -113,7 +117,7 @@ class Collector:
             if self.keep:
                 self.entries.append((t_recv, topic, msg))
             if self._record is not None:
-                line = {"t": t_recv, "key": key or f"ddr/{self.robot}/{topic}", "msg": msg}
+                line = {"t": t_recv, "key": key or _key(self.robot, topic), "msg": msg}
                 self._record.write(json.dumps(line, default=_json_default) + "\n")
 
     def messages(self) -> list[tuple[str, dict[str, Any]]]:
@@ -146,8 +150,8 @@ class Collector:
         if elapsed_s is not None:
             parts.append(f"t={elapsed_s:5.1f}s")
         with self._lock:
-            sent = self.last.get("gateway/sent")
-            cmd = self.last.get("cmd/wheels")
+            sent = self.last.get(GATEWAY_SENT)
+            cmd = self.last.get(CMD_WHEELS)
         if sent and sent.get("t_capture"):
             parts.append(f"lat {(sent['t'] - sent['t_capture']) / 1e6:6.2f}ms")
         if cmd is not None:
@@ -195,11 +199,11 @@ def load_recording(path: str | Path, robot: str | None = None) -> list[Entry]:
                 or not isinstance(rec.get("msg"), Mapping)
             ):
                 raise RecordingError(f"{path}:{n}: expected {{t: int, key: str, msg: map}}")
-            parts = rec["key"].split("/", 2)
-            if len(parts) != 3 or parts[0] != "ddr":
+            parsed = parse_key(rec["key"])
+            if parsed is None:
                 raise RecordingError(f"{path}:{n}: key {rec['key']!r} is not ddr/<robot>/...")
             if robot is None:
-                robot = parts[1]
-            if parts[1] == robot:
-                out.append((rec["t"], parts[2], dict(rec["msg"])))
+                robot = parsed[0]
+            if parsed[0] == robot:
+                out.append((rec["t"], parsed[1], dict(rec["msg"])))
     return out

@@ -30,6 +30,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from components import contract
+
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
 
@@ -55,8 +57,8 @@ def _plot_main(argv: Sequence[str]) -> int:
     if args.summary:
         from components.monitor.summary import summarize
 
-        refs = [m for _, t, m in entries if t == "reference"]
-        cmds = [m for _, t, m in entries if t == "cmd/wheels"]
+        refs = [m for _, t, m in entries if t == contract.REFERENCE]
+        cmds = [m for _, t, m in entries if t == contract.CMD_WHEELS]
         span = (refs[-1]["t"] - refs[0]["t"]) / 1e9 if len(refs) >= 2 else 0.0
         summary = summarize(
             [(t, m) for _, t, m in entries],
@@ -164,7 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with bus.Node("monitor", options, {"record": args.record}) as node:
             node.watch_alive(on_alive)
-            node.subscribe_raw(f"ddr/{options.robot}/**", collector.on_raw)
+            node.subscribe_raw(contract.robot_keys(options.robot), collector.on_raw)
             while not stop.is_set():
                 elapsed = time.monotonic() - t0
                 if args.duration and elapsed >= args.duration:

@@ -1,0 +1,204 @@
+"""The bus contract (DESIGN.md section 3), in one place: topics, key layout, schemas, laws.
+
+Every other module takes these names from here; none writes a topic name, a ``ddr/...`` key
+or a law list of its own. This module is pure: standard library only, no I/O, no zenoh, and
+it imports nothing from :mod:`components.core` (the core may import it).
+
+* Topics: :data:`POSE` ... :data:`TRUTH`, all of them in :data:`TOPICS`.
+* Key layout: ``ddr/<robot>/<topic>`` (:func:`key`), ``ddr/<robot>/alive/<component>``
+  (:func:`alive_key`), ``ddr/<robot>/<component>/status`` (:func:`status_key`), everything of
+  one robot (:func:`robot_keys`), and back from a key to its robot and topic
+  (:func:`parse_key`, :func:`topic_of`).
+* Message schemas: :class:`Field` and :data:`SCHEMAS` (checked by
+  :mod:`components.core.messages`).
+* Law registry: :class:`Law`, :data:`LAWS`, :data:`LAW_NAMES`; trajectory names
+  :data:`TRAJECTORY_NAMES`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Literal
+
+# ---------------------------------------------------------------- topics and keys
+
+DEFAULT_ROBOT = "ddr1"
+
+#: Key prefix of every robot's keys.
+ROOT = "ddr"
+
+POSE = "vision/pose"
+ESTIMATE = "estimate"
+REFERENCE = "reference"
+CMD_WHEELS = "cmd/wheels"
+GATEWAY_SENT = "gateway/sent"
+TRUTH = "sim/truth"
+
+#: Every message topic, in the order of the loop (DESIGN.md section 1).
+TOPICS = (POSE, ESTIMATE, REFERENCE, CMD_WHEELS, GATEWAY_SENT, TRUTH)
+
+
+def key(robot: str, topic: str) -> str:
+    """Key expression ``ddr/<robot>/<topic>`` (DESIGN.md section 3)."""
+    return f"{ROOT}/{robot}/{topic}"
+
+
+def alive_key(robot: str, component: str) -> str:
+    """Liveliness token of one component: ``ddr/<robot>/alive/<component>``."""
+    return key(robot, f"alive/{component}")
+
+
+def status_key(robot: str, component: str) -> str:
+    """Status queryable of one component: ``ddr/<robot>/<component>/status``."""
+    return key(robot, f"{component}/status")
+
+
+def robot_keys(robot: str) -> str:
+    """Wildcard of every key of one robot: ``ddr/<robot>/**``."""
+    return key(robot, "**")
+
+
+def parse_key(key_expr: str) -> tuple[str, str] | None:
+    """``ddr/<robot>/<rest>`` -> ``(robot, rest)`` (None for a key outside the layout)."""
+    parts = key_expr.split("/", 2)
+    if len(parts) != 3 or parts[0] != ROOT or not parts[1] or not parts[2]:
+        return None
+    return parts[1], parts[2]
+
+
+def topic_of(key_expr: str, robot: str) -> str | None:
+    """``ddr/<robot>/<topic>`` -> ``<topic>`` (None for another robot's key)."""
+    prefix = key(robot, "")
+    return key_expr[len(prefix) :] if key_expr.startswith(prefix) else None
+
+
+# ---------------------------------------------------------------- message schemas
+
+#: Values of ``cmd/wheels.kind``: wheel speeds [rad/s] or motor voltages [V].
+COMMAND_KINDS = ("velocity", "voltage")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a schema.
+
+    ``kind`` is one of ``int``, ``time`` (non-negative int ns), ``float`` (finite), ``vec2``
+    (two finite floats), ``vec2_or_nil``, ``bool``, ``str``, ``bytes2`` (two ints 0-255),
+    ``ints`` (list of ints), ``floats`` (list of finite floats), ``map`` (any map).
+    """
+
+    name: str
+    kind: str
+    required: bool = True
+    choices: tuple[str, ...] = ()
+
+
+def _f(name: str, kind: str, required: bool = True, choices: tuple[str, ...] = ()) -> Field:
+    return Field(name, kind, required, choices)
+
+
+SCHEMAS: dict[str, tuple[Field, ...]] = {
+    POSE: (
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("x", "float"),
+        _f("y", "float"),
+        _f("theta", "float"),
+        _f("n_fiducials", "int"),
+        _f("valid", "bool"),
+        _f("held", "bool"),
+    ),
+    ESTIMATE: (
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("a", "vec2"),
+        _f("theta", "float"),
+        _f("a_dot", "vec2"),
+        _f("theta_dot", "float"),
+        _f("p", "vec2"),
+        _f("p_dot", "vec2"),
+        _f("method", "str"),
+        _f("stale", "bool", required=False),
+    ),
+    REFERENCE: (
+        _f("t", "time"),
+        _f("p_d", "vec2"),
+        _f("p_d_dot", "vec2"),
+        _f("p_d_ddot", "vec2"),
+        _f("trajectory", "str"),
+        _f("t_ref", "float", required=False),
+    ),
+    CMD_WHEELS: (
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("kind", "str", choices=COMMAND_KINDS),
+        _f("right", "float"),
+        _f("left", "float"),
+        _f("law", "str"),
+        _f("e1", "vec2_or_nil"),
+        _f("e2", "vec2_or_nil"),
+        _f("stopped", "bool", required=False),
+        _f("reason", "str", required=False),
+    ),
+    GATEWAY_SENT: (
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("bytes", "bytes2"),
+        _f("saturated", "bool"),
+        _f("stopped", "bool"),
+        _f("reason", "str", required=False),
+    ),
+    TRUTH: (
+        _f("t", "time"),
+        _f("x", "float"),
+        _f("y", "float"),
+        _f("theta", "float"),
+        _f("p", "vec2"),
+        _f("wheel_speed", "vec2"),
+        _f("current", "vec2"),
+        _f("voltage", "vec2"),
+        _f("encoder", "ints"),
+        _f("md25", "ints"),
+    ),
+}
+
+
+# ---------------------------------------------------------------- laws and trajectories
+
+
+@dataclass(frozen=True)
+class Law:
+    """One control law of the registry.
+
+    Relative degree 1 (thesis ch. 3) laws command wheel speeds (``velocity``, MD25 speed
+    regulation on); relative degree 2 (ch. 4) laws command motor voltages (``voltage``,
+    regulation off).
+    """
+
+    name: str
+    relative_degree: Literal[1, 2]
+    command: Literal["velocity", "voltage"]
+
+
+LAWS = MappingProxyType(
+    {
+        law.name: law
+        for law in (
+            Law("sta", 1, "velocity"),
+            Law("sgn", 1, "velocity"),
+            Law("lin", 1, "velocity"),
+            Law("cta", 2, "voltage"),
+            Law("twa", 2, "voltage"),
+            Law("ber", 2, "voltage"),
+        )
+    }
+)
+LAW_NAMES = tuple(LAWS)
+
+#: Reference trajectories (:mod:`components.core.trajectories` builds them).
+TRAJECTORY_NAMES = ("regulation", "line", "circle", "lemniscate")
