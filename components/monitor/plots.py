@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from components.contract import CMD_WHEELS, ESTIMATE, GATEWAY_SENT, REFERENCE, TRUTH
 from components.core import metrics
 from components.monitor.summary import POSITION_TIME
 
@@ -54,11 +55,11 @@ def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ref = _series(entries, "reference")
-    truth = _series(entries, "sim/truth")
-    est = _series(entries, "estimate")
-    cmd = _series(entries, "cmd/wheels")
-    sent = _series(entries, "gateway/sent")
+    ref = _series(entries, REFERENCE)
+    truth = _series(entries, TRUTH)
+    est = _series(entries, ESTIMATE)
+    cmd = _series(entries, CMD_WHEELS)
+    sent = _series(entries, GATEWAY_SENT)
     everything = ref or truth or est or cmd or sent
     if not everything:
         return []
@@ -130,8 +131,8 @@ def make_plots(entries: Sequence[Entry], out_dir: str | Path) -> list[Path]:
 
     # fig. 3.34 / 3.35: errors. The position error is the run summary's (same source, same
     # definition: components.core.metrics); the converged figure is its window.
-    source, positions = ("truth", truth) if truth else ("estimate", est)
-    time_field = POSITION_TIME["sim/truth" if truth else "estimate"]
+    source, positions = ("truth", truth) if truth else (ESTIMATE, est)
+    time_field = POSITION_TIME[TRUTH if truth else ESTIMATE]
     positions = [m for m in positions if m.get(time_field) is not None and m.get("p") is not None]
     references = [m for m in ref if m.get("p_d") is not None]
 

@@ -22,13 +22,14 @@ from typing import Any
 
 import numpy as np
 
+from components.contract import ESTIMATE, GATEWAY_SENT, POSE, REFERENCE, TRUTH
 from components.core import metrics
 
 Message = tuple[str, Mapping[str, Any]]
 
 
 #: The time at which each position source's ``p`` was true.
-POSITION_TIME = {"sim/truth": "t", "estimate": "t_capture"}
+POSITION_TIME = {TRUTH: "t", ESTIMATE: "t_capture"}
 
 
 def tracking_error(
@@ -126,10 +127,10 @@ def summarize(
     by_topic: dict[str, list[Mapping[str, Any]]] = {}
     for topic, msg in messages:
         by_topic.setdefault(topic, []).append(msg)
-    truth = by_topic.get("sim/truth", [])
-    source = "sim/truth" if use_truth and truth else "estimate"
+    truth = by_topic.get(TRUTH, [])
+    source = TRUTH if use_truth and truth else ESTIMATE
     err = tracking_error(
-        by_topic.get("reference", []), by_topic.get(source, []), POSITION_TIME[source]
+        by_topic.get(REFERENCE, []), by_topic.get(source, []), POSITION_TIME[source]
     )
     return {
         "law": law,
@@ -140,10 +141,8 @@ def summarize(
         "e_max": err["e_max"],
         "error_source": source,
         "tracked_s": err["tracked_s"],
-        "latency_ms": latency_ms(by_topic.get("gateway/sent", [])),
-        "frames": dict(frames)
-        if frames is not None
-        else frames_from_poses(by_topic.get("vision/pose", [])),
+        "latency_ms": latency_ms(by_topic.get(GATEWAY_SENT, [])),
+        "frames": dict(frames) if frames is not None else frames_from_poses(by_topic.get(POSE, [])),
         "restarts": int(restarts),
         "messages": {t: len(v) for t, v in sorted(by_topic.items())},
     }

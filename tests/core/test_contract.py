@@ -17,10 +17,6 @@ ROOT = Path(__file__).resolve().parents[2]
 SCANNED = ("components", "firmware_sim", "deploy", "bench")
 CONTRACT = "components/contract.py"
 
-#: Files other engineers are switching to the contract right now; they still spell topic names
-#: out. Remove an entry once its file takes its names from components.contract.
-PENDING = frozenset({"components/monitor/summary.py", "components/monitor/plots.py"})
-
 
 def test_contract_is_pure():
     tree = ast.parse((ROOT / CONTRACT).read_text(encoding="utf-8"))
@@ -117,6 +113,6 @@ def test_topic_names_and_keys_are_written_only_in_the_contract():
                 where[text].add(rel)
             if text.startswith(f"{contract.ROOT}/") and " " not in text:
                 keys.append(f"{rel}:{line}: {text!r}")
-    copies = {t: sorted(files - PENDING) for t, files in where.items() if files - PENDING}
+    copies = {t: sorted(files) for t, files in where.items()}
     assert not copies, f"topic names written out of components/contract.py: {copies}"
     assert not keys, "keys built by hand instead of with components.contract: " + ", ".join(keys)
