@@ -1,4 +1,5 @@
-"""The pure fault model of the UDP fault proxy: seeded decisions, hand-derived bounds."""
+"""The pure fault model (components.core.faults) of the UDP fault proxy and the simulated
+links: seeded decisions, hand-derived bounds."""
 
 from __future__ import annotations
 
@@ -7,14 +8,14 @@ import math
 
 import pytest
 
-from deploy.faultproxy import (
+from components.core.faults import (
     FaultConfigError,
     FaultModel,
     FaultParams,
     FaultSchedule,
     Phase,
-    parse_hostport,
 )
+from deploy.faultproxy import load_schedule, parse_hostport
 
 
 def _run(model: FaultModel, n: int, gap: float = 0.01) -> list[int]:
@@ -135,7 +136,7 @@ def test_schedule_from_toml_inherits_base(tmp_path):
         "[[phase]]\nstart_s = 5.0\nend_s = 6.0\nloss = 0.5\n\n"
         "[[phase]]\nstart_s = 10\ndelay_ms = 30\n"
     )
-    sched = FaultSchedule.from_toml(f, FaultParams(dup=0.1))
+    sched = load_schedule(f, FaultParams(dup=0.1))
     assert sched.at(0.0) == FaultParams(dup=0.1)
     assert sched.at(5.5) == FaultParams(dup=0.1, loss=0.5)
     assert sched.at(6.0) == FaultParams(dup=0.1)
@@ -157,7 +158,7 @@ def test_bad_schedule_is_refused_with_a_reason(tmp_path, text):
     f = tmp_path / "bad.toml"
     f.write_text(text)
     with pytest.raises(FaultConfigError):
-        FaultSchedule.from_toml(f, FaultParams())
+        load_schedule(f, FaultParams())
 
 
 @pytest.mark.parametrize(
