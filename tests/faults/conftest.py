@@ -109,10 +109,6 @@ def fault_profile(
         )
     for proc in doc["process"]:
         proc = dict(proc)
-        if proc["component"] == "camera_sim":
-            proc["args"] = [a.replace("{tuio_port}", "{tuio_proxy_port}") for a in proc["args"]]
-        if proc["component"] == "gateway":
-            proc["args"] = [a.replace("{espino_port}", "{espino_proxy_port}") for a in proc["args"]]
         proc.update((process_overrides or {}).get(proc["component"], {}))
         proc["args"] = list(proc.get("args", [])) + list(
             (extra_args or {}).get(proc["component"], [])
@@ -121,6 +117,9 @@ def fault_profile(
     doc["process"] = procs
     doc["vars"]["tuio_proxy_port"] = 0
     doc["vars"]["espino_proxy_port"] = 0
+    # The senders' destinations (sim.toml's camera_dest_port / gateway_dest_port) -> the proxies.
+    doc["vars"]["camera_dest_port"] = "{tuio_proxy_port}"
+    doc["vars"]["gateway_dest_port"] = "{espino_proxy_port}"
     path.write_text(dump_profile(doc))
     return path
 
