@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from components import contract
+from deploy.faults import FaultFileError, WallFaults
 from deploy.profile import (
     ProfileError,
     ResolvedProcess,
@@ -82,6 +83,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="set any profile variable (repeatable), e.g. --set espino_host=10.0.0.7",
     )
     p.add_argument("--host-group", help="start only this machine's processes (multihost)")
+    p.add_argument(
+        "--faults",
+        metavar="FILE.toml",
+        help="fault schedule: link faults, process kills/freezes, occlusions "
+        "(deploy/profiles/README.md, Faults)",
+    )
     p.add_argument("--summary", metavar="FILE.json", help="write the run summary here")
     p.add_argument("--plots", metavar="DIR", help="write the run's plots (PNG) here")
     p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
@@ -282,10 +289,17 @@ def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
     values = resolve_vars(profile, overrides(args))
+    faults = None
+    if args.faults:  # checked before anything starts (exit 2); deploy/faults.py
+        faults = WallFaults.load(args.faults, profile, values, args.host_group)
+        values.update(faults.bind())  # starts the fault proxies the senders point at
     procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable, args.host_group)
     if args.dry_run:
         for p in procs:
             print(f"{p.name} [{p.spec.ready}]: {' '.join(p.argv)}")
+        if faults is not None:
+            print("\n".join(f"fault: {line}" for line in faults.plan.describe()))
+            faults.close()
         return 0
     run_dir = Path(args.run_dir)
     log_dir = run_dir / "logs"
@@ -330,6 +344,8 @@ def run(args: argparse.Namespace) -> int:
         if sup.start_all(should_stop=stop.is_set):
             t_ready = time.monotonic()
             log.info("all %d processes ready in %.1f s", len(procs), t_ready - started)
+            if faults is not None:
+                faults.start(sup)  # the fault file's times count from here
             if observe:
                 watch.open()
             while not stop.is_set():
@@ -367,6 +383,8 @@ def run(args: argparse.Namespace) -> int:
                 except (ValueError, RuntimeError) as exc:  # then the pose counts are used
                     log.warning("no status from %s: %s", profile.frames_component, exc)
         finally:
+            if faults is not None:
+                faults.close()  # proxies, pending actions; thaws what it froze
             codes = sup.stop_all(grace_s=args.grace)
             log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
             watch.close()
@@ -416,7 +434,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         return run(args)
-    except ProfileError as exc:
+    except (ProfileError, FaultFileError) as exc:
         print(f"deploy/launch: {exc}", file=sys.stderr)
         return 2
 
