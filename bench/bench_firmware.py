@@ -1,12 +1,13 @@
 """Benchmark of the emulated robot's real-time physics (issue 3).
 
-Runs the real ``FirmwareSim`` (world + ESPino UDP server + deadline-scheduled physics) with
-``sim/truth`` published on a loopback zenoh session, while a UDP sender plays the gateway
-(30 Hz two-byte packets). Reports the physics step rate sustained, the fraction of late steps
-(a step that finishes after its slot; goal: 1 kHz with < 1 % late while publishing truth at
-200 Hz), the worst lateness, the truth rate and the CPU used (physics thread and process).
+Runs the real ``FirmwareSim`` component on the wall clock (:class:`components.runtime.WallThread`:
+world + ESPino on a real UDP port + physics stepped to each truth slot) with ``sim/truth``
+published on a loopback zenoh session, while a UDP sender plays the gateway (30 Hz two-byte
+packets). Reports the physics step rate sustained (sim time against wall time), the truth
+periods handled more than 5 ms after their slot (goal: 1 kHz physics with < 1 % of the 200 Hz
+truth periods late), the worst lateness, the truth rate and the process's CPU.
 
-    .venv/bin/python bench/bench_firmware.py [--seconds 10] [--physics-hz 1000] [--spin-us 0]
+    .venv/bin/python bench/bench_firmware.py [--seconds 10] [--physics-hz 1000] [--no-bus]
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--physics-hz", type=float, default=1000.0)
     ap.add_argument("--truth-hz", type=float, default=200.0)
-    ap.add_argument("--spin-us", type=float, default=300.0)
     ap.add_argument(
         "--switch-interval-ms",
         type=float,
@@ -41,27 +41,24 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     sys.setswitchinterval(args.switch_interval_ms * 1e-3)
 
+    from components.runtime import WallThread
     from firmware_sim.config import EspinoConfig, SimConfig
-    from firmware_sim.main import FirmwareSim
+    from firmware_sim.main import COMPONENT, FirmwareSim
 
     cfg = SimConfig(
-        physics_hz=args.physics_hz,
-        truth_hz=args.truth_hz,
-        spin_us=args.spin_us,
-        espino=EspinoConfig(udp_port=0),
+        physics_hz=args.physics_hz, truth_hz=args.truth_hz, espino=EspinoConfig(udp_port=0)
     )
-    node = None
-    publish = None
+    node = sub = None
     received = [0]
     if not args.no_bus:
         from components.bus import TRUTH, BusOptions, Node
 
         port = free_port()
-        node = Node("bench_firmware", BusOptions(listen=(f"tcp/127.0.0.1:{port}",)), {})
+        node = Node(COMPONENT, BusOptions(listen=(f"tcp/127.0.0.1:{port}",)), {})
         sub = Node("bench_listener", BusOptions(connect=(f"tcp/127.0.0.1:{port}",)), {})
         sub.subscribe(TRUTH, lambda msg: received.__setitem__(0, received[0] + 1))
-        publish = node.publisher(TRUTH).put
-    sim = FirmwareSim(cfg, publish)
+    host = WallThread(FirmwareSim(cfg), node)
+    sim = host.component
     stop = threading.Event()
 
     def gateway() -> None:
@@ -69,49 +66,48 @@ def main(argv: list[str] | None = None) -> int:
             k = 0
             while not stop.wait(1 / 30):
                 b = 128 - (k // 30) % 40
-                s.sendto(bytes([b, b + 2]), ("127.0.0.1", sim.server.port))
+                s.sendto(bytes([b, b + 2]), ("127.0.0.1", sim.port))
                 k += 1
 
-    t_cpu0 = os.times()
-    sim.start()
+    host.start()  # the physics timeline starts here (FirmwareSim.start)
+    t0, cpu0 = time.monotonic(), time.process_time()
     g = threading.Thread(target=gateway, daemon=True)
     g.start()
     time.sleep(args.seconds)
+    elapsed, proc_cpu = time.monotonic() - t0, time.process_time() - cpu0
+    st, ticks = sim.stats(), sim.ticks  # at the same instant as elapsed
     stop.set()
-    sim.stop()
+    host.stop()
     g.join()
-    t_cpu1 = os.times()
-    st = sim.runner.stats()
-    proc_cpu = (t_cpu1.user - t_cpu0.user) + (t_cpu1.system - t_cpu0.system)
     if node is not None:
         time.sleep(0.2)
         sub.close()
         node.close()
+    periods = max(1, ticks)
     print(
         f"bench_firmware: {args.seconds:.0f} s at {args.physics_hz:.0f} Hz target, "
         f"truth {args.truth_hz:.0f} Hz ({'no bus' if args.no_bus else 'zenoh loopback'}), "
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs"
     )
-    print(f"  physics step rate    {st['step_rate_hz']:8.1f} Hz  ({st['steps']} steps)")
+    rate = st["steps"] / elapsed
     print(
-        f"  late steps           {st['late']:8d}     ({100 * st['late_fraction']:.2f} %), "
-        f"overruns {st['overruns']}, worst {st['max_late_ms']:.2f} ms"
+        f"  physics step rate    {rate:8.1f} Hz  ({st['steps']} steps, "
+        f"sim time {st['sim_time_s']:.3f} s in {elapsed:.3f} s wall)"
     )
     print(
         f"  late by > 5 ms       {st['late_5ms']:8d}     "
-        f"({100 * st['late_5ms'] / max(1, st['steps']):.2f} %)"
+        f"({100 * st['late_5ms'] / periods:.2f} % of {ticks} truth periods), "
+        f"worst {st['max_late_ms']:.2f} ms"
     )
     print(
-        f"  truth published      {st['truth_published'] / st['elapsed_s']:8.1f} Hz"
-        + ("" if args.no_bus else f"  (received {received[0] / st['elapsed_s']:.1f} Hz)")
+        f"  truth published      {st['truth_published'] / elapsed:8.1f} Hz"
+        + (f", {st['truth_errors']} errors" if st["truth_errors"] else "")
+        + ("" if args.no_bus else f"  (received {received[0] / elapsed:.1f} Hz)")
     )
-    print(
-        f"  CPU physics thread   {100 * st['cpu_fraction']:8.1f} %   "
-        f"process {100 * proc_cpu / st['elapsed_s']:.1f} % of one core"
-    )
+    print(f"  CPU process          {100 * proc_cpu / elapsed:8.1f} % of one core")
     print(f"  datagrams accepted   {sim.firmware.counters['accepted']:8d}")
-    goal = st["step_rate_hz"] >= 0.99 * args.physics_hz and st["late_fraction"] < 0.01
-    print(f"  goal (>= 99 % of rate, < 1 % late): {'met' if goal else 'NOT met'}")
+    goal = rate >= 0.99 * args.physics_hz and st["late_5ms"] < 0.01 * periods
+    print(f"  goal (>= 99 % of rate, < 1 % of truth periods late): {'met' if goal else 'NOT met'}")
     return 0
 
 

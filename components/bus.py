@@ -25,14 +25,15 @@ import logging
 import os
 import queue
 import threading
-import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import msgpack
 import zenoh
+
+from components.clock import Clock, WallClock
 
 # The topics and the key layout are the contract's; re-exported as bus.POSE, bus.key, ...
 from components.contract import (  # noqa: F401
@@ -201,58 +202,164 @@ def _mode_of(cfg: zenoh.Config) -> str:
     return mode if isinstance(mode, str) else "peer"
 
 
+class Transport(Protocol):
+    """What a :class:`Node` needs from a transport: bytes on keys, tokens, one query kind.
+
+    Two implement it: :class:`ZenohTransport` (processes, over the network) and
+    :class:`components.simbus.MemoryTransport` (one process, simulated time). Components see
+    only :class:`Node`, so they cannot tell which one carries their messages.
+    """
+
+    def publisher(self, key: str, blocking: bool) -> Callable[[bytes], None]: ...
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None: ...
+
+    def declare_token(self, key: str) -> None: ...
+
+    def watch_tokens(self, keyexpr: str, callback: Callable[[str, bool], None]) -> None: ...
+
+    def tokens(self, keyexpr: str, timeout: float) -> list[str]: ...
+
+    def queryable(self, key: str, reply: Callable[[], bytes]) -> None: ...
+
+    def get(self, key: str, timeout: float) -> bytes | None: ...
+
+    def close(self) -> None: ...
+
+
+class ZenohTransport:
+    """A zenoh session (:func:`zenoh_config` of ``options``)."""
+
+    def __init__(self, options: BusOptions) -> None:
+        try:
+            self.session = zenoh.open(zenoh_config(options))
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot open zenoh session: {exc}") from None
+        self._tokens: list[Any] = []
+        self._declared: list[Any] = []
+
+    def publisher(self, key: str, blocking: bool) -> Callable[[bytes], None]:
+        zpub = self.session.declare_publisher(
+            key,
+            encoding=zenoh.Encoding("application/msgpack"),
+            congestion_control=(
+                zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
+            ),
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+        )
+        self._declared.append(zpub)
+        return zpub.put
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._declared.append(self.session.declare_subscriber(keyexpr, on_sample))
+
+    def declare_token(self, key: str) -> None:
+        self._tokens.append(self.session.liveliness().declare_token(key))
+
+    def watch_tokens(self, keyexpr: str, callback: Callable[[str, bool], None]) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        self._declared.append(
+            self.session.liveliness().declare_subscriber(keyexpr, on_sample, history=True)
+        )
+
+    def tokens(self, keyexpr: str, timeout: float) -> list[str]:
+        replies = self.session.liveliness().get(keyexpr, timeout=timeout)
+        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+    def queryable(self, key: str, reply: Callable[[], bytes]) -> None:
+        def on_query(query: zenoh.Query) -> None:
+            query.reply(query.key_expr, reply(), encoding=zenoh.Encoding("application/msgpack"))
+
+        self._declared.append(self.session.declare_queryable(key, on_query))
+
+    def get(self, key: str, timeout: float) -> bytes | None:
+        try:
+            for reply in self.session.get(key, timeout=timeout):
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+        except zenoh.ZError as exc:
+            raise BusError(f"query {key!r} failed: {exc}") from None
+        return None
+
+    def close(self) -> None:
+        if self.session.is_closed():
+            return
+        for token in self._tokens:
+            token.undeclare()
+        self.session.close()
+
+
 class Publisher:
     """Validates, encodes and puts messages of one topic."""
 
-    def __init__(self, node: Node, topic: str, zpub: zenoh.Publisher) -> None:
+    def __init__(self, node: Node, topic: str, put: Callable[[bytes], None]) -> None:
         self._node = node
         self.topic = topic
-        self._pub = zpub
+        self._put = put
 
     def put(self, msg: dict[str, Any]) -> None:
         """Publish ``msg``; raises :class:`messages.MessageError` if it breaks the schema."""
-        self._pub.put(messages.encode(self.topic, msg))
+        self._put(messages.encode(self.topic, msg))
         self._node.count("published")
 
 
 class Node:
-    """One process's presence on the bus.
+    """One component's presence on the bus, whatever carries it.
 
-    Opens the session, declares the liveliness token ``ddr/<robot>/alive/<component>`` and the
-    status queryable ``ddr/<robot>/<component>/status``. Use it as a context manager, or call
-    :meth:`close`: a session left open with callback subscribers keeps the interpreter from
-    exiting.
+    Declares the liveliness token ``ddr/<robot>/alive/<component>`` and the status queryable
+    ``ddr/<robot>/<component>/status``. Messages are MessagePack maps validated on both sides
+    (:mod:`components.core.messages`); an invalid one is counted under ``rejected`` and
+    ``rejected.<reason>`` and never reaches a handler. Use it as a context manager, or call
+    :meth:`close`: a zenoh session left open with callback subscribers keeps the interpreter
+    from exiting.
 
     Parameters
     ----------
     component : str
         Component name (``gateway``, ``controller``, ...).
-    options : BusOptions
-        How to join the bus.
+    transport : BusOptions or Transport
+        How to join the bus: options open a zenoh session; or a transport made elsewhere
+        (:meth:`components.simbus.MemoryBus.transport`).
     config : dict, optional
         The component's configuration, answered by the status queryable.
+    clock : Clock, optional
+        Where receive stamps and the status's ``started`` come from (default the wall clock).
+    robot : str, optional
+        Robot id when ``transport`` is not :class:`BusOptions` (default ``ddr1``).
     """
 
     def __init__(
-        self, component: str, options: BusOptions, config: dict[str, Any] | None = None
+        self,
+        component: str,
+        transport: BusOptions | Transport,
+        config: dict[str, Any] | None = None,
+        clock: Clock | None = None,
+        robot: str | None = None,
     ) -> None:
+        if isinstance(transport, BusOptions):
+            self.options: BusOptions | None = transport
+            robot = transport.robot
+            transport = ZenohTransport(transport)
+        else:
+            self.options = None
+        self.transport: Transport = transport
         self.component = component
-        self.options = options
-        self.robot = options.robot
+        self.robot = robot or DEFAULT_ROBOT
+        self.clock: Clock = clock or WallClock()
         self.config = dict(config or {})
         self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()
         self._status_extra: list[Callable[[], dict[str, Any]]] = []
-        self._started = time.time_ns()
-        try:
-            self.session = zenoh.open(zenoh_config(options))
-        except zenoh.ZError as exc:
-            raise BusError(f"cannot open zenoh session: {exc}") from None
-        self._declared: list[Any] = []
-        self._declared.append(
-            self.session.declare_queryable(status_key(self.robot, component), self._on_status)
-        )
-        self._token = self.session.liveliness().declare_token(alive_key(self.robot, component))
+        self._started = self.clock.now_ns()
+        self._closed = False
+        transport.queryable(status_key(self.robot, component), self._status_payload)
+        transport.declare_token(alive_key(self.robot, component))
 
     # -- counters and status ---------------------------------------------------------------
     def count(self, name: str, n: int = 1) -> None:
@@ -290,52 +397,39 @@ class Node:
             out.update(provider())
         return out
 
-    def _on_status(self, query: zenoh.Query) -> None:
-        payload = msgpack.packb(self.status(), use_bin_type=True, default=str)
-        query.reply(query.key_expr, payload, encoding=zenoh.Encoding("application/msgpack"))
+    def _status_payload(self) -> bytes:
+        return msgpack.packb(self.status(), use_bin_type=True, default=str)
 
     # -- pub/sub ---------------------------------------------------------------------------
     def publisher(self, topic: str) -> Publisher:
-        """A publisher for ``topic`` of this robot (express; commands block, state drops)."""
-        congestion = (
-            zenoh.CongestionControl.BLOCK
-            if topic in _BLOCKING_TOPICS
-            else zenoh.CongestionControl.DROP
-        )
-        zpub = self.session.declare_publisher(
-            key(self.robot, topic),
-            encoding=zenoh.Encoding("application/msgpack"),
-            congestion_control=congestion,
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
-        )
-        self._declared.append(zpub)
-        return Publisher(self, topic, zpub)
+        """A publisher for ``topic`` of this robot (commands block, state drops)."""
+        put = self.transport.publisher(key(self.robot, topic), topic in _BLOCKING_TOPICS)
+        return Publisher(self, topic, put)
 
     def subscribe(self, topic: str, callback: Callable[[dict[str, Any]], None]) -> None:
         """Call ``callback(msg)`` for every valid message on ``topic``; count and drop the rest.
 
-        The callback runs on a zenoh-owned thread, one per subscription: keep it short (hand
-        work to a queue, see :meth:`inbox`).
+        On zenoh the callback runs on a zenoh-owned thread, one per subscription: keep it short
+        (:func:`components.runtime.run_wall` hands it to the component's loop).
         """
 
-        def on_sample(sample: zenoh.Sample) -> None:
+        def on_sample(_key: str, payload: bytes) -> None:
             self.count(f"received.{topic}")
             try:
-                msg = messages.decode(topic, sample.payload.to_bytes())
+                msg = messages.decode(topic, payload)
             except messages.MessageError as exc:
                 self.reject(exc.reason, str(exc))
                 return
             self.count("received")
             callback(msg)
 
-        self._declared.append(self.session.declare_subscriber(key(self.robot, topic), on_sample))
+        self.transport.subscribe(key(self.robot, topic), on_sample)
 
     def inbox(self, *topics: str, maxsize: int = 64) -> queue.Queue[tuple[str, dict[str, Any]]]:
-        """A queue of ``(topic, msg)`` for the valid messages of ``topics``.
+        """A queue of ``(topic, msg)`` for the valid messages of ``topics`` (for tests and tools
+        that poll; components get their messages from their runtime instead).
 
-        When the queue is full the oldest entry is dropped (counted as ``dropped``): a
-        control loop wants the newest state, not a backlog.
+        When the queue is full the oldest entry is dropped (counted as ``dropped``).
         """
         q: queue.Queue[tuple[str, dict[str, Any]]] = queue.Queue(maxsize=maxsize)
 
@@ -357,38 +451,30 @@ class Node:
 
     def subscribe_raw(self, keyexpr: str, callback: Callable[[str, bytes, int], None]) -> None:
         """Call ``callback(key, payload, t_receive_ns)`` for every sample on ``keyexpr``."""
-
-        def on_sample(sample: zenoh.Sample) -> None:
-            callback(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns())
-
-        self._declared.append(self.session.declare_subscriber(keyexpr, on_sample))
+        self.transport.subscribe(
+            keyexpr, lambda k, payload: callback(k, payload, self.clock.now_ns())
+        )
 
     def watch_alive(self, callback: Callable[[str, bool], None]) -> None:
         """Call ``callback(component, alive)`` as components of this robot appear and vanish."""
         prefix = alive_key(self.robot, "")
-
-        def on_sample(sample: zenoh.Sample) -> None:
-            component = str(sample.key_expr)[len(prefix) :]
-            callback(component, sample.kind == zenoh.SampleKind.PUT)
-
-        self._declared.append(
-            self.session.liveliness().declare_subscriber(
-                alive_key(self.robot, "*"), on_sample, history=True
-            )
+        self.transport.watch_tokens(
+            alive_key(self.robot, "*"), lambda k, alive: callback(k[len(prefix) :], alive)
         )
 
     def alive(self, timeout: float = 1.0) -> set[str]:
         """The components of this robot alive now."""
         prefix = alive_key(self.robot, "")
-        replies = self.session.liveliness().get(alive_key(self.robot, "*"), timeout=timeout)
-        return {str(r.ok.key_expr)[len(prefix) :] for r in replies if r.ok is not None}
+        return {
+            k[len(prefix) :] for k in self.transport.tokens(alive_key(self.robot, "*"), timeout)
+        }
 
     def close(self) -> None:
-        """Undeclare everything and close the session (idempotent)."""
-        if self.session.is_closed():
+        """Undeclare everything and close the transport (idempotent)."""
+        if self._closed:
             return
-        self._token.undeclare()
-        self.session.close()
+        self._closed = True
+        self.transport.close()
 
     def __enter__(self) -> Node:
         return self
@@ -400,24 +486,19 @@ class Node:
 def query_status(node: Node, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
     """Ask ``component``'s status queryable; ``None`` if it does not answer.
 
-    Raises :class:`BusError` if the session cannot query (closed, or access denied).
+    Raises :class:`BusError` if the transport cannot query (closed, or access denied).
     """
-    try:
-        for reply in node.session.get(status_key(node.robot, component), timeout=timeout):
-            if reply.ok is not None:
-                return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
-    except zenoh.ZError as exc:
-        raise BusError(f"status query to {component!r} failed: {exc}") from None
-    return None
+    payload = node.transport.get(status_key(node.robot, component), timeout)
+    return None if payload is None else msgpack.unpackb(payload, raw=False)
 
 
 def wait_alive(node: Node, components: Iterable[str], timeout: float) -> bool:
     """Wait until every one of ``components`` holds its liveliness token, or ``timeout``."""
     wanted = set(components)
-    deadline = time.monotonic() + timeout
+    deadline = node.clock.monotonic() + timeout
     while True:
         if wanted <= node.alive(timeout=0.5):
             return True
-        if time.monotonic() >= deadline:
+        if node.clock.monotonic() >= deadline:
             return False
-        time.sleep(0.05)
+        node.clock.sleep(0.05)

@@ -1,26 +1,181 @@
-"""The one clock object that process shells take time from (DESIGN.md section 7).
+"""The clock seam (DESIGN.md section 7): the one module that reads time or sleeps.
 
-The core never reads a clock; shells ask a clock object, so that a simulated clock published on
-the bus (like ROS's ``/clock``) can later replace the wall clock without touching the core.
+Components never call :mod:`time`; they ask a :class:`Clock`. Two implementations:
+
+* :class:`WallClock`: the machine's clocks, for processes that run in real time over zenoh;
+* :class:`SimClock`: simulated time and a discrete-event scheduler. Everything that would wait
+  (a frame period, a watchdog, a bus hop, a datagram in flight) is an event at a simulated
+  instant; :meth:`SimClock.run` executes them in time order, as fast as the CPU allows
+  (``speed=None``) or paced against the wall clock (``speed=1.0`` is real time). Events at the
+  same instant run in the order they were scheduled, so a run is deterministic.
+
+Stamps: ``now_ns()`` is wall-clock time in integer nanoseconds (the bus's ``t`` fields);
+``monotonic()`` is seconds for periods, timeouts and deadlines. On the simulated clock
+``now_ns()`` is a fixed epoch (:data:`SIM_EPOCH_NS`) plus the simulated time, so stamps look
+like wall-clock stamps and a run's messages are bit-identical from one run to the next.
 """
 
 from __future__ import annotations
 
+import heapq
+import threading
 import time
+from collections.abc import Callable
+from typing import Any, Protocol
+
+#: ``now_ns()`` of the simulated clock at simulated time 0: 2026-01-01T00:00:00Z (our choice;
+#: any fixed value keeps runs reproducible).
+SIM_EPOCH_NS = 1_767_225_600 * 1_000_000_000
+
+
+class Clock(Protocol):
+    """What a component may know about time."""
+
+    def now_ns(self) -> int:
+        """Wall-clock time in integer nanoseconds, for message stamps."""
+        ...
+
+    def monotonic(self) -> float:
+        """Monotonic seconds, for periods, timeouts and watchdogs."""
+        ...
+
+    def sleep(self, seconds: float) -> None:
+        """Block for ``seconds`` (only where blocking is allowed: never on the simulated clock)."""
+        ...
+
+    def wait(self, event: threading.Event, timeout: float | None = None) -> bool:
+        """Wait for ``event`` at most ``timeout`` seconds; True if it was set."""
+        ...
 
 
 class WallClock:
     """Wall-clock time for stamps and a monotonic clock for periods and deadlines."""
 
     def now_ns(self) -> int:
-        """Wall-clock time in integer nanoseconds (``time.time_ns()``), for message stamps."""
         return time.time_ns()
 
     def monotonic(self) -> float:
-        """Monotonic seconds, for periods, timeouts and watchdogs."""
         return time.monotonic()
 
     def sleep(self, seconds: float) -> None:
-        """Sleep for ``seconds`` (non-positive values return at once)."""
         if seconds > 0:
             time.sleep(seconds)
+
+    def wait(self, event: threading.Event, timeout: float | None = None) -> bool:
+        return event.wait(timeout)
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of the calling thread (for per-component cost figures)."""
+    return time.thread_time()
+
+
+def stopwatch() -> Callable[[], float]:
+    """A function returning the wall seconds elapsed since this call (for elapsed figures)."""
+    t0 = time.perf_counter()
+    return lambda: time.perf_counter() - t0
+
+
+class Timer:
+    """A scheduled call on a :class:`SimClock`; :meth:`cancel` before it runs to drop it."""
+
+    __slots__ = ("args", "cancelled", "fn", "t_ns")
+
+    def __init__(self, t_ns: int, fn: Callable[..., Any], args: tuple) -> None:
+        self.t_ns = t_ns
+        self.fn = fn
+        self.args = args
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+
+class SimulatedBlockingError(RuntimeError):
+    """A component tried to block on the simulated clock (it must schedule instead)."""
+
+
+class SimClock:
+    """Simulated time with a discrete-event scheduler (integer nanoseconds inside).
+
+    Parameters
+    ----------
+    speed : float or None
+        ``None`` runs events as fast as possible; ``X > 0`` keeps simulated time at most X
+        times ahead of the wall clock (``1.0``: real time).
+    epoch_ns : int
+        ``now_ns()`` at simulated time 0.
+    """
+
+    def __init__(self, speed: float | None = None, epoch_ns: int = SIM_EPOCH_NS) -> None:
+        if speed is not None and not speed > 0:
+            raise ValueError(f"speed must be > 0 or None (as fast as possible), got {speed!r}")
+        self.speed = speed
+        self.epoch_ns = epoch_ns
+        self._t_ns = 0
+        self._heap: list[tuple[int, int, Timer]] = []
+        self._seq = 0
+        self.events = 0
+
+    # -- the Clock protocol -----------------------------------------------------------------
+    def now_ns(self) -> int:
+        return self.epoch_ns + self._t_ns
+
+    def monotonic(self) -> float:
+        return self._t_ns / 1e9
+
+    def sleep(self, seconds: float) -> None:
+        raise SimulatedBlockingError("sleep() on the simulated clock: schedule an event instead")
+
+    def wait(self, event: threading.Event, timeout: float | None = None) -> bool:
+        raise SimulatedBlockingError("wait() on the simulated clock: schedule an event instead")
+
+    # -- scheduling -------------------------------------------------------------------------
+    def call_at(self, mono: float, fn: Callable[..., Any], *args: Any) -> Timer:
+        """Run ``fn(*args)`` at monotonic time ``mono`` (now if it is in the past)."""
+        return self._push(max(self._t_ns, round(mono * 1e9)), fn, args)
+
+    def call_later(self, delay: float, fn: Callable[..., Any], *args: Any) -> Timer:
+        """Run ``fn(*args)`` ``delay`` seconds from now."""
+        return self._push(self._t_ns + max(0, round(delay * 1e9)), fn, args)
+
+    def _push(self, t_ns: int, fn: Callable[..., Any], args: tuple) -> Timer:
+        timer = Timer(t_ns, fn, args)
+        heapq.heappush(self._heap, (t_ns, self._seq, timer))
+        self._seq += 1
+        return timer
+
+    def next_event(self) -> float | None:
+        """Monotonic time of the next pending event, or None."""
+        while self._heap and self._heap[0][2].cancelled:
+            heapq.heappop(self._heap)
+        return self._heap[0][0] / 1e9 if self._heap else None
+
+    def run(self, until: float | None = None, stop: Callable[[], bool] | None = None) -> None:
+        """Run events in time order up to monotonic time ``until`` (all of them if None).
+
+        ``stop()`` is asked between events. Time ends at ``until`` even when no event is
+        there, so a run of 60 s reads 60 s at the end.
+        """
+        end_ns = None if until is None else round(until * 1e9)
+        wall0 = time.perf_counter()
+        sim0 = self._t_ns
+        heap = self._heap
+        while heap:
+            t_ns, _, timer = heap[0]
+            if end_ns is not None and t_ns > end_ns:
+                break
+            heapq.heappop(heap)
+            if timer.cancelled:
+                continue
+            if stop is not None and stop():
+                return
+            if self.speed is not None:
+                ahead = (t_ns - sim0) / 1e9 / self.speed - (time.perf_counter() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
+            self._t_ns = t_ns
+            self.events += 1
+            timer.fn(*timer.args)
+        if end_ns is not None and end_ns > self._t_ns:
+            self._t_ns = end_ns

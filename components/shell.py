@@ -9,9 +9,6 @@ line override the file; the defaults live in each component's frozen dataclass.
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import dataclasses
 import logging
 import math
 import signal
@@ -23,7 +20,8 @@ from dataclasses import fields
 from numbers import Real
 from typing import Any
 
-from components import bus
+from components import bus, runtime
+from components.clock import WallClock
 
 
 class ConfigError(ValueError):
@@ -152,39 +150,38 @@ def setup_logging(level: str) -> None:
 
 def shell_main(
     prog: str,
-    component: str,
     argv: Sequence[str] | None,
-    parse_args: Callable[[Sequence[str] | None], argparse.Namespace],
-    make_config: Callable[[argparse.Namespace], Any],
-    run: Callable[..., int],
-    prepare: Callable[[Any, contextlib.ExitStack], dict[str, Any]] | None = None,
+    build: Callable[[Sequence[str] | None], runtime.Spec],
+    usage_errors: tuple[type[Exception], ...] = (),
 ) -> int:
-    """The ``main`` every shell shares: flags -> config -> bus node -> ``run``.
+    """The ``main`` every process shares: command line -> component -> bus node -> run.
 
-    A bad flag, config value or bus option prints one line naming it and returns 2, before
-    anything opens; ``prepare(config, stack)`` opens what ``run`` needs besides the bus (a
-    socket, an address; closed by ``stack``) and returns it as keyword arguments of ``run``:
-    a :class:`ConfigError` there is also 2, an ``OSError`` 1. SIGTERM and SIGINT stop ``run``
-    through its ``stop`` event; a bus that cannot open returns 1.
+    ``build(argv)`` parses the flags and builds the component (:class:`runtime.Spec`); a bad
+    flag, config value or bus option (:class:`ConfigError`, :class:`bus.BusError` or one of
+    ``usage_errors``) prints one line naming it and returns 2, before anything opens. The
+    component then runs on the wall clock (:func:`runtime.run_wall`) until SIGTERM or SIGINT;
+    a bus or socket that cannot open returns 1. The simulated clock builds the same
+    components from the same command lines (``deploy/launch --clock sim``).
     """
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    with contextlib.ExitStack() as stack:
-        try:
-            config = make_config(args)
-            options = bus.BusOptions.from_args(args)
-            extra = prepare(config, stack) if prepare else {}
-        except (ConfigError, bus.BusError) as exc:
-            print(f"{prog}: {exc}", file=sys.stderr)
-            return 2
-        except OSError as exc:
-            print(f"{prog}: {exc}", file=sys.stderr)
-            return 1
-        stop = threading.Event()
-        install_stop_handlers(stop)
-        try:
-            with bus.Node(component, options, dataclasses.asdict(config)) as node:
-                return run(node, config, stop, **extra)
-        except bus.BusError as exc:
-            print(f"{prog}: {exc}", file=sys.stderr)
-            return 1
+    try:
+        spec = build(argv)
+    except (ConfigError, bus.BusError, *usage_errors) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    clock = WallClock()
+    try:
+        if spec.options is None:
+            return runtime.run_wall(
+                spec.component,
+                runtime.offline_node(spec.component.name, spec.config),
+                stop,
+                clock,
+                spec.duration,
+            )
+        with bus.Node(spec.component.name, spec.options, spec.config, clock=clock) as node:
+            return runtime.run_wall(spec.component, node, stop, clock, spec.duration)
+    except (bus.BusError, OSError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1

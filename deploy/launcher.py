@@ -107,6 +107,25 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--dry-run", action="store_true", help="print the resolved command lines and exit"
     )
+    p.add_argument(
+        "--clock",
+        choices=("wall", "sim"),
+        default="wall",
+        help="wall: one process per component over zenoh, in real time (default); sim: every "
+        "component in this process on the simulated clock and the in-memory bus",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        help="seed of the camera's noise and losses and of the link faults (sim default 0)",
+    )
+    p.add_argument(
+        "--speed",
+        type=_speed,
+        default=None,
+        metavar="max|X",
+        help="--clock sim: max (default, as fast as possible) or X times real time",
+    )
     args = p.parse_args(argv)
     # 'nan < 0' is False: check finiteness first, so NaN/inf never reach the run loop.
     for opt, value in (("--duration", args.duration), ("--grace", args.grace)):
@@ -117,6 +136,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     if args.port is not None and not 0 < args.port < 65536:
         p.error(f"--port must be 1..65535, got {args.port}")
     return args
+
+
+def _speed(text: str) -> float | None:
+    from deploy.simrun import parse_speed
+
+    return parse_speed(text)
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -130,6 +155,7 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
         "camera": args.camera,
         "fps": (int(fps) if fps is not None and float(fps).is_integer() else fps),
         "duration": args.duration,
+        "seed": args.seed if args.seed is not None else (0 if args.clock == "sim" else None),
         "run_dir": str(Path(args.run_dir).resolve()),
     }
     for item in args.set:
@@ -292,7 +318,8 @@ def run(args: argparse.Namespace) -> int:
     faults = None
     if args.faults:  # checked before anything starts (exit 2); deploy/faults.py
         faults = WallFaults.load(args.faults, profile, values, args.host_group)
-        values.update(faults.bind())  # starts the fault proxies the senders point at
+        if args.clock == "wall":
+            values.update(faults.bind())  # starts the fault proxies the senders point at
     procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable, args.host_group)
     if args.dry_run:
         for p in procs:
@@ -305,6 +332,8 @@ def run(args: argparse.Namespace) -> int:
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     _setup_logging(log_dir)
+    if args.clock == "sim":
+        return _run_sim(args, profile, values, procs, log_dir)
 
     collector = None
     record_file = None
@@ -401,33 +430,108 @@ def run(args: argparse.Namespace) -> int:
             restarts=sup.restarts,
             frames=frames,
         )
-        summary["profile"] = profile.name
+        summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
         _write_json(args.summary, summary)
-        print(
-            json.dumps(
-                {
-                    k: summary[k]
-                    for k in (
-                        "law",
-                        "trajectory",
-                        "duration",
-                        "samples",
-                        "e_rms",
-                        "e_max",
-                        "latency_ms",
-                        "frames",
-                        "restarts",
-                    )
-                }
-            )
-        )
+        _print_summary(summary)
     if collector is not None and args.plots:
         from components.monitor.plots import make_plots
 
         for path in make_plots(collector.snapshot(), args.plots):
             log.info("wrote %s", path)
     return rc
+
+
+def _run_sim(
+    args: argparse.Namespace,
+    profile: Any,
+    values: dict[str, str],
+    procs: tuple[ResolvedProcess, ...],
+    log_dir: Path,
+) -> int:
+    """``--clock sim``: the profile's components in this process (:mod:`deploy.simrun`)."""
+    from components.monitor.collect import Collector
+    from deploy import simrun
+
+    simrun.check_simulable(profile, procs)
+    simrun.log_components_to(log_dir / "sim.log")
+    record_file = None
+    if args.record:
+        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+        record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
+    collector = Collector(
+        values["robot"], keep=bool(args.summary or args.plots), record=record_file
+    )
+    seed = int(values["seed"])
+    sim = simrun.SimRun(procs, values["robot"], seed, args.speed, collector=collector)
+    stop = threading.Event()
+    _install_stop(stop)
+    live = _Live(sys.stderr) if args.live else None
+    expected = [p.spec.component for p in procs if p.spec.ready != "tcp"]
+    on_live = None
+    if live is not None:
+
+        def on_live(t: float) -> None:
+            alive = sim.observer.alive()
+            live.show(collector.status_line(sim.clock.now_ns(), alive, expected, t), t)
+
+    log.info(
+        "profile %s (%s) on the simulated clock, seed %d, speed %s, logs in %s",
+        profile.name,
+        profile.path,
+        seed,
+        "max" if args.speed is None else f"{args.speed:g}x",
+        log_dir,
+    )
+    try:
+        sim.start()
+        wall_s = sim.run(args.duration, stop.is_set, on_live)
+        rc = 1 if sim.failed_critical() else 0
+        frames = None
+        if args.summary:
+            from components.monitor.summary import frames_from_status
+
+            frames = frames_from_status(sim.status(profile.frames_component))
+        sim.stop()
+    finally:
+        if live is not None:
+            live.end()
+        if record_file is not None:
+            record_file.close()
+    elapsed = sim.clock.monotonic()
+    log.info(
+        "simulated %.1f s in %.2f s of wall time (%.0fx); restarts %d",
+        elapsed,
+        wall_s,
+        elapsed / wall_s if wall_s > 0 else float("inf"),
+        sim.rt.restarts,
+    )
+    if args.summary:
+        from components.monitor.summary import summarize
+
+        summary = summarize(
+            collector.messages(),
+            law=values.get("law", ""),
+            trajectory=values.get("trajectory", ""),
+            duration=elapsed,
+            restarts=sim.rt.restarts,
+            frames=frames,
+        )
+        summary.update(profile=profile.name, clock="sim", seed=seed)
+        summary["failed"] = sim.rt.failed()
+        _write_json(args.summary, summary)
+        _print_summary(summary)
+    if args.plots:
+        from components.monitor.plots import make_plots
+
+        for path in make_plots(collector.snapshot(), args.plots):
+            log.info("wrote %s", path)
+    return rc
+
+
+def _print_summary(summary: dict[str, Any]) -> None:
+    keys = ("law", "trajectory", "duration", "samples", "e_rms", "e_max", "latency_ms")
+    print(json.dumps({k: summary[k] for k in (*keys, "frames", "restarts")}))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -369,7 +369,7 @@ def check_templates(profile: Profile) -> None:
 
 
 #: Variables the launcher's command line sets (``--robot`` -> ``{robot}`` ...).
-CLI_VARS = ("robot", "port", "law", "trajectory", "camera", "fps", "duration")
+CLI_VARS = ("robot", "port", "law", "trajectory", "camera", "fps", "duration", "seed")
 #: Variables the launcher always sets: the run directory and the repository root (absolute).
 LAUNCH_VARS = ("run_dir", "root")
 #: Variables computed from the others by :func:`derived_vars`.
@@ -401,6 +401,7 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
     """
     values = {
         "robot": contract.DEFAULT_ROBOT,
+        "seed": "",
         "root": str(ROOT),
         "run_dir": str(Path("out").resolve()),
         **profile.vars,

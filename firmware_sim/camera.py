@@ -6,7 +6,7 @@ pixel quantisation, image bounds, lost-fiducial bursts, session ids and TUIO vel
 :meth:`CameraModel.tuio_bundle` encodes it as reacTIVision does (python-osc, one immediate
 bundle ``source, alive, set*, fseq`` on ``/tuio/2Dobj``), :meth:`CameraModel.m_frame` as the
 thesis's C++ bridge does ('M', x px, y px, theta, count; ``'<cfffB'``, 14 bytes, optionally
-rotated as fig. A.6 shows). :class:`CameraRunner` runs it in real time: frames at ``fps``,
+rotated as fig. A.6 shows). :class:`CameraSim` runs it as a component on a clock: frames at ``fps``,
 datagrams sent ``latency_s`` after capture, to UDP 3333 (TUIO) and/or 666 ('M').
 
 reacTIVision behaviour kept (shared/zenoh-tuio-facts.md A2): fseq counts processed camera
@@ -26,12 +26,11 @@ the first ``jump_frames`` visible frames captured at or after ``jump_at`` (an ou
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import random
-import socket
 import struct
 import threading
-import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,7 +38,10 @@ from dataclasses import dataclass
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
+from components.contract import TRUTH
 from firmware_sim.config import CameraConfig
+
+log = logging.getLogger("firmware_sim.camera")
 
 TWO_PI = 2 * math.pi
 TUIO_ADDRESS = "/tuio/2Dobj"
@@ -226,9 +228,9 @@ class LatestTruth:
 
     def __init__(
         self,
+        monotonic: Callable[[], float],
+        wall_ns: Callable[[], int],
         stale_s: float = 0.5,
-        monotonic: Callable[[], float] = time.monotonic,
-        wall_ns: Callable[[], int] = time.time_ns,
         max_extrapolate_s: float = 0.05,
     ):
         self._lock = threading.Lock()
@@ -273,23 +275,25 @@ class LatestTruth:
             return (x + vx * ahead, y + vy * ahead, theta + w * ahead)
 
 
-class CameraRunner:
-    """Real-time camera: frames at ``fps`` on the monotonic clock, sends after the latency.
+class CameraSim:
+    """The camera as a component: frames at ``fps`` on its clock, datagrams after the latency.
 
-    ``pose_source()`` returns the pose to film (or None). Sends TUIO to (host, port) and/or 'M'
-    frames to (host, m_port). Counters in :attr:`counters`.
+    Films ``sim/truth`` (:class:`LatestTruth`, moved on to each capture instant), or a fixed
+    ``static`` pose. Sends TUIO to (host, port) and/or 'M' frames to (host, m_port) on the
+    ``camera`` link. Counters in :attr:`counters`.
     """
+
+    name = "camera_sim"
 
     def __init__(
         self,
         model: CameraModel,
-        pose_source: Callable[[], tuple | None],
+        static: tuple[float, float, float] | None = None,
         on_frame: Callable[[Observation], None] | None = None,
     ) -> None:
         self.model = model
-        self.pose_source = pose_source
+        self.static = static
         self.on_frame = on_frame
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.counters: dict[str, int] = {
             "frames": 0,
             "tuio_sent": 0,
@@ -300,18 +304,32 @@ class CameraRunner:
             "occluded_frames": 0,
             "jumped_frames": 0,
         }
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self.run, name="camera", daemon=True)
+        self._pending: deque[tuple[float, bytes, int, str]] = deque()
+        self._lost_before = False
 
-    def start(self) -> CameraRunner:
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
-        self.sock.close()
+    def start(self, ctx) -> None:
+        self.clock = ctx.clock
+        self.truth = LatestTruth(monotonic=ctx.clock.monotonic, wall_ns=ctx.clock.now_ns)
+        if self.static is not None:
+            self.truth.set_pose(self.static)
+        else:
+            ctx.subscribe(TRUTH, self.truth.update)
+        self.sock = ctx.udp(link="camera")
+        ctx.node.add_status(
+            lambda: {"camera": dict(self.counters), "truth_updates": self.truth.updates}
+        )
+        self._t0 = self._next_frame = self._last_send = ctx.clock.monotonic()
+        c = self.model.config
+        log.info(
+            "camera %s: %.0f fps, TUIO %s -> %s:%d, 'M' %s -> %d",
+            c.preset,
+            c.fps,
+            "on" if c.tuio else "off",
+            c.host,
+            c.port,
+            "on" if c.m_frames else "off",
+            c.m_port,
+        )
 
     def _send(self, data: bytes, port: int, counter: str) -> None:
         try:
@@ -320,48 +338,44 @@ class CameraRunner:
         except OSError:
             self.counters["send_errors"] += 1
 
-    def run(self) -> None:
-        c = self.model.config
+    def tick(self, now: float) -> float:
+        if now >= self._next_frame:
+            self._frame(now, self.model.config)
+        pending = self._pending
+        while pending and pending[0][0] <= now:
+            _, data, port, counter = pending.popleft()
+            self._send(data, port, counter)
+        return min(self._next_frame, pending[0][0]) if pending else self._next_frame
+
+    def _frame(self, now: float, c: CameraConfig) -> None:
         period = 1.0 / c.fps
-        pending: deque[tuple[float, bytes, int, str]] = deque()
-        t0 = time.monotonic()
-        next_frame = t0
-        last_send = t0
-        lost_before = False
-        while not self._stop.is_set():
-            now = time.monotonic()
-            while pending and pending[0][0] <= now:
-                _, data, port, counter = pending.popleft()
-                self._send(data, port, counter)
-            if now >= next_frame:
-                if now - next_frame > period:
-                    self.counters["late_frames"] += 1
-                obs = self.model.capture(now - t0, self.pose_source())
-                self.counters["frames"] += 1
-                if not obs.visible:
-                    self.counters["lost_frames"] += 1
-                if obs.occluded:
-                    self.counters["occluded_frames"] += 1
-                if obs.jumped:
-                    self.counters["jumped_frames"] += 1
-                delay = c.latency_s
-                if c.latency_jitter_s:
-                    delay = max(0.0, delay + self.model.rng.gauss(0.0, c.latency_jitter_s))
-                at = max(now + delay, last_send)  # keep the order
-                last_send = at
-                if c.tuio:
-                    dgram = self.model.tuio_bundle(obs, first_lost=not lost_before)
-                    if dgram is not None:
-                        pending.append((at, dgram, c.port, "tuio_sent"))
-                if c.m_frames:
-                    pending.append((at, self.model.m_frame(obs), c.m_port, "m_sent"))
-                lost_before = not obs.visible
-                if self.on_frame is not None:
-                    self.on_frame(obs)
-                next_frame += period
-                if now - next_frame > 10 * period:
-                    next_frame = now + period  # fell far behind: re-anchor
-            wake = next_frame if not pending else min(next_frame, pending[0][0])
-            wait = wake - time.monotonic()
-            if wait > 0:
-                self._stop.wait(min(wait, 0.05))
+        if now - self._next_frame > period:
+            self.counters["late_frames"] += 1
+        obs = self.model.capture(now - self._t0, self.truth.get())
+        self.counters["frames"] += 1
+        if not obs.visible:
+            self.counters["lost_frames"] += 1
+        if obs.occluded:
+            self.counters["occluded_frames"] += 1
+        if obs.jumped:
+            self.counters["jumped_frames"] += 1
+        delay = c.latency_s
+        if c.latency_jitter_s:
+            delay = max(0.0, delay + self.model.rng.gauss(0.0, c.latency_jitter_s))
+        at = max(now + delay, self._last_send)  # keep the order
+        self._last_send = at
+        if c.tuio:
+            dgram = self.model.tuio_bundle(obs, first_lost=not self._lost_before)
+            if dgram is not None:
+                self._pending.append((at, dgram, c.port, "tuio_sent"))
+        if c.m_frames:
+            self._pending.append((at, self.model.m_frame(obs), c.m_port, "m_sent"))
+        self._lost_before = not obs.visible
+        if self.on_frame is not None:
+            self.on_frame(obs)
+        self._next_frame += period
+        if now - self._next_frame > 10 * period:
+            self._next_frame = now + period  # fell far behind: re-anchor
+
+    def close(self) -> None:
+        log.info("stopped: %s", self.counters)

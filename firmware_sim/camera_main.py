@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import signal
 import sys
-import threading
 from typing import Any
 
-from firmware_sim.camera import CameraModel, CameraRunner, LatestTruth
+from components.runtime import Spec
+from components.shell import setup_logging, shell_main
+from firmware_sim.camera import CameraModel, CameraSim
 from firmware_sim.config import (
     PRESETS,
     CameraConfig,
@@ -146,66 +146,23 @@ def build_config(args: argparse.Namespace) -> CameraConfig:
     return CameraConfig.from_preset(preset, **data)
 
 
-def run(
-    config: CameraConfig, options, static, duration: float | None, stop: threading.Event
-) -> int:
-    model = CameraModel(config)
-    truth = LatestTruth()
-    if options is None or static is not None:
-        truth.set_pose(tuple(static) if static is not None else (0.0, 0.0, 0.0))
-        cam = CameraRunner(model, truth.get).start()
-        try:
-            stop.wait(duration)
-        finally:
-            cam.stop()
-        log.info("stopped: %s", cam.counters)
-        return 0
-    from components.bus import TRUTH, Node
+def build(argv: list[str] | None) -> Spec:
+    from components.bus import BusOptions
 
-    with Node(COMPONENT, options, dataclasses.asdict(config)) as node:
-        node.subscribe(TRUTH, truth.update)
-        cam = CameraRunner(model, truth.get)
-        node.add_status(lambda: {"camera": dict(cam.counters), "truth_updates": truth.updates})
-        cam.start()
-        log.info(
-            "camera %s: %.0f fps, TUIO %s -> %s:%d, 'M' %s -> %d",
-            config.preset,
-            config.fps,
-            "on" if config.tuio else "off",
-            config.host,
-            config.port,
-            "on" if config.m_frames else "off",
-            config.m_port,
-        )
-        try:
-            stop.wait(duration)
-        finally:
-            cam.stop()
-        log.info("stopped: %s", cam.counters)
-    return 0
+    args = build_parser().parse_args(argv)
+    setup_logging(args.log_level)
+    config = build_config(args)
+    static = tuple(args.static) if args.static is not None else None
+    return Spec(
+        CameraSim(CameraModel(config), static),
+        None if static is not None else BusOptions.from_args(args),
+        dataclasses.asdict(config),
+        duration=args.duration,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
-    from components.bus import BusError, BusOptions
-
-    try:
-        config = build_config(args)
-        options = None if args.static is not None else BusOptions.from_args(args)
-    except (ConfigError, BusError) as exc:
-        print(f"ddr-camera-sim: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    try:
-        return run(config, options, args.static, args.duration, stop)
-    except (BusError, OSError) as exc:
-        print(f"ddr-camera-sim: {exc}", file=sys.stderr)
-        return 1
+    return shell_main("ddr-camera-sim", argv, build, usage_errors=(ConfigError,))
 
 
 if __name__ == "__main__":

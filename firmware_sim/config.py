@@ -275,7 +275,6 @@ class SimConfig:
 
     physics_hz: float = 1000.0
     truth_hz: float = 200.0
-    spin_us: float = 300.0  # the runner sleeps until this long before a deadline, then yields
     x: float = 0.0
     y: float = 0.0
     theta: float = 0.0
@@ -291,12 +290,6 @@ class SimConfig:
     def __post_init__(self) -> None:
         _positive("SimConfig.physics_hz", self.physics_hz)
         _positive("SimConfig.truth_hz", self.truth_hz)
-        _non_negative("SimConfig.spin_us", self.spin_us)
-        if self.spin_us >= 1e6 / self.physics_hz:
-            raise ConfigError(
-                f"SimConfig.spin_us ({self.spin_us}) must be below one step "
-                f"({1e6 / self.physics_hz:.0f} us)"
-            )
         if self.truth_hz > self.physics_hz:
             raise ConfigError(
                 f"SimConfig.truth_hz ({self.truth_hz}) must not exceed "

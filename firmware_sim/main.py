@@ -1,9 +1,10 @@
-"""``ddr-firmware-sim``: the emulated robot (ESPino + I2C + MD25 + 2 EMG30 + body) in real time.
+"""``ddr-firmware-sim``: the emulated robot (ESPino + I2C + MD25 + 2 EMG30 + body).
 
-One process, three threads: the physics (fixed step, deadline scheduled), the ESPino's UDP
-receive loop (port 8888) and zenoh's; ``ddr/<robot>/sim/truth`` is published from the physics
-thread every ``physics_hz / truth_hz`` steps. Liveliness ``ddr/<robot>/alive/firmware_sim``,
-status queryable ``ddr/<robot>/firmware_sim/status`` (ESPino, MD25, I2C and timing counters).
+One component (:class:`FirmwareSim`): the physics at its fixed step, the ESPino firmware on its
+UDP port (8888), ``ddr/<robot>/sim/truth`` every ``physics_hz / truth_hz`` steps; on the wall
+clock as its own process, or with the whole stack on the simulated clock. Liveliness
+``ddr/<robot>/alive/firmware_sim``, status queryable ``ddr/<robot>/firmware_sim/status``
+(ESPino, MD25, I2C and timing counters).
 
 ``--mode 0..3`` sets the MD25 mode (DESIGN.md section 5); the zenoh session mode is
 ``--zenoh-mode``. ``--allow-from HOST[:PORT]`` (repeatable) obeys only those senders.
@@ -14,11 +15,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import signal
 import sys
-import threading
 from typing import Any
 
+from components.contract import TRUTH
+from components.runtime import Context, Spec
+from components.shell import setup_logging, shell_main
 from firmware_sim.body import World
 from firmware_sim.config import (
     SimConfig,
@@ -29,8 +31,7 @@ from firmware_sim.config import (
     seconds,
 )
 from firmware_sim.errors import ConfigError
-from firmware_sim.espino import EspinoFirmware, EspinoServer, resolve_sources
-from firmware_sim.runner import RealTimeRunner
+from firmware_sim.espino import EspinoFirmware, resolve_sources
 
 log = logging.getLogger("firmware_sim")
 COMPONENT = "firmware_sim"
@@ -68,11 +69,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--physics-hz", type=float, help="physics step rate (default 1000)")
     p.add_argument("--truth-hz", type=float, help="sim/truth publish rate (default 200)")
-    p.add_argument(
-        "--spin-us",
-        type=float,
-        help="yield-poll this long before each step deadline (default 300; 0 = sleep)",
-    )
     p.add_argument("--i2c-hz", type=float, help="I2C clock (default 100000)")
     p.add_argument("--x", type=float, help="initial x of point a, m (default 0)")
     p.add_argument("--y", type=float, help="initial y of point a, m (default 0)")
@@ -130,7 +126,6 @@ def build_config(args: argparse.Namespace) -> SimConfig:
     put("espino", "allow_from", args.allow_from)
     put(None, "physics_hz", args.physics_hz)
     put(None, "truth_hz", args.truth_hz)
-    put(None, "spin_us", args.spin_us)
     put(None, "x", args.x)
     put(None, "y", args.y)
     put(None, "theta", args.theta)
@@ -142,12 +137,20 @@ def build_config(args: argparse.Namespace) -> SimConfig:
 
 
 class FirmwareSim:
-    """The assembled emulator: world, firmware + UDP server, real-time runner.
+    """The emulated robot as a component: the world, the ESPino firmware on its UDP port.
 
-    ``publish`` (optional) receives each truth dict. Used by :func:`run` and by tests.
+    The physics runs at its fixed step against the component's clock: step k ends at
+    ``t0 + k dt``. Before a datagram is handled and at every truth period the world is
+    stepped up to the present, so a wheel packet acts from the first step after it arrived,
+    on the wall clock as on the simulated one. ``sim/truth`` is published every
+    ``physics_hz / truth_hz`` steps, stamped with the clock time at the end of its step (not
+    of its publication): after a stall of the process the steps that catch up keep the
+    robot's true timeline.
     """
 
-    def __init__(self, config: SimConfig, publish=None) -> None:
+    name = COMPONENT
+
+    def __init__(self, config: SimConfig) -> None:
         self.config = config
         self.world = World(config)
         self.firmware = EspinoFirmware(
@@ -158,19 +161,79 @@ class FirmwareSim:
             allow=resolve_sources(config.espino.allow_from),
         )
         self.firmware.setup(config.md25)
-        self.server = EspinoServer(self.firmware, config.espino.host, config.espino.udp_port)
-        self.runner = RealTimeRunner(
-            self.world, publish, config.truth_hz, spin_s=config.spin_us * 1e-6
+        self.truth_every = max(1, round(config.physics_hz / config.truth_hz))
+        self.port: int | None = None
+        self.truth_published = 0
+        self.truth_errors = 0
+        self.ticks = 0
+        self.late_5ms = 0  # truth periods handled more than 5 ms after their slot
+        self.max_late_s = 0.0
+
+    def start(self, ctx: Context) -> None:
+        self.clock = ctx.clock
+        e = self.config.espino
+        sock = ctx.udp(bind=(e.host, e.udp_port), on_receive=self.on_datagram)
+        self.port = sock.getsockname()[1]
+        self.pub = ctx.node.publisher(TRUTH)
+        ctx.node.add_status(self.status)
+        self._t0 = self.clock.monotonic()
+        self._wall0_ns = self.clock.now_ns() - round(self._t0 * 1e9)
+        log.info(
+            "ESPino listening on udp %s:%d, physics %.0f Hz, truth %.0f Hz",
+            e.host,
+            self.port,
+            self.config.physics_hz,
+            self.config.truth_hz,
         )
 
-    def start(self) -> FirmwareSim:
-        self.runner.start()
-        self.server.start()
-        return self
+    def _slot(self, k: int) -> float:
+        """Clock time at the end of step ``k``."""
+        return self._t0 + k * self.world.dt
 
-    def stop(self) -> None:
-        self.server.stop()
-        self.runner.stop()
+    def _advance(self, mono: float) -> None:
+        world = self.world
+        while self._slot(world.steps + 1) <= mono + 1e-9:
+            world.step()
+            if world.steps % self.truth_every == 0:
+                self._publish(self._wall0_ns + round(self._slot(world.steps) * 1e9))
+
+    def _publish(self, t_ns: int) -> None:
+        try:
+            self.pub.put(self.world.truth(t_ns))
+            self.truth_published += 1
+        except (ValueError, RuntimeError, OSError) as exc:  # a failed put must not stop physics
+            self.truth_errors += 1
+            if self.truth_errors <= 5:
+                log.warning("truth publish failed: %s: %s", type(exc).__name__, exc)
+
+    def on_datagram(self, data: bytes, source: tuple[str, int]) -> None:
+        self._advance(self.clock.monotonic())
+        self.firmware.handle_datagram(data, source)
+
+    def tick(self, mono: float) -> float:
+        due = self._slot(self.world.steps + self.truth_every - self.world.steps % self.truth_every)
+        if mono + 1e-9 >= due:  # the tolerance of _advance: slot times are float sums
+            self.ticks += 1
+            late = mono - due
+            self.max_late_s = max(self.max_late_s, late)
+            if late > 0.005:
+                self.late_5ms += 1
+        self._advance(mono)
+        k = self.world.steps
+        return self._slot(k + self.truth_every - k % self.truth_every)
+
+    def close(self) -> None:
+        log.info("stopped: %s", self.stats())
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "steps": self.world.steps,
+            "sim_time_s": self.world.steps * self.world.dt,
+            "truth_published": self.truth_published,
+            "truth_errors": self.truth_errors,
+            "late_5ms": self.late_5ms,
+            "max_late_ms": 1e3 * self.max_late_s,
+        }
 
     def status(self) -> dict[str, Any]:
         with self.world.lock:
@@ -183,42 +246,10 @@ class FirmwareSim:
                     "registers": self.world.md25.snapshot(),
                 },
                 "i2c": {**dict(self.world.bus.counters), "busy_s": self.world.bus.busy_s},
-                "physics": self.runner.stats(),
-                "udp_port": self.server.port,
+                "physics": self.stats(),
+                "udp_port": self.port,
                 "allow_from": list(self.config.espino.allow_from) or "any",
             }
-
-
-def run(config: SimConfig, options, duration: float | None, stop: threading.Event) -> int:
-    """Run the emulator (on the bus unless ``options`` is None) until ``stop`` or duration."""
-    if options is None:
-        sim = FirmwareSim(config).start()
-        try:
-            stop.wait(duration)
-        finally:
-            sim.stop()
-        log.info("stopped: %s", sim.status()["physics"])
-        return 0
-    from components.bus import TRUTH, Node
-
-    with Node(COMPONENT, options, _jsonable(dataclasses.asdict(config))) as node:
-        pub = node.publisher(TRUTH)
-        sim = FirmwareSim(config, pub.put)
-        node.add_status(sim.status)
-        sim.start()
-        log.info(
-            "ESPino listening on udp %s:%d, physics %.0f Hz, truth %.0f Hz",
-            config.espino.host,
-            sim.server.port,
-            config.physics_hz,
-            config.truth_hz,
-        )
-        try:
-            stop.wait(duration)
-        finally:
-            sim.stop()
-        log.info("stopped: %s", sim.status()["physics"])
-    return 0
 
 
 def _jsonable(obj: Any) -> Any:
@@ -229,33 +260,22 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
+def build(argv: list[str] | None) -> Spec:
+    from components.bus import BusOptions
+
+    args = build_parser().parse_args(argv)
+    setup_logging(args.log_level)
+    config = build_config(args)
+    return Spec(
+        FirmwareSim(config),
+        None if args.no_bus else BusOptions.from_args(args),
+        _jsonable(dataclasses.asdict(config)),
+        duration=args.duration,
     )
-    from components.bus import BusError, BusOptions
 
-    try:
-        config = build_config(args)
-        resolve_sources(config.espino.allow_from)  # an unknown host is a config error
-        options = None if args.no_bus else BusOptions.from_args(args)
-    except (ConfigError, BusError) as exc:
-        print(f"ddr-firmware-sim: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
 
-    def on_signal(signum, _frame) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    try:
-        return run(config, options, args.duration, stop)
-    except (BusError, OSError) as exc:
-        print(f"ddr-firmware-sim: {exc}", file=sys.stderr)
-        return 1
+def main(argv: list[str] | None = None) -> int:
+    return shell_main("ddr-firmware-sim", argv, build, usage_errors=(ConfigError,))
 
 
 if __name__ == "__main__":

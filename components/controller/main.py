@@ -11,25 +11,24 @@ estimates return it resets the law's integrators and tracks again (``--recovery`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
-import queue
 import sys
-import threading
 from collections.abc import Sequence
 from typing import Any
 
 from components import bus
-from components.clock import WallClock
 from components.controller.config import RECOVERY, ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.shell import ConfigError, build, load_table, shell_main
+from components.runtime import Context, Spec
+from components.shell import ConfigError, load_table, setup_logging, shell_main
+from components.shell import build as build_config
 
 log = logging.getLogger("ddr.controller")
 
 COMPONENT = "controller"
-_POLL_S = 0.05
 
 
 def _pair(text: str) -> list[float]:
@@ -132,7 +131,7 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
             params.update(zip(fields, value, strict=True))
     gains = dict(table.pop("gains", {}))
     gains.update(dict(args.gain or ()))
-    return build(
+    return build_config(
         ControllerConfig,
         table,
         "controller",
@@ -150,80 +149,83 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
     )
 
 
-def run(
-    node: bus.Node, config: ControllerConfig, stop: threading.Event, clock: WallClock | None = None
-) -> int:
-    """Track until ``stop`` is set; ends with one stop command."""
-    clock = clock or WallClock()
-    logic = ControllerLogic(config)
-    inbox = node.inbox(bus.ESTIMATE, maxsize=64)
-    cmd_pub = node.publisher(bus.CMD_WHEELS)
-    ref_pub = node.publisher(bus.REFERENCE)
-    node.add_status(
-        lambda: {
-            "tracking": logic.tracking,
-            "starts": logic.starts,
-            "t_ref": logic.t_ref,
-            "stop_reason": logic.stop_reason,
-            "actuator_down": logic.actuator_down,
-        }
-    )
-    # Liveliness changes arrive on zenoh's thread; the loop hands them to the logic.
-    alive_events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
-    if config.actuator:
-        node.watch_alive(lambda comp, alive: alive_events.put((comp, alive)))
-    log.info(
-        "controller: law %s (%s), trajectory %s %s, stale %g ms, recovery %s",
-        config.law,
-        logic.kind,
-        config.trajectory,
-        config.trajectory_params,
-        config.stale_ms,
-        config.recovery,
-    )
-    try:
-        while not stop.is_set():
-            while not alive_events.empty():
-                logic.on_alive(*alive_events.get_nowait(), clock.monotonic())
-            mono = clock.monotonic()
-            timeout = min(max(logic.next_deadline(mono) - mono, 0.0), _POLL_S)
-            # Every estimate that waits is a sample of the discrete-time law: it is used, in
-            # order (the inbox drops the oldest, counted, if the loop ever falls 64 behind).
-            backlog = []
-            try:
-                backlog.append(inbox.get(timeout=timeout)[1])
-                while True:
-                    backlog.append(inbox.get_nowait()[1])
-            except queue.Empty:
-                pass
-            for msg in backlog:
-                try:
-                    out = logic.on_estimate(msg, clock.monotonic())
-                except EstimateError as exc:
-                    node.reject(exc.reason, str(exc))
-                    continue
-                if out is not None:
-                    command, reference = out
-                    command["t"] = clock.now_ns()
-                    cmd_pub.put(command)
-                    ref_pub.put(reference)
-            halt = logic.on_tick(clock.monotonic())
-            if halt is not None:
-                halt["t"] = clock.now_ns()
-                node.count("stop_commands")
-                cmd_pub.put(halt)
-    finally:
+class Controller:
+    """The controller's steps: each estimate -> command + reference; deadlines -> stops."""
+
+    name = COMPONENT
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        self.logic = ControllerLogic(config)
+
+    def start(self, ctx: Context) -> None:
+        self.clock, self.node = ctx.clock, ctx.node
+        logic, c = self.logic, self.config
+        self.cmd_pub = ctx.node.publisher(bus.CMD_WHEELS)
+        self.ref_pub = ctx.node.publisher(bus.REFERENCE)
+        ctx.node.add_status(
+            lambda: {
+                "tracking": logic.tracking,
+                "starts": logic.starts,
+                "t_ref": logic.t_ref,
+                "stop_reason": logic.stop_reason,
+                "actuator_down": logic.actuator_down,
+            }
+        )
+        if c.actuator:
+            ctx.watch_alive(lambda comp, alive: logic.on_alive(comp, alive, self.clock.monotonic()))
+        log.info(
+            "controller: law %s (%s), trajectory %s %s, stale %g ms, recovery %s",
+            c.law,
+            logic.kind,
+            c.trajectory,
+            c.trajectory_params,
+            c.stale_ms,
+            c.recovery,
+        )
+        # Every estimate is a sample of the discrete-time law: each is used, in order.
+        ctx.subscribe(bus.ESTIMATE, self.on_estimate)
+
+    def on_estimate(self, msg: dict) -> None:
+        try:
+            out = self.logic.on_estimate(msg, self.clock.monotonic())
+        except EstimateError as exc:
+            self.node.reject(exc.reason, str(exc))
+            return
+        if out is not None:
+            command, reference = out
+            command["t"] = self.clock.now_ns()
+            self.cmd_pub.put(command)
+            self.ref_pub.put(reference)
+
+    def tick(self, mono: float) -> float:
+        halt = self.logic.on_tick(mono)
+        if halt is not None:
+            halt["t"] = self.clock.now_ns()
+            self.node.count("stop_commands")
+            self.cmd_pub.put(halt)
+        return self.logic.next_deadline(mono)
+
+    def close(self) -> None:
+        """One last stop command."""
+        logic = self.logic
         logic.tracking = False
         logic.stop_reason = "controller shutting down"
         halt = logic.on_tick(float("inf"))
         if halt is not None:
-            halt["t"] = clock.now_ns()
-            cmd_pub.put(halt)
-    return 0
+            halt["t"] = self.clock.now_ns()
+            self.cmd_pub.put(halt)
+
+
+def build(argv: Sequence[str] | None) -> Spec:
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    config = make_config(args)
+    return Spec(Controller(config), bus.BusOptions.from_args(args), dataclasses.asdict(config))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("ddr-controller", COMPONENT, argv, parse_args, make_config, run)
+    return shell_main("ddr-controller", argv, build)
 
 
 if __name__ == "__main__":

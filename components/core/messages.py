@@ -147,6 +147,8 @@ def _fast_ok(field: Field, value: Any) -> bool:
             and _fast_float(value[0])
             and _fast_float(value[1])
         )
+    if kind == "ints":
+        return t is list and all(type(v) is int for v in value)
     return kind == "vec2_or_nil" and value is None
 
 

@@ -10,16 +10,17 @@ held frames it coasts (predicts only) for ``--coast-ms``; after that its estimat
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
-import threading
 from collections.abc import Sequence
 
 from components import bus
-from components.clock import WallClock
 from components.estimator.config import METHODS, EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
-from components.shell import build, load_table, shell_main
+from components.runtime import Context, Spec
+from components.shell import build as build_config
+from components.shell import load_table, setup_logging, shell_main
 
 log = logging.getLogger("ddr.estimator")
 
@@ -42,7 +43,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def make_config(args: argparse.Namespace) -> EstimatorConfig:
-    return build(
+    return build_config(
         EstimatorConfig,
         load_table(args.config, COMPONENT),
         "estimator",
@@ -52,46 +53,59 @@ def make_config(args: argparse.Namespace) -> EstimatorConfig:
     )
 
 
-def run(
-    node: bus.Node, config: EstimatorConfig, stop: threading.Event, clock: WallClock | None = None
-) -> int:
-    """Estimate until ``stop`` is set."""
-    clock = clock or WallClock()
-    logic = EstimatorLogic(config)
-    pub = node.publisher(bus.ESTIMATE)
-    node.add_status(lambda: {"stale": logic.stale})
-    log.info("estimator: method %s, h %g m, coast %g ms", config.method, config.h, config.coast_ms)
-    was_stale = True
+class Estimator:
+    """The estimator's steps: each pose -> one estimate, in arrival order."""
 
-    def on_pose(msg: dict) -> None:
-        nonlocal was_stale
+    name = COMPONENT
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.logic = EstimatorLogic(config)
+        self._was_stale = True
+
+    def start(self, ctx: Context) -> None:
+        self.clock, self.node = ctx.clock, ctx.node
+        self.pub = ctx.node.publisher(bus.ESTIMATE)
+        ctx.node.add_status(lambda: {"stale": self.logic.stale})
+        c = self.config
+        log.info("estimator: method %s, h %g m, coast %g ms", c.method, c.h, c.coast_ms)
+        ctx.subscribe(bus.POSE, self.on_pose)
+
+    def on_pose(self, msg: dict) -> None:
         try:
-            body, event = logic.on_pose(msg)
+            body, event = self.logic.on_pose(msg)
         except PoseError as exc:
-            node.reject(exc.reason, str(exc))
+            self.node.reject(exc.reason, str(exc))
             return
-        node.count(event)
-        if event == "stale" and not was_stale:
+        self.node.count(event)
+        if event == "stale" and not self._was_stale:
             log.warning(
                 "estimator: no measurement for more than %g ms: estimates are stale",
-                config.coast_ms,
+                self.config.coast_ms,
             )
         elif event == "restarted":
             log.info("estimator: measurement (seq %d): filter (re)started", msg["seq"])
-        was_stale = event in ("stale", "no_fix")
+        self._was_stale = event in ("stale", "no_fix")
         if body is not None:
-            body["t"] = clock.now_ns()
-            pub.put(body)
+            body["t"] = self.clock.now_ns()
+            self.pub.put(body)
 
-    # Every pose is filtered, in arrival order, on the subscription's own thread: one thread
-    # wake-up less per frame than handing it to this one (bench/bench_latency.py --stages).
-    node.subscribe(bus.POSE, on_pose)
-    stop.wait()
-    return 0
+    def tick(self, mono: float) -> None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+def build(argv: Sequence[str] | None) -> Spec:
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    config = make_config(args)
+    return Spec(Estimator(config), bus.BusOptions.from_args(args), dataclasses.asdict(config))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("ddr-estimator", COMPONENT, argv, parse_args, make_config, run)
+    return shell_main("ddr-estimator", argv, build)
 
 
 if __name__ == "__main__":

@@ -11,25 +11,23 @@ on shutdown. Every packet sent is published on ``gateway/sent``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
-import queue
 import socket
 import sys
-import threading
 from collections.abc import Sequence
 
 from components import bus
-from components.clock import WallClock
 from components.core import wire
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
-from components.shell import ConfigError, build, load_table, shell_main
+from components.runtime import Context, Spec
+from components.shell import ConfigError, load_table, setup_logging, shell_main
+from components.shell import build as build_config
 
 log = logging.getLogger("ddr.gateway")
 
 COMPONENT = "gateway"
-#: Longest wait on the inbox, so a stop request is seen promptly.
-_POLL_S = 0.05
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -53,7 +51,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def make_config(args: argparse.Namespace) -> GatewayConfig:
-    return build(
+    return build_config(
         GatewayConfig,
         load_table(args.config, COMPONENT),
         "gateway",
@@ -74,105 +72,97 @@ def resolve_espino(config: GatewayConfig) -> tuple[str, int]:
         raise ConfigError(f"gateway: espino host {host!r} does not resolve: {exc}") from None
 
 
-def _send(
-    node: bus.Node,
-    sock: socket.socket,
-    addr: tuple,
-    pub: bus.Publisher,
-    pkt: Packet,
-    clock: WallClock,
-) -> None:
-    data = wire.encode_wheel_packet(pkt.right, pkt.left)
-    try:
-        sock.sendto(data, addr)
-    except OSError as exc:
-        node.count("send_error")
-        log.warning("cannot send wheel packet to %s:%s: %s", addr[0], addr[1], exc)
-        return
-    node.count("sent")
-    if pkt.stopped:
-        node.count("stopped")
-    if pkt.saturated:
-        node.count("saturated")
-    msg = {
-        "seq": pkt.seq,
-        "t_capture": pkt.t_capture,
-        "t": clock.now_ns(),
-        "bytes": [pkt.right, pkt.left],
-        "saturated": pkt.saturated,
-        "stopped": pkt.stopped,
-    }
-    if pkt.reason:
-        msg["reason"] = pkt.reason
-    pub.put(msg)
+class Gateway:
+    """The gateway's steps: each command -> one wheel packet; the watchdog's deadlines."""
 
+    name = COMPONENT
 
-def run(
-    node: bus.Node,
-    config: GatewayConfig,
-    stop: threading.Event,
-    clock: WallClock | None = None,
-    sock: socket.socket | None = None,
-    addr: tuple[str, int] | None = None,
-) -> int:
-    """Forward commands until ``stop`` is set; always ends by sending stop (128, 128).
+    def __init__(self, config: GatewayConfig, addr: tuple[str, int]) -> None:
+        self.config = config
+        self.addr = addr
+        self.logic = GatewayLogic(config)
+        self._was_stale = True
 
-    ``addr`` is the resolved ESPino address (:func:`resolve_espino` when None)."""
-    clock = clock or WallClock()
-    logic = GatewayLogic(config)
-    addr = addr or resolve_espino(config)
-    own_sock = sock is None
-    sock = sock or socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    inbox = node.inbox(bus.CMD_WHEELS, maxsize=64)
-    pub = node.publisher(bus.GATEWAY_SENT)
-    node.add_status(lambda: {"stale": logic.stale, "espino": f"{addr[0]}:{addr[1]}"})
-    log.info(
-        "gateway: cmd/wheels -> udp %s:%d, watchdog %g ms", addr[0], addr[1], config.watchdog_ms
-    )
-    was_stale = True
-    try:
-        while not stop.is_set():
-            mono = clock.monotonic()
-            timeout = min(max(logic.next_deadline(mono) - mono, 0.0), _POLL_S)
-            try:
-                _, msg = inbox.get(timeout=timeout)
-            except queue.Empty:
-                msg = None
-            if msg is not None:
-                try:
-                    pkt = logic.on_command(msg, clock.now_ns(), clock.monotonic())
-                except CommandError as exc:
-                    node.reject(exc.reason, str(exc))
-                else:
-                    if was_stale:
-                        log.info("gateway: commands flowing (seq %d)", pkt.seq)
-                    was_stale = False
-                    _send(node, sock, addr, pub, pkt, clock)
-            pkt = logic.on_tick(clock.monotonic())
-            if pkt is not None:
-                if not was_stale:
-                    log.warning("gateway: %s -> stop (128, 128)", pkt.reason)
-                    node.count("watchdog")
-                was_stale = True
-                _send(node, sock, addr, pub, pkt, clock)
-    finally:
-        _send(node, sock, addr, pub, logic.stop_packet("shutdown"), clock)
+    def start(self, ctx: Context) -> None:
+        self.clock, self.node = ctx.clock, ctx.node
+        self.sock = ctx.udp(link="wheels")
+        self.pub = ctx.node.publisher(bus.GATEWAY_SENT)
+        addr, logic = self.addr, self.logic
+        ctx.node.add_status(lambda: {"stale": logic.stale, "espino": f"{addr[0]}:{addr[1]}"})
+        log.info(
+            "gateway: cmd/wheels -> udp %s:%d, watchdog %g ms",
+            addr[0],
+            addr[1],
+            self.config.watchdog_ms,
+        )
+        ctx.subscribe(bus.CMD_WHEELS, self.on_command)
+
+    def on_command(self, msg: dict) -> None:
+        try:
+            pkt = self.logic.on_command(msg, self.clock.now_ns(), self.clock.monotonic())
+        except CommandError as exc:
+            self.node.reject(exc.reason, str(exc))
+            return
+        if self._was_stale:
+            log.info("gateway: commands flowing (seq %d)", pkt.seq)
+        self._was_stale = False
+        self._send(pkt)
+
+    def tick(self, mono: float) -> float:
+        pkt = self.logic.on_tick(mono)
+        if pkt is not None:
+            if not self._was_stale:
+                log.warning("gateway: %s -> stop (128, 128)", pkt.reason)
+                self.node.count("watchdog")
+            self._was_stale = True
+            self._send(pkt)
+        return self.logic.next_deadline(mono)
+
+    def close(self) -> None:
+        """Always ends by sending stop (128, 128)."""
+        self._send(self.logic.stop_packet("shutdown"))
         log.info("gateway: shutdown, sent stop (128, 128)")
-        if own_sock:
-            sock.close()
-    return 0
+
+    def _send(self, pkt: Packet) -> None:
+        node = self.node
+        data = wire.encode_wheel_packet(pkt.right, pkt.left)
+        try:
+            self.sock.sendto(data, self.addr)
+        except OSError as exc:
+            node.count("send_error")
+            log.warning("cannot send wheel packet to %s:%s: %s", *self.addr, exc)
+            return
+        node.count("sent")
+        if pkt.stopped:
+            node.count("stopped")
+        if pkt.saturated:
+            node.count("saturated")
+        msg = {
+            "seq": pkt.seq,
+            "t_capture": pkt.t_capture,
+            "t": self.clock.now_ns(),
+            "bytes": [pkt.right, pkt.left],
+            "saturated": pkt.saturated,
+            "stopped": pkt.stopped,
+        }
+        if pkt.reason:
+            msg["reason"] = pkt.reason
+        self.pub.put(msg)
+
+
+def build(argv: Sequence[str] | None) -> Spec:
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    config = make_config(args)
+    return Spec(
+        Gateway(config, resolve_espino(config)),
+        bus.BusOptions.from_args(args),
+        dataclasses.asdict(config),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main(
-        "ddr-gateway",
-        COMPONENT,
-        argv,
-        parse_args,
-        make_config,
-        run,
-        prepare=lambda config, _stack: {"addr": resolve_espino(config)},
-    )
+    return shell_main("ddr-gateway", argv, build)
 
 
 if __name__ == "__main__":

@@ -11,24 +11,21 @@ marker is lost. ``t_capture`` is the time the datagram was received minus the ca
 from __future__ import annotations
 
 import argparse
-import contextlib
+import dataclasses
 import logging
-import socket
 import sys
-import threading
 from collections.abc import Sequence
 
 from components import bus
-from components.clock import WallClock
-from components.shell import build, load_table, shell_main
+from components.runtime import Context, Spec
+from components.shell import build as build_config
+from components.shell import load_table, setup_logging, shell_main
 from components.vision_bridge.config import FORMATS, BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 
 log = logging.getLogger("ddr.vision_bridge")
 
 COMPONENT = "vision_bridge"
-_POLL_S = 0.1
-_MAX_DGRAM = 65535
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -54,7 +51,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def make_config(args: argparse.Namespace) -> BridgeConfig:
-    return build(
+    return build_config(
         BridgeConfig,
         load_table(args.config, COMPONENT),
         "vision_bridge",
@@ -69,81 +66,71 @@ def make_config(args: argparse.Namespace) -> BridgeConfig:
     )
 
 
-def open_socket(config: BridgeConfig) -> socket.socket:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-    sock.bind((config.udp_host, config.port))
-    return sock
+class VisionBridge:
+    """The bridge's steps: each datagram -> at most one ``vision/pose``."""
+
+    name = COMPONENT
+
+    def __init__(self, config: BridgeConfig) -> None:
+        self.config = config
+        self.logic = BridgeLogic(config)
+        self._latency_ns = int(config.latency_ms * 1e6)
+        self._valid: bool | None = None
+
+    def start(self, ctx: Context) -> None:
+        self.clock, self.node = ctx.clock, ctx.node
+        c = self.config
+        sock = ctx.udp(bind=(c.udp_host, c.port), on_receive=self.on_datagram)
+        self.pub = ctx.node.publisher(bus.POSE)
+        self._handle = self.logic.on_tuio if c.format == "tuio" else self.logic.on_m_frame
+        host, port = sock.getsockname()[:2]
+        ctx.node.add_status(lambda: {"udp": f"{host}:{port}", "format": c.format})
+        log.info(
+            "vision_bridge: %s on udp %s:%d, fiducial %d -> vision/pose",
+            c.format,
+            host,
+            port,
+            c.fiducial,
+        )
+
+    def on_datagram(self, data: bytes, _source: tuple) -> None:
+        node = self.node
+        t_capture = self.clock.now_ns() - self._latency_ns
+        node.count("received")
+        try:
+            body = self._handle(data, t_capture)
+        except FrameError as exc:
+            node.reject(exc.reason, str(exc))
+            return
+        if body is None:
+            node.count("ignored")
+            return
+        if body["valid"] != self._valid:
+            self._valid = body["valid"]
+            log.info("vision_bridge: marker %s", "found" if self._valid else "lost")
+        if body["held"]:
+            node.count("held")
+        if not body["valid"]:
+            node.count("lost")
+        body["t"] = self.clock.now_ns()
+        self.pub.put(body)
+
+    def tick(self, mono: float) -> None:
+        return None
+
+    def close(self) -> None:
+        pass
 
 
-def run(
-    node: bus.Node,
-    config: BridgeConfig,
-    stop: threading.Event,
-    clock: WallClock | None = None,
-    sock: socket.socket | None = None,
-) -> int:
-    """Receive and publish until ``stop`` is set."""
-    clock = clock or WallClock()
-    logic = BridgeLogic(config)
-    own_sock = sock is None
-    sock = sock or open_socket(config)
-    sock.settimeout(_POLL_S)
-    pub = node.publisher(bus.POSE)
-    handle = logic.on_tuio if config.format == "tuio" else logic.on_m_frame
-    host, port = sock.getsockname()[:2]
-    node.add_status(lambda: {"udp": f"{host}:{port}", "format": config.format})
-    log.info(
-        "vision_bridge: %s on udp %s:%d, fiducial %d -> vision/pose",
-        config.format,
-        host,
-        port,
-        config.fiducial,
-    )
-    latency_ns = int(config.latency_ms * 1e6)
-    valid = None
-    try:
-        while not stop.is_set():
-            try:
-                data, _ = sock.recvfrom(_MAX_DGRAM)
-            except TimeoutError:
-                continue
-            t_capture = clock.now_ns() - latency_ns
-            node.count("received")
-            try:
-                body = handle(data, t_capture)
-            except FrameError as exc:
-                node.reject(exc.reason, str(exc))
-                continue
-            if body is None:
-                node.count("ignored")
-                continue
-            if body["valid"] != valid:
-                valid = body["valid"]
-                log.info("vision_bridge: marker %s", "found" if valid else "lost")
-            if body["held"]:
-                node.count("held")
-            if not body["valid"]:
-                node.count("lost")
-            body["t"] = clock.now_ns()
-            pub.put(body)
-    finally:
-        if own_sock:
-            sock.close()
-    return 0
-
-
-def _prepare(config: BridgeConfig, stack: contextlib.ExitStack) -> dict:
-    try:
-        return {"sock": stack.enter_context(open_socket(config))}
-    except OSError as exc:
-        raise OSError(f"cannot listen on udp {config.udp_host}:{config.port}: {exc}") from None
+def build(argv: Sequence[str] | None) -> Spec:
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    config = make_config(args)
+    return Spec(VisionBridge(config), bus.BusOptions.from_args(args), dataclasses.asdict(config))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main(
-        "ddr-vision-bridge", COMPONENT, argv, parse_args, make_config, run, prepare=_prepare
-    )
+    return shell_main("ddr-vision-bridge", argv, build)
 
 
 if __name__ == "__main__":

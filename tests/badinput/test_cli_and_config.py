@@ -2,7 +2,7 @@
 
 Each console entry point's ``main(argv)`` runs in-process with a bad input and must return
 (or exit with) status 2 and one stderr line naming the key or value, never a traceback. The
-bus, the emulators' run loops and the launcher's supervisor are replaced by a guard that
+bus, the shells' run loop (``run_wall``) and the launcher's supervisor are replaced by a guard that
 raises :class:`Reached`: an input that is wrongly accepted shows up as ``'reached'`` instead of
 starting a process. A few cases run as real subprocesses, to see what a user sees.
 """
@@ -22,6 +22,7 @@ import components.controller.main as controller_main
 import components.estimator.main as estimator_main
 import components.gateway.main as gateway_main
 import components.monitor.main as monitor_main
+import components.runtime as runtime
 import components.vision_bridge.main as bridge_main
 import deploy.launcher as launcher
 import firmware_sim.camera_main as camera_main
@@ -54,9 +55,7 @@ def guarded(monkeypatch):
 
     monkeypatch.setattr(bus, "Node", refuse)
     monkeypatch.setattr(signal, "signal", lambda *_a: None)
-    monkeypatch.setattr(firmware_main, "run", refuse)
-    monkeypatch.setattr(camera_main, "run", refuse)
-    monkeypatch.setattr(bridge_main, "open_socket", refuse)
+    monkeypatch.setattr(runtime, "run_wall", refuse)  # every shell's loop (components.shell)
     monkeypatch.setattr(launcher, "Supervisor", refuse)
 
 
@@ -217,7 +216,6 @@ CASES = [
     ("firmware_sim", ["--no-bus", "--truth-hz", "-1"], None, "truth_hz"),
     ("firmware_sim", ["--no-bus", "--truth-hz", "5000"], None, "must not exceed"),
     ("firmware_sim", ["--no-bus", "--i2c-hz", "inf"], None, "i2c_hz"),
-    ("firmware_sim", ["--no-bus", "--spin-us", "inf"], None, "spin_us"),
     ("firmware_sim", ["--no-bus", "--x", "nan"], None, "SimConfig.x must be a finite number"),
     ("firmware_sim", ["--no-bus", "--h", "0"], None, "BodyParams.h"),
     ("firmware_sim", ["--no-bus", "--slip", "0.95", "0"], None, "slip must be in [0, 0.9]"),

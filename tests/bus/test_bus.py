@@ -60,7 +60,7 @@ def test_valid_messages_arrive_and_bad_ones_are_counted(zenoh_port):
     with a, b:
         inbox = a.inbox(bus.CMD_WHEELS)
         pub = b.publisher(bus.CMD_WHEELS)
-        raw = b.session.declare_publisher(bus.key("ddr1", bus.CMD_WHEELS))
+        raw = b.transport.session.declare_publisher(bus.key("ddr1", bus.CMD_WHEELS))
         # Wait for the route, then send one good message between two bad ones.
         assert wait_until(lambda: (pub.put(_cmd()), not inbox.empty())[1], 10.0)
         raw.put(b"\xc1garbage")

@@ -17,7 +17,8 @@ import pytest
 from pythonosc.osc_bundle import OscBundle
 from support import free_port, wait_until
 
-from firmware_sim.camera import CameraModel, CameraRunner, LatestTruth
+from components.runtime import WallThread
+from firmware_sim.camera import CameraModel, CameraSim
 from firmware_sim.config import CameraConfig, CameraMapping
 
 MAP = CameraMapping()
@@ -171,16 +172,13 @@ def _receive(sock: socket.socket, seconds: float) -> list[tuple[float, bytes]]:
 def test_real_udp_frame_rate_and_pose(udp_port):
     m_port = free_port(socket.SOCK_DGRAM)
     cfg = CameraConfig.from_preset("ideal", fps=50.0, port=udp_port, m_frames=True, m_port=m_port)
-    truth = LatestTruth()
-    truth.update({"x": -0.4, "y": 0.3, "theta": 2.0})
-    truth.stale_s = math.inf
     with (
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as mrx,
     ):
         rx.bind(("127.0.0.1", udp_port))
         mrx.bind(("127.0.0.1", m_port))
-        cam = CameraRunner(CameraModel(cfg), truth.get).start()
+        cam = WallThread(CameraSim(CameraModel(cfg), static=(-0.4, 0.3, 2.0))).start()
         try:
             got = _receive(rx, 1.5)
         finally:
@@ -200,17 +198,16 @@ def test_loss_over_udp_matches_the_runner_counters(udp_port):
     cfg = CameraConfig.from_preset(
         "realistic", fps=100.0, port=udp_port, loss_rate=0.3, loss_burst=2, latency_s=0.0
     )
-    truth = LatestTruth()
-    truth.set_pose((0.0, 0.0, 0.0))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
         rx.bind(("127.0.0.1", udp_port))
-        cam = CameraRunner(CameraModel(cfg), truth.get).start()
+        cam = WallThread(CameraSim(CameraModel(cfg), static=(0.0, 0.0, 0.0))).start()
         got = _receive(rx, 1.0)
         cam.stop()
         got += _receive(rx, 0.2)
+    counters = cam.component.counters
     sets = sum(1 for _, d in got if any(p[0] == "set" for p in parse(d)))
-    assert sets == cam.counters["frames"] - cam.counters["lost_frames"]
-    assert cam.counters["lost_frames"] > 0
+    assert sets == counters["frames"] - counters["lost_frames"]
+    assert counters["lost_frames"] > 0
 
 
 def test_console_script_films_the_truth_from_zenoh(udp_port, tcp_port):

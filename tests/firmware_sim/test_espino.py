@@ -13,22 +13,46 @@ import sys
 import pytest
 from support import wait_until
 
+from components.bus import Node
+from components.clock import SimClock
+from components.contract import TRUTH
+from components.core import messages
+from components.runtime import WallThread
+from components.simbus import MemoryBus, MemoryTransport
 from firmware_sim.body import World
 from firmware_sim.config import EspinoConfig, MD25Config, SimConfig
 from firmware_sim.espino import EspinoFirmware
-from firmware_sim.main import FirmwareSim
+from firmware_sim.main import COMPONENT, FirmwareSim
 
 RPM = math.pi / 30
 
 
+class TruthRecorder(MemoryTransport):
+    """A bus end that keeps what is published on sim/truth, decoded (and so validated)."""
+
+    def __init__(self, truths: list[dict]) -> None:
+        super().__init__(MemoryBus(SimClock()))
+        self.truths = truths
+
+    def publisher(self, key, blocking):
+        if key.endswith("/" + TRUTH):
+            return lambda payload: self.truths.append(messages.decode(TRUTH, payload))
+        return super().publisher(key, blocking)
+
+
 @pytest.fixture
-def sim():
-    truths: list[dict] = []
-    s = FirmwareSim(SimConfig(espino=EspinoConfig(udp_port=0)), truths.append)
-    s.truths = truths
-    s.start()
-    yield s
-    s.stop()
+def truths() -> list[dict]:
+    return []
+
+
+@pytest.fixture
+def sim(truths):
+    """The firmware on a thread, in real time, on a real UDP port (a free one)."""
+    node = Node(COMPONENT, TruthRecorder(truths))
+    host = WallThread(FirmwareSim(SimConfig(espino=EspinoConfig(udp_port=0))), node).start()
+    yield host.component
+    host.stop()
+    node.close()
 
 
 @pytest.fixture
@@ -37,15 +61,15 @@ def sender():
         yield s
 
 
-def test_datagrams_move_wheels_and_encoders_as_commanded(sim, sender):
-    addr = ("127.0.0.1", sim.server.port)
+def test_datagrams_move_wheels_and_encoders_as_commanded(sim, truths, sender):
+    addr = ("127.0.0.1", sim.port)
 
     def forward() -> bool:
         sender.sendto(bytes([64, 64]), addr)  # eq. A.1: +100 rpm forward on both wheels
         return all(w > 90 * RPM for w in sim.world.w)
 
     assert wait_until(forward, timeout=10.0, interval=0.1)
-    truth = sim.truths[-1]
+    truth = truths[-1]
     assert truth["wheel_speed"][0] > 0 and truth["wheel_speed"][1] > 0
     assert truth["encoder"][0] < -50 and truth["encoder"][1] < -50  # MD25 sense counts
     assert truth["md25"][:2] == [64, 64]
@@ -60,7 +84,7 @@ def test_datagrams_move_wheels_and_encoders_as_commanded(sim, sender):
 
 
 def test_bad_datagrams_are_counted_and_dropped(sim, sender):
-    addr = ("127.0.0.1", sim.server.port)
+    addr = ("127.0.0.1", sim.port)
     sender.sendto(bytes([100, 150]), addr)
     assert wait_until(lambda: sim.firmware.counters["accepted"] == 1, 5.0)
     for bad in (b"", b"\x01", b"\x01\x02\x03", bytes(1000)):

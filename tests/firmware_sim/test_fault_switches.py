@@ -11,7 +11,8 @@ import pytest
 from pythonosc.osc_bundle import OscBundle
 from support import wait_until
 
-from firmware_sim.camera import CameraModel, CameraRunner, LatestTruth
+from components.runtime import WallThread
+from firmware_sim.camera import CameraModel, CameraSim
 from firmware_sim.camera_main import build_config as camera_config
 from firmware_sim.camera_main import build_parser as camera_parser
 from firmware_sim.config import CameraConfig, CameraMapping, EspinoConfig, SimConfig
@@ -41,24 +42,22 @@ def wrap(a: float) -> float:
 
 def stream(cfg: CameraConfig, port: int, seconds: float) -> tuple[list[bytes], dict[int, float]]:
     """Run a real camera on UDP for ``seconds``: (datagrams received, fseq -> capture t)."""
-    truth = LatestTruth()
-    truth.set_pose(POSE)
     times: dict[int, float] = {}
     got: list[bytes] = []
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
         rx.bind(("127.0.0.1", port))
         rx.settimeout(0.05)
-        cam = CameraRunner(
-            CameraModel(cfg), truth.get, on_frame=lambda o: times.update({o.fseq: o.t})
+        cam = CameraSim(
+            CameraModel(cfg), static=POSE, on_frame=lambda o: times.update({o.fseq: o.t})
         )
-        cam.start()
+        host = WallThread(cam).start()
         end = time.monotonic() + seconds
         try:
             while time.monotonic() < end:
                 with contextlib.suppress(TimeoutError):
                     got.append(rx.recvfrom(65536)[0])
         finally:
-            cam.stop()
+            host.stop()
         try:
             while True:
                 got.append(rx.recvfrom(65536)[0])
@@ -192,9 +191,10 @@ def test_allow_from_only_the_allowed_source_moves_the_wheels():
         )
         cfg = sim_config(args)
         assert cfg.espino.allow_from == (f"127.0.0.1:{good_port}",)
-        sim = FirmwareSim(cfg).start()
+        host = WallThread(FirmwareSim(cfg)).start()
+        sim = host.component
         try:
-            addr = ("127.0.0.1", sim.server.port)
+            addr = ("127.0.0.1", sim.port)
             c = sim.firmware.counters
             for _ in range(5):
                 bad.sendto(bytes([64, 64]), addr)  # full forward, from a stranger
@@ -215,18 +215,14 @@ def test_allow_from_only_the_allowed_source_moves_the_wheels():
             good.sendto(bytes([128, 128]), addr)
             assert wait_until(lambda: sim.world.md25.speed == [128, 128], 5.0)
         finally:
-            sim.stop()
+            host.stop()
 
 
 def test_allow_from_host_only_accepts_any_port_of_that_host():
     cfg = SimConfig(espino=EspinoConfig(udp_port=0, allow_from=("localhost",)))
-    sim = FirmwareSim(cfg)
-    fw = sim.firmware
-    try:
-        assert fw.allowed(("127.0.0.1", 40000)) and fw.allowed(("127.0.0.1", 1))
-        assert not fw.allowed(("127.0.0.2", 40000)) and not fw.allowed(None)
-    finally:
-        sim.server.sock.close()
+    fw = FirmwareSim(cfg).firmware  # no socket until the component starts
+    assert fw.allowed(("127.0.0.1", 40000)) and fw.allowed(("127.0.0.1", 1))
+    assert not fw.allowed(("127.0.0.2", 40000)) and not fw.allowed(None)
     any_fw = FirmwareSim(SimConfig(espino=EspinoConfig(udp_port=0))).firmware
     assert any_fw.allowed(("10.1.2.3", 5)) and any_fw.allowed(None)
 

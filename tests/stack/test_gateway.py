@@ -171,7 +171,7 @@ def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):
     assert 6 <= n <= 13, n
 
     # Bad commands are counted and never reach the motors.
-    raw = hub.session.declare_publisher(bus.key("ddr1", bus.CMD_WHEELS))
+    raw = hub.transport.session.declare_publisher(bus.key("ddr1", bus.CMD_WHEELS))
     before = len(udp_sink.snapshot())
     raw.put(msgpack.packb(_cmd(90, float("nan"), 1.0)))
     raw.put(msgpack.packb(_cmd(91, 1.0, 1.0, kind="torque")))

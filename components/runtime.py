@@ -1,0 +1,480 @@
+"""How components run: event-driven steps, on the wall clock or on the simulated clock.
+
+A component (the bridge, estimator, controller, gateway, and the emulators) is written as
+steps: handlers for what arrives (a bus message, a datagram, a liveliness change) and
+:meth:`Component.tick`, called after every handler and at the deadline it returns. It gets
+everything from its :class:`Context`: the clock, the bus :class:`~components.bus.Node`,
+sockets. It never sleeps, never starts a thread and never reads :mod:`time`.
+
+Two runtimes drive the same component code:
+
+* :func:`run_wall`: one process, real time. Zenoh's threads and one reader thread per socket
+  hand what arrives to the component's loop (a bounded queue: past ``maxsize`` the oldest
+  event is dropped and counted as ``dropped``); the loop runs handlers one at a time and
+  sleeps until the next event or deadline.
+* :class:`SimRuntime`: every component of a profile in one process on a
+  :class:`~components.clock.SimClock`, with the in-memory bus and links of
+  :mod:`components.simbus`. It also plays the supervisor's part for faults: ``kill`` discards
+  a component's state and rebuilds it after the restart backoff, ``term`` lets it stop
+  cleanly, ``freeze`` holds what arrives until ``thaw``.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from components.bus import BusOptions, Node
+from components.clock import Clock, SimClock, WallClock, cpu_seconds
+from components.simbus import MemoryBus, SimNetwork, SimSocket
+
+log = logging.getLogger(__name__)
+
+Address = tuple[str, int]
+
+
+class Component(Protocol):
+    """A component's steps (see the module docstring)."""
+
+    #: Bus component name: liveliness ``ddr/<robot>/alive/<name>``, status queryable.
+    name: str
+
+    def start(self, ctx: Context) -> None:
+        """Declare publishers, subscriptions and sockets; nothing has arrived yet."""
+
+    def tick(self, mono: float) -> float | None:
+        """Do what is due at ``mono``; return the monotonic time of the next deadline."""
+
+    def close(self) -> None:
+        """A clean stop (SIGTERM, end of run): last words such as a stop packet."""
+
+
+class Socket(Protocol):
+    def sendto(self, data: bytes, address: Address) -> Any: ...
+
+    def getsockname(self) -> Any: ...
+
+
+class Context(Protocol):
+    """What a running component may use."""
+
+    clock: Clock
+    node: Node
+
+    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
+        """``handler(msg)`` for every valid message of ``topic``."""
+
+    def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
+        """``handler(component, alive)`` as the robot's components appear and vanish."""
+
+    def udp(
+        self,
+        bind: Address | None = None,
+        link: str = "",
+        on_receive: Callable[[bytes, Address], None] | None = None,
+    ) -> Socket:
+        """A UDP socket (bound when ``bind`` is given); ``link`` names the wire it sends on
+        (``camera``, ``wheels``: the simulated links' faults), ``on_receive(data, source)``
+        gets its datagrams."""
+
+
+@dataclass
+class Spec:
+    """What a process shell builds from its command line: the component and its bus."""
+
+    component: Component
+    options: BusOptions | None  # None: no bus (the emulators' standalone modes)
+    config: dict[str, Any] = field(default_factory=dict)  # answered by the status queryable
+    duration: float | None = None  # stop after this long (the emulators' --duration)
+
+
+# ------------------------------------------------------------------------------ wall clock
+_POLL_S = 0.05  # longest wait of the loop, so a stop request is seen promptly
+_MAX_DGRAM = 65535
+
+
+class _WallContext:
+    def __init__(self, node: Node, clock: WallClock, maxsize: int) -> None:
+        self.clock = clock
+        self.node = node
+        self._events: deque[tuple[Callable, tuple]] = deque()
+        self._cv = threading.Condition()
+        self._maxsize = maxsize
+        self._sockets: list[socket.socket] = []
+        self._readers: list[threading.Thread] = []
+        self._stop = threading.Event()
+
+    def post(self, fn: Callable, *args: Any) -> None:
+        with self._cv:
+            if len(self._events) >= self._maxsize:
+                self._events.popleft()
+                self.node.count("dropped")
+            self._events.append((fn, args))
+            self._cv.notify()
+
+    def next_event(self, timeout: float) -> tuple[Callable, tuple] | None:
+        with self._cv:
+            if not self._events:
+                self.clock.wait(self._cv, timeout)
+            return self._events.popleft() if self._events else None
+
+    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
+        self.node.subscribe(topic, lambda msg: self.post(handler, msg))
+
+    def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
+        self.node.watch_alive(lambda comp, alive: self.post(handler, comp, alive))
+
+    def udp(
+        self,
+        bind: Address | None = None,
+        link: str = "",
+        on_receive: Callable[[bytes, Address], None] | None = None,
+    ) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sockets.append(sock)
+        if bind is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            try:
+                sock.bind(bind)
+            except OSError as exc:
+                raise OSError(f"cannot listen on udp {bind[0]}:{bind[1]}: {exc}") from None
+        if on_receive is not None:
+            sock.settimeout(0.1)
+            reader = threading.Thread(
+                target=self._read, args=(sock, on_receive), name="udp-reader", daemon=True
+            )
+            self._readers.append(reader)
+            reader.start()
+        return sock
+
+    def _read(self, sock: socket.socket, on_receive: Callable[[bytes, Address], None]) -> None:
+        while not self._stop.is_set():
+            try:
+                data, source = sock.recvfrom(_MAX_DGRAM)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                self.node.count("socket_errors")
+                continue
+            self.post(on_receive, data, source)
+
+    def close(self) -> None:
+        self._stop.set()
+        for reader in self._readers:
+            reader.join(timeout=1.0)
+        for sock in self._sockets:
+            sock.close()
+
+
+def run_wall(
+    component: Component,
+    node: Node,
+    stop: threading.Event,
+    clock: WallClock | None = None,
+    duration: float | None = None,
+    maxsize: int = 256,
+    started: threading.Event | None = None,
+) -> int:
+    """Run ``component`` in real time until ``stop`` is set (or ``duration`` seconds).
+
+    ``started`` is set once the component has started (its sockets are bound)."""
+    clock = clock or WallClock()
+    ctx = _WallContext(node, clock, maxsize)
+    try:
+        component.start(ctx)
+        if started is not None:
+            started.set()
+        end = None if duration is None else clock.monotonic() + duration
+        deadline = component.tick(clock.monotonic())
+        while not stop.is_set():
+            now = clock.monotonic()
+            if end is not None and now >= end:
+                break
+            timeout = _POLL_S if deadline is None else min(max(deadline - now, 0.0), _POLL_S)
+            event = ctx.next_event(timeout)
+            if event is not None:
+                fn, args = event
+                fn(*args)
+            deadline = component.tick(clock.monotonic())
+    finally:
+        try:
+            component.close()
+        finally:
+            ctx.close()
+    return 0
+
+
+def offline_node(component: str, config: dict[str, Any] | None = None) -> Node:
+    """A node on a bus of its own (an emulator run without the bus: nothing is heard)."""
+    return Node(component, MemoryBus(SimClock()).transport(), config)
+
+
+class WallThread:
+    """:func:`run_wall` on a thread of this process: hosts a component for a test, a bench or
+    a tool. :meth:`start` returns once the component has started; :meth:`stop` stops it
+    cleanly (its :meth:`Component.close` runs) and joins."""
+
+    def __init__(self, component: Component, node: Node | None = None) -> None:
+        self.component = component
+        self.node = node or offline_node(component.name)
+        self._stop = threading.Event()
+        self._started = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=component.name, daemon=True)
+
+    def _run(self) -> None:
+        try:
+            run_wall(self.component, self.node, self._stop, started=self._started)
+        except BaseException as exc:  # reported by start() or stop()
+            self._error = exc
+            self._started.set()
+
+    def start(self) -> WallThread:
+        self._thread.start()
+        self._started.wait(10.0)
+        if self._error is not None:
+            raise self._error
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> WallThread:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+# ------------------------------------------------------------------------- simulated clock
+#: A deadline at or before the present is retried this much later (a tick that was due but
+#: found nothing to do must not spin at one instant).
+_MIN_STEP_S = 1e-6
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """The supervisor's restart policy of one process (deploy/profiles/README.md)."""
+
+    restart: str = "on-failure"  # no | on-failure | always
+    max_restarts: int = 3
+    backoff_s: float = 0.5
+    backoff_max_s: float = 8.0
+
+
+class _Incarnation:
+    """One life of a component: from a start to its kill or stop."""
+
+    def __init__(self, name: str, component: Component, node: Node) -> None:
+        self.name = name
+        self.component = component
+        self.node = node
+        self.timer = None
+        self.dead = False
+        self.frozen = False
+        self.held: list[tuple[Callable, tuple]] = []
+        self.sockets: list[SimSocket] = []
+
+
+class _SimContext:
+    def __init__(self, rt: SimRuntime, inc: _Incarnation) -> None:
+        self.clock = rt.clock
+        self.node = inc.node
+        self._rt = rt
+        self._inc = inc
+
+    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
+        self.node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg))
+
+    def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
+        self.node.watch_alive(lambda c, alive: self._rt.dispatch(self._inc, handler, c, alive))
+
+    def udp(
+        self,
+        bind: Address | None = None,
+        link: str = "",
+        on_receive: Callable[[bytes, Address], None] | None = None,
+    ) -> SimSocket:
+        sock = self._rt.net.socket(bind, link)
+        self._inc.sockets.append(sock)
+        if on_receive is not None:
+            rt, inc = self._rt, self._inc
+            sock.on_receive = lambda data, src: rt.metered(
+                inc.name, rt.dispatch, inc, on_receive, data, src
+            )
+        return sock
+
+
+@dataclass
+class _Process:
+    name: str
+    build: Callable[[], Spec]
+    policy: RestartPolicy
+    restarts: int = 0
+    current: _Incarnation | None = None
+    failed: bool = False
+
+
+class SimRuntime:
+    """Components in one process on a :class:`SimClock`, with an in-memory bus and network.
+
+    ``add(name, build, policy)`` registers a process (``build()`` gives a fresh
+    :class:`Spec`, also after a kill), :meth:`start` starts it, :meth:`SimClock.run` runs.
+    With ``meter=True`` the CPU time of each process's steps (its deliveries, decoding
+    included, its datagrams and its deadlines) is summed in :attr:`cpu_s`.
+    """
+
+    def __init__(
+        self, clock: SimClock, bus: MemoryBus, net: SimNetwork, meter: bool = False
+    ) -> None:
+        self.clock = clock
+        self.bus = bus
+        self.net = net
+        self.processes: dict[str, _Process] = {}
+        self.restarts = 0
+        self.cpu_s: dict[str, float] | None = {} if meter else None
+
+    def metered(self, name: str, fn: Callable, *args: Any) -> None:
+        """``fn(*args)``, its CPU time charged to ``name`` when metering."""
+        if self.cpu_s is None:
+            fn(*args)
+            return
+        t0 = cpu_seconds()
+        try:
+            fn(*args)
+        finally:
+            self.cpu_s[name] = self.cpu_s.get(name, 0.0) + cpu_seconds() - t0
+
+    def add(self, name: str, build: Callable[[], Spec], policy: RestartPolicy) -> None:
+        if name in self.processes:
+            raise ValueError(f"process {name!r} added twice")
+        self.processes[name] = _Process(name, build, policy)
+
+    def start(self, name: str) -> Component:
+        proc = self.processes[name]
+        spec = proc.build()
+        robot = spec.options.robot if spec.options is not None else None
+        transport = self.bus.transport()
+        if self.cpu_s is not None:
+            transport.run = lambda fn, *args: self.metered(name, fn, *args)
+        node = Node(spec.component.name, transport, spec.config, clock=self.clock, robot=robot)
+        inc = _Incarnation(name, spec.component, node)
+        proc.current = inc
+        spec.component.start(_SimContext(self, inc))
+        self._reschedule(inc)
+        return spec.component
+
+    def component(self, name: str) -> Component | None:
+        inc = self.processes[name].current
+        return None if inc is None or inc.dead else inc.component
+
+    # -- event delivery -----------------------------------------------------------------------
+    def dispatch(self, inc: _Incarnation, fn: Callable, *args: Any) -> None:
+        if inc.dead:
+            return
+        if inc.frozen:  # a stopped process: the kernel and zenoh keep what arrives
+            inc.held.append((fn, args))
+            return
+        fn(*args)
+        self._reschedule(inc)
+
+    def _reschedule(self, inc: _Incarnation) -> None:
+        now = self.clock.monotonic()
+        deadline = inc.component.tick(now)
+        if inc.timer is not None:
+            inc.timer.cancel()
+            inc.timer = None
+        if deadline is not None:
+            inc.timer = self.clock.call_at(max(deadline, now + _MIN_STEP_S), self._due, inc)
+
+    def _due(self, inc: _Incarnation) -> None:
+        inc.timer = None
+        if not inc.dead and not inc.frozen:
+            self.metered(inc.name, self._reschedule, inc)
+
+    # -- process faults and stop --------------------------------------------------------------
+    def _end(self, inc: _Incarnation) -> None:
+        inc.dead = True
+        if inc.timer is not None:
+            inc.timer.cancel()
+        inc.node.close()
+        for sock in inc.sockets:
+            sock.close()
+
+    def kill(self, name: str) -> None:
+        """SIGKILL: the component's state is gone; the policy restarts it after its backoff."""
+        proc = self.processes[name]
+        inc = proc.current
+        if inc is None or inc.dead:
+            return
+        self._end(inc)
+        log.info("sim: %s killed", name)
+        self._exited(proc, failure=True)
+
+    def term(self, name: str) -> None:
+        """SIGTERM: the component stops cleanly (exit status 0)."""
+        proc = self.processes[name]
+        inc = proc.current
+        if inc is None or inc.dead:
+            return
+        inc.component.close()
+        self._end(inc)
+        log.info("sim: %s terminated", name)
+        self._exited(proc, failure=False)
+
+    def freeze(self, name: str) -> None:
+        inc = self.processes[name].current
+        if inc is not None and not inc.dead and not inc.frozen:
+            inc.frozen = True
+            if inc.timer is not None:
+                inc.timer.cancel()
+                inc.timer = None
+            log.info("sim: %s frozen", name)
+
+    def thaw(self, name: str) -> None:
+        inc = self.processes[name].current
+        if inc is None or inc.dead or not inc.frozen:
+            return
+        inc.frozen = False
+        held, inc.held = inc.held, []
+        log.info("sim: %s thawed (%d events held)", name, len(held))
+        for fn, args in held:
+            self.dispatch(inc, fn, *args)
+        self._reschedule(inc)
+
+    def _exited(self, proc: _Process, failure: bool) -> None:
+        p = proc.policy
+        again = p.restart == "always" or (p.restart == "on-failure" and failure)
+        if not again or proc.restarts >= p.max_restarts:
+            proc.failed = failure
+            return
+        delay = min(p.backoff_s * 2**proc.restarts, p.backoff_max_s)
+        proc.restarts += 1
+        self.restarts += 1
+        self.clock.call_later(delay, self._restart, proc.name)
+
+    def _restart(self, name: str) -> None:
+        log.info("sim: %s restarted", name)
+        self.start(name)
+
+    def failed(self) -> list[str]:
+        """Processes down for good after a failure."""
+        return [p.name for p in self.processes.values() if p.failed]
+
+    def stop_all(self) -> None:
+        """The end of the run: every live component stops cleanly, in reverse start order."""
+        for proc in reversed(list(self.processes.values())):
+            inc = proc.current
+            if inc is not None and not inc.dead:
+                inc.component.close()
+                self._end(inc)

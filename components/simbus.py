@@ -1,0 +1,273 @@
+"""In-memory transports on the simulated clock: the bus, and the UDP wire links.
+
+:class:`MemoryBus` carries the bus in one process. A :class:`MemoryTransport` per component
+implements :class:`components.bus.Transport`, so a :class:`components.bus.Node` on it encodes,
+validates and counts exactly as over zenoh; each sample reaches each subscriber one hop later
+(``hop_s``, our stand-in for a zenoh hop on loopback plus the receiving process's wake-up).
+Liveliness tokens and the status query work as zenoh's do (a watcher hears a token one hop
+after it appears or vanishes; a query is answered at once).
+
+:class:`SimNetwork` carries datagrams: the camera's TUIO or 'M' frames and the gateway's
+2-byte wheel packets pass as bytes, so the same parsers run. Each named link (``camera``,
+``wheels``) has a base delay and a :class:`~components.core.faults.FaultModel` (loss,
+duplication, reordering, delay, jitter) drawn from a seeded generator.
+
+Delivery order is deterministic: events at the same instant run in the order they were sent.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from components.clock import SimClock
+from components.core.faults import FaultModel, FaultParams, FaultSchedule
+
+#: One zenoh hop on loopback, publication to the subscriber's callback, plus the receiving
+#: process's wake-up (our estimate from bench/bench_latency.py's bare chain: 0.3-0.6 ms).
+DEFAULT_HOP_S = 0.0005
+
+
+def matches(keyexpr: str, key: str) -> bool:
+    """Zenoh key-expression matching for the forms the stack uses: literal chunks, ``*`` (one
+    chunk) and a trailing ``**`` (any number of chunks, none included)."""
+    pat, parts = keyexpr.split("/"), key.split("/")
+    for i, chunk in enumerate(pat):
+        if chunk == "**":
+            return i == len(pat) - 1 and len(parts) >= i
+        if i >= len(parts) or (chunk != "*" and chunk != parts[i]):
+            return False
+    return len(parts) == len(pat)
+
+
+class MemoryBus:
+    """The bus of one simulated run; :meth:`transport` gives each component its own end."""
+
+    def __init__(self, clock: SimClock, hop_s: float = DEFAULT_HOP_S) -> None:
+        if not hop_s >= 0:
+            raise ValueError(f"hop_s must be >= 0, got {hop_s!r}")
+        self.clock = clock
+        self.hop_s = hop_s
+        self._subs: list[tuple[str, MemoryTransport, Callable[[str, bytes], None]]] = []
+        self._watchers: list[tuple[str, MemoryTransport, Callable[[str, bool], None]]] = []
+        self._tokens: dict[str, int] = {}
+        self._queryables: dict[str, Callable[[], bytes]] = {}
+        self._routes: dict[str, list] = {}  # key -> matching subscriptions (cache)
+        self.samples = 0
+
+    def transport(self) -> MemoryTransport:
+        return MemoryTransport(self)
+
+    # -- used by MemoryTransport --------------------------------------------------------------
+    def put(self, key: str, payload: bytes) -> None:
+        self.samples += 1
+        route = self._routes.get(key)
+        if route is None:
+            route = self._routes[key] = [s for s in self._subs if matches(s[0], key)]
+        for _, owner, callback in route:
+            self.clock.call_later(self.hop_s, owner.deliver, callback, key, payload)
+
+    def _subscriptions_changed(self) -> None:
+        self._routes.clear()
+
+    def _token(self, key: str, alive: bool) -> None:
+        n = self._tokens.get(key, 0) + (1 if alive else -1)
+        if n:
+            self._tokens[key] = n
+        else:
+            self._tokens.pop(key, None)
+        if n == (1 if alive else 0):  # the first token appeared, or the last one vanished
+            for keyexpr, owner, callback in self._watchers:
+                if matches(keyexpr, key):
+                    self.clock.call_later(self.hop_s, owner.deliver, callback, key, alive)
+
+    def tokens(self, keyexpr: str) -> list[str]:
+        return [k for k in self._tokens if matches(keyexpr, k)]
+
+
+class MemoryTransport:
+    """One component's end of a :class:`MemoryBus` (see :class:`components.bus.Transport`).
+
+    After :meth:`close` nothing more reaches this end's callbacks, and its tokens vanish.
+    """
+
+    def __init__(self, bus: MemoryBus) -> None:
+        self.bus = bus
+        self.closed = False
+        #: Runs each delivery instead of a plain call (the runtime's CPU meter), if set.
+        self.run: Callable[..., None] | None = None
+        self._tokens: list[str] = []
+        self._queryables: list[str] = []
+
+    def deliver(self, callback: Callable, *args: object) -> None:
+        if self.closed:
+            return
+        if self.run is None:
+            callback(*args)
+        else:
+            self.run(callback, *args)
+
+    def publisher(self, key: str, blocking: bool) -> Callable[[bytes], None]:
+        def put(payload: bytes) -> None:
+            if not self.closed:
+                self.bus.put(key, payload)
+
+        return put
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None:
+        self.bus._subs.append((keyexpr, self, callback))
+        self.bus._subscriptions_changed()
+
+    def declare_token(self, key: str) -> None:
+        self._tokens.append(key)
+        self.bus._token(key, True)
+
+    def watch_tokens(self, keyexpr: str, callback: Callable[[str, bool], None]) -> None:
+        self.bus._watchers.append((keyexpr, self, callback))
+        for key in self.bus.tokens(keyexpr):  # history, as zenoh's history=True
+            self.bus.clock.call_later(self.bus.hop_s, self.deliver, callback, key, True)
+
+    def tokens(self, keyexpr: str, timeout: float) -> list[str]:
+        return self.bus.tokens(keyexpr)
+
+    def queryable(self, key: str, reply: Callable[[], bytes]) -> None:
+        self.bus._queryables[key] = reply
+        self._queryables.append(key)
+
+    def get(self, key: str, timeout: float) -> bytes | None:
+        reply = self.bus._queryables.get(key)
+        return None if reply is None else reply()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        bus = self.bus
+        bus._subs = [s for s in bus._subs if s[1] is not self]
+        bus._subscriptions_changed()
+        bus._watchers = [w for w in bus._watchers if w[1] is not self]
+        for key in self._queryables:
+            bus._queryables.pop(key, None)
+        for key in self._tokens:
+            bus._token(key, False)
+
+
+# ---------------------------------------------------------------------------------- UDP links
+Address = tuple[str, int]
+
+
+@dataclass
+class Link:
+    """A one-way datagram link: a base delay and a fault model (:class:`FaultModel`)."""
+
+    name: str
+    delay_s: float
+    model: FaultModel
+
+
+class SimSocket:
+    """A UDP socket on a :class:`SimNetwork`: ``sendto`` and a receive callback.
+
+    ``link`` names the link its datagrams travel (``camera``, ``wheels``); an unnamed link
+    has no delay and no faults.
+    """
+
+    def __init__(self, net: SimNetwork, address: Address, link: str) -> None:
+        self.net = net
+        self.address = address
+        self.link = link
+        self.closed = False
+        self.on_receive: Callable[[bytes, Address], None] | None = None
+
+    def sendto(self, data: bytes, address: Address) -> None:
+        if self.closed:
+            raise OSError("socket is closed")
+        self.net.send(self, bytes(data), (address[0], int(address[1])))
+
+    def getsockname(self) -> Address:
+        return self.address
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.net.unbind(self)
+
+
+class SimNetwork:
+    """Datagrams between :class:`SimSocket` s, in simulated time, through named links.
+
+    Parameters
+    ----------
+    clock : SimClock
+    seed : int
+        Seeds each link's fault model (with the link's name, so links draw independently).
+    delay_s : dict
+        Base one-way delay of each named link (default 0.1 ms: loopback plus a wake-up).
+    """
+
+    DEFAULT_DELAY_S = 0.0001
+
+    def __init__(
+        self, clock: SimClock, seed: int = 0, delay_s: dict[str, float] | None = None
+    ) -> None:
+        self.clock = clock
+        self.seed = seed
+        self._delay = dict(delay_s or {})
+        self._bound: dict[Address, SimSocket] = {}
+        self.links: dict[str, Link] = {}
+        self._next_port = 40000
+        self.counters = {"sent": 0, "delivered": 0, "unreachable": 0}
+
+    def link(self, name: str, schedule: FaultSchedule | FaultParams | None = None) -> Link:
+        """The link called ``name`` (created on first use); ``schedule`` sets its faults."""
+        link = self.links.get(name)
+        if link is None or schedule is not None:
+            seed = zlib.crc32(f"{self.seed}/{name}".encode())
+            model = FaultModel(schedule or FaultParams(), seed=seed)
+            link = Link(name, self._delay.get(name, self.DEFAULT_DELAY_S), model)
+            self.links[name] = link
+        return link
+
+    def socket(self, bind: Address | None = None, link: str = "") -> SimSocket:
+        """A socket bound to ``bind`` (a free port when None or port 0)."""
+        host, port = bind or ("127.0.0.1", 0)
+        if not port:
+            while (host, self._next_port) in self._bound:
+                self._next_port += 1
+            port = self._next_port
+            self._next_port += 1
+        if (host, port) in self._bound:
+            raise OSError(f"udp {host}:{port} is already bound")
+        sock = SimSocket(self, (host, port), link)
+        self._bound[(host, port)] = sock
+        return sock
+
+    def unbind(self, sock: SimSocket) -> None:
+        if self._bound.get(sock.address) is sock:
+            del self._bound[sock.address]
+
+    def send(self, sender: SimSocket, data: bytes, address: Address) -> None:
+        self.counters["sent"] += 1
+        if not sender.link:
+            self.clock.call_later(self.DEFAULT_DELAY_S, self._arrive, address, data, sender.address)
+            return
+        link = self.link(sender.link)
+        # The fault model treats a datagram as an opaque item: it carries its addresses along.
+        link.model.on_packet(self.clock.monotonic(), (address, data, sender.address))
+        self._release(link)
+
+    def _release(self, link: Link) -> None:
+        for address, data, source in link.model.due(self.clock.monotonic()):
+            self.clock.call_later(link.delay_s, self._arrive, address, data, source)
+        wake = link.model.next_deadline()
+        if wake is not None:
+            self.clock.call_at(wake, self._release, link)
+
+    def _arrive(self, address: Address, data: bytes, source: Address) -> None:
+        sock = self._bound.get(address)
+        if sock is None or sock.on_receive is None:
+            self.counters["unreachable"] += 1
+            return
+        self.counters["delivered"] += 1
+        sock.on_receive(data, source)

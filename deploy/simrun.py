@@ -1,0 +1,258 @@
+"""``deploy/launch <profile> --clock sim``: the profile's components in one process, simulated time.
+
+Every process of the profile is built from its resolved command line by its entry module's
+``build(argv)`` (the same function its console script runs), so the simulated run uses the
+profile's own arguments, config files and tuning. The components then run on a
+:class:`~components.clock.SimClock` with the in-memory bus and UDP links of
+:mod:`components.simbus` (:class:`~components.runtime.SimRuntime`): as fast as the CPU allows
+(``--speed max``, the default) or paced (``--speed 1`` is real time). A zenoh router of the
+profile is not needed (the in-memory bus replaces it); a profile without the emulators (no
+process produces ``sim/truth``) cannot run on the simulated clock.
+
+Randomness comes from ``--seed`` only (camera noise and losses, link faults), so the same
+code, profile, arguments and seed give the same summary and recording, bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from components import contract
+from components.bus import Node
+from components.clock import SimClock, stopwatch
+from components.runtime import RestartPolicy, SimRuntime, Spec
+from components.simbus import MemoryBus, SimNetwork
+from deploy.faults import FaultPlan
+from deploy.profile import Profile, ProfileError, ResolvedProcess
+
+log = logging.getLogger("ddr.launch")
+
+#: Period of the live status line, in simulated seconds.
+_LIVE_PERIOD_S = 0.5
+
+
+def builder(proc: ResolvedProcess) -> Callable[[], Spec] | None:
+    """``build()`` for one process, or None for a zenoh router (the in-memory bus replaces it).
+
+    Raises :class:`ProfileError` for a process the simulated clock cannot run.
+    """
+    spec = proc.spec
+    if spec.entry is None:
+        raise ProfileError(
+            f"process {spec.name!r} is a plain command ({spec.command[0]!r}): "
+            "it cannot run on the simulated clock"
+        )
+    module_name, _ = spec.entry.split(":", 1)
+    if module_name == "deploy.router":
+        return None
+    build = getattr(importlib.import_module(module_name), "build", None)
+    if build is None:
+        raise ProfileError(
+            f"process {spec.name!r} ({spec.entry}) has no build(argv): "
+            "it cannot run on the simulated clock"
+        )
+    argv = list(proc.argv[4:])  # after: python -m deploy.run <entry>
+
+    def make() -> Spec:
+        try:
+            return build(argv)
+        except SystemExit as exc:  # argparse's usage error
+            raise ProfileError(f"process {spec.name!r}: bad arguments {argv}") from exc
+
+    return make
+
+
+def check_simulable(profile: Profile, procs: Sequence[ResolvedProcess]) -> None:
+    """A one-line :class:`ProfileError` when ``profile`` cannot run on the simulated clock."""
+    if not any(contract.TRUTH in p.spec.produces for p in procs):
+        raise ProfileError(
+            f"profile {profile.name!r} has no emulators (no process produces "
+            f"{contract.TRUTH}): --clock sim needs firmware_sim and the camera emulator"
+        )
+
+
+class SimRun:
+    """One simulated run of a profile (built, not yet run)."""
+
+    def __init__(
+        self,
+        procs: Sequence[ResolvedProcess],
+        robot: str,
+        seed: int,
+        speed: float | None,
+        faults: FaultPlan | None = None,
+        collector: Any | None = None,
+        meter: bool = False,
+    ) -> None:
+        self.clock = SimClock(speed=speed)
+        self.bus = MemoryBus(self.clock)
+        self.net = SimNetwork(self.clock, seed=seed)
+        self.rt = SimRuntime(self.clock, self.bus, self.net, meter=meter)
+        self.robot = robot
+        self.seed = seed
+        self.order: list[str] = []
+        self.critical: set[str] = set()
+        for proc in procs:
+            make = builder(proc)
+            if make is None:
+                continue
+            s = proc.spec
+            policy = RestartPolicy(s.restart, s.max_restarts, s.backoff_s, s.backoff_max_s)
+            self.rt.add(s.name, make, policy)
+            self.order.append(s.name)
+            if s.critical:
+                self.critical.add(s.name)
+        self.observer = Node("launcher", self.bus.transport(), clock=self.clock, robot=robot)
+        if collector is not None:
+            self.observer.subscribe_raw(contract.robot_keys(robot), collector.on_raw)
+        if faults is not None:
+            self._schedule(faults)
+
+    def _schedule(self, plan: FaultPlan) -> None:
+        for name in sorted({f.name for f in plan.links}):
+            self.net.link(name, plan.link_schedule(name))
+        rt, clock = self.rt, self.clock
+        actions = {"kill": rt.kill, "term": rt.term, "freeze": rt.freeze, "thaw": rt.thaw}
+        for fault in plan.processes:
+            clock.call_at(fault.at_s, actions[fault.action], fault.name)
+            if fault.action == "freeze":
+                clock.call_at(fault.at_s + fault.freeze_s, rt.thaw, fault.name)
+            log.info("fault: %s %s at %g s", fault.action, fault.name, fault.at_s)
+
+    def start(self) -> None:
+        """Build and start every component at simulated time 0, in profile order."""
+        for name in self.order:
+            self.rt.start(name)
+        log.info("all %d components started on the simulated clock", len(self.order))
+
+    def failed_critical(self) -> list[str]:
+        return [n for n in self.rt.failed() if n in self.critical]
+
+    def run(
+        self,
+        duration: float,
+        should_stop: Callable[[], bool],
+        on_live: Callable[[float], None] | None = None,
+    ) -> float:
+        """Run for ``duration`` simulated seconds (0: until ``should_stop()``); returns the
+        wall seconds it took."""
+        elapsed = stopwatch()
+        if on_live is not None:
+
+            def live() -> None:
+                on_live(self.clock.monotonic())
+                self.clock.call_later(_LIVE_PERIOD_S, live)
+
+            self.clock.call_later(_LIVE_PERIOD_S, live)
+        failed: list[str] = []
+
+        def stop() -> bool:
+            failed.extend(self.failed_critical())
+            return bool(failed) or should_stop()
+
+        self.clock.run(until=duration or None, stop=stop)
+        if failed:
+            log.error("critical process(es) down for good: %s", sorted(set(failed)))
+        return elapsed()
+
+    def status(self, component: str) -> dict[str, Any] | None:
+        from components.bus import query_status
+
+        return query_status(self.observer, component) if component else None
+
+    def stop(self) -> None:
+        self.rt.stop_all()
+        # what the last components sent on their way out still arrives
+        self.clock.run(until=self.clock.monotonic() + 0.01)
+        self.observer.close()
+
+
+def parse_speed(text: str) -> float | None:
+    """``max`` -> None (as fast as possible); a positive number -> that factor."""
+    if text == "max":
+        return None
+    bad = argparse.ArgumentTypeError(f"must be 'max' or a positive number, got {text!r}")
+    try:
+        value = float(text)
+    except ValueError:
+        raise bad from None
+    if not (value > 0 and value < float("inf")):
+        raise bad
+    return value
+
+
+def log_components_to(path: Path) -> None:
+    """On the simulated clock the components log to one file (``<run-dir>/logs/sim.log``);
+    the terminal shows the launcher's lines only, as on the wall clock."""
+    handler = logging.FileHandler(path)
+    handler.setFormatter(logging.Formatter("%(name)s %(levelname)s %(message)s"))
+    root = logging.getLogger()
+    for h in root.handlers:
+        if isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler):
+            h.addFilter(lambda record: record.name.startswith("ddr.launch"))
+    root.addHandler(handler)
+
+
+@dataclass
+class Outcome:
+    """What one simulated run of a profile left: its summary, messages and runtime."""
+
+    summary: dict[str, Any]
+    collector: Any
+    sim: SimRun
+    wall_s: float
+
+
+def run_profile(
+    profile: Profile | str,
+    overrides: dict[str, Any] | None = None,
+    *,
+    duration: float,
+    seed: int = 0,
+    speed: float | None = None,
+    faults: FaultPlan | None = None,
+    keep: bool = True,
+    record: Any | None = None,
+    should_stop: Callable[[], bool] = lambda: False,
+    on_live: Callable[[SimRun, float], None] | None = None,
+    meter: bool = False,
+) -> Outcome:
+    """Run ``profile`` (with ``overrides`` of its variables) on the simulated clock for
+    ``duration`` simulated seconds: what ``deploy/launch <profile> --clock sim`` does, as a
+    function for the tests and benches."""
+    from components.monitor.collect import Collector
+    from components.monitor.summary import frames_from_status, summarize
+    from deploy.profile import load_profile, resolve, resolve_vars
+
+    if isinstance(profile, str):
+        profile = load_profile(profile)
+    values = resolve_vars(profile, {**(overrides or {}), "seed": seed})
+    procs = resolve(profile, values, sys.executable)
+    check_simulable(profile, procs)
+    collector = Collector(values["robot"], keep=keep, record=record)
+    sim = SimRun(
+        procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
+    )
+    sim.start()
+    live = None if on_live is None else (lambda t: on_live(sim, t))
+    wall_s = sim.run(duration, should_stop, live)
+    t_end = sim.clock.monotonic()
+    frames = frames_from_status(sim.status(profile.frames_component))
+    sim.stop()
+    summary = summarize(
+        collector.messages() if keep else [],
+        law=values.get("law", ""),
+        trajectory=values.get("trajectory", ""),
+        duration=t_end,
+        restarts=sim.rt.restarts,
+        frames=frames,
+    )
+    summary.update(profile=profile.name, clock="sim", seed=seed, failed=sim.rt.failed())
+    return Outcome(summary, collector, sim, wall_s)
