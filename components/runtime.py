@@ -342,6 +342,7 @@ class SimRuntime:
         self.net = net
         self.processes: dict[str, _Process] = {}
         self.restarts = 0
+        self.any_failed = False  # some process is down for good after a failure
         self.cpu_s: dict[str, float] | None = {} if meter else None
 
     def metered(self, name: str, fn: Callable, *args: Any) -> None:
@@ -391,11 +392,16 @@ class SimRuntime:
     def _reschedule(self, inc: _Incarnation) -> None:
         now = self.clock.monotonic()
         deadline = inc.component.tick(now)
-        if inc.timer is not None:
-            inc.timer.cancel()
+        timer = inc.timer
+        if deadline is not None:
+            deadline = max(deadline, now + _MIN_STEP_S)
+            if timer is not None and timer.t_ns == round(deadline * 1e9):
+                return  # already due then
+        if timer is not None:
+            timer.cancel()
             inc.timer = None
         if deadline is not None:
-            inc.timer = self.clock.call_at(max(deadline, now + _MIN_STEP_S), self._due, inc)
+            inc.timer = self.clock.call_at(deadline, self._due, inc)
 
     def _due(self, inc: _Incarnation) -> None:
         inc.timer = None
@@ -457,6 +463,7 @@ class SimRuntime:
         again = p.restart == "always" or (p.restart == "on-failure" and failure)
         if not again or proc.restarts >= p.max_restarts:
             proc.failed = failure
+            self.any_failed |= failure
             return
         delay = min(p.backoff_s * 2**proc.restarts, p.backoff_max_s)
         proc.restarts += 1

@@ -65,8 +65,13 @@ class MemoryBus:
         route = self._routes.get(key)
         if route is None:
             route = self._routes[key] = [s for s in self._subs if matches(s[0], key)]
+        if route:  # one event delivers to every subscriber, in subscription order
+            self.clock.call_later(self.hop_s, self._deliver, route, key, payload)
+
+    @staticmethod
+    def _deliver(route: list, key: str, payload: bytes) -> None:
         for _, owner, callback in route:
-            self.clock.call_later(self.hop_s, owner.deliver, callback, key, payload)
+            owner.deliver(callback, key, payload)
 
     def _subscriptions_changed(self) -> None:
         self._routes.clear()

@@ -408,7 +408,8 @@ class WallFaults:
     def _where(self, kind: str, i: int, key: str, value: Any) -> str:
         return f"{self.plan.path}: {kind}[{i}].{key} = {_show(value)}"
 
-    def _occlusion_vars(self) -> dict[str, str]:
+    def occlusion_vars(self) -> dict[str, str]:
+        """The camera emulator's occlusion variables (both clocks); raises FaultFileError."""
         plan, profile = self.plan, self.profile
         if not plan.occlusions:
             return {}
@@ -426,8 +427,8 @@ class WallFaults:
             )
         if len(plan.occlusions) > 1:
             raise FaultFileError(
-                f"{self._where('occlusion', 1, 'at_s', plan.occlusions[1].at_s)}: on the wall "
-                f"clock the camera emulator takes one occlusion per run"
+                f"{self._where('occlusion', 1, 'at_s', plan.occlusions[1].at_s)}: the camera "
+                f"emulator takes one occlusion per run"
             )
         if not any(p in self.here for p in cams):
             self._notes.append("occlusion: the camera emulator is not started here; not applied")
@@ -448,7 +449,7 @@ class WallFaults:
                     f"has no process sending to {{{var}}}, so no fault proxy can be put on this "
                     f"link (define the variable and use it as the sender's destination port)"
                 )
-        out = self._occlusion_vars()
+        out = self.occlusion_vars()
         try:
             for name in LINKS:
                 schedule = self.plan.link_schedule(name)

@@ -320,6 +320,8 @@ def run(args: argparse.Namespace) -> int:
         faults = WallFaults.load(args.faults, profile, values, args.host_group)
         if args.clock == "wall":
             values.update(faults.bind())  # starts the fault proxies the senders point at
+        else:  # the simulated links carry the link faults; the camera, the occlusion
+            values.update(faults.occlusion_vars())
     procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable, args.host_group)
     if args.dry_run:
         for p in procs:
@@ -333,7 +335,7 @@ def run(args: argparse.Namespace) -> int:
     log_dir.mkdir(parents=True, exist_ok=True)
     _setup_logging(log_dir)
     if args.clock == "sim":
-        return _run_sim(args, profile, values, procs, log_dir)
+        return _run_sim(args, profile, values, procs, log_dir, faults)
 
     collector = None
     record_file = None
@@ -448,22 +450,13 @@ def _run_sim(
     values: dict[str, str],
     procs: tuple[ResolvedProcess, ...],
     log_dir: Path,
+    faults: WallFaults | None,
 ) -> int:
     """``--clock sim``: the profile's components in this process (:mod:`deploy.simrun`)."""
-    from components.monitor.collect import Collector
     from deploy import simrun
 
     simrun.check_simulable(profile, procs)
     simrun.log_components_to(log_dir / "sim.log")
-    record_file = None
-    if args.record:
-        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-        record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
-    collector = Collector(
-        values["robot"], keep=bool(args.summary or args.plots), record=record_file
-    )
-    seed = int(values["seed"])
-    sim = simrun.SimRun(procs, values["robot"], seed, args.speed, collector=collector)
     stop = threading.Event()
     _install_stop(stop)
     live = _Live(sys.stderr) if args.live else None
@@ -471,62 +464,59 @@ def _run_sim(
     on_live = None
     if live is not None:
 
-        def on_live(t: float) -> None:
+        def on_live(sim: simrun.SimRun, t: float) -> None:
             alive = sim.observer.alive()
-            live.show(collector.status_line(sim.clock.now_ns(), alive, expected, t), t)
+            live.show(sim.collector.status_line(sim.clock.now_ns(), alive, expected, t), t)
 
     log.info(
-        "profile %s (%s) on the simulated clock, seed %d, speed %s, logs in %s",
+        "profile %s (%s) on the simulated clock, seed %s, speed %s, logs in %s",
         profile.name,
         profile.path,
-        seed,
+        values["seed"],
         "max" if args.speed is None else f"{args.speed:g}x",
         log_dir,
     )
+    record_file = None
+    if args.record:
+        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+        record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
     try:
-        sim.start()
-        wall_s = sim.run(args.duration, stop.is_set, on_live)
-        rc = 1 if sim.failed_critical() else 0
-        frames = None
-        if args.summary:
-            from components.monitor.summary import frames_from_status
-
-            frames = frames_from_status(sim.status(profile.frames_component))
-        sim.stop()
+        out = simrun.run_resolved(
+            profile,
+            values,
+            procs,
+            duration=args.duration,
+            speed=args.speed,
+            faults=None if faults is None else faults.plan,
+            keep=bool(args.summary or args.plots),
+            record=record_file,
+            should_stop=stop.is_set,
+            on_live=on_live,
+        )
     finally:
         if live is not None:
             live.end()
         if record_file is not None:
             record_file.close()
-    elapsed = sim.clock.monotonic()
+    summary = out.summary
     log.info(
         "simulated %.1f s in %.2f s of wall time (%.0fx); restarts %d",
-        elapsed,
-        wall_s,
-        elapsed / wall_s if wall_s > 0 else float("inf"),
-        sim.rt.restarts,
+        summary["duration"],
+        out.wall_s,
+        summary["duration"] / out.wall_s if out.wall_s > 0 else float("inf"),
+        summary["restarts"],
     )
     if args.summary:
-        from components.monitor.summary import summarize
-
-        summary = summarize(
-            collector.messages(),
-            law=values.get("law", ""),
-            trajectory=values.get("trajectory", ""),
-            duration=elapsed,
-            restarts=sim.rt.restarts,
-            frames=frames,
-        )
-        summary.update(profile=profile.name, clock="sim", seed=seed)
-        summary["failed"] = sim.rt.failed()
         _write_json(args.summary, summary)
         _print_summary(summary)
     if args.plots:
         from components.monitor.plots import make_plots
 
-        for path in make_plots(collector.snapshot(), args.plots):
+        for path in make_plots(out.collector.snapshot(), args.plots):
             log.info("wrote %s", path)
-    return rc
+    if summary["failed"]:
+        log.error("process(es) failed for good: %s", summary["failed"])
+    return 1 if out.sim.failed_critical() else 0
 
 
 def _print_summary(summary: dict[str, Any]) -> None:

@@ -97,6 +97,7 @@ class SimRun:
         self.rt = SimRuntime(self.clock, self.bus, self.net, meter=meter)
         self.robot = robot
         self.seed = seed
+        self.collector = collector
         self.order: list[str] = []
         self.critical: set[str] = set()
         for proc in procs:
@@ -122,7 +123,7 @@ class SimRun:
         actions = {"kill": rt.kill, "term": rt.term, "freeze": rt.freeze, "thaw": rt.thaw}
         for fault in plan.processes:
             clock.call_at(fault.at_s, actions[fault.action], fault.name)
-            if fault.action == "freeze":
+            if fault.action == "freeze" and fault.freeze_s is not None:
                 clock.call_at(fault.at_s + fault.freeze_s, rt.thaw, fault.name)
             log.info("fault: %s %s at %g s", fault.action, fault.name, fault.at_s)
 
@@ -151,15 +152,13 @@ class SimRun:
                 self.clock.call_later(_LIVE_PERIOD_S, live)
 
             self.clock.call_later(_LIVE_PERIOD_S, live)
-        failed: list[str] = []
 
         def stop() -> bool:
-            failed.extend(self.failed_critical())
-            return bool(failed) or should_stop()
+            return (self.rt.any_failed and bool(self.failed_critical())) or should_stop()
 
         self.clock.run(until=duration or None, stop=stop)
-        if failed:
-            log.error("critical process(es) down for good: %s", sorted(set(failed)))
+        if self.failed_critical():
+            log.error("critical process(es) down for good: %s", self.failed_critical())
         return elapsed()
 
     def status(self, component: str) -> dict[str, Any] | None:
@@ -210,12 +209,12 @@ class Outcome:
     wall_s: float
 
 
-def run_profile(
-    profile: Profile | str,
-    overrides: dict[str, Any] | None = None,
+def run_resolved(
+    profile: Profile,
+    values: dict[str, str],
+    procs: Sequence[ResolvedProcess],
     *,
     duration: float,
-    seed: int = 0,
     speed: float | None = None,
     faults: FaultPlan | None = None,
     keep: bool = True,
@@ -224,18 +223,13 @@ def run_profile(
     on_live: Callable[[SimRun, float], None] | None = None,
     meter: bool = False,
 ) -> Outcome:
-    """Run ``profile`` (with ``overrides`` of its variables) on the simulated clock for
-    ``duration`` simulated seconds: what ``deploy/launch <profile> --clock sim`` does, as a
-    function for the tests and benches."""
+    """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
+    until ``should_stop()``); the seed is ``values["seed"]``."""
     from components.monitor.collect import Collector
     from components.monitor.summary import frames_from_status, summarize
-    from deploy.profile import load_profile, resolve, resolve_vars
 
-    if isinstance(profile, str):
-        profile = load_profile(profile)
-    values = resolve_vars(profile, {**(overrides or {}), "seed": seed})
-    procs = resolve(profile, values, sys.executable)
     check_simulable(profile, procs)
+    seed = int(values.get("seed") or 0)
     collector = Collector(values["robot"], keep=keep, record=record)
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
@@ -256,3 +250,29 @@ def run_profile(
     )
     summary.update(profile=profile.name, clock="sim", seed=seed, failed=sim.rt.failed())
     return Outcome(summary, collector, sim, wall_s)
+
+
+def run_profile(
+    profile: Profile | str,
+    overrides: dict[str, Any] | None = None,
+    *,
+    duration: float,
+    seed: int = 0,
+    faults: str | Path | None = None,
+    **kwargs: Any,
+) -> Outcome:
+    """``deploy/launch <profile> --clock sim [--set VAR=VALUE]... --seed N --faults FILE`` as a
+    function, for the tests and benches: ``overrides`` are the profile variables to set."""
+    from deploy.faults import WallFaults
+    from deploy.profile import load_profile, resolve, resolve_vars
+
+    if isinstance(profile, str):
+        profile = load_profile(profile)
+    values = resolve_vars(profile, {**(overrides or {}), "seed": seed})
+    plan = None
+    if faults is not None:
+        loaded = WallFaults.load(faults, profile, values)
+        values.update(loaded.occlusion_vars())
+        plan = loaded.plan
+    procs = resolve(profile, values, sys.executable)
+    return run_resolved(profile, values, procs, duration=duration, faults=plan, **kwargs)

@@ -191,11 +191,13 @@ class FirmwareSim:
         return self._t0 + k * self.world.dt
 
     def _advance(self, mono: float) -> None:
-        world = self.world
-        while self._slot(world.steps + 1) <= mono + 1e-9:
+        world, t0, dt, every = self.world, self._t0, self.world.dt, self.truth_every
+        k = world.steps
+        while t0 + (k + 1) * dt <= mono + 1e-9:  # the end of step k + 1 has come
             world.step()
-            if world.steps % self.truth_every == 0:
-                self._publish(self._wall0_ns + round(self._slot(world.steps) * 1e9))
+            k += 1
+            if k % every == 0:
+                self._publish(self._wall0_ns + round((t0 + k * dt) * 1e9))
 
     def _publish(self, t_ns: int) -> None:
         try:

@@ -12,6 +12,7 @@ never turned into a default value: it is rejected as a whole.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import msgpack
@@ -123,33 +124,53 @@ def _fast_float(v: Any) -> bool:
     return (t is float or t is int) and v - v == 0 and -MAX_ABS <= v <= MAX_ABS
 
 
-def _fast_ok(field: Field, value: Any) -> bool:
-    """True if ``value`` is certainly valid for ``field`` and :func:`_check` would return it
-    unchanged (floats as float, vectors as a list of floats): the common case, checked
-    without building error messages; anything else goes through :func:`_check`."""
-    kind, t = field.kind, type(value)
+def _fast_vec2(v: Any) -> bool:
+    return (
+        type(v) is list
+        and len(v) == 2
+        and type(v[0]) is float
+        and type(v[1]) is float
+        and _fast_float(v[0])
+        and _fast_float(v[1])
+    )
+
+
+def _fast_ints(v: Any) -> bool:
+    if type(v) is not list:
+        return False
+    for x in v:  # noqa: SIM110 - a loop: faster than all() over a generator
+        if type(x) is not int:
+            return False
+    return True
+
+
+def _fast_check(field: Field) -> Callable[[Any], bool]:
+    """A predicate true if a value is certainly valid for ``field`` and :func:`_check` would
+    return it unchanged (floats as float, vectors as a list of floats): the common case,
+    checked without building error messages; anything else goes through :func:`_check`."""
+    kind = field.kind
     if kind == "float":
-        return t is float and _fast_float(value)
+        return lambda v: type(v) is float and _fast_float(v)
     if kind == "int":
-        return t is int
+        return lambda v: type(v) is int
     if kind == "time":
-        return t is int and value >= 0
+        return lambda v: type(v) is int and v >= 0
     if kind == "bool":
-        return t is bool
+        return lambda v: type(v) is bool
     if kind == "str":
-        return t is str and (not field.choices or value in field.choices)
-    if kind == "vec2" or (kind == "vec2_or_nil" and value is not None):
-        return (
-            t is list
-            and len(value) == 2
-            and type(value[0]) is float
-            and type(value[1]) is float
-            and _fast_float(value[0])
-            and _fast_float(value[1])
-        )
+        choices = field.choices
+        return lambda v: type(v) is str and (not choices or v in choices)
+    if kind == "vec2":
+        return _fast_vec2
+    if kind == "vec2_or_nil":
+        return lambda v: v is None or _fast_vec2(v)
     if kind == "ints":
-        return t is list and all(type(v) is int for v in value)
-    return kind == "vec2_or_nil" and value is None
+        return _fast_ints
+    return lambda v: False
+
+
+#: Per topic: (field, fast predicate) for every field of its schema.
+_FAST = {topic: tuple((f, _fast_check(f)) for f in schema) for topic, schema in SCHEMAS.items()}
 
 
 def validate(topic: str, msg: Any) -> dict[str, Any]:
@@ -159,20 +180,20 @@ def validate(topic: str, msg: Any) -> dict[str, Any]:
     types, non-finite or out-of-range numbers raise :class:`MessageError`.
     """
     try:
-        schema = SCHEMAS[topic]
+        schema = _FAST[topic]
     except KeyError:
         raise MessageError("topic", f"no schema for topic {topic!r}") from None
     if not isinstance(msg, dict):
         raise MessageError("type", f"{topic} message must be a map, got {type(msg).__name__}")
     out = dict(msg)
-    for field in schema:
+    for field, fast in schema:
         name = field.name
         if name not in msg:
             if field.required:
                 raise MessageError("missing", f"{topic}.{name} is missing")
             continue
         value = msg[name]
-        if not _fast_ok(field, value):
+        if not fast(value):
             out[name] = _check(topic, field, value)
     return out
 
@@ -197,6 +218,8 @@ def decode(topic: str, payload: bytes) -> dict[str, Any]:
         msgpack.StackError,
     ) as exc:
         raise MessageError("msgpack", f"{topic}: {type(exc).__name__}: {exc}") from None
-    if isinstance(msg, dict) and not all(isinstance(k, str) for k in msg):
-        raise MessageError("type", f"{topic} message keys must be strings")
+    if isinstance(msg, dict):
+        for k in msg:  # a loop: faster than all() over a generator
+            if type(k) is not str:
+                raise MessageError("type", f"{topic} message keys must be strings")
     return validate(topic, msg)
