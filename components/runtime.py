@@ -322,7 +322,7 @@ class _Process:
     policy: RestartPolicy
     restarts: int = 0
     current: _Incarnation | None = None
-    failed: bool = False
+    down: str = ""  # "failed" or "exited": down for good (the supervisor's states)
 
 
 class SimRuntime:
@@ -342,7 +342,7 @@ class SimRuntime:
         self.net = net
         self.processes: dict[str, _Process] = {}
         self.restarts = 0
-        self.any_failed = False  # some process is down for good after a failure
+        self.any_down = False  # some process is down for good
         self.cpu_s: dict[str, float] | None = {} if meter else None
 
     def metered(self, name: str, fn: Callable, *args: Any) -> None:
@@ -462,8 +462,8 @@ class SimRuntime:
         p = proc.policy
         again = p.restart == "always" or (p.restart == "on-failure" and failure)
         if not again or proc.restarts >= p.max_restarts:
-            proc.failed = failure
-            self.any_failed |= failure
+            proc.down = "failed" if failure else "exited"
+            self.any_down = True
             return
         delay = min(p.backoff_s * 2**proc.restarts, p.backoff_max_s)
         proc.restarts += 1
@@ -474,9 +474,10 @@ class SimRuntime:
         log.info("sim: %s restarted", name)
         self.start(name)
 
-    def failed(self) -> list[str]:
-        """Processes down for good after a failure."""
-        return [p.name for p in self.processes.values() if p.failed]
+    def down(self) -> dict[str, str]:
+        """Processes down for good: ``failed`` (killed past the restart limit) or ``exited``
+        (stopped cleanly and not restarted), as the supervisor counts them."""
+        return {p.name: p.down for p in self.processes.values() if p.down}
 
     def stop_all(self) -> None:
         """The end of the run: every live component stops cleanly, in reverse start order."""

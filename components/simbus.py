@@ -21,7 +21,7 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from components.clock import SimClock
+from components.clock import SimClock, Timer
 from components.core.faults import FaultModel, FaultParams, FaultSchedule
 
 #: One zenoh hop on loopback, publication to the subscriber's callback, plus the receiving
@@ -169,6 +169,7 @@ class Link:
     name: str
     delay_s: float
     model: FaultModel
+    wake: Timer | None = None  # the pending release of held or delayed datagrams
 
 
 class SimSocket:
@@ -262,12 +263,20 @@ class SimNetwork:
         link.model.on_packet(self.clock.monotonic(), (address, data, sender.address))
         self._release(link)
 
-    def _release(self, link: Link) -> None:
-        for address, data, source in link.model.due(self.clock.monotonic()):
+    def _release(self, link: Link, at: float = 0.0) -> None:
+        # ``at``: the release time a wake-up was set for (the clock's ns may round below it)
+        for address, data, source in link.model.due(max(at, self.clock.monotonic())):
             self.clock.call_later(link.delay_s, self._arrive, address, data, source)
         wake = link.model.next_deadline()
-        if wake is not None:
-            self.clock.call_at(wake, self._release, link)
+        if link.wake is not None and (wake is None or link.wake.t_ns > round(wake * 1e9)):
+            link.wake.cancel()  # one wake-up per link: the earliest release
+            link.wake = None
+        if wake is not None and link.wake is None:
+            link.wake = self.clock.call_at(wake, self._woken, link, wake)
+
+    def _woken(self, link: Link, at: float) -> None:
+        link.wake = None
+        self._release(link, at)
 
     def _arrive(self, address: Address, data: bytes, source: Address) -> None:
         sock = self._bound.get(address)

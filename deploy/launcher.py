@@ -514,8 +514,8 @@ def _run_sim(
 
         for path in make_plots(out.collector.snapshot(), args.plots):
             log.info("wrote %s", path)
-    if summary["failed"]:
-        log.error("process(es) failed for good: %s", summary["failed"])
+    if summary["down"]:
+        log.error("process(es) down for good: %s", summary["down"])
     return 1 if out.sim.failed_critical() else 0
 
 

@@ -134,7 +134,9 @@ class SimRun:
         log.info("all %d components started on the simulated clock", len(self.order))
 
     def failed_critical(self) -> list[str]:
-        return [n for n in self.rt.failed() if n in self.critical]
+        """Critical processes down for good (failed, or exited and not restarted): the run
+        stops with an error, as on the wall clock."""
+        return [n for n in self.rt.down() if n in self.critical]
 
     def run(
         self,
@@ -154,7 +156,7 @@ class SimRun:
             self.clock.call_later(_LIVE_PERIOD_S, live)
 
         def stop() -> bool:
-            return (self.rt.any_failed and bool(self.failed_critical())) or should_stop()
+            return (self.rt.any_down and bool(self.failed_critical())) or should_stop()
 
         self.clock.run(until=duration or None, stop=stop)
         if self.failed_critical():
@@ -248,7 +250,7 @@ def run_resolved(
         restarts=sim.rt.restarts,
         frames=frames,
     )
-    summary.update(profile=profile.name, clock="sim", seed=seed, failed=sim.rt.failed())
+    summary.update(profile=profile.name, clock="sim", seed=seed, down=sim.rt.down())
     return Outcome(summary, collector, sim, wall_s)
 
 
