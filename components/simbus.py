@@ -3,7 +3,8 @@
 :class:`MemoryBus` carries the bus in one process. A :class:`MemoryTransport` per component
 implements :class:`components.bus.Transport`, so a :class:`components.bus.Node` on it encodes,
 validates and counts exactly as over zenoh; each sample reaches each subscriber one hop later
-(``hop_s``, our stand-in for a zenoh hop on loopback plus the receiving process's wake-up).
+(``hop_s`` -+ ``jitter_s`` / 2, seeded; samples of one key keep their order), our stand-in
+for a zenoh hop on loopback plus the receiving process's wake-up and work.
 Liveliness tokens and the status query work as zenoh's do (a watcher hears a token one hop
 after it appears or vanishes; a query is answered at once).
 
@@ -17,6 +18,7 @@ Delivery order is deterministic: events at the same instant run in the order the
 
 from __future__ import annotations
 
+import random
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,9 +26,13 @@ from dataclasses import dataclass
 from components.clock import SimClock, Timer
 from components.core.faults import FaultModel, FaultParams, FaultSchedule
 
-#: One zenoh hop on loopback, publication to the subscriber's callback, plus the receiving
-#: process's wake-up (our estimate from bench/bench_latency.py's bare chain: 0.3-0.6 ms).
-DEFAULT_HOP_S = 0.0005
+#: One bus hop as the live loop sees it: zenoh on loopback plus the receiving process's
+#: wake-up and work, which the simulated clock does not charge. Our calibration: on the wall
+#: clock the bridge -> estimator -> controller -> gateway chain (three hops, four stages) adds
+#: 3.8 ms to the camera's 30 ms (``gateway/sent`` t - t_capture, p50, bench/bench_faithful.py).
+DEFAULT_HOP_S = 0.0012
+#: Spread of a hop (our choice): each sample's hop is uniform in hop_s -+ jitter_s / 2.
+DEFAULT_JITTER_S = 0.0004
 
 
 def matches(keyexpr: str, key: str) -> bool:
@@ -44,11 +50,20 @@ def matches(keyexpr: str, key: str) -> bool:
 class MemoryBus:
     """The bus of one simulated run; :meth:`transport` gives each component its own end."""
 
-    def __init__(self, clock: SimClock, hop_s: float = DEFAULT_HOP_S) -> None:
-        if not hop_s >= 0:
-            raise ValueError(f"hop_s must be >= 0, got {hop_s!r}")
+    def __init__(
+        self,
+        clock: SimClock,
+        hop_s: float = DEFAULT_HOP_S,
+        jitter_s: float = DEFAULT_JITTER_S,
+        seed: int = 0,
+    ) -> None:
+        if not 0 <= jitter_s / 2 <= hop_s:
+            raise ValueError(f"need 0 <= jitter_s / 2 <= hop_s, got {hop_s!r}, {jitter_s!r}")
         self.clock = clock
         self.hop_s = hop_s
+        self.jitter_s = jitter_s
+        self._rng = random.Random(zlib.crc32(f"{seed}/bus".encode()))
+        self._last: dict[str, float] = {}  # key -> delivery time of its last sample (FIFO)
         self._subs: list[tuple[str, MemoryTransport, Callable[[str, bytes], None]]] = []
         self._watchers: list[tuple[str, MemoryTransport, Callable[[str, bool], None]]] = []
         self._tokens: dict[str, int] = {}
@@ -66,7 +81,10 @@ class MemoryBus:
         if route is None:
             route = self._routes[key] = [s for s in self._subs if matches(s[0], key)]
         if route:  # one event delivers to every subscriber, in subscription order
-            self.clock.call_later(self.hop_s, self._deliver, route, key, payload)
+            hop = self.hop_s + (self._rng.random() - 0.5) * self.jitter_s
+            at = max(self.clock.monotonic() + hop, self._last.get(key, 0.0))  # in order
+            self._last[key] = at
+            self.clock.call_at(at, self._deliver, route, key, payload)
 
     @staticmethod
     def _deliver(route: list, key: str, payload: bytes) -> None:
@@ -164,12 +182,16 @@ Address = tuple[str, int]
 
 @dataclass
 class Link:
-    """A one-way datagram link: a base delay and a fault model (:class:`FaultModel`)."""
+    """A one-way datagram link: a delay (base plus a seeded uniform jitter, in order) and a
+    fault model (:class:`FaultModel`) for the faults a schedule asks for."""
 
     name: str
     delay_s: float
+    jitter_s: float
     model: FaultModel
+    rng: random.Random
     wake: Timer | None = None  # the pending release of held or delayed datagrams
+    last: float = 0.0  # arrival time of the last datagram released (kept in order)
 
 
 class SimSocket:
@@ -208,18 +230,26 @@ class SimNetwork:
     clock : SimClock
     seed : int
         Seeds each link's fault model (with the link's name, so links draw independently).
-    delay_s : dict
-        Base one-way delay of each named link (default 0.1 ms: loopback plus a wake-up).
+    delay_s, jitter_s : float
+        One-way delay of every named link: ``delay_s`` plus a uniform draw in
+        [0, ``jitter_s``) per datagram (our model of loopback plus the receiver's wake-up,
+        which stamps the camera's frames: 0.1 ms + up to 0.4 ms by default).
     """
 
     DEFAULT_DELAY_S = 0.0001
+    DEFAULT_JITTER_S = 0.0004
 
     def __init__(
-        self, clock: SimClock, seed: int = 0, delay_s: dict[str, float] | None = None
+        self,
+        clock: SimClock,
+        seed: int = 0,
+        delay_s: float = DEFAULT_DELAY_S,
+        jitter_s: float = DEFAULT_JITTER_S,
     ) -> None:
         self.clock = clock
         self.seed = seed
-        self._delay = dict(delay_s or {})
+        self.delay_s = delay_s
+        self.jitter_s = jitter_s
         self._bound: dict[Address, SimSocket] = {}
         self.links: dict[str, Link] = {}
         self._next_port = 40000
@@ -231,7 +261,8 @@ class SimNetwork:
         if link is None or schedule is not None:
             seed = zlib.crc32(f"{self.seed}/{name}".encode())
             model = FaultModel(schedule or FaultParams(), seed=seed)
-            link = Link(name, self._delay.get(name, self.DEFAULT_DELAY_S), model)
+            rng = random.Random(seed + 1)
+            link = Link(name, self.delay_s, self.jitter_s, model, rng)
             self.links[name] = link
         return link
 
@@ -265,8 +296,10 @@ class SimNetwork:
 
     def _release(self, link: Link, at: float = 0.0) -> None:
         # ``at``: the release time a wake-up was set for (the clock's ns may round below it)
-        for address, data, source in link.model.due(max(at, self.clock.monotonic())):
-            self.clock.call_later(link.delay_s, self._arrive, address, data, source)
+        now = max(at, self.clock.monotonic())
+        for address, data, source in link.model.due(now):
+            link.last = max(now + link.delay_s + link.rng.random() * link.jitter_s, link.last)
+            self.clock.call_at(link.last, self._arrive, address, data, source)
         wake = link.model.next_deadline()
         if link.wake is not None and (wake is None or link.wake.t_ns > round(wake * 1e9)):
             link.wake.cancel()  # one wake-up per link: the earliest release
@@ -279,7 +312,7 @@ class SimNetwork:
         self._release(link, at)
 
     def _arrive(self, address: Address, data: bytes, source: Address) -> None:
-        sock = self._bound.get(address)
+        sock = self._bound.get(address) or self._bound.get(("0.0.0.0", address[1]))
         if sock is None or sock.on_receive is None:
             self.counters["unreachable"] += 1
             return

@@ -92,7 +92,7 @@ class SimRun:
         meter: bool = False,
     ) -> None:
         self.clock = SimClock(speed=speed)
-        self.bus = MemoryBus(self.clock)
+        self.bus = MemoryBus(self.clock, seed=seed)
         self.net = SimNetwork(self.clock, seed=seed)
         self.rt = SimRuntime(self.clock, self.bus, self.net, meter=meter)
         self.robot = robot

@@ -124,7 +124,7 @@ def test_loss_reordering_and_a_controller_kill_deterministic_and_within_bounds(t
     ok, hit = base.error(at(10), at(20)), a.error(at(10), at(20))
     t_kill = at(20)
     stops = [m["t"] for _, m in a.select("gateway/sent", t_kill) if m["bytes"] == [128, 128]]
-    back = [t for t, _ in a.select("reference", t_kill)]
+    back = [t for t, _ in a.select("reference", t_kill + S // 10)]  # not those in flight
     t_rest = a.at_rest(t_kill, back[0])
     conv = a.converged_after(back[0], ok.e_rms, at(45))
     print(

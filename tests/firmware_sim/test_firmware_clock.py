@@ -25,7 +25,8 @@ PERIOD_NS = 5_000_000  # 200 Hz truth at 1 kHz physics (the defaults)
 
 def _runtime(cfg: SimConfig) -> tuple[SimClock, SimRuntime, FirmwareSim]:
     clock = SimClock()
-    rt = SimRuntime(clock, MemoryBus(clock), SimNetwork(clock))
+    # no jitter on the bus or the link: the tests below read exact hop and link delays
+    rt = SimRuntime(clock, MemoryBus(clock, jitter_s=0.0), SimNetwork(clock, jitter_s=0.0))
     rt.add("fw", lambda: Spec(FirmwareSim(cfg), None), RestartPolicy())
     fw = rt.start("fw")
     return clock, rt, fw
