@@ -3,6 +3,14 @@
     camera (this script) --TUIO/UDP--> ddr-vision-bridge --zenoh--> ddr-estimator --zenoh-->
     ddr-controller --zenoh--> ddr-gateway --UDP 2 bytes--> sink (this script)
 
+The four processes are the ``sim`` profile's (``deploy/profiles/sim.toml``: its arguments and
+tuning files, e.g. the controller's prediction), resolved and supervised as ``deploy/launch``
+does (:mod:`deploy.profile`, :class:`deploy.supervisor.Supervisor`, readiness by liveliness),
+with the variables a ``--set`` would give: a free port, robot ``bench``, the bridge's
+``tuio_port``, the gateway's destination ``espino_host``/``espino_port``/``gateway_dest_port``
+(the sink), and ``camera = ideal`` (the bench's frames have no capture latency). Their logs go
+to ``--logs`` (one file per process name of the profile).
+
 against, in the same run, a chain of four plain UDP forwarder processes between the same two
 sockets (camera -> f1 -> f2 -> f3 -> f4 -> sink), and a chain of four bare zenoh forwarders
 with the stack's topology and session settings (camera -UDP-> z1 -zenoh-> z2 -zenoh-> z3
@@ -34,8 +42,10 @@ failed goal only with ``--strict``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import os
 import queue
 import signal
 import socket
@@ -51,6 +61,9 @@ sys.path.insert(0, str(REPO))
 
 from components import bus  # noqa: E402
 from components.core import wire  # noqa: E402
+from deploy.launcher import BusWatch  # noqa: E402
+from deploy.profile import fill, load_profile, resolve, resolve_vars  # noqa: E402
+from deploy.supervisor import StartError, Supervisor  # noqa: E402
 
 GOAL_P50_MS = 1.0
 GOAL_P99_MS = 3.0
@@ -171,16 +184,6 @@ def percentiles(values_ns: list[int]) -> dict[str, float]:
     return {"n": len(v), "p50": q(0.5), "p99": q(0.99), "max": v[-1] / 1e6}
 
 
-def start(module: str, *args, logs: Path, name: str) -> subprocess.Popen:
-    log = open(logs / f"{name}.log", "w")  # noqa: SIM115 - lives as long as the process
-    return subprocess.Popen(
-        [sys.executable, "-m", module, *map(str, args)],
-        cwd=REPO,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-
-
 def stop_all(procs: list[subprocess.Popen]) -> None:
     for p in procs:
         if p.poll() is None:
@@ -283,48 +286,66 @@ _STAGES = (
 )
 
 
+#: The processes under test, by their names in the ``sim`` profile.
+STACK_PROCESSES = ("vision-bridge", "estimator", "controller", "gateway")
+
+
 class Stack:
-    """The four processes on a private bus, a camera socket in and a sink out."""
+    """The four processes under test, started from the ``sim`` profile as the launcher does.
+
+    The profile's own specs of the four (arguments, tuning files, readiness, start order),
+    with the variables a ``deploy/launch --set`` would give: a private port and robot id, the
+    bridge's UDP port, the gateway's destination (this script's sink) and ``camera = ideal``
+    (this script's frames have no capture latency, so the bridge must not take the realistic
+    camera's 30 ms off ``t_capture``). The profile's other processes (firmware-sim,
+    camera-sim) are not started: this script plays the camera and the ESPino.
+    """
 
     def __init__(self, logs: Path, stages: bool = False) -> None:
         self.sink = Sink()
         self.cam_port = free_port(socket.SOCK_DGRAM)
-        ep = self.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        self.node = bus.Node("bench", bus.BusOptions(listen=(ep,)))
-        args = ["--connect", ep, "--listen", "tcp/127.0.0.1:0", "--log-level", "WARNING"]
-        self.procs = [
-            start(
-                "components.vision_bridge.main",
-                *args,
-                "--udp-port",
-                self.cam_port,
-                logs=logs,
-                name="vision_bridge",
-            ),
-            start("components.estimator.main", *args, logs=logs, name="estimator"),
-            start(
-                "components.controller.main",
-                *args,
-                "--trajectory",
-                "regulation",
-                "--goal",
-                "0.1,0.0",
-                "--stale-ms",
-                "1000",
-                logs=logs,
-                name="controller",
-            ),
-            start(
-                "components.gateway.main",
-                *args,
-                "--espino",
-                f"127.0.0.1:{self.sink.port}",
-                "--watchdog-ms",
-                "1000",
-                logs=logs,
-                name="gateway",
-            ),
-        ]
+        self.sup: Supervisor | None = None
+        self.watch: BusWatch | None = None
+        self.frames_sent: list[int] = []  # send time of bridge seq s at index s - 1
+        try:
+            self._start(logs, stages)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, logs: Path, stages: bool) -> None:
+        profile = load_profile("sim")
+        missing = sorted(set(STACK_PROCESSES) - {p.name for p in profile.processes})
+        if missing:
+            raise RuntimeError(f"{profile.path}: no process {missing}")
+        profile = dataclasses.replace(
+            profile, processes=tuple(p for p in profile.processes if p.name in STACK_PROCESSES)
+        )
+        values = resolve_vars(
+            profile,
+            {
+                "robot": "bench",
+                "port": free_port(),
+                "camera": "ideal",
+                "tuio_port": self.cam_port,
+                "espino_host": "127.0.0.1",
+                "espino_port": self.sink.port,
+                "gateway_dest_port": self.sink.port,
+                "run_dir": str(logs.resolve()),
+            },
+        )
+        procs = resolve(profile, values, sys.executable)
+        # The launcher's own session (the profile's [bus]): readiness, gateway/sent, status.
+        self.watch = BusWatch(
+            values["robot"],
+            profile.bus.mode,
+            [fill(e, values) for e in profile.bus.listen],
+            [fill(e, values) for e in profile.bus.connect],
+            zenoh_config=fill(profile.bus.zenoh_config, values),
+        )
+        self.watch.open()
+        self.node = self.watch.node
+        self.endpoint = self.watch.listen[0]  # where the bare zenoh chain meets too
         self.sent_q = self.node.inbox(bus.GATEWAY_SENT, maxsize=100000)
         # --stages: (topic, seq) -> publication stamp t of the intermediate messages. These
         # extra subscribers cost each publisher one more delivery, so they are off by default.
@@ -334,12 +355,15 @@ class Stack:
                 self.node.subscribe(
                     topic, lambda m, topic=topic: self.stamps.__setitem__((topic, m["seq"]), m["t"])
                 )
-        if not bus.wait_alive(
-            self.node, ["vision_bridge", "estimator", "controller", "gateway"], 30.0
-        ):
-            self.close()
-            raise RuntimeError("the stack did not come up (see the logs)")
-        self.frames_sent: list[int] = []  # send time of bridge seq s at index s - 1
+        # As deploy/launch: the repository on the children's path, whatever the cwd.
+        path = [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
+        self.sup = Supervisor(procs, logs, alive=self.watch.alive, env=env)
+        try:
+            self.sup.start_all()
+        except StartError as exc:
+            raise RuntimeError(f"the stack did not come up: {exc}") from None
+        self._ready_events = len(self.sup.events)
 
     def _sent(self) -> list[dict]:
         out = []
@@ -394,6 +418,7 @@ class Stack:
                     hops[name].append(times[b] - times[a])
         out = percentiles(lat)
         out["drops"] = self._drops()
+        out["events"] = self.events()
         out["stages"] = {name: percentiles(v) for name, v in hops.items() if v}
         out["lost"] = int(rate * seconds) - len(lat)
         out["mismatched"] = bad
@@ -409,10 +434,24 @@ class Stack:
                     out[f"{comp}.{name}"] = n
         return out
 
+    def events(self) -> list[str]:
+        """What the supervisor saw since every process was ready (exits, restarts)."""
+        if self.sup is None:
+            return []
+        self.sup.poll()
+        return self.sup.events[self._ready_events :]
+
     def close(self) -> None:
-        stop_all(self.procs)
-        self.node.close()
-        self.sink.close()
+        """Stop every process (SIGTERM, SIGKILL after 5 s), then the bus session and the sink."""
+        try:
+            if self.sup is not None:
+                self.sup.stop_all(grace_s=5.0)
+        finally:
+            try:
+                if self.watch is not None:
+                    self.watch.close()
+            finally:
+                self.sink.close()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -439,6 +478,8 @@ def main(argv: list[str] | None = None) -> int:
         ep, stage, in_port, out_port = args.zenoh_forwarder
         return zenoh_forwarder(ep, int(stage), int(in_port), int(out_port))
     rates = [float(r) for r in args.rates.split(",")]
+    # SIGTERM unwinds like Ctrl-C, so the stack's processes are stopped (finally below).
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     logs = Path(args.logs)
     logs.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
@@ -470,6 +511,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"  {key:<12} drop counters so far: "
                 + ", ".join(f"{k} {v}" for k, v in sorted(r["drops"].items()))
             )
+        if r.get("events"):  # a process of the stack exited or restarted during the run
+            print(f"  {key:<12} process events so far: " + "; ".join(r["events"]))
     for key, r in results.items() if args.stages else ():
         for name, st in r.get("stages", {}).items():
             print(f"  {key:<12} {name:<26} p50 {st['p50']:7.3f} ms  p99 {st['p99']:7.3f} ms")
