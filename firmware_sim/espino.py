@@ -7,7 +7,8 @@ The real loop, as Arduino code::
                  write(MD25, SPEED1, buf[0]); write(MD25, SPEED2, buf[1]); }
 
 :class:`EspinoFirmware` is that logic over the emulated I2C bus (one register per transaction,
-as every public MD25 driver does); :class:`EspinoServer` runs it on a real UDP socket.
+as every public MD25 driver does); :class:`firmware_sim.main.FirmwareSim` gives it its UDP
+port (a real socket on the wall clock, an in-memory one on the simulated clock).
 
 Datagrams that are not 2 bytes (hardware-facts 3.3). Default (safe) policy: count them under
 ``rejected.length`` (and ``rejected.empty``/``short``/``long``) and drop them, the MD25 keeps
@@ -170,48 +171,3 @@ class EspinoFirmware:
             log.warning(
                 "ESPino dropped a datagram (%s%s, #%d)", why, f" {detail}" if detail else "", n
             )
-
-
-class EspinoServer:
-    """The firmware's UDP receive loop on a real socket, in a thread.
-
-    ``port`` 0 binds a free port (see :attr:`port`). :meth:`stop` closes it.
-    """
-
-    def __init__(self, firmware: EspinoFirmware, host: str = "127.0.0.1", port: int = 8888) -> None:
-        self.firmware = firmware
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((host, port))
-        self.sock.settimeout(0.1)
-        self.port = self.sock.getsockname()[1]
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="espino-udp", daemon=True)
-
-    def start(self) -> EspinoServer:
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(65536)
-            except TimeoutError:
-                continue
-            except OSError:
-                if self._stop.is_set():
-                    return
-                self.firmware.counters["socket_errors"] += 1
-                continue
-            self.firmware.handle_datagram(data, addr)
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
-        self.sock.close()
-
-    def __enter__(self) -> EspinoServer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()

@@ -14,11 +14,11 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from components.clock import stopwatch
 from components.core.laws import LAW_NAMES, make_law
 from components.core.robot import RobotParams
 from components.core.simulate import simulate, thesis_initial
@@ -93,10 +93,10 @@ def _precision(args) -> int:
     cases = [
         Case(law, tau, args.trajectory, args.duration) for law in args.laws for tau in args.taus
     ]
-    t0 = time.perf_counter()
+    elapsed = stopwatch()
     results = run_cases(cases, workers=args.workers or None)
     summary = precision_summary(cases, results)
-    summary["elapsed_s"] = round(time.perf_counter() - t0, 2)
+    summary["elapsed_s"] = round(elapsed(), 2)
     print(format_tables(summary))
     print(f"disturbance: {summary['disturbance']}", flush=True)
     if args.json:

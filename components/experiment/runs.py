@@ -10,13 +10,13 @@ from __future__ import annotations
 import math
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
 
+from components.clock import stopwatch
 from components.core.laws import make_law
 from components.core.simulate import SimResult, simulate, thesis_initial
 from components.core.trajectories import make_trajectory
@@ -67,9 +67,9 @@ def run_case(case: Case) -> SimResult:
 
 
 def _timed(case: Case) -> tuple[SimResult, float]:
-    t0 = time.perf_counter()
+    elapsed = stopwatch()
     res = run_case(case)
-    return res, time.perf_counter() - t0
+    return res, elapsed()
 
 
 def run_cases(

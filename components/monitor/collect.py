@@ -4,7 +4,7 @@ A recording is JSON Lines, one message per line::
 
     {"t": 1765640000123456789, "key": "ddr/ddr1/estimate", "msg": {"seq": 1, ...}}
 
-``t`` is the receive time (``time.time_ns()``), ``key`` the zenoh key expression, ``msg`` the
+``t`` is the receive time (the clock's ``now_ns()``), ``key`` the zenoh key expression, ``msg`` the
 decoded MessagePack map. ``jq``, pandas (``read_json(lines=True)``) and any JSON reader read it.
 """
 

@@ -26,11 +26,11 @@ import shutil
 import signal
 import sys
 import threading
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from components import contract
+from components.clock import WallClock
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -162,19 +162,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             (alive.add if up else alive.discard)(component)
 
     tty = sys.stdout.isatty()
-    t0 = time.monotonic()
+    clock = WallClock()
+    t0 = clock.monotonic()
     try:
-        with bus.Node("monitor", options, {"record": args.record}) as node:
+        with bus.Node("monitor", options, {"record": args.record}, clock=clock) as node:
             node.watch_alive(on_alive)
             node.subscribe_raw(contract.robot_keys(options.robot), collector.on_raw)
             while not stop.is_set():
-                elapsed = time.monotonic() - t0
+                elapsed = clock.monotonic() - t0
                 if args.duration and elapsed >= args.duration:
                     break
                 if not args.quiet:
                     with lock:
                         who = {c for c in alive if c != "monitor"}
-                    line = collector.status_line(time.time_ns(), who, elapsed_s=elapsed)
+                    line = collector.status_line(clock.now_ns(), who, elapsed_s=elapsed)
                     if tty:
                         cols = shutil.get_terminal_size((120, 24)).columns
                         line = "\r" + line[: max(cols - 1, 20)] + "\033[K"
@@ -182,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         line += "\n"
                     sys.stdout.write(line)
                     sys.stdout.flush()
-                stop.wait(args.interval)
+                clock.wait(stop, args.interval)
     except bus.BusError as exc:
         print(f"ddr-monitor: {exc}", file=sys.stderr)
         return 1

@@ -1,4 +1,6 @@
-"""End to end: ``deploy/launch sim --duration N --summary`` with the real processes on loopback."""
+"""End to end on the wall clock: ``deploy/launch sim --duration N --summary`` with the real
+processes over zenoh on loopback (the thin real-time layer: the tracking figures of every law
+and camera are tests/stack/test_sim_tracking.py's, on the simulated clock)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,6 @@ import socket
 import subprocess
 from pathlib import Path
 
-import pytest
 from proc_util import pid_alive
 from support import free_port, wait_until
 
@@ -74,24 +75,3 @@ def test_sim_profile_runs_the_whole_loop_and_writes_the_summary(tmp_path: Path):
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1000
     assert s["messages"]["cmd/wheels"] > 200 and s["messages"]["gateway/sent"] > 200
     assert "alive 6/6" in err
-
-
-@pytest.mark.parametrize("law", ["cta"])
-def test_relative_degree_two_law_runs_with_regulation_off(tmp_path: Path, law: str):
-    s, _ = run_sim(tmp_path, "--law", law, duration=6.0)
-    assert s["law"] == law
-    log = (tmp_path / "run" / "logs" / "firmware-sim.log").read_text()
-    assert "--regulation off" in log.splitlines()[0]
-    assert s["messages"]["cmd/wheels"] > 100
-    # CTA builds its voltage in its integrators first (about 6 s to converge from rest, up to
-    # 0.1 m behind meanwhile); converged runs are tests/stack/test_e2e.py's.
-    assert s["e_max"] is not None and s["e_max"] < 0.25
-
-
-def test_ideal_camera_runs_at_its_preset_rate(tmp_path: Path):
-    s, _ = run_sim(tmp_path, "--camera", "ideal", duration=6.0)
-    log = (tmp_path / "run" / "logs" / "camera-sim.log").read_text()
-    assert "--preset ideal" in log.splitlines()[0] and "--fps" not in log.splitlines()[0]
-    # The ideal preset's 200 fps: well over the realistic camera's 30 fps x 6 s = 180 frames
-    # (a loose bound, the machine is shared).
-    assert s["frames"]["received"] > 400

@@ -39,7 +39,7 @@ from deploy.faults import (
 REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / "deploy" / "launch"
 NAMES = ("firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller")
-#: Fault-free bound of STA on the circle, realistic camera (issue 4; test_stack_faults.py).
+#: Fault-free bound of STA on the circle, realistic camera (issue 4; tests/faults/test_sim_faults.py).
 STA_CIRCLE_BOUND_M = 0.020
 
 FULL = """
@@ -414,7 +414,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
     restart's transient: a restarted controller is a new process that starts the reference
     over at p_d(0), about 0.35 m behind the robot (measured e_max 0.33-0.34 m), so they cannot
     meet a tracking bound. The bound of the fault suite (twice STA's fault-free 20 mm, as
-    test_stack_faults.py judges 10 % loss) is checked with the summary's definition
+    test_sim_faults.py judges 10 % loss) is checked with the summary's definition
     (components.core.metrics) on the recorded messages: under loss alone, before the kill
     (measured 10 mm), and once the restarted loop has converged, over the run's last second
     (measured 2 mm).
