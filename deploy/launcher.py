@@ -330,6 +330,10 @@ def run(args: argparse.Namespace) -> int:
             print("\n".join(f"fault: {line}" for line in faults.plan.describe()))
             faults.close()
         return 0
+    if args.clock == "sim":
+        from deploy.simrun import check_simulable
+
+        check_simulable(profile, procs)  # before anything is written
     run_dir = Path(args.run_dir)
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -455,7 +459,6 @@ def _run_sim(
     """``--clock sim``: the profile's components in this process (:mod:`deploy.simrun`)."""
     from deploy import simrun
 
-    simrun.check_simulable(profile, procs)
     simrun.log_components_to(log_dir / "sim.log")
     stop = threading.Event()
     _install_stop(stop)
