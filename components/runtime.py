@@ -54,6 +54,16 @@ class Component(Protocol):
         """A clean stop (SIGTERM, end of run): last words such as a stop packet."""
 
 
+class Reactive:
+    """Base of a component that only reacts to what arrives: no deadlines, no last words."""
+
+    def tick(self, mono: float) -> float | None:
+        return None
+
+    def close(self) -> None:
+        return None
+
+
 class Socket(Protocol):
     def sendto(self, data: bytes, address: Address) -> Any: ...
 

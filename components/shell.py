@@ -9,6 +9,8 @@ line override the file; the defaults live in each component's frozen dataclass.
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import logging
 import math
 import signal
@@ -145,6 +147,21 @@ def setup_logging(level: str) -> None:
         level=level.upper(),
         stream=sys.stderr,
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
+
+
+def component_spec(
+    argv: Sequence[str] | None,
+    parse_args: Callable[[Sequence[str] | None], argparse.Namespace],
+    make_config: Callable[[argparse.Namespace], Any],
+    make_component: Callable[[Any], runtime.Component],
+) -> runtime.Spec:
+    """A stack process's ``build(argv)``: flags -> logging -> config -> component and bus."""
+    args = parse_args(argv)
+    setup_logging(args.log_level)
+    config = make_config(args)
+    return runtime.Spec(
+        make_component(config), bus.BusOptions.from_args(args), dataclasses.asdict(config)
     )
 
 

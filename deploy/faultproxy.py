@@ -10,16 +10,9 @@ The sender is pointed at ``--listen``; every datagram received there is forwarde
 go back, unfaulted, to the last sender. On SIGTERM or SIGINT the proxy stops, prints one JSON
 line with its counters on stdout (and writes it to ``--stats FILE`` if given) and exits 0.
 
-Fault model (:class:`components.core.faults.FaultModel`, pure: time is an argument,
-randomness is seeded; shared with the simulated links), per datagram, in this order:
-
-- ``loss``: dropped with probability ``loss``;
-- ``dup``: sent twice with probability ``dup`` (the copy gets its own delay);
-- ``delay_ms`` / ``jitter_ms``: each copy leaves ``delay_ms + U(-jitter_ms, +jitter_ms)``
-  (clipped at 0) after arrival; a jitter larger than the packet gap also reorders;
-- ``reorder``: with probability ``reorder`` the datagram is held back and released right after
-  the next datagram that is forwarded (so the two swap), or after ``reorder_hold_ms`` if no
-  other datagram comes.
+Fault model: :class:`components.core.faults.FaultModel` (pure: time is an argument,
+randomness is seeded; shared with the simulated links), whose docstring says what ``loss``,
+``dup``, ``reorder``, ``delay_ms`` and ``jitter_ms`` do to each datagram.
 
 A schedule (``--schedule FILE.toml``) switches fault settings over time, measured from the
 proxy's start::

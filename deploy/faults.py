@@ -45,7 +45,6 @@ import os
 import signal
 import threading
 import time
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,15 +276,10 @@ def load_faults(path: str | Path, process_names: Sequence[str]) -> FaultPlan:
     outside 0..1, a negative (or non-finite) time, a window with ``stop_s <= start_s``, two
     overlapping windows on the same link, or ``freeze_s`` on another action than freeze.
     """
+    from deploy.profile import read_toml
+
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise FaultFileError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise FaultFileError(f"{path}: not UTF-8 text: {exc}") from None
-    except OSError as exc:
-        raise FaultFileError(f"{path}: cannot read: {exc}") from None
+    doc = read_toml(path, FaultFileError)
     c = _Checker(path)
     for key, value in doc.items():
         if key not in _KEYS:

@@ -262,6 +262,18 @@ def _templates(spec: ProcessSpec) -> list[str]:
     return [*spec.command, *spec.args, spec.ready_endpoint, *spec.env.values()]
 
 
+def read_toml(path: Path, error: type[Exception]) -> dict[str, Any]:
+    """The TOML document at ``path``; ``error`` naming the file when it cannot be read."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text: {exc}") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc}") from None
+
+
 def load_profile(name_or_path: str | Path) -> Profile:
     """Load and check a profile: a name in ``deploy/profiles`` or a path to a TOML file."""
     path = Path(name_or_path)
@@ -270,14 +282,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
     if not path.is_file():
         known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
         raise ProfileError(f"no profile {str(name_or_path)!r} (known: {known})")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ProfileError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ProfileError(f"{path}: not UTF-8 text: {exc}") from None
-    except OSError as exc:
-        raise ProfileError(f"{path}: cannot read: {exc}") from None
+    raw = read_toml(path, ProfileError)
     unknown = set(raw) - {"profile", "bus", "vars", "process"}
     if unknown:
         raise _err(path, "top level", f"unknown tables {sorted(unknown)}")

@@ -11,7 +11,6 @@ estimates return it resets the law's integrators and tracks again (``--recovery`
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import sys
 from collections.abc import Sequence
@@ -23,7 +22,7 @@ from components.controller.logic import ControllerLogic, EstimateError
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
 from components.runtime import Context, Spec
-from components.shell import ConfigError, load_table, setup_logging, shell_main
+from components.shell import ConfigError, component_spec, load_table, shell_main
 from components.shell import build as build_config
 
 log = logging.getLogger("ddr.controller")
@@ -218,10 +217,7 @@ class Controller:
 
 
 def build(argv: Sequence[str] | None) -> Spec:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    config = make_config(args)
-    return Spec(Controller(config), bus.BusOptions.from_args(args), dataclasses.asdict(config))
+    return component_spec(argv, parse_args, make_config, Controller)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

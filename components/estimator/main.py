@@ -10,7 +10,6 @@ held frames it coasts (predicts only) for ``--coast-ms``; after that its estimat
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import sys
 from collections.abc import Sequence
@@ -18,9 +17,9 @@ from collections.abc import Sequence
 from components import bus
 from components.estimator.config import METHODS, EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
-from components.runtime import Context, Spec
+from components.runtime import Context, Reactive, Spec
 from components.shell import build as build_config
-from components.shell import load_table, setup_logging, shell_main
+from components.shell import component_spec, load_table, shell_main
 
 log = logging.getLogger("ddr.estimator")
 
@@ -53,7 +52,7 @@ def make_config(args: argparse.Namespace) -> EstimatorConfig:
     )
 
 
-class Estimator:
+class Estimator(Reactive):
     """The estimator's steps: each pose -> one estimate, in arrival order."""
 
     name = COMPONENT
@@ -90,18 +89,9 @@ class Estimator:
             body["t"] = self.clock.now_ns()
             self.pub.put(body)
 
-    def tick(self, mono: float) -> None:
-        return None
-
-    def close(self) -> None:
-        pass
-
 
 def build(argv: Sequence[str] | None) -> Spec:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    config = make_config(args)
-    return Spec(Estimator(config), bus.BusOptions.from_args(args), dataclasses.asdict(config))
+    return component_spec(argv, parse_args, make_config, Estimator)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

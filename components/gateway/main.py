@@ -11,7 +11,6 @@ on shutdown. Every packet sent is published on ``gateway/sent``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import socket
 import sys
@@ -22,7 +21,7 @@ from components.core import wire
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
 from components.runtime import Context, Spec
-from components.shell import ConfigError, load_table, setup_logging, shell_main
+from components.shell import ConfigError, component_spec, load_table, shell_main
 from components.shell import build as build_config
 
 log = logging.getLogger("ddr.gateway")
@@ -151,14 +150,7 @@ class Gateway:
 
 
 def build(argv: Sequence[str] | None) -> Spec:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    config = make_config(args)
-    return Spec(
-        Gateway(config, resolve_espino(config)),
-        bus.BusOptions.from_args(args),
-        dataclasses.asdict(config),
-    )
+    return component_spec(argv, parse_args, make_config, lambda c: Gateway(c, resolve_espino(c)))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

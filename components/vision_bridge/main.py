@@ -11,15 +11,14 @@ marker is lost. ``t_capture`` is the time the datagram was received minus the ca
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import sys
 from collections.abc import Sequence
 
 from components import bus
-from components.runtime import Context, Spec
+from components.runtime import Context, Reactive, Spec
 from components.shell import build as build_config
-from components.shell import load_table, setup_logging, shell_main
+from components.shell import component_spec, load_table, shell_main
 from components.vision_bridge.config import FORMATS, BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 
@@ -66,7 +65,7 @@ def make_config(args: argparse.Namespace) -> BridgeConfig:
     )
 
 
-class VisionBridge:
+class VisionBridge(Reactive):
     """The bridge's steps: each datagram -> at most one ``vision/pose``."""
 
     name = COMPONENT
@@ -115,18 +114,9 @@ class VisionBridge:
         body["t"] = self.clock.now_ns()
         self.pub.put(body)
 
-    def tick(self, mono: float) -> None:
-        return None
-
-    def close(self) -> None:
-        pass
-
 
 def build(argv: Sequence[str] | None) -> Spec:
-    args = parse_args(argv)
-    setup_logging(args.log_level)
-    config = make_config(args)
-    return Spec(VisionBridge(config), bus.BusOptions.from_args(args), dataclasses.asdict(config))
+    return component_spec(argv, parse_args, make_config, VisionBridge)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
