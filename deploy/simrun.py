@@ -16,6 +16,7 @@ code, profile, arguments and seed give the same summary and recording, bit for b
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import logging
 import sys
@@ -158,7 +159,18 @@ class SimRun:
         def stop() -> bool:
             return (self.rt.any_down and bool(self.failed_critical())) or should_stop()
 
-        self.clock.run(until=duration or None, stop=stop)
+        # The run makes millions of short-lived objects and keeps every message it records:
+        # the cyclic collector's default pace (gen0 every 700 allocations) costs ~10 % of the
+        # run (bench/bench_simclock.py). What exists at the start (modules, configs) is frozen
+        # out of its scans and gen0 waits for 20 000 allocations (our tuning).
+        threshold = gc.get_threshold()
+        gc.freeze()
+        gc.set_threshold(20_000, threshold[1], threshold[2])
+        try:
+            self.clock.run(until=duration or None, stop=stop)
+        finally:
+            gc.set_threshold(*threshold)
+            gc.unfreeze()
         if self.failed_critical():
             log.error("critical process(es) down for good: %s", self.failed_critical())
         return elapsed()

@@ -119,9 +119,8 @@ def _check(topic: str, field: Field, value: Any) -> Any:
 
 
 def _fast_float(v: Any) -> bool:
-    # finite (v - v is NaN for NaN and +-inf) and within MAX_ABS; plain float or int only
-    t = type(v)
-    return (t is float or t is int) and v - v == 0 and -MAX_ABS <= v <= MAX_ABS
+    # a plain float, finite and within MAX_ABS: a NaN fails both comparisons, +-inf one
+    return type(v) is float and -MAX_ABS <= v <= MAX_ABS
 
 
 def _fast_vec2(v: Any) -> bool:
@@ -130,8 +129,8 @@ def _fast_vec2(v: Any) -> bool:
         and len(v) == 2
         and type(v[0]) is float
         and type(v[1]) is float
-        and _fast_float(v[0])
-        and _fast_float(v[1])
+        and -MAX_ABS <= v[0] <= MAX_ABS
+        and -MAX_ABS <= v[1] <= MAX_ABS
     )
 
 
@@ -150,7 +149,7 @@ def _fast_check(field: Field) -> Callable[[Any], bool]:
     checked without building error messages; anything else goes through :func:`_check`."""
     kind = field.kind
     if kind == "float":
-        return lambda v: type(v) is float and _fast_float(v)
+        return _fast_float
     if kind == "int":
         return lambda v: type(v) is int
     if kind == "time":
