@@ -64,6 +64,7 @@ def whole_process(duration: float, camera: str, repeat: int) -> dict:
 def where(duration: float, camera: str) -> dict:
     from deploy.simrun import run_profile
 
+    run_profile("sim", {"camera": camera}, duration=0.1, seed=3)  # imports out of the figures
     t0 = time.process_time()
     out = run_profile("sim", {"camera": camera}, duration=duration, seed=3, meter=True)
     total = time.process_time() - t0

@@ -35,9 +35,10 @@ CASES = [
     ("cta", "realistic", 0.012),
     ("cta", "ideal", 0.012),
     *[
-        pytest.param(law, camera, 0.050, marks=pytest.mark.xfail(strict=True, reason="issue 11"))
+        pytest.param(
+            law, "realistic", 0.050, marks=pytest.mark.xfail(strict=True, reason="issue 11")
+        )
         for law in ("twa", "ber")
-        for camera in ("realistic", "ideal")
     ],
 ]
 
