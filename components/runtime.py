@@ -248,7 +248,7 @@ class WallThread:
 
     def start(self) -> WallThread:
         self._thread.start()
-        self._started.wait(10.0)
+        WallClock().wait(self._started, 10.0)
         if self._error is not None:
             raise self._error
         return self
