@@ -13,7 +13,8 @@ Point a kinematics (thesis eq. 2.1-2.3, d the full distance between the wheels):
 
 integrated along the arc of one step. Wheel speeds are in the robot's sense (positive rolls the
 robot forward); motor k turns ``polarity[k]`` times the wheel (default -1: MD25 "reverse" drives
-the robot forward, as on the thesis's robot).
+the robot forward; the thesis does not state its mounting, this is this project's inference from
+eq. A.1, see docs/DESIGN.md section 4).
 
 Not modelled: wheel traction limits and lateral skid (slip is a kinematic ratio), the caster,
 a centre of mass away from point a, gearbox backlash, motor heating, H-bridge dead time and

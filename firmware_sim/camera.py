@@ -9,10 +9,11 @@ thesis's C++ bridge does ('M', x px, y px, theta, count; ``'<cfffB'``, 14 bytes,
 rotated as fig. A.6 shows). :class:`CameraSim` runs it as a component on a clock: frames at ``fps``,
 datagrams sent ``latency_s`` after capture, to UDP 3333 (TUIO) and/or 666 ('M').
 
-reacTIVision behaviour kept (shared/zenoh-tuio-facts.md A2): fseq counts processed camera
-frames and skips frames in which nothing was sent; while the fiducial is visible every frame
-carries its ``set``; when it is lost one bundle with an empty ``alive`` is sent and then nothing
-until it is found again, with a new session id ('every_frame' sends the empty bundle each frame).
+reacTIVision behaviour kept (TUIO 1.1 specification; reacTIVision's TuioServer.cpp): fseq
+counts processed camera frames and skips frames in which nothing was sent; while the fiducial
+is visible every frame carries its ``set``; when it is lost one bundle with an empty ``alive``
+is sent and then nothing until it is found again, with a new session id ('every_frame' sends
+the empty bundle each frame).
 'M' frames are sent every frame; a lost fiducial gives count 0 and x = y = theta = 0.
 
 Fault switches (:class:`~firmware_sim.config.CameraConfig`), times in seconds since the camera

@@ -1,7 +1,8 @@
 """Parameters of the emulated hardware: frozen dataclasses with validation, loaded from TOML.
 
-Every value has a unit in its name or its comment and a source (``hardware-facts.md`` section
-numbers, the thesis's table A.1, or "(estimate)" where nobody published a figure).
+Every value has a unit in its name or its comment and a source (the MD25 documentation, the
+EMG30 datasheet, the ESP8266 Arduino core, the thesis's table A.1, or "(estimate)" where nobody
+published a figure).
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def parse_source(name: str, text: object) -> tuple[str, int | None]:
 class EMG30Params:
     """One EMG30 gear motor, referred to the output shaft (after the 30:1 gearbox).
 
-    Fitted to the datasheet (hardware-facts 2.1: 12 V, no load 216 rpm / 150 mA, rated
+    Fitted to the EMG30 datasheet (Devantech: 12 V, no load 216 rpm / 150 mA, rated
     1.5 kg cm at 170 rpm / 530 mA, stall 2.5 A):
 
     * ``R = 12 V / 2.5 A = 4.8 ohm`` (stall current exact);
@@ -86,8 +87,9 @@ class EMG30Params:
     * ``Kt = 0.3824 N m/A`` and ``Tc = 0.0463 N m`` make both currents exact
       (``Kt (i1 - i0) = tau_rated + b (w1 - w0)``, ``Tc = Kt i0 - b w0``); Kt < Ke is read as a
       gearbox efficiency of Kt/Ke = 0.74 (torque-proportional loss);
-    * ``b = 5.05e-4 N m s/rad`` viscous friction (derived value, MATLAB file id 47268148571);
-    * ``J = 3.65e-4 kg m^2`` (identified value of the same file);
+    * ``b = 5.05e-4 N m s/rad`` viscous friction (one author's value derived from the datasheet
+      in a public MATLAB vehicle model, ``CONFIG_MODEL.m``; not a vendor figure);
+    * ``J = 3.65e-4 kg m^2`` (that model's identified value; an estimate for us);
     * ``L = 2.5 mH`` estimate (not published; small 12 V motors are 1-5 mH).
     """
 
@@ -99,7 +101,7 @@ class EMG30Params:
     Tc: float = 0.0463  # N m Coulomb
     J: float = 3.65e-4  # kg m^2 at the output shaft (rotor reflected + gearbox + hub)
     gear_ratio: float = 30.0  # informative: constants above are already output referred
-    counts_per_turn: int = 360  # encoder counts per output-shaft turn (hardware-facts 2.1)
+    counts_per_turn: int = 360  # encoder counts per output-shaft turn (EMG30 datasheet)
 
     def __post_init__(self) -> None:
         for name in ("R", "L", "Ke", "Kt", "J", "gear_ratio"):
@@ -193,7 +195,7 @@ class DisturbanceParams:
 
 @dataclass(frozen=True)
 class MD25Config:
-    """MD25 boot configuration and emulation choices (hardware-facts section 1).
+    """MD25 boot configuration and emulation choices (MD25 documentation).
 
     ``mode``/``accel``/``regulation``/``timeout`` are what the ESPino firmware writes at boot.
     The regulator (UNCONFIRMED in the docs) is ours: every ``reg_period_s`` it measures the
@@ -239,13 +241,14 @@ class MD25Config:
 class EspinoConfig:
     """The ESPino firmware. ``compat`` False (default): a datagram whose length is not 2 is
     counted and dropped. ``compat`` True: what a typical ``Udp.read(buf, 2)`` firmware does
-    (hardware-facts 3.3): a longer datagram gives its first 2 bytes, a 1-byte datagram updates
-    buf[0] and leaves buf[1] stale, an empty one is ignored (parsePacket() returns 0)."""
+    (ESP8266 Arduino core WiFiUDP): a longer datagram gives its first 2 bytes, a 1-byte
+    datagram updates buf[0] and leaves buf[1] stale, an empty one is ignored (parsePacket()
+    returns 0)."""
 
     udp_port: int = 8888
     host: str = "127.0.0.1"
     compat: bool = False
-    i2c_hz: float = 100_000.0  # Wire default on the ESP8266 (hardware-facts 3.2)
+    i2c_hz: float = 100_000.0  # Wire default on the ESP8266 (ESP8266 Arduino core)
     allow_from: tuple[str, ...] = ()  # "HOST" or "HOST:PORT" sources; empty = any source
 
     def __post_init__(self) -> None:

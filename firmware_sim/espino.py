@@ -10,9 +10,9 @@ The real loop, as Arduino code::
 as every public MD25 driver does); :class:`firmware_sim.main.FirmwareSim` gives it its UDP
 port (a real socket on the wall clock, an in-memory one on the simulated clock).
 
-Datagrams that are not 2 bytes (hardware-facts 3.3). Default (safe) policy: count them under
-``rejected.length`` (and ``rejected.empty``/``short``/``long``) and drop them, the MD25 keeps
-its last speeds. ``compat=True`` reproduces a typical ``read(buf, 2)`` firmware: a longer
+Datagrams that are not 2 bytes (ESP8266 Arduino core WiFiUDP). Default (safe) policy: count
+them under ``rejected.length`` (and ``rejected.empty``/``short``/``long``) and drop them, the
+MD25 keeps its last speeds. ``compat=True`` reproduces a typical ``read(buf, 2)`` firmware: a longer
 datagram uses its first 2 bytes (counted ``truncated``), a 1-byte datagram overwrites buf[0]
 and reuses a stale buf[1] (counted ``stale_byte``), an empty one is ignored because
 ``parsePacket()`` returns 0 (counted ``rejected.empty``).

@@ -2,7 +2,7 @@
 
 A transaction is START, the 7-bit address + R/W bit (ACK or NACK from a device), then data
 bytes (each ACKed or NACKed by the receiver), then STOP. Writes and reads of a register device
-follow the 24C04 EEPROM pattern the MD25 documents (hardware-facts 1.1): write [register] to set
+follow the 24C04 EEPROM pattern the MD25 documentation describes: write [register] to set
 the pointer, then a repeated START and a read of one or more bytes from the pointer, which
 auto-increments. Bus time: 9 clocks per byte (8 data + ACK) plus 1 for START and 1 for STOP (a
 repeated START counts 1) at the bus clock (100 kHz default). The devices get the time at which

@@ -1,4 +1,4 @@
-"""Devantech MD25 dual motor driver at register level, as an I2C device (hardware-facts 1).
+"""Devantech MD25 dual motor driver at register level, as an I2C device (MD25 documentation).
 
 Everything the documentation states is reproduced: the 17 registers, modes 0-3 with turn mode,
 the acceleration ramp (register 14: the demand moves by ``accel`` every 25 ms, so
@@ -7,7 +7,7 @@ the 2 s timeout, encoders as signed 32-bit big-endian with capture on reading th
 battery volts (10 x V), motor currents (~10 x A), the software revision, the commands 0x20 and
 0x30-0x33 and the four-transaction address change (0xA0, 0xAA, 0xA5, new; >= 5 ms apart).
 
-Choices for what the documentation leaves UNCONFIRMED (hardware-facts 4):
+This project's choices where the MD25 documentation is silent:
 
 * power-up speed registers hold 128 (stop in mode 0); accel 5, mode 0, regulation and timeout on;
 * a write to register 14 outside 1..10 or to register 15 outside 0..3 is ignored (ACKed,
@@ -43,13 +43,13 @@ CMD_RESET_ENCODERS = 0x20
 CMD_REGULATION_OFF, CMD_REGULATION_ON = 0x30, 0x31
 CMD_TIMEOUT_OFF, CMD_TIMEOUT_ON = 0x32, 0x33
 ADDRESS_SEQUENCE = (0xA0, 0xAA, 0xA5)
-RAMP_STEP_S = 0.025  # hardware-facts 1.6
-ADDRESS_GAP_S = 0.005  # hardware-facts 1.7
+RAMP_STEP_S = 0.025  # MD25 documentation, acceleration register
+ADDRESS_GAP_S = 0.005  # MD25 documentation, changing the address
 _INF = math.inf
 
 
 def ramp_steps(new: int, current: int, accel: int) -> int:
-    """Documented step count: ``ceil(|new - current| / accel)`` (hardware-facts 1.6)."""
+    """Documented step count: ``ceil(|new - current| / accel)`` (MD25 acceleration table)."""
     return -(-abs(new - current) // accel)
 
 
@@ -60,7 +60,7 @@ def _signed8(v: int) -> int:
 def _mix_turn(speed: int, turn: int) -> tuple[int, int]:
     """Turn mode (modes 2, 3): forward m1 = speed - turn, m2 = speed + turn; reverse
     m1 = speed + turn, m2 = speed - turn; a motor beyond range shifts the other one to keep
-    the difference (hardware-facts 1.5)."""
+    the difference (MD25 documentation, turn mode)."""
     if speed >= 0:
         m1, m2 = speed - turn, speed + turn
     else:

@@ -27,6 +27,14 @@ odd-symmetric about 128 in the offset and e.g. -W_SAT = -100 rpm -> 128 + 63.5 -
 The voltage commands of thesis section 4.4 ("after a rescaling only eq. A.1 is needed") use
 the same map with V_FULL volts in place of 200 rpm and V_SAT in place of W_SAT.
 
+Saturation of a wheel *pair* (:func:`wheels_to_bytes`, what the gateway uses) is this
+project's choice, not the thesis's: eq. A.1 clips each wheel on its own, which changes the
+ratio of the two wheel speeds and so the curvature of the path whenever one wheel exceeds the
+limit. Mode ``"scale"`` (the default) divides both wheels by the same factor so that the larger
+one (in magnitude) lands on the limit and the ratio, signs included, is kept (the
+curvature-preserving limit ros2_controllers users ask for); mode ``"clip"`` is eq. A.1's
+per-wheel clip. Both report ``saturated`` when either wheel exceeded the limit.
+
 Non-finite input (NaN, +-inf) raises :class:`ActuationError` and never becomes a byte.
 Every function accepts a scalar (returns Python ``int``/``float``/``bool``) or an array-like
 (returns numpy arrays of the same shape).
@@ -42,6 +50,7 @@ import numpy as np
 
 __all__ = [
     "RPM_PER_RAD_S",
+    "SATURATION_MODES",
     "STOP_BYTE",
     "ActuationError",
     "ActuationParams",
@@ -49,10 +58,13 @@ __all__ = [
     "byte_to_volts",
     "speed_to_byte",
     "volts_to_byte",
+    "wheels_to_bytes",
 ]
 
 STOP_BYTE = 128
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+SATURATION_MODES = ("scale", "clip")  # this project's choice first (default); eq. A.1's second
+COMMAND_KINDS = ("velocity", "voltage")
 
 
 class ActuationError(ValueError):
@@ -212,3 +224,69 @@ def byte_to_volts(byte, params: ActuationParams = ActuationParams()):
     """MD25 byte -> voltage (V, robot's sense) that :func:`volts_to_byte` maps to it."""
     v, scalar = _from_byte(byte, params.v_full)
     return float(v) if scalar else v
+
+
+def _finite_scalar(value, what: str) -> float:
+    v = _plain_number(value)
+    if v is not None:
+        return v
+    arr, scalar = _as_float_array(value, what)
+    if not scalar:
+        raise ActuationError(f"{what} must be a single number, got {value!r}")
+    return float(arr)
+
+
+def wheels_to_bytes(
+    right,
+    left,
+    params: ActuationParams = ActuationParams(),
+    *,
+    kind: str = "velocity",
+    saturation: str = "scale",
+) -> tuple[int, int, bool]:
+    """One wheel pair -> (byte motor 1 = right, byte motor 2 = left, saturated).
+
+    ``kind`` is ``"velocity"`` (rad/s, eq. A.1 with W_SAT) or ``"voltage"`` (V, the voltage
+    map with V_SAT). ``saturated`` is True when either wheel exceeded the limit.
+
+    ``saturation`` is this project's choice (see the module docstring): ``"scale"`` (default)
+    divides both wheels by max(|right|, |left|) / limit when that exceeds 1, so the larger one
+    lands on the limit and right/left (signs included) is kept, up to the byte's rounding;
+    ``"clip"`` clips each wheel on its own as the thesis's eq. A.1 does, which changes the
+    ratio (and so the path's curvature). Below the limit both modes give the same bytes as
+    :func:`speed_to_byte` / :func:`volts_to_byte`.
+
+    E.g. right 30 rad/s, left 15 rad/s, W_SAT = 100 rpm: ``"scale"`` -> (64, 96, True)
+    (100 and 50 rpm, offsets 64:32 = 2:1); ``"clip"`` -> (64, 64, True).
+
+    Raises
+    ------
+    ActuationError
+        If a wheel is not a finite number, or ``kind`` / ``saturation`` is unknown.
+    """
+    if saturation not in SATURATION_MODES:
+        raise ActuationError(f"saturation must be one of {SATURATION_MODES}, got {saturation!r}")
+    if kind == "velocity":
+        to_byte, sat, full, scale, what = (
+            speed_to_byte,
+            params.w_sat_rpm,
+            params.full_rpm,
+            RPM_PER_RAD_S,
+            "wheel speed",
+        )
+    elif kind == "voltage":
+        to_byte, sat, full, scale, what = volts_to_byte, params.v_sat, params.v_full, 1.0, "voltage"
+    else:
+        raise ActuationError(f"kind must be one of {COMMAND_KINDS}, got {kind!r}")
+    r, lft = _finite_scalar(right, what), _finite_scalar(left, what)
+    if saturation == "scale":
+        peak = max(abs(r), abs(lft))
+        if peak * scale > sat:  # |W| > W_SAT (rpm) or |V| > V_SAT, as the per-wheel maps test
+            # r / peak is in [-1, 1] (no overflow for huge finite commands) and exactly +-1 for
+            # the larger wheel, which so lands exactly on the limit
+            b1, _ = _scalar_to_byte((r / peak) * sat, sat, full)
+            b2, _ = _scalar_to_byte((lft / peak) * sat, sat, full)
+            return b1, b2, True
+    b1, s1 = to_byte(r, params)  # motor 1 = right wheel
+    b2, s2 = to_byte(lft, params)  # motor 2 = left wheel
+    return b1, b2, s1 or s2

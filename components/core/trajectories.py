@@ -159,7 +159,9 @@ class Circle(Trajectory):
 class Lemniscate(Trajectory):
     """Figure-eight (eq. 3.55): x_d = R cos wt + h_c, y_d = 0.5 R sin 2wt + k_c.
 
-    Thesis: R = 0.7 m, T = 60 s (w = 2 pi / T), centre (h_c, k_c) = (0, 0) m.
+    The thesis gives only the form (eq. 3.55, the STA experiment of section 3.5, figs.
+    3.37-3.42), no values for R, w, h_c or k_c. The defaults R = 0.7 m, T = 60 s (w = 2 pi / T)
+    and centre (0, 0) m are this project's choice: the thesis circle's (eq. 3.50).
     """
 
     radius: float = 0.7

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from components.core.actuation import ActuationError, ActuationParams
+from components.core.actuation import SATURATION_MODES, ActuationError, ActuationParams
 from components.shell import ConfigError, check_number, parse_hostport
 
 
@@ -26,6 +26,11 @@ class GatewayConfig:
         (hosts with unsynchronised clocks). Default 1000 ms.
     w_sat_rpm, full_rpm, v_full, v_sat : float
         Eq. A.1 and the voltage map, see :class:`components.core.actuation.ActuationParams`.
+    saturation : str
+        How a wheel pair beyond W_SAT (V_SAT) is limited: ``"scale"`` (default, this project's
+        choice) divides both wheels by the same factor, keeping their ratio and so the path's
+        curvature; ``"clip"`` clips each wheel on its own, as the thesis's eq. A.1 does. See
+        :func:`components.core.actuation.wheels_to_bytes`.
     """
 
     espino: str = "127.0.0.1:8888"
@@ -36,9 +41,14 @@ class GatewayConfig:
     full_rpm: float = 200.0
     v_full: float = 12.0
     v_sat: float = 12.0
+    saturation: str = "scale"
 
     def __post_init__(self) -> None:
         parse_hostport(self.espino, 8888)
+        if not isinstance(self.saturation, str) or self.saturation not in SATURATION_MODES:
+            raise ConfigError(
+                f"gateway.saturation must be one of {SATURATION_MODES}, got {self.saturation!r}"
+            )
         check_number("gateway", "watchdog_ms", self.watchdog_ms, positive=True)
         check_number("gateway", "stop_rate_hz", self.stop_rate_hz, positive=True)
         check_number("gateway", "max_age_ms", self.max_age_ms, minimum=0.0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from components.core.actuation import STOP_BYTE, ActuationError, speed_to_byte, volts_to_byte
+from components.core.actuation import STOP_BYTE, ActuationError, wheels_to_bytes
 from components.gateway.config import GatewayConfig
 
 
@@ -41,6 +41,9 @@ class Packet:
 class GatewayLogic:
     """Maps commands to MD25 bytes (eq. A.1 / voltage map) and brakes when they go stale.
 
+    A wheel pair beyond the limit is scaled together (``saturation = "scale"``, default, this
+    project's choice: the path's curvature is kept) or clipped per wheel (``"clip"``, eq. A.1).
+
     A stop packet is due when no valid command arrived for ``watchdog_ms`` (once at the
     transition, then every ``1/stop_rate_hz``), and at start (until the first command).
     """
@@ -48,6 +51,7 @@ class GatewayLogic:
     def __init__(self, config: GatewayConfig) -> None:
         self.config = config
         self._params = config.actuation
+        self._saturation = config.saturation
         self._watchdog_s = config.watchdog_ms / 1000.0
         self._stop_period = 1.0 / config.stop_rate_hz
         self._max_age_ns = int(config.max_age_ms * 1e6)
@@ -76,15 +80,12 @@ class GatewayLogic:
                     f"command seq {msg.get('seq')} is {age / 1e6:.0f} ms "
                     f"old (max_age_ms {self.config.max_age_ms:g})",
                 )
-        if kind == "velocity":
-            to_byte = speed_to_byte
-        elif kind == "voltage":
-            to_byte = volts_to_byte
-        else:
+        if kind not in ("velocity", "voltage"):
             raise CommandError("kind", f"kind must be 'velocity' or 'voltage', got {kind!r}")
-        try:
-            b1, s1 = to_byte(float(right), self._params)  # motor 1 = right wheel
-            b2, s2 = to_byte(float(left), self._params)  # motor 2 = left wheel
+        try:  # motor 1 = right wheel, motor 2 = left wheel; both limited together
+            b1, b2, saturated = wheels_to_bytes(
+                float(right), float(left), self._params, kind=kind, saturation=self._saturation
+            )
         except ActuationError as exc:
             raise CommandError("actuation", str(exc)) from None
         self.last_command = mono
@@ -96,7 +97,7 @@ class GatewayLogic:
             b2,
             self.last_seq,
             int(msg.get("t_capture", 0)),
-            s1 or s2,
+            saturated,
             stopped,
             str(msg.get("reason", "")) if stopped else "",
         )

@@ -1,11 +1,14 @@
 """``ddr-gateway``: ``cmd/wheels`` -> one 2-byte UDP wheel packet per command to the ESPino.
 
 It is the only process that talks to the robot. Eq. A.1 for ``kind: velocity`` (rad/s),
-the voltage map for ``kind: voltage`` (V); motor 1 = right wheel. A watchdog sends stop
-(128, 128) when no valid command arrived within ``--watchdog-ms`` and keeps sending it at
-``--stop-rate-hz`` while commands stay away; a bad command (NaN/inf, wrong kind, stale stamp)
-is counted under ``rejected.<reason>`` and never reaches the motors; stop is sent at start and
-on shutdown. Every packet sent is published on ``gateway/sent``.
+the voltage map for ``kind: voltage`` (V); motor 1 = right wheel. A pair beyond W_SAT (V_SAT)
+is scaled together by default (``--saturation scale``, this project's choice: the ratio of the
+wheels and so the path's curvature is kept) or clipped per wheel as eq. A.1 does
+(``--saturation clip``). A watchdog sends stop (128, 128) when no valid command arrived within
+``--watchdog-ms`` and keeps sending it at ``--stop-rate-hz`` while commands stay away; a bad
+command (NaN/inf, wrong kind, stale stamp) is counted under ``rejected.<reason>`` and never
+reaches the motors; stop is sent at start and on shutdown. Every packet sent is published on
+``gateway/sent``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from collections.abc import Sequence
 
 from components import bus
 from components.core import wire
+from components.core.actuation import SATURATION_MODES
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
 from components.runtime import Context, Spec
@@ -45,6 +49,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         type=float,
         help="reject commands stamped older than this, 0 = off (default 1000)",
     )
+    p.add_argument(
+        "--saturation",
+        choices=SATURATION_MODES,
+        help="beyond W_SAT/V_SAT: scale both wheels (keeps the curvature; default) or clip each "
+        "(thesis eq. A.1)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
 
@@ -58,6 +68,7 @@ def make_config(args: argparse.Namespace) -> GatewayConfig:
         watchdog_ms=args.watchdog_ms,
         stop_rate_hz=args.stop_rate_hz,
         max_age_ms=args.max_age_ms,
+        saturation=args.saturation,
     )
 
 
@@ -89,10 +100,11 @@ class Gateway:
         addr, logic = self.addr, self.logic
         ctx.node.add_status(lambda: {"stale": logic.stale, "espino": f"{addr[0]}:{addr[1]}"})
         log.info(
-            "gateway: cmd/wheels -> udp %s:%d, watchdog %g ms",
+            "gateway: cmd/wheels -> udp %s:%d, watchdog %g ms, saturation %s",
             addr[0],
             addr[1],
             self.config.watchdog_ms,
+            self.config.saturation,
         )
         ctx.subscribe(bus.CMD_WHEELS, self.on_command)
 

@@ -128,6 +128,10 @@ CASES = [
     ("gateway", ["--config", "{cfg}"], "[gateway]\nespino = 8888", "got 8888"),
     ("gateway", ["--config", "{cfg}"], "[gateway]\nespino = '127.0.0.1:x'", "'127.0.0.1:x'"),
     ("gateway", ["--config", "{cfg}"], "gateway = 5", "unknown key 'gateway'"),
+    ("gateway", ["--saturation", "bogus"], None, "'bogus'"),
+    ("gateway", ["--config", "{cfg}"], "[gateway]\nsaturation = 'bogus'",
+     "gateway.saturation must be one of ('scale', 'clip'), got 'bogus'"),
+    ("gateway", ["--config", "{cfg}"], "[gateway]\nsaturation = 5", "saturation"),
     # ---------------------------------------------------------------- ddr-controller
     ("controller", ["--stale-ms", "nan"], None, "stale_ms must be finite, got nan"),
     ("controller", ["--stale-ms", "-5"], None, "stale_ms must be > 0"),

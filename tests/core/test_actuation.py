@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 
 from components.core.actuation import (
+    SATURATION_MODES,
     ActuationError,
     ActuationParams,
     byte_to_speed,
     byte_to_volts,
     speed_to_byte,
     volts_to_byte,
+    wheels_to_bytes,
 )
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
@@ -152,3 +154,91 @@ def test_scalar_fast_path_equals_the_array_path():
     )
     assert speed_to_byte(3) == speed_to_byte(3.0) and volts_to_byte(-6) == (192, False)
     assert isinstance(speed_to_byte(1.0)[0], int) and isinstance(speed_to_byte(1.0)[1], bool)
+
+
+# ---- wheel pairs: saturation that keeps the path's curvature (this project's choice, issue 11)
+# W_SAT = 100 rpm, full scale 200 rpm; right 30 rad/s = 286.5 rpm, left 15 rad/s = 143.2 rpm.
+
+
+def _dist(pair):
+    b1, b2, _ = pair
+    return abs(b1 - 128), abs(b2 - 128)
+
+
+def test_pair_scale_keeps_the_2_to_1_ratio():
+    # scale: factor 100/286.5 -> 100 and 50 rpm -> offsets 64 and 32 -> bytes 64, 96
+    assert wheels_to_bytes(30.0, 15.0) == (64, 96, True)
+    assert wheels_to_bytes(30.0, 15.0, saturation="scale") == (64, 96, True)
+    assert _dist(wheels_to_bytes(30.0, 15.0)) == (64, 32)  # 2:1
+
+
+def test_pair_clip_is_eq_a1_per_wheel():
+    # clip: both beyond 100 rpm -> both 64, the ratio becomes 1:1 (a straight line)
+    assert wheels_to_bytes(30.0, 15.0, saturation="clip") == (64, 64, True)
+    assert _dist(wheels_to_bytes(30.0, 15.0, saturation="clip")) == (64, 64)
+    assert wheels_to_bytes(30.0, 15.0, saturation="clip")[:2] == (
+        speed_to_byte(30.0)[0],
+        speed_to_byte(15.0)[0],
+    )
+
+
+def test_pair_voltage_scale_and_clip():
+    # V_SAT = V_FULL = 12 V: 24 V, 12 V -> scale: 12, 6 V -> offsets 128, 64 -> bytes 0, 64
+    assert wheels_to_bytes(24.0, 12.0, kind="voltage") == (0, 64, True)
+    assert _dist(wheels_to_bytes(24.0, 12.0, kind="voltage")) == (128, 64)  # 2:1
+    assert wheels_to_bytes(24.0, 12.0, kind="voltage", saturation="clip") == (0, 0, True)
+    p = ActuationParams(v_sat=6.0)  # 12 V, 3 V -> scale: 6, 1.5 V -> offsets 64, 16
+    assert wheels_to_bytes(12.0, 3.0, p, kind="voltage") == (64, 112, True)
+    # clip: only the right wheel is cut (12 -> 6 V), the left keeps 3 V: 4:1 becomes 2:1
+    assert wheels_to_bytes(12.0, 3.0, p, kind="voltage", saturation="clip") == (64, 96, True)
+
+
+def test_pair_opposite_signs_keep_the_signed_ratio():
+    # 30, -15 rad/s -> 100, -50 rpm -> offsets 64, -31.75 -> -32: bytes 64, 160
+    assert wheels_to_bytes(30.0, -15.0) == (64, 160, True)
+    assert wheels_to_bytes(-30.0, 15.0) == (192, 96, True)  # -100 rpm -> 192, +50 -> 96
+    assert wheels_to_bytes(-15.0, 30.0) == (160, 64, True)  # the larger wheel is the left
+    assert wheels_to_bytes(30.0, -15.0, saturation="clip") == (64, 192, True)
+    # turning on the spot stays on the spot
+    assert wheels_to_bytes(40.0, -40.0) == wheels_to_bytes(40.0, -40.0, saturation="clip")
+
+
+def test_pair_one_wheel_zero():
+    assert wheels_to_bytes(30.0, 0.0) == (64, 128, True)
+    assert wheels_to_bytes(0.0, -30.0) == (128, 192, True)
+    assert wheels_to_bytes(30.0, 0.0, saturation="clip") == (64, 128, True)
+
+
+def test_pair_huge_finite_commands_keep_the_ratio():
+    assert wheels_to_bytes(1e300, 5e299) == (64, 96, True)
+    assert wheels_to_bytes(1.7e308, -1.7e308) == (64, 192, True)
+
+
+@pytest.mark.parametrize(
+    ("right", "left"),
+    [(0.0, 0.0), (100 * RPM, -100 * RPM), (50 * RPM, -25 * RPM), (1.0, 7.3), (-10.4, 10.4)],
+)
+@pytest.mark.parametrize("kind", ["velocity", "voltage"])
+def test_pair_below_the_limit_scale_equals_clip(right, left, kind):
+    scaled = wheels_to_bytes(right, left, kind=kind)
+    assert scaled == wheels_to_bytes(right, left, kind=kind, saturation="clip")
+    assert scaled[2] is False
+    one = speed_to_byte if kind == "velocity" else volts_to_byte
+    assert scaled[:2] == (one(right)[0], one(left)[0])
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, "1.0", None, True, [1.0, 2.0]])
+@pytest.mark.parametrize("saturation", ["scale", "clip"])
+@pytest.mark.parametrize("kind", ["velocity", "voltage"])
+def test_pair_rejects_non_finite_or_non_numbers(bad, saturation, kind):
+    for right, left in ((bad, 1.0), (40.0, bad)):  # a beyond-limit partner does not hide it
+        with pytest.raises(ActuationError):
+            wheels_to_bytes(right, left, kind=kind, saturation=saturation)
+
+
+def test_pair_rejects_unknown_mode_or_kind():
+    with pytest.raises(ActuationError, match=r"saturation.*'bogus'"):
+        wheels_to_bytes(1.0, 1.0, saturation="bogus")
+    with pytest.raises(ActuationError, match=r"kind.*'torque'"):
+        wheels_to_bytes(1.0, 1.0, kind="torque")
+    assert SATURATION_MODES == ("scale", "clip")

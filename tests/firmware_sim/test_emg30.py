@@ -1,4 +1,4 @@
-"""EMG30 model against its datasheet (hardware-facts 2.1)."""
+"""EMG30 model against its datasheet (Devantech EMG30 specification)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""MD25 emulation against its documentation (hardware-facts 1), all through the I2C bus."""
+"""MD25 emulation against its documentation (Devantech/Robot Electronics), through the I2C bus."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def drive(world: World, b1: int, b2: int, seconds: float, refresh: float = 0.5) 
 
 
 # ----------------------------------------------------------------------------- acceleration
-TABLE = [  # accel, from, to, steps, time (s): the documented table (hardware-facts 1.6)
+TABLE = [  # accel, from, to, steps, time (s): the MD25 documentation's acceleration table
     (1, 0, 255, 255, 6.375),
     (2, 127, 255, 64, 1.6),
     (3, 80, 0, 27, 0.675),

@@ -63,6 +63,38 @@ def test_logic_maps_commands_by_eq_a1(command, expected):
     assert not pkt.stopped
 
 
+@pytest.mark.parametrize(
+    ("saturation", "command", "expected"),
+    [
+        # right 30 rad/s, left 15 rad/s, W_SAT = 100 rpm: distances from 128 are 2:1 / equal
+        ("scale", ("velocity", 30.0, 15.0), (64, 96, True)),
+        ("clip", ("velocity", 30.0, 15.0), (64, 64, True)),
+        ("scale", ("voltage", 24.0, -12.0), (0, 192, True)),  # 12, -6 V
+        ("clip", ("voltage", 24.0, -12.0), (0, 255, True)),
+        ("scale", ("velocity", 50 * RPM, -25 * RPM), (96, 144, False)),
+        ("clip", ("velocity", 50 * RPM, -25 * RPM), (96, 144, False)),
+    ],
+)
+def test_logic_saturation_modes(saturation, command, expected):
+    logic = GatewayLogic(GatewayConfig(saturation=saturation))
+    kind, right, left = command
+    pkt = logic.on_command(_cmd(1, right, left, kind), time.time_ns(), 0.0)
+    assert (pkt.right, pkt.left, pkt.saturated) == expected
+
+
+def test_saturation_from_toml_and_flag(tmp_path):
+    from components.gateway import main as gateway_main
+
+    def config(*argv):
+        return gateway_main.make_config(gateway_main.parse_args(list(argv)))
+
+    assert config().saturation == "scale"
+    path = tmp_path / "g.toml"
+    path.write_text("[gateway]\nsaturation = 'clip'\n")
+    assert config("--config", str(path)).saturation == "clip"
+    assert config("--config", str(path), "--saturation", "scale").saturation == "scale"
+
+
 def test_logic_watchdog_schedule():
     logic = GatewayLogic(GatewayConfig(watchdog_ms=200, stop_rate_hz=10))
     assert logic.on_tick(0.0).stopped  # nothing yet: stop at once
@@ -102,6 +134,8 @@ def test_logic_rejects_bad_commands(over, reason):
         dict(espino="localhost:99999"),
         dict(w_sat_rpm=300.0),
         dict(stop_rate_hz=float("nan")),
+        dict(saturation="bogus"),
+        dict(saturation=None),
     ],
 )
 def test_bad_config_is_refused(bad):

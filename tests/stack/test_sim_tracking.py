@@ -7,11 +7,13 @@ The error is the run summary's (``components.core.metrics``): the true point p
 (``sim/truth``) against the reference p_d at equal time, over the second half of a 30 s run.
 
 Bounds (issue 4's, on the wall clock): STA and LIN with the realistic camera < 20 mm; STA
-with an ideal camera at 200 Hz < 2 mm; CTA through voltages < 12 mm. SGN chatters by design
-with the live loop's delay (measured 161 mm max; issue 11 tunes it): < 250 mm, so a robot that
-runs away still fails. TWA and BER do not track with today's gains (the robot stays where it
-starts, 1.4 m from the reference; issue 11): strict xfails, which turn into failures to
-remove once they track.
+with an ideal camera at 200 Hz < 2 mm; CTA through voltages < 12 mm. The measured figures
+(``-s`` prints them; seed 0, deterministic) are the README's table in "The distributed stack
+on the emulated robot", e.g. STA 3.66 mm and CTA 5.98 mm max with the realistic camera. SGN
+chatters by design with the live loop's delay (120-160 mm max measured so far; issue 11 tunes
+it): < 250 mm, so a robot that runs away still fails. TWA and BER do not track with today's
+gains (the robot stays where it starts, 1.4 m from the reference; issue 11): strict xfails,
+which turn into failures to remove once they track.
 """
 
 from __future__ import annotations
