@@ -58,8 +58,8 @@ class BridgeConfig:
     latency_ms : float
         The camera's latency, capture to datagram [ms] (default 0), 0-1000: ``t_capture`` is
         the receive time minus it, so every later stage knows when the pose was true
-        (reacTIVision on the thesis's LifeCam: about 30 ms; firmware_sim's ``realistic``
-        camera: 30 ms).
+        (reacTIVision on a LifeCam: about 30 ms, this project's estimate, the thesis gives no
+        latency; firmware_sim's ``realistic`` camera: 30 ms).
     """
 
     format: str = "tuio"
