@@ -8,7 +8,9 @@
 * TUIO 1.1 ``/tuio/2Dobj`` bundles (reacTIVision -> bridge, port 3333), layout
   ``[source] alive set* fseq`` exactly as reacTIVision's TuioServer writes: parsed with
   ``struct`` (python-osc is the reference parser the tests compare with), built with
-  python-osc.
+  python-osc. As the reference TuioClient, messages are taken by address: other profiles'
+  messages in the same bundle are ignored, and a NaN/inf velocity or acceleration (TuioServer
+  divides by a zero time step) is read as 0.0 and counted, not rejected.
 
 Every decoder takes arbitrary bytes and either returns a valid value or raises
 :class:`WireError` whose ``reason`` is one of :data:`REASONS` (a short machine-readable word
@@ -23,7 +25,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from numbers import Integral, Real
 
-from pythonosc import osc_bundle, osc_message
+from pythonosc import osc_message
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.parsing import osc_types
@@ -55,12 +57,12 @@ REASONS = (
     "type",  # not bytes-like / wrong Python type given to an encoder
     "length",  # wrong or impossible datagram length
     "no_sync",  # 'M' frame without any 'M' byte
-    "nan",  # NaN or +-inf value
+    "nan",  # NaN or +-inf value (in a TUIO set: in x, y or angle)
     "range",  # finite value outside its sane range
     "not_bundle",  # OSC datagram that is not a '#bundle'
     "osc_parse",  # malformed OSC framing (sizes, strings, type tags)
     "nested",  # nested OSC bundle (reacTIVision never nests)
-    "address",  # OSC address not a TUIO profile, or profiles mixed in one bundle
+    "address",  # no TUIO message (address /tuio/...) in the bundle
     "command",  # unknown or missing TUIO command string
     "args",  # wrong OSC type tags / argument count for a TUIO command
     "order",  # messages not in [source] alive set* fseq order
@@ -234,12 +236,18 @@ class TuioObject:
 
 @dataclass(frozen=True)
 class TuioBundle:
-    """One ``/tuio/2Dobj`` bundle: source (or None), alive ids, updated objects, frame id."""
+    """One ``/tuio/2Dobj`` bundle: source (or None), alive ids, updated objects, frame id.
+
+    ``nonfinite`` lists the session ids whose ``set`` carried a NaN or inf in a velocity or
+    acceleration (X, Y, A, m, r), read as 0.0: the reference TuioServer sends them when two
+    frames share a time (0/0, x/0), e.g. on a fiducial's first frames.
+    """
 
     source: str | None
     alive: tuple[int, ...]
     objects: dict[int, TuioObject] = field(default_factory=dict)
     fseq: int = -1
+    nonfinite: tuple[int, ...] = ()
 
 
 def _osc_string(elem: bytes, start: int) -> tuple[bytes, int]:
@@ -315,31 +323,44 @@ def _check_tags(command: str, tags: str) -> None:
         raise WireError("args", f"/tuio/2Dobj {command} with type tags ',{tags}'")
 
 
-def _make_object(params: list) -> TuioObject:
-    obj = TuioObject(*params[1:])
-    floats = (obj.x, obj.y, obj.angle, obj.vx, obj.vy, obj.va, obj.accel, obj.rot_accel)
-    if not all(math.isfinite(v) for v in floats):
-        raise WireError("nan", f"non-finite value in set for session {obj.session_id}")
+def _make_object(params: list) -> tuple[TuioObject, bool]:
+    """The object of a ``set`` and whether a velocity or acceleration was non-finite (then
+    read as 0.0). A non-finite x, y or angle rejects the bundle."""
+    _, sid, cid, x, y, angle, *rest = params
+    # Sums of float32 values cannot overflow a float64: finite iff every term is finite.
+    if not math.isfinite(x + y + angle):
+        raise WireError("nan", f"non-finite x, y or angle in set for session {sid}")
+    nonfinite = not math.isfinite(sum(rest))
+    if nonfinite:
+        rest = [v if math.isfinite(v) else 0.0 for v in rest]
+    obj = TuioObject(sid, cid, x, y, angle, *rest)
     lo, hi = TUIO_XY_RANGE
     if not (lo <= obj.x <= hi and lo <= obj.y <= hi):
         raise WireError("range", f"x, y = {obj.x!r}, {obj.y!r} outside {TUIO_XY_RANGE}")
     lo, hi = TUIO_ANGLE_RANGE
     if not lo <= obj.angle <= hi:
         raise WireError("range", f"angle {obj.angle!r} outside {TUIO_ANGLE_RANGE}")
-    return obj
+    return obj, nonfinite
 
 
 def _check_heads(dgram) -> list[tuple[str, str, bytes, int]] | None:
-    """Framing, profile and command pre-checks shared by both parsers (None: not 2Dobj)."""
+    """Framing, profile and command pre-checks shared by both parsers: the heads of the
+    ``/tuio/2Dobj`` messages (None: a TUIO bundle without any).
+
+    Like the reference TuioClient, which handles each message by its address, messages of
+    other addresses (``/tuio/2Dcur``, ``/tuio/2Dblb``, ...) are skipped, framing checked only.
+    """
     dgram = _as_bytes(dgram)
     heads = _split_bundle(dgram)
-    addresses = {h[0] for h in heads}
-    if not addresses:
+    if not heads:
         raise WireError("missing_alive", "empty bundle")
-    if len(addresses) > 1 or not next(iter(addresses)).startswith("/tuio/"):
-        raise WireError("address", f"not one TUIO profile: {sorted(addresses)!r}")
-    if addresses != {TUIO_2DOBJ}:
-        return None
+    ours = [h for h in heads if h[0] == TUIO_2DOBJ]
+    if not ours:
+        if any(h[0].startswith("/tuio/") for h in heads):
+            return None
+        addresses = sorted({h[0] for h in heads})
+        raise WireError("address", f"no TUIO message in the bundle: {addresses!r}")
+    heads = ours
     for _, tags, _, _ in heads:  # so that no parser ever meets odd tags
         if not tags.startswith("s") or set(tags) - set("sif"):
             raise WireError("command", f"/tuio/2Dobj message without command: ,{tags}")
@@ -369,14 +390,17 @@ def _struct_params(elem: bytes, pos: int, tags: str) -> list:
 def parse_tuio(dgram) -> TuioBundle | None:
     """Parse one TUIO 1.1 datagram (an OSC bundle) with ``struct``.
 
-    Returns a :class:`TuioBundle` for a ``/tuio/2Dobj`` bundle, and ``None`` for a well-framed
-    bundle of another TUIO profile (``/tuio/2Dcur``, ``/tuio/2Dblb``, ...: reacTIVision sends
-    each profile in its own bundle; these are not errors and are simply not ours). The
-    ``/tuio/2Dobj`` bundle must be ``[source] alive set* fseq``: at most one ``source`` (first),
-    exactly one ``alive`` before any ``set``, exactly one ``fseq`` (last); ``set`` type tags
-    exactly ``,siiffffffff`` with finite floats, x and y in :data:`TUIO_XY_RANGE`, angle in
-    :data:`TUIO_ANGLE_RANGE`; ids unique in ``alive``, each ``set`` id alive and set once.
-    The bundle's time tag is ignored (reacTIVision sends "immediately").
+    Returns a :class:`TuioBundle` of the bundle's ``/tuio/2Dobj`` messages, and ``None`` for a
+    well-framed bundle with none but other TUIO profiles' (``/tuio/2Dcur``, ``/tuio/2Dblb``,
+    ...: reacTIVision sends each profile in its own bundle; these are not errors and are
+    simply not ours). Messages of other addresses in a bundle that has ``/tuio/2Dobj`` ones
+    are skipped, as the reference TuioClient does. The ``/tuio/2Dobj`` messages must be
+    ``[source] alive set* fseq``: at most one ``source`` (first, optional), exactly one
+    ``alive`` before any ``set``, exactly one ``fseq`` (last, any int32, -1 included); ``set``
+    type tags exactly ``,siiffffffff``, finite x and y in :data:`TUIO_XY_RANGE`, finite angle
+    in :data:`TUIO_ANGLE_RANGE`; a NaN or inf velocity or acceleration is read as 0.0 and the
+    session listed in ``TuioBundle.nonfinite``; ids unique in ``alive``, each ``set`` id alive
+    and set once. The bundle's time tag is ignored (reacTIVision sends "immediately").
 
     The OSC framing is decoded here with ``struct`` (about 4x faster than python-osc's
     ``OscBundle``, which the bridge paid on every camera frame); :func:`parse_tuio_osc` is the
@@ -403,11 +427,9 @@ def parse_tuio_osc(dgram) -> TuioBundle | None:
     heads = _check_heads(dgram)
     if heads is None:
         return None
-    dgram = _as_bytes(dgram)
     try:
-        params = [msg.params for msg in osc_bundle.OscBundle(dgram)]
+        params = [osc_message.OscMessage(elem).params for _, _, elem, _ in heads]
     except (
-        osc_bundle.ParseError,
         osc_message.ParseError,
         osc_types.ParseError,
         UnicodeDecodeError,
@@ -425,6 +447,7 @@ def _interpret(messages: list[list], heads: list[tuple[str, str, bytes, int]]) -
     objects: dict[int, TuioObject] = {}
     fseq: int | None = None
     seen_source = False
+    nonfinite: list[int] = []
     for params, (_, tags, _, _) in zip(messages, heads, strict=True):
         command = params[0]
         _check_tags(command, tags)
@@ -445,12 +468,14 @@ def _interpret(messages: list[list], heads: list[tuple[str, str, bytes, int]]) -
         elif command == "set":
             if alive is None:
                 raise WireError("order", "set before alive")
-            obj = _make_object(params)
+            obj, bad = _make_object(params)
             if obj.session_id not in alive:
                 raise WireError("set_not_alive", f"set for session {obj.session_id} not alive")
             if obj.session_id in objects:
                 raise WireError("duplicate", f"two sets for session {obj.session_id}")
             objects[obj.session_id] = obj
+            if bad:
+                nonfinite.append(obj.session_id)
         else:  # fseq
             if alive is None:
                 raise WireError("missing_alive", "fseq without alive")
@@ -459,7 +484,7 @@ def _interpret(messages: list[list], heads: list[tuple[str, str, bytes, int]]) -
         raise WireError("missing_alive", "bundle without alive")
     if fseq is None:
         raise WireError("missing_fseq", "bundle without fseq")
-    return TuioBundle(source=source, alive=alive, objects=objects, fseq=fseq)
+    return TuioBundle(source, alive, objects, fseq, tuple(nonfinite))
 
 
 def _message(args: list[tuple[object, str]]) -> object:

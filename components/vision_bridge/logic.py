@@ -13,6 +13,13 @@ session id if several; it stays with that session while it is alive). A bundle w
 ``alive`` list lacks the tracked session (and has no other marker of that class) publishes
 ``valid: false`` (lost) once per frame.
 
+As the reference TuioClient, only the ``/tuio/2Dobj`` messages of a bundle count (a bundle
+that also carries ``/tuio/2Dcur`` or ``/tuio/2Dblb`` ones still delivers its objects), and
+``source`` is optional (state under ``localhost``). The bridge uses x, y and the angle only:
+a NaN or inf velocity or acceleration, which TuioServer sends when two frames share a time,
+does not cost the frame; the body then carries ``nonfinite_unused`` (how many of the bundle's
+``set`` messages had one), which the shell counts as ``warned.nonfinite_unused``.
+
 'M' frames: :func:`components.core.wire.decode_m_frame` with the fig. A.6 resync; ``count``
 (NUM, fiducials detected) 0 means lost.
 
@@ -146,6 +153,8 @@ class BridgeLogic:
             if candidates:
                 obj = bundle.objects[candidates[0]]
         extra = {"fseq": fseq, "source": name}
+        if bundle.nonfinite:
+            extra["nonfinite_unused"] = len(bundle.nonfinite)
         if fseq > 0 and src.published == fseq:
             raise FrameError("duplicate", f"frame fseq {fseq} from {name} already published")
         if obj is None:

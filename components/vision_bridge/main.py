@@ -111,6 +111,7 @@ class VisionBridge(Reactive):
             node.count("held")
         if not body["valid"]:
             node.count("lost")
+        node.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
         body["t"] = self.clock.now_ns()
         self.pub.put(body)
 
