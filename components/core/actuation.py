@@ -16,8 +16,9 @@ The intended mapping is recovered from the MD25 register range: mode 0 spans 0..
 and on 255 for the other. With the first branch ``128 - 128 W/200`` for W >= 0 (W = 200 -> 0),
 the second branch must be ``128 - 127 W/200`` for W < 0 (W = -200 -> 255): this is the only
 reading that is continuous at W = 0, monotonic, and fills exactly the byte range. A positive
-(forward) wheel speed therefore gives a byte *below* 128; the robot's motors are mounted so
-that the MD25 "reverse" turns the wheels forward (see DESIGN.md section 4).
+(forward) wheel speed therefore gives a byte *below* 128, which the MD25 documentation calls
+reverse; that the thesis's motors are mounted so that this turns the wheels forward is this
+project's inference from eq. A.1 (the thesis does not say; DESIGN.md section 4).
 
 Rounding: the offset ``o = 128 W/200`` (or ``127 W/200``) is rounded to the nearest integer
 with halves rounded *away from zero*, then ``byte = 128 - round(o)``; so the mapping is
