@@ -17,8 +17,9 @@ With ``--summary``, ``--plots``, ``--record`` or ``--live`` the launcher also su
 robot's topics during the run (the same collector ``ddr-monitor`` uses) and writes the summary
 JSON (:mod:`components.monitor.summary`) and the plots at the end.
 
-Exit status: 0 after a normal stop, 1 when a process failed or did not start, 2 for bad
-options or a bad profile.
+Exit status: 0 after a normal stop, 1 when a process failed or did not start or when a
+judged run did not converge (the summary's ``converged`` false: the profile's
+``converge_bound_m``), 2 for bad options or a bad profile.
 """
 
 from __future__ import annotations
@@ -438,11 +439,14 @@ def run(args: argparse.Namespace) -> int:
         )
         summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
+            converge_bound_m=profile.converge_bound_m,
         _write_json(args.summary, summary)
         _print_summary(summary)
     if collector is not None and args.plots:
         from components.monitor.plots import make_plots
 
+        if not _converged(summary):
+            rc = 1
         for path in make_plots(collector.snapshot(), args.plots):
             log.info("wrote %s", path)
     return rc
@@ -519,12 +523,21 @@ def _run_sim(
             log.info("wrote %s", path)
     if summary["down"]:
         log.error("process(es) down for good: %s", summary["down"])
-    return 1 if out.sim.failed_critical() else 0
+    converged = _converged(summary)  # not judged (None) without --summary or --plots
+    return 1 if out.sim.failed_critical() or not converged else 0
+
+
+def _converged(summary: dict[str, Any]) -> bool:
+    """False (and the reason logged as an error) when a judged run did not converge."""
+    if summary["converged"] is False:
+        log.error("the loop never closed: %s", summary["reason"])
+        return False
+    return True
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
     keys = ("law", "trajectory", "duration", "samples", "e_rms", "e_max", "latency_ms")
-    print(json.dumps({k: summary[k] for k in (*keys, "frames", "restarts")}))
+    print(json.dumps({k: summary[k] for k in (*keys, "frames", "restarts", "converged")}))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -128,6 +128,9 @@ class Profile:
     vars: Mapping[str, str]
     processes: tuple[ProcessSpec, ...]
     frames_component: str = ""
+    #: Bound (m) on the summary's ``e_max`` for the run to count as converged; None: the run
+    #: is not judged (:func:`components.monitor.summary.convergence`).
+    converge_bound_m: float | None = None
 
     def process(self, name: str) -> ProcessSpec:
         """The process called ``name``."""
@@ -152,7 +155,7 @@ class Profile:
         return tuple(p for p in self.processes if p.host_group == host_group)
 
 
-_PROFILE_KEYS = {"name", "description", "frames_component"}
+_PROFILE_KEYS = {"name", "description", "frames_component", "converge_bound_m"}
 _BUS_KEYS = {"mode", "listen", "connect", "zenoh_config"}
 _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
@@ -329,6 +332,15 @@ def load_profile(name_or_path: str | Path) -> Profile:
         description=_typed(path, "[profile].description", head.get("description", ""), str),
         bus=bus,
         vars=variables,
+    bound = head.get("converge_bound_m")
+    if bound is not None:
+        bound = float(_typed(path, "[profile].converge_bound_m", bound, (int, float)))
+        if not math.isfinite(bound) or not bound > 0:
+            raise _err(
+                path,
+                "[profile].converge_bound_m",
+                f"must be > 0 and finite, got {head['converge_bound_m']!r}",
+            )
         processes=processes,
         frames_component=frames_component,
     )
@@ -337,6 +349,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
     return profile
 
 
+        converge_bound_m=bound,
 def check_wiring(profile: Profile) -> None:
     """Every topic a process consumes is produced by some process of the profile."""
     produced = {t for p in profile.processes for t in p.produces}

@@ -261,6 +261,8 @@ def run_resolved(
         duration=t_end,
         restarts=sim.rt.restarts,
         frames=frames,
+        # judged on the messages kept; without them (keep false) there is nothing to judge
+        converge_bound_m=profile.converge_bound_m if keep else None,
     )
     summary.update(profile=profile.name, clock="sim", seed=seed, down=sim.rt.down())
     return Outcome(summary, collector, sim, wall_s)

@@ -13,6 +13,16 @@ when the controller stopped tracking). The definition is
 
 Latency (``latency_ms``): ``gateway/sent`` ``t - t_capture`` of every packet that carried a
 command (``stopped`` false), in milliseconds; percentiles are numpy's linear interpolation.
+
+Convergence (``converged``, ``reason``; :func:`convergence`): with a bound (the profile's
+``converge_bound_m``) the run is judged link by link, upstream first: the gateway let a command
+through (a ``gateway/sent`` packet other than stop: else every command was rejected, or none
+arrived), the robot moved (``sim/truth`` moved more than :data:`MOVED_M` from where it started,
+when the reference asked it to), and it tracked (``e_max`` <= the bound). ``converged`` is
+false when any check failed, and ``reason`` names every failed check in that order; a check
+with nothing to judge (no ``sim/truth`` on the ``real`` profile, no position sample in the
+second half) is skipped and ``reason`` says what was not checked. Without a bound the run is
+not judged: ``converged`` is None.
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from components.contract import ESTIMATE, GATEWAY_SENT, POSE, REFERENCE, TRUTH
+from components.contract import CMD_WHEELS, ESTIMATE, GATEWAY_SENT, POSE, REFERENCE, TRUTH
 from components.core import metrics
 
 Message = tuple[str, Mapping[str, Any]]
@@ -96,6 +106,82 @@ def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | Non
     }
 
 
+#: Below this displacement (m) of ``sim/truth`` from its first sample the robot never moved.
+MOVED_M = 0.01
+
+
+def _moves(msgs: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    return [m for m in msgs if not m.get("stopped", False)]
+
+
+def _farthest(points: Iterable[Any], origin: Any) -> float:
+    p = np.asarray(list(points), dtype=float).reshape(-1, 2)
+    return float(np.hypot(*(p - np.asarray(origin, dtype=float)).T).max()) if p.size else 0.0
+
+
+def convergence(
+    by_topic: Mapping[str, list[Mapping[str, Any]]],
+    e_max: float | None,
+    bound: float | None,
+) -> tuple[bool | None, str]:
+    """``(converged, reason)`` of one run (the module doc): None without a bound.
+
+    Parameters
+    ----------
+    by_topic : dict
+        The run's messages per topic.
+    e_max : float or None
+        The summary's ``e_max`` (m; None when no position sample entered it).
+    bound : float or None
+        The profile's ``converge_bound_m`` (m).
+    """
+    if bound is None:
+        return None, "not judged: the profile sets no converge_bound_m"
+    failed: list[str] = []
+    passed: list[str] = []
+    skipped: list[str] = []
+    commands = _moves(by_topic.get(CMD_WHEELS, []))
+    sent = by_topic.get(GATEWAY_SENT, [])
+    moving = _moves(sent)
+    if moving:
+        passed.append(f"{len(moving)} wheel packets other than stop left the gateway")
+    elif commands and sent:
+        failed.append(
+            f"every command was rejected by the gateway ({len(commands)} commands on "
+            f"{CMD_WHEELS}, only stop packets left it)"
+        )
+    else:
+        failed.append(
+            "no wheel packet other than stop left the gateway "
+            "(gateway -> ESPino link carried nothing)"
+        )
+    truth = by_topic.get(TRUTH, [])
+    if not truth:
+        skipped.append(f"robot motion (no {TRUTH})")
+    else:
+        start = truth[0]["p"]
+        asked = _farthest((m["p_d"] for m in by_topic.get(REFERENCE, [])), start)
+        moved = _farthest((m["p"] for m in truth), start)
+        if moved > MOVED_M:
+            passed.append(f"the robot moved {moved:.2f} m ({TRUTH})")
+        elif asked > MOVED_M:
+            failed.append(f"the robot never moved ({TRUTH})")
+        else:
+            skipped.append("robot motion (the reference did not ask it to move)")
+    if e_max is None:
+        skipped.append("tracking (no position sample in the second half)")
+    elif e_max > bound:
+        failed.append(
+            f"tracking diverged: e_max {e_max:.2f} m over the second half > bound {bound:.2f} m"
+        )
+    else:
+        passed.append(f"e_max {e_max:.3f} m over the second half <= bound {bound:.2f} m")
+    words = "; ".join(failed) if failed else "loop closed: " + ", ".join(passed)
+    if skipped:
+        words += "; not checked: " + ", ".join(skipped)
+    return not failed, words
+
+
 def summarize(
     messages: Iterable[Message],
     *,
@@ -105,6 +191,7 @@ def summarize(
     restarts: int = 0,
     frames: Mapping[str, Any] | None = None,
     use_truth: bool = True,
+    converge_bound_m: float | None = None,
 ) -> dict[str, Any]:
     """The summary dict of one run.
 
@@ -123,6 +210,8 @@ def summarize(
         are counted from ``vision/pose`` messages.
     use_truth : bool
         Measure the error on ``sim/truth`` when there is any (else on ``estimate``).
+    converge_bound_m : float, optional
+        Judge convergence with this bound on ``e_max`` (:func:`convergence`); None: not judged.
     """
     by_topic: dict[str, list[Mapping[str, Any]]] = {}
     for topic, msg in messages:
@@ -132,6 +221,7 @@ def summarize(
     err = tracking_error(
         by_topic.get(REFERENCE, []), by_topic.get(source, []), POSITION_TIME[source]
     )
+    converged, reason = convergence(by_topic, err["e_max"], converge_bound_m)
     return {
         "law": law,
         "trajectory": trajectory,
@@ -145,4 +235,6 @@ def summarize(
         "frames": dict(frames) if frames is not None else frames_from_poses(by_topic.get(POSE, [])),
         "restarts": int(restarts),
         "messages": {t: len(v) for t, v in sorted(by_topic.items())},
+        "converged": converged,
+        "reason": reason,
     }

@@ -98,3 +98,77 @@ def test_frames_from_poses_or_from_the_bridge_status():
         poses, law="sta", trajectory="circle", duration=1.0, frames=frames_from_status(status)
     )
     assert s["frames"] == {"received": 9, "held": 2, "rejected": 3}
+
+
+# -- convergence: did the loop close? -------------------------------------------------------------
+def loop(*, sent_moving: bool = True, moved: bool = True, dy: float = 0.0) -> list:
+    """A 40 s line run: commands, the gateway's packets, and truth following p_d + (0, dy)."""
+    msgs = [ref(t) for t in range(0, 41, 5)]
+    for k in range(5):
+        msgs.append(("cmd/wheels", {"seq": k, "t": k * S, "stopped": False}))
+        msgs.append(("gateway/sent", {"seq": k, "t": k * S, "stopped": not sent_moving}))
+    msgs += [truth(t, 0.0, dy) if moved else still(t) for t in range(0, 41, 5)]
+    return msgs
+
+
+def still(t_s: float) -> tuple[str, dict]:
+    return "sim/truth", {"t": int(t_s * S), "p": [0.0, 0.0]}
+
+
+def judge(msgs: list, bound: float | None = 0.2) -> dict:
+    return summarize(msgs, law="sta", trajectory="line", duration=40.0, converge_bound_m=bound)
+
+
+def test_a_run_that_tracks_converged():
+    s = judge(loop(dy=0.05))
+    assert s["converged"] is True
+    assert s["reason"].startswith("loop closed: 5 wheel packets other than stop left the gateway")
+    assert "e_max 0.050 m over the second half <= bound 0.20 m" in s["reason"]
+
+
+def test_without_a_bound_the_run_is_not_judged():
+    s = judge(loop(moved=False), bound=None)
+    assert s["converged"] is None and "not judged" in s["reason"]
+    assert summarize(loop(), law="sta", trajectory="line", duration=40.0)["converged"] is None
+
+
+def test_tracking_diverged_names_e_max_and_the_bound():
+    s = judge(loop(dy=1.4))
+    assert s["converged"] is False
+    assert s["reason"] == "tracking diverged: e_max 1.40 m over the second half > bound 0.20 m"
+
+
+def test_the_robot_never_moved():
+    s = judge(loop(moved=False))
+    assert s["converged"] is False
+    assert s["reason"].startswith("the robot never moved (sim/truth); tracking diverged")
+
+
+def test_every_command_rejected_and_nothing_sent():
+    s = judge(loop(sent_moving=False, moved=False))
+    assert s["converged"] is False
+    assert s["reason"].startswith("every command was rejected by the gateway (5 commands")
+    no_gateway = [m for m in loop(moved=False) if m[0] != "gateway/sent"]
+    s = judge(no_gateway)
+    assert s["reason"].startswith(
+        "no wheel packet other than stop left the gateway (gateway -> ESPino link carried nothing)"
+    )
+    assert s["converged"] is False
+
+
+def test_checks_without_data_are_skipped_not_failed():
+    # real: no truth; the error is the estimate's
+    msgs = [m for m in loop() if m[0] != "sim/truth"]
+    msgs += [("estimate", {"t_capture": 30 * S, "t": 30 * S, "p": [3.0, 0.0]})]
+    s = judge(msgs)
+    assert s["converged"] is True
+    assert s["reason"].endswith("; not checked: robot motion (no sim/truth)")
+    # no position sample in the second half either
+    s = judge([m for m in loop() if m[0] != "sim/truth"])
+    assert s["converged"] is True
+    assert "not checked: robot motion (no sim/truth), tracking (no position sample" in s["reason"]
+    # a reference that never asks the robot to move (regulation at the start point)
+    msgs = [("reference", {"t": t * S, "p_d": [0.0, 0.0]}) for t in (0, 10)]
+    msgs += [m for m in loop(moved=False) if m[0] != "reference"]
+    s = judge(msgs)
+    assert s["converged"] is True and "robot motion (the reference did not ask" in s["reason"]
