@@ -42,6 +42,7 @@ from deploy.faults import FaultFileError, WallFaults
 from deploy.profile import (
     ProfileError,
     ResolvedProcess,
+    check_overrides,
     load_profile,
     resolve,
     resolve_vars,
@@ -315,7 +316,9 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
-    values = resolve_vars(profile, overrides(args))
+    given = overrides(args)
+    check_overrides(profile, (item.partition("=")[0] for item in args.set))
+    values = resolve_vars(profile, given)
     faults = None
     if args.faults:  # checked before anything starts (exit 2); deploy/faults.py
         faults = WallFaults.load(args.faults, profile, values, args.host_group)
@@ -436,17 +439,17 @@ def run(args: argparse.Namespace) -> int:
             duration=elapsed,
             restarts=sup.restarts,
             frames=frames,
+            converge_bound_m=profile.converge_bound_m,
         )
         summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
-            converge_bound_m=profile.converge_bound_m,
         _write_json(args.summary, summary)
         _print_summary(summary)
+        if not _converged(summary):
+            rc = 1
     if collector is not None and args.plots:
         from components.monitor.plots import make_plots
 
-        if not _converged(summary):
-            rc = 1
         for path in make_plots(collector.snapshot(), args.plots):
             log.info("wrote %s", path)
     return rc

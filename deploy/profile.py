@@ -17,7 +17,7 @@ import math
 import re
 import string
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -149,9 +149,15 @@ class Profile:
         if host_group is None:
             return self.processes
         if host_group not in self.host_groups:
-            raise ProfileError(
-                f"{self.path}: no host group {host_group!r}; groups are {self.host_groups}"
-            )
+            groups = ", ".join(self.host_groups)
+            if self.host_groups == (ProcessSpec.host_group,):
+                raise ProfileError(
+                    f"{self.path}: no host group {host_group!r}: every process of this profile "
+                    f"is in the default group {ProcessSpec.host_group!r} (valid: {groups}); "
+                    "--host-group selects one machine's processes of a profile that groups "
+                    "them (multihost, secure)"
+                )
+            raise ProfileError(f"{self.path}: no host group {host_group!r}; valid groups: {groups}")
         return tuple(p for p in self.processes if p.host_group == host_group)
 
 
@@ -326,12 +332,6 @@ def load_profile(name_or_path: str | Path) -> Profile:
     frames_component = _typed(
         path, "[profile].frames_component", head.get("frames_component", ""), str
     )
-    profile = Profile(
-        name=_typed(path, "[profile].name", head.get("name", path.stem), str),
-        path=path,
-        description=_typed(path, "[profile].description", head.get("description", ""), str),
-        bus=bus,
-        vars=variables,
     bound = head.get("converge_bound_m")
     if bound is not None:
         bound = float(_typed(path, "[profile].converge_bound_m", bound, (int, float)))
@@ -341,15 +341,21 @@ def load_profile(name_or_path: str | Path) -> Profile:
                 "[profile].converge_bound_m",
                 f"must be > 0 and finite, got {head['converge_bound_m']!r}",
             )
+    profile = Profile(
+        name=_typed(path, "[profile].name", head.get("name", path.stem), str),
+        path=path,
+        description=_typed(path, "[profile].description", head.get("description", ""), str),
+        bus=bus,
+        vars=variables,
         processes=processes,
         frames_component=frames_component,
+        converge_bound_m=bound,
     )
     check_wiring(profile)
     check_templates(profile)
     return profile
 
 
-        converge_bound_m=bound,
 def check_wiring(profile: Profile) -> None:
     """Every topic a process consumes is produced by some process of the profile."""
     produced = {t for p in profile.processes for t in p.produces}
@@ -364,6 +370,17 @@ def check_wiring(profile: Profile) -> None:
 def known_vars(profile: Profile) -> set[str]:
     """Template variables available to ``profile`` (its vars, CLI options, derived ones)."""
     return set(profile.vars) | set(CLI_VARS) | set(DERIVED_VARS) | set(LAUNCH_VARS)
+
+
+def check_overrides(profile: Profile, names: Iterable[str]) -> None:
+    """Every ``--set NAME=VALUE`` names a variable ``profile`` knows (:func:`known_vars`)."""
+    known = known_vars(profile)
+    unknown = sorted(set(names) - known)
+    if unknown:
+        raise ProfileError(
+            f"{profile.path}: --set of unknown variable(s) {unknown} "
+            f"(known: {', '.join(sorted(known))})"
+        )
 
 
 def check_templates(profile: Profile) -> None:

@@ -146,3 +146,58 @@ def test_bad_topic_duplicate_name_and_missing_command_are_refused(tmp_path: Path
         load_profile(write(tmp_path, GOOD.replace('command = ["true"]', "")))
     with pytest.raises(ProfileError, match="no profile 'nonesuch'"):
         load_profile("nonesuch")
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("0", "must be > 0 and finite"),
+        ("-0.2", "must be > 0 and finite"),
+        ("nan", "must be > 0 and finite"),
+        ("inf", "must be > 0 and finite"),
+        ('"0.2"', "must be"),
+        ("true", "must be"),
+    ],
+)
+def test_converge_bound_is_a_finite_positive_number(tmp_path: Path, value: str, message: str):
+    with pytest.raises(ProfileError, match=r"\[profile\]\.converge_bound_m: " + message):
+        load_profile(write(tmp_path, f"[profile]\nconverge_bound_m = {value}\n" + GOOD))
+
+
+def test_converge_bound_is_optional_and_set_where_the_emulated_robot_runs(tmp_path: Path):
+    assert load_profile(write(tmp_path, GOOD)).converge_bound_m is None
+    assert (
+        load_profile(write(tmp_path, "[profile]\nconverge_bound_m = 1\n" + GOOD)).converge_bound_m
+        == 1.0
+    )
+    bounds = {p.stem: load_profile(p).converge_bound_m for p in PROFILES}
+    assert bounds == {"sim": 0.2, "multihost": 0.2, "secure": 0.2, "real": None}
+
+
+def test_a_set_of_an_unknown_variable_is_refused_naming_it_and_the_known_ones(tmp_path, capsys):
+    from deploy.launcher import main
+
+    args = ["sim", "--dry-run", "--run-dir", str(tmp_path)]
+    assert main([*args, "--set", "espino_hots=10.0.0.7", "--set", "law=cta"]) == 2
+    err = capsys.readouterr().err
+    assert "--set of unknown variable(s) ['espino_hots']" in err
+    assert "known: " in err and "espino_host" in err and "gateway_dest_port" in err
+    assert "run_dir" in err and "regulation" in err  # launch and derived variables
+    assert not (tmp_path / "logs").exists()
+    # known ones pass: the profile's vars, CLI, launch and derived variables
+    assert main([*args, "--set", "espino_host=10.0.0.7", "--set", "seed=4"]) == 0
+    assert "--espino 10.0.0.7:8888" in capsys.readouterr().out
+
+
+def test_an_unknown_host_group_is_refused_with_the_valid_names(tmp_path, capsys):
+    from deploy.launcher import main
+
+    assert main(["multihost", "--dry-run", "--host-group", "kitchen"]) == 2
+    err = capsys.readouterr().err
+    assert "no host group 'kitchen'; valid groups: control, vision, emulators" in err
+    # a profile whose processes are all in the default group
+    assert main(["sim", "--dry-run", "--host-group", "control"]) == 2
+    err = capsys.readouterr().err
+    assert "no host group 'control': every process of this profile is in the default group" in err
+    assert "(valid: local)" in err and err.count("\n") == 1
+    assert main(["sim", "--dry-run", "--host-group", "local"]) == 0
