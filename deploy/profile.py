@@ -414,8 +414,10 @@ DERIVED_VARS = ("regulation", "kind", "relative_degree")
 def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
     """Variables derived from the law: MD25 regulation, command kind, relative degree.
 
-    Relative-degree-2 laws (CTA, TWA, BER) command voltages and need the MD25's speed
-    regulation off; the others command wheel speeds with regulation on.
+    Relative-degree-2 laws (CTA, TWA, BER) command voltages, and the emulated MD25 then boots
+    with its speed regulation off so that the duty follows the voltage (this project's
+    inference: the thesis, section 4.4 and appendix A.2.1, only says the voltages go through
+    eq. A.1 after a rescaling); the others command wheel speeds with regulation on.
     """
     name = variables.get("law", "sta")
     law = contract.LAWS.get(name)
