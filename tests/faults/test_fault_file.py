@@ -410,11 +410,13 @@ def test_launcher_kills_and_freezes_by_the_supervisors_pids(tmp_path):
 def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
     """10 % loss on the camera link for the whole run, the controller killed at 5 s.
 
-    The summary's own figures cover the second half of the run (6-12 s), which holds the
-    restart's transient: a restarted controller is a new process that starts the reference
-    over at p_d(0), about 0.35 m behind the robot (measured e_max 0.33-0.34 m), so they cannot
-    meet a tracking bound. The bound of the fault suite (twice STA's fault-free 20 mm, as
-    test_sim_faults.py judges 10 % loss) is checked with the summary's definition
+    A restarted controller is a new process that starts the reference over at p_d(0), about
+    0.35 m behind the robot: in a 12 s run the summary's second half (6-12 s) held that
+    transient (e_max 0.33-0.34 m) and the launcher's convergence judgement (the profile's
+    converge_bound_m, 0.2 m) failed the run. The run lasts 20 s, so the second half (10-20 s)
+    starts after it (on the simulated clock the same faults give e_max 16 mm there) and the
+    run must exit 0 with converged true. The bound of the fault suite (twice STA's fault-free
+    20 mm, as test_sim_faults.py judges 10 % loss) is checked with the summary's definition
     (components.core.metrics) on the recorded messages: under loss alone, before the kill
     (measured 10 mm), and once the restarted loop has converged, over the run's last second
     (measured 2 mm).
@@ -430,7 +432,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
         str(LAUNCH),
         "sim",
         "--duration",
-        "12",
+        "20",
         "--faults",
         str(faults),
         "--summary",
@@ -469,13 +471,14 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
     cam, before = report["links"]["camera"], report["links_at_ready"]["camera"]
     n = cam["received"] - before["received"]
     dropped = cam.get("dropped", 0)
-    assert before.get("dropped", 0) == 0 and n > 250  # 30 fps for 12 s
+    assert before.get("dropped", 0) == 0 and n > 400  # 30 fps for 20 s
     assert abs(dropped - 0.1 * n) <= 4.0 * math.sqrt(n * 0.1 * 0.9), (dropped, n)
 
     # The kill, by the supervisor's pid, and the restart.
     (kill,) = report["processes"]
     assert (kill["do"], kill["target"], kill["ok"]) == ("kill", "controller", True)
     assert summary["restarts"] >= 1
+    assert summary["converged"] is True, summary["reason"]
 
     # The error bound, the summary's definition on the recorded messages.
     from components.core import metrics
@@ -494,7 +497,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
     print(
         f"\n10 % camera loss + controller killed at 5 s: summary e_rms "
         f"{summary['e_rms'] * 100:.2f} cm, e_max {summary['e_max'] * 100:.2f} cm "
-        f"({summary['samples']} samples, restart transient included), restarts "
+        f"({summary['samples']} samples, second half), restarts "
         f"{summary['restarts']}; before the kill e_max {pre.e_max * 1000:.1f} mm "
         f"({pre.samples}), last second e_max {end.e_max * 1000:.1f} mm ({end.samples}); "
         f"camera proxy {dropped} of {n} dropped"
