@@ -396,8 +396,11 @@ class SimRuntime:
         if inc.frozen:  # a stopped process: the kernel and zenoh keep what arrives
             inc.held.append((fn, args))
             return
-        fn(*args)
-        self._reschedule(inc)
+        try:
+            fn(*args)
+            self._reschedule(inc)
+        except Exception:  # the process would die of it: a crash, as on the wall clock
+            self._crash(inc)
 
     def _reschedule(self, inc: _Incarnation) -> None:
         now = self.clock.monotonic()
@@ -416,7 +419,18 @@ class SimRuntime:
     def _due(self, inc: _Incarnation) -> None:
         inc.timer = None
         if not inc.dead and not inc.frozen:
-            self.metered(inc.name, self._reschedule, inc)
+            try:
+                self.metered(inc.name, self._reschedule, inc)
+            except Exception:
+                self._crash(inc)
+
+    def _crash(self, inc: _Incarnation) -> None:
+        """An exception escaped a step: the process dies of it (non-zero exit) and the restart
+        policy decides, as the supervisor would for a crashed process."""
+        log.exception("sim: %s crashed", inc.name)
+        if not inc.dead:
+            self._end(inc)
+            self._exited(self.processes[inc.name], failure=True)
 
     # -- process faults and stop --------------------------------------------------------------
     def _end(self, inc: _Incarnation) -> None:
@@ -482,7 +496,14 @@ class SimRuntime:
 
     def _restart(self, name: str) -> None:
         log.info("sim: %s restarted", name)
-        self.start(name)
+        try:
+            self.start(name)
+        except Exception:  # it dies while starting: another failed exit
+            log.exception("sim: %s crashed while starting", name)
+            inc = self.processes[name].current
+            if inc is not None and not inc.dead:
+                self._end(inc)
+            self._exited(self.processes[name], failure=True)
 
     def down(self) -> dict[str, str]:
         """Processes down for good: ``failed`` (killed past the restart limit) or ``exited``
