@@ -428,9 +428,14 @@ class SimRuntime:
         """An exception escaped a step: the process dies of it (non-zero exit) and the restart
         policy decides, as the supervisor would for a crashed process."""
         log.exception("sim: %s crashed", inc.name)
-        if not inc.dead:
+        self._die(self.processes[inc.name])
+
+    def _die(self, proc: _Process) -> None:
+        """The process is gone without last words (killed, crashed): a failed exit."""
+        inc = proc.current
+        if inc is not None and not inc.dead:
             self._end(inc)
-            self._exited(self.processes[inc.name], failure=True)
+        self._exited(proc, failure=True)
 
     # -- process faults and stop --------------------------------------------------------------
     def _end(self, inc: _Incarnation) -> None:
@@ -444,12 +449,10 @@ class SimRuntime:
     def kill(self, name: str) -> None:
         """SIGKILL: the component's state is gone; the policy restarts it after its backoff."""
         proc = self.processes[name]
-        inc = proc.current
-        if inc is None or inc.dead:
+        if proc.current is None or proc.current.dead:
             return
-        self._end(inc)
         log.info("sim: %s killed", name)
-        self._exited(proc, failure=True)
+        self._die(proc)
 
     def term(self, name: str) -> None:
         """SIGTERM: the component stops cleanly (exit status 0)."""
@@ -500,10 +503,7 @@ class SimRuntime:
             self.start(name)
         except Exception:  # it dies while starting: another failed exit
             log.exception("sim: %s crashed while starting", name)
-            inc = self.processes[name].current
-            if inc is not None and not inc.dead:
-                self._end(inc)
-            self._exited(self.processes[name], failure=True)
+            self._die(self.processes[name])
 
     def down(self) -> dict[str, str]:
         """Processes down for good: ``failed`` (killed past the restart limit) or ``exited``

@@ -171,8 +171,6 @@ class SimRun:
         finally:
             gc.set_threshold(*threshold)
             gc.unfreeze()
-        if self.failed_critical():
-            log.error("critical process(es) down for good: %s", self.failed_critical())
         return elapsed()
 
     def status(self, component: str) -> dict[str, Any] | None:

@@ -35,6 +35,8 @@ from firmware_sim.espino import EspinoFirmware, resolve_sources
 
 log = logging.getLogger("firmware_sim")
 COMPONENT = "firmware_sim"
+#: A step slot counts as reached this close to it: slot times are float sums of dt.
+_SLOT_TOL_S = 1e-9
 
 
 def _on_off(value: str) -> bool:
@@ -186,14 +188,16 @@ class FirmwareSim:
             self.config.truth_hz,
         )
 
-    def _slot(self, k: int) -> float:
-        """Clock time at the end of step ``k``."""
-        return self._t0 + k * self.world.dt
+    def _next_truth_slot(self) -> float:
+        """Clock time at the end of the next step that publishes truth."""
+        k, every = self.world.steps, self.truth_every
+        return self._t0 + (k + every - k % every) * self.world.dt
 
     def _advance(self, mono: float) -> None:
+        # the hot path of the emulator: the slot arithmetic inline
         world, t0, dt, every = self.world, self._t0, self.world.dt, self.truth_every
         k = world.steps
-        while t0 + (k + 1) * dt <= mono + 1e-9:  # the end of step k + 1 has come
+        while t0 + (k + 1) * dt <= mono + _SLOT_TOL_S:  # the end of step k + 1 has come
             world.step()
             k += 1
             if k % every == 0:
@@ -213,16 +217,15 @@ class FirmwareSim:
         self.firmware.handle_datagram(data, source)
 
     def tick(self, mono: float) -> float:
-        due = self._slot(self.world.steps + self.truth_every - self.world.steps % self.truth_every)
-        if mono + 1e-9 >= due:  # the tolerance of _advance: slot times are float sums
+        due = self._next_truth_slot()
+        if mono + _SLOT_TOL_S >= due:
             self.ticks += 1
             late = mono - due
             self.max_late_s = max(self.max_late_s, late)
             if late > 0.005:
                 self.late_5ms += 1
         self._advance(mono)
-        k = self.world.steps
-        return self._slot(k + self.truth_every - k % self.truth_every)
+        return self._next_truth_slot()
 
     def close(self) -> None:
         log.info("stopped: %s", self.stats())
