@@ -145,12 +145,6 @@ class SimClock:
         self._seq += 1
         return timer
 
-    def next_event(self) -> float | None:
-        """Monotonic time of the next pending event, or None."""
-        while self._heap and self._heap[0][2].cancelled:
-            heapq.heappop(self._heap)
-        return self._heap[0][0] / 1e9 if self._heap else None
-
     def run(self, until: float | None = None, stop: Callable[[], bool] | None = None) -> None:
         """Run events in time order up to monotonic time ``until`` (all of them if None).
 

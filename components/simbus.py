@@ -69,14 +69,12 @@ class MemoryBus:
         self._tokens: dict[str, int] = {}
         self._queryables: dict[str, Callable[[], bytes]] = {}
         self._routes: dict[str, list] = {}  # key -> matching subscriptions (cache)
-        self.samples = 0
 
     def transport(self) -> MemoryTransport:
         return MemoryTransport(self)
 
     # -- used by MemoryTransport --------------------------------------------------------------
     def put(self, key: str, payload: bytes) -> None:
-        self.samples += 1
         route = self._routes.get(key)
         if route is None:
             route = self._routes[key] = [s for s in self._subs if matches(s[0], key)]

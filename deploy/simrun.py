@@ -236,11 +236,11 @@ def run_resolved(
     meter: bool = False,
 ) -> Outcome:
     """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
-    until ``should_stop()``); the seed is ``values["seed"]``."""
+    until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
+    (:func:`check_simulable`)."""
     from components.monitor.collect import Collector
     from components.monitor.summary import frames_from_status, summarize
 
-    check_simulable(profile, procs)
     seed = int(values.get("seed") or 0)
     collector = Collector(values["robot"], keep=keep, record=record)
     sim = SimRun(
@@ -289,4 +289,5 @@ def run_profile(
         values.update(loaded.occlusion_vars())
         plan = loaded.plan
     procs = resolve(profile, values, sys.executable)
+    check_simulable(profile, procs)
     return run_resolved(profile, values, procs, duration=duration, faults=plan, **kwargs)

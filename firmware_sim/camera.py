@@ -309,7 +309,6 @@ class CameraSim:
         self._lost_before = False
 
     def start(self, ctx) -> None:
-        self.clock = ctx.clock
         self.truth = LatestTruth(monotonic=ctx.clock.monotonic, wall_ns=ctx.clock.now_ns)
         if self.static is not None:
             self.truth.set_pose(self.static)
