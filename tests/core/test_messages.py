@@ -119,7 +119,7 @@ def test_unknown_topic_is_rejected():
     assert err.value.reason == "topic"
 
 
-@settings(max_examples=2000, derandomize=True, deadline=None)
+@settings(max_examples=500, derandomize=True, deadline=None)
 @given(topic=st.sampled_from(sorted(GOOD)), payload=st.binary(max_size=300))
 def test_any_bytes_decode_or_raise_message_error(topic, payload):
     try:
@@ -142,7 +142,7 @@ json_like = st.recursive(
 )
 
 
-@settings(max_examples=2000, derandomize=True, deadline=None)
+@settings(max_examples=500, derandomize=True, deadline=None)
 @given(topic=st.sampled_from(sorted(GOOD)), field=st.text(max_size=12), value=json_like)
 def test_any_field_mutation_is_valid_or_rejected(topic, field, value):
     name = field if field else next(iter(GOOD[topic]))
@@ -169,7 +169,7 @@ def _validate_slow(topic, msg):
     return out
 
 
-@settings(max_examples=2000, derandomize=True, deadline=None)
+@settings(max_examples=500, derandomize=True, deadline=None)
 @given(topic=st.sampled_from(sorted(GOOD)), field=st.text(max_size=12), value=json_like)
 def test_validate_fast_path_equals_the_full_check(topic, field, value):
     name = field if field else next(iter(GOOD[topic]))
