@@ -61,6 +61,8 @@ class _FakeToml:
 
     @staticmethod
     def loads(_s: str) -> dict[str, Any]:
+        if _s:  # a real file the document refers to (a profile's vars_from), not the dummy
+            return tomllib.loads(_s)
         if isinstance(_Doc.data, dict):
             return _Doc.data
         return tomllib.loads(_Doc.data.decode())  # as Path.read_text() would decode it

@@ -161,7 +161,7 @@ class Profile:
         return tuple(p for p in self.processes if p.host_group == host_group)
 
 
-_PROFILE_KEYS = {"name", "description", "frames_component", "converge_bound_m"}
+_PROFILE_KEYS = {"name", "description", "frames_component", "converge_bound_m", "vars_from"}
 _BUS_KEYS = {"mode", "listen", "connect", "zenoh_config"}
 _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
@@ -283,6 +283,36 @@ def read_toml(path: Path, error: type[Exception]) -> dict[str, Any]:
         raise error(f"{path}: cannot read: {exc}") from None
 
 
+def _vars(path: Path, raw: dict[str, Any]) -> dict[str, str]:
+    variables: dict[str, str] = {}
+    for k, v in raw.items():
+        if isinstance(v, bool) or not isinstance(v, str | int | float):
+            raise _err(path, f"[vars].{k}", f"must be a string or number, got {v!r}")
+        if isinstance(v, float) and not math.isfinite(v):
+            raise _err(path, f"[vars].{k}", f"must be a finite number, got {v!r}")
+        variables[k] = str(v)
+    return variables
+
+
+def _shared_vars(path: Path, files: Any) -> dict[str, str]:
+    """The ``[vars]`` of the ``[profile].vars_from`` files (relative paths: to the repository).
+
+    Profiles that run the same robot share their tuning this way (``deploy/config/emulated.toml``
+    for ``sim``, ``multihost`` and ``secure``); a variable set twice is refused.
+    """
+    variables: dict[str, str] = {}
+    for name in _str_list(path, "[profile].vars_from", files):
+        shared = ROOT / name
+        raw = read_toml(shared, ProfileError)
+        if set(raw) - {"vars"} or not isinstance(raw.get("vars", {}), dict):
+            raise _err(shared, "top level", "a vars_from file holds only a [vars] table")
+        for k, v in _vars(shared, raw.get("vars", {})).items():
+            if k in variables:
+                raise _err(shared, f"[vars].{k}", "is already set by another vars_from file")
+            variables[k] = v
+    return variables
+
+
 def load_profile(name_or_path: str | Path) -> Profile:
     """Load and check a profile: a name in ``deploy/profiles`` or a path to a TOML file."""
     path = Path(name_or_path)
@@ -313,14 +343,13 @@ def load_profile(name_or_path: str | Path) -> Profile:
         connect=_str_list(path, "[bus].connect", bus_raw.get("connect", [])),
         zenoh_config=_typed(path, "[bus].zenoh_config", bus_raw.get("zenoh_config", ""), str),
     )
-    vars_raw = raw.get("vars", {})
-    variables: dict[str, str] = {}
-    for k, v in vars_raw.items():
-        if isinstance(v, bool) or not isinstance(v, str | int | float):
-            raise _err(path, f"[vars].{k}", f"must be a string or number, got {v!r}")
-        if isinstance(v, float) and not math.isfinite(v):
-            raise _err(path, f"[vars].{k}", f"must be a finite number, got {v!r}")
-        variables[k] = str(v)
+    variables = _shared_vars(path, head.get("vars_from", []))
+    for k, v in _vars(path, raw.get("vars", {})).items():
+        if k in variables:
+            raise _err(
+                path, f"[vars].{k}", "is already set by [profile].vars_from (set it in one place)"
+            )
+        variables[k] = v
     procs_raw = raw.get("process", [])
     if not isinstance(procs_raw, list) or not procs_raw:
         raise _err(path, "[[process]]", "a profile needs at least one [[process]]")
