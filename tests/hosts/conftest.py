@@ -1,0 +1,27 @@
+"""The namespace harness's fixtures: ``network`` (three hosts, removed after the test)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+_HERE = str(Path(__file__).resolve().parent)
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)
+
+from netns import GROUPS, Network, skip_reason  # noqa: E402
+
+
+@pytest.fixture
+def network():
+    """Three hosts (control, vision, emulators) on a bridge; everything removed afterwards."""
+    reason = skip_reason()
+    if reason is not None:
+        pytest.skip(reason)
+    net = Network(GROUPS)
+    try:
+        yield net
+    finally:
+        net.close()
