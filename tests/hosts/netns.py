@@ -15,6 +15,7 @@ in its own namespace, with only the address variables set.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -160,10 +161,8 @@ class Network:
                 p.wait(timeout=5)
         # Anything left in the namespaces was started by this network (a launcher's child).
         for pid in self.pids():
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
         wait_until(lambda: not self.pids(), 5)
         for host in self.hosts.values():
             ip("netns", "del", host.ns, check=False)
