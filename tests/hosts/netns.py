@@ -215,8 +215,9 @@ def run_profile_on_hosts(
 ) -> HostRun:
     """Run ``profile`` across ``net``'s three hosts; ``during()`` runs once tracking started.
 
-    The control group runs for ``duration`` seconds from its readiness, with ``--summary``
-    and ``--record``; the other two groups are stopped (SIGTERM) after it exits.
+    The three launchers start together (a client keeps trying to reach the router until it is
+    up). The control group runs for ``duration`` seconds from its readiness, with
+    ``--summary`` and ``--record``; the other two groups are stopped (SIGTERM) after it exits.
     """
     sets = address_sets(net, profile, certs)
     summary, record = tmp / "summary.json", tmp / "record.jsonl"
@@ -247,11 +248,6 @@ def run_profile_on_hosts(
         "--record",
         str(record),
     )
-    launcher_log = tmp / "control" / "logs" / "launcher.log"
-    if not wait_until(
-        lambda: launcher_log.exists() and "router: ready" in launcher_log.read_text(), 60
-    ):
-        raise AssertionError("the control group's router never became ready")
     launch("vision")
     launch("emulators")
     if during is not None:

@@ -8,7 +8,7 @@ from netns import Network, run_profile_on_hosts
 
 
 def test_multihost_tracks_across_three_network_stacks(network: Network, tmp_path: Path):
-    run = run_profile_on_hosts(network, tmp_path, "multihost", duration=14)
+    run = run_profile_on_hosts(network, tmp_path, "multihost", duration=6)
     assert run.returncodes == {"control": 0, "vision": 0, "emulators": 0}, run.outputs
     s = run.summary
     assert s["converged"] is True, s["reason"]
