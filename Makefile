@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench experiment clean
+.PHONY: run test test-hosts lint bench experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,11 @@ test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q
+
+# Every network-namespace case (tests/hosts): multihost and secure across three network stacks,
+# partitions, router restart. Needs root and iproute2; skips with the reason otherwise.
+test-hosts: $(STAMP)
+	$(PY) -m pytest -q -m '' tests/hosts  # -m '' lifts pyproject's -m 'not hosts'
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
