@@ -170,6 +170,7 @@ class FirmwareSim:
         self.ticks = 0
         self.late_5ms = 0  # truth periods handled more than 5 ms after their slot
         self.max_late_s = 0.0
+        self._md25_timed_out = False  # last seen by tick(), to log the change once
 
     def start(self, ctx: Context) -> None:
         self.clock = ctx.clock
@@ -225,6 +226,16 @@ class FirmwareSim:
             if late > 0.005:
                 self.late_5ms += 1
         self._advance(mono)
+        md25 = self.world.md25
+        if md25.timed_out != self._md25_timed_out:
+            self._md25_timed_out = md25.timed_out
+            if md25.timed_out:
+                log.warning(
+                    "MD25 timeout: no I2C traffic for %.1f s, motors stopped",
+                    self.config.md25.timeout_s,
+                )
+            else:
+                log.info("MD25: traffic again after its timeout")
         return self._next_truth_slot()
 
     def close(self) -> None:
@@ -238,6 +249,7 @@ class FirmwareSim:
             "truth_errors": self.truth_errors,
             "late_5ms": self.late_5ms,
             "max_late_ms": 1e3 * self.max_late_s,
+            "md25_timeouts": self.world.md25.counters["timeouts"],
         }
 
     def status(self) -> dict[str, Any]:
