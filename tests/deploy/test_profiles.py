@@ -201,3 +201,74 @@ def test_an_unknown_host_group_is_refused_with_the_valid_names(tmp_path, capsys)
     assert "no host group 'control': every process of this profile is in the default group" in err
     assert "(valid: local)" in err and err.count("\n") == 1
     assert main(["sim", "--dry-run", "--host-group", "local"]) == 0
+
+
+#: Every address a process binds or sends to, per profile run across hosts (issue 12).
+ADDRESS_VARS = ("router", "router_listen", "bridge_bind", "tuio_host", "espino_host", "espino_bind")
+
+
+@pytest.mark.parametrize("name", ["multihost", "secure"])
+def test_every_bound_or_sent_to_address_is_a_variable(name: str):
+    profile = load_profile(name)
+    assert set(ADDRESS_VARS) <= set(profile.vars)
+    values = resolve_vars(profile, {"certs": "/c"})
+    marked = {v: f"@{v}@" for v in ADDRESS_VARS}
+    argv = {
+        p.name: resolve(profile, {**values, **marked}, "py", p.host_group)
+        for p in profile.processes
+    }
+
+    def words(proc: str) -> list[str]:
+        return next(r for r in argv[proc] if r.name == proc).argv
+
+    assert "@espino_bind@" in words("firmware-sim")
+    assert "@bridge_bind@" in words("vision-bridge")
+    assert "@tuio_host@" in words("camera-sim")
+    assert any("@espino_host@" in w for w in words("gateway"))
+    # No literal address is left in any command line: only the variables place processes.
+    for proc in argv:
+        assert not any("127.0.0.1" in w or "localhost" in w for w in words(proc)), words(proc)
+
+
+def test_the_emulated_robot_is_tuned_alike_in_sim_multihost_and_secure():
+    def tuning(name: str) -> dict[str, list[str]]:
+        profile = load_profile(name)
+        procs = resolve(profile, resolve_vars(profile, {"root": "/r", "certs": "/c"}), "py")
+        keep = ("--config", "--px-per-m", "--accel", "--x", "--y", "--theta")
+        return {
+            p.spec.component: [
+                f"{a} {b}" for a, b in zip(p.argv, p.argv[1:], strict=False) if a in keep
+            ]
+            for p in procs
+            if p.spec.component != "router"
+        }
+
+    sim = tuning("sim")
+    assert sim["controller"] == ["--config /r/deploy/config/controller-sim-sta.toml"]
+    assert tuning("multihost") == sim
+    # secure's --zenoh-config is its own; the tuning is the same.
+    assert tuning("secure") == sim
+
+
+def test_a_variable_set_twice_through_vars_from_is_refused(tmp_path: Path):
+    text = GOOD.replace(
+        '[vars]\nrobot = "r"',
+        '[profile]\nvars_from = ["deploy/config/emulated.toml"]\n[vars]\npx_per_m = 300',
+    )
+    with pytest.raises(
+        ProfileError, match=r"\[vars\].px_per_m: is already set by \[profile\].vars_from"
+    ):
+        load_profile(write(tmp_path, text))
+    shared = load_profile(
+        write(
+            tmp_path,
+            GOOD.replace(
+                "[vars]", '[profile]\nvars_from = ["deploy/config/emulated.toml"]\n[vars]'
+            ),
+        )
+    )
+    assert shared.vars["px_per_m"] == "250" and shared.vars["robot"] == "r"
+    with pytest.raises(ProfileError, match="cannot read"):
+        load_profile(
+            write(tmp_path, GOOD.replace("[vars]", '[profile]\nvars_from = ["nope.toml"]\n[vars]'))
+        )
