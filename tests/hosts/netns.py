@@ -43,6 +43,11 @@ def skip_reason() -> str | None:
         return "network namespaces need root (ip netns add)"
     if shutil.which("ip") is None:
         return "no `ip` command (iproute2)"
+    probe = f"ddrprobe{os.getpid()}"
+    made = ip("netns", "add", probe, check=False)
+    if made.returncode != 0:
+        return f"cannot create a network namespace: {made.stderr.strip()}"
+    ip("netns", "del", probe, check=False)
     return None
 
 
