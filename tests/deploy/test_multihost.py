@@ -66,4 +66,6 @@ def test_three_host_groups_meet_through_the_router(tmp_path: Path):
     s = json.loads(summary.read_text())
     assert s["messages"]["sim/truth"] > 100 and s["messages"]["gateway/sent"] > 100
     assert s["frames"]["received"] > 100  # from the bridge's status, through the router
-    assert s["e_max"] is not None and s["e_max"] < 0.5
+    # The same tuning as sim (deploy/config/emulated.toml): STA on the circle within 20 mm.
+    assert s["converged"] is True, s["reason"]
+    assert s["e_max"] is not None and s["e_max"] <= 0.020, s

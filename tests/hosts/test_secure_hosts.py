@@ -64,6 +64,7 @@ def test_secure_across_hosts_refuses_strangers_and_forgers_and_tracks(
 
     run = run_profile_on_hosts(network, tmp_path, "secure", duration=14, certs=certs, during=during)
     assert run.returncodes == {"control": 0, "vision": 0, "emulators": 0}, run.outputs
+    print(f"\nsecure across hosts: probes {results}")
     # A host without a valid certificate cannot join: it hears nothing.
     for name in ("intruder", "nocert"):
         assert results[name]["received"] == 0, results
