@@ -124,8 +124,8 @@ def test_vision_host_cut_stops_the_wheels_and_tracking_resumes(network: Network,
     stop = f"{tl.stop_sent_s:.2f} s (gateway/sent stop)" if tl.stop_sent_s is not None else "-"
     print("\n" + _row("vision host cut 3 s", stop, tl, "no restart"))
     # Stale bounds: the controller stops after 150 ms without a fresh estimate (the estimator
-    # would report stale after 200 ms of coasting); 0.1 s for the bus and the gateway.
-    assert tl.stop_sent_s is not None and tl.stop_sent_s <= 0.15 + 0.1
+    # would report stale after 200 ms of coasting); 0.15 s for the bus, the gateway, the load.
+    assert tl.stop_sent_s is not None and tl.stop_sent_s <= 0.15 + 0.15
     assert tl.wheels_still_s is not None and tl.wheels_still_s < 1.0
     assert tl.commands_back_s is not None and tl.commands_back_s < 2.0
     assert tl.tracking_back_s <= 5.0

@@ -67,7 +67,7 @@ def test_secure_across_hosts_refuses_strangers_and_forgers_and_tracks(
     print(f"\nsecure across hosts: probes {results}")
     # A host without a valid certificate cannot join: it hears nothing.
     for name in ("intruder", "nocert"):
-        assert results[name]["received"] == 0, results
+        assert not results[name]["opened"] and results[name]["received"] == 0, results
     # A valid certificate of another component joins (it hears the robot) but cannot put
     # cmd/wheels: no forged command reached anyone, the gateway sent none.
     assert results["camera_sim"]["opened"] and results["camera_sim"]["received"] > 50, results
