@@ -214,6 +214,8 @@ class Transport(Protocol):
 
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None: ...
 
+    def matched(self, key: str) -> bool: ...
+
     def declare_token(self, key: str) -> None: ...
 
     def watch_tokens(self, keyexpr: str, callback: Callable[[str, bool], None]) -> None: ...
@@ -237,6 +239,7 @@ class ZenohTransport:
             raise BusError(f"cannot open zenoh session: {exc}") from None
         self._tokens: list[Any] = []
         self._declared: list[Any] = []
+        self._publishers: dict[str, Any] = {}
 
     def publisher(self, key: str, blocking: bool) -> Callable[[bytes], None]:
         zpub = self.session.declare_publisher(
@@ -249,7 +252,13 @@ class ZenohTransport:
             express=True,
         )
         self._declared.append(zpub)
+        self._publishers[key] = zpub
         return zpub.put
+
+    def matched(self, key: str) -> bool:
+        """Whether a subscriber matches this session's publisher of ``key``."""
+        zpub = self._publishers.get(key)
+        return zpub is not None and zpub.matching_status.matching
 
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None:
         def on_sample(sample: zenoh.Sample) -> None:
@@ -401,10 +410,17 @@ class Node:
         return msgpack.packb(self.status(), use_bin_type=True, default=str)
 
     # -- pub/sub ---------------------------------------------------------------------------
-    def publisher(self, topic: str) -> Publisher:
-        """A publisher for ``topic`` of this robot (commands block, state drops)."""
-        put = self.transport.publisher(key(self.robot, topic), topic in _BLOCKING_TOPICS)
+    def publisher(self, topic: str, blocking: bool | None = None) -> Publisher:
+        """A publisher for ``topic`` of this robot (commands block, state drops; ``blocking``
+        decides for every topic, e.g. a replay that must not lose a message)."""
+        if blocking is None:
+            blocking = topic in _BLOCKING_TOPICS
+        put = self.transport.publisher(key(self.robot, topic), blocking)
         return Publisher(self, topic, put)
+
+    def matched(self, topic: str) -> bool:
+        """Whether some subscriber matches this node's publisher of ``topic``."""
+        return self.transport.matched(key(self.robot, topic))
 
     def subscribe(self, topic: str, callback: Callable[[dict[str, Any]], None]) -> None:
         """Call ``callback(msg)`` for every valid message on ``topic``; count and drop the rest.

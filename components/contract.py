@@ -39,6 +39,17 @@ TRUTH = "sim/truth"
 TOPICS = (POSE, ESTIMATE, REFERENCE, CMD_WHEELS, GATEWAY_SENT, TRUTH)
 
 
+#: Views derived from the topics for Foxglove (recordings and the live bridge only, never
+#: published on the bus; DESIGN.md, "Recording, replay and live view").
+VIEW_TRUTH_POSE = "view/truth_pose"
+VIEW_ESTIMATE_POSE = "view/estimate_pose"
+VIEW_FIDUCIAL = "view/fiducial"
+VIEW_TF = "view/tf"
+VIEW_SCENE = "view/scene"
+VIEW_LATENCY = "view/latency"
+VIEWS = (VIEW_TRUTH_POSE, VIEW_ESTIMATE_POSE, VIEW_FIDUCIAL, VIEW_TF, VIEW_SCENE, VIEW_LATENCY)
+
+
 def key(robot: str, topic: str) -> str:
     """Key expression ``ddr/<robot>/<topic>`` (DESIGN.md section 3)."""
     return f"{ROOT}/{robot}/{topic}"

@@ -136,6 +136,9 @@ class MemoryTransport:
 
         return put
 
+    def matched(self, key: str) -> bool:
+        return any(matches(s[0], key) for s in self.bus._subs)
+
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None:
         self.bus._subs.append((keyexpr, self, callback))
         self.bus._subscriptions_changed()

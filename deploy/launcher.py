@@ -93,8 +93,22 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     p.add_argument("--summary", metavar="FILE.json", help="write the run summary here")
     p.add_argument("--plots", metavar="DIR", help="write the run's plots (PNG) here")
-    p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
+    p.add_argument(
+        "--record",
+        metavar="FILE.mcap|FILE.jsonl",
+        help="record every message: MCAP for a .mcap name (Foxglove's channels, metadata, the "
+        "summary attached), JSON Lines otherwise",
+    )
     p.add_argument("--live", action="store_true", help="print a live status line")
+    p.add_argument(
+        "--foxglove",
+        type=int,
+        nargs="?",
+        const=8765,
+        metavar="PORT",
+        help="serve the run live to Foxglove / Lichtblick on ws://127.0.0.1:PORT "
+        "(default 8765; on --clock sim pair it with --speed 1)",
+    )
     p.add_argument(
         "--run-dir",
         default="out",
@@ -137,6 +151,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         p.error(f"--fps must be a finite number in (0, 1000], got {args.fps!r}")
     if args.port is not None and not 0 < args.port < 65536:
         p.error(f"--port must be 1..65535, got {args.port}")
+    if args.foxglove is not None and not 0 <= args.foxglove < 65536:
+        p.error(f"--foxglove must be a port 0..65535, got {args.foxglove}")
     return args
 
 
@@ -313,6 +329,75 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
     out.write_text(json.dumps(data, indent=2) + "\n")
 
 
+def _gains(procs: Sequence[ResolvedProcess]) -> dict[str, Any]:
+    """The controller's ``[controller]`` table of its ``--config`` file (empty without one)."""
+    import tomllib
+
+    for proc in procs:
+        if proc.spec.component != "controller" or "--config" not in proc.argv:
+            continue
+        path = proc.argv[proc.argv.index("--config") + 1]
+        try:
+            with open(path, "rb") as f:
+                return dict(tomllib.load(f).get("controller", {}))
+        except (OSError, tomllib.TOMLDecodeError):
+            return {}
+    return {}
+
+
+def _recording(
+    args: argparse.Namespace,
+    profile: Any,
+    values: dict[str, str],
+    procs: Sequence[ResolvedProcess],
+) -> Any:
+    """``--record``: the :class:`~components.monitor.collect.Recording` (None without)."""
+    if not args.record:
+        return None
+    from components.monitor.collect import Recording
+
+    meta = {
+        "profile": profile.name,
+        "clock": args.clock,
+        "law": values.get("law", ""),
+        "trajectory": values.get("trajectory", ""),
+        "seed": values.get("seed", ""),
+        "gains": json.dumps(_gains(procs), sort_keys=True),
+    }
+    return Recording(args.record, values["robot"], meta)
+
+
+def _attachments(
+    profile: Any,
+    values: dict[str, str],
+    procs: Sequence[ResolvedProcess],
+    summary: dict[str, Any] | None,
+) -> list[tuple[str, str, bytes]]:
+    """The MCAP attachments of a run: its summary and the resolved profile."""
+    resolved = {
+        "name": profile.name,
+        "path": str(profile.path),
+        "variables": dict(values),
+        "processes": [{"name": p.name, "argv": list(p.argv)} for p in procs],
+    }
+    out = [("profile.json", "application/json", json.dumps(resolved, indent=2).encode())]
+    if summary is not None:
+        out.append(("summary.json", "application/json", json.dumps(summary, indent=2).encode()))
+    return out
+
+
+def _bridge(args: argparse.Namespace, robot: str) -> Any:
+    """``--foxglove [PORT]``: the live bridge (None without); a port in use raises
+    :class:`~components.recording.live.BridgeError` before anything starts."""
+    if args.foxglove is None:
+        return None
+    from components.recording.live import FoxgloveBridge
+
+    bridge = FoxgloveBridge(robot, port=args.foxglove)
+    print(f"launch: Foxglove live view on {bridge.url}", file=sys.stderr, flush=True)
+    return bridge
+
+
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
@@ -338,24 +423,75 @@ def run(args: argparse.Namespace) -> int:
         from deploy.simrun import check_simulable
 
         check_simulable(profile, procs)  # before anything is written
+    from components.recording.live import BridgeError
+
+    try:
+        bridge = _bridge(args, values["robot"])
+    except BridgeError as exc:
+        if faults is not None:
+            faults.close()
+        print(f"deploy/launch: --foxglove: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _run_observed(args, profile, values, procs, faults, bridge)
+    finally:
+        if bridge is not None:
+            bridge.close()
+
+
+def _run_observed(
+    args: argparse.Namespace,
+    profile: Any,
+    values: dict[str, str],
+    procs: tuple[ResolvedProcess, ...],
+    faults: WallFaults | None,
+    bridge: Any,
+) -> int:
     run_dir = Path(args.run_dir)
     log_dir = run_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     _setup_logging(log_dir)
-    if args.clock == "sim":
-        return _run_sim(args, profile, values, procs, log_dir, faults)
+    try:
+        recording = _recording(args, profile, values, procs)
+    except OSError as exc:
+        if faults is not None:
+            faults.close()
+        print(f"deploy/launch: --record: {exc}", file=sys.stderr)
+        return 2
+    sinks = [*([] if recording is None else recording.sinks), *([bridge] if bridge else [])]
+    summary = None
+    try:
+        if args.clock == "sim":
+            rc, summary = _run_sim(args, profile, values, procs, log_dir, faults, recording, sinks)
+        else:
+            rc, summary = _run_wall(args, profile, values, procs, log_dir, faults, recording, sinks)
+    finally:
+        if recording is not None:
+            recording.close(_attachments(profile, values, procs, summary))
+    return rc
 
+
+def _run_wall(
+    args: argparse.Namespace,
+    profile: Any,
+    values: dict[str, str],
+    procs: tuple[ResolvedProcess, ...],
+    log_dir: Path,
+    faults: WallFaults | None,
+    recording: Any,
+    sinks: list[Any],
+) -> tuple[int, dict[str, Any] | None]:
+    """The wall clock: one process per component (the module doc)."""
     collector = None
-    record_file = None
-    observe = bool(args.summary or args.plots or args.record or args.live)
+    observe = bool(args.summary or args.plots or args.record or args.live or sinks)
     if observe:
         from components.monitor.collect import Collector
 
-        if args.record:
-            Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-            record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
         collector = Collector(
-            values["robot"], keep=bool(args.summary or args.plots), record=record_file
+            values["robot"],
+            keep=bool(args.summary or args.plots),
+            record=None if recording is None else recording.file,
+            sinks=sinks,
         )
     from deploy.profile import fill
 
@@ -427,8 +563,7 @@ def run(args: argparse.Namespace) -> int:
             codes = sup.stop_all(grace_s=args.grace)
             log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
             watch.close()
-            if record_file is not None:
-                record_file.close()
+    summary = None
     if collector is not None and args.summary:
         from components.monitor.summary import summarize
 
@@ -452,7 +587,7 @@ def run(args: argparse.Namespace) -> int:
 
         for path in make_plots(collector.snapshot(), args.plots):
             log.info("wrote %s", path)
-    return rc
+    return rc, summary
 
 
 def _run_sim(
@@ -462,7 +597,9 @@ def _run_sim(
     procs: tuple[ResolvedProcess, ...],
     log_dir: Path,
     faults: WallFaults | None,
-) -> int:
+    recording: Any,
+    sinks: list[Any],
+) -> tuple[int, dict[str, Any]]:
     """``--clock sim``: the profile's components in this process (:mod:`deploy.simrun`)."""
     from deploy import simrun
 
@@ -486,10 +623,6 @@ def _run_sim(
         "max" if args.speed is None else f"{args.speed:g}x",
         log_dir,
     )
-    record_file = None
-    if args.record:
-        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-        record_file = open(args.record, "w")  # noqa: SIM115 - closed in finally
     try:
         out = simrun.run_resolved(
             profile,
@@ -499,15 +632,14 @@ def _run_sim(
             speed=args.speed,
             faults=None if faults is None else faults.plan,
             keep=bool(args.summary or args.plots),
-            record=record_file,
+            record=None if recording is None else recording.file,
+            sinks=sinks,
             should_stop=stop.is_set,
             on_live=on_live,
         )
     finally:
         if live is not None:
             live.end()
-        if record_file is not None:
-            record_file.close()
     summary = out.summary
     log.info(
         "simulated %.1f s in %.2f s of wall time (%.0fx); restarts %d",
@@ -527,7 +659,7 @@ def _run_sim(
     if summary["down"]:
         log.error("process(es) down for good: %s", summary["down"])
     converged = _converged(summary)  # not judged (None) without --summary or --plots
-    return 1 if out.sim.failed_critical() or not converged else 0
+    return (1 if out.sim.failed_critical() or not converged else 0), summary
 
 
 def _converged(summary: dict[str, Any]) -> bool:

@@ -231,6 +231,7 @@ def run_resolved(
     faults: FaultPlan | None = None,
     keep: bool = True,
     record: Any | None = None,
+    sinks: Sequence[Any] = (),
     should_stop: Callable[[], bool] = lambda: False,
     on_live: Callable[[SimRun, float], None] | None = None,
     meter: bool = False,
@@ -242,7 +243,7 @@ def run_resolved(
     from components.monitor.summary import frames_from_status, summarize
 
     seed = int(values.get("seed") or 0)
-    collector = Collector(values["robot"], keep=keep, record=record)
+    collector = Collector(values["robot"], keep=keep, record=record, sinks=sinks)
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
     )

@@ -11,12 +11,13 @@ decoded MessagePack map. ``jq``, pandas (``read_json(lines=True)``) and any JSON
 from __future__ import annotations
 
 import json
+import logging
 import math
 import threading
 from collections import Counter, deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 import msgpack
 
@@ -31,6 +32,12 @@ from components.contract import (
 )
 from components.contract import key as _key
 from components.core import messages
+from components.recording.mcap_file import RecordingError, is_mcap
+
+log = logging.getLogger("ddr.monitor")
+
+#: Malformed messages logged one by one before the collector only counts them.
+_LOGGED_REJECTIONS = 10
 
 #: Topics shown by the live line, with short labels.
 LIVE_TOPICS = (
@@ -44,8 +51,10 @@ LIVE_TOPICS = (
 Entry = tuple[int, str, dict[str, Any]]
 
 
-class RecordingError(ValueError):
-    """A recording line that is not ``{"t": int, "key": str, "msg": map}``."""
+class Sink(Protocol):
+    """Where the collector hands every valid message (a recorder, the live bridge)."""
+
+    def add(self, t_recv: int, topic: str, msg: dict[str, Any]) -> None: ...
 
 
 def _json_default(obj: Any) -> Any:
@@ -59,7 +68,9 @@ class Collector:
 
     Messages of known topics are validated (bad ones are counted under ``rejected`` and
     dropped); others (``<component>/status`` replies are not samples) are kept if they are
-    MessagePack maps. ``record`` receives every kept message as a JSON line.
+    MessagePack maps. ``record`` receives every kept message as a JSON line, and each of
+    ``sinks`` (an MCAP recorder, the live bridge) every one through ``add``; a malformed message
+    reaches neither (counted, the first ones logged).
 
     Parameters
     ----------
@@ -71,15 +82,23 @@ class Collector:
         Where to write the JSON Lines recording.
     window_s : float
         Window of the live rates.
+    sinks : sequence of Sink
+        Also given every kept message.
     """
 
     def __init__(
-        self, robot: str, keep: bool = True, record: IO[str] | None = None, window_s: float = 2.0
+        self,
+        robot: str,
+        keep: bool = True,
+        record: IO[str] | None = None,
+        window_s: float = 2.0,
+        sinks: Sequence[Sink] = (),
     ) -> None:
         self.robot = robot
         self.keep = keep
         self.window_ns = int(window_s * 1e9)
         self._record = record
+        self.sinks = list(sinks)
         self._lock = threading.Lock()
         self.entries: list[Entry] = []
         self.counters: Counter[str] = Counter()
@@ -101,6 +120,9 @@ class Collector:
             with self._lock:
                 self.counters["rejected"] += 1
                 self.counters[f"rejected.{getattr(exc, 'reason', 'msgpack')}"] += 1
+                n = self.counters["rejected"]
+            if n <= _LOGGED_REJECTIONS:
+                log.warning("rejected a message on %s: %s", key, str(exc).splitlines()[0])
             return
         self.add(t_recv, topic, msg, key=key)
 
@@ -119,6 +141,8 @@ class Collector:
             if self._record is not None:
                 line = {"t": t_recv, "key": key or _key(self.robot, topic), "msg": msg}
                 self._record.write(json.dumps(line, default=_json_default) + "\n")
+            for sink in self.sinks:
+                sink.add(t_recv, topic, msg)
 
     def messages(self) -> list[tuple[str, dict[str, Any]]]:
         """``(topic, msg)`` of every kept message, in receive order."""
@@ -178,11 +202,48 @@ class Collector:
         return " | ".join(parts)
 
 
+class Recording:
+    """``--record FILE``: MCAP for a ``.mcap`` name (streamed, :mod:`components.recording`),
+    JSON Lines otherwise. Hand :attr:`file` to the collector as ``record`` and :attr:`sinks` as
+    ``sinks``; :meth:`close` at the end (an MCAP file takes the run's attachments then).
+    """
+
+    def __init__(
+        self, path: str | Path, robot: str, metadata: Mapping[str, Any] | None = None
+    ) -> None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(path)
+        self.file: IO[str] | None = None
+        self.mcap: Any = None
+        if is_mcap(path):
+            from components.recording.mcap_file import McapRecorder, versions
+
+            meta = {**(metadata or {}), **versions(), "robot": robot}
+            self.mcap = McapRecorder(path, robot, {k: str(v) for k, v in meta.items()})
+        else:
+            self.file = open(path, "w")  # noqa: SIM115 - closed in close()
+
+    @property
+    def sinks(self) -> list[Sink]:
+        return [] if self.mcap is None else [self.mcap]
+
+    def close(self, attachments: Iterable[tuple[str, str, bytes]] = ()) -> None:
+        if self.file is not None:
+            self.file.close()
+        if self.mcap is not None:
+            self.mcap.close(attachments)
+
+
 def load_recording(path: str | Path, robot: str | None = None) -> list[Entry]:
-    """Read a JSON Lines recording: ``[(t_recv, topic, msg), ...]`` in file order.
+    """Read a recording: ``[(t_recv, topic, msg), ...]``, JSON Lines in file order, MCAP
+    (``.mcap``, :func:`components.recording.mcap_file.load_mcap`) in log-time order.
 
     ``robot`` keeps only that robot's keys (default: the robot of the first line).
     """
+    if is_mcap(path):
+        from components.recording.mcap_file import load_mcap
+
+        return load_mcap(path, robot)
     out: list[Entry] = []
     with open(path) as f:
         for n, line in enumerate(f, 1):

@@ -1,0 +1,406 @@
+"""The channels of a recording and of the live bridge, defined once for both.
+
+Every topic of the contract (:data:`components.contract.TOPICS`) is one channel named by its key
+``ddr/<robot>/<topic>``, JSON-encoded, with a JSON Schema generated from the topic's schema in
+:data:`components.contract.SCHEMAS` (:func:`topic_schema`), so Foxglove can plot every field.
+
+The views (:data:`components.contract.VIEWS`) are derived from those messages
+(:class:`Views`) in Foxglove's well-known schemas, so its 3D panel draws them without
+configuration: ``view/truth_pose`` and ``view/estimate_pose`` (``foxglove.PoseInFrame`` of point
+a), ``view/fiducial`` (the camera's fiducial as the bridge saw it: valid, not held
+``vision/pose``), ``view/tf`` (``foxglove.FrameTransform`` world -> ``<robot>/truth`` and
+``<robot>/estimate``), ``view/scene`` (``foxglove.SceneUpdate``: the reference path, the paths
+travelled by the truth and the estimate as line strips, the robot's body as a cube) and
+``view/latency`` (``ddr.Latency``: ``gateway/sent`` ``t - t_capture`` per packet that carried a
+command). The JSON Schemas of the Foxglove types follow the published Foxglove schemas
+(``foxglove/schemas``, ``schemas/jsonschema``) for the fields used here.
+
+A view message's log time is the ``t`` of the message it came from. The paths are bounded
+(:class:`Views`): a point is added when the robot moved ``path_step_m`` from the last one, and
+only the last ``path_points`` are kept, so a long run neither grows memory nor the scene
+messages without bound (our choice).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+from components import contract
+from components.contract import Field
+
+#: MCAP / Foxglove encodings of every channel.
+MESSAGE_ENCODING = "json"
+SCHEMA_ENCODING = "jsonschema"
+
+#: The fixed frame of the views.
+WORLD = "world"
+
+_JSON_KIND: dict[str, dict[str, Any]] = {
+    "int": {"type": "integer"},
+    "time": {"type": "integer", "minimum": 0, "description": "ns since the Unix epoch"},
+    "float": {"type": "number"},
+    "vec2": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2},
+    "vec2_or_nil": {
+        "type": ["array", "null"],
+        "items": {"type": "number"},
+        "minItems": 2,
+        "maxItems": 2,
+    },
+    "bool": {"type": "boolean"},
+    "str": {"type": "string"},
+    "bytes2": {
+        "type": "array",
+        "items": {"type": "integer", "minimum": 0, "maximum": 255},
+        "minItems": 2,
+        "maxItems": 2,
+    },
+    "ints": {"type": "array", "items": {"type": "integer"}},
+    "floats": {"type": "array", "items": {"type": "number"}},
+    "map": {"type": "object"},
+}
+
+
+def schema_name(topic: str) -> str:
+    """``vision/pose`` -> ``ddr.VisionPose`` (the MCAP schema name and JSON Schema title)."""
+    return "ddr." + "".join(w[:1].upper() + w[1:] for w in topic.replace("_", "/").split("/"))
+
+
+def _field_schema(field: Field) -> dict[str, Any]:
+    out = dict(_JSON_KIND[field.kind])
+    if field.choices:
+        out["enum"] = list(field.choices)
+    return out
+
+
+def topic_schema(topic: str) -> dict[str, Any]:
+    """The JSON Schema of one topic, generated from :data:`components.contract.SCHEMAS`."""
+    fields = contract.SCHEMAS[topic]
+    return {
+        "title": schema_name(topic),
+        "description": f"ddr/<robot>/{topic} (components/contract.py SCHEMAS)",
+        "type": "object",
+        "properties": {f.name: _field_schema(f) for f in fields},
+        "required": [f.name for f in fields if f.required],
+    }
+
+
+# ---------------------------------------------------------------- Foxglove well-known schemas
+
+
+def _obj(title: str, **props: dict[str, Any]) -> dict[str, Any]:
+    return {"title": title, "type": "object", "properties": props}
+
+
+_NUM = {"type": "number"}
+_STR = {"type": "string"}
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+    },
+}
+_DURATION = {
+    "type": "object",
+    "title": "duration",
+    "properties": {
+        "sec": {"type": "integer"},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+    },
+}
+_VECTOR3 = _obj("foxglove.Vector3", x=_NUM, y=_NUM, z=_NUM)
+_POINT3 = _obj("foxglove.Point3", x=_NUM, y=_NUM, z=_NUM)
+_QUATERNION = _obj("foxglove.Quaternion", x=_NUM, y=_NUM, z=_NUM, w=_NUM)
+_POSE = _obj("foxglove.Pose", position=_VECTOR3, orientation=_QUATERNION)
+_COLOR = _obj("foxglove.Color", r=_NUM, g=_NUM, b=_NUM, a=_NUM)
+
+
+def _array(items: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "array", "items": items}
+
+
+_LINE = _obj(
+    "foxglove.LinePrimitive",
+    type={"type": "integer", "enum": [0, 1, 2], "description": "0 LINE_STRIP, 1 LOOP, 2 LIST"},
+    pose=_POSE,
+    thickness=_NUM,
+    scale_invariant={"type": "boolean"},
+    points=_array(_POINT3),
+    color=_COLOR,
+    colors=_array(_COLOR),
+    indices=_array({"type": "integer", "minimum": 0}),
+)
+_CUBE = _obj("foxglove.CubePrimitive", pose=_POSE, size=_VECTOR3, color=_COLOR)
+_ANY_ARRAY = {"type": "array", "items": {"type": "object"}}
+_ENTITY = _obj(
+    "foxglove.SceneEntity",
+    timestamp=_TIME,
+    frame_id=_STR,
+    id=_STR,
+    lifetime=_DURATION,
+    frame_locked={"type": "boolean"},
+    metadata=_array(_obj("foxglove.KeyValuePair", key=_STR, value=_STR)),
+    arrows=_ANY_ARRAY,
+    cubes=_array(_CUBE),
+    spheres=_ANY_ARRAY,
+    cylinders=_ANY_ARRAY,
+    lines=_array(_LINE),
+    triangles=_ANY_ARRAY,
+    texts=_ANY_ARRAY,
+    models=_ANY_ARRAY,
+)
+_DELETION = _obj(
+    "foxglove.SceneEntityDeletion",
+    timestamp=_TIME,
+    type={"type": "integer", "enum": [0, 1]},
+    id=_STR,
+)
+
+FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": _obj(
+        "foxglove.PoseInFrame", timestamp=_TIME, frame_id=_STR, pose=_POSE
+    ),
+    "foxglove.FrameTransform": _obj(
+        "foxglove.FrameTransform",
+        timestamp=_TIME,
+        parent_frame_id=_STR,
+        child_frame_id=_STR,
+        translation=_VECTOR3,
+        rotation=_QUATERNION,
+    ),
+    "foxglove.SceneUpdate": _obj(
+        "foxglove.SceneUpdate", deletions=_array(_DELETION), entities=_array(_ENTITY)
+    ),
+    "ddr.Latency": {
+        **_obj(
+            "ddr.Latency",
+            t={"type": "integer", "minimum": 0},
+            seq={"type": "integer"},
+            latency_ms=_NUM,
+        ),
+        "description": "gateway/sent t - t_capture of one packet that carried a command",
+        "required": ["t", "seq", "latency_ms"],
+    },
+}
+
+#: Schema name of each view.
+VIEW_SCHEMA = {
+    contract.VIEW_TRUTH_POSE: "foxglove.PoseInFrame",
+    contract.VIEW_ESTIMATE_POSE: "foxglove.PoseInFrame",
+    contract.VIEW_FIDUCIAL: "foxglove.PoseInFrame",
+    contract.VIEW_TF: "foxglove.FrameTransform",
+    contract.VIEW_SCENE: "foxglove.SceneUpdate",
+    contract.VIEW_LATENCY: "ddr.Latency",
+}
+
+
+@dataclass(frozen=True)
+class ChannelDef:
+    """One channel: the topic (or view) after ``ddr/<robot>/``, its schema name and schema."""
+
+    topic: str
+    schema_name: str
+    schema: dict[str, Any]
+
+    @property
+    def is_view(self) -> bool:
+        return self.topic in VIEW_SCHEMA
+
+
+def channel_defs() -> tuple[ChannelDef, ...]:
+    """Every channel of a recording and of the live bridge: the topics, then the views."""
+    topics = tuple(ChannelDef(t, schema_name(t), topic_schema(t)) for t in contract.TOPICS)
+    views = tuple(
+        ChannelDef(v, VIEW_SCHEMA[v], FOXGLOVE_SCHEMAS[VIEW_SCHEMA[v]]) for v in contract.VIEWS
+    )
+    return topics + views
+
+
+def encode_json(msg: dict[str, Any]) -> bytes:
+    """One message as compact JSON (the validated messages hold finite numbers only)."""
+    return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+
+
+# ---------------------------------------------------------------- the views
+
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+def _quat(theta: float) -> dict[str, float]:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}
+
+
+def _pose(x: float, y: float, theta: float) -> dict[str, Any]:
+    return {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _quat(theta)}
+
+
+_IDENTITY = _pose(0.0, 0.0, 0.0)
+
+#: Colours of the scene (r, g, b): reference green, truth blue, estimate orange, body grey.
+_COLOURS = {
+    "reference": (0.1, 0.8, 0.2),
+    "path_truth": (0.2, 0.4, 1.0),
+    "path_estimate": (1.0, 0.55, 0.0),
+    "robot": (0.6, 0.6, 0.6),
+}
+
+#: The robot's body drawn in the scene (m; about the thesis's robot, our choice).
+BODY_SIZE = (0.20, 0.16, 0.06)
+
+
+def _entity(t_ns: int, frame: str, ident: str, **prims: list[dict[str, Any]]) -> dict[str, Any]:
+    ent: dict[str, Any] = {
+        "timestamp": _stamp(t_ns),
+        "frame_id": frame,
+        "id": ident,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": frame != WORLD,
+        "metadata": [],
+    }
+    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts"):
+        ent[kind] = prims.get(kind, [])
+    ent["models"] = []
+    return ent
+
+
+def _colour(name: str, alpha: float = 1.0) -> dict[str, float]:
+    r, g, b = _COLOURS[name]
+    return {"r": r, "g": g, "b": b, "a": alpha}
+
+
+class _Path:
+    """A bounded, decimated path: a point when it moved ``step`` from the last one."""
+
+    def __init__(self, step: float, maxlen: int) -> None:
+        self.step = step
+        self.points: deque[tuple[float, float]] = deque(maxlen=maxlen)
+
+    def add(self, x: float, y: float) -> bool:
+        if self.points:
+            lx, ly = self.points[-1]
+            if math.hypot(x - lx, y - ly) < self.step:
+                return False
+        self.points.append((x, y))
+        return True
+
+    def line(self, name: str) -> dict[str, Any]:
+        return {
+            "type": 0,
+            "pose": _IDENTITY,
+            "thickness": 0.01,
+            "scale_invariant": False,
+            "points": [{"x": x, "y": y, "z": 0.0} for x, y in self.points],
+            "color": _colour(name),
+            "colors": [],
+            "indices": [],
+        }
+
+
+View = tuple[str, int, dict[str, Any]]
+
+
+class Views:
+    """The Foxglove views of one robot's stream (module doc): :meth:`feed` each message.
+
+    Parameters
+    ----------
+    robot : str
+        Robot id (names the frames ``<robot>/truth`` and ``<robot>/estimate``).
+    scene_period_s : float
+        At most one ``view/scene`` per this many seconds of message time.
+    path_step_m, path_points : float, int
+        Decimation and bound of each path.
+    """
+
+    def __init__(
+        self,
+        robot: str,
+        scene_period_s: float = 0.5,
+        path_step_m: float = 0.01,
+        path_points: int = 5000,
+    ) -> None:
+        self.robot = robot
+        self.scene_period_ns = int(scene_period_s * 1e9)
+        self.paths = {
+            name: _Path(path_step_m, path_points)
+            for name in ("reference", "path_truth", "path_estimate")
+        }
+        self._next_scene = 0
+        self._changed = False
+        self._body: tuple[str, int] | None = None
+
+    def frame(self, which: str) -> str:
+        return f"{self.robot}/{which}"
+
+    def _pose_views(self, t: int, which: str, view: str, x: float, y: float, th: float) -> list:
+        pose = _pose(x, y, th)
+        tf = {
+            "timestamp": _stamp(t),
+            "parent_frame_id": WORLD,
+            "child_frame_id": self.frame(which),
+            "translation": pose["position"],
+            "rotation": pose["orientation"],
+        }
+        return [
+            (view, t, {"timestamp": _stamp(t), "frame_id": WORLD, "pose": pose}),
+            (contract.VIEW_TF, t, tf),
+        ]
+
+    def feed(self, topic: str, msg: dict[str, Any]) -> list[View]:
+        """The view messages ``(view, log_time_ns, message)`` that ``msg`` gives."""
+        t = int(msg["t"])
+        out: list[View] = []
+        if topic == contract.TRUTH:
+            out += self._pose_views(
+                t, "truth", contract.VIEW_TRUTH_POSE, msg["x"], msg["y"], msg["theta"]
+            )
+            self._changed |= self.paths["path_truth"].add(*msg["p"])
+            self._body = ("truth", t)
+        elif topic == contract.ESTIMATE:
+            a = msg["a"]
+            out += self._pose_views(
+                t, "estimate", contract.VIEW_ESTIMATE_POSE, a[0], a[1], msg["theta"]
+            )
+            self._changed |= self.paths["path_estimate"].add(*msg["p"])
+            if self._body is None or self._body[0] == "estimate":
+                self._body = ("estimate", t)
+        elif topic == contract.REFERENCE:
+            self._changed |= self.paths["reference"].add(*msg["p_d"])
+        elif topic == contract.POSE and msg["valid"] and not msg["held"]:
+            seen = {
+                "timestamp": _stamp(int(msg["t_capture"])),
+                "frame_id": WORLD,
+                "pose": _pose(msg["x"], msg["y"], msg["theta"]),
+            }
+            out.append((contract.VIEW_FIDUCIAL, t, seen))
+        elif topic == contract.GATEWAY_SENT and msg["t_capture"] and not msg["stopped"]:
+            lat = {"t": t, "seq": msg["seq"], "latency_ms": (t - msg["t_capture"]) / 1e6}
+            out.append((contract.VIEW_LATENCY, t, lat))
+        if self._changed and t >= self._next_scene:
+            out.append((contract.VIEW_SCENE, t, self.scene(t)))
+            self._changed = False
+            self._next_scene = t + self.scene_period_ns
+        return out
+
+    def scene(self, t: int) -> dict[str, Any]:
+        """The ``foxglove.SceneUpdate`` of the paths so far (and the body, once posed)."""
+        entities = [
+            _entity(t, WORLD, name, lines=[path.line(name)])
+            for name, path in self.paths.items()
+            if path.points
+        ]
+        if self._body is not None:
+            cube = {
+                "pose": _IDENTITY,
+                "size": dict(zip("xyz", BODY_SIZE, strict=True)),
+                "color": _colour("robot", 0.8),
+            }
+            entities.append(_entity(t, self.frame(self._body[0]), "robot", cubes=[cube]))
+        return {"deletions": [], "entities": entities}

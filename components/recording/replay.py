@@ -1,0 +1,254 @@
+"""``ddr-replay``: put a recorded run back on the bus.
+
+::
+
+    ddr-replay FILE.mcap [--robot ID] [--from-robot ID] [--connect ENDPOINT]...
+               [--rate 1|X|max] [--topics T,...] [--start S] [--end S] [--loop]
+               [--stamps now|recorded] [--wait S]
+
+Every recorded message of the chosen topics (default: all of the contract's topics in the
+file; never the views) is validated against its schema and published MessagePack-encoded on
+its key, ``ddr/<robot>/<topic>``, in log-time order with the recorded spacing divided by
+``--rate`` (``max``: as fast as the bus takes them, publishers blocking instead of dropping).
+To the monitor, a controller or the plots a replay is a live run. ``--from-robot`` picks the
+file's robot (needed when it holds several), ``--robot`` the id on the bus (default the same:
+a different one remaps). ``--start``/``--end`` are seconds from the recording's first message.
+``--stamps now`` (default) shifts every time field (``t``, ``t_capture``; a zero stays zero) so
+the first message is stamped at the replay's start and the rest follow at the replayed
+spacing, as a live run would; ``recorded`` keeps the stamps of the file. ``--wait`` seconds
+(default 2) are given to a subscriber to appear before the first message.
+
+A message that fails its schema is counted and never published; the end line says how many.
+A missing, truncated or corrupt file, one without a channel of this project, or a robot the
+file does not hold is one line naming the file and the problem, exit status 2.
+
+Replaying only ``--topics vision/pose`` into a live estimator and controller re-runs a recorded
+camera stream through new code (README, "Recording, replay and live view").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+from collections import Counter
+from collections.abc import Sequence
+from typing import Any
+
+from components import contract
+from components.clock import WallClock
+from components.core import messages
+from components.recording.mcap_file import RecordingError, iter_messages, read_contents
+
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+
+#: The time fields of each topic (``time`` kind in the contract's schemas).
+TIME_FIELDS = {
+    topic: tuple(f.name for f in fields if f.kind == "time")
+    for topic, fields in contract.SCHEMAS.items()
+}
+
+
+def parse_rate(text: str) -> float | None:
+    """``max`` -> None; a positive finite number -> itself."""
+    if text == "max":
+        return None
+    bad = argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}")
+    try:
+        value = float(text)
+    except ValueError:
+        raise bad from None
+    if not (math.isfinite(value) and value > 0):
+        raise bad
+    return value
+
+
+def parse_topics(text: str) -> tuple[str, ...]:
+    topics = tuple(t.strip() for t in text.split(",") if t.strip())
+    unknown = [t for t in topics if t not in contract.SCHEMAS]
+    if not topics or unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown topic(s) {unknown or [text]}; topics are {', '.join(contract.TOPICS)}"
+        )
+    return topics
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}")
+    return value
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    from components import bus
+
+    p = argparse.ArgumentParser(prog="ddr-replay", description=__doc__.splitlines()[0])
+    p.add_argument("recording", metavar="FILE.mcap", help="recording written by --record")
+    bus.add_bus_args(p)
+    p.set_defaults(robot=None)
+    p.add_argument("--from-robot", metavar="ID", help="the file's robot (default: its only one)")
+    p.add_argument(
+        "--rate", type=parse_rate, default=1.0, metavar="1|X|max", help="speed (default 1)"
+    )
+    p.add_argument("--topics", type=parse_topics, metavar="T,...", help="topics to replay")
+    p.add_argument("--start", type=_seconds, default=0.0, metavar="S")
+    p.add_argument("--end", type=_seconds, default=None, metavar="S")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--stamps", choices=("now", "recorded"), default="now")
+    p.add_argument("--wait", type=_seconds, default=2.0, metavar="S")
+    args = p.parse_args(argv)
+    if args.end is not None and args.end <= args.start:
+        p.error(f"--end ({args.end:g}) must be after --start ({args.start:g})")
+    if not args.connect and not args.listen:
+        args.connect = [DEFAULT_CONNECT]
+    return args
+
+
+class Replay:
+    """One replay of a recording's chosen channels onto a node's publishers."""
+
+    def __init__(
+        self,
+        path: str,
+        channels: dict[int, str],
+        publishers: dict[str, Any],
+        rate: float | None,
+        restamp: bool,
+        clock: WallClock,
+    ) -> None:
+        self.path = path
+        self.channels = channels
+        self.publishers = publishers
+        self.rate = rate
+        self.restamp = restamp
+        self.clock = clock
+        self.published: Counter[str] = Counter()
+        self.invalid: Counter[str] = Counter()
+
+    def _stamp(self, topic: str, msg: dict[str, Any], t0: int, now0: int) -> None:
+        scale = 1.0 if self.rate is None else 1.0 / self.rate
+        for name in TIME_FIELDS[topic]:
+            value = msg.get(name)
+            if value:
+                msg[name] = now0 + int((value - t0) * scale)
+
+    def run(self, start_ns: int | None, end_ns: int | None, stop: threading.Event) -> None:
+        """One pass; returns early when ``stop`` is set."""
+        t0: int | None = None
+        mono0 = self.clock.monotonic()
+        now0 = self.clock.now_ns()
+        for cid, log_time, _, data in iter_messages(
+            self.path, list(self.channels), start_ns, end_ns
+        ):
+            if stop.is_set():
+                return
+            topic = self.channels[cid]
+            if t0 is None:
+                t0 = log_time
+            if self.rate is not None:
+                due = mono0 + (log_time - t0) / 1e9 / self.rate
+                delay = due - self.clock.monotonic()
+                if delay > 0 and self.clock.wait(stop, delay):
+                    return
+            try:
+                msg = messages.validate(topic, json.loads(data))
+            except (ValueError, messages.MessageError):
+                self.invalid[topic] += 1
+                continue
+            if self.restamp:
+                self._stamp(topic, msg, t0, now0)
+            self.publishers[topic].put(msg)
+            self.published[topic] += 1
+
+
+def _choose_robot(args: argparse.Namespace, robots: list[str]) -> str:
+    if args.from_robot is not None:
+        if args.from_robot not in robots:
+            raise RecordingError(
+                f"{args.recording}: robot {args.from_robot!r} is not in the file "
+                f"(robots: {', '.join(robots)})"
+            )
+        return args.from_robot
+    if len(robots) > 1:
+        raise RecordingError(
+            f"{args.recording}: holds robots {', '.join(robots)}: choose one with --from-robot"
+        )
+    return robots[0]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    from components import bus
+
+    try:
+        contents = read_contents(args.recording)
+        source = _choose_robot(args, contents.robots)
+        wanted = set(args.topics or contract.TOPICS)
+        channels = {
+            cid: topic
+            for cid, (robot, topic) in contents.topics.items()
+            if robot == source and topic in wanted and contents.counts.get(cid, 1)
+        }
+        if not channels:
+            raise RecordingError(
+                f"{args.recording}: no message of {', '.join(sorted(wanted))} "
+                f"for robot {source!r} in the file"
+            )
+    except RecordingError as exc:
+        print(f"ddr-replay: {exc}", file=sys.stderr)
+        return 2
+    args.robot = args.robot or source
+    try:
+        options = bus.BusOptions.from_args(args)
+    except bus.BusError as exc:
+        print(f"ddr-replay: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    clock = WallClock()
+    start_ns = contents.start_ns + int(args.start * 1e9)
+    end_ns = None if args.end is None else contents.start_ns + int(args.end * 1e9)
+    topics = sorted(set(channels.values()))
+    elapsed = 0.0
+    try:
+        with bus.Node("replay", options, {"recording": args.recording}, clock=clock) as node:
+            pubs = {t: node.publisher(t, blocking=True) for t in topics}
+            waited = clock.monotonic()
+            while not any(node.matched(t) for t in topics):
+                if clock.monotonic() - waited >= args.wait or clock.wait(stop, 0.02):
+                    break
+            replay = Replay(args.recording, channels, pubs, args.rate, args.stamps == "now", clock)
+            t_start = clock.monotonic()
+            while not stop.is_set():
+                replay.run(start_ns, end_ns, stop)
+                if not args.loop:
+                    break
+            elapsed = clock.monotonic() - t_start
+    except RecordingError as exc:
+        print(f"ddr-replay: {exc}", file=sys.stderr)
+        return 2
+    except bus.BusError as exc:
+        print(f"ddr-replay: {exc}", file=sys.stderr)
+        return 1
+    total = sum(replay.published.values())
+    per_topic = ", ".join(f"{t} {n}" for t, n in sorted(replay.published.items()))
+    line = f"ddr-replay: {args.recording}: published {total} messages in {elapsed:.2f} s"
+    line += f" ({per_topic}) on robot {args.robot}"
+    bad = sum(replay.invalid.values())
+    if bad:
+        detail = ", ".join(f"{t} {n}" for t, n in sorted(replay.invalid.items()))
+        line += f"; {bad} failed their schema and were not published ({detail})"
+    print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
