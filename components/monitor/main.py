@@ -2,16 +2,18 @@
 
 ::
 
-    ddr-monitor [--robot ID] [--connect ENDPOINT] [--record FILE.jsonl] [--plots DIR]
+    ddr-monitor [--robot ID] [--connect ENDPOINT] [--record FILE.mcap|FILE.jsonl] [--plots DIR]
                 [--duration S]
-    ddr-monitor plot FILE.jsonl --plots DIR [--summary FILE.json]
+    ddr-monitor --plots DIR --from FILE.mcap|FILE.jsonl
+    ddr-monitor plot FILE.mcap|FILE.jsonl --plots DIR [--summary FILE.json]
 
 The live line shows the rate of each topic, the last end-to-end latency (``gateway/sent``
 ``t - t_capture``), the controller's tracking error ``|e1|``, the last wheel command and bytes,
-and which components hold their liveliness token. ``--record`` writes every message as JSON
-Lines ``{"t": ns, "key": ..., "msg": {...}}`` (see :mod:`components.monitor.collect`).
+and which components hold their liveliness token. ``--record FILE.mcap`` streams every message
+to an MCAP file (:mod:`components.recording.mcap_file`); another name records JSON Lines
+``{"t": ns, "key": ..., "msg": {...}}`` (see :mod:`components.monitor.collect`).
 ``--plots`` writes the figures of :mod:`components.monitor.plots` when the monitor stops;
-``plot`` makes them (and optionally a summary) from a recording.
+``--from FILE`` (or ``plot``, which can also write a summary) makes them from a recording.
 
 Without ``--connect``/``--listen`` the monitor connects to ``tcp/127.0.0.1:7447``, where the
 launcher's ``sim`` profile meets.
@@ -39,7 +41,7 @@ def _plot_main(argv: Sequence[str]) -> int:
     p = argparse.ArgumentParser(
         prog="ddr-monitor plot", description="plots (and a summary) from a recording"
     )
-    p.add_argument("recording", help="JSON Lines file written by --record")
+    p.add_argument("recording", help="MCAP or JSON Lines file written by --record")
     p.add_argument("--plots", required=True, metavar="DIR")
     p.add_argument("--robot", help="robot id (default: the first key's)")
     p.add_argument("--summary", metavar="FILE.json", help="also write the run summary")
@@ -85,14 +87,26 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="FILE",
         help="TOML file (checked; the monitor has no parameters of its own)",
     )
-    p.add_argument("--record", metavar="FILE.jsonl", help="record every message (JSON Lines)")
+    p.add_argument(
+        "--record",
+        metavar="FILE.mcap|FILE.jsonl",
+        help="record every message: MCAP for a .mcap name, JSON Lines otherwise",
+    )
     p.add_argument("--plots", metavar="DIR", help="write plots when the monitor stops")
+    p.add_argument(
+        "--from",
+        dest="from_file",
+        metavar="FILE",
+        help="with --plots: the plots of a recording (MCAP or JSON Lines), no bus",
+    )
     p.add_argument(
         "--duration", type=float, default=0.0, help="stop after S seconds (0 = until Ctrl-C)"
     )
     p.add_argument("--interval", type=float, default=0.5, help="seconds between status lines")
     p.add_argument("--quiet", action="store_true", help="no live line")
     args = p.parse_args(argv)
+    if args.from_file is not None and (not args.plots or args.record):
+        p.error("--from FILE needs --plots DIR (and no --record)")
     if not args.connect and not args.listen:
         args.connect = [DEFAULT_CONNECT]
     if not (math.isfinite(args.duration) and args.duration >= 0):
@@ -138,8 +152,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] == "plot":
         return _plot_main(argv[1:])
     args = parse_args(argv)
+    if args.from_file is not None:
+        return _plot_main([args.from_file, "--plots", args.plots])
     from components import bus
-    from components.monitor.collect import Collector
+    from components.monitor.collect import Collector, Recording
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -148,12 +164,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         options = bus.BusOptions.from_args(args)
         if args.record:
-            Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-            record = open(args.record, "w")  # noqa: SIM115 - closed in finally
+            record = Recording(args.record, options.robot, {"source": "ddr-monitor"})
     except (bus.BusError, OSError) as exc:
         print(f"ddr-monitor: {exc}", file=sys.stderr)
         return 2
-    collector = Collector(options.robot, keep=bool(args.plots), record=record)
+    collector = Collector(
+        options.robot,
+        keep=bool(args.plots),
+        record=None if record is None else record.file,
+        sinks=[] if record is None else record.sinks,
+    )
     alive: set[str] = set()
     lock = threading.Lock()
 

@@ -15,7 +15,9 @@ travelled by the truth and the estimate as line strips, the robot's body as a cu
 command). The JSON Schemas of the Foxglove types follow the published Foxglove schemas
 (``foxglove/schemas``, ``schemas/jsonschema``) for the fields used here.
 
-A view message's log time is the ``t`` of the message it came from. The paths are bounded
+A view message's log time is the ``t`` of the message it came from; the truth's pose and
+transform are thinned to 50 Hz (the emulator's 200 Hz truth stays whole on its own channel).
+The paths are bounded
 (:class:`Views`): a point is added when the robot moved ``path_step_m`` from the last one, and
 only the last ``path_points`` are kept, so a long run neither grows memory nor the scene
 messages without bound (our choice).
@@ -221,9 +223,12 @@ def channel_defs() -> tuple[ChannelDef, ...]:
     return topics + views
 
 
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def encode_json(msg: dict[str, Any]) -> bytes:
     """One message as compact JSON (the validated messages hold finite numbers only)."""
-    return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+    return _ENCODER.encode(msg).encode()
 
 
 # ---------------------------------------------------------------- the views
@@ -315,6 +320,9 @@ class Views:
         Robot id (names the frames ``<robot>/truth`` and ``<robot>/estimate``).
     scene_period_s : float
         At most one ``view/scene`` per this many seconds of message time.
+    pose_period_s : float
+        At most one truth pose and transform per this many seconds (the emulator's 200 Hz
+        truth is recorded whole on its own channel; 50 Hz is plenty to watch, our choice).
     path_step_m, path_points : float, int
         Decimation and bound of each path.
     """
@@ -323,11 +331,14 @@ class Views:
         self,
         robot: str,
         scene_period_s: float = 0.5,
+        pose_period_s: float = 0.02,
         path_step_m: float = 0.01,
         path_points: int = 5000,
     ) -> None:
         self.robot = robot
         self.scene_period_ns = int(scene_period_s * 1e9)
+        self.pose_period_ns = int(pose_period_s * 1e9)
+        self._next_truth = 0
         self.paths = {
             name: _Path(path_step_m, path_points)
             for name in ("reference", "path_truth", "path_estimate")
@@ -358,9 +369,11 @@ class Views:
         t = int(msg["t"])
         out: list[View] = []
         if topic == contract.TRUTH:
-            out += self._pose_views(
-                t, "truth", contract.VIEW_TRUTH_POSE, msg["x"], msg["y"], msg["theta"]
-            )
+            if t >= self._next_truth:
+                self._next_truth = t + self.pose_period_ns
+                out += self._pose_views(
+                    t, "truth", contract.VIEW_TRUTH_POSE, msg["x"], msg["y"], msg["theta"]
+                )
             self._changed |= self.paths["path_truth"].add(*msg["p"])
             self._body = ("truth", t)
         elif topic == contract.ESTIMATE:

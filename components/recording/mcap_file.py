@@ -33,6 +33,8 @@ from components.recording.channels import (
 )
 
 LIBRARY = "ddr-smc"
+#: The MCAP magic, at both ends of a finished file (MCAP specification).
+MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 1 << 20
 
 
@@ -173,7 +175,7 @@ class McapContents:
 
 def _problem(path: str | Path, exc: BaseException) -> RecordingError:
     text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    return RecordingError(f"{path}: not a readable MCAP file ({text})")
+    return RecordingError(f"{path}: corrupt or unreadable MCAP file ({text})")
 
 
 def _reader(f: IO[bytes]) -> Any:
@@ -187,9 +189,21 @@ def _errors() -> tuple[type[BaseException], ...]:
     import struct
     import zlib
 
+    import zstandard
     from mcap.exceptions import McapError
 
-    return (McapError, struct.error, zlib.error, ValueError, KeyError, EOFError, OSError)
+    # lz4 reports a corrupt frame as a RuntimeError
+    return (
+        McapError,
+        zstandard.ZstdError,
+        struct.error,
+        zlib.error,
+        ValueError,
+        KeyError,
+        EOFError,
+        OSError,
+        RuntimeError,
+    )
 
 
 def read_contents(path: str | Path) -> McapContents:
@@ -201,6 +215,15 @@ def read_contents(path: str | Path) -> McapContents:
     out = McapContents(str(path))
     try:
         with open(path, "rb") as f:
+            head = f.read(len(MAGIC))
+            if head != MAGIC:
+                raise RecordingError(f"{path}: not an MCAP file (no MCAP magic at its start)")
+            f.seek(-len(MAGIC), 2)
+            if f.read(len(MAGIC)) != MAGIC:
+                raise RecordingError(
+                    f"{path}: truncated or unfinished MCAP file (no MCAP magic at its end)"
+                )
+            f.seek(0)
             reader = _reader(f)
             summary = reader.get_summary()
             if summary is None:
