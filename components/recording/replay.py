@@ -194,7 +194,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         channels = {
             cid: topic
             for cid, (robot, topic) in contents.topics.items()
-            if robot == source and topic in wanted and contents.counts.get(cid, 1)
+            if robot == source and topic in wanted and contents.counts.get(cid, 0)
         }
         if not channels:
             raise RecordingError(

@@ -1,0 +1,123 @@
+"""``ddr-foxglove`` as a real process, checked with a plain WebSocket client (the ``websockets``
+package) on the ``foxglove.sdk.v1`` subprotocol: channels, schemas, data after a subscribe."""
+
+from __future__ import annotations
+
+import json
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from support import free_port
+from websockets.sync.client import connect
+
+from components import bus, contract
+from components.recording import live
+from components.recording.channels import topic_schema
+from deploy import launcher
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def estimate(seq: int) -> dict:
+    t = time.time_ns()
+    return {
+        "seq": seq, "t_capture": t - 1000, "t": t, "a": [0.5, 0.2], "theta": 0.3,
+        "a_dot": [0.0, 0.0], "theta_dot": 0.0, "p": [0.6, 0.2], "p_dot": [0.0, 0.0],
+        "method": "kf",
+    }  # fmt: skip
+
+
+def test_websocket_client_gets_channels_schemas_and_data():
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    stop = threading.Event()
+    with bus.Node("estimator", bus.BusOptions(listen=(ep,))) as node:
+        pub = node.publisher(contract.ESTIMATE)
+
+        def publish() -> None:
+            seq = 0
+            while not stop.wait(0.02):
+                pub.put(estimate(seq))
+                seq += 1
+
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "components.recording.live", "--connect", ep, "--port", "0"],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        thread = threading.Thread(target=publish)
+        thread.start()
+        try:
+            assert proc.stdout is not None
+            line = proc.stdout.readline()
+            assert "serving ws://127.0.0.1:" in line, proc.stderr.read() if not line else line
+            url = line.split()[2]
+            with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
+                assert ws.subprotocol == "foxglove.sdk.v1"
+                channels: dict[str, dict] = {}
+                want = {contract.key("ddr1", t) for t in (*contract.TOPICS, *contract.VIEWS)}
+                deadline = time.monotonic() + 10
+                while not want <= set(channels) and time.monotonic() < deadline:
+                    msg = json.loads(ws.recv(timeout=10))
+                    if msg["op"] == "advertise":
+                        channels.update({c["topic"]: c for c in msg["channels"]})
+                assert want <= set(channels)
+                est = channels[contract.key("ddr1", contract.ESTIMATE)]
+                assert (est["encoding"], est["schemaEncoding"]) == ("json", "jsonschema")
+                assert est["schemaName"] == "ddr.Estimate"
+                assert json.loads(est["schema"]) == topic_schema(contract.ESTIMATE)
+                pose = channels[contract.key("ddr1", contract.VIEW_ESTIMATE_POSE)]
+                assert pose["schemaName"] == "foxglove.PoseInFrame"
+                subs = {1: est["id"], 2: pose["id"]}
+                ws.send(
+                    json.dumps(
+                        {
+                            "op": "subscribe",
+                            "subscriptions": [{"id": s, "channelId": c} for s, c in subs.items()],
+                        }
+                    )
+                )
+                got: dict[int, list] = {1: [], 2: []}
+                deadline = time.monotonic() + 10
+                while (not got[1] or not got[2]) and time.monotonic() < deadline:
+                    frame = ws.recv(timeout=10)
+                    if isinstance(frame, bytes) and frame[0] == 0x01:
+                        sub, log_time = struct.unpack_from("<IQ", frame, 1)
+                        got[sub].append((log_time, json.loads(frame[13:])))
+            log_time, m = got[1][0]
+            assert m["method"] == "kf" and m["p"] == [0.6, 0.2] and log_time == m["t"]
+            log_time, p = got[2][0]
+            assert p["frame_id"] == "world" and p["pose"]["position"]["x"] == 0.5
+        finally:
+            stop.set()
+            thread.join()
+            proc.terminate()
+            out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert "served" in out and "rejected 0 malformed" in out
+
+
+@pytest.fixture
+def busy_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        yield s.getsockname()[1]
+
+
+def test_port_in_use_is_refused_with_exit_2(busy_port, capsys, tmp_path):
+    rc = live.main(["--port", str(busy_port), "--listen", f"tcp/127.0.0.1:{free_port()}"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err == (
+        f"ddr-foxglove: cannot serve on 127.0.0.1:{busy_port}: the port is in use"
+    )
+    rc = launcher.main(
+        ["sim", "--clock", "sim", "--foxglove", str(busy_port), "--run-dir", str(tmp_path)]
+    )
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "--foxglove: cannot serve on" in err and "in use" in err
+    assert "\n" not in err and not (tmp_path / "logs").exists()
