@@ -54,7 +54,7 @@ def test_websocket_client_gets_channels_schemas_and_data():
         try:
             assert proc.stdout is not None
             line = proc.stdout.readline()
-            assert "serving ws://127.0.0.1:" in line, proc.stderr.read() if not line else line
+            assert "serving ws://127.0.0.1:" in line, line or proc.stderr.read()
             url = line.split()[2]
             with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
                 assert ws.subprotocol == "foxglove.sdk.v1"

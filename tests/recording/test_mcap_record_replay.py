@@ -61,7 +61,7 @@ def test_one_json_channel_per_topic_foxglove_views_counts_match_the_summary(run)
             assert counts[cid] > 10, view
         # every message decodes and passes its schema; log_time is its t (simulated clock)
         n = 0
-        for _, ch, m in reader.iter_messages(topics=[contract.key("ddr1", contract.ESTIMATE)]):
+        for _, _, m in reader.iter_messages(topics=[contract.key("ddr1", contract.ESTIMATE)]):
             msg = messages.validate(contract.ESTIMATE, json.loads(m.data))
             assert m.log_time == msg["t"] and m.publish_time >= m.log_time
             n += 1
@@ -109,7 +109,9 @@ def test_replay_at_max_rate_delivers_every_estimate_to_a_zenoh_subscriber(run):
     assert [m["p"] for m in estimates] == [m["p"] for m in recorded]
     # restamped to the replay's time, spacing kept
     shift = estimates[0]["t"] - recorded[0]["t"]
-    assert shift > 0 and all(a["t"] - b["t"] == shift for a, b in zip(estimates, recorded))
+    assert shift > 0 and all(
+        a["t"] - b["t"] == shift for a, b in zip(estimates, recorded, strict=True)
+    )
     total = sum(summary["messages"].values())
     assert len(got) == total
     assert f"published {total} messages" in p.stdout and "on robot r9" in p.stdout
