@@ -9,7 +9,7 @@ The views (:data:`components.contract.VIEWS`) are derived from those messages
 configuration: ``view/truth_pose`` and ``view/estimate_pose`` (``foxglove.PoseInFrame`` of point
 a), ``view/fiducial`` (the camera's fiducial as the bridge saw it: valid, not held
 ``vision/pose``), ``view/tf`` (``foxglove.FrameTransform`` world -> ``<robot>/truth`` and
-``<robot>/estimate``), ``view/scene`` (``foxglove.SceneUpdate``: the reference path, the paths
+``<robot>/estimated``), ``view/scene`` (``foxglove.SceneUpdate``: the reference path, the paths
 travelled by the truth and the estimate as line strips, the robot's body as a cube) and
 ``view/latency`` (``ddr.Latency``: ``gateway/sent`` ``t - t_capture`` per packet that carried a
 command). The JSON Schemas of the Foxglove types follow the published Foxglove schemas
@@ -83,7 +83,7 @@ def topic_schema(topic: str) -> dict[str, Any]:
     fields = contract.SCHEMAS[topic]
     return {
         "title": schema_name(topic),
-        "description": f"ddr/<robot>/{topic} (components/contract.py SCHEMAS)",
+        "description": contract.key("<robot>", topic) + " (components/contract.py SCHEMAS)",
         "type": "object",
         "properties": {f.name: _field_schema(f) for f in fields},
         "required": [f.name for f in fields if f.required],
@@ -250,7 +250,7 @@ _IDENTITY = _pose(0.0, 0.0, 0.0)
 
 #: Colours of the scene (r, g, b): reference green, truth blue, estimate orange, body grey.
 _COLOURS = {
-    "reference": (0.1, 0.8, 0.2),
+    "reference_path": (0.1, 0.8, 0.2),
     "path_truth": (0.2, 0.4, 1.0),
     "path_estimate": (1.0, 0.55, 0.0),
     "robot": (0.6, 0.6, 0.6),
@@ -317,7 +317,7 @@ class Views:
     Parameters
     ----------
     robot : str
-        Robot id (names the frames ``<robot>/truth`` and ``<robot>/estimate``).
+        Robot id (names the frames ``<robot>/truth`` and ``<robot>/estimated``).
     scene_period_s : float
         At most one ``view/scene`` per this many seconds of message time.
     pose_period_s : float
@@ -341,7 +341,7 @@ class Views:
         self._next_truth = 0
         self.paths = {
             name: _Path(path_step_m, path_points)
-            for name in ("reference", "path_truth", "path_estimate")
+            for name in ("reference_path", "path_truth", "path_estimate")
         }
         self._next_scene = 0
         self._changed = False
@@ -379,13 +379,13 @@ class Views:
         elif topic == contract.ESTIMATE:
             a = msg["a"]
             out += self._pose_views(
-                t, "estimate", contract.VIEW_ESTIMATE_POSE, a[0], a[1], msg["theta"]
+                t, "estimated", contract.VIEW_ESTIMATE_POSE, a[0], a[1], msg["theta"]
             )
             self._changed |= self.paths["path_estimate"].add(*msg["p"])
-            if self._body is None or self._body[0] == "estimate":
-                self._body = ("estimate", t)
+            if self._body is None or self._body[0] == "estimated":
+                self._body = ("estimated", t)
         elif topic == contract.REFERENCE:
-            self._changed |= self.paths["reference"].add(*msg["p_d"])
+            self._changed |= self.paths["reference_path"].add(*msg["p_d"])
         elif topic == contract.POSE and msg["valid"] and not msg["held"]:
             seen = {
                 "timestamp": _stamp(int(msg["t_capture"])),

@@ -65,12 +65,12 @@ def test_one_json_channel_per_topic_foxglove_views_counts_match_the_summary(run)
             msg = messages.validate(contract.ESTIMATE, json.loads(m.data))
             assert m.log_time == msg["t"] and m.publish_time >= m.log_time
             n += 1
-        assert n == summary["messages"][contract.ESTIMATE] > 500
+        assert n == summary["messages"][contract.ESTIMATE] > 200  # 30 fps over 8 s
         _, ch, last = next(
             reader.iter_messages(topics=[contract.key("ddr1", contract.VIEW_SCENE)], reverse=True)
         )
         ids = {e["id"] for e in json.loads(last.data)["entities"]}
-        assert {"reference", "path_truth", "path_estimate", "robot"} <= ids
+        assert {"reference_path", "path_truth", "path_estimate", "robot"} <= ids
         meta = {m.name: m.metadata for m in reader.iter_metadata()}["ddr.run"]
         assert (meta["profile"], meta["law"], meta["trajectory"], meta["seed"]) == (
             "sim", "sta", "circle", "0"
