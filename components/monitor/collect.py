@@ -235,8 +235,8 @@ class Recording:
 
 
 def load_recording(path: str | Path, robot: str | None = None) -> list[Entry]:
-    """Read a recording: ``[(t_recv, topic, msg), ...]``, JSON Lines in file order, MCAP
-    (``.mcap``, :func:`components.recording.mcap_file.load_mcap`) in log-time order.
+    """Read a recording: ``[(t_recv, topic, msg), ...]`` in file order, JSON Lines or MCAP
+    (``.mcap``, :func:`components.recording.mcap_file.load_mcap`).
 
     ``robot`` keeps only that robot's keys (default: the robot of the first line).
     """

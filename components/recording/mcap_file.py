@@ -263,8 +263,9 @@ def iter_messages(
     start_ns: int | None = None,
     end_ns: int | None = None,
 ) -> Iterator[tuple[int, int, int, bytes]]:
-    """``(channel_id, log_time, publish_time, data)`` in log-time order, in
-    ``[start_ns, end_ns)``; raises :class:`RecordingError` on a corrupt chunk."""
+    """``(channel_id, log_time, publish_time, data)`` with log times in ``[start_ns, end_ns)``,
+    in file order (the order the recorder received them: no sort, twice as fast as the mcap
+    reader's log-time order); raises :class:`RecordingError` on a corrupt chunk."""
     try:
         with open(path, "rb") as f:
             reader = _reader(f)
@@ -273,7 +274,7 @@ def iter_messages(
             if channel_ids is not None and summary is not None:
                 topics = [summary.channels[c].topic for c in channel_ids]
             for _, ch, m in reader.iter_messages(
-                topics=topics, starting_at=start_ns, ending_before=end_ns
+                topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=False
             ):
                 yield ch.id, m.log_time, m.publish_time, m.data
     except _errors() as exc:
@@ -281,7 +282,7 @@ def iter_messages(
 
 
 def load_mcap(path: str | Path, robot: str | None = None) -> list[tuple[int, str, dict[str, Any]]]:
-    """A recording's topic messages as ``[(publish_time, topic, msg), ...]`` in log-time order
+    """A recording's topic messages as ``[(publish_time, topic, msg), ...]`` in file order
     (the entries :func:`components.monitor.plots.make_plots` draws); ``robot`` defaults to
     the file's first robot."""
     contents = read_contents(path)

@@ -8,9 +8,9 @@
 
 Every recorded message of the chosen topics (default: all of the contract's topics in the
 file; never the views) is validated against its schema and published MessagePack-encoded on
-its key, ``ddr/<robot>/<topic>``, in log-time order with the recorded spacing divided by
-``--rate`` (``max``: as fast as the bus takes them, publishers blocking instead of dropping).
-To the monitor, a controller or the plots a replay is a live run. ``--from-robot`` picks the
+its key, ``ddr/<robot>/<topic>``, in the order the recorder received them, each at its log
+time (its ``t``) relative to the first, divided by ``--rate`` (``max``: as fast as the bus
+takes them; the publishers block instead of dropping). To the monitor, a controller or the plots a replay is a live run. ``--from-robot`` picks the
 file's robot (needed when it holds several), ``--robot`` the id on the bus (default the same:
 a different one remaps). ``--start``/``--end`` are seconds from the recording's first message.
 ``--stamps now`` (default) shifts every time field (``t``, ``t_capture``; a zero stays zero) so
