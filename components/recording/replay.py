@@ -6,17 +6,18 @@
                [--rate 1|X|max] [--topics T,...] [--start S] [--end S] [--loop]
                [--stamps now|recorded] [--wait S]
 
-Every recorded message of the chosen topics (default: all of the contract's topics in the
-file; never the views) is validated against its schema and published MessagePack-encoded on
-its key, ``ddr/<robot>/<topic>``, in the order the recorder received them, each at its log
-time (its ``t``) relative to the first, divided by ``--rate`` (``max``: as fast as the bus
-takes them; the publishers block instead of dropping). To the monitor, a controller or the plots a replay is a live run. ``--from-robot`` picks the
-file's robot (needed when it holds several), ``--robot`` the id on the bus (default the same:
-a different one remaps). ``--start``/``--end`` are seconds from the recording's first message.
-``--stamps now`` (default) shifts every time field (``t``, ``t_capture``; a zero stays zero) so
-the first message is stamped at the replay's start and the rest follow at the replayed
-spacing, as a live run would; ``recorded`` keeps the stamps of the file. ``--wait`` seconds
-(default 2) are given to a subscriber to appear before the first message.
+Every recorded message of the chosen topics (default: all of the contract's topics in the file;
+never the views) is validated against its schema and published MessagePack-encoded on its key,
+``ddr/<robot>/<topic>``, in the order the recorder received them, each at its log time (its
+``t``) relative to the first, divided by ``--rate`` (``max``: as fast as the bus takes them; the
+publishers block instead of dropping). To the monitor, a controller or the plots a replay is a
+live run. ``--from-robot`` picks the file's robot (needed when it holds several), ``--robot``
+the id on the bus (default the same: a different one remaps). ``--start``/``--end`` are seconds
+from the recording's first message. ``--stamps now`` (default) shifts every time field (``t``,
+``t_capture``; a zero stays zero) so the first message is stamped at the replay's start and the
+rest follow at the replayed spacing, as a live run would; ``recorded`` keeps the stamps of the
+file. ``--wait`` seconds (default 2) are given to a subscriber to appear before the first
+message.
 
 A message that fails its schema is counted and never published; the end line says how many.
 A missing, truncated or corrupt file, one without a channel of this project, or a robot the
