@@ -15,6 +15,8 @@
    the replay's).
 3. **Size.** MCAP bytes per minute of the default run (``sim`` profile, STA, circle), against
    the JSON Lines recording of the same run (both written at once).
+4. **Memory.** The recorder's process RSS after one minute of the run's messages against after
+   an hour of them (the same minute again and again, time shifted), one MCAP file.
 
 Run: ``.venv/bin/python bench/bench_recording.py [--wall-s 20] [--sim-s 60] [--json OUT]``
 (about two minutes).
@@ -138,6 +140,36 @@ def recorder_alone(entries: list, duration: float, tmp: Path) -> dict:
     }
 
 
+def _rss_mb() -> float:
+    pages = int(Path("/proc/self/statm").read_text().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def memory_hour(entries: list, duration: float, tmp: Path) -> dict:
+    from components.recording.mcap_file import McapRecorder
+
+    rec = McapRecorder(tmp / "hour.mcap", "ddr1")
+    span = int(duration * 1e9)
+    reps = max(1, round(3600 / duration))
+    rss = []
+    for k in range(reps):
+        off = k * span
+        for t, topic, msg in entries:
+            shifted = {**msg, "t": msg["t"] + off}
+            if shifted.get("t_capture"):
+                shifted["t_capture"] += off
+            rec.add(t + off, topic, shifted)
+        if k == 0 or k == reps - 1:
+            rss.append(_rss_mb())
+    rec.close()
+    return {
+        "minutes": reps * duration / 60,
+        "rss_MB_first": rss[0],
+        "rss_MB_last": rss[-1],
+        "file_MB": (tmp / "hour.mcap").stat().st_size / 1e6,
+    }
+
+
 BARE_PUBLISHER = """
 import sys, time, msgpack, zenoh
 ep, path = sys.argv[1], sys.argv[2]
@@ -241,6 +273,7 @@ def main() -> int:
         )
         results["recorder_alone"] = recorder_alone(entries, args.sim_s, tmp)
         results["replay_throughput"] = throughput(mcap, entries, tmp)
+        results["memory"] = memory_hour(entries, args.sim_s, tmp)
         # 1a. the wall clock, without then with the recorder
         without = wall_run(args.wall_s, None)
         with_rec = wall_run(args.wall_s, tmp / "wall.mcap")
@@ -251,11 +284,12 @@ def main() -> int:
             "latency_p50_ratio": with_rec["latency_p50_ms"] / without["latency_p50_ms"],
             "latency_p99_ratio": with_rec["latency_p99_ms"] / without["latency_p99_ms"],
         }
-    w, r, t, s = (
+    w, r, t, s, m = (
         results["wall_overhead"],
         results["recorder_alone"],
         results["replay_throughput"],
         results["size"],
+        results["memory"],
     )
     print(f"{os.cpu_count()} cores; wall runs {args.wall_s:g} s, simulated run {args.sim_s:g} s")
     print(
@@ -281,6 +315,11 @@ def main() -> int:
     print(
         f"size per minute: MCAP {s['mcap_MB_per_min']:.2f} MB, JSONL {s['jsonl_MB_per_min']:.2f} "
         f"MB (MCAP/JSONL x{s['mcap_over_jsonl']:.3f})"
+    )
+    print(
+        f"memory: recorder process RSS {m['rss_MB_first']:.1f} MB after {args.sim_s:g} s of "
+        f"messages, {m['rss_MB_last']:.1f} MB after {m['minutes']:.0f} min "
+        f"(x{m['rss_MB_last'] / m['rss_MB_first']:.3f}); file {m['file_MB']:.0f} MB"
     )
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
