@@ -1,8 +1,8 @@
 """What recording, replay and the MCAP format cost, each against its baseline in the same run.
 
 1. **Recorder overhead.** (a) The wall-clock ``sim`` profile (``deploy/launch sim --duration S
-   --summary F``, every component its own process) run twice, without and with
-   ``--record run.mcap``: CPU seconds of the whole process tree (the launcher hosts the
+   --summary F``, every component its own process) run without and with ``--record run.mcap``,
+   interleaved, ``--wall-runs`` times each (medians): CPU seconds of the whole process tree (the launcher hosts the
    recorder) per second of run, as % of one core, and the end-to-end latency p50 / p99 of the
    summary. (b) The recorder alone: the messages of a simulated run fed to
    :class:`~components.recording.mcap_file.McapRecorder`, CPU per message and % of a core at
@@ -18,8 +18,8 @@
 4. **Memory.** The recorder's process RSS after one minute of the run's messages against after
    an hour of them (the same minute again and again, time shifted), one MCAP file.
 
-Run: ``.venv/bin/python bench/bench_recording.py [--wall-s 20] [--sim-s 60] [--json OUT]``
-(about two minutes).
+Run: ``.venv/bin/python bench/bench_recording.py [--wall-s 20] [--wall-runs 3] [--sim-s 60]
+[--json OUT]`` (about six minutes).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import json
 import logging
 import os
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -247,6 +248,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--wall-s", type=float, default=20.0)
     ap.add_argument("--sim-s", type=float, default=60.0)
+    ap.add_argument("--wall-runs", type=int, default=3, help="wall runs per arm (median)")
     ap.add_argument("--json", metavar="OUT")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
@@ -274,9 +276,15 @@ def main() -> int:
         results["recorder_alone"] = recorder_alone(entries, args.sim_s, tmp)
         results["replay_throughput"] = throughput(mcap, entries, tmp)
         results["memory"] = memory_hour(entries, args.sim_s, tmp)
-        # 1a. the wall clock, without then with the recorder
-        without = wall_run(args.wall_s, None)
-        with_rec = wall_run(args.wall_s, tmp / "wall.mcap")
+        # 1a. the wall clock, without and with the recorder, interleaved; the median of each
+        arms: dict[str, list[dict]] = {"without": [], "with": []}
+        for _ in range(args.wall_runs):
+            arms["without"].append(wall_run(args.wall_s, None))
+            arms["with"].append(wall_run(args.wall_s, tmp / "wall.mcap"))
+        without, with_rec = (
+            {k: statistics.median(r[k] for r in arms[arm]) for k in arms[arm][0]}
+            for arm in ("without", "with")
+        )
         results["wall_overhead"] = {
             "without": without,
             "with_mcap": with_rec,
@@ -293,7 +301,7 @@ def main() -> int:
     )
     print(f"{os.cpu_count()} cores; wall runs {args.wall_s:g} s, simulated run {args.sim_s:g} s")
     print(
-        f"recorder, wall clock: tree CPU {w['without']['cpu_pct_of_core']:.1f} -> "
+        f"recorder, wall clock (median of {args.wall_runs}): tree CPU {w['without']['cpu_pct_of_core']:.1f} -> "
         f"{w['with_mcap']['cpu_pct_of_core']:.1f} % of a core "
         f"(+{w['cpu_pct_of_core_added']:.1f}); latency p50 "
         f"{w['without']['latency_p50_ms']:.2f} -> {w['with_mcap']['latency_p50_ms']:.2f} ms "

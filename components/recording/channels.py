@@ -19,8 +19,9 @@ A view message's log time is the ``t`` of the message it came from; the truth's 
 transform are thinned to 50 Hz (the emulator's 200 Hz truth stays whole on its own channel).
 The paths are bounded
 (:class:`Views`): a point is added when the robot moved ``path_step_m`` from the last one, and
-only the last ``path_points`` are kept, so a long run neither grows memory nor the scene
-messages without bound (our choice).
+only the last ``path_points`` are kept (to the millimetre), and a scene goes out at most once
+a second, so a long run neither grows memory nor the scene messages without bound (our
+choice: 1000 points of 1 cm are two laps of the thesis circle).
 """
 
 from __future__ import annotations
@@ -281,7 +282,8 @@ def _colour(name: str, alpha: float = 1.0) -> dict[str, float]:
 
 
 class _Path:
-    """A bounded, decimated path: a point when it moved ``step`` from the last one."""
+    """A bounded, decimated path: a point (to the millimetre) when it moved ``step`` from the
+    last one."""
 
     def __init__(self, step: float, maxlen: int) -> None:
         self.step = step
@@ -292,7 +294,7 @@ class _Path:
             lx, ly = self.points[-1]
             if math.hypot(x - lx, y - ly) < self.step:
                 return False
-        self.points.append((x, y))
+        self.points.append((round(x, 3), round(y, 3)))
         return True
 
     def line(self, name: str) -> dict[str, Any]:
@@ -330,10 +332,10 @@ class Views:
     def __init__(
         self,
         robot: str,
-        scene_period_s: float = 0.5,
+        scene_period_s: float = 1.0,
         pose_period_s: float = 0.02,
         path_step_m: float = 0.01,
-        path_points: int = 5000,
+        path_points: int = 1000,
     ) -> None:
         self.robot = robot
         self.scene_period_ns = int(scene_period_s * 1e9)
