@@ -2,9 +2,9 @@
 
 1. **Recorder overhead.** (a) The wall-clock ``sim`` profile (``deploy/launch sim --duration S
    --summary F``, every component its own process) run without and with ``--record run.mcap``,
-   interleaved, ``--wall-runs`` times each (medians): CPU seconds of the whole process tree (the launcher hosts the
-   recorder) per second of run, as % of one core, and the end-to-end latency p50 / p99 of the
-   summary. (b) The recorder alone: the messages of a simulated run fed to
+   interleaved, ``--wall-runs`` times each (medians): CPU seconds of the whole process tree
+   (the launcher hosts the recorder) per second of run, as % of one core, and the end-to-end
+   latency p50 / p99 of the summary. (b) The recorder alone: the messages of a simulated run fed to
    :class:`~components.recording.mcap_file.McapRecorder`, CPU per message and % of a core at
    the default rates (the run's message rate), against the JSON Lines writer on the same
    messages.
@@ -301,7 +301,8 @@ def main() -> int:
     )
     print(f"{os.cpu_count()} cores; wall runs {args.wall_s:g} s, simulated run {args.sim_s:g} s")
     print(
-        f"recorder, wall clock (median of {args.wall_runs}): tree CPU {w['without']['cpu_pct_of_core']:.1f} -> "
+        f"recorder, wall clock (median of {args.wall_runs}): tree CPU "
+        f"{w['without']['cpu_pct_of_core']:.1f} -> "
         f"{w['with_mcap']['cpu_pct_of_core']:.1f} % of a core "
         f"(+{w['cpu_pct_of_core_added']:.1f}); latency p50 "
         f"{w['without']['latency_p50_ms']:.2f} -> {w['with_mcap']['latency_p50_ms']:.2f} ms "
