@@ -58,7 +58,7 @@ def test_one_json_channel_per_topic_foxglove_views_counts_match_the_summary(run)
         for view, name in views.items():
             cid, ch = by_topic[contract.key("ddr1", view)]
             assert s.schemas[ch.schema_id].name == name
-            assert counts[cid] > 10, view
+            assert counts[cid] >= 5, view  # the scene at 1 Hz
         # every message decodes and passes its schema; log_time is its t (simulated clock)
         n = 0
         for _, _, m in reader.iter_messages(topics=[contract.key("ddr1", contract.ESTIMATE)]):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import signal
 import threading
+import time
 
 import msgpack
 import pytest
@@ -181,3 +182,27 @@ def test_recorder_survives_malformed_bus_messages(tmp_path):
     with open(path, "rb") as f:
         msgs = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=[key])]
     assert [m["seq"] for m in msgs] == [0, 3]
+
+
+def test_window_rate_and_remap(good, capsys):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    got: list[tuple[str, dict, float]] = []
+    lock = threading.Lock()
+
+    def on_raw(k: str, payload: bytes, _t: int) -> None:
+        with lock:
+            got.append((k, msgpack.unpackb(payload), time.monotonic()))
+
+    with bus.Node("test", bus.BusOptions(robot="r2", listen=(ep,))) as node:
+        node.subscribe_raw(contract.robot_keys("r2"), on_raw)
+        t0 = time.monotonic()
+        argv = [str(good), "--connect", ep, "--robot", "r2", "--start", "0.2", "--end", "0.3"]
+        assert replay.main([*argv, "--rate", "0.5"]) == 0
+        elapsed = time.monotonic() - t0
+        assert wait_until(lambda: len(got) >= 10, 3.0)
+    assert {k for k, _, _ in got} == {contract.key("r2", contract.ESTIMATE)}
+    assert [m["seq"] for _, m, _ in got] == list(range(20, 30))  # [0.2 s, 0.3 s)
+    # 90 ms of recording at half speed: 180 ms between the first and the last
+    assert 0.17 <= got[-1][2] - got[0][2] < 1.0 and elapsed >= 0.17
+    assert got[-1][1]["t"] - got[0][1]["t"] == pytest.approx(0.18e9, rel=0.01)  # restamped
+    assert "published 10 messages" in capsys.readouterr().out
