@@ -121,3 +121,53 @@ def test_port_in_use_is_refused_with_exit_2(busy_port, capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "--foxglove: cannot serve on" in err and "in use" in err
     assert "\n" not in err and not (tmp_path / "logs").exists()
+
+
+def test_bridge_as_a_sink_of_a_simulated_run_serves_the_recording_channels(tmp_path):
+    """What ``deploy/launch sim --clock sim --foxglove`` does: the bridge fed by the run's
+    collector, next to the MCAP recorder, the same channels on both."""
+    import logging
+
+    from mcap.reader import make_reader
+
+    from components.recording.mcap_file import McapRecorder
+    from deploy.simrun import run_profile
+
+    bridge = live.FoxgloveBridge("ddr1", port=0)
+    try:
+        with connect(bridge.url, subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
+            channels: dict[str, dict] = {}
+            while len(channels) < len(contract.TOPICS) + len(contract.VIEWS):
+                msg = json.loads(ws.recv(timeout=10))
+                if msg["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in msg["channels"]})
+            truth = channels[contract.key("ddr1", contract.TRUTH)]
+            ws.send(
+                json.dumps(
+                    {"op": "subscribe", "subscriptions": [{"id": 7, "channelId": truth["id"]}]}
+                )
+            )
+            time.sleep(0.2)  # the subscription reaches the server
+            rec = McapRecorder(tmp_path / "run.mcap", "ddr1")
+            logging.disable(logging.INFO)
+            try:
+                run_profile("sim", {}, duration=0.5, keep=False, sinks=[rec, bridge])
+            finally:
+                logging.disable(logging.NOTSET)
+            rec.close()
+            frames = []
+            while len(frames) < 100:  # truth at 200 Hz for 0.5 simulated seconds
+                frame = ws.recv(timeout=5)
+                if isinstance(frame, bytes) and frame[0] == 0x01:
+                    frames.append(frame)
+            with pytest.raises(TimeoutError):  # and no more
+                ws.recv(timeout=0.2)
+    finally:
+        bridge.close()
+    with open(tmp_path / "run.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    recorded = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+    assert {t: c["schemaName"] for t, c in channels.items()} == recorded
+    sub, log_time = struct.unpack_from("<IQ", frames[0], 1)
+    first = json.loads(frames[0][13:])
+    assert sub == 7 and log_time == first["t"] >= 1_767_225_600 * 10**9  # simulated epoch
