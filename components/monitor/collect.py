@@ -1,4 +1,4 @@
-"""Collecting a robot's messages: decode, keep, record (JSON Lines), live status line.
+"""Collecting a robot's messages: decode, keep, record (JSON Lines; MCAP through a sink), live line.
 
 A recording is JSON Lines, one message per line::
 
@@ -212,7 +212,6 @@ class Recording:
         self, path: str | Path, robot: str, metadata: Mapping[str, Any] | None = None
     ) -> None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(path)
         self.file: IO[str] | None = None
         self.mcap: Any = None
         if is_mcap(path):

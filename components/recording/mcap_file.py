@@ -166,7 +166,6 @@ class McapContents:
     counts: dict[int, int] = field(default_factory=dict)
     start_ns: int = 0
     end_ns: int = 0
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
     @property
     def robots(self) -> list[str]:
@@ -242,8 +241,6 @@ def read_contents(path: str | Path) -> McapContents:
                 out.counts = dict(summary.statistics.channel_message_counts)
                 out.start_ns = summary.statistics.message_start_time
                 out.end_ns = summary.statistics.message_end_time
-            for meta in reader.iter_metadata():
-                out.metadata[meta.name] = dict(meta.metadata)
     except RecordingError:
         raise
     except FileNotFoundError:
