@@ -3,7 +3,7 @@
 Subcommands
 -----------
 precision     tables 3.1 and 4.1: max error after convergence per law and tau, fitted orders
-zero-dynamics figures 3.3 and 3.4: theta against theta_d and its corrections, h/R cases
+zero-dynamics section 3.3.3: theta against eqs. 3.26, 3.28, 3.39 (figures 3.3 and 3.4)
 regulation | line | circle | lemniscate
               one scenario with the thesis's initial conditions, figures of section 3.4/4.3
 """
@@ -16,13 +16,9 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from components.clock import stopwatch
-from components.core.laws import LAW_NAMES, make_law
-from components.core.robot import RobotParams
-from components.core.simulate import simulate, thesis_initial
-from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
+from components.core.laws import LAW_NAMES
+from components.core.trajectories import TRAJECTORY_NAMES
 from components.experiment.runs import Case, format_tables, precision_summary, run_cases
 
 __all__ = ["main"]
@@ -40,6 +36,13 @@ def _laws(text: str) -> list[str]:
     if bad or not names:
         raise argparse.ArgumentTypeError(f"unknown law(s) {bad}; choose from {','.join(LAW_NAMES)}")
     return names
+
+
+def _law(text: str) -> str:
+    names = _laws(text)
+    if len(names) != 1:
+        raise argparse.ArgumentTypeError(f"expected one law of {','.join(LAW_NAMES)}, got {text!r}")
+    return names[0]
 
 
 def _floats(text: str) -> list[float]:
@@ -72,8 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, default=60.0, help="seconds (default 60)")
     p.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
 
-    z = sub.add_parser("zero-dynamics", help="figures 3.3 and 3.4 (theta on a circle, h/R)")
-    z.add_argument("--plots", type=Path, required=True)
+    z = sub.add_parser(
+        "zero-dynamics", help="section 3.3.3: theta measured against eqs. 3.26, 3.28, 3.39"
+    )
+    z.add_argument("--json", nargs="?", const="-", help="write the JSON here (alone: print it)")
+    z.add_argument("--plots", type=Path, help="figures 3.3 and 3.4 into this folder")
+    z.add_argument("--law", type=_law, default="sta", help="relative degree 1 or 2 (default sta)")
     z.add_argument("--ratios", type=_floats, default=[0.15, 0.5, 1.0, 1.5], help="h/R values")
     z.add_argument("--tau", type=_positive, default=1e-3)
     z.add_argument("--duration", type=_positive, default=60.0)
@@ -150,56 +157,31 @@ def _scenario(args) -> int:
     return 0
 
 
-def zero_dynamics_case(ratio: float, tau: float, duration: float) -> dict:
-    """Track the thesis circle with STA at h = ratio * R; theta against eq. 3.45-3.46."""
-    traj = make_trajectory("circle")
-    robot = RobotParams(h=ratio * traj.radius)
-    res = simulate(
-        make_law("sta"),
-        traj,
-        tau,
-        duration,
-        robot=robot,
-        initial=thesis_initial("circle"),
-        record_every=max(1, round(0.01 / tau)),
-    )
-    ref = traj(res.t)
-    (xd, yd), (xdd, ydd) = ref.p_dot, ref.p_ddot
-    f = np.hypot(xd, yd)  # f_d of eq. 3.35 (>= 0)
-    theta_d = np.unwrap(np.arctan2(yd, xd))  # eq. 3.31
-    theta_d += 2 * np.pi * np.round((res.theta[-1] - theta_d[-1]) / (2 * np.pi))
-    th_d_dot = (xd * ydd - yd * xdd) / f**2
-    th_d_ddot = np.gradient(th_d_dot, res.t)
-    f_dot = (xd * xdd + yd * ydd) / f
-    eps1 = -th_d_dot / f  # eq. 3.44
-    eps2 = (f * th_d_ddot - f_dot * th_d_dot) / f**3
-    h = robot.h
-    return {
-        "t": res.t,
-        "theta": res.theta,
-        "theta_d": theta_d,
-        "theta_1": theta_d + h * eps1,
-        "theta_2": theta_d + h * eps1 + h**2 * eps2,  # eq. 3.46
-        "p": res.p,
-        "a": res.a,
-        "p_d": res.p_d,
-    }
-
-
 def _zero_dynamics(args) -> int:
-    from components.experiment.plots import zero_dynamics_figures
+    from components.experiment.zero_dynamics import format_report, report
 
-    cases = {}
-    for ratio in args.ratios:
-        print(f"zero dynamics h/R = {ratio:g} ...", file=sys.stderr, flush=True)
-        c = zero_dynamics_case(ratio, args.tau, args.duration)
-        k0 = len(c["t"]) // 2
-        dev = float(np.max(np.abs(c["theta"][k0:] - c["theta_1"][k0:])))
-        print(f"h/R = {ratio:g}: max |theta - theta_1| after convergence = {dev:.3e} rad")
-        cases[ratio] = c
-    for path in zero_dynamics_figures(cases, args.plots):
-        print(path, file=sys.stderr)
+    doc, cases = report(args.law, args.tau, args.duration, args.ratios)
+    print(format_report(doc), file=sys.stderr if args.json == "-" else sys.stdout)
+    _write_json(args.json, doc)
+    if args.plots:
+        from components.experiment.plots import zero_dynamics_figures
+
+        for path in zero_dynamics_figures(cases, args.plots):
+            print(path, file=sys.stderr)
     return 0
+
+
+def _write_json(target: str | None, doc: dict) -> None:
+    """``--json OUT`` writes the document to OUT; ``--json`` alone (or ``-``) prints it."""
+    if target is None:
+        return
+    text = json.dumps(doc, indent=2) + "\n"
+    if target == "-":
+        sys.stdout.write(text)
+        return
+    path = Path(target)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> int:
