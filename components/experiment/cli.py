@@ -3,6 +3,8 @@
 Subcommands
 -----------
 precision     tables 3.1 and 4.1: max error after convergence per law and tau, fitted orders
+filters       section 3.5, figs. 3.27-3.29: Kalman filter and Levant's differentiator, open loop
+robustness    each law on drawn emulated robots: e_max, e_rms p50/p95/max, not converged
 zero-dynamics section 3.3.3: theta against eqs. 3.26, 3.28, 3.39 (figures 3.3 and 3.4)
 regulation | line | circle | lemniscate
               one scenario with the thesis's initial conditions, figures of section 3.4/4.3
@@ -11,6 +13,7 @@ regulation | line | circle | lemniscate
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -43,6 +46,16 @@ def _law(text: str) -> str:
     if len(names) != 1:
         raise argparse.ArgumentTypeError(f"expected one law of {','.join(LAW_NAMES)}, got {text!r}")
     return names[0]
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
 
 
 def _floats(text: str) -> list[float]:
@@ -84,6 +97,23 @@ def _parser() -> argparse.ArgumentParser:
     z.add_argument("--ratios", type=_floats, default=[0.15, 0.5, 1.0, 1.5], help="h/R values")
     z.add_argument("--tau", type=_positive, default=1e-3)
     z.add_argument("--duration", type=_positive, default=60.0)
+
+    f = sub.add_parser("filters", help="section 3.5 (figs. 3.27-3.29): Kalman vs Levant, open loop")
+    f.add_argument("--json", nargs="?", const="-", help="write the JSON here (alone: print it)")
+    f.add_argument("--plots", type=Path, help="write PNG figures into this folder")
+    f.add_argument("--duration", type=_positive, default=30.0, help="seconds (default 30)")
+    f.add_argument("--seed", type=int, default=0, help="camera noise and losses (default 0)")
+    f.add_argument("--camera", choices=("realistic", "ideal"), default="realistic")
+    f.add_argument("--levant-l", type=_positive, help="Levant's L for x, y [m/s^3] (default 1)")
+
+    r = sub.add_parser("robustness", help="each law on emulated robots its model does not know")
+    r.add_argument("--samples", type=_count, required=True, help="robots drawn (>= 1)")
+    r.add_argument("--laws", type=_laws, default=["sta", "lin", "cta"], help="default sta,lin,cta")
+    r.add_argument("--seed", type=int, default=0, help="draws and camera noise (default 0)")
+    r.add_argument("--json", nargs="?", const="-", help="write the JSON here (alone: print it)")
+    r.add_argument("--plots", type=Path, help="write PNG figures into this folder")
+    r.add_argument("--duration", type=_positive, default=15.0, help="seconds per run (default 15)")
+    r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
 
     for name in TRAJECTORY_NAMES:
         s = sub.add_parser(name, help=f"{name} scenario with the thesis's initial conditions")
@@ -171,6 +201,85 @@ def _zero_dynamics(args) -> int:
     return 0
 
 
+def _filters(args) -> int:
+    from components.estimator.main import make_config, parse_args
+    from components.experiment.filters import compare, figures, run_filters, thesis_command
+
+    root = Path(__file__).resolve().parents[2]
+    base = ["--config", str(root / f"deploy/config/estimator-sim-{args.camera}.toml")]
+    levant = make_config(parse_args([*base, "--method", "levant"]))
+    if args.levant_l is not None:
+        levant = dataclasses.replace(levant, levant_l_xy=args.levant_l)
+    configs = {"kf": make_config(parse_args([*base, "--method", "kf"])), "levant": levant}
+    run = run_filters(args.duration, args.seed, camera=args.camera)
+    results, series = compare(run, configs)
+    doc = {
+        "duration": args.duration,
+        "seed": args.seed,
+        "camera": args.camera,
+        "command": "w_r = w_l = (R w0 / r) sign(cos w0 t) cos w0 t, R = 0.7 m, T = 60 s "
+        f"(peak {thesis_command(0.0, 0.7, 60.0):.3f} rad/s)",
+        "filters": {k: v for k, v in results.items() if k != "camera"},
+        "camera_frames": results["camera"],
+        "tuning": {k: dataclasses.asdict(c) for k, c in configs.items()},
+    }
+    out = sys.stderr if args.json == "-" else sys.stdout
+    print(
+        f"{'filter':<8}{'pos rms mm':>12}{'vel rms mm/s':>14}{'pos lag ms':>12}"
+        f"{'vel lag ms':>12}{'theta_dot rms mrad/s':>22}",
+        file=out,
+    )
+    for name, r in doc["filters"].items():
+        print(
+            f"{name:<8}{r['position_rms_mm']:>12.2f}{r['velocity_rms_mm_s']:>14.1f}"
+            f"{r['position_lag_ms']:>12.0f}{r['velocity_lag_ms']:>12.0f}"
+            f"{r['theta_dot_rms_mrad_s']:>22.1f}",
+            file=out,
+        )
+    print(f"camera  {results['camera']['position_rms_mm']:>12.2f}", file=out)
+    _write_json(args.json, doc)
+    if args.plots:
+        for path in figures(run, series, args.plots):
+            print(path, file=sys.stderr)
+    return 0
+
+
+def _robustness(args) -> int:
+    from components.experiment.robustness import figures, study
+
+    elapsed = stopwatch()
+    doc, runs, robots = study(
+        args.samples,
+        args.laws,
+        args.seed,
+        args.duration,
+        workers=args.workers or 2,
+        progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+    )
+    out = sys.stderr if args.json == "-" else sys.stdout
+    print(f"{args.samples} robots x {len(args.laws)} laws in {elapsed():.0f} s", file=out)
+    print(
+        f"{'law':<5}{'e_max mm p50/p95/max':>26}{'e_rms mm p50/p95/max':>26}{'not converged':>15}",
+        file=out,
+    )
+    for law, row in doc["laws"].items():
+        cells = [
+            "/".join(
+                "-" if row[k][q] is None else f"{row[k][q]:.1f}" for q in ("p50", "p95", "max")
+            )
+            for k in ("e_max_mm", "e_rms_mm")
+        ]
+        print(f"{law:<5}{cells[0]:>26}{cells[1]:>26}{row['not_converged']:>15}", file=out)
+    _write_json(args.json, doc)
+    if args.json and args.json != "-":
+        runs_path = Path(args.json).with_name(Path(args.json).stem + "_runs.json")
+        runs_path.write_text(json.dumps({"runs": runs, "robots": robots}, indent=1) + "\n")
+    if args.plots:
+        for path in figures(runs, robots, args.laws, args.plots):
+            print(path, file=sys.stderr)
+    return 0
+
+
 def _write_json(target: str | None, doc: dict) -> None:
     """``--json OUT`` writes the document to OUT; ``--json`` alone (or ``-``) prints it."""
     if target is None:
@@ -194,6 +303,10 @@ def main(argv: list[str] | None = None) -> int:
         return _precision(args)
     if args.command == "zero-dynamics":
         return _zero_dynamics(args)
+    if args.command == "filters":
+        return _filters(args)
+    if args.command == "robustness":
+        return _robustness(args)
     return _scenario(args)
 
 
