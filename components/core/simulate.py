@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -183,6 +183,7 @@ def simulate(
     initial: Sequence[float] = (-0.7, 0.7, 0.0),
     disturbance: Disturbance | None = None,
     record_every: int = 1,
+    estimator: Callable[[float, float, float], tuple[float, float]] | None = None,
 ) -> SimResult:
     """Run one closed loop for ``duration`` [s] with controller sample step ``tau`` [s].
 
@@ -207,6 +208,11 @@ def simulate(
         Keep every n-th sample in the result. Errors are checked at every sample:
         ``info["e1_max_half"]`` / ``info["e2_max_half"]`` are the largest |e| over both
         channels in the second half of the run.
+    estimator : callable, optional
+        Relative degree 2 only: ``estimator(tau, p_x, p_y) -> (p_x', p_y')`` is called once per
+        sample with the sampled position, and the controller uses its velocity (for e2 and
+        for theta', v in eq. 4.16-4.17) instead of the exact one (fig. 4.6). The recorded e2
+        and theta' stay the true ones. A fresh estimator per run (it keeps its state).
     """
     if not (tau > 0 and math.isfinite(tau)) or not (duration > 0 and math.isfinite(duration)):
         raise SimulationError(f"tau and duration must be > 0, got {tau!r}, {duration!r}")
@@ -225,8 +231,10 @@ def simulate(
     # parts[wheel][start | mid | end] = (rho, I1, I2) over [t_k, t_k + s]
     parts = [[disturbance._parts(m, t, s) for s in (0.0, tau / 2.0, tau)] for m in (0, 1)]
     law.reset()
-    runner = _loop_rd1 if rd == 1 else _loop_rd2
-    out = runner(law, ref, parts, tau, n, robot, motor, initial, record_every)
+    if rd == 1:
+        out = _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, record_every)
+    else:
+        out = _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, record_every, estimator)
     e1_full, e2_full = out.pop("e1_full"), out.pop("e2_full")
     k0 = n // 2
     info = {
@@ -307,7 +315,7 @@ def _loop_rd1(law, ref, parts, tau, n, robot, motor, initial, every):
     return _pack(rec, (e1x, e1y), None, every)
 
 
-def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
+def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every, est=None):
     """Plain-float loop of the voltage model (eq. 4.5/4.10) with ZOH voltage commands."""
     a1, a2, h = robot.a1, robot.a2, robot.h
     dr, dl = motor.d_right, motor.d_left
@@ -345,6 +353,12 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
         ey = e1y[k] = py - pdy[k]
         vx = e2x[k] = pxd - vdx[k]
         vy = e2y[k] = pyd - vdy[k]
+        omt = om
+        if est is not None:  # the controller sees an estimated p' (fig. 4.6)
+            pxd, pyd = est(tau, px, py)
+            vx, vy = pxd - vdx[k], pyd - vdy[k]
+            v, hom = c * pxd + s * pyd, c * pyd - s * pxd  # p' = v [c, s] + h om [-s, c]
+            om = hom / h
         nux, nuy = step(tau, ex, ey, vx, vy)
         # eq. 4.16-4.17: V = D_m^-1 D^-1 (-f + nu + p_d''), held over the step; f = D' D^-1 p'
         # = om [-s v - h c om, c v - h s om] with v, om of the state (= voltage_transform)
@@ -354,7 +368,7 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every):
         vr, vl = 0.5 * (va + oa) * idr, 0.5 * (va - oa) * idl
         if k == nxt:
             nxt += every
-            rpx(px), rpy(py), rxa(xa), rya(ya), rth(th), rom(om)
+            rpx(px), rpy(py), rxa(xa), rya(ya), rth(th), rom(omt)
             rvr(vr), rvl(vl), rwr(wr), rwl(wl), rnx(nux), rny(nuy)
         # eq. 4.5: w' = d_m V + delta(t), so over s in [0, tau]
         #   w(s) = w + d_m V s + I1(s),  theta(s) = theta + a2 (w_r - w_l) s

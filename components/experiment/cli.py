@@ -22,6 +22,7 @@ from pathlib import Path
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
+from components.experiment.estimated import ESTIMATORS, format_estimation
 from components.experiment.runs import Case, format_tables, precision_summary, run_cases
 
 __all__ = ["main"]
@@ -87,6 +88,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, default="circle")
     p.add_argument("--duration", type=_positive, default=60.0, help="seconds (default 60)")
     p.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    p.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default="exact",
+        help="p' seen by the relative-degree-2 laws (fig. 4.6; default exact)",
+    )
 
     z = sub.add_parser(
         "zero-dynamics", help="section 3.3.3: theta measured against eqs. 3.26, 3.28, 3.39"
@@ -127,14 +134,25 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _precision(args) -> int:
+    est = args.estimator
     cases = [
-        Case(law, tau, args.trajectory, args.duration) for law in args.laws for tau in args.taus
+        Case(law, tau, args.trajectory, args.duration, estimator=est if law in RD2 else "exact")
+        for law in args.laws
+        for tau in args.taus
     ]
+    # with an estimator, the relative-degree-2 runs again with the exact p', for comparison
+    twins = [dataclasses.replace(c, estimator="exact") for c in cases if c.estimator != "exact"]
     elapsed = stopwatch()
-    results = run_cases(cases, workers=args.workers or None)
-    summary = precision_summary(cases, results)
+    results = run_cases(cases + twins, workers=args.workers or None)
+    summary = precision_summary(cases, results[: len(cases)])
+    summary["estimator"] = est
+    if twins:
+        exact = precision_summary(twins, results[len(cases) :])
+        summary["orders_exact"] = exact["orders"]
     summary["elapsed_s"] = round(elapsed(), 2)
     print(format_tables(summary))
+    if twins:
+        print(format_estimation(summary))
     print(f"disturbance: {summary['disturbance']}", flush=True)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

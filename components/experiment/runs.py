@@ -20,6 +20,7 @@ from components.clock import stopwatch
 from components.core.laws import make_law
 from components.core.simulate import SimResult, simulate, thesis_initial
 from components.core.trajectories import make_trajectory
+from components.experiment.estimated import make_estimator
 
 __all__ = ["EXPECTED_ORDERS", "Case", "fit_orders", "precision_summary", "run_case", "run_cases"]
 
@@ -39,30 +40,35 @@ RD2 = ("cta", "twa", "ber")
 
 @dataclass(frozen=True)
 class Case:
-    """One closed-loop run: law, sample step tau [s], trajectory, duration [s]."""
+    """One closed-loop run: law, sample step tau [s], trajectory, duration [s], and how the
+    controller gets p' (relative degree 2, :mod:`components.experiment.estimated`)."""
 
     law: str
     tau: float
     trajectory: str = "circle"
     duration: float = 60.0
     points: int = 4000  # samples kept for plots
+    estimator: str = "exact"
 
     def cost(self) -> float:
-        """Relative run time (steps, relative degree 2 being slower)."""
+        """Relative run time (steps, relative degree 2 being slower, estimators more so)."""
         rd2 = self.law in ("cta", "twa", "ber")
-        return self.duration / self.tau * (1.6 if rd2 else 1.0)
+        factor = (1.6 if self.estimator == "exact" else 5.0) if rd2 else 1.0
+        return self.duration / self.tau * factor
 
 
 def run_case(case: Case) -> SimResult:
     """Simulate one case with the thesis's parameters and initial conditions."""
     n = max(1, round(case.duration / case.tau))
+    law = make_law(case.law)
     return simulate(
-        make_law(case.law),
+        law,
         make_trajectory(case.trajectory),
         case.tau,
         case.duration,
         initial=thesis_initial(case.trajectory),
         record_every=max(1, n // case.points),
+        estimator=make_estimator(case.estimator) if law.relative_degree == 2 else None,
     )
 
 
