@@ -119,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="draws and camera noise (default 0)")
     r.add_argument("--json", nargs="?", const="-", help="write the JSON here (alone: print it)")
     r.add_argument("--plots", type=Path, help="write PNG figures into this folder")
-    r.add_argument("--duration", type=_positive, default=15.0, help="seconds per run (default 15)")
+    r.add_argument("--duration", type=_positive, default=12.0, help="seconds per run (default 12)")
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
 
     for name in TRAJECTORY_NAMES:

@@ -11,13 +11,13 @@ vision bridge, on the simulated clock), and the camera's poses are fed, pose by 
 estimators built from the estimator component's own logic (:class:`EstimatorLogic`, method
 ``kf`` with the profile's realistic tuning and method ``levant``). Both are compared with the
 emulator's truth at each pose's capture time: rms error of position and velocity, and the lag
-(the delay of the truth that best matches the estimate). The start pose, T, R and the run's
-length are this project's choices (the thesis gives the command, not its constants).
+(the delay of the truth that best matches the estimate). The start pose, T, R, the run's
+length and a 3 % slip of the left wheel (so that y and theta move, as on the thesis's robot)
+are this project's choices (the thesis gives the command, not its constants).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +28,7 @@ from components import contract
 from components.core.actuation import wheels_to_bytes
 from components.estimator.config import EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
+from components.experiment.emulated import quiet, with_args
 from components.runtime import Context, RestartPolicy, Spec
 
 __all__ = [
@@ -45,6 +46,10 @@ WHEEL_R = 0.05
 PERIOD_S = 1 / 30
 #: Skipped at the start of the comparison: the filters' start-up transient, s.
 SETTLE_S = 1.0
+#: Slip of the left wheel (firmware_sim's disturbance), so that, as on the thesis's robot
+#: ("pure x-coordinate motion is not achieved since y-coordinate and theta orientation do not
+#: remain constant"), the open-loop run turns a little: this project's choice.
+LEFT_SLIP = 0.03
 #: Lags searched, s.
 MAX_LAG_S = 0.3
 
@@ -113,11 +118,9 @@ def run_filters(
     start = {"x0": -radius, "y0": 0.0, "theta0": 0.0, "camera": camera, "seed": seed}
     values = resolve_vars(profile, start)
     keep = {"firmware-sim", "camera-sim", "vision-bridge"}
-    procs = [
-        dataclasses.replace(p, argv=(*p.argv, "--log-level", "WARNING"))
-        for p in resolve(profile, values, sys.executable)
-        if p.spec.name in keep
-    ]
+    procs = [p for p in resolve(profile, values, sys.executable) if p.spec.name in keep]
+    slip = ["--slip", "0", f"{LEFT_SLIP:g}"]
+    procs = quiet(with_args(procs, "firmware-sim", slip))
     sim = SimRun(procs, values["robot"], seed, speed=None)
     addr = (values["espino_host"], int(values["espino_port"]))
 
