@@ -135,3 +135,18 @@ def test_bad_input_is_a_usage_error(argv, capsys):
         main(argv)
     assert err.value.code == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_sensitivity_splits_the_samples_by_each_drawn_parameter():
+    robots = [robustness.draw(0, k) for k in range(9)]
+    # an error that grows with the load torque only
+    runs = [
+        {"law": "sta", "sample": r["index"], "e_max_mm": 100 * max(map(abs, r["load_torque_nm"]))}
+        for r in robots
+    ]
+    table = robustness.sensitivity(runs, robots, ["sta"])["sta"]
+    low, high = table["|load torque| (larger)"]
+    assert high > low
+    ordered = sorted(run["e_max_mm"] for run in runs)
+    assert low == pytest.approx(ordered[1]) and high == pytest.approx(ordered[7])
+    assert "|load torque| (larger)" in robustness.format_sensitivity({"sta": table})

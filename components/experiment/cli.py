@@ -263,7 +263,7 @@ def _filters(args) -> int:
 
 
 def _robustness(args) -> int:
-    from components.experiment.robustness import figures, study
+    from components.experiment.robustness import figures, format_sensitivity, sensitivity, study
 
     elapsed = stopwatch()
     doc, runs, robots = study(
@@ -288,6 +288,8 @@ def _robustness(args) -> int:
             for k in ("e_max_mm", "e_rms_mm")
         ]
         print(f"{law:<5}{cells[0]:>26}{cells[1]:>26}{row['not_converged']:>15}", file=out)
+    if args.samples >= 3:
+        print(format_sensitivity(sensitivity(runs, robots, args.laws)), file=out)
     _write_json(args.json, doc)
     if args.json and args.json != "-":
         runs_path = Path(args.json).with_name(Path(args.json).stem + "_runs.json")

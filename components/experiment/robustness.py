@@ -28,7 +28,17 @@ import numpy as np
 
 from components.experiment.emulated import firmware_toml, quiet, with_args
 
-__all__ = ["DEFAULT_LAWS", "RANGES", "draw", "figures", "run_sample", "study", "summarize_runs"]
+__all__ = [
+    "DEFAULT_LAWS",
+    "RANGES",
+    "draw",
+    "figures",
+    "format_sensitivity",
+    "run_sample",
+    "sensitivity",
+    "study",
+    "summarize_runs",
+]
 
 DEFAULT_LAWS = ("sta", "lin", "cta")
 
@@ -255,6 +265,56 @@ def study(
         "laws": summarize_runs(runs, laws),
     }
     return doc, runs, robots
+
+
+#: One number per drawn parameter for :func:`sensitivity`.
+FACTORS: dict[str, Callable[[dict], float]] = {
+    "wheel radius": lambda r: r["wheel_radius_m"],
+    "track width": lambda r: r["track_width_m"],
+    "motor Ke/Kt (lower)": lambda r: min(r["motor_scale"]),
+    "motor R": lambda r: r["motor_R_ohm"],
+    "mass": lambda r: r["mass_kg"],
+    "inertia": lambda r: r["inertia_kg_m2"],
+    "MD25 accel": lambda r: r["md25_accel"],
+    "camera latency": lambda r: r["camera_latency_s"],
+    "camera fps": lambda r: r["camera_fps"],
+    "|load torque| (larger)": lambda r: max(abs(t) for t in r["load_torque_nm"]),
+    "slip (larger)": lambda r: max(r["slip"]),
+}
+
+
+def sensitivity(runs: Sequence[dict], robots: Sequence[dict], laws: Sequence[str]) -> dict:
+    """Per law and drawn parameter: median e_max (mm) of the third of the samples with the
+    lowest value of the parameter and of the third with the highest, ``(low, high)``."""
+    by_index = {r["index"]: r for r in robots}
+    out: dict = {}
+    for law in laws:
+        mine = [r for r in runs if r["law"] == law and r["e_max_mm"] is not None]
+        if len(mine) < 3:
+            continue
+        out[law] = {}
+        for name, value in FACTORS.items():
+            ranked = sorted(mine, key=lambda r: value(by_index[r["sample"]]))
+            third = len(ranked) // 3
+            low = float(np.median([r["e_max_mm"] for r in ranked[:third]]))
+            high = float(np.median([r["e_max_mm"] for r in ranked[-third:]]))
+            out[law][name] = (low, high)
+    return out
+
+
+def format_sensitivity(table: dict) -> str:
+    """:func:`sensitivity` as text: median e_max of the lowest and the highest third."""
+    laws = list(table)
+    lines = [
+        "median e_max [mm], lowest third -> highest third of each drawn parameter",
+        f"{'parameter':<24}" + "".join(f"{law.upper():>16}" for law in laws),
+    ]
+    for name in FACTORS:
+        cells = "".join(
+            f"{table[law][name][0]:>7.1f} ->{table[law][name][1]:>6.1f}" for law in laws
+        )
+        lines.append(f"{name:<24}{cells}")
+    return "\n".join(lines)
 
 
 def figures(runs: Sequence[dict], robots: Sequence[dict], laws: Sequence[str], out: Path):
