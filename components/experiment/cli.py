@@ -144,10 +144,11 @@ def _precision(args) -> int:
     twins = [dataclasses.replace(c, estimator="exact") for c in cases if c.estimator != "exact"]
     elapsed = stopwatch()
     results = run_cases(cases + twins, workers=args.workers or None)
-    summary = precision_summary(cases, results[: len(cases)])
+    results, exact_results = results[: len(cases)], results[len(cases) :]
+    summary = precision_summary(cases, results)
     summary["estimator"] = est
     if twins:
-        exact = precision_summary(twins, results[len(cases) :])
+        exact = precision_summary(twins, exact_results)
         summary["orders_exact"] = exact["orders"]
     summary["elapsed_s"] = round(elapsed(), 2)
     print(format_tables(summary))
