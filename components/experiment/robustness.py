@@ -279,6 +279,7 @@ FACTORS: dict[str, Callable[[dict], float]] = {
     "camera latency": lambda r: r["camera_latency_s"],
     "camera fps": lambda r: r["camera_fps"],
     "|load torque| (larger)": lambda r: max(abs(t) for t in r["load_torque_nm"]),
+    "load torque sum (+ fwd)": lambda r: sum(r["load_torque_nm"]),
     "slip (larger)": lambda r: max(r["slip"]),
 }
 
