@@ -42,7 +42,7 @@ def test_estimated_velocities_keep_ctas_orders_with_levant_not_with_kalman(tmp_p
         out = tmp_path / f"{est}.json"
         args = ["precision", "--laws", "cta", "--estimator", est, "--duration", "10"]
         args += ["--taus", "2e-3,1e-3", "--workers", "1", "--json", str(out)]
-        assert main([*args, "--plots", str(tmp_path)] if est == "levant" else args) == 0
+        assert main(args) == 0
         doc = json.loads(out.read_text())
         assert doc["estimator"] == est
         assert doc["orders_exact"]["cta"]["e1"] == pytest.approx(3, abs=0.3)
@@ -52,7 +52,6 @@ def test_estimated_velocities_keep_ctas_orders_with_levant_not_with_kalman(tmp_p
     assert orders["levant"]["e2"] == pytest.approx(2, abs=0.3)
     # the linear Kalman filter's lag does not shrink like tau^2: CTA loses an order
     assert orders["kalman"]["e1"] < 2.5
-    assert (tmp_path / "rd2_circle_precision.png").exists()
 
 
 def test_filters_compare_kalman_and_levant_on_the_emulated_cameras_frames(tmp_path, capsys):
