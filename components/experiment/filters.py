@@ -69,7 +69,6 @@ class OpenLoopDriver:
     def __init__(self, command, addr: tuple[str, int]) -> None:
         self.command = command
         self.addr = addr
-        self.sent = 0
 
     def start(self, ctx: Context) -> None:
         self.sock = ctx.udp(link="wheels")
@@ -78,7 +77,6 @@ class OpenLoopDriver:
 
     def _send(self, right: int, left: int) -> None:
         self.sock.sendto(bytes((right, left)), self.addr)
-        self.sent += 1
 
     def tick(self, mono: float) -> float:
         if mono >= self.next:
