@@ -361,7 +361,8 @@ def _loop_rd2(law, ref, parts, tau, n, robot, motor, initial, every, est=None):
             om = hom / h
         nux, nuy = step(tau, ex, ey, vx, vy)
         # eq. 4.16-4.17: V = D_m^-1 D^-1 (-f + nu + p_d''), held over the step; f = D' D^-1 p'
-        # = om [-s v - h c om, c v - h s om] with v, om of the state (= voltage_transform)
+        # = om [-s v - h c om, c v - h s om] with v, om of the state or of the estimated p'
+        # (= voltage_transform)
         qx = nux + adx[k] + om * (s * v + hom * c)
         qy = nuy + ady[k] - om * (c * v - hom * s)
         va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2

@@ -96,7 +96,10 @@ def run_cases(
 
     def report(i: int, seconds: float) -> None:
         c = cases[i]
-        progress(f"[{done}/{len(cases)}] {c.law} tau={c.tau:g} {c.trajectory} ({seconds:.1f} s)")
+        est = "" if c.estimator == "exact" else f" p' from {c.estimator}"
+        progress(
+            f"[{done}/{len(cases)}] {c.law} tau={c.tau:g} {c.trajectory}{est} ({seconds:.1f} s)"
+        )
 
     if workers <= 1:
         for i in order:
