@@ -6,6 +6,8 @@ precision     tables 3.1 and 4.1: max error after convergence per law and tau, f
 zero-dynamics figures 3.3 and 3.4: theta against theta_d and its corrections, h/R cases
 regulation | line | circle | lemniscate
               one scenario with the thesis's initial conditions, figures of section 3.4/4.3
+robot         the robot experiments of sections 3.5 and 4.4 on the emulated stack (robot.py)
+tune          a law's live gains searched on the emulated stack (tune.py)
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from components.core.laws import LAW_NAMES, make_law
 from components.core.robot import RobotParams
 from components.core.simulate import simulate, thesis_initial
 from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
+from components.experiment import robot
 from components.experiment.runs import Case, format_tables, precision_summary, run_cases
 
 __all__ = ["main"]
@@ -86,6 +89,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--plots", type=Path, help="write PNG figures into this folder")
         s.add_argument("--json", type=Path, help="write max errors per law here")
         s.add_argument("--workers", type=int, default=0)
+    robot.add_parser(sub)
     return parser
 
 
@@ -205,6 +209,8 @@ def _zero_dynamics(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ddr-experiment``; returns the exit status."""
     args = _parser().parse_args(argv)
+    if hasattr(args, "func"):
+        return args.func(args)
     if getattr(args, "workers", 0) < 0:
         print("ddr-experiment: --workers must be >= 0", file=sys.stderr)
         return 2

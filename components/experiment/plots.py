@@ -14,7 +14,7 @@ import numpy as np
 from components.core.robot import RobotParams, wheel_positions
 from components.core.simulate import SimResult
 
-__all__ = ["precision_figure", "scenario_figures", "zero_dynamics_figures"]
+__all__ = ["precision_figure", "robot_figures", "scenario_figures", "zero_dynamics_figures"]
 
 
 def _save(fig, path: Path) -> Path:
@@ -155,4 +155,39 @@ def zero_dynamics_figures(cases: dict, out: Path) -> list[Path]:
         ax.set(title=f"h/R = {ratio:g}", aspect="equal", xlabel="x [m]")
         ax.legend(fontsize=7)
     paths.append(_save(fig, out / "zero_dynamics_xy.png"))
+    return paths
+
+
+def robot_figures(run: dict, out: Path) -> list[Path]:
+    """One robot experiment (``ddr-experiment robot``): the xy path, the errors, theta and the
+    wheel commands, as the thesis's figures of sections 3.5 and 4.4."""
+    out.mkdir(parents=True, exist_ok=True)
+    s, prefix = run["series"], f"{run['case']}_{run['setup']}"
+    title = f"{run['case']} ({run['setup']}, seed {run['seed']})"
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(*s["p_d"].T, "k--", lw=1, label="p_d")
+    ax.plot(*s["p"].T, lw=1, label="p (truth)")
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=f"XY plane: {title}", aspect="equal")
+    ax.legend()
+    paths.append(_save(fig, out / f"{prefix}_xy.png"))
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for j, ch in enumerate(("x", "y")):
+        axes[j].plot(s["t"], s["e"][:, j] * 1e3, lw=0.8)
+        axes[j].set_ylabel(f"e_{ch} [mm]")
+    axes[0].set_title(f"Errors e1 = p - p_d: {title}")
+    axes[1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / f"{prefix}_errors.png"))
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(s["t"], s["theta"], lw=0.8)
+    ax.set(xlabel="t [s]", ylabel="theta [rad]", title=f"Measured output theta: {title}")
+    paths.append(_save(fig, out / f"{prefix}_theta.png"))
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    unit = "rad/s" if run["kind"] == "velocity" else "V"
+    for j, wheel in enumerate(("right", "left")):
+        axes[j].plot(s["t_cmd"], s["cmd"][:, j], lw=0.6)
+        axes[j].set_ylabel(f"{wheel} [{unit}]")
+    axes[0].set_title(f"Wheel commands: {title}")
+    axes[1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / f"{prefix}_wheels.png"))
     return paths
