@@ -51,6 +51,10 @@ class ControllerConfig:
         The controller's robot model: point-p offset, wheel radius, wheel distance [m].
     d_right, d_left : float
         Motor gains of eq. 4.5 [rad/s^2 per V] (voltage laws).
+    emf, coulomb_v : float
+        Compensation of the motors' back-EMF [V s/rad] and friction [V] at the measured wheel
+        speeds (voltage laws; :class:`~components.core.tracking.MotorParams`). Default 0: the
+        thesis's loop, where the law rejects them as the disturbance of eq. 4.5.
     stale_ms : float
         No fresh estimate for this long -> stop commands (right = left = 0). Default 150 ms.
     stop_rate_hz : float
@@ -84,6 +88,8 @@ class ControllerConfig:
     d: float = 0.272
     d_right: float = 187.0
     d_left: float = 187.0
+    emf: float = 0.0
+    coulomb_v: float = 0.0
     stale_ms: float = 150.0
     stop_rate_hz: float = 20.0
     recovery: str = "resume"
@@ -112,6 +118,11 @@ class ControllerConfig:
                 f"controller.predict_ms applies to the wheel-speed laws (sta, sgn, lin), "
                 f"not to {self.law!r} (a voltage does not fix the velocity)"
             )
+        if (self.emf or self.coulomb_v) and tracker.kind != "voltage":
+            raise ConfigError(
+                f"controller.emf and coulomb_v apply to the voltage laws (cta, twa, ber), "
+                f"not to {self.law!r}"
+            )
 
     def make_tracker(self) -> TrackingController:
         """A fresh tracking controller for these parameters (ConfigError if they are bad)."""
@@ -120,7 +131,9 @@ class ControllerConfig:
             law = make_law(self.law, L=self.L, **gains)
             traj = make_trajectory(self.trajectory, **dict(self.trajectory_params))
             robot = RobotParams(r=self.r, d=self.d, h=self.h)
-            motor = MotorParams(d_right=self.d_right, d_left=self.d_left)
+            motor = MotorParams(
+                d_right=self.d_right, d_left=self.d_left, emf=self.emf, coulomb_v=self.coulomb_v
+            )
             return TrackingController(law, traj, robot, motor)
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"controller: {exc}") from None

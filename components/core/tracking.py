@@ -35,17 +35,33 @@ class MotorParams:
 
     Defaults from the identified EMG30 constants referred to the output shaft
     (K = 0.486 N m/A, J = 3.65e-4 kg m^2, R = 7.10 ohm): d = 0.486 / (3.65e-4 * 7.10) = 187.
+
+    ``emf`` [V s/rad] and ``coulomb_v`` [V] compensate the known part of the motor's
+    disturbance Delta_m = b_m phi_m(t, omega) of eq. 4.5: the back-EMF and the voltage that
+    holds the friction, ``emf w + coulomb_v sign(w)`` added to each motor's voltage at its
+    measured wheel speed w (this project's addition; the thesis leaves all of Delta_m to the law,
+    which the defaults 0 keep). Without it the laws without an integrator (TWA, BER) must
+    out-gain about 1.3 V at the circle's wheel speeds (our measurement on the emulated EMG30s).
     """
 
     d_right: float = 187.0
     d_left: float = 187.0
+    emf: float = 0.0
+    coulomb_v: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("d_right", "d_left"):
+        for name in ("d_right", "d_left", "emf", "coulomb_v"):
             value = getattr(self, name)
-            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+            positive = name.startswith("d_")
+            if (
+                not isinstance(value, int | float)
+                or not math.isfinite(value)
+                or value < 0
+                or (positive and value == 0)
+            ):
+                rule = "> 0" if positive else ">= 0"
                 raise TrackingError(
-                    f"MotorParams.{name} must be a finite number > 0, got {value!r}"
+                    f"MotorParams.{name} must be a finite number {rule}, got {value!r}"
                 )
 
 
@@ -194,6 +210,15 @@ class TrackingController:
                 self.motor.d_right,
                 self.motor.d_left,
             )
+            m = self.motor
+            if m.emf or m.coulomb_v:
+                # wheel speeds of the measured motion: u = M^-1 [v, omega] (eq. 2.2)
+                pdx, pdy = float(p_dot[0]), float(p_dot[1])
+                v = (c * pdx + s * pdy) / r.a1
+                om = (c * pdy - s * pdx) / (r.h * r.a2)
+                wr, wl = 0.5 * (v + om), 0.5 * (v - om)
+                right += m.emf * wr + m.coulomb_v * ((wr > 0) - (wr < 0))
+                left += m.emf * wl + m.coulomb_v * ((wl > 0) - (wl < 0))
         return Command(
             kind=self.kind,
             right=float(right),

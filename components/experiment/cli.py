@@ -25,7 +25,7 @@ from components.core.laws import LAW_NAMES, make_law
 from components.core.robot import RobotParams
 from components.core.simulate import simulate, thesis_initial
 from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
-from components.experiment import robot
+from components.experiment import robot, tune
 from components.experiment.runs import Case, format_tables, precision_summary, run_cases
 
 __all__ = ["main"]
@@ -90,6 +90,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--json", type=Path, help="write max errors per law here")
         s.add_argument("--workers", type=int, default=0)
     robot.add_parser(sub)
+    tune.add_parser(sub)
     return parser
 
 

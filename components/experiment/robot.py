@@ -122,21 +122,15 @@ def names(text: str, valid: Sequence[str], what: str) -> list[str]:
     return out
 
 
-def controller_table(law: str, setup: str, override: dict[str, Any] | None = None) -> dict:
-    """The ``[controller]`` table a run uses: ``controller-sim-<law>.toml`` (+ ``override``),
-    without prediction in the ``thesis`` setup."""
-    path = CONFIG_DIR / f"controller-sim-{law}.toml"
-    table = tomllib.loads(path.read_text()).get("controller", {})
-    table = {**table, "gains": dict(table.get("gains", {}))}
-    for key, value in (override or {}).items():
-        if key in ("L", "predict_ms"):
-            table[key] = value
-        else:
-            table["gains"][key] = value
+def controller_table(law: str, setup: str, table: dict[str, Any] | None = None) -> dict:
+    """The ``[controller]`` table a run uses: ``table``, or ``controller-sim-<law>.toml``
+    when None; without prediction in the ``thesis`` setup."""
+    if table is None:
+        path = CONFIG_DIR / f"controller-sim-{law}.toml"
+        table = tomllib.loads(path.read_text()).get("controller", {})
+    table = dict(table)
     if setup == "thesis":
         table.pop("predict_ms", None)
-    if not table["gains"]:
-        del table["gains"]
     return table
 
 
@@ -196,15 +190,16 @@ def run_one(
     setup: str,
     seed: int,
     duration: float,
-    override: dict[str, Any] | None = None,
+    table: dict[str, Any] | None = None,
     series: bool = False,
 ) -> dict[str, Any]:
-    """One run of ``case_name`` in ``setup``: its figures (m, the command unit), convergence
-    and reason; with ``series`` the time series of the plots."""
+    """One run of ``case_name`` in ``setup`` with the controller ``table`` (None: the law's
+    tuning file): its figures (m, the command unit), convergence and reason; with ``series``
+    the time series of the plots."""
     from deploy.simrun import run_profile
 
     case = CASES[case_name]
-    table = controller_table(case.law, setup, override)
+    table = controller_table(case.law, setup, table)
     with tempfile.TemporaryDirectory(prefix="ddr-robot-") as tmp:
         cfg = Path(tmp) / f"controller-{case.law}.toml"
         cfg.write_text(toml_text(table))

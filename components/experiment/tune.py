@@ -1,0 +1,203 @@
+"""``ddr-experiment tune``: a law's live gains searched on the emulated stack, written as a
+controller TOML that says how it was found.
+
+Every point of the grid (the product of each key's values) runs the law's circle case of
+``ddr-experiment robot`` (:mod:`components.experiment.robot`, ``sim`` profile on the simulated
+clock) for each seed; its score is the mean over the seeds of e_max over the second half (the
+run summary's error, :mod:`components.core.metrics`), and a point with a run that did not
+converge scores infinity. The best point is written with its figures and the command that
+found it, so ``deploy/config/controller-sim-<law>.toml`` can be regenerated (this project's
+procedure; the thesis says only that its experimental gains "had to be scaled and adjusted",
+sec. 5.1).
+
+Grid keys: the law's gain fields (``components.core.laws``), ``L`` (the homogeneous scaling of
+sec. 4.2) and ``predict_ms`` for the wheel-speed laws, ``emf`` and ``coulomb_v`` (the motor
+compensation, ``components.core.tracking.MotorParams``) for the voltage laws. A key's values
+are ``a:b:n`` (n values from a to b, evenly spaced; ``n = 1`` is a alone), ``a:b:n:log``
+(geometric spacing) or one number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import shlex
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from components import contract
+from components.core.laws import make_law
+from components.experiment.robot import (
+    CASES,
+    SETUPS,
+    UsageError,
+    names,
+    positive_float,
+    positive_int,
+    run_all,
+    toml_text,
+    workers_of,
+)
+
+__all__ = ["DEFAULT_GRIDS", "add_parser", "grid_keys", "parse_grid", "point_table", "score"]
+
+#: The grids that gave ``deploy/config/controller-sim-<law>.toml`` (with ``--seeds 2``).
+DEFAULT_GRIDS = {
+    "sta": "k1=0.2:0.4:3,k2=0.024:0.048:3,predict_ms=60",
+    "sgn": "k1=0.01:0.04:4,predict_ms=60",
+    "lin": "k1=1:4:4,k2=0.5:2:3,predict_ms=60",
+    "cta": "L=4:16:4:log",
+    "twa": "L=10:40:4:log",
+    "ber": "L=100:400:4:log",
+}
+
+
+#: Grid keys of the ``[controller]`` table itself; the others are ``[controller.gains]``.
+TABLE_KEYS = ("L", "predict_ms", "emf", "coulomb_v")
+
+
+def grid_keys(law: str) -> list[str]:
+    """The keys a grid of ``law`` may set."""
+    keys = [f.name for f in fields(type(make_law(law).gains))] + ["L"]
+    if contract.LAWS[law].command == "velocity":
+        keys.append("predict_ms")
+    else:
+        keys += ["emf", "coulomb_v"]
+    return keys
+
+
+def _values(key: str, text: str) -> list[float]:
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            return [float(parts[0])]
+        if len(parts) in (3, 4) and (len(parts) == 3 or parts[3] == "log"):
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1:
+                raise UsageError(f"grid {key}={text}: n = {n} gives no point")
+            if n == 1:
+                return [a]
+            if len(parts) == 4:
+                if a <= 0 or b <= 0:
+                    raise UsageError(f"grid {key}={text}: a log grid needs a, b > 0")
+                return [float(v) for v in np.geomspace(a, b, n)]
+            return [float(v) for v in np.linspace(a, b, n)]
+    except ValueError:
+        pass
+    raise UsageError(f"grid {key}={text!r}: expected a:b:n, a:b:n:log or a number")
+
+
+def parse_grid(text: str, law: str) -> dict[str, list[float]]:
+    """``k1=a:b:n,k2=...`` -> values per key; UsageError (one line) for a bad or empty grid."""
+    valid = grid_keys(law)
+    grid: dict[str, list[float]] = {}
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        key, sep, spec = item.partition("=")
+        key = key.strip()
+        if not sep:
+            raise UsageError(f"grid item {item!r}: expected KEY=a:b:n")
+        if key not in valid:
+            raise UsageError(f"unknown grid key {key!r} for {law}; valid: {','.join(valid)}")
+        values = [round(v, 6) for v in _values(key, spec.strip())]
+        if any(not math.isfinite(v) or v < 0 for v in values):
+            raise UsageError(f"grid {item!r}: values must be finite and >= 0")
+        grid[key] = values
+    if not grid:
+        raise UsageError(f"empty grid {text!r}; keys for {law}: {','.join(valid)}")
+    return grid
+
+
+def score(runs: list[dict]) -> float:
+    """Mean e_max [m] over the seeds; infinity when a run did not converge."""
+    if any(not r["converged"] for r in runs):
+        return math.inf
+    return float(np.mean([r["e_max"] for r in runs]))
+
+
+def add_parser(sub) -> None:
+    """Register ``tune`` on the ``ddr-experiment`` subparsers."""
+    p = sub.add_parser("tune", help="search a law's live gains on the emulated stack")
+    p.add_argument("--law", required=True, help=f"one of {','.join(contract.LAW_NAMES)}")
+    p.add_argument("--setup", default="ddr-smc", help="ddr-smc (default) | thesis")
+    p.add_argument("--grid", help="KEY=a:b:n[:log],... (default: the law's DEFAULT_GRIDS)")
+    p.add_argument("--seeds", default="2", help="runs per point, seeds 0..N-1 (default 2)")
+    p.add_argument("--duration", default="30", help="simulated seconds per run (default 30)")
+    p.add_argument("--out", type=Path, help="TOML to write (default: stdout)")
+    p.add_argument("--workers", default="0", help="processes (default: all cores)")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    """``ddr-experiment tune``; returns the exit status."""
+    try:
+        (law,) = names(args.law, list(contract.LAW_NAMES), "law")
+        (setup,) = names(args.setup, list(SETUPS), "setup")
+        grid_text = args.grid if args.grid is not None else DEFAULT_GRIDS[law]
+        grid = parse_grid(grid_text, law)
+        seeds = positive_int(args.seeds, "--seeds")
+        duration = positive_float(args.duration, "--duration")
+        points = [
+            dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())
+        ]
+        case = next(c for c in CASES.values() if c.law == law and c.trajectory == "circle")
+        jobs = [
+            (case.name, setup, s, duration, point_table(pt)) for pt in points for s in range(seeds)
+        ]
+        workers = workers_of(args.workers, len(jobs))
+    except UsageError as exc:
+        print(f"ddr-experiment tune: {exc}", file=sys.stderr)
+        return 2
+    runs = run_all(jobs, workers)
+    ranked = []
+    for i, pt in enumerate(points):
+        rs = runs[i * seeds : (i + 1) * seeds]
+        e_rms = float(np.mean([r["e_rms"] or math.inf for r in rs]))
+        ranked.append((score(rs), e_rms, pt))
+    ranked.sort(key=lambda row: (row[0], row[1]))
+    for sc, e_rms, pt in ranked:
+        text = ", ".join(f"{k} = {v:g}" for k, v in pt.items())
+        print(f"{sc * 1e3:10.2f} mm e_max  {e_rms * 1e3:8.2f} mm e_rms  {text}", file=sys.stderr)
+    best_score, best_rms, best = ranked[0]
+    if not math.isfinite(best_score):
+        print(f"ddr-experiment tune: no point of the grid converged ({case.name})", file=sys.stderr)
+    command = shlex.join(
+        ["ddr-experiment", "tune", "--law", law, "--setup", setup, "--grid", grid_text]
+        + ["--seeds", str(seeds), "--duration", f"{duration:g}"]
+        + (["--out", str(args.out)] if args.out else [])
+    )
+    best_text = ", ".join(f"{k} = {v:g}" for k, v in best.items())
+    header = "\n".join(
+        [
+            f"# {law.upper()} live gains for the emulated robot (sim profile), generated by",
+            f"#   {command}",
+            f"# (components/experiment/tune.py): {len(points)} grid points x {seeds} seeds of",
+            f"# {case.name} in the {setup} setup, {duration:g} s on the simulated clock; score =",
+            "# mean e_max over the seeds (second half; a run that did not converge: infinity).",
+            f"# Best: {best_text}: e_max {best_score * 1e3:.2f} mm mean, e_rms "
+            f"{best_rms * 1e3:.2f} mm.",
+            "# See deploy/config/README.md.",
+        ]
+    )
+    text = toml_text(point_table(best), header)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0 if math.isfinite(best_score) else 1
+
+
+def point_table(point: dict[str, float]) -> dict:
+    """The ``[controller]`` table of a grid point (``L``, ``predict_ms`` and the gains)."""
+    table: dict = {k: point[k] for k in TABLE_KEYS if k in point}
+    gains = {k: v for k, v in point.items() if k not in TABLE_KEYS}
+    if gains:
+        table["gains"] = gains
+    return table
