@@ -10,11 +10,14 @@ the true point p against the reference at equal time, over the second half of th
 Setups (this project's reading of the thesis, each choice labelled):
 
 * ``thesis``: no latency compensation (the bridge's ``latency_ms = 0``, ``predict_ms = 0``),
-  the gateway's per-wheel clip at W_SAT (eq. A.1, ``saturation = "clip"``), and the thesis's
-  initial conditions off the path. Sections 3.5 and 4.4 track the references of eqs. 3.50,
-  3.55 and 4.34 and state no initial pose; the one sections 3.4 and 4.3 give with those
-  references, point p at (-0.7, 0.7) m with theta = 0, is used (our inference that the
-  experiments started the same way). The gains are the live ones (``controller-sim-<law>``):
+  no motor compensation (``emf = coulomb_v = 0``: the law rejects the back-EMF as the
+  disturbance of eq. 4.5), the gateway's per-wheel clip at W_SAT (eq. A.1,
+  ``saturation = "clip"``), and the thesis's initial conditions off the path. Sections 3.5
+  and 4.4 track the references of eqs. 3.50, 3.55 and 4.34 and state no initial pose; the
+  one sections 3.4 and 4.3 give with those references, point p at (-0.7, 0.7) m with
+  theta = 0, is used (our inference that the experiments started the same way). The gains
+  are ``controller-thesis-<law>.toml`` where the thesis's loop needs its own (found by
+  ``ddr-experiment tune --setup thesis``), else the live ones (``controller-sim-<law>.toml``);
   the thesis says only that its experimental gains "had to be scaled and adjusted" (sec. 5.1).
 * ``ddr-smc``: the ``sim`` profile as it is (latency taken off, prediction for the wheel-speed
   laws, curvature-keeping saturation, start on the path).
@@ -122,15 +125,28 @@ def names(text: str, valid: Sequence[str], what: str) -> list[str]:
     return out
 
 
+#: Keys of this project's additions to the loop, which the ``thesis`` setup leaves out.
+PROJECT_KEYS = ("predict_ms", "emf", "coulomb_v")
+
+
+def config_path(law: str, setup: str) -> Path:
+    """The tuning file of ``law`` in ``setup``: ``controller-thesis-<law>.toml`` when the
+    thesis setup has its own gains, else ``controller-sim-<law>.toml``."""
+    thesis = CONFIG_DIR / f"controller-thesis-{law}.toml"
+    if setup == "thesis" and thesis.exists():
+        return thesis
+    return CONFIG_DIR / f"controller-sim-{law}.toml"
+
+
 def controller_table(law: str, setup: str, table: dict[str, Any] | None = None) -> dict:
-    """The ``[controller]`` table a run uses: ``table``, or ``controller-sim-<law>.toml``
-    when None; without prediction in the ``thesis`` setup."""
+    """The ``[controller]`` table a run uses: ``table``, or the law's tuning file when None
+    (:func:`config_path`); without this project's additions in the ``thesis`` setup."""
     if table is None:
-        path = CONFIG_DIR / f"controller-sim-{law}.toml"
-        table = tomllib.loads(path.read_text()).get("controller", {})
+        table = tomllib.loads(config_path(law, setup).read_text()).get("controller", {})
     table = dict(table)
     if setup == "thesis":
-        table.pop("predict_ms", None)
+        for key in PROJECT_KEYS:
+            table.pop(key, None)
     return table
 
 
@@ -357,7 +373,7 @@ def add_parser(sub) -> None:
     p.add_argument("--cases", default=",".join(CASES), help="default: all seven")
     p.add_argument("--setup", default="both", help="thesis | ddr-smc | both (default)")
     p.add_argument("--seeds", default="1", help="runs per case and setup, seeds 0..N-1")
-    p.add_argument("--duration", default="30", help="simulated seconds per run (default 30)")
+    p.add_argument("--duration", default="60", help="simulated seconds per run (default 60)")
     p.add_argument("--workers", default="0", help="processes (default: all cores)")
     p.set_defaults(func=main)
 
