@@ -38,9 +38,11 @@ class MotorParams:
 
     ``emf`` [V s/rad] and ``coulomb_v`` [V] compensate the known part of the motor's
     disturbance Delta_m = b_m phi_m(t, omega) of eq. 4.5: the back-EMF and the voltage that
-    holds the friction, ``emf w + coulomb_v sign(w)`` added to each motor's voltage at its
-    measured wheel speed w (this project's addition; the thesis leaves all of Delta_m to the law,
-    which the defaults 0 keep). Without it the laws without an integrator (TWA, BER) must
+    holds the friction, ``emf w + coulomb_v sign(w)`` added to each motor's voltage at the
+    wheel speed w that moves p along the reference, D^-1(theta) p_d' (a feedforward, this
+    project's addition: the measured speed would close a positive feedback around the motor's
+    own damping through the camera's delay; the thesis leaves all of Delta_m to the law, which
+    the defaults 0 keep). Without it the laws without an integrator (TWA, BER) must
     out-gain about 1.3 V at the circle's wheel speeds (our measurement on the emulated EMG30s).
     """
 
@@ -212,11 +214,10 @@ class TrackingController:
             )
             m = self.motor
             if m.emf or m.coulomb_v:
-                # wheel speeds of the measured motion: u = M^-1 [v, omega] (eq. 2.2)
-                pdx, pdy = float(p_dot[0]), float(p_dot[1])
-                v = (c * pdx + s * pdy) / r.a1
-                om = (c * pdy - s * pdx) / (r.h * r.a2)
-                wr, wl = 0.5 * (v + om), 0.5 * (v - om)
+                # the wheel speeds that move p along the reference: D^-1(theta) p_d' (eq. 3.15)
+                wr, wl = velocity_transform(
+                    float(ref.p_dot[0]), float(ref.p_dot[1]), c, s, r.a1, r.a2, r.h
+                )
                 right += m.emf * wr + m.coulomb_v * ((wr > 0) - (wr < 0))
                 left += m.emf * wl + m.coulomb_v * ((wl > 0) - (wl < 0))
         return Command(

@@ -65,3 +65,19 @@ def test_reset_restarts_the_integrators():
     ctl.reset()
     again = ctl.update(0.0, 0.1, [0.0, 0.0], 0.0)
     assert (again.right, again.left) == pytest.approx((first.right, first.left))
+
+
+def test_motor_compensation_adds_back_emf_and_friction_at_the_reference_wheel_speeds():
+    args = (0.0, 1e-3, [0.6, 0.1], 0.5)
+    kw = {"p_dot": [0.02, 0.07], "theta_dot": 0.1}
+    plain = TrackingController(make_law("twa"), make_trajectory("circle")).update(*args, **kw)
+    motor = MotorParams(emf=0.5, coulomb_v=0.72)
+    comp = TrackingController(make_law("twa"), make_trajectory("circle"), motor=motor)
+    cmd = comp.update(*args, **kw)
+    # the wheel speeds that move p along the circle at t = 0: D(theta)^-1 p_d'(0) (eq. 3.15)
+    w = np.linalg.solve(D(0.5, P), [0.0, R * W])
+    assert w[0] > 0 > w[1]  # heading 0.5 rad, p_d' along +y: the friction signs differ
+    assert cmd.right == pytest.approx(plain.right + 0.5 * w[0] + 0.72)
+    assert cmd.left == pytest.approx(plain.left + 0.5 * w[1] - 0.72)
+    with pytest.raises(TrackingError):
+        MotorParams(emf=-0.1)
