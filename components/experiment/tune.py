@@ -54,7 +54,7 @@ DEFAULT_GRIDS = {
         "sta": "k1=0.2:0.4:3,k2=0.024:0.048:3,predict_ms=60",
         "sgn": "k1=0.01:0.08:4:log,predict_ms=60",
         "lin": "k1=1:4:3:log,k2=0.5:2:3:log,predict_ms=60",
-        "cta": "L=1:8:4:log,emf=0.5,coulomb_v=0.72",
+        "cta": "L=2:16:4:log,emf=0.5,coulomb_v=0.72",
         "twa": "L=0.5:4:4:log,emf=0.5,coulomb_v=0.72",
         "ber": "L=2:32:5:log,emf=0.5,coulomb_v=0.72",
     },
@@ -88,23 +88,24 @@ def grid_keys(law: str, setup: str = "ddr-smc") -> list[str]:
 
 def _values(key: str, text: str) -> list[float]:
     parts = text.split(":")
+    bad = UsageError(f"grid {key}={text!r}: expected a:b:n, a:b:n:log or a number")
+    if len(parts) not in (1, 3, 4) or (len(parts) == 4 and parts[3] != "log"):
+        raise bad
     try:
         if len(parts) == 1:
             return [float(parts[0])]
-        if len(parts) in (3, 4) and (len(parts) == 3 or parts[3] == "log"):
-            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if n < 1:
-                raise UsageError(f"grid {key}={text}: n = {n} gives no point")
-            if n == 1:
-                return [a]
-            if len(parts) == 4:
-                if a <= 0 or b <= 0:
-                    raise UsageError(f"grid {key}={text}: a log grid needs a, b > 0")
-                return [float(v) for v in np.geomspace(a, b, n)]
-            return [float(v) for v in np.linspace(a, b, n)]
+        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError:
-        pass
-    raise UsageError(f"grid {key}={text!r}: expected a:b:n, a:b:n:log or a number")
+        raise bad from None
+    if n < 1:
+        raise UsageError(f"grid {key}={text}: n = {n} gives no point")
+    if n == 1:
+        return [a]
+    if len(parts) == 4:
+        if a <= 0 or b <= 0:
+            raise UsageError(f"grid {key}={text}: a log grid needs a, b > 0")
+        return [float(v) for v in np.geomspace(a, b, n)]
+    return [float(v) for v in np.linspace(a, b, n)]
 
 
 def parse_grid(text: str, law: str, setup: str = "ddr-smc") -> dict[str, list[float]]:

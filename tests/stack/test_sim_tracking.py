@@ -9,11 +9,10 @@ The error is the run summary's (``components.core.metrics``): the true point p
 Bounds (issue 4's, on the wall clock): STA and LIN with the realistic camera < 20 mm; STA
 with an ideal camera at 200 Hz < 2 mm; CTA through voltages < 12 mm. The measured figures
 (``-s`` prints them; seed 0, deterministic) are the README's table in "The distributed stack
-on the emulated robot", e.g. STA 3.66 mm and CTA 5.98 mm max with the realistic camera. SGN
-chatters by design with the live loop's delay (120-160 mm max measured so far; issue 11 tunes
-it): < 250 mm, so a robot that runs away still fails. TWA and BER do not track with today's
-gains (the robot stays where it starts, 1.4 m from the reference; issue 11): strict xfails,
-which turn into failures to remove once they track.
+on the emulated robot". Issue 11's tuning (``ddr-experiment tune``, deploy/config/README.md)
+brought SGN from 120-160 mm to a few mm and made TWA and BER track (before it they never moved:
+their volts stayed below the motors' breakaway): SGN, TWA and BER < 20 mm, the bound of the
+issue's robot experiment.
 """
 
 from __future__ import annotations
@@ -32,16 +31,12 @@ CASES = [
     ("sta", "ideal", 0.002),
     ("lin", "realistic", 0.020),
     ("lin", "ideal", 0.020),
-    ("sgn", "realistic", 0.250),
-    ("sgn", "ideal", 0.250),
+    ("sgn", "realistic", 0.020),
+    ("sgn", "ideal", 0.020),
     ("cta", "realistic", 0.012),
     ("cta", "ideal", 0.012),
-    *[
-        pytest.param(
-            law, "realistic", 0.050, marks=pytest.mark.xfail(strict=True, reason="issue 11")
-        )
-        for law in ("twa", "ber")
-    ],
+    ("twa", "realistic", 0.020),
+    ("ber", "realistic", 0.020),
 ]
 
 
