@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench experiment clean
+.PHONY: run test lint bench experiment robot-experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,9 @@ bench: $(STAMP)
 
 experiment: $(STAMP)
 	$(PY) -m components.experiment.cli precision --json out/precision.json --plots out/plots
+
+robot-experiment: $(STAMP)
+	$(PY) -m components.experiment.cli robot --json out/robot.json --plots out/robot --seeds 2
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
