@@ -226,9 +226,15 @@ def run_one(
         by_topic.setdefault(topic, []).append(msg)
     truth = by_topic.get(contract.TRUTH, [])
     refs = by_topic.get(contract.REFERENCE, [])
-    commands = [c for c in by_topic.get(contract.CMD_WHEELS, []) if not c.get("stopped")]
+    sent = by_topic.get(contract.CMD_WHEELS, [])
+    commands = [c for c in sent if not c.get("stopped")]
     half = tracking_error_of(refs, truth, "t")
     converged, reason = bool(s["converged"]), s["reason"]
+    # a stop after tracking started: the estimates stopped (the robot left the camera's view)
+    started = next((i for i, c in enumerate(sent) if not c.get("stopped")), len(sent))
+    stops = [c.get("reason", "") for c in sent[started:] if c.get("stopped")]
+    if stops and not converged:
+        reason = f"{reason}; the controller stopped tracking: {stops[0]}"
     bad = [c for c in commands if not (math.isfinite(c["right"]) and math.isfinite(c["left"]))]
     if bad:
         converged, reason = False, f"{len(bad)} non-finite wheel commands"
