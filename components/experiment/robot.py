@@ -230,9 +230,10 @@ def run_one(
     commands = [c for c in sent if not c.get("stopped")]
     half = tracking_error_of(refs, truth, "t")
     converged, reason = bool(s["converged"]), s["reason"]
-    # a stop after tracking started: the estimates stopped (the robot left the camera's view)
+    # a stop after tracking started, before the controller's last words: the estimates
+    # stopped (the robot left the camera's view)
     started = next((i for i, c in enumerate(sent) if not c.get("stopped")), len(sent))
-    stops = [c.get("reason", "") for c in sent[started:] if c.get("stopped")]
+    stops = [c.get("reason", "") for c in sent[started:-1] if c.get("stopped")]
     if stops and not converged:
         reason = f"{reason}; the controller stopped tracking: {stops[0]}"
     bad = [c for c in commands if not (math.isfinite(c["right"]) and math.isfinite(c["left"]))]

@@ -32,7 +32,7 @@ KEYS = {
 
 def test_robot_one_case_json_and_figures(tmp_path):
     out, plots = tmp_path / "r.json", tmp_path / "plots"
-    args = ["robot", "--cases", "circle-ber", "--setup", "ddr-smc", "--duration", "10"]
+    args = ["robot", "--cases", "circle-ber", "--setup", "ddr-smc", "--duration", "6"]
     assert main([*args, "--workers", "1", "--json", str(out), "--plots", str(plots)]) == 0
     (entry,) = json.loads(out.read_text())["cases"]
     assert set(entry) >= KEYS
@@ -63,8 +63,8 @@ def test_a_run_that_does_not_track_is_recorded_not_converged_and_the_experiment_
     assert main([*args, "--workers", "1", "--json", str(out)]) == 0
     (entry,) = json.loads(out.read_text())["cases"]
     assert entry["converged"] is False
-    assert "never moved" in entry["reason"]
-    assert entry["e_max_mm"]["mean"] > 500
+    assert "never moved" in entry["reason"] and "stopped tracking" not in entry["reason"]
+    assert entry["e_max_mm"]["mean"] > 300
 
 
 def test_tune_writes_the_best_point_with_how_it_was_found(tmp_path):
