@@ -42,7 +42,9 @@ def test_sta_converges_and_exits_0(tmp_path: Path):
 
 
 def test_twa_diverges_and_exits_1_with_the_summary_written(tmp_path: Path):
-    rc, err, s = run(tmp_path, "--law", "twa")
+    # without its tuning file (no motor compensation, the laws' offline gains) TWA's volts stay
+    # below the motors' breakaway and the robot never moves (issue 11)
+    rc, err, s = run(tmp_path, "--law", "twa", "--set", "controller_config=")
     assert rc == 1
     assert s["converged"] is False and s["e_max"] > 0.2
     assert (
