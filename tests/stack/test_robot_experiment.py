@@ -100,3 +100,16 @@ def test_bad_input_is_one_line_listing_the_valid_values_exit_2(args, words, caps
     assert err.count("\n") == 0 and "Traceback" not in err
     for word in words:
         assert word in err
+
+
+def test_thesis_setup_is_the_thesis_loop_from_the_thesis_start():
+    over = robot.overrides(robot.CASES["circle-sta"], "thesis", "c.toml")
+    assert over["saturation"] == "clip" and over["bridge_config"] == ""  # latency_ms = 0
+    assert "predict_ms" in robot.controller_table("sta", "ddr-smc")
+    assert "predict_ms" not in robot.controller_table("sta", "thesis")
+    twa = robot.controller_table("twa", "thesis")  # its own file, no motor compensation
+    assert "emf" not in twa and "coulomb_v" not in twa and twa["L"] > 1
+    run = robot.run_one("circle-sta", "thesis", 0, 2.0, series=True)
+    # point p starts where sections 3.4 and 4.3 put it: (-0.7, 0.7) m, theta = 0
+    assert run["series"]["p"][0] == pytest.approx([-0.7, 0.7], abs=0.01)
+    assert run["series"]["theta"][0] == pytest.approx(0.0, abs=0.01)
