@@ -8,6 +8,8 @@ robustness    each law on drawn emulated robots: e_max, e_rms p50/p95/max, not c
 zero-dynamics section 3.3.3: theta against eqs. 3.26, 3.28, 3.39 (figures 3.3 and 3.4)
 regulation | line | circle | lemniscate
               one scenario with the thesis's initial conditions, figures of section 3.4/4.3
+robot         the robot experiments of sections 3.5 and 4.4 on the emulated stack (robot.py)
+tune          a law's live gains searched on the emulated stack (tune.py)
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
+from components.experiment import robot, tune
 from components.experiment.estimated import ESTIMATORS, format_estimation
 from components.experiment.runs import Case, format_tables, precision_summary, run_cases
 
@@ -130,6 +133,8 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--plots", type=Path, help="write PNG figures into this folder")
         s.add_argument("--json", type=Path, help="write max errors per law here")
         s.add_argument("--workers", type=int, default=0)
+    robot.add_parser(sub)
+    tune.add_parser(sub)
     return parser
 
 
@@ -317,6 +322,8 @@ def _write_json(target: str | None, doc: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ddr-experiment``; returns the exit status."""
     args = _parser().parse_args(argv)
+    if hasattr(args, "func"):
+        return args.func(args)
     if getattr(args, "workers", 0) < 0:
         print("ddr-experiment: --workers must be >= 0", file=sys.stderr)
         return 2
