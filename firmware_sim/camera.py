@@ -221,28 +221,29 @@ class LatestTruth:
     """Thread-safe holder of the latest ``sim/truth`` pose, stale after ``stale_s``.
 
     :meth:`get` films the world at the instant it is called: the pose of the latest truth
-    sample moved on to the current wall time with the velocity of the last two samples (the
-    firmware publishes truth at 200 Hz, so a frame would otherwise see the robot 0-5 ms in the
-    past and still be stamped as fresh by the bridge). The extrapolation spans at most
-    ``max_extrapolate_s``; beyond that the last pose is held.
+    sample moved on by the time since it arrived, with the velocity of the last two samples
+    (the firmware publishes truth at 200 Hz, so a frame would otherwise see the robot 0-5 ms in
+    the past and still be stamped as fresh by the bridge). The extrapolation spans at most
+    ``max_extrapolate_s``; beyond that the last pose is held. Both spans are on this process's
+    monotonic clock: the truth's ``t`` stamps come from the firmware's host, whose clock may
+    disagree with this one by seconds, so only their differences are used (the velocity); the
+    bus's delivery delay (under 1.5 ms) is not added (our choice).
     """
 
     def __init__(
         self,
         monotonic: Callable[[], float],
-        wall_ns: Callable[[], int],
         stale_s: float = 0.5,
         max_extrapolate_s: float = 0.05,
     ):
         self._lock = threading.Lock()
         self._pose: tuple[float, float, float] | None = None
-        self._t_ns: int | None = None  # truth time of _pose (wall clock)
+        self._t_ns: int | None = None  # truth time of _pose (the firmware's clock)
         self._rate = (0.0, 0.0, 0.0)  # d(x, y, theta)/dt of the last two samples
         self._at = -math.inf
         self.stale_s = stale_s
         self.max_extrapolate_s = max_extrapolate_s
         self._mono = monotonic
-        self._wall_ns = wall_ns
         self.updates = 0
 
     def update(self, msg: dict) -> None:
@@ -270,7 +271,7 @@ class LatestTruth:
                 return None
             if self._t_ns is None:
                 return self._pose
-            ahead = min(max((self._wall_ns() - self._t_ns) / 1e9, 0.0), self.max_extrapolate_s)
+            ahead = min(max(self._mono() - self._at, 0.0), self.max_extrapolate_s)
             x, y, theta = self._pose
             vx, vy, w = self._rate
             return (x + vx * ahead, y + vy * ahead, theta + w * ahead)
@@ -309,7 +310,7 @@ class CameraSim:
         self._lost_before = False
 
     def start(self, ctx) -> None:
-        self.truth = LatestTruth(monotonic=ctx.clock.monotonic, wall_ns=ctx.clock.now_ns)
+        self.truth = LatestTruth(monotonic=ctx.clock.monotonic)
         if self.static is not None:
             self.truth.set_pose(self.static)
         else:

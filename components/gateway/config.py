@@ -21,9 +21,11 @@ class GatewayConfig:
     stop_rate_hz : float
         While stale, repeat the stop packet at this rate. Default 10 Hz.
     max_age_ms : float
-        Reject a command whose ``t`` stamp is older (or further in the future) than this
-        against the gateway's clock (stale backlog after a freeze); 0 disables the check
-        (hosts with unsynchronised clocks). Default 1000 ms.
+        Reject a command that arrived this much later than the fastest delivery of the last
+        5 s (a stale backlog after a freeze or a partition), judged by the gateway's own
+        monotonic receive times against the differences of the controller's ``t`` stamps, so
+        hosts whose clocks disagree are fine (:class:`components.core.clocksync.DelayFloor`);
+        0 disables the check. Default 1000 ms.
     w_sat_rpm, full_rpm, v_full, v_sat : float
         Eq. A.1 and the voltage map, see :class:`components.core.actuation.ActuationParams`.
     saturation : str

@@ -1,7 +1,10 @@
 """The gateway's decisions, without sockets or clocks: command -> bytes, and the watchdog.
 
-Times come in as arguments: ``now_ns`` (wall clock, compared with message stamps) and ``mono``
-(monotonic seconds, for the watchdog), so tests can drive it with any clock.
+Time comes in as an argument: ``mono``, this process's monotonic seconds, for the watchdog and
+for the age of a command (its delay beyond the fastest delivery of the last
+:data:`AGE_WINDOW_S`, :class:`~components.core.clocksync.DelayFloor`). The controller's ``t``
+stamp is never compared with the gateway's own wall clock: the two may be on hosts whose clocks
+disagree by seconds.
 """
 
 from __future__ import annotations
@@ -10,7 +13,12 @@ import math
 from dataclasses import dataclass
 
 from components.core.actuation import STOP_BYTE, ActuationError, wheels_to_bytes
+from components.core.clocksync import DelayFloor
 from components.gateway.config import GatewayConfig
+
+#: Seconds over which the fastest delivery of a command is the age floor (our choice: about 150
+#: commands at 30 Hz; a sender whose clock steps back is judged stale for at most this long).
+AGE_WINDOW_S = 5.0
 
 
 class CommandError(ValueError):
@@ -54,7 +62,8 @@ class GatewayLogic:
         self._saturation = config.saturation
         self._watchdog_s = config.watchdog_ms / 1000.0
         self._stop_period = 1.0 / config.stop_rate_hz
-        self._max_age_ns = int(config.max_age_ms * 1e6)
+        self._max_age_s = config.max_age_ms / 1000.0
+        self._age = DelayFloor(AGE_WINDOW_S)
         self.reset()
 
     def reset(self) -> None:
@@ -63,8 +72,9 @@ class GatewayLogic:
         self.last_seq = 0
         self.stale = True
 
-    def on_command(self, msg: dict, now_ns: int, mono: float) -> Packet:
-        """The packet for one ``cmd/wheels`` message; raises :class:`CommandError`."""
+    def on_command(self, msg: dict, mono: float) -> Packet:
+        """The packet for one ``cmd/wheels`` message received at ``mono``; raises
+        :class:`CommandError`."""
         kind = msg.get("kind")
         right, left = msg.get("right"), msg.get("left")
         for name, v in (("right", right), ("left", left)):
@@ -72,14 +82,13 @@ class GatewayLogic:
                 raise CommandError("type", f"{name} must be a number, got {v!r}")
             if not math.isfinite(v):
                 raise CommandError("nan", f"{name} is not finite: {v!r}")
-        if self._max_age_ns:
-            age = now_ns - int(msg.get("t", 0))
-            if abs(age) > self._max_age_ns:
-                raise CommandError(
-                    "stale",
-                    f"command seq {msg.get('seq')} is {age / 1e6:.0f} ms "
-                    f"old (max_age_ms {self.config.max_age_ms:g})",
-                )
+        late = self._age.excess_s(int(msg.get("t", 0)), mono)
+        if self._max_age_s and late > self._max_age_s:
+            raise CommandError(
+                "stale",
+                f"command seq {msg.get('seq')} arrived {late * 1e3:.0f} ms later than the "
+                f"fastest of the last {AGE_WINDOW_S:g} s (max_age_ms {self.config.max_age_ms:g})",
+            )
         if kind not in ("velocity", "voltage"):
             raise CommandError("kind", f"kind must be 'velocity' or 'voltage', got {kind!r}")
         try:  # motor 1 = right wheel, motor 2 = left wheel; both limited together

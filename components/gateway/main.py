@@ -47,7 +47,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--max-age-ms",
         type=float,
-        help="reject commands stamped older than this, 0 = off (default 1000)",
+        help="reject commands delivered this much later than the fastest of the last 5 s "
+        "(judged on this process's clock, never against the sender's), 0 = off (default 1000)",
     )
     p.add_argument(
         "--saturation",
@@ -110,7 +111,7 @@ class Gateway:
 
     def on_command(self, msg: dict) -> None:
         try:
-            pkt = self.logic.on_command(msg, self.clock.now_ns(), self.clock.monotonic())
+            pkt = self.logic.on_command(msg, self.clock.monotonic())
         except CommandError as exc:
             self.node.reject(exc.reason, str(exc))
             return

@@ -109,13 +109,17 @@ def test_a_wheel_datagram_mid_period_acts_from_the_next_physics_step():
     assert fw.world.w[0] > 0
 
 
-def test_camera_films_the_pose_at_its_capture_instant():
+@pytest.mark.parametrize("skew_s", [-3.0, 0.0, 3.0])
+def test_camera_films_the_pose_at_its_capture_instant(skew_s):
+    """The same pose whatever the firmware host's clock says (its stamps ``skew_s`` off)."""
     now = {"ns": 0}
-    truth = LatestTruth(monotonic=lambda: now["ns"] / 1e9, wall_ns=lambda: now["ns"])
+    truth = LatestTruth(monotonic=lambda: now["ns"] / 1e9)
     # robot driving at (0.1, -0.05) m/s, turning at 0.5 rad/s, truth every 5 ms
     for k in range(3):
         t = k * 5_000_000
-        truth.update({"t": t, "x": 0.1 * t / 1e9, "y": -0.05 * t / 1e9, "theta": 0.5 * t / 1e9})
+        now["ns"] = t  # each sample arrives when it was true
+        pose = {"x": 0.1 * t / 1e9, "y": -0.05 * t / 1e9, "theta": 0.5 * t / 1e9}
+        truth.update({"t": t + round(skew_s * 1e9), **pose})
     now["ns"] = 10_000_000 + 4_000_000  # 4 ms after the last truth sample
     x, y, theta = truth.get()
     assert (x, y, theta) == pytest.approx((0.1 * 0.014, -0.05 * 0.014, 0.5 * 0.014), abs=1e-12)
@@ -123,10 +127,9 @@ def test_camera_films_the_pose_at_its_capture_instant():
 
 def test_camera_extrapolation_unwraps_theta_and_is_bounded():
     now = {"ns": 0}
-    truth = LatestTruth(
-        monotonic=lambda: now["ns"] / 1e9, wall_ns=lambda: now["ns"], max_extrapolate_s=0.02
-    )
+    truth = LatestTruth(monotonic=lambda: now["ns"] / 1e9, max_extrapolate_s=0.02)
     truth.update({"t": 0, "x": 0.0, "y": 0.0, "theta": math.pi - 0.001})
+    now["ns"] = 5_000_000
     truth.update({"t": 5_000_000, "x": 0.0, "y": 0.0, "theta": -math.pi + 0.001})  # +2 mrad
     now["ns"] = 5_000_000 + 300_000_000  # 0.3 s without truth: held after 20 ms
     _, _, theta = truth.get()

@@ -58,7 +58,7 @@ CASES = [
 def test_logic_maps_commands_by_eq_a1(command, expected):
     logic = GatewayLogic(GatewayConfig())
     kind, right, left = command
-    pkt = logic.on_command(_cmd(1, right, left, kind), time.time_ns(), 0.0)
+    pkt = logic.on_command(_cmd(1, right, left, kind), 0.0)
     assert (pkt.right, pkt.left, pkt.saturated) == expected
     assert not pkt.stopped
 
@@ -78,7 +78,7 @@ def test_logic_maps_commands_by_eq_a1(command, expected):
 def test_logic_saturation_modes(saturation, command, expected):
     logic = GatewayLogic(GatewayConfig(saturation=saturation))
     kind, right, left = command
-    pkt = logic.on_command(_cmd(1, right, left, kind), time.time_ns(), 0.0)
+    pkt = logic.on_command(_cmd(1, right, left, kind), 0.0)
     assert (pkt.right, pkt.left, pkt.saturated) == expected
 
 
@@ -100,7 +100,7 @@ def test_logic_watchdog_schedule():
     assert logic.on_tick(0.0).stopped  # nothing yet: stop at once
     assert logic.on_tick(0.05) is None  # then at 10 Hz
     assert logic.on_tick(0.101) is not None
-    logic.on_command(_cmd(1, 1.0, 1.0), time.time_ns(), 1.0)
+    logic.on_command(_cmd(1, 1.0, 1.0), 1.0)
     assert logic.on_tick(1.199) is None  # fresh for 200 ms
     assert logic.next_deadline(1.1) == pytest.approx(1.2)
     stop = logic.on_tick(1.201)  # stale: stop at once
@@ -121,8 +121,10 @@ def test_logic_watchdog_schedule():
 )
 def test_logic_rejects_bad_commands(over, reason):
     logic = GatewayLogic(GatewayConfig())
+    logic.on_command(_cmd(0, 0.0, 0.0), 0.0)  # the age floor: a command delivered at once
+    logic.reset()
     with pytest.raises(CommandError) as err:
-        logic.on_command({**_cmd(1, 1.0, 1.0), **over}, time.time_ns(), 0.0)
+        logic.on_command({**_cmd(1, 1.0, 1.0), **over}, 0.0)
     assert err.value.reason == reason
     assert logic.stale  # a bad command is not fresh
 
