@@ -429,17 +429,19 @@ def run(args: argparse.Namespace) -> int:
             watch.close()
             if record_file is not None:
                 record_file.close()
+    entries = collector.snapshot() if collector is not None else []
     if collector is not None and args.summary:
-        from components.monitor.summary import summarize
+        from components.monitor.summary import clock_offsets, summarize
 
         summary = summarize(
-            collector.messages(),
+            [(topic, msg) for _, topic, msg in entries],
             law=values.get("law", ""),
             trajectory=values.get("trajectory", ""),
             duration=elapsed,
             restarts=sup.restarts,
             frames=frames,
             converge_bound_m=profile.converge_bound_m,
+            clock_offsets=clock_offsets(entries),
         )
         summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
@@ -449,8 +451,11 @@ def run(args: argparse.Namespace) -> int:
             rc = 1
     if collector is not None and args.plots:
         from components.monitor.plots import make_plots
+        from components.monitor.summary import align, clock_offsets
 
-        for path in make_plots(collector.snapshot(), args.plots):
+        moved, _ = align([(topic, msg) for _, topic, msg in entries], clock_offsets(entries))
+        on_one_clock = [(e[0], topic, msg) for e, (topic, msg) in zip(entries, moved, strict=True)]
+        for path in make_plots(on_one_clock, args.plots):
             log.info("wrote %s", path)
     return rc
 

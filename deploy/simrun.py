@@ -239,7 +239,7 @@ def run_resolved(
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
     (:func:`check_simulable`)."""
     from components.monitor.collect import Collector
-    from components.monitor.summary import frames_from_status, summarize
+    from components.monitor.summary import clock_offsets, frames_from_status, summarize
 
     seed = int(values.get("seed") or 0)
     collector = Collector(values["robot"], keep=keep, record=record)
@@ -261,6 +261,7 @@ def run_resolved(
         frames=frames,
         # judged on the messages kept; without them (keep false) there is nothing to judge
         converge_bound_m=profile.converge_bound_m if keep else None,
+        clock_offsets=clock_offsets(collector.snapshot()) if keep else None,
     )
     summary.update(profile=profile.name, clock="sim", seed=seed, down=sim.rt.down())
     return Outcome(summary, collector, sim, wall_s)

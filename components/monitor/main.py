@@ -55,7 +55,7 @@ def _plot_main(argv: Sequence[str]) -> int:
     for path in make_plots(entries, args.plots):
         print(path)
     if args.summary:
-        from components.monitor.summary import summarize
+        from components.monitor.summary import clock_offsets, summarize
 
         refs = [m for _, t, m in entries if t == contract.REFERENCE]
         cmds = [m for _, t, m in entries if t == contract.CMD_WHEELS]
@@ -65,6 +65,7 @@ def _plot_main(argv: Sequence[str]) -> int:
             law=cmds[-1]["law"] if cmds else "",
             trajectory=refs[-1]["trajectory"] if refs else "",
             duration=span,
+            clock_offsets=clock_offsets(entries),
         )
         Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
         Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")

@@ -23,11 +23,22 @@ false when any check failed, and ``reason`` names every failed check in that ord
 with nothing to judge (no ``sim/truth`` on the ``real`` profile, no position sample in the
 second half) is skipped and ``reason`` says what was not checked. Without a bound the run is
 not judged: ``converged`` is None.
+
+Clocks (``clocks``; :func:`clock_offsets`, :func:`align`): the figures above compare stamps
+from different processes, which may run on hosts whose wall clocks disagree by seconds. With
+the collector's receive times, the offset of each publisher's clock is estimated as the
+minimum over its messages of ``receive time - t`` (the offset plus the fastest delivery; this
+project's own method). When every offset is within :data:`CLOCK_TOLERANCE_MS` the clocks agree
+and the stamps are used as they are; otherwise each stamp is moved onto the collector's clock
+by its own clock's offset (``aligned`` true; ``t_capture`` and a reference's ``t`` are the
+bridge's clock) and the figures come from the moved stamps. Without receive times the clocks
+were not shown to agree, and ``clocks`` says so. A latency that still comes out negative is
+not a measurement: ``latency_ms`` is then None and ``clocks.note`` says why.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -40,6 +51,82 @@ Message = tuple[str, Mapping[str, Any]]
 
 #: The time at which each position source's ``p`` was true.
 POSITION_TIME = {TRUTH: "t", ESTIMATE: "t_capture"}
+
+#: Whose clock stamps each topic's ``t`` at publication (the clocks whose offsets are estimated).
+CLOCK_OF = {
+    TRUTH: "firmware_sim",
+    POSE: "vision_bridge",
+    ESTIMATE: "estimator",
+    CMD_WHEELS: "controller",
+    GATEWAY_SENT: "gateway",
+}
+_BRIDGE = CLOCK_OF[POSE]
+#: The clock of every time field the figures use: ``t_capture`` is the bridge's, carried
+#: unchanged, and a reference's ``t`` is a ``t_capture`` plus the prediction horizon.
+STAMP_CLOCKS: dict[str, dict[str, str]] = {
+    TRUTH: {"t": CLOCK_OF[TRUTH]},
+    POSE: {"t": _BRIDGE, "t_capture": _BRIDGE},
+    ESTIMATE: {"t": CLOCK_OF[ESTIMATE], "t_capture": _BRIDGE},
+    CMD_WHEELS: {"t": CLOCK_OF[CMD_WHEELS], "t_capture": _BRIDGE},
+    REFERENCE: {"t": _BRIDGE},
+    GATEWAY_SENT: {"t": CLOCK_OF[GATEWAY_SENT], "t_capture": _BRIDGE},
+}
+#: Clocks whose estimated offsets are all within this (ms) agree (one host, or hosts in sync).
+CLOCK_TOLERANCE_MS = 5.0
+
+
+def clock_offsets(entries: Iterable[tuple[int, str, Mapping[str, Any]]]) -> dict[str, int]:
+    """``{clock: ns}``: per publisher of :data:`CLOCK_OF`, the minimum over its messages of
+    ``receive time - t`` (``entries`` are ``(t_receive_ns, topic, msg)``, as collected)."""
+    lag: dict[str, int] = {}
+    for t_recv, topic, msg in entries:
+        name = CLOCK_OF.get(topic)
+        t = msg.get("t")
+        if name is None or isinstance(t, bool) or not isinstance(t, int):
+            continue
+        d = int(t_recv) - t
+        if name not in lag or d < lag[name]:
+            lag[name] = d
+    return lag
+
+
+def align(
+    messages: Iterable[Message], offsets: Mapping[str, int] | None
+) -> tuple[list[Message], dict[str, Any]]:
+    """The messages with their stamps on one clock, and the summary's ``clocks`` (module doc).
+
+    ``offsets`` is :func:`clock_offsets` of the run, or None without receive times. Stamps of
+    0 (a stop the gateway or controller made itself) stay 0.
+    """
+    msgs = list(messages)
+    tol = CLOCK_TOLERANCE_MS
+    if offsets is None:
+        note = "no receive times: the processes' clocks were not shown to agree"
+        return msgs, {"agree": None, "aligned": False, "offsets_ms": {}, "note": note}
+    ms = {name: round(v / 1e6, 3) for name, v in sorted(offsets.items())}
+    report: dict[str, Any] = {"agree": True, "aligned": False, "offsets_ms": ms}
+    if all(abs(v) <= tol for v in ms.values()):
+        report["note"] = f"clocks agree within {tol:g} ms; stamps used as they are"
+        return msgs, report
+    missing = sorted({c for t, _ in msgs for c in STAMP_CLOCKS.get(t, {}).values()} - set(ms))
+    out: list[Message] = []
+    for topic, msg in msgs:
+        fields = STAMP_CLOCKS.get(topic)
+        if fields:
+            moved = dict(msg)
+            for name, clock in fields.items():
+                v = moved.get(name)
+                if clock in offsets and isinstance(v, int) and not isinstance(v, bool) and v:
+                    moved[name] = v + offsets[clock]
+            msg = moved
+        out.append((topic, msg))
+    report.update(agree=False, aligned=True)
+    report["note"] = (
+        f"clocks disagree by more than {tol:g} ms: each stamp moved onto the collector's clock "
+        "by its clock's estimated offset (min of receive time - t: the offset plus the fastest "
+        "delivery)" + (f"; no message to estimate {', '.join(missing)}" if missing else "")
+    )
+    return out, report
 
 
 def tracking_error(
@@ -66,8 +153,10 @@ def tracking_error(
     return metrics.tracking_error_of(references, positions, time_field).figures()
 
 
-def latency_ms(sent: list[Mapping[str, Any]]) -> dict[str, float | None]:
-    """``{"p50", "p99", "max"}`` of ``t - t_capture`` (ms) over packets that carried commands."""
+def latency_ms(sent: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
+    """``{"p50", "p99", "max"}`` of ``t - t_capture`` (ms) over packets that carried commands;
+    all None when there is none, or when one is negative (stamps of clocks that disagree: not
+    a measurement)."""
     lat = np.array(
         [
             (m["t"] - m["t_capture"]) / 1e6
@@ -76,7 +165,7 @@ def latency_ms(sent: list[Mapping[str, Any]]) -> dict[str, float | None]:
         ],
         dtype=float,
     )
-    if lat.size == 0:
+    if lat.size == 0 or lat.min() < 0:
         return {"p50": None, "p99": None, "max": None}
     return {
         "p50": float(np.percentile(lat, 50)),
@@ -192,6 +281,7 @@ def summarize(
     frames: Mapping[str, Any] | None = None,
     use_truth: bool = True,
     converge_bound_m: float | None = None,
+    clock_offsets: Mapping[str, int] | None = None,
 ) -> dict[str, Any]:
     """The summary dict of one run.
 
@@ -212,9 +302,13 @@ def summarize(
         Measure the error on ``sim/truth`` when there is any (else on ``estimate``).
     converge_bound_m : float, optional
         Judge convergence with this bound on ``e_max`` (:func:`convergence`); None: not judged.
+    clock_offsets : dict, optional
+        The run's :func:`clock_offsets` (from the collector's receive times); None: the clocks
+        are not checked (``clocks.agree`` None).
     """
+    msgs, clocks = align(messages, clock_offsets)
     by_topic: dict[str, list[Mapping[str, Any]]] = {}
-    for topic, msg in messages:
+    for topic, msg in msgs:
         by_topic.setdefault(topic, []).append(msg)
     truth = by_topic.get(TRUTH, [])
     source = TRUTH if use_truth and truth else ESTIMATE
@@ -222,6 +316,15 @@ def summarize(
         by_topic.get(REFERENCE, []), by_topic.get(source, []), POSITION_TIME[source]
     )
     converged, reason = convergence(by_topic, err["e_max"], converge_bound_m)
+    sent = by_topic.get(GATEWAY_SENT, [])
+    latency = latency_ms(sent)
+    if latency["p50"] is None and any(
+        not m.get("stopped", False) and m.get("t_capture", 0) > 0 for m in sent
+    ):
+        clocks["note"] += (
+            "; a capture -> wheel latency came out negative: the clocks disagree and latency "
+            "is not reported"
+        )
     return {
         "law": law,
         "trajectory": trajectory,
@@ -231,10 +334,11 @@ def summarize(
         "e_max": err["e_max"],
         "error_source": source,
         "tracked_s": err["tracked_s"],
-        "latency_ms": latency_ms(by_topic.get(GATEWAY_SENT, [])),
+        "latency_ms": latency,
         "frames": dict(frames) if frames is not None else frames_from_poses(by_topic.get(POSE, [])),
         "restarts": int(restarts),
         "messages": {t: len(v) for t, v in sorted(by_topic.items())},
         "converged": converged,
         "reason": reason,
+        "clocks": clocks,
     }
