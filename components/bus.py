@@ -9,6 +9,12 @@ Three deployments are supported (README, "Profiles"):
 * a zenoh JSON5 file passed through with ``--zenoh-config FILE`` (TLS, access control, ...);
   ``--connect``/``--listen``/``--zenoh-mode`` given on the command line override it.
 
+A peer given ``--connect`` but no ``--listen`` also listens on a free port of the interface
+that reaches its first TCP connect endpoint (:func:`listen_beside`): zenoh peers do not route
+between other peers, so two peers that only connect to a third could never reach each other
+(a process started by hand against a running profile). A process that hears nothing on a topic
+it subscribes to for :data:`SILENCE_S` says so in its log and its status (``silent``).
+
 The session-mode flag is ``--zenoh-mode`` (not zenoh's usual ``--mode``) because DESIGN.md gives
 ``--mode 0-3`` to the emulated firmware for the MD25's mode register.
 
@@ -24,6 +30,7 @@ import json
 import logging
 import os
 import queue
+import socket
 import threading
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -60,6 +67,10 @@ MODES = ("peer", "client", "router")
 #: Topics whose publishers block rather than drop under congestion (commands must not vanish
 #: silently inside the transport); everything else is state where the latest value wins.
 _BLOCKING_TOPICS = frozenset({CMD_WHEELS, GATEWAY_SENT})
+
+
+#: Seconds without a sample on a subscribed topic before a process says it hears nothing.
+SILENCE_S = 3.0
 
 
 class BusError(RuntimeError):
@@ -153,7 +164,8 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
         "-e",
         action="append",
         metavar="ENDPOINT",
-        help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+        help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable); a peer "
+        "without --listen then also listens on a free port of the interface that reaches it",
     )
     g.add_argument(
         "--listen",
@@ -165,6 +177,27 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--zenoh-config", metavar="FILE", help="zenoh JSON5 config file (TLS, access control, ...)"
     )
+
+
+def listen_beside(connect: Iterable[str]) -> str | None:
+    """``tcp/<local address>:0``: a free port on the interface that reaches the first TCP
+    endpoint of ``connect`` (found with a UDP ``connect``, which sends nothing); None when
+    there is no TCP endpoint or none can be routed to."""
+    for ep in connect:
+        proto, _, address = ep.partition("/")
+        if proto != "tcp":
+            continue
+        host, _, port = address.partition("?")[0].partition("#")[0].rpartition(":")
+        host = host.strip("[]")
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as probe:
+                probe.connect((host, int(port) or 9))
+                local = probe.getsockname()[0]
+        except (OSError, UnicodeError, ValueError):
+            continue
+        return f"tcp/[{local}]:0" if ":" in local else f"tcp/{local}:0"
+    return None
 
 
 def zenoh_config(options: BusOptions) -> zenoh.Config:
@@ -180,7 +213,11 @@ def zenoh_config(options: BusOptions) -> zenoh.Config:
             raise BusError(f"cannot load zenoh config {options.zenoh_config!r}: {exc}") from None
     else:
         cfg = zenoh.Config()
-        cfg.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+        listen = list(options.listen)
+        if not listen and options.connect and options.mode in (None, "peer"):
+            beside = listen_beside(options.connect)  # module doc: peers must be reachable
+            listen = [beside] if beside else []
+        cfg.insert_json5("listen/endpoints", json.dumps(listen))
         cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("transport/shared_memory/enabled", "false")
     if options.mode is not None:
@@ -356,6 +393,9 @@ class Node:
         self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()
         self._status_extra: list[Callable[[], dict[str, Any]]] = []
+        self._heard: dict[str, float] = {}  # subscribed topic -> monotonic time of its last sample
+        self._silent: set[str] = set()  # topics reported silent in the log
+        self._next_silence_check = 0.0
         self._started = self.clock.now_ns()
         self._closed = False
         transport.queryable(status_key(self.robot, component), self._status_payload)
@@ -393,9 +433,39 @@ class Node:
             "counters": counters,
             "config": self.config,
         }
+        now = self.clock.monotonic()
+        with self._lock:
+            heard = dict(self._heard)
+        out["silent"] = {
+            t: round(now - last, 1) for t, last in heard.items() if now - last > SILENCE_S
+        }
         for provider in self._status_extra:
             out.update(provider())
         return out
+
+    def check_silence(self, mono: float) -> None:
+        """Log (once per silence, checked twice a second) each subscribed topic that has had no
+        sample for :data:`SILENCE_S`, and when it is heard again (:func:`runtime.run_wall`)."""
+        if mono < self._next_silence_check:
+            return
+        self._next_silence_check = mono + 0.5
+        with self._lock:
+            heard = dict(self._heard)
+        for topic, last in heard.items():
+            quiet = mono - last > SILENCE_S
+            if quiet and topic not in self._silent:
+                self._silent.add(topic)
+                self.count(f"silent.{topic}")
+                log.warning(
+                    "%s: nothing heard on %s for %.0f s: is its publisher running, and can it "
+                    "reach this process (same --robot, --connect to the profile's endpoint)?",
+                    self.component,
+                    key(self.robot, topic),
+                    mono - last,
+                )
+            elif not quiet and topic in self._silent:
+                self._silent.discard(topic)
+                log.info("%s: hearing %s again", self.component, key(self.robot, topic))
 
     def _status_payload(self) -> bytes:
         return msgpack.packb(self.status(), use_bin_type=True, default=str)
@@ -414,6 +484,8 @@ class Node:
         """
 
         def on_sample(_key: str, payload: bytes) -> None:
+            with self._lock:
+                self._heard[topic] = self.clock.monotonic()
             self.count(f"received.{topic}")
             try:
                 msg = messages.decode(topic, payload)
@@ -423,6 +495,8 @@ class Node:
             self.count("received")
             callback(msg)
 
+        with self._lock:
+            self._heard.setdefault(topic, self.clock.monotonic())
         self.transport.subscribe(key(self.robot, topic), on_sample)
 
     def inbox(self, *topics: str, maxsize: int = 64) -> queue.Queue[tuple[str, dict[str, Any]]]:

@@ -213,6 +213,7 @@ def run_wall(
                 fn, args = event
                 fn(*args)
             deadline = component.tick(clock.monotonic())
+            node.check_silence(clock.monotonic())
     finally:
         try:
             component.close()
