@@ -71,6 +71,8 @@ _BLOCKING_TOPICS = frozenset({CMD_WHEELS, GATEWAY_SENT})
 
 #: Seconds without a sample on a subscribed topic before a process says it hears nothing.
 SILENCE_S = 3.0
+#: Seconds of one attempt of a client session to reach its router (then it retries).
+CLIENT_RETRY_S = 2.0
 
 
 class BusError(RuntimeError):
@@ -115,6 +117,10 @@ class BusOptions:
         Zenoh endpoints, e.g. ``tcp/127.0.0.1:7447``.
     zenoh_config : str or None
         Path of a zenoh JSON5 config file to start from.
+    open_timeout_s : float or None
+        A client session whose router cannot be reached keeps trying, saying so in the log
+        every :data:`CLIENT_RETRY_S`; with this set it gives up after that many seconds
+        (:class:`BusError`). None: it tries until the process is stopped.
     """
 
     robot: str = DEFAULT_ROBOT
@@ -122,6 +128,7 @@ class BusOptions:
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     zenoh_config: str | None = None
+    open_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.mode is not None and self.mode not in MODES:
@@ -226,11 +233,55 @@ def zenoh_config(options: BusOptions) -> zenoh.Config:
         cfg.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
     if options.connect:
         cfg.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
-    if options.mode == "client" or (options.mode is None and _mode_of(cfg) == "client"):
-        # Keep retrying until the router is up instead of failing at once.
-        cfg.insert_json5("connect/timeout_ms", "-1")
-        cfg.insert_json5("connect/exit_on_failure", "false")
+    if _is_client(options, cfg):
+        # One attempt of CLIENT_RETRY_S; ZenohTransport retries and says so in the log.
+        cfg.insert_json5("connect/timeout_ms", str(int(CLIENT_RETRY_S * 1000)))
+        cfg.insert_json5("connect/exit_on_failure", "true")
     return cfg
+
+
+def _is_client(options: BusOptions, cfg: zenoh.Config) -> bool:
+    return options.mode == "client" or (options.mode is None and _mode_of(cfg) == "client")
+
+
+def unreachable(endpoint: str) -> str | None:
+    """Why nothing can be reached at a ``tcp/`` or ``tls/`` ``endpoint``: its host does not
+    resolve, or a TCP connect fails (refused, unreachable, timed out); None when it accepts
+    a connection (or for other protocols, which cannot be probed this way)."""
+    why = unresolved(endpoint)
+    if why is not None:
+        return why
+    try:
+        host, port = _host_port(endpoint)
+    except ValueError:  # not a tcp/tls endpoint
+        return None
+    try:
+        with socket.create_connection((host, port), timeout=1.0):
+            return None
+    except OSError as exc:
+        return f"nothing accepts connections there ({exc.strerror or exc})"
+
+
+def unresolved(endpoint: str) -> str | None:
+    """``"host ... does not resolve (...)"`` for a ``tcp/`` or ``tls/`` endpoint whose host
+    name does not resolve, else None."""
+    try:
+        host, port = _host_port(endpoint)
+    except ValueError:
+        return None
+    try:
+        socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as exc:
+        return f"host {host!r} does not resolve ({exc})"
+    return None
+
+
+def _host_port(endpoint: str) -> tuple[str, int]:
+    proto, _, address = endpoint.partition("/")
+    if proto not in ("tcp", "tls"):
+        raise ValueError(f"not a tcp/tls endpoint: {endpoint!r}")
+    host, _, port = address.partition("?")[0].partition("#")[0].rpartition(":")
+    return host.strip("[]"), int(port)
 
 
 def _mode_of(cfg: zenoh.Config) -> str:
@@ -268,10 +319,34 @@ class ZenohTransport:
     """A zenoh session (:func:`zenoh_config` of ``options``)."""
 
     def __init__(self, options: BusOptions) -> None:
-        try:
-            self.session = zenoh.open(zenoh_config(options))
-        except zenoh.ZError as exc:
-            raise BusError(f"cannot open zenoh session: {exc}") from None
+        cfg = zenoh_config(options)
+        client = _is_client(options, cfg)
+        clock = WallClock()
+        start = clock.monotonic()
+        attempts = 0
+        while True:
+            try:
+                self.session = zenoh.open(cfg)
+                break
+            except zenoh.ZError as exc:
+                attempts += 1
+                if not client:
+                    raise BusError(f"cannot open zenoh session: {exc}") from None
+                waited = clock.monotonic() - start
+                why = "; ".join(filter(None, map(unreachable, options.connect))) or str(exc)
+                if options.open_timeout_s is not None and waited >= options.open_timeout_s:
+                    raise BusError(
+                        f"router {list(options.connect)} not reachable after {waited:.0f} s: {why}"
+                    ) from None
+                if attempts == 1 or attempts % 10 == 0:
+                    log.warning(
+                        "router %s not reachable yet (%s); retrying every %g s",
+                        list(options.connect),
+                        why,
+                        CLIENT_RETRY_S,
+                    )
+        if attempts:
+            log.info("router %s reached after %d attempts", list(options.connect), attempts + 1)
         self._tokens: list[Any] = []
         self._declared: list[Any] = []
 

@@ -186,10 +186,10 @@ def shell_main(
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
-    install_stop_handlers(stop)
     clock = WallClock()
     try:
         if spec.options is None:
+            install_stop_handlers(stop)
             return runtime.run_wall(
                 spec.component,
                 runtime.offline_node(spec.component.name, spec.config),
@@ -197,7 +197,10 @@ def shell_main(
                 clock,
                 spec.duration,
             )
+        # Until the session is open (a client waiting for its router) SIGTERM ends the
+        # process at once: it has started nothing that needs last words.
         with bus.Node(spec.component.name, spec.options, spec.config, clock=clock) as node:
+            install_stop_handlers(stop)
             return runtime.run_wall(spec.component, node, stop, clock, spec.duration)
     except (bus.BusError, OSError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)

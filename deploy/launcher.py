@@ -182,8 +182,10 @@ class BusWatch:
         connect: Sequence[str],
         collector: Any | None = None,
         zenoh_config: str | None = None,
+        open_timeout_s: float | None = None,
     ) -> None:
         self.robot = robot
+        self.open_timeout_s = open_timeout_s
         self.mode = mode
         self.listen = tuple(listen)
         self.connect = tuple(connect)
@@ -205,6 +207,7 @@ class BusWatch:
                 listen=self.listen,
                 connect=self.connect,
                 zenoh_config=self.zenoh_config,
+                open_timeout_s=self.open_timeout_s,
             )
             self.node = bus.Node(
                 "launcher", options, {"listen": list(self.listen), "connect": list(self.connect)}
@@ -313,6 +316,39 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
     out.write_text(json.dumps(data, indent=2) + "\n")
 
 
+def _router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -> str | None:
+    """Why the endpoints the launcher's session connects to (a router) cannot be used, or None.
+
+    A host that does not resolve is refused at once. A router this launch does not start
+    itself (another machine's host group) must accept connections within the readiness
+    timeout of the first process; a router it starts is judged by that process's readiness.
+    Nothing has been started when this refuses, so nothing is left retrying.
+    """
+    from components import bus
+
+    served = {p.ready_endpoint for p in procs if p.spec.ready == "tcp"}
+    timeout = procs[0].spec.ready_timeout_s if procs else 0.0
+    for ep in connect:
+        why = bus.unresolved(ep)
+        if why is not None:
+            return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
+        if ep in served:
+            continue
+        deadline = time.monotonic() + timeout
+        why = bus.unreachable(ep)
+        if why is not None:
+            log.info("waiting up to %g s for the router at %s: %s", timeout, ep, why)
+        while why is not None and time.monotonic() < deadline:
+            time.sleep(0.2)
+            why = bus.unreachable(ep)
+        if why is not None:
+            return (
+                f"router {ep} not reachable after {timeout:g} s: {why}; is the router's "
+                "host group running, and is --set router= its address?"
+            )
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
@@ -345,6 +381,13 @@ def run(args: argparse.Namespace) -> int:
     if args.clock == "sim":
         return _run_sim(args, profile, values, procs, log_dir, faults)
 
+    from deploy.profile import fill
+
+    connect = [fill(e, values) for e in profile.bus.connect]
+    why = _router_unusable(connect, procs)
+    if why:
+        log.error("%s", why)
+        return 1
     collector = None
     record_file = None
     observe = bool(args.summary or args.plots or args.record or args.live)
@@ -357,15 +400,14 @@ def run(args: argparse.Namespace) -> int:
         collector = Collector(
             values["robot"], keep=bool(args.summary or args.plots), record=record_file
         )
-    from deploy.profile import fill
-
     watch = BusWatch(
         values["robot"],
         profile.bus.mode,
         [fill(e, values) for e in profile.bus.listen],
-        [fill(e, values) for e in profile.bus.connect],
+        connect,
         collector,
         zenoh_config=fill(profile.bus.zenoh_config, values),
+        open_timeout_s=procs[0].spec.ready_timeout_s if procs else None,
     )
     stop = threading.Event()
     _install_stop(stop)

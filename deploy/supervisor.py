@@ -216,9 +216,12 @@ class Supervisor:
                         f"see {child.log_path}"
                     )
                 if self._clock() > deadline:
+                    what = child.proc.spec.ready
+                    if what == "tcp":
+                        what += f": nothing accepts connections at {child.proc.ready_endpoint}"
                     raise StartError(
                         f"{child.name}: not ready after {child.proc.spec.ready_timeout_s} s "
-                        f"(ready = {child.proc.spec.ready!r}); see {child.log_path}"
+                        f"(ready = {what!r}); see {child.log_path}"
                     )
                 time.sleep(interval)
         return True
