@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench experiment clean
+.PHONY: run test test-skew lint bench experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,10 @@ test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q
+
+# Clocks that disagree: wall-clock runs with one process's clock moved by libfaketime (~3 min).
+test-skew: $(STAMP)
+	DDR_TEST_SKEW=1 $(PY) -m pytest -q -m skew tests/deploy/test_clock_skew.py
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -122,7 +122,8 @@ def test_config_file_keeps_its_mode_unless_the_flag_overrides(tmp_path):
     )
     from_file = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path)))
     assert json.loads(from_file.get_json("mode")) == "client"
-    assert json.loads(from_file.get_json("connect/timeout_ms")) == -1  # keeps retrying
+    # one attempt of CLIENT_RETRY_S, then ZenohTransport retries and says so in the log
+    assert json.loads(from_file.get_json("connect/timeout_ms")) == bus.CLIENT_RETRY_S * 1000
     forced = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path), mode="peer"))
     assert json.loads(forced.get_json("mode")) == "peer"
 

@@ -1,0 +1,109 @@
+"""Clocks that disagree: the ``sim`` profile on the wall clock with one host's wall clock moved by
+libfaketime (+3 s or -3 s), first the controller's process, then the camera's and the bridge's.
+The loop tracks as on one clock: no command is rejected as stale, the summary estimates the
+offsets and reports a positive latency.
+
+Wall-clock runs of about 30 s each: run with ``make test-skew`` (``DDR_TEST_SKEW=1 pytest -m
+skew``). libfaketime is the Debian package ``faketime``; it is installed when missing, and the
+tests skip with the reason when it cannot be.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+import socket
+import subprocess
+from pathlib import Path
+
+import pytest
+from support import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+
+pytestmark = [
+    pytest.mark.skew,
+    pytest.mark.timeout(600),
+    pytest.mark.skipif(
+        os.environ.get("DDR_TEST_SKEW") != "1", reason="wall-clock faketime runs: make test-skew"
+    ),
+]
+
+
+def _libfaketime() -> str:
+    """The multi-threaded libfaketime (zenoh and the runtime use threads)."""
+    found = glob.glob("/usr/lib/*/faketime/libfaketimeMT.so.1")
+    if not found and shutil.which("apt-get"):
+        subprocess.run(
+            ["apt-get", "install", "-y", "faketime"], capture_output=True, timeout=300, check=False
+        )
+        found = glob.glob("/usr/lib/*/faketime/libfaketimeMT.so.1")
+    if not found:
+        pytest.skip("libfaketime not available (apt-get install -y faketime failed)")
+    return found[0]
+
+
+def _skewed_profile(tmp_path: Path, processes: tuple[str, ...], offset: str) -> Path:
+    """``sim`` with ``processes`` run under libfaketime: their wall clock moved by ``offset``,
+    their monotonic clock left alone (as on another host)."""
+    lib = _libfaketime()
+    env = (
+        f'env = {{ LD_PRELOAD = "{lib}", FAKETIME = "{offset}", '
+        'FAKETIME_DONT_FAKE_MONOTONIC = "1" }\n'
+    )
+    text = (ROOT / "deploy" / "profiles" / "sim.toml").read_text()
+    for name in processes:
+        line = f'name = "{name}"\n'
+        assert line in text, name
+        text = text.replace(line, line + env, 1)
+    path = tmp_path / "sim-skewed.toml"
+    path.write_text(text)
+    return path
+
+
+CASES = [
+    (("controller",), "+3s", "controller"),
+    (("controller",), "-3s", "controller"),
+    (("camera-sim", "vision-bridge"), "+3s", "vision_bridge"),
+    (("camera-sim", "vision-bridge"), "-3s", "vision_bridge"),
+]
+
+
+@pytest.mark.parametrize(("processes", "offset", "clock"), CASES)
+def test_the_loop_tracks_with_one_hosts_clock_moved(tmp_path, processes, offset, clock):
+    profile = _skewed_profile(tmp_path, processes, offset)
+    summary = tmp_path / "summary.json"
+    run_dir = tmp_path / "run"
+    ports = (
+        f"tuio_port={free_port(socket.SOCK_DGRAM)}",
+        f"espino_port={free_port(socket.SOCK_DGRAM)}",
+    )
+    argv = [str(ROOT / "deploy" / "launch"), str(profile), "--port", str(free_port())]
+    for setting in ports:
+        argv += ["--set", setting]
+    p = subprocess.run(
+        [*argv, "--duration", "20", "--summary", str(summary), "--run-dir", str(run_dir)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    s = json.loads(summary.read_text())
+    print(
+        f"\n{'+'.join(processes)} {offset}: e_rms {s['e_rms'] * 1e3:.2f} mm, "
+        f"e_max {s['e_max'] * 1e3:.2f} mm, latency {s['latency_ms']}, clocks {s['clocks']}"
+    )
+    # the skewed clock was seen and every stamp moved onto the collector's clock
+    skew_ms = float(offset[:-1]) * 1000
+    assert s["clocks"]["agree"] is False and s["clocks"]["aligned"] is True
+    assert s["clocks"]["offsets_ms"][clock] == pytest.approx(-skew_ms, abs=30)
+    # tracked as on one clock (make run: e_max 3.9-5.3 mm; the simulated-clock bound 20 mm)
+    assert s["converged"] is True, s["reason"]
+    assert s["e_max"] < 0.02 and s["e_rms"] < 0.006
+    # the latency is a measurement again: capture -> wheel datagram, 30 ms of it the camera's
+    assert 25 < s["latency_ms"]["p50"] < 80, s["latency_ms"]
+    # no command rejected as stale by the gateway, none judged against another host's clock
+    gateway_log = (run_dir / "logs" / "gateway.log").read_text()
+    assert "rejected input (stale" not in gateway_log
