@@ -191,15 +191,13 @@ def listen_beside(connect: Iterable[str]) -> str | None:
     endpoint of ``connect`` (found with a UDP ``connect``, which sends nothing); None when
     there is no TCP endpoint or none can be routed to."""
     for ep in connect:
-        proto, _, address = ep.partition("/")
-        if proto != "tcp":
+        if not ep.startswith("tcp/"):
             continue
-        host, _, port = address.partition("?")[0].partition("#")[0].rpartition(":")
-        host = host.strip("[]")
-        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        family = socket.AF_INET6 if ep.startswith("tcp/[") else socket.AF_INET
         try:
+            host, port = _host_port(ep)
             with socket.socket(family, socket.SOCK_DGRAM) as probe:
-                probe.connect((host, int(port) or 9))
+                probe.connect((host, port or 9))
                 local = probe.getsockname()[0]
         except (OSError, UnicodeError, ValueError):
             continue
