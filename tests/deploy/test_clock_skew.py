@@ -74,9 +74,9 @@ CASES = [
 #: The bound on e_max: the profile's convergence bound, not the 20 mm of one clock, because
 #: libfaketime itself stalls the processes it is loaded into (our inference: through the timed
 #: waits and polls it intercepts, e.g. zenoh's blocking puts), so under load the controller
-#: stops on "no fresh estimate" and the camera misses frames. Measured (20 s runs, load 4-9 on
-#: 2 cores): 6-41 such stops and e_max 4-110 mm with libfaketime, 0 stops and 3.2 mm without
-#: it under the same load; what the clocks' offset itself costs is what this bound checks.
+#: stops on "no fresh estimate" and the camera misses frames. Measured (20 s runs): at load 2,
+#: e_max 3.3-4.4 mm in all four cases (one clock: 3.9-5.3 mm); at load 4-9 on 2 cores, 6-41
+#: such stops and e_max 4-110 mm with libfaketime, 0 stops and 3.2 mm without it.
 BOUND_M = 0.2
 
 
