@@ -56,7 +56,7 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
             "--set",
             f"tuio_port={tuio}",
             "--duration",
-            "4",
+            "3",
             "--summary",
             str(summary),
             "--run-dir",
