@@ -321,18 +321,22 @@ def _router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -
 
     A host that does not resolve is refused at once. A router this launch does not start
     itself (another machine's host group) must accept connections within the readiness
-    timeout of the first process; a router it starts is judged by that process's readiness.
+    timeout of the first process; a router it starts (a ``ready = "tcp"`` process on the same
+    port, whatever the protocol or the host's spelling) is judged by that process's readiness.
     Nothing has been started when this refuses, so nothing is left retrying.
     """
     from components import bus
 
-    served = {p.ready_endpoint for p in procs if p.spec.ready == "tcp"}
+    def port(ep: str) -> str:
+        return ep.partition("?")[0].partition("#")[0].rpartition(":")[2]
+
+    served = {port(p.ready_endpoint) for p in procs if p.spec.ready == "tcp"}
     timeout = procs[0].spec.ready_timeout_s if procs else 0.0
     for ep in connect:
         why = bus.unresolved(ep)
         if why is not None:
             return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
-        if ep in served:
+        if port(ep) in served:
             continue
         deadline = time.monotonic() + timeout
         why = bus.unreachable(ep)
