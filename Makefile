@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-hosts lint bench experiment robot-experiment clean
+.PHONY: run test test-hosts test-skew lint bench experiment robot-experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ test: $(STAMP)
 # partitions, router restart. Needs root and iproute2; skips with the reason otherwise.
 test-hosts: $(STAMP)
 	$(PY) -m pytest -q -m '' tests/hosts  # -m '' lifts pyproject's -m 'not hosts'
+
+# Clocks that disagree: wall-clock runs with one process's clock moved by libfaketime (~3 min).
+test-skew: $(STAMP)
+	DDR_TEST_SKEW=1 $(PY) -m pytest -q -m skew tests/deploy/test_clock_skew.py
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -198,8 +198,10 @@ class BusWatch:
         connect: Sequence[str],
         collector: Any | None = None,
         zenoh_config: str | None = None,
+        open_timeout_s: float | None = None,
     ) -> None:
         self.robot = robot
+        self.open_timeout_s = open_timeout_s
         self.mode = mode
         self.listen = tuple(listen)
         self.connect = tuple(connect)
@@ -221,6 +223,7 @@ class BusWatch:
                 listen=self.listen,
                 connect=self.connect,
                 zenoh_config=self.zenoh_config,
+                open_timeout_s=self.open_timeout_s,
             )
             self.node = bus.Node(
                 "launcher", options, {"listen": list(self.listen), "connect": list(self.connect)}
@@ -398,6 +401,43 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
     return bridge
 
 
+def _router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -> str | None:
+    """Why the endpoints the launcher's session connects to (a router) cannot be used, or None.
+
+    A host that does not resolve is refused at once. A router this launch does not start
+    itself (another machine's host group) must accept connections within the readiness
+    timeout of the first process; a router it starts (a ``ready = "tcp"`` process on the same
+    port, whatever the protocol or the host's spelling) is judged by that process's readiness.
+    Nothing has been started when this refuses, so nothing is left retrying.
+    """
+    from components import bus
+
+    def port(ep: str) -> str:
+        return ep.partition("?")[0].partition("#")[0].rpartition(":")[2]
+
+    served = {port(p.ready_endpoint) for p in procs if p.spec.ready == "tcp"}
+    timeout = procs[0].spec.ready_timeout_s if procs else 0.0
+    for ep in connect:
+        why = bus.unresolved(ep)
+        if why is not None:
+            return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
+        if port(ep) in served:
+            continue
+        deadline = time.monotonic() + timeout
+        why = bus.unreachable(ep)
+        if why is not None:
+            log.info("waiting up to %g s for the router at %s: %s", timeout, ep, why)
+        while why is not None and time.monotonic() < deadline:
+            time.sleep(0.2)
+            why = bus.unreachable(ep)
+        if why is not None:
+            return (
+                f"router {ep} not reachable after {timeout:g} s: {why}; is the router's "
+                "host group running, and is --set router= its address?"
+            )
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
@@ -482,6 +522,13 @@ def _run_wall(
     sinks: list[Any],
 ) -> tuple[int, dict[str, Any] | None]:
     """The wall clock: one process per component (the module doc)."""
+    from deploy.profile import fill
+
+    connect = [fill(e, values) for e in profile.bus.connect]
+    why = _router_unusable(connect, procs)
+    if why:
+        log.error("%s", why)
+        return 1, None
     collector = None
     observe = bool(args.summary or args.plots or args.record or args.live or sinks)
     if observe:
@@ -493,15 +540,14 @@ def _run_wall(
             record=None if recording is None else recording.file,
             sinks=sinks,
         )
-    from deploy.profile import fill
-
     watch = BusWatch(
         values["robot"],
         profile.bus.mode,
         [fill(e, values) for e in profile.bus.listen],
-        [fill(e, values) for e in profile.bus.connect],
+        connect,
         collector,
         zenoh_config=fill(profile.bus.zenoh_config, values),
+        open_timeout_s=procs[0].spec.ready_timeout_s if procs else None,
     )
     stop = threading.Event()
     _install_stop(stop)
@@ -564,17 +610,19 @@ def _run_wall(
             log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
             watch.close()
     summary = None
+    entries = collector.snapshot() if collector is not None else []
     if collector is not None and args.summary:
-        from components.monitor.summary import summarize
+        from components.monitor.summary import clock_offsets, summarize
 
         summary = summarize(
-            collector.messages(),
+            [(topic, msg) for _, topic, msg in entries],
             law=values.get("law", ""),
             trajectory=values.get("trajectory", ""),
             duration=elapsed,
             restarts=sup.restarts,
             frames=frames,
             converge_bound_m=profile.converge_bound_m,
+            clock_offsets=clock_offsets(entries),
         )
         summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
@@ -584,8 +632,11 @@ def _run_wall(
             rc = 1
     if collector is not None and args.plots:
         from components.monitor.plots import make_plots
+        from components.monitor.summary import align, clock_offsets
 
-        for path in make_plots(collector.snapshot(), args.plots):
+        moved, _ = align([(topic, msg) for _, topic, msg in entries], clock_offsets(entries))
+        on_one_clock = [(e[0], topic, msg) for e, (topic, msg) in zip(entries, moved, strict=True)]
+        for path in make_plots(on_one_clock, args.plots):
             log.info("wrote %s", path)
     return rc, summary
 
