@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-hosts test-skew lint bench experiment robot-experiment clean
+.PHONY: run test test-hosts test-skew test-slow lint bench experiment robot-experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,7 +26,12 @@ test-hosts: $(STAMP)
 
 # Clocks that disagree: wall-clock runs with one process's clock moved by libfaketime (~3 min).
 test-skew: $(STAMP)
-	DDR_TEST_SKEW=1 $(PY) -m pytest -q -m skew tests/deploy/test_clock_skew.py
+	$(PY) -m pytest -q -m skew tests/deploy/test_clock_skew.py
+
+# The long runs: the whole sim stack on the wall clock under faults, the secure stack, the
+# default offline precision experiment (~1.5 min).
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

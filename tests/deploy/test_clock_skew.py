@@ -3,16 +3,15 @@ libfaketime (+3 s or -3 s), first the controller's process, then the camera's an
 No command is rejected as stale, the loop converges, and the summary finds the moved clock's
 offset and reports the latency as on one clock.
 
-Wall-clock runs of about 30 s each: run with ``make test-skew`` (``DDR_TEST_SKEW=1 pytest -m
-skew``). libfaketime is the Debian package ``faketime``; it is installed when missing, and the
-tests skip with the reason when it cannot be.
+Wall-clock runs of about 30 s each, marker ``skew``, left out of ``make test``: run with
+``make test-skew``. libfaketime is the Debian package ``faketime``; it is installed when
+missing, and the tests skip with the reason when it cannot be.
 """
 
 from __future__ import annotations
 
 import glob
 import json
-import os
 import shutil
 import socket
 import subprocess
@@ -26,9 +25,6 @@ ROOT = Path(__file__).resolve().parents[2]
 pytestmark = [
     pytest.mark.skew,
     pytest.mark.timeout(600),
-    pytest.mark.skipif(
-        os.environ.get("DDR_TEST_SKEW") != "1", reason="wall-clock faketime runs: make test-skew"
-    ),
 ]
 
 

@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 import threading
+import tomllib
 from pathlib import Path
 
 import msgpack
@@ -75,7 +76,9 @@ def test_one_json_channel_per_topic_foxglove_views_counts_match_the_summary(run)
         assert (meta["profile"], meta["law"], meta["trajectory"], meta["seed"]) == (
             "sim", "sta", "circle", "0"
         )  # fmt: skip
-        assert json.loads(meta["gains"])["gains"] == {"k1": 0.3, "k2": 0.036}
+        sta = Path(__file__).parents[2] / "deploy" / "config" / "controller-sim-sta.toml"
+        tuned = tomllib.loads(sta.read_text())["controller"]["gains"]
+        assert json.loads(meta["gains"])["gains"] == tuned  # the run's controller file
         assert meta["mcap"] and meta["ddr-smc"]
         attached = {a.name: a.data for a in reader.iter_attachments()}
         assert json.loads(attached["summary.json"])["messages"] == summary["messages"]

@@ -40,7 +40,7 @@ def _config(certs, name: str, **over: object) -> zenoh.Config:
     d, _ = certs
     cfg = zenoh.Config.from_file(str(d / "zenoh" / f"{name}.json5"))
     # Fail fast instead of retrying forever, so a refused client shows as an error.
-    cfg.insert_json5("connect/timeout_ms", "3000")
+    cfg.insert_json5("connect/timeout_ms", "1500")
     cfg.insert_json5("connect/exit_on_failure", "true")
     for path, value in over.items():
         cfg.insert_json5(path.replace(".", "/"), json.dumps(value))

@@ -4,7 +4,9 @@ The stack is the ``sim`` profile (``deploy.simrun.run_profile``, what ``deploy/l
 --clock sim`` runs): firmware_sim, the camera emulator, bridge, estimator, controller and
 gateway built from the profile's own command lines and tuning, on the in-memory bus and links.
 The error is the run summary's (``components.core.metrics``): the true point p
-(``sim/truth``) against the reference p_d at equal time, over the second half of a 30 s run.
+(``sim/truth``) against the reference p_d at equal time, over the second half of a 30 s run
+(15 s with the ideal camera: its 200 Hz loop costs twice the events per second, and the robot
+starts on the path, so the second half is settled either way).
 
 Bounds (issue 4's, on the wall clock): STA and LIN with the realistic camera < 20 mm; STA
 with an ideal camera at 200 Hz < 2 mm; CTA through voltages < 12 mm. The measured figures
@@ -23,7 +25,7 @@ import pytest
 
 from deploy.simrun import run_profile
 
-DURATION_S = 30.0
+DURATION_S = {"realistic": 30.0, "ideal": 15.0}
 
 CASES = [
     # law, camera, e_max bound [m]
@@ -40,7 +42,8 @@ CASES = [
 ]
 
 
-def _run(law: str, camera: str, seed: int = 0, duration: float = DURATION_S) -> dict:
+def _run(law: str, camera: str, seed: int = 0, duration: float | None = None) -> dict:
+    duration = DURATION_S[camera] if duration is None else duration
     return run_profile("sim", {"law": law, "camera": camera}, duration=duration, seed=seed).summary
 
 
@@ -52,8 +55,9 @@ def test_every_law_tracks_the_circle_on_the_simulated_clock(law, camera, bound):
         f"{s['samples']} samples, latency p50 {s['latency_ms']['p50']} ms, frames {s['frames']}"
     )
     assert s["error_source"] == "sim/truth"
-    assert s["samples"] >= 0.9 * 200 * DURATION_S / 2  # truth at 200 Hz over the second half
-    assert s["frames"]["received"] > 0.9 * DURATION_S * (30 if camera == "realistic" else 200)
+    duration = DURATION_S[camera]
+    assert s["samples"] >= 0.9 * 200 * duration / 2  # truth at 200 Hz over the second half
+    assert s["frames"]["received"] > 0.9 * duration * (30 if camera == "realistic" else 200)
     assert s["e_max"] < bound
 
 
