@@ -1,11 +1,13 @@
-"""Helpers for tests: free ports, waiting on a condition with a deadline.
+"""Helpers for tests: free ports, waiting on a condition with a deadline, stopping processes.
 
 ``tests`` is on ``sys.path`` (pyproject ``pythonpath``): ``from support import wait_until``.
 """
 
 from __future__ import annotations
 
+import signal
 import socket
+import subprocess
 import time
 from collections.abc import Callable
 
@@ -42,3 +44,16 @@ def velocity_command(seq: int, w: float) -> dict:
         e1=[0.0, 0.0],
         e2=None,
     )
+
+
+def stop_all(procs: list[subprocess.Popen]) -> None:
+    """SIGTERM every process still running, then wait; SIGKILL what is left after 10 s."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()

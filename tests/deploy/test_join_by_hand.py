@@ -5,14 +5,13 @@ hears nothing on a topic it needs says so in its log and its status."""
 from __future__ import annotations
 
 import json
-import signal
 import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from support import free_port, wait_until
+from support import free_port, stop_all, wait_until
 
 from components import bus
 
@@ -24,18 +23,6 @@ def _spawn(argv: list[str], log: Path) -> subprocess.Popen:
     return subprocess.Popen(
         argv, stdout=log.open("w"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
     )
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
@@ -107,7 +94,7 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
         _, err = launcher.communicate(timeout=120)
         assert launcher.returncode == 0, err
     finally:
-        _stop([launcher, *hand])
+        stop_all([launcher, *hand])
     s = json.loads(summary.read_text())
     # The camera filmed sim/truth (not "lost" frames) and the loop ran on the emulated robot.
     assert s["messages"]["sim/truth"] > 200, s["messages"]
