@@ -93,6 +93,7 @@ class Gateway:
         self.addr = addr
         self.logic = GatewayLogic(config)
         self._was_stale = True
+        self._send_errors = 0  # consecutive failed sends: logged once, then when they end
 
     def start(self, ctx: Context) -> None:
         self.clock, self.node = ctx.clock, ctx.node
@@ -142,8 +143,13 @@ class Gateway:
             self.sock.sendto(data, self.addr)
         except OSError as exc:
             node.count("send_error")
-            log.warning("cannot send wheel packet to %s:%s: %s", *self.addr, exc)
+            if not self._send_errors:
+                log.warning("cannot send wheel packets to %s:%s: %s", *self.addr, exc)
+            self._send_errors += 1
             return
+        if self._send_errors:
+            log.info("wheel packets reach %s:%s again (%d failed)", *self.addr, self._send_errors)
+            self._send_errors = 0
         node.count("sent")
         if pkt.stopped:
             node.count("stopped")

@@ -234,3 +234,19 @@ def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):
         lambda: any(t > t_term and d == b"\x80\x80" for t, d in udp_sink.snapshot()), 2.0
     )
     assert udp_sink.snapshot()[-1][1] == b"\x80\x80"
+
+
+def test_a_failing_send_is_counted_each_time_and_logged_once(hub, procs):
+    """Sending to the broadcast address without SO_BROADCAST fails (EACCES) on every stop
+    packet the watchdog sends at 20 Hz: each failure is counted, the log says it once."""
+    procs(
+        "gateway", MODULE, *hub.args, "--espino", "255.255.255.255:8888", "--stop-rate-hz", "20"
+    )  # fmt: skip
+    assert bus.wait_alive(hub, ["gateway"], 20.0), "gateway did not come up"
+
+    def errors() -> int:
+        return (bus.query_status(hub, "gateway") or {}).get("counters", {}).get("send_error", 0)
+
+    assert wait_until(lambda: errors() >= 10, 5.0), errors()
+    log = (procs.logs / "gateway.log").read_text()
+    assert log.count("cannot send wheel packets to 255.255.255.255:8888") == 1, log
