@@ -17,7 +17,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2  # two workers (pytest-xdist): every test picks its own free ports
 
 # Every network-namespace case (tests/hosts): multihost and secure across three network stacks,
 # partitions, router restart. Needs root and iproute2; skips with the reason otherwise.
