@@ -13,7 +13,8 @@ A peer given ``--connect`` but no ``--listen`` also listens on a free port of th
 that reaches its first TCP connect endpoint (:func:`listen_beside`): zenoh peers do not route
 between other peers, so two peers that only connect to a third could never reach each other
 (a process started by hand against a running profile). A process that hears nothing on a topic
-it subscribes to for :data:`SILENCE_S` says so in its log and its status (``silent``).
+it subscribes to, or on another input it watches (:meth:`Node.watch`: the bridge's camera
+datagrams), for :data:`SILENCE_S` says so in its log and its status (``silent``).
 
 The session-mode flag is ``--zenoh-mode`` (not zenoh's usual ``--mode``) because DESIGN.md gives
 ``--mode 0-3`` to the emulated firmware for the MD25's mode register.
@@ -475,7 +476,8 @@ class Node:
         self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()
         self._status_extra: list[Callable[[], dict[str, Any]]] = []
-        self._heard: dict[str, float] = {}  # subscribed topic -> monotonic time of its last sample
+        self._heard: dict[str, float] = {}  # watched input -> monotonic time of its last sample
+        self._watched: dict[str, tuple[str, str]] = {}  # watched input -> (label, hint)
         self._silent: set[str] = set()  # topics reported silent in the log
         self._next_silence_check = 0.0
         self._started = self.clock.now_ns()
@@ -535,19 +537,20 @@ class Node:
             heard = dict(self._heard)
         for topic, last in heard.items():
             quiet = mono - last > SILENCE_S
+            label, hint = self._watched[topic]
             if quiet and topic not in self._silent:
                 self._silent.add(topic)
                 self.count(f"silent.{topic}")
                 log.warning(
-                    "%s: nothing heard on %s for %.0f s: is its publisher running, and can it "
-                    "reach this process (same --robot, --connect to the profile's endpoint)?",
+                    "%s: nothing heard on %s for %.0f s: %s",
                     self.component,
-                    key(self.robot, topic),
+                    label,
                     mono - last,
+                    hint,
                 )
             elif not quiet and topic in self._silent:
                 self._silent.discard(topic)
-                log.info("%s: hearing %s again", self.component, key(self.robot, topic))
+                log.info("%s: hearing %s again", self.component, label)
 
     def _status_payload(self) -> bytes:
         return msgpack.packb(self.status(), use_bin_type=True, default=str)
@@ -573,8 +576,7 @@ class Node:
         """
 
         def on_sample(_key: str, payload: bytes) -> None:
-            with self._lock:
-                self._heard[topic] = self.clock.monotonic()
+            self.heard(topic)
             self.count(f"received.{topic}")
             try:
                 msg = messages.decode(topic, payload)
@@ -584,9 +586,27 @@ class Node:
             self.count("received")
             callback(msg)
 
-        with self._lock:
-            self._heard.setdefault(topic, self.clock.monotonic())
+        self.watch(
+            topic,
+            key(self.robot, topic),
+            "is its publisher running, and can it reach this process (same --robot, --connect "
+            "to the profile's endpoint)?",
+        )
         self.transport.subscribe(key(self.robot, topic), on_sample)
+
+    def watch(self, name: str, label: str, hint: str) -> None:
+        """Watch input ``name`` for silence (:meth:`check_silence`): :meth:`subscribe` does it
+        for every topic; a shell does it for its other inputs (the bridge's camera datagrams)
+        and calls :meth:`heard` on each. ``label`` names it in the log, ``hint`` says what to
+        check."""
+        with self._lock:
+            self._heard.setdefault(name, self.clock.monotonic())
+            self._watched[name] = (label, hint)
+
+    def heard(self, name: str) -> None:
+        """Input ``name`` (a topic, or a name given to :meth:`watch`) has just been heard."""
+        with self._lock:
+            self._heard[name] = self.clock.monotonic()
 
     def inbox(self, *topics: str, maxsize: int = 64) -> queue.Queue[tuple[str, dict[str, Any]]]:
         """A queue of ``(topic, msg)`` for the valid messages of ``topics`` (for tests and tools

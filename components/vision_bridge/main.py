@@ -25,6 +25,8 @@ from components.vision_bridge.logic import BridgeLogic, FrameError
 log = logging.getLogger("ddr.vision_bridge")
 
 COMPONENT = "vision_bridge"
+#: The name of the camera's datagrams among the inputs watched for silence (``status`` ``silent``).
+CAMERA_INPUT = "camera"
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -84,6 +86,11 @@ class VisionBridge(Reactive):
         self._handle = self.logic.on_tuio if c.format == "tuio" else self.logic.on_m_frame
         host, port = sock.getsockname()[:2]
         ctx.node.add_status(lambda: {"udp": f"{host}:{port}", "format": c.format})
+        ctx.node.watch(
+            CAMERA_INPUT,
+            f"{c.format} datagrams on udp {host}:{port}",
+            "is the camera (reacTIVision or ddr-camera-sim) running and sending to this address?",
+        )
         log.info(
             "vision_bridge: %s on udp %s:%d, fiducial %d -> vision/pose",
             c.format,
@@ -96,6 +103,7 @@ class VisionBridge(Reactive):
         node = self.node
         t_capture = self.clock.now_ns() - self._latency_ns
         node.count("received")
+        node.heard(CAMERA_INPUT)
         try:
             body = self._handle(data, t_capture)
         except FrameError as exc:

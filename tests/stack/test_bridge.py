@@ -187,3 +187,24 @@ def test_bridge_process_publishes_poses_from_udp(hub, procs, fmt, latency_ms):
     assert got[1]["x"] == pytest.approx(0.51, abs=1e-5)
     status = bus.query_status(hub, "vision_bridge")
     assert status["counters"]["rejected"] == 1
+
+
+def test_a_silent_camera_is_reported_in_the_log_and_status_then_heard_again(hub, procs):
+    port = free_port(socket.SOCK_DGRAM)
+    procs("bridge", MODULE, *hub.args, "--udp-port", port)
+    assert bus.wait_alive(hub, ["vision_bridge"], 20.0)
+    log = procs.logs / "bridge.log"
+    said = f"nothing heard on tuio datagrams on udp 127.0.0.1:{port}"
+    assert wait_until(lambda: said in log.read_text(), bus.SILENCE_S + 5.0), log.read_text()
+    status = bus.query_status(hub, "vision_bridge")
+    assert status["silent"]["camera"] > bus.SILENCE_S, status
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def send_and_check() -> bool:
+        tx.sendto(_tuio(1), ("127.0.0.1", port))
+        return "hearing tuio" in log.read_text()
+
+    with contextlib.closing(tx):
+        assert wait_until(send_and_check, 5.0), log.read_text()
+    assert "camera" not in bus.query_status(hub, "vision_bridge")["silent"]
+    assert log.read_text().count(said) == 1
