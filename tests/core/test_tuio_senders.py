@@ -10,13 +10,16 @@ address, so bundles of other senders that mix profiles, or carry no ``source``, 
 from __future__ import annotations
 
 import math
-from collections import Counter
 
 import pytest
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
+from components.bus import Node
+from components.clock import SimClock
+from components.contract import POSE
 from components.core.wire import TuioObject, WireError, parse_tuio, parse_tuio_osc
+from components.simbus import MemoryBus
 from components.vision_bridge.config import BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 from components.vision_bridge.main import VisionBridge
@@ -164,35 +167,16 @@ def test_bundle_without_source_is_applied():
 # ---------------------------------------------------------------- the shell's counter
 
 
-class _Node:
-    def __init__(self) -> None:
-        self.counters: Counter[str] = Counter()
-        self.published: list[dict] = []
-
-    def count(self, name: str, n: int = 1) -> None:
-        self.counters[name] += n
-
-    def reject(self, reason: str, detail: str = "") -> None:
-        self.counters["rejected"] += 1
-        self.counters[f"rejected.{reason}"] += 1
-
-    def publisher(self, topic: str):
-        node = self
-
-        class _Pub:
-            def put(self, body: dict) -> None:
-                node.published.append(body)
-
-        return _Pub()
-
-    def add_status(self, provider) -> None:
-        pass
-
-
 class _Ctx:
+    """The bridge's context on an in-memory bus and the simulated clock: a real node, with a
+    second one that hears its poses; the datagrams are handed to the shell directly."""
+
     def __init__(self) -> None:
-        self.node = _Node()
-        self.clock = type("Clock", (), {"now_ns": staticmethod(lambda: 10**9)})()
+        self.clock = SimClock()
+        mem = MemoryBus(self.clock)
+        self.node = Node("vision_bridge", mem.transport(), clock=self.clock)
+        self.published: list[dict] = []
+        Node("test", mem.transport(), clock=self.clock).subscribe(POSE, self.published.append)
 
     def udp(self, bind=None, link="", on_receive=None):
         return type("Sock", (), {"getsockname": staticmethod(lambda: ("127.0.0.1", 3333))})()
@@ -205,9 +189,10 @@ def test_shell_counts_the_warning_in_its_status_counters():
     bridge.on_datagram(_server_frame(1, (0.0,) * 5), ("127.0.0.1", 1))
     bridge.on_datagram(_server_frame(2, FRESH_VEL), ("127.0.0.1", 1))
     bridge.on_datagram(_server_frame(3, FRESH_VEL, x=NAN), ("127.0.0.1", 1))
+    ctx.clock.run(until=1.0)  # the poses cross the in-memory bus
     c = ctx.node.counters
     assert c["warned.nonfinite_unused"] == 1 and c["rejected.nan"] == 1
-    assert [b["valid"] for b in ctx.node.published] == [True, True]
+    assert [b["valid"] for b in ctx.published] == [True, True]
 
 
 def test_a_tuioobject_is_unchanged_by_the_sanitising():
