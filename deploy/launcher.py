@@ -610,19 +610,23 @@ def _run_wall(
             log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
             watch.close()
     summary = None
-    entries = collector.snapshot() if collector is not None else []
-    if collector is not None and args.summary:
-        from components.monitor.summary import clock_offsets, summarize
+    if collector is None:
+        return rc, summary
+    from components.monitor.summary import align, clock_offsets, summarize
 
+    entries = collector.snapshot()
+    offsets = clock_offsets(entries)
+    received = [(topic, msg) for _, topic, msg in entries]
+    if args.summary:
         summary = summarize(
-            [(topic, msg) for _, topic, msg in entries],
+            received,
             law=values.get("law", ""),
             trajectory=values.get("trajectory", ""),
             duration=elapsed,
             restarts=sup.restarts,
             frames=frames,
             converge_bound_m=profile.converge_bound_m,
-            clock_offsets=clock_offsets(entries),
+            clock_offsets=offsets,
         )
         summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
@@ -630,11 +634,10 @@ def _run_wall(
         _print_summary(summary)
         if not _converged(summary):
             rc = 1
-    if collector is not None and args.plots:
+    if args.plots:
         from components.monitor.plots import make_plots
-        from components.monitor.summary import align, clock_offsets
 
-        moved, _ = align([(topic, msg) for _, topic, msg in entries], clock_offsets(entries))
+        moved, _ = align(received, offsets)
         on_one_clock = [(e[0], topic, msg) for e, (topic, msg) in zip(entries, moved, strict=True)]
         for path in make_plots(on_one_clock, args.plots):
             log.info("wrote %s", path)
