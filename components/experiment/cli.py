@@ -33,10 +33,6 @@ __all__ = ["main"]
 RD1, RD2 = ("sta", "sgn", "lin"), ("cta", "twa", "ber")
 
 
-class UsageError(ValueError):
-    """Bad command-line value."""
-
-
 def _laws(text: str) -> list[str]:
     names = [s.strip().lower() for s in text.split(",") if s.strip()]
     bad = [n for n in names if n not in LAW_NAMES]
