@@ -51,11 +51,11 @@ def main(argv: list[str] | None = None) -> int:
     node = sub = None
     received = [0]
     if not args.no_bus:
-        from components.bus import TRUTH, BusOptions, Node
+        from components.bus import TRUTH, BusOptions, open_node
 
         port = free_port()
-        node = Node(COMPONENT, BusOptions(listen=(f"tcp/127.0.0.1:{port}",)), {})
-        sub = Node("bench_listener", BusOptions(connect=(f"tcp/127.0.0.1:{port}",)), {})
+        node = open_node(COMPONENT, BusOptions(listen=(f"tcp/127.0.0.1:{port}",)), {})
+        sub = open_node("bench_listener", BusOptions(connect=(f"tcp/127.0.0.1:{port}",)), {})
         sub.subscribe(TRUTH, lambda msg: received.__setitem__(0, received[0] + 1))
     host = WallThread(FirmwareSim(cfg), node)
     sim = host.component

@@ -59,7 +59,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from components import bus  # noqa: E402
+from components import bus, zenoh_transport  # noqa: E402
 from components.core import wire  # noqa: E402
 from deploy.launcher import BusWatch  # noqa: E402
 from deploy.profile import fill, load_profile, resolve, resolve_vars  # noqa: E402
@@ -205,7 +205,7 @@ def zenoh_forwarder(endpoint: str, stage: int, in_port: int, out_port: int) -> i
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     options = bus.BusOptions(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))
-    with zenoh.open(bus.zenoh_config(options)) as session:
+    with zenoh.open(zenoh_transport.zenoh_config(options)) as session:
         if stage < 3:
             pub = session.declare_publisher(
                 f"bench/zchain/{stage}",

@@ -219,7 +219,7 @@ def throughput(mcap: Path, entries: list, tmp: Path) -> dict:
     payloads = tmp / "payloads.msgpack"
     payloads.write_bytes(msgpack.packb(items))
     out: dict = {"messages": len(items)}
-    with bus.Node("bench", bus.BusOptions(listen=(ep,))) as node:
+    with bus.open_node("bench", bus.BusOptions(listen=(ep,))) as node:
         node.subscribe_raw(contract.robot_keys("ddr1"), on_raw)
         p = subprocess.run(
             [sys.executable, "-m", "components.recording.replay", str(mcap), "--rate", "max",

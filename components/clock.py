@@ -29,7 +29,8 @@ SIM_EPOCH_NS = 1_767_225_600 * 1_000_000_000
 
 
 class Clock(Protocol):
-    """What a component may know about time."""
+    """What a component may know about time: what both clocks do. A component never blocks;
+    it returns its next deadline from :meth:`~components.runtime.Component.tick`."""
 
     def now_ns(self) -> int:
         """Wall-clock time in integer nanoseconds, for message stamps."""
@@ -39,17 +40,11 @@ class Clock(Protocol):
         """Monotonic seconds, for periods, timeouts and watchdogs."""
         ...
 
-    def sleep(self, seconds: float) -> None:
-        """Block for ``seconds`` (only where blocking is allowed: never on the simulated clock)."""
-        ...
-
-    def wait(self, event: threading.Event, timeout: float | None = None) -> bool:
-        """Wait for ``event`` at most ``timeout`` seconds; True if it was set."""
-        ...
-
 
 class WallClock:
-    """Wall-clock time for stamps and a monotonic clock for periods and deadlines."""
+    """Wall-clock time for stamps and a monotonic clock for periods and deadlines; also
+    :meth:`sleep` and :meth:`wait`, for the wall-clock loops (the runtime, the tools), which
+    take a :class:`WallClock` by name."""
 
     def now_ns(self) -> int:
         return time.time_ns()
@@ -61,7 +56,10 @@ class WallClock:
         if seconds > 0:
             time.sleep(seconds)
 
-    def wait(self, event: threading.Event, timeout: float | None = None) -> bool:
+    def wait(
+        self, event: threading.Event | threading.Condition, timeout: float | None = None
+    ) -> bool:
+        """Wait for ``event`` (or a held condition) at most ``timeout`` seconds; True if set."""
         return event.wait(timeout)
 
 
@@ -89,10 +87,6 @@ class Timer:
 
     def cancel(self) -> None:
         self.cancelled = True
-
-
-class SimulatedBlockingError(RuntimeError):
-    """A component tried to block on the simulated clock (it must schedule instead)."""
 
 
 class SimClock:
@@ -123,12 +117,6 @@ class SimClock:
 
     def monotonic(self) -> float:
         return self._t_ns / 1e9
-
-    def sleep(self, seconds: float) -> None:
-        raise SimulatedBlockingError("sleep() on the simulated clock: schedule an event instead")
-
-    def wait(self, event: threading.Event, timeout: float | None = None) -> bool:
-        raise SimulatedBlockingError("wait() on the simulated clock: schedule an event instead")
 
     # -- scheduling -------------------------------------------------------------------------
     def call_at(self, mono: float, fn: Callable[..., Any], *args: Any) -> Timer:

@@ -3,8 +3,10 @@
 A component (the bridge, estimator, controller, gateway, and the emulators) is written as
 steps: handlers for what arrives (a bus message, a datagram, a liveliness change) and
 :meth:`Component.tick`, called after every handler and at the deadline it returns. It gets
-everything from its :class:`Context`: the clock, the bus :class:`~components.bus.Node`,
-sockets. It never sleeps, never starts a thread and never reads :mod:`time`.
+everything from its :class:`Context`: the clock, its settings, publishers, subscriptions
+through its runtime's queue, UDP sockets, counters and status. It never sees the bus node
+(so it cannot subscribe on a transport's own thread), never sleeps, never starts a thread and
+never reads :mod:`time`.
 
 Two runtimes drive the same component code:
 
@@ -25,12 +27,15 @@ import logging
 import socket
 import threading
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Protocol
 
-from components.bus import BusOptions, Node
+from components.bus import Node, Publisher
+from components.bus_options import BusOptions
 from components.clock import Clock, SimClock, WallClock, cpu_seconds
+from components.restart import RestartPolicy
 from components.simbus import MemoryBus, SimNetwork, SimSocket
 
 log = logging.getLogger(__name__)
@@ -71,13 +76,18 @@ class Socket(Protocol):
 
 
 class Context(Protocol):
-    """What a running component may use."""
+    """What a running component may use: no more (DESIGN.md section 7)."""
 
     clock: Clock
-    node: Node
+    #: The component's configuration, as its status answers it.
+    settings: Mapping[str, Any]
+
+    def publisher(self, topic: str) -> Publisher:
+        """A publisher of ``topic`` (``put(msg)`` validates and sends)."""
 
     def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        """``handler(msg)`` for every valid message of ``topic``."""
+        """``handler(msg)`` for every valid message of ``topic``, run as one of the
+        component's steps."""
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         """``handler(component, alive)`` as the robot's components appear and vanish."""
@@ -91,6 +101,48 @@ class Context(Protocol):
         """A UDP socket (bound when ``bind`` is given); ``link`` names the wire it sends on
         (``camera``, ``wheels``: the simulated links' faults), ``on_receive(data, source)``
         gets its datagrams."""
+
+    def count(self, name: str, n: int = 1) -> None:
+        """Add ``n`` to the status counter ``name``."""
+
+    def reject(self, reason: str, detail: str = "") -> None:
+        """Count (``rejected``, ``rejected.<reason>``) and log a rejected input."""
+
+    def add_status(self, provider: Callable[[], dict[str, Any]]) -> None:
+        """Merge ``provider()`` into every status reply."""
+
+    def watch(self, name: str, label: str, hint: str) -> None:
+        """Watch an input other than a topic for silence; call :meth:`heard` on each."""
+
+    def heard(self, name: str) -> None:
+        """Input ``name`` has just been heard."""
+
+
+class _NodeContext:
+    """The part of a context both runtimes share: what a component may ask of its node."""
+
+    def __init__(self, node: Node, clock: Clock) -> None:
+        self.clock = clock
+        self.settings: Mapping[str, Any] = MappingProxyType(node.config)
+        self._node = node
+
+    def publisher(self, topic: str) -> Publisher:
+        return self._node.publisher(topic)
+
+    def count(self, name: str, n: int = 1) -> None:
+        self._node.count(name, n)
+
+    def reject(self, reason: str, detail: str = "") -> None:
+        self._node.reject(reason, detail)
+
+    def add_status(self, provider: Callable[[], dict[str, Any]]) -> None:
+        self._node.add_status(provider)
+
+    def watch(self, name: str, label: str, hint: str) -> None:
+        self._node.watch(name, label, hint)
+
+    def heard(self, name: str) -> None:
+        self._node.heard(name)
 
 
 @dataclass
@@ -108,10 +160,10 @@ _POLL_S = 0.05  # longest wait of the loop, so a stop request is seen promptly
 _MAX_DGRAM = 65535
 
 
-class _WallContext:
+class _WallContext(_NodeContext):
     def __init__(self, node: Node, clock: WallClock, maxsize: int) -> None:
-        self.clock = clock
-        self.node = node
+        super().__init__(node, clock)
+        self._wall = clock
         self._events: deque[tuple[Callable, tuple]] = deque()
         self._cv = threading.Condition()
         self._maxsize = maxsize
@@ -123,21 +175,21 @@ class _WallContext:
         with self._cv:
             if len(self._events) >= self._maxsize:
                 self._events.popleft()
-                self.node.count("dropped")
+                self._node.count("dropped")
             self._events.append((fn, args))
             self._cv.notify()
 
     def next_event(self, timeout: float) -> tuple[Callable, tuple] | None:
         with self._cv:
             if not self._events:
-                self.clock.wait(self._cv, timeout)
+                self._wall.wait(self._cv, timeout)
             return self._events.popleft() if self._events else None
 
     def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        self.node.subscribe(topic, lambda msg: self.post(handler, msg))
+        self._node.subscribe(topic, lambda msg: self.post(handler, msg))
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
-        self.node.watch_alive(lambda comp, alive: self.post(handler, comp, alive))
+        self._node.watch_alive(lambda comp, alive: self.post(handler, comp, alive))
 
     def udp(
         self,
@@ -171,7 +223,7 @@ class _WallContext:
             except OSError:
                 if self._stop.is_set():
                     return
-                self.node.count("socket_errors")
+                self._node.count("socket_errors")
                 continue
             self.post(on_receive, data, source)
 
@@ -273,16 +325,6 @@ class WallThread:
 _MIN_STEP_S = 1e-6
 
 
-@dataclass(frozen=True)
-class RestartPolicy:
-    """The supervisor's restart policy of one process (deploy/profiles/README.md)."""
-
-    restart: str = "on-failure"  # no | on-failure | always
-    max_restarts: int = 3
-    backoff_s: float = 0.5
-    backoff_max_s: float = 8.0
-
-
 class _Incarnation:
     """One life of a component: from a start to its kill or stop."""
 
@@ -297,18 +339,17 @@ class _Incarnation:
         self.sockets: list[SimSocket] = []
 
 
-class _SimContext:
+class _SimContext(_NodeContext):
     def __init__(self, rt: SimRuntime, inc: _Incarnation) -> None:
-        self.clock = rt.clock
-        self.node = inc.node
+        super().__init__(inc.node, rt.clock)
         self._rt = rt
         self._inc = inc
 
     def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        self.node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg))
+        self._node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg))
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
-        self.node.watch_alive(lambda c, alive: self._rt.dispatch(self._inc, handler, c, alive))
+        self._node.watch_alive(lambda c, alive: self._rt.dispatch(self._inc, handler, c, alive))
 
     def udp(
         self,
@@ -487,13 +528,11 @@ class SimRuntime:
         self._reschedule(inc)
 
     def _exited(self, proc: _Process, failure: bool) -> None:
-        p = proc.policy
-        again = p.restart == "always" or (p.restart == "on-failure" and failure)
-        if not again or proc.restarts >= p.max_restarts:
-            proc.down = "failed" if failure else "exited"
+        state, delay = proc.policy.after_exit(proc.restarts, failure)
+        if state != "backoff":
+            proc.down = state
             self.any_down = True
             return
-        delay = min(p.backoff_s * 2**proc.restarts, p.backoff_max_s)
         proc.restarts += 1
         self.restarts += 1
         self.clock.call_later(delay, self._restart, proc.name)

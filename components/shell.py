@@ -199,7 +199,7 @@ def shell_main(
             )
         # Until the session is open (a client waiting for its router) SIGTERM ends the
         # process at once: it has started nothing that needs last words.
-        with bus.Node(spec.component.name, spec.options, spec.config, clock=clock) as node:
+        with bus.open_node(spec.component.name, spec.options, spec.config, clock=clock) as node:
             install_stop_handlers(stop)
             return runtime.run_wall(spec.component, node, stop, clock, spec.duration)
     except (bus.BusError, OSError) as exc:

@@ -250,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.bus:
         from components import bus  # only when asked: the bus is the one zenoh module
 
-        node = bus.Node(
+        node = bus.open_node(
             "chaos",
             bus.BusOptions(
                 robot=args.robot,

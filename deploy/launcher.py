@@ -225,7 +225,7 @@ class BusWatch:
                 zenoh_config=self.zenoh_config,
                 open_timeout_s=self.open_timeout_s,
             )
-            self.node = bus.Node(
+            self.node = bus.open_node(
                 "launcher", options, {"listen": list(self.listen), "connect": list(self.connect)}
             )
         except bus.BusError as exc:
@@ -410,7 +410,7 @@ def _router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -
     port, whatever the protocol or the host's spelling) is judged by that process's readiness.
     Nothing has been started when this refuses, so nothing is left retrying.
     """
-    from components import bus
+    from components import zenoh_transport
 
     def port(ep: str) -> str:
         return ep.partition("?")[0].partition("#")[0].rpartition(":")[2]
@@ -418,18 +418,18 @@ def _router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -
     served = {port(p.ready_endpoint) for p in procs if p.spec.ready == "tcp"}
     timeout = procs[0].spec.ready_timeout_s if procs else 0.0
     for ep in connect:
-        why = bus.unresolved(ep)
+        why = zenoh_transport.unresolved(ep)
         if why is not None:
             return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
         if port(ep) in served:
             continue
         deadline = time.monotonic() + timeout
-        why = bus.unreachable(ep)
+        why = zenoh_transport.unreachable(ep)
         if why is not None:
             log.info("waiting up to %g s for the router at %s: %s", timeout, ep, why)
         while why is not None and time.monotonic() < deadline:
             time.sleep(0.2)
-            why = bus.unreachable(ep)
+            why = zenoh_transport.unreachable(ep)
         if why is not None:
             return (
                 f"router {ep} not reachable after {timeout:g} s: {why}; is the router's "

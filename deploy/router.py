@@ -28,7 +28,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         options = bus.BusOptions.from_args(args)
-        with bus.Node("router", options, {"listen": list(options.listen)}):
+        with bus.open_node("router", options, {"listen": list(options.listen)}):
             print(f"router: listening on {list(options.listen)}", flush=True)
             while not stop.wait(0.5):
                 pass

@@ -28,7 +28,8 @@ from typing import Any
 from components import contract
 from components.bus import Node
 from components.clock import SimClock, stopwatch
-from components.runtime import RestartPolicy, SimRuntime, Spec
+from components.restart import RestartPolicy
+from components.runtime import SimRuntime, Spec
 from components.simbus import MemoryBus, SimNetwork
 from deploy.faults import FaultPlan
 from deploy.profile import Profile, ProfileError, ResolvedProcess
@@ -106,8 +107,7 @@ class SimRun:
             if make is None:
                 continue
             s = proc.spec
-            policy = RestartPolicy(s.restart, s.max_restarts, s.backoff_s, s.backoff_max_s)
-            self.rt.add(s.name, make, policy)
+            self.rt.add(s.name, make, RestartPolicy.of(s))
             self.order.append(s.name)
             if s.critical:
                 self.critical.add(s.name)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from components.restart import RestartPolicy
 from deploy.profile import ResolvedProcess
 
 log = logging.getLogger(__name__)
@@ -43,11 +44,6 @@ def _set_pdeathsig() -> None:  # pragma: no cover - runs in the child between fo
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
         pass
-
-
-def backoff_delay(restarts: int, first_s: float, max_s: float) -> float:
-    """Delay before restart number ``restarts + 1``: ``first_s * 2**restarts``, capped."""
-    return min(first_s * 2.0**restarts, max_s)
 
 
 def tcp_ready(endpoint: str, timeout: float = 0.2) -> bool:
@@ -236,21 +232,18 @@ class Supervisor:
                     continue
                 child.exits.append(rc)
                 _kill_group(child.popen.pid, signal.SIGKILL)  # leftovers of its group
-                spec = child.proc.spec
-                wants = spec.restart == "always" or (spec.restart == "on-failure" and rc != 0)
-                if not wants:
-                    child.state = "exited"
-                    self._event(f"{child.name}: exited with {rc}")
-                elif child.restarts >= spec.max_restarts:
-                    child.state = "failed"
-                    self._event(
-                        f"{child.name}: exited with {rc}; restart limit {spec.max_restarts} reached"
-                    )
-                else:
-                    delay = backoff_delay(child.restarts, spec.backoff_s, spec.backoff_max_s)
-                    child.state = "backoff"
+                policy = RestartPolicy.of(child.proc.spec)
+                child.state, delay = policy.after_exit(child.restarts, failure=rc != 0)
+                if child.state == "backoff":
                     child.next_start = now + delay
                     self._event(f"{child.name}: exited with {rc}; restart in {delay:.2f} s")
+                elif child.state == "failed" and child.restarts >= policy.max_restarts:
+                    self._event(
+                        f"{child.name}: exited with {rc}; restart limit {policy.max_restarts} "
+                        "reached"
+                    )
+                else:
+                    self._event(f"{child.name}: exited with {rc}")
             elif child.state == "backoff" and now >= child.next_start:
                 child.restarts += 1
                 self._spawn(child)

@@ -316,9 +316,7 @@ class CameraSim:
         else:
             ctx.subscribe(TRUTH, self.truth.update)
         self.sock = ctx.udp(link="camera")
-        ctx.node.add_status(
-            lambda: {"camera": dict(self.counters), "truth_updates": self.truth.updates}
-        )
+        ctx.add_status(lambda: {"camera": dict(self.counters), "truth_updates": self.truth.updates})
         self._t0 = self._next_frame = self._last_send = ctx.clock.monotonic()
         c = self.model.config
         log.info(

@@ -177,8 +177,8 @@ class FirmwareSim:
         e = self.config.espino
         sock = ctx.udp(bind=(e.host, e.udp_port), on_receive=self.on_datagram)
         self.port = sock.getsockname()[1]
-        self.pub = ctx.node.publisher(TRUTH)
-        ctx.node.add_status(self.status)
+        self.pub = ctx.publisher(TRUTH)
+        ctx.add_status(self.status)
         self._t0 = self.clock.monotonic()
         self._wall0_ns = self.clock.now_ns() - round(self._t0 * 1e9)
         log.info(

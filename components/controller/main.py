@@ -158,11 +158,11 @@ class Controller:
         self.logic = ControllerLogic(config)
 
     def start(self, ctx: Context) -> None:
-        self.clock, self.node = ctx.clock, ctx.node
+        self.clock, self.ctx = ctx.clock, ctx
         logic, c = self.logic, self.config
-        self.cmd_pub = ctx.node.publisher(bus.CMD_WHEELS)
-        self.ref_pub = ctx.node.publisher(bus.REFERENCE)
-        ctx.node.add_status(
+        self.cmd_pub = ctx.publisher(bus.CMD_WHEELS)
+        self.ref_pub = ctx.publisher(bus.REFERENCE)
+        ctx.add_status(
             lambda: {
                 "tracking": logic.tracking,
                 "starts": logic.starts,
@@ -189,7 +189,7 @@ class Controller:
         try:
             out = self.logic.on_estimate(msg, self.clock.monotonic())
         except EstimateError as exc:
-            self.node.reject(exc.reason, str(exc))
+            self.ctx.reject(exc.reason, str(exc))
             return
         if out is not None:
             command, reference = out
@@ -201,7 +201,7 @@ class Controller:
         halt = self.logic.on_tick(mono)
         if halt is not None:
             halt["t"] = self.clock.now_ns()
-            self.node.count("stop_commands")
+            self.ctx.count("stop_commands")
             self.cmd_pub.put(halt)
         return self.logic.next_deadline(mono)
 

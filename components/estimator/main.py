@@ -63,9 +63,9 @@ class Estimator(Reactive):
         self._was_stale = True
 
     def start(self, ctx: Context) -> None:
-        self.clock, self.node = ctx.clock, ctx.node
-        self.pub = ctx.node.publisher(bus.ESTIMATE)
-        ctx.node.add_status(lambda: {"stale": self.logic.stale})
+        self.clock, self.ctx = ctx.clock, ctx
+        self.pub = ctx.publisher(bus.ESTIMATE)
+        ctx.add_status(lambda: {"stale": self.logic.stale})
         c = self.config
         log.info("estimator: method %s, h %g m, coast %g ms", c.method, c.h, c.coast_ms)
         ctx.subscribe(bus.POSE, self.on_pose)
@@ -74,9 +74,9 @@ class Estimator(Reactive):
         try:
             body, event = self.logic.on_pose(msg)
         except PoseError as exc:
-            self.node.reject(exc.reason, str(exc))
+            self.ctx.reject(exc.reason, str(exc))
             return
-        self.node.count(event)
+        self.ctx.count(event)
         if event == "stale" and not self._was_stale:
             log.warning(
                 "estimator: no measurement for more than %g ms: estimates are stale",

@@ -29,7 +29,8 @@ from components.core.actuation import wheels_to_bytes
 from components.estimator.config import EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
 from components.experiment.emulated import quiet, with_args
-from components.runtime import Context, RestartPolicy, Spec
+from components.restart import RestartPolicy
+from components.runtime import Context, Spec
 
 __all__ = [
     "FilterRun",

@@ -96,11 +96,11 @@ class Gateway:
         self._send_errors = 0  # consecutive failed sends: logged once, then when they end
 
     def start(self, ctx: Context) -> None:
-        self.clock, self.node = ctx.clock, ctx.node
+        self.clock, self.ctx = ctx.clock, ctx
         self.sock = ctx.udp(link="wheels")
-        self.pub = ctx.node.publisher(bus.GATEWAY_SENT)
+        self.pub = ctx.publisher(bus.GATEWAY_SENT)
         addr, logic = self.addr, self.logic
-        ctx.node.add_status(lambda: {"stale": logic.stale, "espino": f"{addr[0]}:{addr[1]}"})
+        ctx.add_status(lambda: {"stale": logic.stale, "espino": f"{addr[0]}:{addr[1]}"})
         log.info(
             "gateway: cmd/wheels -> udp %s:%d, watchdog %g ms, saturation %s",
             addr[0],
@@ -114,7 +114,7 @@ class Gateway:
         try:
             pkt = self.logic.on_command(msg, self.clock.monotonic())
         except CommandError as exc:
-            self.node.reject(exc.reason, str(exc))
+            self.ctx.reject(exc.reason, str(exc))
             return
         if self._was_stale:
             log.info("gateway: commands flowing (seq %d)", pkt.seq)
@@ -126,7 +126,7 @@ class Gateway:
         if pkt is not None:
             if not self._was_stale:
                 log.warning("gateway: %s -> stop (128, 128)", pkt.reason)
-                self.node.count("watchdog")
+                self.ctx.count("watchdog")
             self._was_stale = True
             self._send(pkt)
         return self.logic.next_deadline(mono)
@@ -137,12 +137,12 @@ class Gateway:
         log.info("gateway: shutdown, sent stop (128, 128)")
 
     def _send(self, pkt: Packet) -> None:
-        node = self.node
+        ctx = self.ctx
         data = wire.encode_wheel_packet(pkt.right, pkt.left)
         try:
             self.sock.sendto(data, self.addr)
         except OSError as exc:
-            node.count("send_error")
+            ctx.count("send_error")
             if not self._send_errors:
                 log.warning("cannot send wheel packets to %s:%s: %s", *self.addr, exc)
             self._send_errors += 1
@@ -150,11 +150,11 @@ class Gateway:
         if self._send_errors:
             log.info("wheel packets reach %s:%s again (%d failed)", *self.addr, self._send_errors)
             self._send_errors = 0
-        node.count("sent")
+        ctx.count("sent")
         if pkt.stopped:
-            node.count("stopped")
+            ctx.count("stopped")
         if pkt.saturated:
-            node.count("saturated")
+            ctx.count("saturated")
         msg = {
             "seq": pkt.seq,
             "t_capture": pkt.t_capture,

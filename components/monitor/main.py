@@ -186,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     clock = WallClock()
     t0 = clock.monotonic()
     try:
-        with bus.Node("monitor", options, {"record": args.record}, clock=clock) as node:
+        with bus.open_node("monitor", options, {"record": args.record}, clock=clock) as node:
             node.watch_alive(on_alive)
             node.subscribe_raw(contract.robot_keys(options.robot), collector.on_raw)
             while not stop.is_set():

@@ -141,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     collector = Collector(options.robot, keep=False, sinks=[bridge])
     clock = WallClock()
     try:
-        with bus.Node("foxglove", options, {"url": bridge.url}, clock=clock) as node:
+        with bus.open_node("foxglove", options, {"url": bridge.url}, clock=clock) as node:
             node.subscribe_raw(contract.robot_keys(options.robot), collector.on_raw)
             print(f"ddr-foxglove: serving {bridge.url} (robot {options.robot})", flush=True)
             clock.wait(stop, args.duration or None)

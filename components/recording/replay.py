@@ -220,7 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     topics = sorted(set(channels.values()))
     elapsed = 0.0
     try:
-        with bus.Node("replay", options, {"recording": args.recording}, clock=clock) as node:
+        with bus.open_node("replay", options, {"recording": args.recording}, clock=clock) as node:
             pubs = {t: node.publisher(t, blocking=True) for t in topics}
             waited = clock.monotonic()
             while not any(node.matched(t) for t in topics):

@@ -79,14 +79,14 @@ class VisionBridge(Reactive):
         self._valid: bool | None = None
 
     def start(self, ctx: Context) -> None:
-        self.clock, self.node = ctx.clock, ctx.node
+        self.clock, self.ctx = ctx.clock, ctx
         c = self.config
         sock = ctx.udp(bind=(c.udp_host, c.port), on_receive=self.on_datagram)
-        self.pub = ctx.node.publisher(bus.POSE)
+        self.pub = ctx.publisher(bus.POSE)
         self._handle = self.logic.on_tuio if c.format == "tuio" else self.logic.on_m_frame
         host, port = sock.getsockname()[:2]
-        ctx.node.add_status(lambda: {"udp": f"{host}:{port}", "format": c.format})
-        ctx.node.watch(
+        ctx.add_status(lambda: {"udp": f"{host}:{port}", "format": c.format})
+        ctx.watch(
             CAMERA_INPUT,
             f"{c.format} datagrams on udp {host}:{port}",
             "is the camera (reacTIVision or ddr-camera-sim) running and sending to this address?",
@@ -100,26 +100,26 @@ class VisionBridge(Reactive):
         )
 
     def on_datagram(self, data: bytes, _source: tuple) -> None:
-        node = self.node
+        ctx = self.ctx
         t_capture = self.clock.now_ns() - self._latency_ns
-        node.count("received")
-        node.heard(CAMERA_INPUT)
+        ctx.count("received")
+        ctx.heard(CAMERA_INPUT)
         try:
             body = self._handle(data, t_capture)
         except FrameError as exc:
-            node.reject(exc.reason, str(exc))
+            ctx.reject(exc.reason, str(exc))
             return
         if body is None:
-            node.count("ignored")
+            ctx.count("ignored")
             return
         if body["valid"] != self._valid:
             self._valid = body["valid"]
             log.info("vision_bridge: marker %s", "found" if self._valid else "lost")
         if body["held"]:
-            node.count("held")
+            ctx.count("held")
         if not body["valid"]:
-            node.count("lost")
-        node.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
+            ctx.count("lost")
+        ctx.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
         body["t"] = self.clock.now_ns()
         self.pub.put(body)
 

@@ -10,14 +10,14 @@ import msgpack
 import pytest
 from support import wait_until
 
-from components import bus
+from components import bus, zenoh_transport
 from components.core import messages
 
 
 def _pair(port: int, robot: str = "ddr1"):
     ep = f"tcp/127.0.0.1:{port}"
-    a = bus.Node("gateway", bus.BusOptions(robot=robot, listen=(ep,)), {"watchdog_ms": 200})
-    b = bus.Node("controller", bus.BusOptions(robot=robot, connect=(ep,)))
+    a = bus.open_node("gateway", bus.BusOptions(robot=robot, listen=(ep,)), {"watchdog_ms": 200})
+    b = bus.open_node("controller", bus.BusOptions(robot=robot, connect=(ep,)))
     return a, b
 
 
@@ -120,15 +120,18 @@ def test_config_file_keeps_its_mode_unless_the_flag_overrides(tmp_path):
         '{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:9"] },'
         " scouting: { multicast: { enabled: false } } }"
     )
-    from_file = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path)))
+    from_file = zenoh_transport.zenoh_config(bus.BusOptions(zenoh_config=str(path)))
     assert json.loads(from_file.get_json("mode")) == "client"
     # one attempt of CLIENT_RETRY_S, then ZenohTransport retries and says so in the log
-    assert json.loads(from_file.get_json("connect/timeout_ms")) == bus.CLIENT_RETRY_S * 1000
-    forced = bus.zenoh_config(bus.BusOptions(zenoh_config=str(path), mode="peer"))
+    assert (
+        json.loads(from_file.get_json("connect/timeout_ms"))
+        == zenoh_transport.CLIENT_RETRY_S * 1000
+    )
+    forced = zenoh_transport.zenoh_config(bus.BusOptions(zenoh_config=str(path), mode="peer"))
     assert json.loads(forced.get_json("mode")) == "peer"
 
 
 def test_default_session_listens_only_where_told():
-    cfg = bus.zenoh_config(bus.BusOptions())
+    cfg = zenoh_transport.zenoh_config(bus.BusOptions())
     assert json.loads(cfg.get_json("listen/endpoints")) == []
     assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False

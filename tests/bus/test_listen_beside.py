@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 
-from components import bus
+from components import bus, zenoh_transport
 
 
 def _listen(**options) -> list[str]:
-    return json.loads(bus.zenoh_config(bus.BusOptions(**options)).get_json("listen/endpoints"))
+    return json.loads(
+        zenoh_transport.zenoh_config(bus.BusOptions(**options)).get_json("listen/endpoints")
+    )
 
 
 def test_a_peer_that_only_connects_also_listens_beside_its_endpoint():
@@ -22,5 +24,5 @@ def test_explicit_listen_clients_and_unroutable_endpoints_are_left_alone():
     ]
     assert _listen(connect=("tcp/127.0.0.1:7447",), mode="client") == []
     assert _listen() == []  # nowhere by default
-    assert bus.listen_beside(["udp/127.0.0.1:7447"]) is None
-    assert bus.listen_beside(["tcp/no-such-host.invalid:7447"]) is None
+    assert zenoh_transport.listen_beside(["udp/127.0.0.1:7447"]) is None
+    assert zenoh_transport.listen_beside(["tcp/no-such-host.invalid:7447"]) is None

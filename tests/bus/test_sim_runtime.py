@@ -4,7 +4,8 @@ as its process would, and the restart policy decides what happens next."""
 from __future__ import annotations
 
 from components.clock import SimClock
-from components.runtime import RestartPolicy, SimRuntime, Spec
+from components.restart import RestartPolicy
+from components.runtime import SimRuntime, Spec
 from components.simbus import MemoryBus, SimNetwork
 
 

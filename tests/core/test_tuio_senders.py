@@ -19,7 +19,9 @@ from components.bus import Node
 from components.clock import SimClock
 from components.contract import POSE
 from components.core.wire import TuioObject, WireError, parse_tuio, parse_tuio_osc
-from components.simbus import MemoryBus
+from components.restart import RestartPolicy
+from components.runtime import SimRuntime, Spec
+from components.simbus import MemoryBus, SimNetwork
 from components.vision_bridge.config import BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 from components.vision_bridge.main import VisionBridge
@@ -167,32 +169,22 @@ def test_bundle_without_source_is_applied():
 # ---------------------------------------------------------------- the shell's counter
 
 
-class _Ctx:
-    """The bridge's context on an in-memory bus and the simulated clock: a real node, with a
-    second one that hears its poses; the datagrams are handed to the shell directly."""
-
-    def __init__(self) -> None:
-        self.clock = SimClock()
-        mem = MemoryBus(self.clock)
-        self.node = Node("vision_bridge", mem.transport(), clock=self.clock)
-        self.published: list[dict] = []
-        Node("test", mem.transport(), clock=self.clock).subscribe(POSE, self.published.append)
-
-    def udp(self, bind=None, link="", on_receive=None):
-        return type("Sock", (), {"getsockname": staticmethod(lambda: ("127.0.0.1", 3333))})()
-
-
 def test_shell_counts_the_warning_in_its_status_counters():
-    ctx = _Ctx()
-    bridge = VisionBridge(BridgeConfig())
-    bridge.start(ctx)
+    """The bridge on the simulated runtime (a real node on the in-memory bus), a second node
+    hearing its poses; the datagrams are handed to its step directly."""
+    clock = SimClock()
+    rt = SimRuntime(clock, MemoryBus(clock), SimNetwork(clock))
+    rt.add("bridge", lambda: Spec(VisionBridge(BridgeConfig()), None), RestartPolicy("no", 0))
+    published: list[dict] = []
+    Node("test", rt.bus.transport(), clock=clock).subscribe(POSE, published.append)
+    bridge = rt.start("bridge")
     bridge.on_datagram(_server_frame(1, (0.0,) * 5), ("127.0.0.1", 1))
     bridge.on_datagram(_server_frame(2, FRESH_VEL), ("127.0.0.1", 1))
     bridge.on_datagram(_server_frame(3, FRESH_VEL, x=NAN), ("127.0.0.1", 1))
-    ctx.clock.run(until=1.0)  # the poses cross the in-memory bus
-    c = ctx.node.counters
+    clock.run(until=1.0)  # the poses cross the in-memory bus
+    c = rt.processes["bridge"].current.node.counters
     assert c["warned.nonfinite_unused"] == 1 and c["rejected.nan"] == 1
-    assert [b["valid"] for b in ctx.published] == [True, True]
+    assert [b["valid"] for b in published] == [True, True]
 
 
 def test_a_tuioobject_is_unchanged_by_the_sanitising():

@@ -81,7 +81,7 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
             lambda: "nothing heard on ddr/ghost/sim/truth" in ghost_log.read_text(), 30
         )
         replies: list[dict] = []
-        with bus.Node("probe", bus.BusOptions(robot="ghost", connect=(endpoint,))) as probe:
+        with bus.open_node("probe", bus.BusOptions(robot="ghost", connect=(endpoint,))) as probe:
             assert wait_until(
                 lambda: replies.append(bus.query_status(probe, "camera_sim", 1.0)) or replies[-1],
                 10,

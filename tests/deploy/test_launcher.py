@@ -35,7 +35,7 @@ from components import bus
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 opts = bus.BusOptions(robot=sys.argv[1], connect=(sys.argv[2],), listen=("tcp/127.0.0.1:0",))
-with bus.Node("fake_robot", opts) as node:
+with bus.open_node("fake_robot", opts) as node:
     ref = node.publisher("reference")
     truth = node.publisher("sim/truth")
     sent = node.publisher("gateway/sent")

@@ -9,7 +9,8 @@ import pytest
 from proc_util import IGNORE_TERM, SLEEPER, dummy, pid_alive, with_grandchild
 from support import wait_until
 
-from deploy.supervisor import StartError, Supervisor, backoff_delay
+from components.restart import RestartPolicy
+from deploy.supervisor import StartError, Supervisor
 
 
 @pytest.fixture
@@ -22,7 +23,27 @@ def supervisors():
 
 
 def test_backoff_doubles_and_caps():
-    assert [backoff_delay(k, 0.5, 3.0) for k in range(5)] == [0.5, 1.0, 2.0, 3.0, 3.0]
+    policy = RestartPolicy(backoff_s=0.5, backoff_max_s=3.0)
+    assert [policy.delay(k) for k in range(5)] == [0.5, 1.0, 2.0, 3.0, 3.0]
+
+
+@pytest.mark.parametrize(
+    ("restart", "restarts", "failure", "expected"),
+    [
+        ("on-failure", 0, True, ("backoff", 0.5)),
+        ("on-failure", 2, True, ("backoff", 2.0)),
+        ("on-failure", 3, True, ("failed", 0.0)),  # the limit: down for good
+        ("on-failure", 0, False, ("exited", 0.0)),  # a clean exit is not restarted
+        ("always", 1, False, ("backoff", 1.0)),
+        ("always", 3, False, ("failed", 0.0)),
+        ("no", 0, True, ("failed", 0.0)),
+        ("no", 0, False, ("exited", 0.0)),
+    ],
+)
+def test_restart_policy_decides_what_follows_an_exit(restart, restarts, failure, expected):
+    """The one rule both clocks follow (the supervisor and the simulated runtime)."""
+    policy = RestartPolicy(restart, max_restarts=3, backoff_s=0.5, backoff_max_s=8.0)
+    assert policy.after_exit(restarts, failure) == expected
 
 
 def test_start_in_order_and_stop_leaves_no_process(tmp_path: Path, supervisors):

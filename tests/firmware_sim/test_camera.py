@@ -211,11 +211,11 @@ def test_loss_over_udp_matches_the_runner_counters(udp_port):
 
 
 def test_console_script_films_the_truth_from_zenoh(udp_port, tcp_port):
-    from components.bus import TRUTH, BusOptions, Node, wait_alive
+    from components.bus import TRUTH, BusOptions, open_node, wait_alive
 
     endpoint = f"tcp/127.0.0.1:{tcp_port}"
     with (
-        Node("test_truth", BusOptions(listen=(endpoint,))) as node,
+        open_node("test_truth", BusOptions(listen=(endpoint,))) as node,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
     ):
         rx.bind(("127.0.0.1", udp_port))

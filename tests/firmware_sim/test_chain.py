@@ -30,7 +30,7 @@ def _stop(proc: subprocess.Popen) -> int:
 
 @pytest.mark.slow
 def test_forward_bytes_move_the_filmed_fiducial_along_plus_x(tcp_port):
-    from components.bus import BusOptions, Node, wait_alive
+    from components.bus import BusOptions, open_node, wait_alive
 
     endpoint = f"tcp/127.0.0.1:{tcp_port}"
     espino = free_port(socket.SOCK_DGRAM)
@@ -38,7 +38,7 @@ def test_forward_bytes_move_the_filmed_fiducial_along_plus_x(tcp_port):
     mp = CameraMapping()
     procs: list[subprocess.Popen] = []
     with (
-        Node("test_chain", BusOptions(listen=(endpoint,))) as node,
+        open_node("test_chain", BusOptions(listen=(endpoint,))) as node,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx,
     ):

@@ -140,7 +140,7 @@ def test_missing_md25_is_counted_not_fatal():
 
 
 def test_console_script_publishes_truth_on_zenoh(udp_port, tcp_port):
-    from components.bus import TRUTH, BusOptions, Node, query_status, wait_alive
+    from components.bus import TRUTH, BusOptions, open_node, query_status, wait_alive
 
     endpoint = f"tcp/127.0.0.1:{tcp_port}"
     proc = subprocess.Popen(
@@ -162,7 +162,7 @@ def test_console_script_publishes_truth_on_zenoh(udp_port, tcp_port):
     )
     truths: list[dict] = []
     try:
-        with Node("test_listener", BusOptions(connect=(endpoint,))) as node:
+        with open_node("test_listener", BusOptions(connect=(endpoint,))) as node:
             node.subscribe(TRUTH, truths.append)
             assert wait_alive(node, ["firmware_sim"], timeout=20.0)
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

@@ -12,7 +12,8 @@ import pytest
 from components.bus import Node
 from components.clock import SIM_EPOCH_NS, SimClock
 from components.contract import TRUTH
-from components.runtime import RestartPolicy, SimRuntime, Spec
+from components.restart import RestartPolicy
+from components.runtime import SimRuntime, Spec
 from components.simbus import MemoryBus, SimNetwork
 from firmware_sim.body import World
 from firmware_sim.camera import LatestTruth

@@ -33,7 +33,7 @@ def main(config: str, endpoint: str, seconds: float, seq: int) -> None:
     def run() -> None:
         opts = bus.BusOptions(mode="client", connect=(endpoint,), zenoh_config=config)
         try:
-            with bus.Node("probe", opts) as node:
+            with bus.open_node("probe", opts) as node:
                 state["opened"] = True
                 node.subscribe_raw("ddr/**", on_message)
                 pub = node.publisher(bus.CMD_WHEELS)

@@ -15,7 +15,7 @@ from components import bus
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 opts = bus.BusOptions(listen=(sys.argv[1],))
-with bus.Node("controller", opts) as node:
+with bus.open_node("controller", opts) as node:
     pub = node.publisher("cmd/wheels")
     print("up", flush=True)
     seq = 0

@@ -36,7 +36,7 @@ def estimate(seq: int) -> dict:
 def test_websocket_client_gets_channels_schemas_and_data():
     ep = f"tcp/127.0.0.1:{free_port()}"
     stop = threading.Event()
-    with bus.Node("estimator", bus.BusOptions(listen=(ep,))) as node:
+    with bus.open_node("estimator", bus.BusOptions(listen=(ep,))) as node:
         pub = node.publisher(contract.ESTIMATE)
 
         def publish() -> None:

@@ -99,7 +99,7 @@ def test_replay_at_max_rate_delivers_every_estimate_to_a_zenoh_subscriber(run):
         with lock:
             got.append((k, msgpack.unpackb(payload)))
 
-    with bus.Node("test", bus.BusOptions(robot="r9", listen=(ep,))) as node:
+    with bus.open_node("test", bus.BusOptions(robot="r9", listen=(ep,))) as node:
         node.subscribe_raw(contract.robot_keys("r9"), on_raw)
         p = subprocess.run(
             [sys.executable, "-m", "components.recording.replay", str(path), "--rate", "max",

@@ -156,7 +156,7 @@ def test_schema_invalid_recorded_messages_are_counted_never_published(tmp_path, 
         with lock:
             got.append(msgpack.unpackb(payload))
 
-    with bus.Node("test", bus.BusOptions(listen=(ep,))) as node:
+    with bus.open_node("test", bus.BusOptions(listen=(ep,))) as node:
         node.subscribe_raw(contract.robot_keys("ddr1"), on_raw)
         rc = replay.main([str(path), "--connect", ep, "--rate", "max", "--stamps", "recorded"])
         assert rc == 0
@@ -193,7 +193,7 @@ def test_window_rate_and_remap(good, capsys):
         with lock:
             got.append((k, msgpack.unpackb(payload), time.monotonic()))
 
-    with bus.Node("test", bus.BusOptions(robot="r2", listen=(ep,))) as node:
+    with bus.open_node("test", bus.BusOptions(robot="r2", listen=(ep,))) as node:
         node.subscribe_raw(contract.robot_keys("r2"), on_raw)
         t0 = time.monotonic()
         argv = [str(good), "--connect", ep, "--robot", "r2", "--start", "0.2", "--end", "0.3"]

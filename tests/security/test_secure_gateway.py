@@ -53,7 +53,7 @@ class UdpSink:
 def _node(certs, component: str) -> bus.Node:
     d, _ = certs
     opts = bus.BusOptions(mode="client", zenoh_config=str(d / "zenoh" / f"{component}.json5"))
-    return bus.Node(component, opts)
+    return bus.open_node(component, opts)
 
 
 @pytest.fixture

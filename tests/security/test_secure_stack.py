@@ -54,7 +54,7 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
         opts = bus.BusOptions(
             mode="client", connect=(ep,), zenoh_config=str(d / "zenoh" / "monitor.json5")
         )
-        with bus.Node("monitor", opts) as mon:
+        with bus.open_node("monitor", opts) as mon:
             mon.subscribe_raw("ddr/ddr1/gateway/sent", on_sent)
             assert bus.wait_alive(mon, COMPONENTS, timeout=90.0), mon.alive()
             # The loop runs: the controller's commands reach the gateway through the router.
@@ -62,7 +62,7 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
             attacker = bus.BusOptions(
                 mode="client", connect=(ep,), zenoh_config=str(d / "zenoh" / "camera_sim.json5")
             )
-            with bus.Node("camera_sim", attacker) as cam:
+            with bus.open_node("camera_sim", attacker) as cam:
                 pub = cam.publisher(bus.CMD_WHEELS)
                 end = time.monotonic() + 2.0
                 while time.monotonic() < end:

@@ -246,7 +246,7 @@ def test_controller_cannot_forge_the_truth(certs, router):
 def _node(certs, component: str) -> bus.Node:
     d, _ = certs
     opts = bus.BusOptions(mode="client", zenoh_config=str(d / "zenoh" / f"{component}.json5"))
-    return bus.Node(component, opts, {"secure": True})
+    return bus.open_node(component, opts, {"secure": True})
 
 
 def _wheel_msg(seq: int) -> dict:

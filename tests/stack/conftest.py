@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[2]
 def hub():
     """The test's own node, listening on a free loopback port; ``hub.args`` for processes."""
     ep = f"tcp/127.0.0.1:{free_port()}"
-    node = bus.Node("test", bus.BusOptions(listen=(ep,)))
+    node = bus.open_node("test", bus.BusOptions(listen=(ep,)))
     node.endpoint = ep
     node.args = ["--connect", ep, "--listen", "tcp/127.0.0.1:0"]
     with node:
