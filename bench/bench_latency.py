@@ -61,9 +61,9 @@ sys.path.insert(0, str(REPO))
 
 from components import bus, zenoh_transport  # noqa: E402
 from components.core import wire  # noqa: E402
-from deploy.launcher import BusWatch  # noqa: E402
 from deploy.profile import fill, load_profile, resolve, resolve_vars  # noqa: E402
 from deploy.supervisor import StartError, Supervisor  # noqa: E402
+from deploy.wallrun import BusWatch  # noqa: E402
 
 GOAL_P50_MS = 1.0
 GOAL_P99_MS = 3.0

@@ -5,17 +5,18 @@
     deploy/launch sim --duration 60 --law sta --trajectory circle --summary out/summary.json \\
         --plots out/plots --live
 
-The profile (a name in ``deploy/profiles`` or a path) lists the processes in start order; each
-is started once the one before it is ready (its liveliness token ``ddr/<robot>/alive/<comp>``,
-seen through the launcher's own bus session). A crashed process is restarted with exponential
-backoff up to its restart limit; a critical process that stays down stops the run with an
-error. Ctrl-C, SIGTERM or the end of ``--duration`` (counted from the moment everything is
-ready) stop every process: SIGTERM to each process group, SIGKILL after ``--grace`` seconds.
-Logs go to ``<run-dir>/logs/<process>.log``.
+The profile (a name in ``deploy/profiles`` or a path) lists the processes in start order.
+This module is the command line and a choice between two runs of them: ``--clock wall`` (the
+default, :mod:`deploy.wallrun`: one process per component over zenoh, each started once the
+one before it is ready, restarted with backoff by its policy, a critical process that stays
+down stopping the run) and ``--clock sim`` (:mod:`deploy.simrun`: every component in this
+process on the simulated clock). Ctrl-C, SIGTERM or the end of ``--duration`` (counted from
+the moment everything is ready) stop the run; on the wall clock SIGTERM goes to each process
+group, SIGKILL after ``--grace`` seconds. Logs go to ``<run-dir>/logs/``.
 
-With ``--summary``, ``--plots``, ``--record`` or ``--live`` the launcher also subscribes to the
-robot's topics during the run (the same collector ``ddr-monitor`` uses) and writes the summary
-JSON (:mod:`components.monitor.summary`) and the plots at the end.
+With ``--summary``, ``--plots``, ``--record`` or ``--live`` the run's messages are collected
+(the same collector ``ddr-monitor`` uses); both runs make their summary in one place
+(:func:`deploy.outcome.run_summary`), and this module writes the summary JSON and the plots.
 
 Exit status: 0 after a normal stop, 1 when a process failed or did not start or when a
 judged run did not converge (the summary's ``converged`` false: the profile's
@@ -32,7 +33,6 @@ import shutil
 import signal
 import sys
 import threading
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
@@ -47,7 +47,6 @@ from deploy.profile import (
     resolve,
     resolve_vars,
 )
-from deploy.supervisor import StartError, Supervisor
 
 log = logging.getLogger("ddr.launch")
 
@@ -182,88 +181,6 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
             raise ProfileError(f"--set wants VAR=VALUE, got {item!r}")
         values[name] = value
     return values
-
-
-class BusWatch:
-    """The launcher's own bus session: liveliness of the components, and the collector.
-
-    Opened on first use (so that a router process in the profile can be started first).
-    """
-
-    def __init__(
-        self,
-        robot: str,
-        mode: str,
-        listen: Sequence[str],
-        connect: Sequence[str],
-        collector: Any | None = None,
-        zenoh_config: str | None = None,
-        open_timeout_s: float | None = None,
-    ) -> None:
-        self.robot = robot
-        self.open_timeout_s = open_timeout_s
-        self.mode = mode
-        self.listen = tuple(listen)
-        self.connect = tuple(connect)
-        self.collector = collector
-        self.zenoh_config = zenoh_config or None
-        self.node: Any | None = None
-        self._alive: set[str] = set()
-        self._lock = threading.Lock()
-
-    def open(self) -> None:
-        if self.node is not None:
-            return
-        from components import bus  # zenoh only when a bus is needed
-
-        try:
-            options = bus.BusOptions(
-                robot=self.robot,
-                mode=self.mode,
-                listen=self.listen,
-                connect=self.connect,
-                zenoh_config=self.zenoh_config,
-                open_timeout_s=self.open_timeout_s,
-            )
-            self.node = bus.open_node(
-                "launcher", options, {"listen": list(self.listen), "connect": list(self.connect)}
-            )
-        except bus.BusError as exc:
-            raise StartError(f"the launcher's bus session: {exc}") from None
-        self.node.watch_alive(self._on_alive)
-        if self.collector is not None:
-            self.node.subscribe_raw(contract.robot_keys(self.robot), self.collector.on_raw)
-        log.info(
-            "bus: %s session, listen %s, connect %s",
-            self.mode,
-            list(self.listen),
-            list(self.connect),
-        )
-
-    def _on_alive(self, component: str, alive: bool) -> None:
-        with self._lock:
-            (self._alive.add if alive else self._alive.discard)(component)
-
-    def alive(self, component: str) -> bool:
-        self.open()
-        with self._lock:
-            return component in self._alive
-
-    def alive_set(self) -> set[str]:
-        with self._lock:
-            return set(self._alive)
-
-    def status(self, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
-        if self.node is None or not component:
-            return None
-        from components import bus
-
-        return bus.query_status(self.node, component, timeout=timeout)
-
-    def close(self) -> None:
-        if self.node is not None:
-            self.node.close()
-            self.node = None
 
 
 class _Live:
@@ -401,43 +318,6 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
     return bridge
 
 
-def _router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -> str | None:
-    """Why the endpoints the launcher's session connects to (a router) cannot be used, or None.
-
-    A host that does not resolve is refused at once. A router this launch does not start
-    itself (another machine's host group) must accept connections within the readiness
-    timeout of the first process; a router it starts (a ``ready = "tcp"`` process on the same
-    port, whatever the protocol or the host's spelling) is judged by that process's readiness.
-    Nothing has been started when this refuses, so nothing is left retrying.
-    """
-    from components import zenoh_transport
-
-    def port(ep: str) -> str:
-        return ep.partition("?")[0].partition("#")[0].rpartition(":")[2]
-
-    served = {port(p.ready_endpoint) for p in procs if p.spec.ready == "tcp"}
-    timeout = procs[0].spec.ready_timeout_s if procs else 0.0
-    for ep in connect:
-        why = zenoh_transport.unresolved(ep)
-        if why is not None:
-            return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
-        if port(ep) in served:
-            continue
-        deadline = time.monotonic() + timeout
-        why = zenoh_transport.unreachable(ep)
-        if why is not None:
-            log.info("waiting up to %g s for the router at %s: %s", timeout, ep, why)
-        while why is not None and time.monotonic() < deadline:
-            time.sleep(0.2)
-            why = zenoh_transport.unreachable(ep)
-        if why is not None:
-            return (
-                f"router {ep} not reachable after {timeout:g} s: {why}; is the router's "
-                "host group running, and is --set router= its address?"
-            )
-    return None
-
-
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
@@ -501,17 +381,14 @@ def _run_observed(
     sinks = [*([] if recording is None else recording.sinks), *([bridge] if bridge else [])]
     summary = None
     try:
-        if args.clock == "sim":
-            rc, summary = _run_sim(args, profile, values, procs, log_dir, faults, recording, sinks)
-        else:
-            rc, summary = _run_wall(args, profile, values, procs, log_dir, faults, recording, sinks)
+        rc, summary = _run_on_clock(args, profile, values, procs, log_dir, faults, recording, sinks)
     finally:
         if recording is not None:
             recording.close(_attachments(profile, values, procs, summary))
     return rc
 
 
-def _run_wall(
+def _run_on_clock(
     args: argparse.Namespace,
     profile: Any,
     values: dict[str, str],
@@ -521,126 +398,53 @@ def _run_wall(
     recording: Any,
     sinks: list[Any],
 ) -> tuple[int, dict[str, Any] | None]:
-    """The wall clock: one process per component (the module doc)."""
-    from deploy.profile import fill
-
-    connect = [fill(e, values) for e in profile.bus.connect]
-    why = _router_unusable(connect, procs)
-    if why:
-        log.error("%s", why)
-        return 1, None
-    collector = None
-    observe = bool(args.summary or args.plots or args.record or args.live or sinks)
-    if observe:
-        from components.monitor.collect import Collector
-
-        collector = Collector(
-            values["robot"],
-            keep=bool(args.summary or args.plots),
-            record=None if recording is None else recording.file,
-            sinks=sinks,
-        )
-    watch = BusWatch(
-        values["robot"],
-        profile.bus.mode,
-        [fill(e, values) for e in profile.bus.listen],
-        connect,
-        collector,
-        zenoh_config=fill(profile.bus.zenoh_config, values),
-        open_timeout_s=procs[0].spec.ready_timeout_s if procs else None,
-    )
+    """Run on the clock ``--clock`` chose (:mod:`deploy.wallrun` or :mod:`deploy.simrun`), then
+    write, print and judge the summary and write the plots, the same way for both."""
     stop = threading.Event()
     _install_stop(stop)
-    sup = Supervisor(procs, log_dir, alive=watch.alive)
     live = _Live(sys.stderr) if args.live else None
-    expected = [p.spec.component for p in procs]
-    rc = 0
-    started = time.monotonic()
-    t_ready: float | None = None
-    frames = None
-    log.info(
-        "profile %s (%s), %d processes, logs in %s", profile.name, profile.path, len(procs), log_dir
-    )
+    record = None if recording is None else recording.file
+    keep = bool(args.summary or args.plots)
     try:
-        if sup.start_all(should_stop=stop.is_set):
-            t_ready = time.monotonic()
-            log.info("all %d processes ready in %.1f s", len(procs), t_ready - started)
-            if faults is not None:
-                faults.start(sup)  # the fault file's times count from here
-            if observe:
-                watch.open()
-            while not stop.is_set():
-                now = time.monotonic()
-                if args.duration and now - t_ready >= args.duration:
-                    log.info("duration %.1f s reached", args.duration)
-                    break
-                sup.poll()
-                failed = sup.failed_critical()
-                if failed:
-                    log.error("critical process(es) down for good: %s", failed)
-                    rc = 1
-                    break
-                if live is not None and collector is not None:
-                    live.show(
-                        collector.status_line(
-                            time.time_ns(), watch.alive_set(), expected, now - t_ready
-                        ),
-                        now,
-                    )
-                time.sleep(0.05)
-    except StartError as exc:
-        log.error("%s", exc)
-        rc = 1
+        if args.clock == "sim":
+            out = _run_sim(args, profile, values, procs, log_dir, faults, record, sinks, stop, live)
+        else:
+            from deploy import wallrun
+
+            out = wallrun.run_resolved(
+                profile,
+                values,
+                procs,
+                duration=args.duration,
+                log_dir=log_dir,
+                faults=faults,
+                observe=bool(keep or args.record or args.live or sinks),
+                keep=keep,
+                summary=bool(args.summary),
+                plots=bool(args.plots),
+                record=record,
+                sinks=sinks,
+                should_stop=stop.is_set,
+                on_live=None if live is None else live.show,
+                grace=args.grace,
+                seed=args.seed,
+            )
     finally:
         if live is not None:
             live.end()
-        elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
-        try:
-            if args.summary and watch.node is not None:
-                from components.monitor.summary import frames_from_status
-
-                try:
-                    frames = frames_from_status(watch.status(profile.frames_component))
-                except (ValueError, RuntimeError) as exc:  # then the pose counts are used
-                    log.warning("no status from %s: %s", profile.frames_component, exc)
-        finally:
-            if faults is not None:
-                faults.close()  # proxies, pending actions; thaws what it froze
-            codes = sup.stop_all(grace_s=args.grace)
-            log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
-            watch.close()
-    summary = None
-    if collector is None:
-        return rc, summary
-    from components.monitor.summary import align, clock_offsets, summarize
-
-    entries = collector.snapshot()
-    offsets = clock_offsets(entries)
-    received = [(topic, msg) for _, topic, msg in entries]
-    if args.summary:
-        summary = summarize(
-            received,
-            law=values.get("law", ""),
-            trajectory=values.get("trajectory", ""),
-            duration=elapsed,
-            restarts=sup.restarts,
-            frames=frames,
-            converge_bound_m=profile.converge_bound_m,
-            clock_offsets=offsets,
-        )
-        summary.update(profile=profile.name, clock="wall", seed=args.seed)
-        summary["exit_codes"] = codes
+    summary = out.summary
+    rc = 1 if out.failed or out.error else 0
+    if args.summary and summary is not None:
         _write_json(args.summary, summary)
         _print_summary(summary)
-        if not _converged(summary):
-            rc = 1
-    if args.plots:
+    if args.plots and out.collector is not None:
         from components.monitor.plots import make_plots
 
-        moved, _ = align(received, offsets)
-        on_one_clock = [(e[0], topic, msg) for e, (topic, msg) in zip(entries, moved, strict=True)]
-        for path in make_plots(on_one_clock, args.plots):
+        for path in make_plots(out.entries, args.plots):
             log.info("wrote %s", path)
+    # not judged (None) without --summary or --plots
+    if summary is not None and not _converged(summary):
+        rc = 1
     return rc, summary
 
 
@@ -651,16 +455,15 @@ def _run_sim(
     procs: tuple[ResolvedProcess, ...],
     log_dir: Path,
     faults: WallFaults | None,
-    recording: Any,
+    record: Any,
     sinks: list[Any],
-) -> tuple[int, dict[str, Any]]:
+    stop: threading.Event,
+    live: _Live | None,
+) -> Any:
     """``--clock sim``: the profile's components in this process (:mod:`deploy.simrun`)."""
     from deploy import simrun
 
     simrun.log_components_to(log_dir / "sim.log")
-    stop = threading.Event()
-    _install_stop(stop)
-    live = _Live(sys.stderr) if args.live else None
     expected = [p.spec.component for p in procs if p.spec.ready != "tcp"]
     on_live = None
     if live is not None:
@@ -677,23 +480,19 @@ def _run_sim(
         "max" if args.speed is None else f"{args.speed:g}x",
         log_dir,
     )
-    try:
-        out = simrun.run_resolved(
-            profile,
-            values,
-            procs,
-            duration=args.duration,
-            speed=args.speed,
-            faults=None if faults is None else faults.plan,
-            keep=bool(args.summary or args.plots),
-            record=None if recording is None else recording.file,
-            sinks=sinks,
-            should_stop=stop.is_set,
-            on_live=on_live,
-        )
-    finally:
-        if live is not None:
-            live.end()
+    out = simrun.run_resolved(
+        profile,
+        values,
+        procs,
+        duration=args.duration,
+        speed=args.speed,
+        faults=None if faults is None else faults.plan,
+        keep=bool(args.summary or args.plots),
+        record=record,
+        sinks=sinks,
+        should_stop=stop.is_set,
+        on_live=on_live,
+    )
     summary = out.summary
     log.info(
         "simulated %.1f s in %.2f s of wall time (%.0fx); restarts %d",
@@ -702,18 +501,9 @@ def _run_sim(
         summary["duration"] / out.wall_s if out.wall_s > 0 else float("inf"),
         summary["restarts"],
     )
-    if args.summary:
-        _write_json(args.summary, summary)
-        _print_summary(summary)
-    if args.plots:
-        from components.monitor.plots import make_plots
-
-        for path in make_plots(out.collector.snapshot(), args.plots):
-            log.info("wrote %s", path)
     if summary["down"]:
         log.error("process(es) down for good: %s", summary["down"])
-    converged = _converged(summary)  # not judged (None) without --summary or --plots
-    return (1 if out.sim.failed_critical() or not converged else 0), summary
+    return out
 
 
 def _converged(summary: dict[str, Any]) -> bool:

@@ -21,7 +21,6 @@ import importlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +31,7 @@ from components.restart import RestartPolicy
 from components.runtime import SimRuntime, Spec
 from components.simbus import MemoryBus, SimNetwork
 from deploy.faults import FaultPlan
+from deploy.outcome import Outcome, run_summary
 from deploy.profile import Profile, ProfileError, ResolvedProcess
 
 log = logging.getLogger("ddr.launch")
@@ -211,16 +211,6 @@ def log_components_to(path: Path) -> None:
     root.addHandler(handler)
 
 
-@dataclass
-class Outcome:
-    """What one simulated run of a profile left: its summary, messages and runtime."""
-
-    summary: dict[str, Any]
-    collector: Any
-    sim: SimRun
-    wall_s: float
-
-
 def run_resolved(
     profile: Profile,
     values: dict[str, str],
@@ -240,7 +230,7 @@ def run_resolved(
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
     (:func:`check_simulable`)."""
     from components.monitor.collect import Collector
-    from components.monitor.summary import clock_offsets, frames_from_status, summarize
+    from components.monitor.summary import clock_offsets, frames_from_status
 
     seed = int(values.get("seed") or 0)
     collector = Collector(values["robot"], keep=keep, record=record, sinks=sinks)
@@ -253,19 +243,22 @@ def run_resolved(
     t_end = sim.clock.monotonic()
     frames = frames_from_status(sim.status(profile.frames_component))
     sim.stop()
-    summary = summarize(
-        collector.messages() if keep else [],
-        law=values.get("law", ""),
-        trajectory=values.get("trajectory", ""),
+    # judged on the messages kept; without them (keep false) there is nothing to judge
+    entries = collector.snapshot() if keep else []
+    summary = run_summary(
+        profile,
+        values,
+        entries,
+        clock_offsets(entries) if keep else None,
+        clock="sim",
+        seed=seed,
         duration=t_end,
         restarts=sim.rt.restarts,
         frames=frames,
-        # judged on the messages kept; without them (keep false) there is nothing to judge
-        converge_bound_m=profile.converge_bound_m if keep else None,
-        clock_offsets=clock_offsets(collector.snapshot()) if keep else None,
+        judged=keep,
+        down=sim.rt.down(),
     )
-    summary.update(profile=profile.name, clock="sim", seed=seed, down=sim.rt.down())
-    return Outcome(summary, collector, sim, wall_s)
+    return Outcome(summary, collector, wall_s, sim.failed_critical(), entries=entries, sim=sim)
 
 
 def run_profile(

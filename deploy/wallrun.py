@@ -1,0 +1,275 @@
+"""``deploy/launch <profile>`` (``--clock wall``): one process per component, over zenoh, in
+real time.
+
+Each process of the profile is started once the one before it is ready (its liveliness token
+``ddr/<robot>/alive/<comp>``, seen through the launcher's own bus session, :class:`BusWatch`),
+supervised (:mod:`deploy.supervisor`: restarts with backoff by the profile's policy) and
+stopped cleanly at the end. A router the launcher's session connects to is checked first
+(:func:`router_unusable`). With a collector the run's messages are kept and the summary is
+made from them (:func:`deploy.outcome.run_summary`), as on the simulated clock
+(:mod:`deploy.simrun`, which this module mirrors).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from components import contract
+from deploy.faults import WallFaults
+from deploy.outcome import Outcome, run_summary
+from deploy.profile import Profile, ResolvedProcess, fill
+from deploy.supervisor import StartError, Supervisor
+
+log = logging.getLogger("ddr.launch")
+
+#: Period of the supervision loop, in seconds.
+_POLL_S = 0.05
+
+
+class BusWatch:
+    """The launcher's own bus session: liveliness of the components, and the collector.
+
+    Opened on first use (so that a router process in the profile can be started first).
+    """
+
+    def __init__(
+        self,
+        robot: str,
+        mode: str,
+        listen: Sequence[str],
+        connect: Sequence[str],
+        collector: Any | None = None,
+        zenoh_config: str | None = None,
+        open_timeout_s: float | None = None,
+    ) -> None:
+        self.robot = robot
+        self.open_timeout_s = open_timeout_s
+        self.mode = mode
+        self.listen = tuple(listen)
+        self.connect = tuple(connect)
+        self.collector = collector
+        self.zenoh_config = zenoh_config or None
+        self.node: Any | None = None
+        self._alive: set[str] = set()
+        self._lock = threading.Lock()
+
+    def open(self) -> None:
+        if self.node is not None:
+            return
+        from components import bus
+
+        try:
+            options = bus.BusOptions(
+                robot=self.robot,
+                mode=self.mode,
+                listen=self.listen,
+                connect=self.connect,
+                zenoh_config=self.zenoh_config,
+                open_timeout_s=self.open_timeout_s,
+            )
+            self.node = bus.open_node(
+                "launcher", options, {"listen": list(self.listen), "connect": list(self.connect)}
+            )
+        except bus.BusError as exc:
+            raise StartError(f"the launcher's bus session: {exc}") from None
+        self.node.watch_alive(self._on_alive)
+        if self.collector is not None:
+            self.node.subscribe_raw(contract.robot_keys(self.robot), self.collector.on_raw)
+        log.info(
+            "bus: %s session, listen %s, connect %s",
+            self.mode,
+            list(self.listen),
+            list(self.connect),
+        )
+
+    def _on_alive(self, component: str, alive: bool) -> None:
+        with self._lock:
+            (self._alive.add if alive else self._alive.discard)(component)
+
+    def alive(self, component: str) -> bool:
+        self.open()
+        with self._lock:
+            return component in self._alive
+
+    def alive_set(self) -> set[str]:
+        with self._lock:
+            return set(self._alive)
+
+    def status(self, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
+        if self.node is None or not component:
+            return None
+        from components import bus
+
+        return bus.query_status(self.node, component, timeout=timeout)
+
+    def close(self) -> None:
+        if self.node is not None:
+            self.node.close()
+            self.node = None
+
+
+def router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -> str | None:
+    """Why the endpoints the launcher's session connects to (a router) cannot be used, or None.
+
+    A host that does not resolve is refused at once. A router this launch does not start
+    itself (another machine's host group) must accept connections within the readiness
+    timeout of the first process; a router it starts (a ``ready = "tcp"`` process on the same
+    port, whatever the protocol or the host's spelling) is judged by that process's readiness.
+    Nothing has been started when this refuses, so nothing is left retrying.
+    """
+    from components import zenoh_transport
+
+    def port(ep: str) -> str:
+        return ep.partition("?")[0].partition("#")[0].rpartition(":")[2]
+
+    served = {port(p.ready_endpoint) for p in procs if p.spec.ready == "tcp"}
+    timeout = procs[0].spec.ready_timeout_s if procs else 0.0
+    for ep in connect:
+        why = zenoh_transport.unresolved(ep)
+        if why is not None:
+            return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
+        if port(ep) in served:
+            continue
+        deadline = time.monotonic() + timeout
+        why = zenoh_transport.unreachable(ep)
+        if why is not None:
+            log.info("waiting up to %g s for the router at %s: %s", timeout, ep, why)
+        while why is not None and time.monotonic() < deadline:
+            time.sleep(0.2)
+            why = zenoh_transport.unreachable(ep)
+        if why is not None:
+            return (
+                f"router {ep} not reachable after {timeout:g} s: {why}; is the router's "
+                "host group running, and is --set router= its address?"
+            )
+    return None
+
+
+def run_resolved(
+    profile: Profile,
+    values: dict[str, str],
+    procs: Sequence[ResolvedProcess],
+    *,
+    duration: float,
+    log_dir: Any,
+    faults: WallFaults | None = None,
+    observe: bool = False,
+    keep: bool = False,
+    summary: bool = False,
+    plots: bool = False,
+    record: Any | None = None,
+    sinks: Sequence[Any] = (),
+    should_stop: Callable[[], bool] = lambda: False,
+    on_live: Callable[[str, float], None] | None = None,
+    grace: float = 5.0,
+    seed: Any = None,
+) -> Outcome:
+    """Start, supervise and stop resolved processes on the wall clock, for ``duration``
+    seconds once all are ready (0: until ``should_stop()``).
+
+    ``observe`` opens the collector (kept messages with ``keep``, the recording ``record``,
+    the live ``sinks``); ``summary`` makes the run summary from them, ``plots`` puts them on
+    one clock for the plots (:attr:`Outcome.entries`). ``on_live(line, now)``
+    is shown the live status line. Logs go to ``log_dir``.
+    """
+    connect = [fill(e, values) for e in profile.bus.connect]
+    why = router_unusable(connect, procs)
+    if why:
+        log.error("%s", why)
+        return Outcome(None, None, 0.0, error=why)
+    collector = None
+    if observe:
+        from components.monitor.collect import Collector
+
+        collector = Collector(values["robot"], keep=keep, record=record, sinks=list(sinks))
+    watch = BusWatch(
+        values["robot"],
+        profile.bus.mode,
+        [fill(e, values) for e in profile.bus.listen],
+        connect,
+        collector,
+        zenoh_config=fill(profile.bus.zenoh_config, values),
+        open_timeout_s=procs[0].spec.ready_timeout_s if procs else None,
+    )
+    sup = Supervisor(procs, log_dir, alive=watch.alive)
+    expected = [p.spec.component for p in procs]
+    failed: list[str] = []
+    error = ""
+    started = time.monotonic()
+    t_ready: float | None = None
+    frames = None
+    log.info(
+        "profile %s (%s), %d processes, logs in %s", profile.name, profile.path, len(procs), log_dir
+    )
+    try:
+        if sup.start_all(should_stop=should_stop):
+            t_ready = time.monotonic()
+            log.info("all %d processes ready in %.1f s", len(procs), t_ready - started)
+            if faults is not None:
+                faults.start(sup)  # the fault file's times count from here
+            if observe:
+                watch.open()
+            while not should_stop():
+                now = time.monotonic()
+                if duration and now - t_ready >= duration:
+                    log.info("duration %.1f s reached", duration)
+                    break
+                sup.poll()
+                failed = sup.failed_critical()
+                if failed:
+                    log.error("critical process(es) down for good: %s", failed)
+                    break
+                if on_live is not None and collector is not None:
+                    line = collector.status_line(
+                        time.time_ns(), watch.alive_set(), expected, now - t_ready
+                    )
+                    on_live(line, now)
+                time.sleep(_POLL_S)
+    except StartError as exc:
+        log.error("%s", exc)
+        error = str(exc)
+    finally:
+        elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
+        try:
+            if summary and watch.node is not None:
+                from components.monitor.summary import frames_from_status
+
+                try:
+                    frames = frames_from_status(watch.status(profile.frames_component))
+                except (ValueError, RuntimeError) as exc:  # then the pose counts are used
+                    log.warning("no status from %s: %s", profile.frames_component, exc)
+        finally:
+            if faults is not None:
+                faults.close()  # proxies, pending actions; thaws what it froze
+            codes = sup.stop_all(grace_s=grace)
+            log.info("stopped; exit codes %s; restarts %d", codes, sup.restarts)
+            watch.close()
+    if collector is None:
+        return Outcome(None, None, elapsed, failed, error)
+    from components.monitor.summary import align, clock_offsets
+
+    entries = collector.snapshot()
+    offsets = clock_offsets(entries)
+    out_summary = None
+    if summary:
+        out_summary = run_summary(
+            profile,
+            values,
+            entries,
+            offsets,
+            clock="wall",
+            seed=seed,
+            duration=elapsed,
+            restarts=sup.restarts,
+            frames=frames,
+            exit_codes=codes,
+        )
+    on_one_clock: list[Any] = []
+    if plots:
+        moved, _ = align([(topic, msg) for _, topic, msg in entries], offsets)
+        on_one_clock = [(e[0], t, msg) for e, (t, msg) in zip(entries, moved, strict=True)]
+    return Outcome(out_summary, collector, elapsed, failed, error, on_one_clock)
