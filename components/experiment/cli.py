@@ -25,12 +25,11 @@ from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
 from components.experiment import robot, tune
-from components.experiment.estimated import ESTIMATORS, format_estimation
-from components.experiment.runs import Case, format_tables, precision_summary, run_cases
+from components.experiment.estimated import ESTIMATORS
+from components.experiment.runs import Case, precision_summary, run_cases
+from components.experiment.tables import RD1, RD2, format_estimation, format_tables
 
 __all__ = ["main"]
-
-RD1, RD2 = ("sta", "sgn", "lin"), ("cta", "twa", "ber")
 
 
 def _laws(text: str) -> list[str]:

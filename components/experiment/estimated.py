@@ -21,7 +21,7 @@ import numpy as np
 
 from components.core.estimation import LevantDifferentiator, LevantParams, kf_step
 
-__all__ = ["ESTIMATORS", "format_estimation", "make_estimator"]
+__all__ = ["ESTIMATORS", "make_estimator"]
 
 ESTIMATORS = ("exact", "levant", "kalman")
 LEVANT_L = 100.0  # m/s^3
@@ -64,22 +64,3 @@ def make_estimator(name: str):
     if name == "kalman":
         return _Kalman(KALMAN_A, KALMAN_R)
     raise ValueError(f"unknown estimator {name!r}; choose from {', '.join(ESTIMATORS)}")
-
-
-def format_estimation(summary: dict) -> str:
-    """Table 4.1's orders with the exact p' against those with the estimated one."""
-    from components.experiment.runs import EXPECTED_ORDERS
-
-    est, exact = summary["orders"], summary["orders_exact"]
-    lines = [
-        f"Table 4.1 orders, exact p' against p' from {summary['estimator']}",
-        f"law  err {'exact':>9}{summary['estimator']:>9}{'theory':>9}",
-    ]
-    for law, orders in exact.items():
-        for key, value in orders.items():
-            got = est[law].get(key)
-            theory = EXPECTED_ORDERS.get(law, {}).get(key)
-            cells = ["n/a" if v is None else f"{v:.2f}" for v in (value, got)]
-            th = "bounded" if theory is None else f"{theory:g}"
-            lines.append(f"{law:<4} {key:<3} {cells[0]:>9}{cells[1]:>9}{th:>9}")
-    return "\n".join(lines) + "\n"

@@ -17,25 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from components.clock import stopwatch
+from components.contract import LAWS
 from components.core.laws import make_law
 from components.core.simulate import SimResult, simulate, thesis_initial
 from components.core.trajectories import make_trajectory
 from components.experiment.estimated import make_estimator
 
-__all__ = ["EXPECTED_ORDERS", "Case", "fit_orders", "precision_summary", "run_case", "run_cases"]
-
-#: Theoretical precision orders (tables 3.1 and 4.1); None = disturbance-limited.
-EXPECTED_ORDERS = {
-    "sta": {"e1": 2.0},
-    "sgn": {"e1": 1.0},
-    "lin": {"e1": None},
-    "cta": {"e1": 3.0, "e2": 2.0},
-    "twa": {"e1": 2.0, "e2": 1.0},
-    "ber": {"e1": None, "e2": None},
-}
-
-
-RD2 = ("cta", "twa", "ber")
+__all__ = ["Case", "fit_orders", "precision_summary", "run_case", "run_cases"]
 
 
 @dataclass(frozen=True)
@@ -52,7 +40,7 @@ class Case:
 
     def cost(self) -> float:
         """Relative run time (steps, relative degree 2 being slower, estimators more so)."""
-        rd2 = self.law in ("cta", "twa", "ber")
+        rd2 = LAWS[self.law].relative_degree == 2
         factor = (1.6 if self.estimator == "exact" else 5.0) if rd2 else 1.0
         return self.duration / self.tau * factor
 
@@ -154,33 +142,3 @@ def precision_summary(cases: Sequence[Case], results: Sequence[SimResult]) -> di
         for k, v in sorted(disturbances.items(), key=lambda kv: kv[0] != "velocity")
     )
     return {"runs": runs, "orders": orders, "disturbance": text}
-
-
-def format_tables(summary: dict) -> str:
-    """Tables 3.1 and 4.1 of the thesis from a precision summary."""
-    taus = sorted({r["tau"] for r in summary["runs"]}, reverse=True)
-    cell = {(r["law"], r["tau"]): r for r in summary["runs"]}
-    lines = []
-    for title, laws, keys in (
-        ("Table 3.1: relative degree 1, max |e1| [m]", ("sta", "sgn", "lin"), ("e1",)),
-        ("Table 4.1: relative degree 2, max |e1| [m], |e2| [m/s]", RD2, ("e1", "e2")),
-    ):
-        present = [law for law in laws if law in summary["orders"]]
-        if not present:
-            continue
-        lines.append(title)
-        head = "law  err " + "".join(f"{'tau=' + format(t, 'g'):>14}" for t in taus)
-        lines.append(head + f"{'order':>9}{'theory':>9}")
-        for law in present:
-            for key in keys:
-                vals = "".join(
-                    f"{cell[(law, t)][key + '_max']:>14.3e}" if (law, t) in cell else f"{'-':>14}"
-                    for t in taus
-                )
-                order = summary["orders"][law].get(key)
-                expected = EXPECTED_ORDERS.get(law, {}).get(key)
-                o = "n/a" if order is None else f"{order:.2f}"
-                ex = "bounded" if expected is None else f"{expected:g}"
-                lines.append(f"{law:<4} {key:<3} {vals}{o:>9}{ex:>9}")
-        lines.append("")
-    return "\n".join(lines)
