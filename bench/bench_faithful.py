@@ -7,8 +7,8 @@ the simulated clock (seeds 1..N, in this process: ``deploy.simrun.run_profile``)
 process, one after the other; the wall clock's camera noise is seeded too, so its spread is the
 machine's timing). Prints, per case and clock, e_rms and e_max (the summary's: second half,
 truth against reference) as mean and range, and the latency p50; then whether the simulated
-runs' mean lies within the wall runs' range (issue 9: "agree within the wall clock's run-to-run
-spread").
+runs' mean lies within the wall runs' range (the two clocks agree within the wall clock's
+run-to-run spread).
 
 Run: ``.venv/bin/python bench/bench_faithful.py [--duration 30] [--seeds 5] [--runs 5]
 [--json OUT]`` (about 3 minutes of wall time per case for 5 wall runs of 30 s).

@@ -1,4 +1,4 @@
-"""Benchmark of the emulated robot's real-time physics (issue 3).
+"""Benchmark of the emulated robot's real-time physics.
 
 Runs the real ``FirmwareSim`` component on the wall clock (:class:`components.runtime.WallThread`:
 world + ESPino on a real UDP port + physics stepped to each truth slot) with ``sim/truth``

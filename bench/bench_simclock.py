@@ -3,7 +3,7 @@
 1. Whole process, startup included: ``deploy/launch sim --clock sim --duration 60 --seed 3
    --summary F`` (the default ``make run`` scenario: STA, circle, realistic camera) and the
    same with ``--camera ideal`` (200 Hz), as child processes, wall-clock timed. The figure is
-   simulated seconds per wall second. Goals (issue 9): at least 20x (60 s in at most 3 s) for
+   simulated seconds per wall second. Goals (this project's): at least 20x (60 s in at most 3 s) for
    the realistic camera, 5x for the ideal camera at 200 Hz. The baseline in the same run is a
    process that only imports what the run imports (its startup floor).
 2. Where the time goes: the same scenarios in this process with the runtime's CPU meter

@@ -1,4 +1,4 @@
-"""Seeded fuzz of every config loader: mutations of valid TOML configs (issue 5 item 3).
+"""Seeded fuzz of every config loader: mutations of valid TOML configs (DESIGN.md section 6).
 
 Each loader gets ``--n`` documents (default 100,000) made from its valid default config by
 1-3 random mutations. About 85 % are value-level mutations of the parsed table: a value

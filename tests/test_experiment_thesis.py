@@ -1,4 +1,4 @@
-"""ddr-experiment filters, precision --estimator, zero-dynamics and robustness (issue 11, 3-6)."""
+"""ddr-experiment filters, precision --estimator, zero-dynamics and robustness."""
 
 import json
 import math

@@ -1,4 +1,4 @@
-"""Bad command lines and config files for every process (DESIGN.md section 6, issue 5 item 3).
+"""Bad command lines and config files for every process (DESIGN.md section 6).
 
 Each console entry point's ``main(argv)`` runs in-process with a bad input and must return
 (or exit with) status 2 and one stderr line naming the key or value, never a traceback. The

@@ -156,7 +156,7 @@ def test_scalar_fast_path_equals_the_array_path():
     assert isinstance(speed_to_byte(1.0)[0], int) and isinstance(speed_to_byte(1.0)[1], bool)
 
 
-# ---- wheel pairs: saturation that keeps the path's curvature (this project's choice, issue 11)
+# ---- wheel pairs: saturation that keeps the path's curvature (this project's choice)
 # W_SAT = 100 rpm, full scale 200 rpm; right 30 rad/s = 286.5 rpm, left 15 rad/s = 143.2 rpm.
 
 

@@ -1,4 +1,4 @@
-"""TUIO as the real camera host sends it (issue 12, point 7).
+"""TUIO as the real camera host sends it.
 
 Bundles are built with python-osc the way the reference TuioServer (TUIO11_CPP, used by
 reacTIVision) writes them: one immediate bundle per profile, ``[source] alive set* fseq``,

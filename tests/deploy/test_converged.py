@@ -1,4 +1,4 @@
-"""Issue 12, point 3: a run whose loop never closed fails loudly, on the simulated clock.
+"""A run whose loop never closed fails loudly, on the simulated clock.
 
 The ``sim`` profile judges convergence (``converge_bound_m = 0.2``): the summary's
 ``converged`` and ``reason`` (:func:`components.monitor.summary.convergence`), and the
@@ -43,7 +43,7 @@ def test_sta_converges_and_exits_0(tmp_path: Path):
 
 def test_twa_diverges_and_exits_1_with_the_summary_written(tmp_path: Path):
     # without its tuning file (no motor compensation, the laws' offline gains) TWA's volts stay
-    # below the motors' breakaway and the robot never moves (issue 11)
+    # below the motors' breakaway and the robot never moves (what the tuning files fix)
     rc, err, s = run(tmp_path, "--law", "twa", "--set", "controller_config=")
     assert rc == 1
     assert s["converged"] is False and s["e_max"] > 0.2

@@ -1,6 +1,6 @@
 """``deploy/launch <profile> --clock sim``: the launcher's simulated run, as a user runs it.
 
-Issue 9's "done when": ``deploy/launch sim --clock sim --duration 60 --seed 3 --summary a.json``
+``deploy/launch sim --clock sim --duration 60 --seed 3 --summary a.json``
 run twice gives identical files, within the wall clock's 20 mm bound; the bad options are
 refused before anything starts, with exit status 2 and one line naming them.
 """

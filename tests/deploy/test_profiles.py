@@ -203,7 +203,7 @@ def test_an_unknown_host_group_is_refused_with_the_valid_names(tmp_path, capsys)
     assert main(["sim", "--dry-run", "--host-group", "local"]) == 0
 
 
-#: Every address a process binds or sends to, per profile run across hosts (issue 12).
+#: Every address a process binds or sends to, per profile run across hosts.
 ADDRESS_VARS = ("router", "router_listen", "bridge_bind", "tuio_host", "espino_host", "espino_bind")
 
 

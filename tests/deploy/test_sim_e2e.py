@@ -65,7 +65,7 @@ def test_sim_profile_runs_the_whole_loop_and_writes_the_summary(tmp_path: Path):
     # sim/truth at 200 Hz over the second half (>= 5 s): at least several hundred samples.
     assert s["samples"] > 300
     # The profile starts the robot on the circle's start with the live STA gains
-    # (deploy/config): the realistic-camera bound holds through the launcher too
+    # (deploy/config): the realistic-camera bound (20 mm) holds through the launcher too
     # (measured 5-8 mm max over 5-10 s; a sign error anywhere drives the robot metres off).
     assert 0 < s["e_rms"] <= s["e_max"] < 0.020
     # The realistic camera runs at 30 fps: about 300 frames in 10 s plus the start-up (loose:

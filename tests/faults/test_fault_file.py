@@ -39,7 +39,7 @@ from deploy.faults import (
 REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / "deploy" / "launch"
 NAMES = ("firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller")
-#: Fault-free bound of STA on the circle, realistic camera (issue 4; test_sim_faults.py).
+#: Fault-free bound of STA on the circle, realistic camera (test_sim_tracking.py).
 STA_CIRCLE_BOUND_M = 0.020
 
 FULL = """

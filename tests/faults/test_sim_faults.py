@@ -1,4 +1,4 @@
-"""Issue 5's fault table on the simulated clock, from fault files (deploy/faults.py).
+"""The fault table on the simulated clock, from fault files (deploy/faults.py).
 
 The stack is the ``sim`` profile run by ``deploy.simrun.run_profile`` (what ``deploy/launch sim
 --clock sim --faults FILE`` runs): the link faults act on the in-memory UDP links, the process
@@ -6,7 +6,7 @@ actions on the runtime (a kill discards the component's state; the profile's res
 rebuilds it after its backoff), the occlusion through the camera emulator. Times in the files
 count from the start of the run (simulated time 0). Each test prints its figures.
 
-Bounds (issue 5): under 10 % loss and 10 % reordering on both links STA tracks within twice
+Bounds (this project's): under 10 % loss and 10 % reordering on both links STA tracks within twice
 its fault-free bound (20 mm, so 40 mm) and within twice the fault-free run's rms; a lost
 fiducial stops the wheels within 300 ms of the estimate going stale and tracking is back within
 5 s; a killed controller: the gateway sends (128, 128) within 300 ms and the wheels rest within
@@ -29,7 +29,7 @@ from deploy.profile import load_profile
 from deploy.simrun import Outcome, run_profile
 
 S = 1_000_000_000  # ns per second
-#: Fault-free bound of STA on the circle, realistic camera (issue 4).
+#: Fault-free bound of STA on the circle, realistic camera (test_sim_tracking.py).
 STA_CIRCLE_BOUND_M = 0.020
 
 

@@ -1,4 +1,4 @@
-"""Hosts on separate network stacks: one Linux network namespace per host group (issue 12).
+"""Hosts on separate network stacks: one Linux network namespace per host group.
 
 :class:`Network` makes a switch namespace with a bridge and one namespace per host, each
 joined to the bridge by a veth pair and given ``10.77.<n>.<i>/24`` (``n`` picked free per run,

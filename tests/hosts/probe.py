@@ -1,4 +1,4 @@
-"""A zenoh session run inside one host's namespace by the secure tests (issue 12, point 6).
+"""A zenoh session run inside one host's namespace by the secure tests.
 
 ``python probe.py CONFIG ENDPOINT SECONDS SEQ``: opens a client session with the zenoh config
 ``CONFIG`` (a certificate and its key, or none) to ``ENDPOINT``, subscribes to ``ddr/**`` and

@@ -1,4 +1,4 @@
-"""multihost across three network stacks: each host group in its own namespace (issue 12)."""
+"""multihost across three network stacks: each host group in its own namespace."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Partitions during a multihost run across three network stacks (issue 12, point 4).
+"""Partitions during a multihost run across three network stacks.
 
 Each case cuts one link (or kills the router) a few seconds into tracking and measures, from
 the control group's recording (``gateway/sent``, ``sim/truth``, ``reference``) and the

@@ -1,4 +1,4 @@
-"""secure across three network stacks (issue 12, point 6): TLS, mTLS and access control between
+"""secure across three network stacks: TLS, mTLS and access control between
 namespaces, with certificates made for the control host's address (deploy/gen-certs --host)."""
 
 from __future__ import annotations

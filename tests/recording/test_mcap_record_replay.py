@@ -1,4 +1,4 @@
-"""Issue 10's "done when" (the run shortened to 8 s for the test budget): a ``deploy/launch sim
+"""A recording (the run shortened to 8 s for the test budget): a ``deploy/launch sim
 --clock sim --record run.mcap`` read back with the ``mcap`` library (not ours), and
 ``ddr-replay run.mcap --rate max`` into a real zenoh subscriber."""
 

@@ -1,5 +1,5 @@
-"""Bad input of issue 10: recordings that cannot be replayed, bad options, schema-invalid
-recorded messages, malformed bus messages at the recorder."""
+"""Bad input of the recorder and replay: recordings that cannot be replayed, bad options,
+schema-invalid recorded messages, malformed bus messages at the recorder."""
 
 from __future__ import annotations
 

@@ -55,7 +55,7 @@ def test_a_run_that_does_not_track_is_recorded_not_converged_and_the_experiment_
     tmp_path, monkeypatch
 ):
     # TWA with the laws' offline gains and no motor compensation: its volts stay below the
-    # EMG30s' breakaway, the robot never moves (what issue 11 found)
+    # EMG30s' breakaway, the robot never moves (what the tuning files fix)
     (tmp_path / "controller-sim-twa.toml").write_text("[controller]\n")
     monkeypatch.setattr(robot, "CONFIG_DIR", tmp_path)
     out = tmp_path / "r.json"

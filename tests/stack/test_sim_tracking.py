@@ -8,13 +8,13 @@ The error is the run summary's (``components.core.metrics``): the true point p
 (15 s with the ideal camera: its 200 Hz loop costs twice the events per second, and the robot
 starts on the path, so the second half is settled either way).
 
-Bounds (issue 4's, on the wall clock): STA and LIN with the realistic camera < 20 mm; STA
+Bounds (this project's, on the wall clock): STA and LIN with the realistic camera < 20 mm; STA
 with an ideal camera at 200 Hz < 2 mm; CTA through voltages < 12 mm. The measured figures
 (``-s`` prints them; seed 0, deterministic) are the README's table in "The distributed stack
-on the emulated robot". Issue 11's tuning (``ddr-experiment tune``, deploy/config/README.md)
+on the emulated robot". The tuning (``ddr-experiment tune``, deploy/config/README.md)
 brought SGN from 120-160 mm to a few mm and made TWA and BER track (before it they never moved:
 their volts stayed below the motors' breakaway): SGN, TWA and BER < 20 mm, the bound of the
-issue's robot experiment.
+robot experiment (`ddr-experiment robot`).
 """
 
 from __future__ import annotations
