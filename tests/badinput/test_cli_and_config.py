@@ -25,6 +25,7 @@ import components.monitor.main as monitor_main
 import components.runtime as runtime
 import components.vision_bridge.main as bridge_main
 import deploy.launcher as launcher
+import deploy.wallrun as wallrun
 import firmware_sim.camera_main as camera_main
 import firmware_sim.main as firmware_main
 
@@ -53,10 +54,10 @@ def guarded(monkeypatch):
     def refuse(*_a, **_k):
         raise Reached
 
-    monkeypatch.setattr(bus, "Node", refuse)
+    monkeypatch.setattr(bus, "open_node", refuse)
     monkeypatch.setattr(signal, "signal", lambda *_a: None)
     monkeypatch.setattr(runtime, "run_wall", refuse)  # every shell's loop (components.shell)
-    monkeypatch.setattr(launcher, "Supervisor", refuse)
+    monkeypatch.setattr(wallrun, "Supervisor", refuse)
 
 
 def call(entry: str, argv: list[str], capsys) -> tuple[object, str]:
