@@ -179,7 +179,7 @@ def _scenario(args) -> int:
     cases = [Case(law, args.tau, args.command, args.duration) for law in laws]
     results = run_cases(cases, workers=args.workers or None)
     table = {
-        r.law: {"e1_max": r.info["e1_max_half"], "e2_max": r.info["e2_max_half"]} for r in results
+        r.law: {"e1_max": r.e1_peak, "e2_max": r.e2_peak} for r in results
     }
     for law, row in table.items():
         e2 = "" if row["e2_max"] is None else f"  max|e2| = {row['e2_max']:.3e} m/s"

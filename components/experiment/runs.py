@@ -130,7 +130,7 @@ def precision_summary(cases: Sequence[Case], results: Sequence[SimResult]) -> di
     """The precision JSON document: runs, fitted orders per law, disturbance text."""
     runs, by_law, disturbances = [], {}, {}
     for case, res in zip(cases, results, strict=True):
-        e1, e2 = res.info["e1_max_half"], res.info["e2_max_half"]
+        e1, e2 = res.e1_peak, res.e2_peak
         runs.append(
             {
                 "law": case.law,

@@ -1,6 +1,8 @@
 """Simulator (eq. 3.11, 4.5/4.10): closed-form plant checks and agreement with the controller."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -8,12 +10,12 @@ import pytest
 from components.core.laws import make_law
 from components.core.robot import D, RobotParams
 from components.core.simulate import (
-    DEFAULT_ACCEL_DISTURBANCE,
     DEFAULT_VELOCITY_DISTURBANCE,
     Disturbance,
     SimulationError,
+    axis_peak,
+    compiled_available,
     simulate,
-    simulate_batch,
 )
 from components.core.tracking import TrackingController
 from components.core.trajectories import make_trajectory
@@ -131,8 +133,10 @@ def test_every_command_equals_the_tracking_controller_for_memoryless_laws(name):
 def test_sta_converges_on_the_circle_and_records_decimated():
     res = simulate(make_law("sta"), make_trajectory("circle"), 1e-3, 20.0, record_every=10)
     assert len(res.t) == 2000
-    assert res.info["e1_max_half"] < 1e-5
-    assert res.info["e2_max_half"] is None
+    assert res.e1_peak < 1e-5
+    assert res.e2_peak is None
+    # the peak is over every sample of the second half, the recorded ones are a subset
+    assert res.e1_peak >= axis_peak(res.e1)
 
 
 def test_bad_arguments_are_rejected():
@@ -144,84 +148,80 @@ def test_bad_arguments_are_rejected():
         Disturbance(right=((1.0, -1.0, 0.0),))
 
 
-# ---------------------------------------------------------------- batch of scenarios
+def test_axis_peak_is_the_largest_component_of_the_second_half():
+    e = np.array([[5.0, 0.1, -0.3, 0.2], [-9.0, 0.2, 0.1, -0.25]])
+    assert axis_peak(e) == 0.3  # samples 2 and 3: max(|-0.3|, 0.2, 0.1, |-0.25|)
+    assert axis_peak(e, 0.0) == 9.0
+
+
+# ---------------------------------------------------------------- compiled loop
 
 _FIELDS = ("t", "p", "a", "theta", "theta_dot", "p_d", "e1", "e2", "control", "wheel_speed", "nu")
+needs_numba = pytest.mark.skipif(not compiled_available(), reason="numba not importable")
 
 
-def _batch_case(name):
-    """Three scenarios: gains (L scaling), initial pose and disturbance all differ."""
-    base = DEFAULT_VELOCITY_DISTURBANCE if name in ("sta", "sgn", "lin") else None
-    base = DEFAULT_ACCEL_DISTURBANCE if base is None else base
-    dists = [
-        base,
-        Disturbance(right=((0.3, 0.9, 0.5),), offset=(0.1, 0.0)),  # fewer terms: padded
-        Disturbance(right=base.right, left=(*base.left, (0.1, 2.0, 0.3)), offset=(0.0, 0.2)),
-    ]
-    initial = np.array([[-0.7, -0.6, -0.5], [0.7, 0.6, 0.8], [0.0, 0.2, -0.3]])
-    return [1.0, 1.3, 1.6], initial, dists
-
-
+@needs_numba
 @pytest.mark.parametrize("name", ["sta", "sgn", "lin", "cta", "twa", "ber"])
-def test_batch_scenario_equals_the_scalar_simulation(name):
-    # 2 s at tau = 1e-3 on the circle: the transient (|e1| ~ 0.1 m), before the chattering
-    # regime where the last-bit differences of numpy's pow against math's can grow to the
-    # chattering amplitude (see the next test)
+def test_compiled_loop_follows_the_law_objects(name):
+    # 1 s of the thesis circle at tau = 1e-3 with non-default gains (L scaling) and an
+    # initial pose off the path: the compiled kernel against the law classes' own _step
     traj = make_trajectory("circle")
-    Ls, initial, dists = _batch_case(name)
-    laws = [make_law(name, L=L) for L in Ls]
-    batch = simulate_batch(
-        laws, traj, 1e-3, 2.0, initial=initial, disturbance=dists, record_every=7, chunk=333
-    )
-    assert batch.size == 3 and batch.p.shape == (2, 3, len(batch.t))
-    for i, L in enumerate(Ls):
-        ref = simulate(
-            make_law(name, L=L),
+    runs = [
+        simulate(
+            make_law(name, L=1.3),
             traj,
             1e-3,
-            2.0,
-            initial=initial[:, i],
-            disturbance=dists[i],
-            record_every=7,
+            1.0,
+            initial=(-0.6, 0.8, 0.2),
+            record_every=3,
+            compiled=compiled,
         )
-        got = batch.scenario(i)
-        for key in _FIELDS:
-            want, have = getattr(ref, key), getattr(got, key)
-            if want is None:
-                assert have is None, key
-                continue
-            assert have.shape == want.shape, key
-            assert np.max(np.abs(have - want)) <= 1e-12 * max(1.0, np.max(np.abs(want))), key
-        for key in ("e1_max_half", "e2_max_half"):
-            if ref.info[key] is None:
-                assert got.info[key] is None, key
-            else:
-                assert got.info[key] == pytest.approx(ref.info[key], rel=1e-9, abs=1e-15), key
-        assert got.info["disturbance"] == dists[i].description
-    # the given law objects are not the ones run (a copy carries the per-scenario gains)
-    assert all(law.state == make_law(name).state for law in laws)
+        for compiled in (True, False)
+    ]
+    fast, ref = runs
+    assert fast.info["compiled"] and not ref.info["compiled"]
+    for key in _FIELDS:
+        want, have = getattr(ref, key), getattr(fast, key)
+        if want is None:
+            assert have is None, key
+            continue
+        assert have.shape == want.shape, key
+        assert np.max(np.abs(have - want)) <= 1e-9, key
+    assert fast.e1_peak == pytest.approx(ref.e1_peak, abs=1e-9)
+    # the law moved: a zero command would leave e1 at the initial offset's size
+    assert np.max(np.abs(ref.nu)) > 0.01
 
 
-@pytest.mark.parametrize("name", ["sta", "cta"])
-def test_batch_shared_settings_and_converged_precision(name):
-    traj = make_trajectory("circle")
-    batch = simulate_batch(make_law(name), traj, 1e-3, 10.0, size=2, record_every=100)
-    ref = simulate(make_law(name), traj, 1e-3, 10.0, record_every=100)
-    assert batch.e1.shape == (2, 2, 100)
-    # identical scenarios; the second-half maxima agree with the scalar run to the chattering
-    np.testing.assert_array_equal(batch.e1_max_half[0], batch.e1_max_half[1])
-    assert batch.e1_max_half[0] == pytest.approx(ref.info["e1_max_half"], rel=0.1)
+@needs_numba
+def test_compiled_loop_refuses_an_estimator():
+    from components.experiment.estimated import make_estimator
+
+    with pytest.raises(SimulationError):
+        simulate(
+            make_law("cta"),
+            _still(0, 0),
+            1e-3,
+            0.1,
+            estimator=make_estimator("levant"),
+            compiled=True,
+        )
 
 
-def test_batch_bad_arguments_are_rejected():
-    traj = _still(0, 0)
-    with pytest.raises(SimulationError):
-        simulate_batch([make_law("sta"), make_law("sgn")], traj, 1e-3, 0.1)
-    with pytest.raises(SimulationError):
-        simulate_batch([make_law("sta")] * 2, traj, 1e-3, 0.1, initial=np.zeros((3, 3)))
-    with pytest.raises(SimulationError):
-        simulate_batch(make_law("sta"), traj, 1e-3, 0.1, disturbance=[Disturbance()] * 2, size=3)
-    with pytest.raises(SimulationError):
-        simulate_batch(make_law("sta"), traj, 1e-3, 0.1, initial=(0.0, 0.0))
-    with pytest.raises(SimulationError):
-        simulate_batch([], traj, 1e-3, 0.1)
+def test_without_numba_the_plain_loop_runs_and_says_so_once(tmp_path):
+    code = (
+        "import sys, warnings\n"
+        "sys.modules['numba'] = None\n"
+        "warnings.simplefilter('always')\n"
+        "from components.core.laws import make_law\n"
+        "from components.core.simulate import simulate\n"
+        "from components.core.trajectories import make_trajectory\n"
+        "with warnings.catch_warnings(record=True) as seen:\n"
+        "    warnings.simplefilter('always')\n"
+        "    runs = [simulate(make_law(n), make_trajectory('circle'), 1e-3, 0.05)\n"
+        "            for n in ('sta', 'cta')]\n"
+        "print(len(seen), [r.info['compiled'] for r in runs], str(seen[0].message))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    ).stdout
+    assert out.startswith("1 [False, False] numba is not importable"), out
