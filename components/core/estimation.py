@@ -21,7 +21,6 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 __all__ = [
     "EstimationError",
@@ -164,6 +163,9 @@ class PoseKalman:
         self.params = params
         self._a = (float(params.a_xy), float(params.a_xy), float(params.a_theta))
         self._r = (float(params.r_xy), float(params.r_xy), float(params.r_theta))
+        # imported here: filterpy imports scipy (about 1 s), which only the filter needs
+        from filterpy.kalman import KalmanFilter
+
         self.kf = KalmanFilter(dim_x=6, dim_z=3)
         self.kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal    (3.53)
         self.kf.R = np.diag(self._r)

@@ -161,7 +161,6 @@ def thesis_initial(trajectory_name: str) -> tuple[float, float, float]:
     return (-0.7, 0.7, 0.0)
 
 
-
 @dataclass
 class SimResult:
     """Sampled trajectories of one run (arrays indexed by sample k, t_k = k tau).

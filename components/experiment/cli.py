@@ -178,9 +178,7 @@ def _scenario(args) -> int:
     laws = args.laws or list(LAW_NAMES)
     cases = [Case(law, args.tau, args.command, args.duration) for law in laws]
     results = run_cases(cases, workers=args.workers or None)
-    table = {
-        r.law: {"e1_max": r.e1_peak, "e2_max": r.e2_peak} for r in results
-    }
+    table = {r.law: {"e1_max": r.e1_peak, "e2_max": r.e2_peak} for r in results}
     for law, row in table.items():
         e2 = "" if row["e2_max"] is None else f"  max|e2| = {row['e2_max']:.3e} m/s"
         print(f"{law:<4} max|e1| (second half) = {row['e1_max']:.3e} m{e2}")

@@ -18,8 +18,10 @@ __all__ = ["precision_figure", "robot_figures", "scenario_figures", "zero_dynami
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    # fixed margins: tight_layout's extra layout pass was 40 % of a figure's time
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.92, hspace=0.35, wspace=0.3)
+    # zlib level 1: the files are ~20 % larger and encoding is 5x cheaper than the default 6
+    fig.savefig(path, dpi=110, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
 

@@ -1,8 +1,8 @@
 """Offline runs behind ``ddr-experiment``: scenario sweeps and the precision experiment.
 
-A run is described by a small picklable :class:`Case`; :func:`run_cases` executes cases on
-worker processes (the simulator loop is plain Python, so processes, not threads, use both
-cores) and reports progress on stderr.
+A run is described by a small picklable :class:`Case`; :func:`run_cases` executes cases and
+reports progress on stderr: in this process when the compiled loop can run them all, else on
+worker processes (the plain loop is Python, so processes, not threads, use both cores).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 
 from components.clock import stopwatch
 from components.core.laws import make_law
-from components.core.simulate import SimResult, simulate, thesis_initial
+from components.core.simulate import SimResult, compiled_available, simulate, thesis_initial
 from components.core.trajectories import make_trajectory
 from components.experiment.estimated import make_estimator
 
@@ -89,7 +89,12 @@ def run_cases(
         def progress(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
 
-    workers = min(len(cases), workers or os.cpu_count() or 1)
+    if not workers:
+        # the compiled loop runs an exact-p' case in well under a second: fewer than a
+        # worker's start-up (imports, loading the compiled code), so those run here
+        plain = any(c.estimator != "exact" for c in cases) or not compiled_available()
+        workers = (os.cpu_count() or 1) if plain else 1
+    workers = min(len(cases), workers)
     order = sorted(range(len(cases)), key=lambda i: -cases[i].cost())
     results: list[SimResult | None] = [None] * len(cases)
     done = 0
