@@ -1,26 +1,24 @@
-"""Benchmark of the closed-loop simulator (components.core.simulate).
+"""Benchmark of the offline closed-loop simulator (components.core.simulate).
 
-For each law: the 60 s thesis circle at tau = 1e-4 (600 000 samples) with the plain-float
-simulator, against a straightforward per-step numpy implementation of the same loop (same
-model, same Simpson step, same law objects through their array ``update``; reference and
-disturbance precomputed as arrays for both), in the same process. The numpy loop is timed
-over the first ``--baseline-seconds`` of simulated time (default 6 s) and extrapolated to
-60 s unless ``--full`` is given; both loops must agree on the errors over that stretch.
-Times are CPU seconds. Then the batched simulator (``simulate_batch``: N scenarios of one
-law in one numpy loop, here with per-scenario gains, initial poses and disturbance phases)
-is timed for N = 1, 64, 512 over the first ``--batch-seconds`` (default 2 s) and its
-throughput in scenario-steps per second is given as a ratio to the numpy loop and to the
-scalar fast loop of the table above (``--batch-sizes``, ``--skip-batch``). Then the
-default ``precision`` experiment is timed end to end, wall clock (``--skip-precision``
-leaves it out).
+1. For each law: the 60 s thesis circle at tau = 1e-4 (600 000 samples) with the compiled
+   loop (numba), against the plain loop (the same loop as Python, with the law objects) and
+   the per-step numpy loop of ``reference.py`` (same model), in the same process. The plain
+   and numpy loops run over the first ``--baseline-seconds`` of simulated time (default 2 s)
+   and are extrapolated to 60 s; the three must agree on e1 over that stretch. CPU seconds.
+2. A whole process: ``ddr-experiment precision --laws cta --taus 1e-3,1e-4 --plots DIR``
+   (60 s circle, CTA, tau 1e-3 then 1e-4, figures), its CPU seconds (user + system of the
+   child) against the numpy loop's for the same 660 000 steps.
+3. The default ``precision`` experiment with figures (12 runs), CPU and wall seconds.
 
-Run: ``.venv/bin/python bench/bench_simulate.py``.
+Every time is printed raw and scaled to the reference workload's quiet time
+(``reference.py``), timed in the same run. Run: ``.venv/bin/python bench/bench_simulate.py``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import resource
 import subprocess
 import sys
 import tempfile
@@ -28,184 +26,101 @@ import time
 from pathlib import Path
 
 import numpy as np
+from reference import INITIAL, QUIET_STEP_S, numpy_loop, reference_step
 
-from components.core import robot as rb
 from components.core.laws import LAW_NAMES, make_law
-from components.core.simulate import (
-    DEFAULT_ACCEL_DISTURBANCE,
-    DEFAULT_VELOCITY_DISTURBANCE,
-    Disturbance,
-    simulate,
-    simulate_batch,
-)
-from components.core.tracking import MotorParams
+from components.core.simulate import compiled_available, simulate
 from components.core.trajectories import make_trajectory
 
-TAU, DURATION, INITIAL = 1e-4, 60.0, (-0.7, 0.7, 0.0)
+TAU, DURATION = 1e-4, 60.0
 
 
-def numpy_loop(law, traj, tau, duration, params=None, motor=None):
-    """Straightforward per-step numpy version of the simulator loop; returns e1 (2, n)."""
-    params = rb.RobotParams() if params is None else params
-    motor = MotorParams() if motor is None else motor
-    rd2 = law.relative_degree == 2
-    dist = DEFAULT_ACCEL_DISTURBANCE if rd2 else DEFAULT_VELOCITY_DISTURBANCE
-    n = round(duration / tau)
-    law.reset()
-    dm = np.array([motor.d_right, motor.d_left])
-    phi = np.array([params.a2, -params.a2])
-    th = INITIAL[2]
-    a = rb.point_a(np.array(INITIAL[:2]), th, params.h)
-    w = np.zeros(2)
-    e1s = np.empty((2, n))
-    # reference and disturbance integrals precomputed as in the fast path: only the loop differs
-    tt = np.arange(n) * tau
-    R = traj(tt)
-    # P[j] = (rho, I1, I2) at s = 0, tau/2, tau, each of shape (2 wheels, n)
-    P = [
-        tuple(np.stack([dist._parts(m, tt, s)[q] for m in (0, 1)]) for q in range(3))
-        for s in (0.0, tau / 2, tau)
-    ]
-    for k in range(n):
-        ref = type(R)(R.p[:, k], R.p_dot[:, k], R.p_ddot[:, k])
-        p = rb.point_p(a, th, params.h)
-        e1 = p - ref.p
-        e1s[:, k] = e1
-        if rd2:
-            pdot = rb.D(th, params) @ w
-            theta_dot = phi @ w
-            nu = law.update(tau, e1, pdot - ref.p_dot)
-            f = rb.D_dot(th, theta_dot, params) @ rb.D_inv(th, params) @ pdot
-            V = (rb.D_inv(th, params) @ (-f + nu + ref.p_ddot)) / dm
-            acc = dm * V
-        else:
-            nu = law.update(tau, e1)
-            u = rb.D_inv(th, params) @ (nu + ref.p_dot)
-        # wheel speeds at 0, tau/2, tau and theta at tau/2, tau (closed form), then Simpson
-        ws, ths = [], [th]
-        for j, s in enumerate((0.0, tau / 2, tau)):
-            rho, i1, i2 = P[j][0][:, k], P[j][1][:, k], P[j][2][:, k]
-            if rd2:
-                ws.append(w + acc * s + i1)
-                ths.append(th + phi @ (w * s + acc * s * s / 2 + i2))
-            else:
-                ws.append(u + rho)
-                ths.append(th + phi @ (u * s + i1))
-        ths = ths[1:]
-        vel = [
-            params.a1 * ws[j].sum() * np.array([np.cos(ths[j]), np.sin(ths[j])]) for j in range(3)
-        ]
-        a = a + tau / 6.0 * (vel[0] + 4.0 * vel[1] + vel[2])
-        th = ths[2]
-        if rd2:
-            w = ws[2]
-    return e1s
-
-
-def batch_sweep(name, size):
-    """N scenarios for the batch benchmark: gains L, initial pose and disturbance phases vary."""
-    q = np.linspace(0.0, 1.0, size)
-    laws = [make_law(name, L=1.0 + 0.5 * v) for v in q]
-    initial = np.stack([-0.7 + 0.2 * q, 0.7 - 0.2 * q, 0.5 * q])
-    base = (
-        DEFAULT_ACCEL_DISTURBANCE if laws[0].relative_degree == 2 else DEFAULT_VELOCITY_DISTURBANCE
-    )
-    dists = [
-        Disturbance(
-            right=tuple((a, w, phi + 2.0 * v) for a, w, phi in base.right),
-            left=tuple((a, w, phi - 1.0 * v) for a, w, phi in base.left),
-            offset=base.offset,
-        )
-        for v in q
-    ]
-    return laws, initial, dists
+def _child(argv: list[str]) -> tuple[float, float]:
+    """Run a child process to the end: (its CPU seconds, wall seconds)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return cpu, wall
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--laws", default=",".join(LAW_NAMES))
-    parser.add_argument("--baseline-seconds", type=float, default=6.0)
-    parser.add_argument("--full", action="store_true", help="run the numpy loop for 60 s too")
-    parser.add_argument("--skip-precision", action="store_true")
-    parser.add_argument("--skip-batch", action="store_true")
-    parser.add_argument("--batch-sizes", default="1,64,512")
-    parser.add_argument("--batch-seconds", type=float, default=2.0)
+    parser.add_argument("--baseline-seconds", type=float, default=2.0)
+    parser.add_argument("--skip-process", action="store_true", help="leave out parts 2 and 3")
     args = parser.parse_args(argv)
-    traj = make_trajectory("circle")
-    base_s = DURATION if args.full else args.baseline_seconds
+    if not compiled_available():
+        print("numba is not importable: the compiled loop cannot be measured", file=sys.stderr)
+        return 1
+    ref = reference_step()
+    scale = QUIET_STEP_S / ref
     print(
-        f"circle 60 s at tau = {TAU:g} ({round(DURATION / TAU)} samples); numpy loop over "
-        f"{base_s:g} s{'' if args.full else ', extrapolated'}"
+        f"reference workload (numpy loop, CTA): {ref * 1e6:.1f} us/step now, "
+        f"{QUIET_STEP_S * 1e6:.1f} us/step quiet: scaled = raw x {scale:.2f}"
     )
-    print("times are CPU seconds of this process (robust to other load on the machine)")
-    print(f"{'law':<5}{'fast [s]':>10}{'numpy [s]':>11}{'ratio':>8}{'max|de1|':>11}")
-    ratios, rates = [], {}
+    traj = make_trajectory("circle")
+    base_s = args.baseline_seconds
+    grow = DURATION / base_s
+    # warm the compiled code (loaded from its on-disk cache, or compiled on a first run)
+    for name in ("sta", "cta"):
+        simulate(make_law(name), traj, 1e-3, 0.01)
+    print(
+        f"1. circle 60 s at tau = {TAU:g} ({round(DURATION / TAU)} samples), CPU s; plain and "
+        f"numpy loops over {base_s:g} s, extrapolated"
+    )
+    print(
+        f"{'law':<5}{'compiled':>10}{'scaled':>8}{'plain':>8}{'numpy':>8}"
+        f"{'x plain':>9}{'x numpy':>9}{'max|de1|':>10}"
+    )
+    ratios = []
     for name in args.laws.split(","):
         t0 = time.process_time()
-        res = simulate(make_law(name), traj, TAU, DURATION, initial=INITIAL, record_every=1)
+        res = simulate(make_law(name), traj, TAU, DURATION, initial=INITIAL, compiled=True)
         fast = time.process_time() - t0
         t0 = time.process_time()
+        plain = simulate(make_law(name), traj, TAU, base_s, initial=INITIAL, compiled=False)
+        slow = (time.process_time() - t0) * grow
+        t0 = time.process_time()
         e1 = numpy_loop(make_law(name), traj, TAU, base_s)
-        slow = (time.process_time() - t0) * DURATION / base_s
-        diff = float(np.max(np.abs(e1 - res.e1[:, : e1.shape[1]])))
-        ratios.append(slow / fast)
-        rates[name] = (round(DURATION / TAU) / fast, e1.shape[1] / (slow * base_s / DURATION))
-        print(f"{name:<5}{fast:>10.2f}{slow:>11.1f}{slow / fast:>8.1f}{diff:>11.1e}", flush=True)
-    print(
-        f"ratio: min {min(ratios):.1f}x, geometric mean "
-        f"{math.exp(sum(map(math.log, ratios)) / len(ratios)):.1f}x (goal >= 20x)"
-    )
-    if not args.skip_batch:
-        sizes = [int(v) for v in args.batch_sizes.split(",")]
-        steps = round(args.batch_seconds / TAU)
-        print(
-            f"batched simulate_batch over {args.batch_seconds:g} s ({steps} steps), per-scenario "
-            "gains/initial pose/disturbance phases; throughput in scenario-steps/s (CPU), "
-            "ratio to the numpy loop and to the scalar fast loop above"
+        naive = (time.process_time() - t0) * grow
+        m = e1.shape[1]
+        diff = max(
+            float(np.max(np.abs(e1 - res.e1[:, :m]))),
+            float(np.max(np.abs(plain.e1 - res.e1[:, :m]))),
         )
-        print(f"{'law':<5}{'N':>5}{'time [s]':>10}{'steps/s':>11}{'x numpy':>9}{'x fast':>8}")
-        for name in args.laws.split(","):
-            fast_rate, numpy_rate = rates[name]
-            for size in sizes:
-                laws, initial, dists = batch_sweep(name, size)
-                t0 = time.process_time()
-                simulate_batch(
-                    laws,
-                    traj,
-                    TAU,
-                    args.batch_seconds,
-                    initial=initial,
-                    disturbance=dists,
-                    record_every=steps,
-                )
-                dt = time.process_time() - t0
-                rate = steps * size / dt
-                print(
-                    f"{name:<5}{size:>5}{dt:>10.2f}{rate:>11.3g}{rate / numpy_rate:>9.1f}"
-                    f"{rate / fast_rate:>8.2f}",
-                    flush=True,
-                )
-    if not args.skip_precision:
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "p.json"
-            t0 = time.perf_counter()
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "components.experiment.cli",
-                    "precision",
-                    "--json",
-                    str(out),
-                ],
-                check=True,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-            print(
-                f"default precision experiment (12 runs, 2 taus x 6 laws, no plots): "
-                f"{time.perf_counter() - t0:.1f} s wall (goal < 15 s)"
-            )
+        ratios.append(naive / fast)
+        print(
+            f"{name:<5}{fast:>10.3f}{fast * scale:>8.3f}{slow:>8.1f}{naive:>8.1f}"
+            f"{slow / fast:>9.1f}{naive / fast:>9.1f}{diff:>10.1e}",
+            flush=True,
+        )
+    gmean = math.exp(sum(map(math.log, ratios)) / len(ratios))
+    print(f"   x numpy: min {min(ratios):.1f}, geometric mean {gmean:.1f} (goal >= 10)")
+    if args.skip_process:
+        return 0
+    with tempfile.TemporaryDirectory() as tmp:
+        cli = [sys.executable, "-m", "components.experiment.cli", "precision"]
+        cpu, wall = _child(
+            [*cli, "--laws", "cta", "--taus", "1e-3,1e-4", "--plots", f"{tmp}/c", "--json",
+             f"{tmp}/c.json"]
+        )  # fmt: skip
+        t0 = time.process_time()
+        numpy_loop(make_law("cta"), traj, TAU, base_s)
+        naive = (time.process_time() - t0) / round(base_s / TAU) * 660_000
+        print(
+            "2. whole process, precision --laws cta --taus 1e-3,1e-4 --plots (660 000 steps): "
+            f"{cpu:.2f} CPU s ({cpu * scale:.2f} scaled), {wall:.2f} wall s; numpy loop for the "
+            f"same steps {naive:.1f} CPU s: {naive / cpu:.1f}x (goal >= 10x)",
+            flush=True,
+        )
+        cpu, wall = _child([*cli, "--plots", f"{tmp}/p", "--json", f"{tmp}/p.json"])
+        print(
+            f"3. default precision experiment with figures (12 runs): {cpu:.2f} CPU s "
+            f"({cpu * scale:.2f} scaled), {wall:.2f} wall s (goal < 5 s)"
+        )
     return 0
 
 
