@@ -23,7 +23,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 from reference import INITIAL, QUIET_STEP_S, numpy_loop, reference_step

@@ -89,7 +89,6 @@ def numpy_loop(law, traj, tau, duration, params=None, motor=None):
     return e1s
 
 
-
 def reference_step() -> float:
     """CPU seconds per step of the reference workload, measured now (about 0.5 s quiet)."""
     steps = round(REFERENCE / 1e-4)

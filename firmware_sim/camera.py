@@ -36,9 +36,6 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
-from pythonosc.osc_message_builder import OscMessageBuilder
-
 from components.contract import TRUTH
 from firmware_sim.config import CameraConfig
 
@@ -89,6 +86,8 @@ class CameraModel:
         self.jumped_frames = 0
         self._jumps_left = self.config.jump_frames if self.config.jump_at is not None else 0
         c = self.config
+        self._source = _element(_ADDRESS + _osc_string(",ss") + _osc_string("source")
+                                + _osc_string(c.source))  # fmt: skip
         # start probability of a burst so that the long-run lost fraction is loss_rate:
         # q B / (1 + q B) = L  =>  q = L / (B (1 - L))
         self._q = c.loss_rate / (c.loss_burst * (1.0 - c.loss_rate)) if c.loss_rate else 0.0
@@ -173,28 +172,19 @@ class CameraModel:
         fiducial is still lost and ``empty_bundles`` is 'once'; pass ``first_lost``)."""
         if not obs.visible and not first_lost and self.config.empty_bundles == "once":
             return None
-        bb = OscBundleBuilder(IMMEDIATELY)
-        bb.add_content(_msg(("source", "s"), (self.config.source, "s")))
-        alive = [("alive", "s")] + ([(obs.session_id, "i")] if obs.visible else [])
-        bb.add_content(_msg(*alive))
+        alive = _ALIVE_ONE + _INT.pack(obs.session_id) if obs.visible else _ALIVE_EMPTY
+        parts = [_BUNDLE_HEAD, self._source, _INT.pack(len(alive)), alive]
         if obs.visible:
-            bb.add_content(
-                _msg(
-                    ("set", "s"),
-                    (obs.session_id, "i"),
-                    (self.config.class_id, "i"),
-                    (obs.x_n, "f"),
-                    (obs.y_n, "f"),
-                    (obs.angle, "f"),
-                    (obs.X, "f"),
-                    (obs.Y, "f"),
-                    (obs.A, "f"),
-                    (obs.m, "f"),
-                    (obs.r, "f"),
+            parts.append(_SET_HEAD)
+            parts.append(
+                _SET.pack(
+                    obs.session_id, self.config.class_id, obs.x_n, obs.y_n, obs.angle,
+                    obs.X, obs.Y, obs.A, obs.m, obs.r,
                 )
-            )
-        bb.add_content(_msg(("fseq", "s"), (obs.fseq, "i")))
-        return bb.build().dgram
+            )  # fmt: skip
+        parts.append(_FSEQ_HEAD)
+        parts.append(_INT.pack(obs.fseq))
+        return b"".join(parts)
 
     def m_frame(self, obs: Observation) -> bytes:
         """The thesis's 14-byte 'M' frame (pixels), rotated at ``m_rotate_rate``."""
@@ -209,12 +199,29 @@ class CameraModel:
         return frame
 
 
-def _msg(*args: tuple) -> object:
-    """One /tuio/2Dobj OSC message from (value, type tag) pairs."""
-    b = OscMessageBuilder(address=TUIO_ADDRESS)
-    for value, tag in args:
-        b.add_arg(value, tag)
-    return b.build()
+# The TUIO bundle from pre-encoded parts (OSC 1.0: big-endian int32 and float32, strings
+# NUL-terminated and padded to 4 bytes, a bundle is "#bundle", a time tag and size-prefixed
+# elements); tests/firmware_sim/test_camera.py holds it to python-osc's builders byte for byte.
+def _osc_string(text: str) -> bytes:
+    raw = text.encode()
+    return raw + b"\0" * (4 - len(raw) % 4)
+
+
+def _element(message: bytes) -> bytes:
+    return struct.pack(">i", len(message)) + message
+
+
+_INT = struct.Struct(">i")
+_ADDRESS = _osc_string(TUIO_ADDRESS)
+_BUNDLE_HEAD = b"#bundle\0" + struct.pack(">Q", 1)  # time tag 1: immediately
+_ALIVE_EMPTY = _ADDRESS + _osc_string(",s") + _osc_string("alive")
+_ALIVE_ONE = _ADDRESS + _osc_string(",si") + _osc_string("alive")
+# set s i x y a X Y A m r: its size prefix, address, tags and "set", then the ten arguments
+_SET_BODY = _ADDRESS + _osc_string(",siiffffffff") + _osc_string("set")
+_SET = struct.Struct(">iiffffffff")
+_SET_HEAD = _INT.pack(len(_SET_BODY) + _SET.size) + _SET_BODY
+_FSEQ_BODY = _ADDRESS + _osc_string(",si") + _osc_string("fseq")
+_FSEQ_HEAD = _INT.pack(len(_FSEQ_BODY) + _INT.size) + _FSEQ_BODY
 
 
 class LatestTruth:

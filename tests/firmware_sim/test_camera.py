@@ -278,3 +278,43 @@ def test_console_script_films_the_truth_from_zenoh(udp_port, tcp_port):
                 proc.wait()
                 raise
     assert rc == 0, proc.stderr.read().decode()
+
+
+def _reference_bundle(cam, obs):
+    """The TUIO bundle built by python-osc's builders: the route the camera's bytes must match."""
+    from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    def msg(*args):
+        b = OscMessageBuilder(address="/tuio/2Dobj")
+        for value, tag in args:
+            b.add_arg(value, tag)
+        return b.build()
+
+    bb = OscBundleBuilder(IMMEDIATELY)
+    bb.add_content(msg(("source", "s"), (cam.config.source, "s")))
+    bb.add_content(msg(("alive", "s"), *([(obs.session_id, "i")] if obs.visible else [])))
+    if obs.visible:
+        args = (obs.x_n, obs.y_n, obs.angle, obs.X, obs.Y, obs.A, obs.m, obs.r)
+        bb.add_content(
+            msg(
+                ("set", "s"),
+                (obs.session_id, "i"),
+                (cam.config.class_id, "i"),
+                *((v, "f") for v in args),
+            )
+        )
+    bb.add_content(msg(("fseq", "s"), (obs.fseq, "i")))
+    return bb.build().dgram
+
+
+@pytest.mark.parametrize("source", ["rtv@127.0.0.1", "abc", "reacTIVision"])
+def test_tuio_bundle_bytes_equal_python_osc_builders(source):
+    cam = CameraModel(CameraConfig.from_preset("realistic", seed=4, class_id=7, source=source))
+    pose = (0.3, -0.2, 1.0)
+    seen = set()
+    for k in range(60):
+        obs = cam.capture(k / 30, None if 20 <= k < 25 else (pose[0] + 0.01 * k, *pose[1:]))
+        seen.add(obs.visible)
+        assert cam.tuio_bundle(obs) == _reference_bundle(cam, obs), k
+    assert seen == {True, False}
