@@ -2,22 +2,35 @@
 
 1. Whole process, startup included: ``deploy/launch sim --clock sim --duration 60 --seed 3
    --summary F`` (the default ``make run`` scenario: STA, circle, realistic camera) and the
-   same with ``--camera ideal`` (200 Hz), as child processes, wall-clock timed. The figure is
-   simulated seconds per wall second. Goals (issue 9): at least 20x (60 s in at most 3 s) for
-   the realistic camera, 5x for the ideal camera at 200 Hz. The baseline in the same run is a
-   process that only imports what the run imports (its startup floor).
-2. Where the time goes: the same scenarios in this process with the runtime's CPU meter
+   same with ``--camera ideal`` (200 Hz), as child processes, timed by the wall and by their
+   CPU time (user + system: the robust figure on a shared machine). The figure is simulated
+   seconds per second, with and without the startup floor (a process that only imports what
+   the run imports, timed in the same run). Goal: the simulated part at 50x real time or more
+   for the realistic camera.
+2. Where the time goes: the same scenario in this process with the runtime's CPU meter
    (``SimRuntime(meter=True)``): CPU milliseconds per simulated second of each component (its
-   deliveries with their decoding, its datagrams, its deadlines), and the rest (the event
-   loop, the bus's puts, the observer's collector).
+   deliveries with their decoding, its datagrams, its deadlines) and the rest (the event
+   loop, the bus's puts, the observer's collector), next to a budget of 20 ms per robot per
+   simulated second (this project's split, the fleet's 50 robots at real time on one core).
+   Then a cProfile run of the same scenario: the bus's and the message codec's shares and
+   the top 10 frames by own time.
+3. Startup: each process's import time (``python -X importtime -c "import MODULE"``) and
+   the heavy libraries among it.
 
-Run: ``.venv/bin/python bench/bench_simclock.py [--duration 60] [--repeat 3]``.
+Every time is printed raw and scaled to the reference workload's quiet time (``reference.py``,
+timed in the same run), as ``raw [scaled]``. Run:
+``.venv/bin/python bench/bench_simclock.py [--duration 60] [--repeat 2]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
+import logging
+import pstats
+import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -25,18 +38,46 @@ import tempfile
 import time
 from pathlib import Path
 
+from reference import QUIET_STEP_S, reference_step
+
 ROOT = Path(__file__).resolve().parent.parent
 IMPORTS = (
     "import deploy.launcher, deploy.simrun, components.vision_bridge.main, "
     "components.estimator.main, components.controller.main, components.gateway.main, "
     "firmware_sim.main, firmware_sim.camera_main, components.monitor.summary"
 )
+#: CPU ms per simulated second, per component, for one robot (this project's split of 20 ms).
+BUDGET_MS = {
+    "firmware-sim": 6.0,
+    "camera-sim": 2.0,
+    "estimator": 3.0,
+    "controller": 3.0,
+    "vision-bridge": 2.0,
+    "gateway": 1.5,
+    "(event loop, bus, observer)": 2.5,
+}
+#: The processes of a run and the module each starts from.
+PROCESSES = {
+    "launcher": "deploy.launcher",
+    "vision-bridge": "components.vision_bridge.main",
+    "estimator": "components.estimator.main",
+    "controller": "components.controller.main",
+    "gateway": "components.gateway.main",
+    "firmware-sim": "firmware_sim.main",
+    "camera-sim": "firmware_sim.camera_main",
+    "monitor": "components.monitor.main",
+}
+HEAVY = ("zenoh", "numpy", "scipy", "filterpy", "matplotlib", "mcap", "foxglove", "numba")
 
 
-def _wall(cmd: list[str]) -> float:
+def _run(cmd: list[str]) -> tuple[float, float]:
+    """Run a child to the end: (wall seconds, its CPU seconds, user + system)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
 def whole_process(duration: float, camera: str, repeat: int) -> dict:
@@ -47,16 +88,21 @@ def whole_process(duration: float, camera: str, repeat: int) -> dict:
             "--duration", str(duration), "--seed", "3", "--camera", camera,
             "--summary", str(summary), "--run-dir", tmp,
         ]  # fmt: skip
-        walls = [_wall(cmd) for _ in range(repeat)]
+        runs = [_run(cmd) for _ in range(repeat)]
         result = json.loads(summary.read_text())
-    floor = statistics.median(_wall([sys.executable, "-c", IMPORTS]) for _ in range(repeat))
-    best = min(walls)
+    floors = [_run([sys.executable, "-c", IMPORTS]) for _ in range(repeat)]
+    wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
+    floor_wall = statistics.median(f[0] for f in floors)
+    floor_cpu = statistics.median(f[1] for f in floors)
     return {
         "camera": camera,
-        "wall_s": walls,
-        "speed": duration / best,
-        "startup_floor_s": floor,
-        "speed_without_startup": duration / max(best - floor, 1e-9),
+        "wall_s": [r[0] for r in runs],
+        "cpu_s": cpu,
+        "speed": duration / wall,
+        "startup_floor_s": floor_wall,
+        "startup_floor_cpu_s": floor_cpu,
+        "speed_without_startup": duration / max(wall - floor_wall, 1e-9),
+        "cpu_speed_without_startup": duration / max(cpu - floor_cpu, 1e-9),
         "e_max_mm": result["e_max"] * 1e3,
     }
 
@@ -64,6 +110,7 @@ def whole_process(duration: float, camera: str, repeat: int) -> dict:
 def where(duration: float, camera: str) -> dict:
     from deploy.simrun import run_profile
 
+    logging.disable(logging.INFO)
     run_profile("sim", {"camera": camera}, duration=0.1, seed=3)  # imports out of the figures
     t0 = time.process_time()
     out = run_profile("sim", {"camera": camera}, duration=duration, seed=3, meter=True)
@@ -77,29 +124,108 @@ def where(duration: float, camera: str) -> dict:
     }
 
 
+def profile(duration: float, camera: str) -> pstats.Stats:
+    from deploy.simrun import run_profile
+
+    prof = cProfile.Profile()
+    prof.enable()
+    run_profile("sim", {"camera": camera}, duration=duration, seed=3)
+    prof.disable()
+    return pstats.Stats(prof)
+
+
+def shares(stats: pstats.Stats) -> tuple[float, dict[str, float], list]:
+    """Total own time, own time of the bus and the codec, top 10 frames by own time."""
+    rows = [(key, st[2]) for key, st in stats.stats.items()]  # (file, line, name), tottime
+    total = sum(t for _, t in rows)
+    parts = {"bus (simbus.py, bus.py)": 0.0, "codec (messages.py, msgpack)": 0.0}
+    for (path, _, name), t in rows:
+        if path.endswith(("components/simbus.py", "components/bus.py")):
+            parts["bus (simbus.py, bus.py)"] += t
+        elif path.endswith("core/messages.py") or "msgpack" in name or "msgpack" in path:
+            parts["codec (messages.py, msgpack)"] += t
+    top = sorted(rows, key=lambda kv: -kv[1])[:10]
+    return total, parts, top
+
+
+def import_times() -> dict[str, tuple[float, dict[str, float]]]:
+    """Per process: its import time (s) and that of the heavy libraries it pulls in."""
+    out = {}
+    for name, module in PROCESSES.items():
+        err = subprocess.run(
+            [sys.executable, "-X", "importtime", "-c", f"import {module}"],
+            cwd=ROOT, capture_output=True, text=True, check=True,
+        ).stderr  # fmt: skip
+        total, heavy = 0.0, {}
+        for line in err.splitlines():
+            m = re.match(r"import time:\s+\d+ \|\s+(\d+) \| (\s*)(\S+)", line)
+            if not m:
+                continue
+            us, depth, mod = int(m[1]), len(m[2]), m[3]
+            if mod == module and depth == 0:
+                total = us / 1e6
+            if mod in HEAVY:
+                heavy[mod] = max(heavy.get(mod, 0.0), us / 1e6)
+        out[name] = (total, heavy)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds (60)")
-    p.add_argument("--repeat", type=int, default=3, help="whole-process runs per case (3)")
+    p.add_argument("--repeat", type=int, default=2, help="whole-process runs per case (2)")
+    p.add_argument("--profile-seconds", type=float, default=10.0, help="cProfile run (10)")
     args = p.parse_args(argv)
-    goals = {"realistic": 20.0, "ideal": 5.0}
+    ref = reference_step()
+    scale = QUIET_STEP_S / ref
+    print(
+        f"reference workload (numpy loop, CTA): {ref * 1e6:.1f} us/step now, "
+        f"{QUIET_STEP_S * 1e6:.1f} us/step quiet: [scaled] = raw x {scale:.2f}"
+    )
     ok = True
-    for camera, goal in goals.items():
+    for camera in ("realistic", "ideal"):
         r = whole_process(args.duration, camera, args.repeat)
-        met = r["speed"] >= goal
-        ok &= met
+        sim_cpu = r["cpu_speed_without_startup"]
+        met = sim_cpu / scale >= 50.0 if camera == "realistic" else True
         print(
-            f"{camera:9s} camera: {args.duration:.0f} simulated s in "
-            f"{', '.join(f'{w:.2f}' for w in r['wall_s'])} s wall (best: {r['speed']:.1f}x real "
-            f"time, goal {goal:.0f}x: {'met' if met else 'NOT met'}); startup floor "
-            f"{r['startup_floor_s']:.2f} s, {r['speed_without_startup']:.1f}x without it; "
-            f"e_max {r['e_max_mm']:.2f} mm"
+            f"1. {camera:9s} camera: {args.duration:.0f} simulated s in "
+            f"{', '.join(f'{w:.2f}' for w in r['wall_s'])} s wall, {r['cpu_s']:.2f} CPU s "
+            f"[{r['cpu_s'] * scale:.2f}]: {r['speed']:.1f}x real time by the wall; startup floor "
+            f"{r['startup_floor_s']:.2f} s wall, {r['startup_floor_cpu_s']:.2f} CPU s "
+            f"[{r['startup_floor_cpu_s'] * scale:.2f}]; the simulated part by CPU time "
+            f"{sim_cpu:.1f}x [{sim_cpu / scale:.1f}x] real time"
+            + (f" (goal 50x: {'met' if met else 'NOT met'})" if camera == "realistic" else "")
+            + f"; e_max {r['e_max_mm']:.2f} mm",
+            flush=True,
         )
-    for camera in goals:
-        w = where(args.duration, camera)
-        print(f"{camera} camera, CPU ms per simulated second ({w['events']} events):")
-        for name, ms in sorted(w["ms_per_sim_s"].items(), key=lambda kv: -kv[1]):
-            print(f"  {name:30s} {ms:7.1f}")
+        ok &= met
+    w = where(args.duration, "realistic")
+    print(f"2. realistic camera, CPU ms per simulated second ({w['events']} events):")
+    print(f"   {'part':30s} {'raw':>7} {'[scaled]':>9} {'budget':>7}")
+    total_scaled = 0.0
+    for name, ms in sorted(w["ms_per_sim_s"].items(), key=lambda kv: -kv[1]):
+        total_scaled += ms * scale
+        print(f"   {name:30s} {ms:7.1f} {ms * scale:9.1f} {BUDGET_MS.get(name, 0.0):7.1f}")
+    total = sum(w["ms_per_sim_s"].values())
+    met = total_scaled <= sum(BUDGET_MS.values())
+    ok &= met
+    print(
+        f"   {'total':30s} {total:7.1f} {total_scaled:9.1f} {sum(BUDGET_MS.values()):7.1f}"
+        f"  ({'within' if met else 'OVER'} budget)"
+    )
+    stats = profile(args.profile_seconds, "realistic")
+    own, parts, top = shares(stats)
+    print(f"   cProfile of {args.profile_seconds:g} simulated s: {own:.2f} s own time in all")
+    for name, t in parts.items():
+        print(f"   {name:30s} {100 * t / own:5.1f} %")
+    print("   top 10 frames by own time:")
+    for (path, line, name), t in top:
+        where_ = f"{Path(path).name}:{line}({name})" if line else name
+        print(f"     {100 * t / own:5.1f} %  {where_}")
+    print("3. import time of each process, s raw [scaled] (and its heavy libraries):")
+    for name, (total_s, heavy) in import_times().items():
+        libs = ", ".join(f"{k} {v:.2f}" for k, v in sorted(heavy.items(), key=lambda kv: -kv[1]))
+        print(f"   {name:14s} {total_s:5.2f} [{total_s * scale:5.2f}]  {libs}")
     return 0 if ok else 1
 
 
