@@ -44,7 +44,8 @@ ROOT = Path(__file__).resolve().parent.parent
 IMPORTS = (
     "import deploy.launcher, deploy.simrun, components.vision_bridge.main, "
     "components.estimator.main, components.controller.main, components.gateway.main, "
-    "firmware_sim.main, firmware_sim.camera_main, components.monitor.summary"
+    "firmware_sim.main, firmware_sim.camera_main, components.monitor.summary, "
+    "filterpy.kalman"  # imported when the estimator builds its filter: scipy, about 1 s
 )
 #: CPU ms per simulated second, per component, for one robot (this project's split of 20 ms).
 BUDGET_MS = {
