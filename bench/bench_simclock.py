@@ -67,6 +67,7 @@ PROCESSES = {
     "firmware-sim": "firmware_sim.main",
     "camera-sim": "firmware_sim.camera_main",
     "monitor": "components.monitor.main",
+    "(estimator's filter, imported when it is built)": "filterpy.kalman",
 }
 HEAVY = ("zenoh", "numpy", "scipy", "filterpy", "matplotlib", "mcap", "foxglove", "numba")
 
@@ -226,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     print("3. import time of each process, s raw [scaled] (and its heavy libraries):")
     for name, (total_s, heavy) in import_times().items():
         libs = ", ".join(f"{k} {v:.2f}" for k, v in sorted(heavy.items(), key=lambda kv: -kv[1]))
-        print(f"   {name:14s} {total_s:5.2f} [{total_s * scale:5.2f}]  {libs}")
+        print(f"   {name:14s} {total_s:5.2f} [{total_s * scale:5.2f}]  {libs}".rstrip())
     return 0 if ok else 1
 
 
