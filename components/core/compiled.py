@@ -22,7 +22,7 @@ _THIRD = 1.0 / 3.0
 
 
 def law_kernel(code, gains, state, dt, ex, ey, vx, vy):
-    """``(nu_x, nu_y)`` of law ``code`` (:data:`simulate.LAW_CODES`); updates ``state``.
+    """``(nu_x, nu_y)`` of law ``code`` (:data:`simulate.LAW_CODES`), updating ``state``.
 
     ``gains`` as the law's flat ``_k`` (k1x, k1y, k2x, k2y, ...); ``state``: eta x, y (STA,
     CTA, LIN), then LIN's previous e1 x, y and a flag set after its first sample. Same

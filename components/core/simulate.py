@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from components.core.laws import Law
+from components.core.laws import BER, CTA, LIN, SGN, STA, TWA, Law
 from components.core.robot import RobotParams
 from components.core.tracking import MotorParams
 from components.core.trajectories import Trajectory
@@ -203,8 +203,9 @@ def axis_peak(e, start_fraction: float = 0.5) -> float:
     return float(np.max(np.abs(e[:, k0:])))
 
 
-#: Law codes of the compiled kernel (:mod:`components.core.compiled`), by law name.
-LAW_CODES = {"sta": 0, "sgn": 1, "lin": 2, "cta": 3, "twa": 4, "ber": 5}
+#: Law codes of the compiled kernel (:mod:`components.core.compiled`), by law class: another
+#: Law (a subclass included) runs in the plain loop.
+LAW_CODES = {STA: 0, SGN: 1, LIN: 2, CTA: 3, TWA: 4, BER: 5}
 
 
 def law_step(code, gains, state, dt, ex, ey, vx, vy):
@@ -214,7 +215,7 @@ def law_step(code, gains, state, dt, ex, ey, vx, vy):
     ``gains`` the law's flat gains, ``state`` an array of its integrator states); here both
     are unused and the law object runs its own ``_step`` (relative degree 1: no e2).
     """
-    if code < 3:
+    if state.relative_degree == 1:
         return state._step(dt, ex, ey, None, None)
     return state._step(dt, ex, ey, vx, vy)
 
@@ -282,8 +283,9 @@ def simulate(
         and theta' stay the true ones. A fresh estimator per run (it keeps its state). A
         Python object: such runs take the plain loop.
     compiled : bool, optional
-        True: the compiled loop (error where it cannot run, or with an estimator); False: the
-        plain loop with the law object; None (default): compiled when it can.
+        True: the compiled loop (error where it cannot run: no numba, an estimator, a Law
+        without a kernel, see :data:`LAW_CODES`); False: the plain loop with the law object;
+        None (default): compiled when it can.
     """
     if not (tau > 0 and math.isfinite(tau)) or not (duration > 0 and math.isfinite(duration)):
         raise SimulationError(f"tau and duration must be > 0, got {tau!r}, {duration!r}")
@@ -298,8 +300,10 @@ def simulate(
     rd = law.relative_degree
     if disturbance is None:
         disturbance = DEFAULT_VELOCITY_DISTURBANCE if rd == 1 else DEFAULT_ACCEL_DISTURBANCE
-    loops = None
-    if compiled is not False and estimator is None:
+    loops, code = None, LAW_CODES.get(type(law), -1)
+    if compiled and code < 0:
+        raise SimulationError(f"the compiled loop has no kernel for {type(law).__name__}")
+    if compiled is not False and estimator is None and code >= 0:
         loops = _compiled_loops()
         if loops is None and compiled:
             raise SimulationError("compiled=True, but numba is not importable here")
@@ -330,12 +334,12 @@ def simulate(
         inputs = [s.tolist() for s in series]
         errors = [[0.0] * n for _ in range(2 * rd)]
         rec = [[0.0] * m for _ in range(channels)]
-        code, gains, state = LAW_CODES[law.name], law._k, law
+        gains, state = law._k, law
     else:
         inputs = [np.ascontiguousarray(s, dtype=float) for s in series]
         errors = np.zeros((2 * rd, n))
         rec = np.zeros((channels, m))
-        code, gains = LAW_CODES[law.name], np.array(law._k, dtype=float)
+        gains = np.array(law._k, dtype=float)
         state = np.zeros(5)
     x0, y0, th0 = (float(v) for v in initial)
     args = (code, gains, state, *inputs, x0, y0, th0, float(tau), *model, record_every)

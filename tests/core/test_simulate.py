@@ -225,3 +225,22 @@ def test_without_numba_the_plain_loop_runs_and_says_so_once(tmp_path):
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     ).stdout
     assert out.startswith("1 [False, False] numba is not importable"), out
+
+
+def test_a_law_without_a_kernel_runs_in_the_plain_loop():
+    from components.core.laws import STA
+
+    class HalfSTA(STA):
+        """STA with half its output: a kernel would miss the change."""
+
+        def _step(self, dt, ex, ey, vx, vy):
+            nux, nuy = super()._step(dt, ex, ey, vx, vy)
+            return 0.5 * nux, 0.5 * nuy
+
+    traj = make_trajectory("circle")
+    res = simulate(HalfSTA(), traj, 1e-3, 0.05)
+    full = simulate(make_law("sta"), traj, 1e-3, 0.05, compiled=False)
+    assert not res.info["compiled"]
+    assert res.nu[:, 0] == pytest.approx(0.5 * full.nu[:, 0])
+    with pytest.raises(SimulationError):
+        simulate(HalfSTA(), traj, 1e-3, 0.05, compiled=True)
