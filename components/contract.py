@@ -47,7 +47,16 @@ VIEW_FIDUCIAL = "view/fiducial"
 VIEW_TF = "view/tf"
 VIEW_SCENE = "view/scene"
 VIEW_LATENCY = "view/latency"
-VIEWS = (VIEW_TRUTH_POSE, VIEW_ESTIMATE_POSE, VIEW_FIDUCIAL, VIEW_TF, VIEW_SCENE, VIEW_LATENCY)
+VIEW_TRUTH = "view/truth"  # sim/truth thinned for the panels that do not need its full rate
+VIEWS = (
+    VIEW_TRUTH_POSE,
+    VIEW_ESTIMATE_POSE,
+    VIEW_FIDUCIAL,
+    VIEW_TF,
+    VIEW_SCENE,
+    VIEW_LATENCY,
+    VIEW_TRUTH,
+)
 
 
 def key(robot: str, topic: str) -> str:

@@ -34,6 +34,7 @@ from typing import Any
 
 from components import contract
 from components.contract import Field
+from components.core.robot import RobotParams
 
 #: MCAP / Foxglove encodings of every channel.
 MESSAGE_ENCODING = "json"
@@ -47,11 +48,14 @@ _JSON_KIND: dict[str, dict[str, Any]] = {
     "time": {"type": "integer", "minimum": 0, "description": "ns since the Unix epoch"},
     "float": {"type": "number"},
     "vec2": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2},
+    # nil on the bus; left out of the JSON view instead (json_view), since the viewers' JSON
+    # Schema reader takes one type per field
     "vec2_or_nil": {
-        "type": ["array", "null"],
+        "type": "array",
         "items": {"type": "number"},
         "minItems": 2,
         "maxItems": 2,
+        "description": "left out when the bus message has nil here",
     },
     "bool": {"type": "boolean"},
     "str": {"type": "string"},
@@ -63,7 +67,7 @@ _JSON_KIND: dict[str, dict[str, Any]] = {
     },
     "ints": {"type": "array", "items": {"type": "integer"}},
     "floats": {"type": "array", "items": {"type": "number"}},
-    "map": {"type": "object"},
+    "map": {"type": "object", "properties": {}},
 }
 
 
@@ -79,15 +83,46 @@ def _field_schema(field: Field) -> dict[str, Any]:
     return out
 
 
+#: Per topic, the fields that may be nil on the bus (kind ``vec2_or_nil``).
+_NILABLE: dict[str, tuple[str, ...]] = {
+    topic: tuple(f.name for f in fields if f.kind == "vec2_or_nil")
+    for topic, fields in contract.SCHEMAS.items()
+}
+
+
+def json_view(topic: str, msg: dict[str, Any]) -> dict[str, Any]:
+    """A topic's bus message as its JSON channel carries it: a nil field is left out.
+
+    Foxglove's and Lichtblick's JSON Schema reader takes exactly one ``type`` per field (a
+    ``["array", "null"]`` list drops the whole channel), so the JSON view never holds a nil;
+    :func:`from_json_view` restores the bus message.
+    """
+    names = _NILABLE.get(topic)
+    if not names or all(msg.get(n) is not None for n in names):
+        return msg
+    return {k: v for k, v in msg.items() if not (v is None and k in names)}
+
+
+def from_json_view(topic: str, msg: Any) -> Any:
+    """The bus message of a decoded JSON view (:func:`json_view`): the nil fields put back.
+    A recording written before nil fields were left out holds ``null`` and reads the same."""
+    names = _NILABLE.get(topic)
+    if names and isinstance(msg, dict):
+        for n in names:
+            msg.setdefault(n, None)
+    return msg
+
+
 def topic_schema(topic: str) -> dict[str, Any]:
-    """The JSON Schema of one topic, generated from :data:`components.contract.SCHEMAS`."""
+    """The JSON Schema of one topic's JSON view (:func:`json_view`), generated from
+    :data:`components.contract.SCHEMAS`: a field that may be nil is not required."""
     fields = contract.SCHEMAS[topic]
     return {
         "title": schema_name(topic),
         "description": contract.key("<robot>", topic) + " (components/contract.py SCHEMAS)",
         "type": "object",
         "properties": {f.name: _field_schema(f) for f in fields},
-        "required": [f.name for f in fields if f.required],
+        "required": [f.name for f in fields if f.required and f.name not in _NILABLE[topic]],
     }
 
 
@@ -127,9 +162,15 @@ def _array(items: dict[str, Any]) -> dict[str, Any]:
     return {"type": "array", "items": items}
 
 
+def _consts(*names: str) -> dict[str, Any]:
+    """An enumeration as the published Foxglove schemas write it (``oneOf`` of numbered
+    ``const``), which the viewers show by name."""
+    return {"oneOf": [{"title": n, "const": i} for i, n in enumerate(names)]}
+
+
 _LINE = _obj(
     "foxglove.LinePrimitive",
-    type={"type": "integer", "enum": [0, 1, 2], "description": "0 LINE_STRIP, 1 LOOP, 2 LIST"},
+    type=_consts("LINE_STRIP", "LINE_LOOP", "LINE_LIST"),
     pose=_POSE,
     thickness=_NUM,
     scale_invariant={"type": "boolean"},
@@ -139,7 +180,26 @@ _LINE = _obj(
     indices=_array({"type": "integer", "minimum": 0}),
 )
 _CUBE = _obj("foxglove.CubePrimitive", pose=_POSE, size=_VECTOR3, color=_COLOR)
-_ANY_ARRAY = {"type": "array", "items": {"type": "object"}}
+_SPHERE = _obj("foxglove.SpherePrimitive", pose=_POSE, size=_VECTOR3, color=_COLOR)
+_CYLINDER = _obj(
+    "foxglove.CylinderPrimitive",
+    pose=_POSE,
+    size=_VECTOR3,
+    bottom_scale=_NUM,
+    top_scale=_NUM,
+    color=_COLOR,
+)
+_TEXT = _obj(
+    "foxglove.TextPrimitive",
+    pose=_POSE,
+    billboard={"type": "boolean"},
+    font_size=_NUM,
+    scale_invariant={"type": "boolean"},
+    color=_COLOR,
+    text=_STR,
+)
+#: Primitives this project never draws (always empty lists).
+_ANY_ARRAY = {"type": "array", "items": {"type": "object", "properties": {}}}
 _ENTITY = _obj(
     "foxglove.SceneEntity",
     timestamp=_TIME,
@@ -150,17 +210,17 @@ _ENTITY = _obj(
     metadata=_array(_obj("foxglove.KeyValuePair", key=_STR, value=_STR)),
     arrows=_ANY_ARRAY,
     cubes=_array(_CUBE),
-    spheres=_ANY_ARRAY,
-    cylinders=_ANY_ARRAY,
+    spheres=_array(_SPHERE),
+    cylinders=_array(_CYLINDER),
     lines=_array(_LINE),
     triangles=_ANY_ARRAY,
-    texts=_ANY_ARRAY,
+    texts=_array(_TEXT),
     models=_ANY_ARRAY,
 )
 _DELETION = _obj(
     "foxglove.SceneEntityDeletion",
     timestamp=_TIME,
-    type={"type": "integer", "enum": [0, 1]},
+    type=_consts("MATCHING_ID", "ALL"),
     id=_STR,
 )
 
@@ -199,7 +259,14 @@ VIEW_SCHEMA = {
     contract.VIEW_TF: "foxglove.FrameTransform",
     contract.VIEW_SCENE: "foxglove.SceneUpdate",
     contract.VIEW_LATENCY: "ddr.Latency",
+    contract.VIEW_TRUTH: schema_name(contract.TRUTH),
 }
+
+
+def _view_schema(view: str) -> dict[str, Any]:
+    if view == contract.VIEW_TRUTH:
+        return topic_schema(contract.TRUTH)
+    return FOXGLOVE_SCHEMAS[VIEW_SCHEMA[view]]
 
 
 @dataclass(frozen=True)
@@ -218,9 +285,7 @@ class ChannelDef:
 def channel_defs() -> tuple[ChannelDef, ...]:
     """Every channel of a recording and of the live bridge: the topics, then the views."""
     topics = tuple(ChannelDef(t, schema_name(t), topic_schema(t)) for t in contract.TOPICS)
-    views = tuple(
-        ChannelDef(v, VIEW_SCHEMA[v], FOXGLOVE_SCHEMAS[VIEW_SCHEMA[v]]) for v in contract.VIEWS
-    )
+    views = tuple(ChannelDef(v, VIEW_SCHEMA[v], _view_schema(v)) for v in contract.VIEWS)
     return topics + views
 
 
@@ -249,16 +314,49 @@ def _pose(x: float, y: float, theta: float) -> dict[str, Any]:
 
 _IDENTITY = _pose(0.0, 0.0, 0.0)
 
-#: Colours of the scene (r, g, b): reference green, truth blue, estimate orange, body grey.
-_COLOURS = {
-    "reference_path": (0.1, 0.8, 0.2),
-    "path_truth": (0.2, 0.4, 1.0),
-    "path_estimate": (1.0, 0.55, 0.0),
-    "robot": (0.6, 0.6, 0.6),
+
+@dataclass(frozen=True)
+class PathStyle:
+    """How one path is drawn (our choice): a colour, a width in pixels at any zoom, and a
+    height above the ground that sets the drawing order in the top-down view. The reference is
+    widest and lowest, the truth above it, the estimate thinnest and on top, so all three stay
+    visible where they lie millimetres apart."""
+
+    rgb: tuple[float, float, float]
+    width_px: float
+    z: float
+
+
+PATH_STYLES = {
+    "reference_path": PathStyle((0.15, 0.85, 0.25), 7.0, 0.000),  # green
+    "path_truth": PathStyle((0.25, 0.5, 1.0), 4.0, 0.002),  # blue
+    "path_estimate": PathStyle((1.0, 0.6, 0.0), 1.5, 0.004),  # orange
 }
 
-#: The robot's body drawn in the scene (m; about the thesis's robot, our choice).
-BODY_SIZE = (0.20, 0.16, 0.06)
+#: Colours of the body (r, g, b, a).
+_CHASSIS = (0.75, 0.75, 0.75, 0.45)
+_WHEEL = (0.1, 0.1, 0.1, 0.9)
+_POINT_P = (1.0, 1.0, 1.0, 1.0)
+_LABEL = (0.95, 0.95, 0.95, 1.0)
+
+#: Parts of the body not in the thesis's table (m; our choice): chassis length and height,
+#: wheel width, the marker of point p.
+CHASSIS_LENGTH = 0.16
+CHASSIS_HEIGHT = 0.05
+WHEEL_WIDTH = 0.025
+POINT_P_SIZE = 0.02
+#: Labels: pixels, and where they sit beside their frame (m, in the robot's frame): the truth's
+#: to the left of the robot, the estimate's to the right, so they never overlap.
+LABEL_PX = 14.0
+LABEL_OFFSET_M = 0.2
+
+
+def _at(x: float, y: float, z: float) -> dict[str, Any]:
+    return {"position": {"x": x, "y": y, "z": z}, "orientation": _quat(0.0)}
+
+
+def _rgba(c: tuple[float, ...]) -> dict[str, float]:
+    return dict(zip("rgba", c, strict=True))
 
 
 def _entity(t_ns: int, frame: str, ident: str, **prims: list[dict[str, Any]]) -> dict[str, Any]:
@@ -276,9 +374,45 @@ def _entity(t_ns: int, frame: str, ident: str, **prims: list[dict[str, Any]]) ->
     return ent
 
 
-def _colour(name: str, alpha: float = 1.0) -> dict[str, float]:
-    r, g, b = _COLOURS[name]
-    return {"r": r, "g": g, "b": b, "a": alpha}
+def body_primitives(robot: RobotParams) -> dict[str, list[dict[str, Any]]]:
+    """The robot drawn to scale in its own frame (origin at point a, x forward): the two
+    wheels of radius ``r`` at ``+-d/2`` (thesis table A.1), the chassis between them and a
+    marker on point p, ``h`` ahead of a."""
+    half = robot.d / 2
+    chassis = {
+        "pose": _at(0.0, 0.0, robot.r),
+        "size": {"x": CHASSIS_LENGTH, "y": robot.d - WHEEL_WIDTH, "z": CHASSIS_HEIGHT},
+        "color": _rgba(_CHASSIS),
+    }
+    # a cylinder's axis is its z: turned a quarter about x to lie along the axle
+    axle = {"x": math.sin(math.pi / 4), "y": 0.0, "z": 0.0, "w": math.cos(math.pi / 4)}
+    wheels = [
+        {
+            "pose": {"position": {"x": 0.0, "y": y, "z": robot.r}, "orientation": axle},
+            "size": {"x": 2 * robot.r, "y": 2 * robot.r, "z": WHEEL_WIDTH},
+            "bottom_scale": 1.0,
+            "top_scale": 1.0,
+            "color": _rgba(_WHEEL),
+        }
+        for y in (half, -half)
+    ]
+    point_p = {
+        "pose": _at(robot.h, 0.0, robot.r),
+        "size": dict.fromkeys("xyz", POINT_P_SIZE),
+        "color": _rgba(_POINT_P),
+    }
+    return {"cubes": [chassis], "cylinders": wheels, "spheres": [point_p]}
+
+
+def _label(text: str, side: float) -> dict[str, Any]:
+    return {
+        "pose": _at(0.0, side * LABEL_OFFSET_M, 0.1),
+        "billboard": True,
+        "font_size": LABEL_PX,
+        "scale_invariant": True,
+        "color": _rgba(_LABEL),
+        "text": text,
+    }
 
 
 class _Path:
@@ -298,13 +432,14 @@ class _Path:
         return True
 
     def line(self, name: str) -> dict[str, Any]:
+        style = PATH_STYLES[name]
         return {
             "type": 0,
             "pose": _IDENTITY,
-            "thickness": 0.01,
-            "scale_invariant": False,
-            "points": [{"x": x, "y": y, "z": 0.0} for x, y in self.points],
-            "color": _colour(name),
+            "thickness": style.width_px,
+            "scale_invariant": True,
+            "points": [{"x": x, "y": y, "z": style.z} for x, y in self.points],
+            "color": _rgba((*style.rgb, 1.0)),
             "colors": [],
             "indices": [],
         }
@@ -322,32 +457,35 @@ class Views:
         Robot id (names the frames ``<robot>/truth`` and ``<robot>/estimated``).
     scene_period_s : float
         At most one ``view/scene`` per this many seconds of message time.
-    pose_period_s : float
-        At most one truth pose and transform per this many seconds (the emulator's 200 Hz
-        truth is recorded whole on its own channel; 50 Hz is plenty to watch, our choice).
+    truth_period_s : float
+        At most one truth pose, transform and ``view/truth`` per this many seconds (the
+        emulator's 200 Hz truth is recorded whole on its own channel; 25 Hz is plenty to watch
+        and keeps ``view/tf``, with the estimate's transforms at the camera's 30 Hz, under the
+        viewers' 60 Hz high-frequency warning; our choice).
     path_step_m, path_points : float, int
         Decimation and bound of each path.
+    body : RobotParams
+        The geometry the body is drawn with (the thesis's robot by default).
     """
 
     def __init__(
         self,
         robot: str,
         scene_period_s: float = 1.0,
-        pose_period_s: float = 0.02,
+        truth_period_s: float = 0.04,
         path_step_m: float = 0.01,
         path_points: int = 1000,
+        body: RobotParams | None = None,
     ) -> None:
         self.robot = robot
         self.scene_period_ns = int(scene_period_s * 1e9)
-        self.pose_period_ns = int(pose_period_s * 1e9)
+        self.truth_period_ns = int(truth_period_s * 1e9)
         self._next_truth = 0
-        self.paths = {
-            name: _Path(path_step_m, path_points)
-            for name in ("reference_path", "path_truth", "path_estimate")
-        }
+        self.paths = {name: _Path(path_step_m, path_points) for name in PATH_STYLES}
         self._next_scene = 0
         self._changed = False
-        self._body: tuple[str, int] | None = None
+        self._body = body_primitives(body or RobotParams())
+        self._frames: set[str] = set()
 
     def frame(self, which: str) -> str:
         return f"{self.robot}/{which}"
@@ -361,6 +499,9 @@ class Views:
             "translation": pose["position"],
             "rotation": pose["orientation"],
         }
+        if which not in self._frames:
+            self._frames.add(which)
+            self._changed = True  # the body and the label go on the new frame
         return [
             (view, t, {"timestamp": _stamp(t), "frame_id": WORLD, "pose": pose}),
             (contract.VIEW_TF, t, tf),
@@ -372,20 +513,18 @@ class Views:
         out: list[View] = []
         if topic == contract.TRUTH:
             if t >= self._next_truth:
-                self._next_truth = t + self.pose_period_ns
+                self._next_truth = t + self.truth_period_ns
                 out += self._pose_views(
                     t, "truth", contract.VIEW_TRUTH_POSE, msg["x"], msg["y"], msg["theta"]
                 )
+                out.append((contract.VIEW_TRUTH, t, msg))
             self._changed |= self.paths["path_truth"].add(*msg["p"])
-            self._body = ("truth", t)
         elif topic == contract.ESTIMATE:
             a = msg["a"]
             out += self._pose_views(
                 t, "estimated", contract.VIEW_ESTIMATE_POSE, a[0], a[1], msg["theta"]
             )
             self._changed |= self.paths["path_estimate"].add(*msg["p"])
-            if self._body is None or self._body[0] == "estimated":
-                self._body = ("estimated", t)
         elif topic == contract.REFERENCE:
             self._changed |= self.paths["reference_path"].add(*msg["p_d"])
         elif topic == contract.POSE and msg["valid"] and not msg["held"]:
@@ -405,17 +544,19 @@ class Views:
         return out
 
     def scene(self, t: int) -> dict[str, Any]:
-        """The ``foxglove.SceneUpdate`` of the paths so far (and the body, once posed)."""
+        """The ``foxglove.SceneUpdate`` of the paths so far, the body on the truth's frame
+        (the estimate's when there is no truth, as on the real robot) and a label beside each
+        robot frame."""
         entities = [
             _entity(t, WORLD, name, lines=[path.line(name)])
             for name, path in self.paths.items()
             if path.points
         ]
-        if self._body is not None:
-            cube = {
-                "pose": _IDENTITY,
-                "size": dict(zip("xyz", BODY_SIZE, strict=True)),
-                "color": _colour("robot", 0.8),
-            }
-            entities.append(_entity(t, self.frame(self._body[0]), "robot", cubes=[cube]))
+        body_on = "truth" if "truth" in self._frames else "estimated"
+        if body_on in self._frames:
+            entities.append(_entity(t, self.frame(body_on), "robot", **self._body))
+        for which, text, side in (("truth", "truth", 1.0), ("estimated", "estimate", -1.0)):
+            if which in self._frames:
+                label = _label(f"{self.robot} {text}", side)
+                entities.append(_entity(t, self.frame(which), f"label_{which}", texts=[label]))
         return {"deletions": [], "entities": entities}

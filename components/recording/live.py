@@ -29,7 +29,13 @@ from typing import Any
 
 from components import contract
 from components.clock import WallClock
-from components.recording.channels import SCHEMA_ENCODING, Views, channel_defs, encode_json
+from components.recording.channels import (
+    SCHEMA_ENCODING,
+    Views,
+    channel_defs,
+    encode_json,
+    json_view,
+)
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 DEFAULT_PORT = 8765
@@ -89,7 +95,7 @@ class FoxgloveBridge:
         """Serve one validated message and the views it gives (log time = its ``t``)."""
         if topic not in contract.SCHEMAS:
             return
-        self._channels[topic].log(encode_json(msg), log_time=int(msg["t"]))
+        self._channels[topic].log(encode_json(json_view(topic, msg)), log_time=int(msg["t"]))
         for view, log_time, vmsg in self.views.feed(topic, msg):
             self._channels[view].log(encode_json(vmsg), log_time=log_time)
         self.logged += 1

@@ -30,6 +30,8 @@ from components.recording.channels import (
     Views,
     channel_defs,
     encode_json,
+    from_json_view,
+    json_view,
 )
 
 LIBRARY = "ddr-smc"
@@ -116,7 +118,7 @@ class McapRecorder:
             self.counts["unrecorded"] += 1  # not a topic of the contract (no schema)
             return
         self._last_recv = t_recv
-        self._write(topic, int(msg["t"]), t_recv, msg)
+        self._write(topic, int(msg["t"]), t_recv, json_view(topic, msg))
         for view, log_time, vmsg in self.views.feed(topic, msg):
             self._write(view, log_time, t_recv, vmsg)
 
@@ -295,5 +297,6 @@ def load_mcap(path: str | Path, robot: str | None = None) -> list[tuple[int, str
             msg = json.loads(data)
         except ValueError as exc:
             raise RecordingError(f"{path}: a message is not JSON ({exc})") from None
-        out.append((publish_time, contents.topics[cid][1], msg))
+        topic = contents.topics[cid][1]
+        out.append((publish_time, topic, from_json_view(topic, msg)))
     return out

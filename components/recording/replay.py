@@ -42,6 +42,7 @@ from typing import Any
 from components import contract
 from components.clock import WallClock
 from components.core import messages
+from components.recording.channels import from_json_view
 from components.recording.mcap_file import RecordingError, iter_messages, read_contents
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
@@ -159,7 +160,7 @@ class Replay:
                 if delay > 0 and self.clock.wait(stop, delay):
                     return
             try:
-                msg = messages.validate(topic, json.loads(data))
+                msg = messages.validate(topic, from_json_view(topic, json.loads(data)))
             except (ValueError, messages.MessageError):
                 self.invalid[topic] += 1
                 continue
