@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-hosts test-skew test-slow lint bench experiment robot-experiment clean
+.PHONY: run test test-hosts test-skew test-slow test-viewer lint bench experiment robot-experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,18 @@ test-skew: $(STAMP)
 # default offline precision experiment (~1.5 min).
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
+
+# A recording and a live run in a real viewer: the Lichtblick web app (DDR_VIEWER_DIR, else
+# ../shared/viewer/lichtblick-web) in Debian's headless chromium, driven by puppeteer-core from
+# npm; installs both when missing (chromium needs root), skips saying why without the app.
+# Screenshots in out/viewer/.
+VIEWER_NODE := tests/viewer/node_modules/puppeteer-core
+test-viewer: $(STAMP)
+	@command -v chromium >/dev/null || [ "$$(id -u)" != 0 ] || ! command -v apt-get >/dev/null || \
+		{ apt-get update -q >/dev/null && apt-get install -y -q chromium >/dev/null; }
+	@[ -d $(VIEWER_NODE) ] || ! command -v npm >/dev/null || \
+		npm install --silent --no-save --no-audit --no-fund --prefix tests/viewer puppeteer-core@24
+	$(PY) -m pytest -q -p no:xdist -m viewer tests/viewer
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -8,20 +8,28 @@ The views (:data:`components.contract.VIEWS`) are derived from those messages
 (:class:`Views`) in Foxglove's well-known schemas, so its 3D panel draws them without
 configuration: ``view/truth_pose`` and ``view/estimate_pose`` (``foxglove.PoseInFrame`` of point
 a), ``view/fiducial`` (the camera's fiducial as the bridge saw it: valid, not held
-``vision/pose``), ``view/tf`` (``foxglove.FrameTransform`` world -> ``<robot>/truth`` and
-``<robot>/estimated``), ``view/scene`` (``foxglove.SceneUpdate``: the reference path, the paths
-travelled by the truth and the estimate as line strips, the robot's body as a cube) and
+``vision/pose``), ``view/tf`` (``foxglove.FrameTransforms`` world -> ``<robot>/truth``,
+``<robot>/estimated`` and ``<robot>/follow``, :data:`FOLLOW`), ``view/scene``
+(``foxglove.SceneUpdate``: the reference, truth and estimate paths as line strips in their
+:data:`PATH_STYLES`, the robot's body to scale and a label beside each robot frame),
 ``view/latency`` (``ddr.Latency``: ``gateway/sent`` ``t - t_capture`` per packet that carried a
-command). The JSON Schemas of the Foxglove types follow the published Foxglove schemas
+command) and ``view/truth`` (``sim/truth`` thinned to 25 Hz for the panels that do not need its
+200 Hz). The JSON Schemas of the Foxglove types follow the published Foxglove schemas
 (``foxglove/schemas``, ``schemas/jsonschema``) for the fields used here.
 
-A view message's log time is the ``t`` of the message it came from; the truth's pose and
-transform are thinned to 50 Hz (the emulator's 200 Hz truth stays whole on its own channel).
-The paths are bounded
-(:class:`Views`): a point is added when the robot moved ``path_step_m`` from the last one, and
-only the last ``path_points`` are kept (to the millimetre), and a scene goes out at most once
-a second, so a long run neither grows memory nor the scene messages without bound (our
-choice: 1000 points of 1 cm are two laps of the thesis circle).
+Every schema is one that Foxglove's and Lichtblick's JSON Schema readers take whole: one
+``type`` per field, enumerations as numbered ``const`` alternatives, every object with its
+``properties``; a field that is nil on the bus is left out of the JSON view
+(:func:`json_view`, undone by :func:`from_json_view`) rather than typed ``["array", "null"]``,
+which those readers refuse, dropping the whole channel.
+
+A view message's log time is the ``t`` of the message it came from; the truth's pose,
+transforms and ``view/truth`` are thinned to 25 Hz (the emulator's 200 Hz truth stays whole on
+its own channel). The paths are bounded (:class:`Views`): a point is added when the robot
+moved ``path_step_m`` from the last one, and only the last ``path_points`` are kept (to the
+millimetre), and a scene goes out at most once a second, so a long run neither grows memory
+nor the scene messages without bound (our choice: 1000 points of 1 cm are two laps of the
+thesis circle).
 """
 
 from __future__ import annotations
@@ -42,6 +50,9 @@ SCHEMA_ENCODING = "jsonschema"
 
 #: The fixed frame of the views.
 WORLD = "world"
+#: ``<robot>/follow``: a frame on point a of the robot (the truth's, else the estimate's) that
+#: keeps the world's orientation, for a viewer's camera to follow the robot without turning.
+FOLLOW = "follow"
 
 _JSON_KIND: dict[str, dict[str, Any]] = {
     "int": {"type": "integer"},
@@ -228,13 +239,18 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": _obj(
         "foxglove.PoseInFrame", timestamp=_TIME, frame_id=_STR, pose=_POSE
     ),
-    "foxglove.FrameTransform": _obj(
-        "foxglove.FrameTransform",
-        timestamp=_TIME,
-        parent_frame_id=_STR,
-        child_frame_id=_STR,
-        translation=_VECTOR3,
-        rotation=_QUATERNION,
+    "foxglove.FrameTransforms": _obj(
+        "foxglove.FrameTransforms",
+        transforms=_array(
+            _obj(
+                "foxglove.FrameTransform",
+                timestamp=_TIME,
+                parent_frame_id=_STR,
+                child_frame_id=_STR,
+                translation=_VECTOR3,
+                rotation=_QUATERNION,
+            )
+        ),
     ),
     "foxglove.SceneUpdate": _obj(
         "foxglove.SceneUpdate", deletions=_array(_DELETION), entities=_array(_ENTITY)
@@ -256,7 +272,7 @@ VIEW_SCHEMA = {
     contract.VIEW_TRUTH_POSE: "foxglove.PoseInFrame",
     contract.VIEW_ESTIMATE_POSE: "foxglove.PoseInFrame",
     contract.VIEW_FIDUCIAL: "foxglove.PoseInFrame",
-    contract.VIEW_TF: "foxglove.FrameTransform",
+    contract.VIEW_TF: "foxglove.FrameTransforms",
     contract.VIEW_SCENE: "foxglove.SceneUpdate",
     contract.VIEW_LATENCY: "ddr.Latency",
     contract.VIEW_TRUTH: schema_name(contract.TRUTH),
@@ -335,7 +351,7 @@ PATH_STYLES = {
 
 #: Colours of the body (r, g, b, a).
 _CHASSIS = (0.75, 0.75, 0.75, 0.45)
-_WHEEL = (0.1, 0.1, 0.1, 0.9)
+_WHEEL = (0.5, 0.5, 0.5, 1.0)
 _POINT_P = (1.0, 1.0, 1.0, 1.0)
 _LABEL = (0.95, 0.95, 0.95, 1.0)
 
@@ -490,21 +506,27 @@ class Views:
     def frame(self, which: str) -> str:
         return f"{self.robot}/{which}"
 
-    def _pose_views(self, t: int, which: str, view: str, x: float, y: float, th: float) -> list:
-        pose = _pose(x, y, th)
-        tf = {
+    def _transform(self, t: int, child: str, pose: dict[str, Any]) -> dict[str, Any]:
+        return {
             "timestamp": _stamp(t),
             "parent_frame_id": WORLD,
-            "child_frame_id": self.frame(which),
+            "child_frame_id": self.frame(child),
             "translation": pose["position"],
             "rotation": pose["orientation"],
         }
+
+    def _pose_views(self, t: int, which: str, view: str, x: float, y: float, th: float) -> list:
+        pose = _pose(x, y, th)
         if which not in self._frames:
             self._frames.add(which)
             self._changed = True  # the body and the label go on the new frame
+        transforms = [self._transform(t, which, pose)]
+        if which == "truth" or "truth" not in self._frames:
+            # the follow frame: on the robot, turned with the world (not with the robot)
+            transforms.append(self._transform(t, FOLLOW, _pose(x, y, 0.0)))
         return [
             (view, t, {"timestamp": _stamp(t), "frame_id": WORLD, "pose": pose}),
-            (contract.VIEW_TF, t, tf),
+            (contract.VIEW_TF, t, {"transforms": transforms}),
         ]
 
     def feed(self, topic: str, msg: dict[str, Any]) -> list[View]:

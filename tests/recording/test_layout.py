@@ -1,5 +1,5 @@
-"""The shipped Foxglove layout names only channels the recorder and the bridge serve, and plots
-only fields their schemas have."""
+"""The shipped Foxglove layout names only channels the recorder and the bridge serve, plots
+only fields their schemas have, and titles every panel for both apps."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 from components import contract
-from components.recording.channels import channel_defs
+from components.recording.channels import FOLLOW, channel_defs
 
 LAYOUT = Path(__file__).resolve().parents[2] / "deploy" / "foxglove" / "ddr-smc.json"
 
@@ -19,11 +19,24 @@ def test_layout_topics_and_plotted_fields_exist():
     panels = layout["configById"]
     three = panels["3D!ddr"]
     assert set(three["topics"]) <= set(channels)
-    assert three["followTf"] == "world"
+    # the camera follows the robot's world-aligned frame, turning with the world
+    assert (three["followTf"], three["followMode"]) == (f"ddr1/{FOLLOW}", "follow-pose")
     plotted = [p["value"] for k, v in panels.items() if k.startswith("Plot!") for p in v["paths"]]
-    assert len(plotted) >= 7
+    assert len(plotted) >= 9
     for path in plotted:
         topic, field = re.fullmatch(r"([a-z0-9_/]+)\.([a-z_0-9]+)(\[\d\])?", path).groups()[:2]
         assert field in channels[topic].schema["properties"], path
     for key in ("cmd/wheels.e1", "cmd/wheels.e2", "cmd/wheels.right", "view/latency.latency_ms"):
         assert any(p.startswith(contract.key(contract.DEFAULT_ROBOT, key)) for p in plotted), key
+    # the 200 Hz truth is plotted only through its 25 Hz view
+    assert not any(p.startswith(contract.key("ddr1", contract.TRUTH)) for p in plotted)
+
+
+def test_every_panel_has_a_title_both_apps_read_and_plots_have_ranges():
+    panels = json.loads(LAYOUT.read_text())["configById"]
+    for pid, cfg in panels.items():
+        # Foxglove reads foxglovePanelTitle, Lichtblick lichtblickPanelTitle
+        assert cfg["foxglovePanelTitle"] == cfg["lichtblickPanelTitle"] != "", pid
+        if pid.startswith("Plot!"):
+            assert cfg["minYValue"] < cfg["maxYValue"], pid
+            assert cfg["showPlotValuesInLegend"] is True, pid

@@ -53,7 +53,7 @@ def test_one_json_channel_per_topic_foxglove_views_counts_match_the_summary(run)
             contract.VIEW_TRUTH_POSE: "foxglove.PoseInFrame",
             contract.VIEW_ESTIMATE_POSE: "foxglove.PoseInFrame",
             contract.VIEW_FIDUCIAL: "foxglove.PoseInFrame",
-            contract.VIEW_TF: "foxglove.FrameTransform",
+            contract.VIEW_TF: "foxglove.FrameTransforms",
             contract.VIEW_SCENE: "foxglove.SceneUpdate",
         }
         for view, name in views.items():
