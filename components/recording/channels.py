@@ -502,6 +502,7 @@ class Views:
         self._changed = False
         self._body = body_primitives(body or RobotParams())
         self._frames: set[str] = set()
+        self._tf: dict[str, dict[str, Any]] = {}
 
     def frame(self, which: str) -> str:
         return f"{self.robot}/{which}"
@@ -520,13 +521,15 @@ class Views:
         if which not in self._frames:
             self._frames.add(which)
             self._changed = True  # the body and the label go on the new frame
-        transforms = [self._transform(t, which, pose)]
+        self._tf[which] = self._transform(t, which, pose)
         if which == "truth" or "truth" not in self._frames:
             # the follow frame: on the robot, turned with the world (not with the robot)
-            transforms.append(self._transform(t, FOLLOW, _pose(x, y, 0.0)))
+            self._tf[FOLLOW] = self._transform(t, FOLLOW, _pose(x, y, 0.0))
+        # every frame's latest transform in each message: a viewer that seeks shows the last
+        # message of the channel, which then places every frame
         return [
             (view, t, {"timestamp": _stamp(t), "frame_id": WORLD, "pose": pose}),
-            (contract.VIEW_TF, t, {"transforms": transforms}),
+            (contract.VIEW_TF, t, {"transforms": list(self._tf.values())}),
         ]
 
     def feed(self, topic: str, msg: dict[str, Any]) -> list[View]:

@@ -16,6 +16,7 @@ installs both when missing), and skips saying which is absent.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -33,7 +34,8 @@ from viewer.static_server import serve
 
 from components import contract
 
-pytestmark = pytest.mark.viewer
+#: A browser session takes 1-3 min on two shared cores; the live run adds its start.
+pytestmark = [pytest.mark.viewer, pytest.mark.timeout(900)]
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
@@ -113,12 +115,20 @@ def drive(tools: dict[str, str], url: str, name: str) -> dict:
         "panels": list(layout_titles()),
         "timeout_s": 240,
     }
-    p = subprocess.run(
+    # its own process group, so that the browser goes with the driver whatever happens
+    proc = subprocess.Popen(
         [tools["node"], str(HERE / "drive.mjs"), json.dumps(cfg)],
-        capture_output=True, text=True, timeout=300, cwd=HERE,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=HERE,
+        start_new_session=True,
     )  # fmt: skip
-    assert p.returncode == 0, p.stderr[-2000:]
-    report = json.loads(p.stdout.strip().splitlines()[-1])
+    try:
+        out, err = proc.communicate(timeout=cfg["timeout_s"] + 60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == 0, err[-2000:]
+    report = json.loads(out.strip().splitlines()[-1])
     (OUT / f"{name}.json").write_text(json.dumps(report, indent=2))
     assert "error" not in report, f"{report['error']} (see {OUT / name}.png and .json)"
     return report
