@@ -27,6 +27,10 @@ async function until(what, probe) {
   }
 }
 
+// a DOM click: no wait for a rendered frame, which a busy software-GL page is slow to give
+const click = (page, testid) =>
+  page.evaluate((id) => document.querySelector(`[data-testid="${id}"]`)?.click(), testid);
+
 const sidebarText = (page) =>
   page.evaluate(() => document.querySelector('[data-testid="sidebar-left"]')?.innerText ?? "");
 
@@ -50,6 +54,17 @@ function parseLegend(text) {
 }
 
 const report = { timings_s: {} };
+const stage = (name) => {
+  report.timings_s[name] = seconds();
+  process.stderr.write(`drive: ${name} at ${report.timings_s[name]} s\n`);
+};
+// the deadline holds whatever the browser does: report what was seen, and stop (the caller
+// ends the browser with this process group)
+setTimeout(() => {
+  report.error = `deadline of ${cfg.timeout_s} s after ${Object.keys(report.timings_s).join(", ")}`;
+  console.log(JSON.stringify(report));
+  process.exit(0);
+}, deadline - Date.now()).unref();
 const browser = await puppeteer.launch({
   executablePath: cfg.chromium,
   headless: true,
@@ -59,14 +74,14 @@ const browser = await puppeteer.launch({
     "--no-sandbox",
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
-    "--window-size=1600,1000",
+    "--window-size=1440,900",
   ],
 });
 try {
   const page = await browser.newPage();
-  await page.setViewport({ width: 1600, height: 1000 });
+  await page.setViewport({ width: 1440, height: 900 });
   await page.goto(cfg.url, { waitUntil: "domcontentloaded", timeout: 1000 * cfg.timeout_s });
-  report.timings_s.loaded = seconds();
+  stage("loaded");
 
   const plots = {};
   await until("a value in every Plot panel's legend", async () => {
@@ -81,9 +96,9 @@ try {
     return cfg.plots.every((id) => Object.values(plots[id].values).some((v) => v !== null));
   });
   report.plots = plots;
-  report.timings_s.plots = seconds();
+  stage("plots");
 
-  await page.click('[data-testid="topics-left"]');
+  await click(page, "topics-left");
   report.topics_missing = cfg.topics;
   await until("every channel in the Topics tab", async () => {
     const text = await sidebarText(page);
@@ -91,7 +106,7 @@ try {
     report.topics_missing = cfg.topics.filter((t) => !text.split("\n").includes(t));
     return report.topics_missing.length === 0;
   });
-  report.timings_s.topics = seconds();
+  stage("topics");
 
   // each panel's title (its toolbar's first line) and where it is on the page
   report.panel_titles = {};
@@ -109,9 +124,9 @@ try {
   }
   // the screenshot with the Topics tab open: the channels and the panels at once
   await page.screenshot({ path: cfg.screenshot });
-  report.timings_s.screenshot = seconds();
+  stage("screenshot");
 
-  await page.click('[data-testid="alerts-left"]');
+  await click(page, "alerts-left");
   await until("the Alerts tab in place of the Topics tab", () =>
     page.evaluate(() => document.querySelector('[data-testid="topic-row"]') === null),
   );

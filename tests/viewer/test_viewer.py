@@ -102,7 +102,7 @@ def channel_names() -> list[str]:
     return [contract.key(ROBOT, t) for t in (*contract.TOPICS, *contract.VIEWS)]
 
 
-def drive(tools: dict[str, str], url: str, name: str) -> dict:
+def drive(tools: dict[str, str], url: str, name: str, timeout_s: int = 300) -> dict:
     """One browser session on ``url``; its report (drive.mjs), also saved beside the
     screenshot ``out/viewer/<name>.png``."""
     OUT.mkdir(parents=True, exist_ok=True)
@@ -113,7 +113,7 @@ def drive(tools: dict[str, str], url: str, name: str) -> dict:
         "topics": channel_names(),
         "plots": plot_panels(),
         "panels": list(layout_titles()),
-        "timeout_s": 240,
+        "timeout_s": timeout_s,
     }
     # its own process group, so that the browser goes with the driver whatever happens
     proc = subprocess.Popen(
@@ -222,7 +222,8 @@ def test_a_live_run_in_lichtblick_shows_every_channel_and_plot(tools, tmp_path):
                 "ds.url": f"ws://127.0.0.1:{port}",
                 "layoutUrl": f"{data}/{LAYOUT.name}",
             }
-            report = drive(tools, f"{app}/?{urlencode(query)}", "live")
+            # the live stream keeps the page busy: its screenshot takes longest
+            report = drive(tools, f"{app}/?{urlencode(query)}", "live", timeout_s=480)
         assert proc.poll() is None, "the live run ended before the viewer was done"
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
