@@ -580,8 +580,8 @@ class Views:
         body_on = "truth" if "truth" in self._frames else "estimated"
         if body_on in self._frames:
             entities.append(_entity(t, self.frame(body_on), "robot", **self._body))
-        for which, text, side in (("truth", "truth", 1.0), ("estimated", "estimate", -1.0)):
+        for which, side in (("truth", 1.0), ("estimated", -1.0)):
             if which in self._frames:
-                label = _label(f"{self.robot} {text}", side)
+                label = _label(self.frame(which), side)
                 entities.append(_entity(t, self.frame(which), f"label_{which}", texts=[label]))
         return {"deletions": [], "entities": entities}

@@ -65,7 +65,7 @@ def test_body_is_drawn_to_the_robots_scale_and_paths_stack_reference_truth_estim
     assert wheels == [-0.136, 0.136]
     assert all(c["size"]["x"] == c["size"]["y"] == 0.1 for c in body["cylinders"])  # 2 r
     assert body["spheres"][0]["pose"]["position"]["x"] == 0.1  # point p, h ahead
-    assert ents["label_truth"]["texts"][0]["text"] == "r1 truth"
+    assert ents["label_truth"]["texts"][0]["text"] == "r1/truth"
     ref = ents["reference_path"]["lines"][0]
     assert ref["scale_invariant"] and ref["points"][0]["z"] == 0.0
     # the reference widest and lowest, the estimate thinnest and highest
