@@ -6,12 +6,12 @@ replaced by NaN, inf, a negative, a huge integer, a wrong type, a date, a list o
 key deleted; an unknown key added; a table replaced by a scalar. The others are byte-level
 mutations of the TOML text: truncation, a flipped, inserted or deleted byte, a duplicated
 line, bytes that are not UTF-8. Each document goes through the loader's real path:
-``load_table``/``make_config`` of the shells, ``load_toml``/``build_config`` of the emulators,
+the generated ``Shell.config`` of the shells and the emulators,
 ``load_profile`` of the launcher. Only the TOML reader is replaced, by one that parses the
 current document.
 
 Each document must give a valid config or the loader's typed error (``ConfigError``,
-``ProfileError``). Any other exception is a failure. So is an accepted config that holds a
+``ConfigError``). Any other exception is a failure. So is an accepted config that holds a
 NaN or an infinity. The script prints counts by outcome, the time per loader and one example
 per failure kind. Exit status 1 if any loader failed.
 
@@ -65,7 +65,11 @@ class _FakeToml:
             return tomllib.loads(_s)
         if isinstance(_Doc.data, dict):
             return _Doc.data
-        return tomllib.loads(_Doc.data.decode())  # as Path.read_text() would decode it
+        try:
+            text = _Doc.data.decode()  # as the reader decodes the file's bytes
+        except UnicodeDecodeError as exc:
+            raise tomllib.TOMLDecodeError(f"not UTF-8: {exc}") from None
+        return tomllib.loads(text)
 
 
 # ---------------------------------------------------------------------------- TOML writer
@@ -315,33 +319,31 @@ def loaders(tmp: Path) -> list[Loader]:
     import components.controller.main as controller_main
     import components.estimator.main as estimator_main
     import components.gateway.main as gateway_main
-    import components.shell as shell
+    import components.settings as settings
     import components.vision_bridge.main as bridge_main
     import deploy.profile as profile
     import firmware_sim.camera_main as camera_main
-    import firmware_sim.config as fs_config
     import firmware_sim.main as firmware_main
     from components.controller.config import ControllerConfig
     from components.estimator.config import EstimatorConfig
     from components.gateway.config import GatewayConfig
     from components.vision_bridge.config import BridgeConfig
     from firmware_sim.config import CameraConfig, SimConfig
-    from firmware_sim.errors import ConfigError as SimConfigError
 
-    shell.tomllib = _FakeToml
-    fs_config.tomllib = _FakeToml
-    profile.tomllib = _FakeToml
+    settings.tomllib = _FakeToml
     dummy = tmp / "doc.toml"
     dummy.write_text("")
     cfg = ["--config", str(dummy)]
 
     def shell_loader(name, module, cls, table, base=None):
-        args = module.parse_args(cfg)
+        args = module.SHELL.parse(cfg)
         body = base or _plain(dataclasses.asdict(cls()))
-        return Loader(name, {table: body}, lambda: module.make_config(args), (shell.ConfigError,))
+        return Loader(
+            name, {table: body}, lambda: module.SHELL.config(args), (settings.ConfigError,)
+        )
 
-    fw_args = firmware_main.build_parser().parse_args([*cfg, "--no-bus"])
-    cam_args = camera_main.build_parser().parse_args(cfg)
+    fw_args = firmware_main.SHELL.parse([*cfg, "--no-bus"])
+    cam_args = camera_main.SHELL.parse(cfg)
     controller_base = {
         "law": "sta",
         "trajectory": "circle",
@@ -362,8 +364,8 @@ def loaders(tmp: Path) -> list[Loader]:
         Loader(
             "firmware_sim",
             _plain(dataclasses.asdict(SimConfig())),
-            lambda: firmware_main.build_config(fw_args),
-            (SimConfigError,),
+            lambda: firmware_main.SHELL.config(fw_args),
+            (settings.ConfigError,),
         ),
         Loader(
             "camera_sim",
@@ -373,8 +375,8 @@ def loaders(tmp: Path) -> list[Loader]:
                 "jump_at": 1.0,
                 "jump_m": [0.3, 0.0, 0.1],
             },
-            lambda: camera_main.build_config(cam_args),
-            (SimConfigError,),
+            lambda: camera_main.SHELL.config(cam_args),
+            (settings.ConfigError,),
         ),
         shell_loader("gateway", gateway_main, GatewayConfig, "gateway"),
         shell_loader(
@@ -392,7 +394,7 @@ def loaders(tmp: Path) -> list[Loader]:
             "deploy_profile",
             tomllib.loads((ROOT / "deploy/profiles/sim.toml").read_text()),
             lambda: profile.load_profile(dummy),
-            (profile.ProfileError,),
+            (profile.ConfigError,),
         ),
     ]
 

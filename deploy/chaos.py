@@ -30,10 +30,11 @@ import os
 import signal
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from components.settings import ConfigError, read_toml
 
 SIGNALS = {
     "kill": signal.SIGKILL,
@@ -42,10 +43,6 @@ SIGNALS = {
     "cont": signal.SIGCONT,
 }
 ACTIONS = (*SIGNALS, "freeze")
-
-
-class ChaosError(ValueError):
-    """A chaos plan, action or target that cannot be used."""
 
 
 @dataclass(frozen=True)
@@ -59,28 +56,28 @@ class ChaosAction:
 
     def __post_init__(self) -> None:
         if self.do not in ACTIONS:
-            raise ChaosError(f"do must be one of {ACTIONS}, got {self.do!r}")
+            raise ConfigError(f"do must be one of {ACTIONS}, got {self.do!r}")
         if not isinstance(self.at_s, int | float) or not 0.0 <= self.at_s < 1e7:
-            raise ChaosError(f"at_s must be >= 0 s, got {self.at_s!r}")
+            raise ConfigError(f"at_s must be >= 0 s, got {self.at_s!r}")
         if not isinstance(self.target, str) or not self.target:
-            raise ChaosError(f"target must be a non-empty name, got {self.target!r}")
+            raise ConfigError(f"target must be a non-empty name, got {self.target!r}")
         if self.do == "freeze":
             if not isinstance(self.for_s, int | float) or not 0.0 < self.for_s < 1e7:
-                raise ChaosError(f"freeze needs for_s > 0, got {self.for_s!r}")
+                raise ConfigError(f"freeze needs for_s > 0, got {self.for_s!r}")
         elif self.for_s:
-            raise ChaosError(f"for_s is only for freeze, got for_s={self.for_s!r} with {self.do}")
+            raise ConfigError(f"for_s is only for freeze, got for_s={self.for_s!r} with {self.do}")
 
     @classmethod
     def parse(cls, text: str) -> ChaosAction:
         """``AT:DO:TARGET[:FOR]``, e.g. ``10:kill:controller`` or ``5:freeze:gateway:1.5``."""
         parts = text.split(":")
         if len(parts) not in (3, 4):
-            raise ChaosError(f"expected AT:DO:TARGET[:FOR], got {text!r}")
+            raise ConfigError(f"expected AT:DO:TARGET[:FOR], got {text!r}")
         try:
             at = float(parts[0])
             for_s = float(parts[3]) if len(parts) == 4 else 0.0
         except ValueError as exc:
-            raise ChaosError(f"bad number in {text!r}") from exc
+            raise ConfigError(f"bad number in {text!r}") from exc
         return cls(at, parts[1], parts[2], for_s)
 
 
@@ -97,21 +94,17 @@ def expand(actions: Sequence[ChaosAction]) -> list[tuple[float, str, str]]:
 
 def load_plan(path: str | Path) -> list[ChaosAction]:
     """Read ``[[action]]`` tables from a TOML plan."""
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ChaosError(f"cannot read chaos plan {path}: {exc}") from exc
+    doc = read_toml(path)
     if set(doc) - {"action"}:
-        raise ChaosError(f"unknown key(s) in {path}: {sorted(set(doc) - {'action'})}")
+        raise ConfigError(f"unknown key(s) in {path}: {sorted(set(doc) - {'action'})}")
     out = []
     for i, table in enumerate(doc.get("action", [])):
         bad = set(table) - {"at_s", "do", "target", "for_s"}
         if bad:
-            raise ChaosError(f"unknown key(s) in action {i} of {path}: {sorted(bad)}")
+            raise ConfigError(f"unknown key(s) in action {i} of {path}: {sorted(bad)}")
         missing = {"at_s", "do", "target"} - set(table)
         if missing:
-            raise ChaosError(f"action {i} of {path} needs {sorted(missing)}")
+            raise ConfigError(f"action {i} of {path} needs {sorted(missing)}")
         out.append(
             ChaosAction(table["at_s"], table["do"], table["target"], table.get("for_s", 0.0))
         )
@@ -206,7 +199,7 @@ def _pairs(items: Sequence[str] | None, what: str) -> dict[str, str]:
     for item in items or ():
         name, sep, value = item.partition("=")
         if not sep or not name or not value:
-            raise ChaosError(f"{what} must look like NAME=VALUE, got {item!r}")
+            raise ConfigError(f"{what} must look like NAME=VALUE, got {item!r}")
         out[name] = value
     return out
 
@@ -239,7 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             actions += load_plan(args.plan)
         pids = {k: int(v) for k, v in _pairs(args.pid, "--pid").items()}
         pidfiles = _pairs(args.pidfile, "--pidfile")
-    except (ChaosError, ValueError) as exc:
+    except (ConfigError, ValueError) as exc:
         print(f"chaos: {exc}", file=sys.stderr)
         return 2
     if not actions:

@@ -35,7 +35,6 @@ import socket
 import sys
 import threading
 import time
-import tomllib
 from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -47,6 +46,7 @@ from components.core.faults import (
     FaultSchedule,
     Phase,
 )
+from components.settings import ConfigError, parse_hostport, read_toml
 
 __all__ = [
     "FaultConfigError",
@@ -57,17 +57,15 @@ __all__ = [
     "Phase",
     "load_schedule",
     "main",
-    "parse_hostport",
 ]
 
 
 def load_schedule(path: str | Path, base: FaultParams) -> FaultSchedule:
     """Read ``[[phase]]`` tables from a TOML file; unset fields inherit ``base``."""
     try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise FaultConfigError(f"cannot read schedule {path}: {exc}") from exc
+        doc = read_toml(path)
+    except ConfigError as exc:
+        raise FaultConfigError(f"cannot read schedule {path}: {exc}") from None
     unknown = set(doc) - {"phase"}
     if unknown:
         raise FaultConfigError(f"unknown key(s) in schedule {path}: {sorted(unknown)}")
@@ -75,20 +73,6 @@ def load_schedule(path: str | Path, base: FaultParams) -> FaultSchedule:
     if not isinstance(phases, list):
         raise FaultConfigError(f"phase in {path} must be an array of tables ([[phase]])")
     return FaultSchedule.from_tables(phases, base, str(path))
-
-
-def parse_hostport(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` -> (host, port); raises FaultConfigError."""
-    host, sep, port = text.rpartition(":")
-    if not sep or not host:
-        raise FaultConfigError(f"expected HOST:PORT, got {text!r}")
-    try:
-        number = int(port)
-    except ValueError as exc:
-        raise FaultConfigError(f"bad port in {text!r}") from exc
-    if not 0 <= number <= 65535:
-        raise FaultConfigError(f"port out of range in {text!r}")
-    return host, number
 
 
 class FaultProxy:
@@ -211,9 +195,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             reorder_hold_ms=args.reorder_hold_ms,
         )
         schedule = load_schedule(args.schedule, base) if args.schedule else FaultSchedule(base)
-        listen = parse_hostport(args.listen)
-        forward = parse_hostport(args.forward)
-    except FaultConfigError as exc:
+        listen = parse_hostport(args.listen, need_port=True, port_zero=True)
+        forward = parse_hostport(args.forward, need_port=True)
+    except (FaultConfigError, ConfigError) as exc:
         print(f"faultproxy: {exc}", file=sys.stderr)
         return 2
     proxy = FaultProxy(listen, forward, FaultModel(schedule, seed=args.seed))

@@ -22,7 +22,7 @@
 
 :func:`load_faults` parses and checks it into a :class:`FaultPlan` (pure: no sockets, no
 threads, no clock); every time counts from the moment the run is ready. A bad file is a
-:class:`FaultFileError` naming the file, the key and the value, before anything starts.
+:class:`ConfigError` naming the file, the key and the value, before anything starts.
 
 On the simulated clock the plan is applied inside the run (the links' :class:`FaultSchedule`
 from :meth:`FaultPlan.link_schedule` drive :class:`components.core.faults.FaultModel`). On the
@@ -51,6 +51,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from components.core.faults import FaultConfigError, FaultParams, FaultSchedule, Phase
+from components.settings import ConfigError, read_toml
 
 if TYPE_CHECKING:  # only for annotations: the parser itself needs neither
     from deploy.chaos import ChaosAction, ChaosEvent
@@ -83,10 +84,6 @@ _KEYS = {
 }
 _MAX_S = 1e9  # longest time accepted (about 31 years); stop_s may also be inf
 _MAX_MS = 999_999.0  # longest delay or jitter (FaultParams: below 1e6 ms)
-
-
-class FaultFileError(ValueError):
-    """A fault file that cannot be used; the message names the file, the key and the value."""
 
 
 @dataclass(frozen=True)
@@ -175,8 +172,8 @@ class _Checker:
     def __init__(self, path: Path) -> None:
         self.path = path
 
-    def error(self, key: str, value: Any, reason: str) -> FaultFileError:
-        return FaultFileError(f"{self.path}: {key} = {_show(value)}: {reason}")
+    def error(self, key: str, value: Any, reason: str) -> ConfigError:
+        return ConfigError(f"{self.path}: {key} = {_show(value)}: {reason}")
 
     def number(
         self, key: str, value: Any, *, low: float = 0.0, high: float = _MAX_S, inf: bool = False
@@ -223,7 +220,7 @@ class _Checker:
                 )
         for key in required:
             if key not in raw:
-                raise FaultFileError(f"{self.path}: {where}.{key}: missing (required)")
+                raise ConfigError(f"{self.path}: {where}.{key}: missing (required)")
         return where
 
 
@@ -244,7 +241,7 @@ def _link(c: _Checker, i: int, raw: Any) -> LinkFault:
     try:
         params = FaultParams(**fields)
     except FaultConfigError as exc:  # delay_ms/jitter_ms beyond the model's range
-        raise FaultFileError(f"{c.path}: {where}: {exc}") from None
+        raise ConfigError(f"{c.path}: {where}: {exc}") from None
     return LinkFault(name, params, start, stop)
 
 
@@ -271,15 +268,14 @@ def _occlusion(c: _Checker, i: int, raw: Any) -> Occlusion:
 def load_faults(path: str | Path, process_names: Sequence[str]) -> FaultPlan:
     """Read and check a fault file; ``process_names`` are the profile's process names.
 
-    Raises :class:`FaultFileError` (the file, the key and the value) for an unreadable file,
+    Raises :class:`ConfigError` (the file, the key and the value) for an unreadable file,
     invalid TOML, an unknown table or key, an unknown link, process or action, a probability
     outside 0..1, a negative (or non-finite) time, a window with ``stop_s <= start_s``, two
     overlapping windows on the same link, or ``freeze_s`` on another action than freeze.
     """
-    from deploy.profile import read_toml
 
     path = Path(path)
-    doc = read_toml(path, FaultFileError)
+    doc = read_toml(path)
     c = _Checker(path)
     for key, value in doc.items():
         if key not in _KEYS:
@@ -395,7 +391,7 @@ class WallFaults:
         host_group: str | None = None,
     ) -> WallFaults:
         """Parse ``path`` for ``profile``, whose ``host_group`` (None: all) starts here;
-        ``values`` are the resolved template variables. Raises :class:`FaultFileError`."""
+        ``values`` are the resolved template variables. Raises :class:`ConfigError`."""
         names = [p.name for p in profile.processes]
         return cls(load_faults(path, names), profile, values, host_group)
 
@@ -403,24 +399,24 @@ class WallFaults:
         return f"{self.plan.path}: {kind}[{i}].{key} = {_show(value)}"
 
     def occlusion_vars(self) -> dict[str, str]:
-        """The camera emulator's occlusion variables (both clocks); raises FaultFileError."""
+        """The camera emulator's occlusion variables (both clocks); raises ConfigError."""
         plan, profile = self.plan, self.profile
         if not plan.occlusions:
             return {}
         first = self._where("occlusion", 0, "at_s", plan.occlusions[0].at_s)
         cams = [p.name for p in profile.processes if p.component == "camera_sim"]
         if not cams:
-            raise FaultFileError(
+            raise ConfigError(
                 f"{first}: profile {profile.path} has no camera-sim process (camera emulator) "
                 f"to occlude"
             )
         if not all(_users(profile, v, cams) for v in OCCLUSION_VARS):
-            raise FaultFileError(
+            raise ConfigError(
                 f"{first}: the camera-sim process of {profile.path} does not pass "
                 f"{{occlude_at}} and {{occlude_for}} on to the camera emulator"
             )
         if len(plan.occlusions) > 1:
-            raise FaultFileError(
+            raise ConfigError(
                 f"{self._where('occlusion', 1, 'at_s', plan.occlusions[1].at_s)}: the camera "
                 f"emulator takes one occlusion per run"
             )
@@ -432,13 +428,13 @@ class WallFaults:
 
     def bind(self) -> dict[str, str]:
         """Check the plan against the profile and start the link proxies (unfaulted until
-        :meth:`start`); the template variables to add. Raises :class:`FaultFileError`."""
+        :meth:`start`); the template variables to add. Raises :class:`ConfigError`."""
         from deploy.faultproxy import FaultModel, FaultProxy
 
         for i, lf in enumerate(self.plan.links):
             var = LINK_VARS[lf.name][0]
             if not _users(self.profile, var):
-                raise FaultFileError(
+                raise ConfigError(
                     f"{self._where('link', i, 'name', lf.name)}: profile {self.profile.path} "
                     f"has no process sending to {{{var}}}, so no fault proxy can be put on this "
                     f"link (define the variable and use it as the sender's destination port)"
@@ -462,7 +458,7 @@ class WallFaults:
                     proxy = FaultProxy((host, 0), forward, model)
                 except (KeyError, ValueError, OSError) as exc:
                     j = next(k for k, lf in enumerate(self.plan.links) if lf.name == name)
-                    raise FaultFileError(
+                    raise ConfigError(
                         f"{self._where('link', j, 'name', name)}: cannot start its fault proxy "
                         f"on {host} (forwarding to {{{port_var}}}): {exc}"
                     ) from None

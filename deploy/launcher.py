@@ -38,9 +38,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from components import contract
-from deploy.faults import FaultFileError, WallFaults
+from components.settings import ConfigError, read_toml
+from deploy.faults import WallFaults
 from deploy.profile import (
-    ProfileError,
     ResolvedProcess,
     check_overrides,
     load_profile,
@@ -179,7 +179,7 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     for item in args.set:
         name, sep, value = item.partition("=")
         if not sep or not name.isidentifier():
-            raise ProfileError(f"--set wants VAR=VALUE, got {item!r}")
+            raise ConfigError(f"--set wants VAR=VALUE, got {item!r}")
         values[name] = value
     return values
 
@@ -334,16 +334,13 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
 
 def _gains(procs: Sequence[ResolvedProcess]) -> dict[str, Any]:
     """The controller's ``[controller]`` table of its ``--config`` file (empty without one)."""
-    import tomllib
-
     for proc in procs:
         if proc.spec.component != "controller" or "--config" not in proc.argv:
             continue
         path = proc.argv[proc.argv.index("--config") + 1]
         try:
-            with open(path, "rb") as f:
-                return dict(tomllib.load(f).get("controller", {}))
-        except (OSError, tomllib.TOMLDecodeError):
+            return dict(read_toml(path).get("controller", {}))
+        except ConfigError:
             return {}
     return {}
 
@@ -733,7 +730,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         return run(args)
-    except (ProfileError, FaultFileError) as exc:
+    except ConfigError as exc:
         print(f"deploy/launch: {exc}", file=sys.stderr)
         return 2
 

@@ -7,7 +7,7 @@ profile's ``[vars]``, overridden by the launcher's command line, plus the derive
 :func:`derived_vars` (``{regulation}``, ``{kind}``, ``{relative_degree}``).
 
 Everything is checked on load (unknown keys, wrong types, unknown topics, a consumed key that
-no process produces, an unknown template variable): a bad profile is a :class:`ProfileError`
+no process produces, an unknown template variable): a bad profile is a :class:`ConfigError`
 naming the file, the key and the value, before anything starts.
 """
 
@@ -16,13 +16,13 @@ from __future__ import annotations
 import math
 import re
 import string
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from components import contract
+from components.settings import ConfigError, read_toml
 
 ROOT = Path(__file__).resolve().parent.parent
 PROFILE_DIR = ROOT / "deploy" / "profiles"
@@ -39,10 +39,6 @@ LAWS = frozenset(contract.LAW_NAMES)
 #: Laws of relative degree 2 (thesis ch. 4): they drive motor voltages, with the MD25's speed
 #: regulation off. The others (STA, SGN, LIN) command wheel speeds with regulation on.
 RELATIVE_DEGREE_2 = frozenset(n for n, law in contract.LAWS.items() if law.relative_degree == 2)
-
-
-class ProfileError(ValueError):
-    """A profile file that cannot be used; the message names the file, key and value."""
 
 
 @dataclass(frozen=True)
@@ -151,13 +147,13 @@ class Profile:
         if host_group not in self.host_groups:
             groups = ", ".join(self.host_groups)
             if self.host_groups == (ProcessSpec.host_group,):
-                raise ProfileError(
+                raise ConfigError(
                     f"{self.path}: no host group {host_group!r}: every process of this profile "
                     f"is in the default group {ProcessSpec.host_group!r} (valid: {groups}); "
                     "--host-group selects one machine's processes of a profile that groups "
                     "them (multihost, secure)"
                 )
-            raise ProfileError(f"{self.path}: no host group {host_group!r}; valid groups: {groups}")
+            raise ConfigError(f"{self.path}: no host group {host_group!r}; valid groups: {groups}")
         return tuple(p for p in self.processes if p.host_group == host_group)
 
 
@@ -167,8 +163,8 @@ _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
 
 
-def _err(path: Path, where: str, msg: str) -> ProfileError:
-    return ProfileError(f"{path}: {where}: {msg}")
+def _err(path: Path, where: str, msg: str) -> ConfigError:
+    return ConfigError(f"{path}: {where}: {msg}")
 
 
 def _str_list(path: Path, where: str, value: Any) -> tuple[str, ...]:
@@ -256,31 +252,19 @@ def _template_names(text: str, path: Path | None = None) -> set[str]:
     try:
         fields = [fname for _, fname, _, _ in string.Formatter().parse(text)]
     except ValueError as exc:  # a lone '{' or '}': write '{{' / '}}' for a literal brace
-        raise ProfileError(
+        raise ConfigError(
             f"{at}bad template {text!r}: {exc} (write a literal brace as '{{{{' or '}}}}')"
         ) from None
     for fname in fields:
         if fname is not None:
             if not fname.isidentifier():
-                raise ProfileError(f"{at}bad template field {{{fname}}} in {text!r}")
+                raise ConfigError(f"{at}bad template field {{{fname}}} in {text!r}")
             names.add(fname)
     return names
 
 
 def _templates(spec: ProcessSpec) -> list[str]:
     return [*spec.command, *spec.args, spec.ready_endpoint, *spec.env.values()]
-
-
-def read_toml(path: Path, error: type[Exception]) -> dict[str, Any]:
-    """The TOML document at ``path``; ``error`` naming the file when it cannot be read."""
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise error(f"{path}: not UTF-8 text: {exc}") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot read: {exc}") from None
 
 
 def _vars(path: Path, raw: dict[str, Any]) -> dict[str, str]:
@@ -303,7 +287,7 @@ def _shared_vars(path: Path, files: Any) -> dict[str, str]:
     variables: dict[str, str] = {}
     for name in _str_list(path, "[profile].vars_from", files):
         shared = ROOT / name
-        raw = read_toml(shared, ProfileError)
+        raw = read_toml(shared)
         if set(raw) - {"vars"} or not isinstance(raw.get("vars", {}), dict):
             raise _err(shared, "top level", "a vars_from file holds only a [vars] table")
         for k, v in _vars(shared, raw.get("vars", {})).items():
@@ -320,8 +304,8 @@ def load_profile(name_or_path: str | Path) -> Profile:
         path = PROFILE_DIR / f"{name_or_path}.toml"
     if not path.is_file():
         known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
-        raise ProfileError(f"no profile {str(name_or_path)!r} (known: {known})")
-    raw = read_toml(path, ProfileError)
+        raise ConfigError(f"no profile {str(name_or_path)!r} (known: {known})")
+    raw = read_toml(path)
     unknown = set(raw) - {"profile", "bus", "vars", "process"}
     if unknown:
         raise _err(path, "top level", f"unknown tables {sorted(unknown)}")
@@ -391,7 +375,7 @@ def check_wiring(profile: Profile) -> None:
     for p in profile.processes:
         missing = [t for t in p.consumes if t not in produced]
         if missing:
-            raise ProfileError(
+            raise ConfigError(
                 f"{profile.path}: process {p.name!r} consumes {missing} that no process produces"
             )
 
@@ -406,7 +390,7 @@ def check_overrides(profile: Profile, names: Iterable[str]) -> None:
     known = known_vars(profile)
     unknown = sorted(set(names) - known)
     if unknown:
-        raise ProfileError(
+        raise ConfigError(
             f"{profile.path}: --set of unknown variable(s) {unknown} "
             f"(known: {', '.join(sorted(known))})"
         )
@@ -426,7 +410,7 @@ def check_templates(profile: Profile) -> None:
     for text in texts:
         unknown = _template_names(text, profile.path) - known
         if unknown:
-            raise ProfileError(
+            raise ConfigError(
                 f"{profile.path}: unknown template variable(s) {sorted(unknown)} in {text!r}"
                 f" (known: {sorted(known)})"
             )
@@ -451,7 +435,7 @@ def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
     name = variables.get("law", "sta")
     law = contract.LAWS.get(name)
     if law is None:
-        raise ProfileError(f"unknown law {name!r} (known: {sorted(LAWS)})")
+        raise ConfigError(f"unknown law {name!r} (known: {sorted(LAWS)})")
     return {
         "regulation": "on" if law.command == "velocity" else "off",
         "kind": law.command,
@@ -479,17 +463,17 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
         values = {k: fill(v, before) for k, v in before.items()}
         if values == before:
             return values
-    raise ProfileError(f"{profile.path}: [vars] refer to each other in a cycle")
+    raise ConfigError(f"{profile.path}: [vars] refer to each other in a cycle")
 
 
 def fill(text: str, values: Mapping[str, str]) -> str:
-    """Fill the ``{name}`` templates of ``text``; an unknown name is a :class:`ProfileError`."""
+    """Fill the ``{name}`` templates of ``text``; an unknown name is a :class:`ConfigError`."""
     try:
         return text.format_map(values)
     except KeyError as exc:
-        raise ProfileError(f"template {text!r} uses unset variable {exc.args[0]!r}") from None
+        raise ConfigError(f"template {text!r} uses unset variable {exc.args[0]!r}") from None
     except (ValueError, IndexError) as exc:
-        raise ProfileError(f"bad template {text!r}: {exc}") from None
+        raise ConfigError(f"bad template {text!r}: {exc}") from None
 
 
 def drop_empty(args: list[str]) -> list[str]:

@@ -29,9 +29,10 @@ from components import contract
 from components.bus import Node
 from components.clock import SimClock, stopwatch
 from components.runtime import RestartPolicy, SimRuntime, Spec
+from components.settings import ConfigError
 from components.simbus import MemoryBus, SimNetwork
 from deploy.faults import FaultPlan
-from deploy.profile import Profile, ProfileError, ResolvedProcess
+from deploy.profile import Profile, ResolvedProcess
 
 log = logging.getLogger("ddr.launch")
 
@@ -42,11 +43,11 @@ _LIVE_PERIOD_S = 0.5
 def builder(proc: ResolvedProcess) -> Callable[[], Spec] | None:
     """``build()`` for one process, or None for a zenoh router (the in-memory bus replaces it).
 
-    Raises :class:`ProfileError` for a process the simulated clock cannot run.
+    Raises :class:`ConfigError` for a process the simulated clock cannot run.
     """
     spec = proc.spec
     if spec.entry is None:
-        raise ProfileError(
+        raise ConfigError(
             f"process {spec.name!r} is a plain command ({spec.command[0]!r}): "
             "it cannot run on the simulated clock"
         )
@@ -55,7 +56,7 @@ def builder(proc: ResolvedProcess) -> Callable[[], Spec] | None:
         return None
     build = getattr(importlib.import_module(module_name), "build", None)
     if build is None:
-        raise ProfileError(
+        raise ConfigError(
             f"process {spec.name!r} ({spec.entry}) has no build(argv): "
             "it cannot run on the simulated clock"
         )
@@ -65,15 +66,15 @@ def builder(proc: ResolvedProcess) -> Callable[[], Spec] | None:
         try:
             return build(argv)
         except SystemExit as exc:  # argparse's usage error
-            raise ProfileError(f"process {spec.name!r}: bad arguments {argv}") from exc
+            raise ConfigError(f"process {spec.name!r}: bad arguments {argv}") from exc
 
     return make
 
 
 def check_simulable(profile: Profile, procs: Sequence[ResolvedProcess]) -> None:
-    """A one-line :class:`ProfileError` when ``profile`` cannot run on the simulated clock."""
+    """A one-line :class:`ConfigError` when ``profile`` cannot run on the simulated clock."""
     if not any(contract.TRUTH in p.spec.produces for p in procs):
-        raise ProfileError(
+        raise ConfigError(
             f"profile {profile.name!r} has no emulators (no process produces "
             f"{contract.TRUTH}): --clock sim needs firmware_sim and the camera emulator"
         )

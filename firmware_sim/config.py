@@ -7,71 +7,36 @@ published a figure).
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
-import functools
 import math
-import tomllib
-import types
-import typing
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any
 
-from firmware_sim.errors import ConfigError
-
-
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+from components.settings import ConfigError, Flag, build, check, check_host, parse_hostport, setting
 
 
-def _non_negative(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-        raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+def _source(text: object) -> None:
+    """An ``allow_from`` source: ``"HOST"`` or ``"HOST:PORT"`` (``"[::1]:PORT"`` for IPv6)."""
+    parse_hostport(text)
 
 
-def _finite(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value)):
-        raise ConfigError(f"{name} must be a finite number, got {value!r}")
+def _on_off(text: str) -> bool:
+    """``on``/``off`` of a flag -> True/False."""
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+    return text == "on"
 
 
-def _pair(name: str, value: tuple, check=_finite) -> None:
-    if not (isinstance(value, tuple | list) and len(value) == 2):
-        raise ConfigError(f"{name} must be a pair [right, left], got {value!r}")
-    for i, v in enumerate(value):
-        check(f"{name}[{i}]", v)
-
-
-def _host(name: str, value: object) -> None:
-    """A host name or address: a non-empty string without spaces, ':' only inside [IPv6]."""
-    if not (isinstance(value, str) and value and value.isprintable()) or any(
-        c.isspace() for c in value
-    ):
-        raise ConfigError(f"{name} must be a host name or address, got {value!r}")
-    if len(value) > 253:
-        raise ConfigError(f"{name} is longer than 253 characters: {value[:40]!r}...")
-
-
-def parse_source(name: str, text: object) -> tuple[str, int | None]:
-    """``"HOST"`` or ``"HOST:PORT"`` (``"[::1]:PORT"`` for IPv6) -> (host, port or None)."""
-    if not isinstance(text, str):
-        raise ConfigError(f"{name} must be 'HOST' or 'HOST:PORT', got {text!r}")
-    host, port_s = text, ""
-    if text.startswith("["):
-        end = text.find("]")
-        if end < 0 or (end + 1 < len(text) and text[end + 1] != ":"):
-            raise ConfigError(f"{name} must be 'HOST' or 'HOST:PORT', got {text!r}")
-        host, port_s = text[1:end], text[end + 2 :]
-    elif text.count(":") == 1:
-        host, port_s = text.split(":")
-        if not port_s:
-            raise ConfigError(f"{name}: missing port after ':' in {text!r}")
-    _host(name, host)
-    if port_s == "":
-        return host, None
-    if not (port_s.isdigit() and 0 < int(port_s) <= 65535):
-        raise ConfigError(f"{name}: port must be 1..65535, got {port_s!r} in {text!r}")
-    return host, int(port_s)
+def _jump(text: str) -> list[float]:
+    """``DX,DY[,DTHETA]`` of ``--jump-m``."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected DX,DY[,DTHETA], got {text!r}") from None
+    if len(values) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected DX,DY[,DTHETA], got {text!r}")
+    return values
 
 
 @dataclass(frozen=True)
@@ -93,29 +58,39 @@ class EMG30Params:
     * ``L = 2.5 mH`` estimate (not published; small 12 V motors are 1-5 mH).
     """
 
-    R: float = 4.8  # ohm
-    L: float = 2.5e-3  # henry (estimate)
-    Ke: float = 0.515  # V s/rad at the output shaft
-    Kt: float = 0.3824  # N m/A at the output shaft (includes gearbox efficiency)
-    b: float = 5.05e-4  # N m s/rad viscous
-    Tc: float = 0.0463  # N m Coulomb
-    J: float = 3.65e-4  # kg m^2 at the output shaft (rotor reflected + gearbox + hub)
-    gear_ratio: float = 30.0  # informative: constants above are already output referred
-    counts_per_turn: int = 360  # encoder counts per output-shaft turn (EMG30 datasheet)
+    R: float = setting(4.8, help="armature resistance", unit="ohm", above=0)
+    L: float = setting(2.5e-3, help="armature inductance (estimate)", unit="H", above=0)
+    Ke: float = setting(
+        0.515, help="back-EMF constant at the output shaft", unit="V s/rad", above=0
+    )
+    Kt: float = setting(
+        0.3824,
+        help="torque constant at the output shaft (includes gearbox efficiency)",
+        unit="N m/A",
+        above=0,
+    )
+    b: float = setting(5.05e-4, help="viscous friction", unit="N m s/rad", minimum=0)
+    Tc: float = setting(0.0463, help="Coulomb friction", unit="N m", minimum=0)
+    J: float = setting(
+        3.65e-4,
+        help="inertia at the output shaft (rotor reflected + gearbox + hub)",
+        unit="kg m^2",
+        above=0,
+    )
+    gear_ratio: float = setting(
+        30.0, help="informative: the constants above are output referred", above=0
+    )
+    counts_per_turn: int = setting(
+        360, help="encoder counts per output-shaft turn (EMG30 datasheet)", minimum=1
+    )
 
     def __post_init__(self) -> None:
-        for name in ("R", "L", "Ke", "Kt", "J", "gear_ratio"):
-            _positive(f"EMG30Params.{name}", getattr(self, name))
-        for name in ("b", "Tc"):
-            _non_negative(f"EMG30Params.{name}", getattr(self, name))
-        if not (isinstance(self.counts_per_turn, int) and self.counts_per_turn > 0):
-            raise ConfigError(
-                f"EMG30Params.counts_per_turn must be an int > 0, got {self.counts_per_turn!r}"
-            )
+        check(self, "motor")
 
     def scaled(self, factor: float) -> EMG30Params:
         """A unit differing from the nominal one: torque and EMF constants scaled by ``factor``."""
-        _positive("motor scale factor", factor)
+        if not (isinstance(factor, int | float) and math.isfinite(factor) and factor > 0):
+            raise ConfigError(f"must be a finite number > 0, got {factor!r}", key="motor scale")
         return dataclasses.replace(self, Ke=self.Ke * factor, Kt=self.Kt * factor)
 
 
@@ -127,18 +102,25 @@ class BodyParams:
     battery (~1.4 kg) + MD25 + 2 EMG30 + chassis ~ 2.5 kg; a 0.30 x 0.25 m plate gives
     I_z = m (a^2 + b^2) / 12 ~ 0.03 kg m^2. Centre of mass at point a."""
 
-    r: float = 0.05  # m wheel radius
-    d: float = 0.275  # m distance between the wheels (full track)
-    h: float = 0.1  # m offset of point p ahead of point a (table A.1)
-    mass: float = 2.5  # kg (estimate)
-    inertia: float = 0.03  # kg m^2 yaw inertia about point a (estimate)
-    polarity: tuple[int, int] = (-1, -1)  # motor mounting (right, left): MD25 sense -> robot
+    r: float = setting(0.05, help="wheel radius", unit="m", above=0)
+    d: float = setting(0.275, help="distance between the wheels (full track)", unit="m", above=0)
+    h: float = setting(
+        0.1,
+        help="point p offset for sim/truth p, ahead of point a (table A.1)",
+        unit="m",
+        above=0,
+        flag=True,
+    )
+    mass: float = setting(2.5, help="mass (estimate)", unit="kg", above=0)
+    inertia: float = setting(
+        0.03, help="yaw inertia about point a (estimate)", unit="kg m^2", above=0
+    )
+    polarity: tuple[int, int] = setting(
+        (-1, -1), help="motor mounting (right, left): MD25 sense -> robot", choices=(-1, 1)
+    )
 
     def __post_init__(self) -> None:
-        for name in ("r", "d", "h", "mass", "inertia"):
-            _positive(f"BodyParams.{name}", getattr(self, name))
-        if not (len(self.polarity) == 2 and all(p in (-1, 1) for p in self.polarity)):
-            raise ConfigError(f"BodyParams.polarity must be two of +1/-1, got {self.polarity!r}")
+        check(self, "body")
 
 
 @dataclass(frozen=True)
@@ -148,26 +130,25 @@ class BatteryParams:
     ``v_empty`` with the charge drawn, minus ``r_internal`` times the total motor current
     (typical SLA figures, estimates)."""
 
-    nominal_v: float = 12.0  # V without sag
-    sag: bool = False
-    capacity_ah: float = 4.0
-    v_full: float = 12.7  # V open circuit at 100 % charge
-    v_empty: float = 11.8  # V open circuit at 0 % (50 % depth is the usual limit)
-    r_internal: float = 0.05  # ohm
-    state_of_charge: float = 1.0  # initial, 0..1
-    logic_current: float = 0.1  # A drawn by MD25 logic + ESPino (only with sag)
+    nominal_v: float = setting(12.0, help="terminal voltage without sag", unit="V", above=0)
+    sag: bool = setting(
+        False,
+        help="12 V lead-acid battery with internal resistance and discharge",
+        flag=Flag("--battery-sag", action="store_true"),
+    )
+    capacity_ah: float = setting(4.0, help="capacity", unit="Ah", above=0)
+    v_full: float = setting(12.7, help="open-circuit voltage at 100 % charge", unit="V", above=0)
+    v_empty: float = setting(
+        11.8, help="open-circuit voltage at 0 % (50 % depth is the usual limit)", unit="V", above=0
+    )
+    r_internal: float = setting(0.05, help="internal resistance", unit="ohm", minimum=0)
+    state_of_charge: float = setting(1.0, help="initial state of charge", minimum=0, maximum=1)
+    logic_current: float = setting(
+        0.1, help="drawn by MD25 logic + ESPino (only with sag)", unit="A", minimum=0
+    )
 
     def __post_init__(self) -> None:
-        for name in ("nominal_v", "capacity_ah", "v_full", "v_empty"):
-            _positive(f"BatteryParams.{name}", getattr(self, name))
-        for name in ("r_internal", "logic_current"):
-            _non_negative(f"BatteryParams.{name}", getattr(self, name))
-        if not (0.0 <= self.state_of_charge <= 1.0):
-            raise ConfigError(
-                f"BatteryParams.state_of_charge must be in [0, 1], got {self.state_of_charge!r}"
-            )
-        if not isinstance(self.sag, bool):
-            raise ConfigError(f"BatteryParams.sag must be a bool, got {self.sag!r}")
+        check(self, "battery")
 
 
 @dataclass(frozen=True)
@@ -181,16 +162,25 @@ class DisturbanceParams:
     * ``rolling_resistance``: torque at each wheel opposing its motion (N m).
     """
 
-    slip: tuple[float, float] = (0.0, 0.0)
-    load_torque: tuple[float, float] = (0.0, 0.0)
-    rolling_resistance: tuple[float, float] = (0.0, 0.0)
+    slip: tuple[float, float] = setting(
+        (0.0, 0.0),
+        help="wheel slip ratios",
+        minimum=0,
+        maximum=0.9,
+        flag=Flag("", nargs=2, metavar=("R", "L")),
+    )
+    load_torque: tuple[float, float] = setting(
+        (0.0, 0.0),
+        help="external wheel torques (robot sense)",
+        unit="N m",
+        flag=Flag("", nargs=2, metavar=("R", "L")),
+    )
+    rolling_resistance: tuple[float, float] = setting(
+        (0.0, 0.0), help="torque at each wheel opposing its motion", unit="N m", minimum=0
+    )
 
     def __post_init__(self) -> None:
-        _pair("DisturbanceParams.slip", self.slip)
-        if not all(0.0 <= s <= 0.9 for s in self.slip):
-            raise ConfigError(f"DisturbanceParams.slip must be in [0, 0.9], got {self.slip!r}")
-        _pair("DisturbanceParams.load_torque", self.load_torque)
-        _pair("DisturbanceParams.rolling_resistance", self.rolling_resistance, _non_negative)
+        check(self, "disturbance")
 
 
 @dataclass(frozen=True)
@@ -203,38 +193,35 @@ class MD25Config:
     as regulation off) + PI on (target - measured) rad/s, target = demand/128 * ``full_rpm``.
     """
 
-    mode: int = 0
-    accel: int = 5
-    regulation: bool = True
-    timeout: bool = True
-    address: int = 0x58  # 7-bit (8-bit 0xB0)
-    revision: int = 4  # software revision register 13 (>= 2 has the timeout commands)
-    full_rpm: float = 200.0  # wheel rpm for demand 128 with regulation on (geduino hint ~195)
-    reg_period_s: float = 0.01
-    reg_window: int = 5
-    kp: float = 0.02  # duty per rad/s
-    ki: float = 0.25  # duty per rad
-    timeout_s: float = 2.0
-    current_tau_s: float = 0.02  # averaging of the current reading
+    mode: int = setting(0, help="MD25 mode register", choices=range(4), flag=True)
+    accel: int = setting(5, help="MD25 acceleration register", minimum=1, maximum=10, flag=True)
+    regulation: bool = setting(
+        True,
+        help="MD25 speed regulation",
+        flag=Flag("", parse=_on_off, metavar="on|off"),
+    )
+    timeout: bool = setting(
+        True, help="MD25 2 s timeout", flag=Flag("", parse=_on_off, metavar="on|off")
+    )
+    address: int = setting(0x58, help="7-bit I2C address (8-bit 0xB0)", choices=range(0x58, 0x60))
+    revision: int = setting(
+        4,
+        help="software revision register 13 (>= 2 has the timeout commands)",
+        minimum=0,
+        maximum=255,
+    )
+    full_rpm: float = setting(
+        200.0, help="wheel speed for demand 128 with regulation on", unit="rpm", above=0
+    )
+    reg_period_s: float = setting(0.01, help="regulator period", unit="s", above=0)
+    reg_window: int = setting(5, help="regulator periods of the encoder rate", minimum=1)
+    kp: float = setting(0.02, help="regulator P", unit="duty per rad/s", minimum=0)
+    ki: float = setting(0.25, help="regulator I", unit="duty per rad", minimum=0)
+    timeout_s: float = setting(2.0, help="I2C silence before the motors stop", unit="s", above=0)
+    current_tau_s: float = setting(0.02, help="averaging of the current reading", unit="s", above=0)
 
     def __post_init__(self) -> None:
-        if self.mode not in (0, 1, 2, 3):
-            raise ConfigError(f"MD25Config.mode must be 0..3, got {self.mode!r}")
-        if not (isinstance(self.accel, int) and 1 <= self.accel <= 10):
-            raise ConfigError(f"MD25Config.accel must be an int 1..10, got {self.accel!r}")
-        for name in ("regulation", "timeout"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"MD25Config.{name} must be a bool, got {getattr(self, name)!r}")
-        if self.address not in range(0x58, 0x60):
-            raise ConfigError(f"MD25Config.address must be 7-bit 0x58..0x5F, got {self.address!r}")
-        if not (isinstance(self.revision, int) and 0 <= self.revision <= 255):
-            raise ConfigError(f"MD25Config.revision must be 0..255, got {self.revision!r}")
-        for name in ("full_rpm", "reg_period_s", "timeout_s", "current_tau_s"):
-            _positive(f"MD25Config.{name}", getattr(self, name))
-        for name in ("kp", "ki"):
-            _non_negative(f"MD25Config.{name}", getattr(self, name))
-        if not (isinstance(self.reg_window, int) and self.reg_window >= 1):
-            raise ConfigError(f"MD25Config.reg_window must be an int >= 1, got {self.reg_window!r}")
+        check(self, "md25")
 
 
 @dataclass(frozen=True)
@@ -245,27 +232,36 @@ class EspinoConfig:
     datagram updates buf[0] and leaves buf[1] stale, an empty one is ignored (parsePacket()
     returns 0)."""
 
-    udp_port: int = 8888
-    host: str = "127.0.0.1"
-    compat: bool = False
-    i2c_hz: float = 100_000.0  # Wire default on the ESP8266 (ESP8266 Arduino core)
-    allow_from: tuple[str, ...] = ()  # "HOST" or "HOST:PORT" sources; empty = any source
+    udp_port: int = setting(
+        8888, help="ESPino UDP port (0 = free port)", minimum=0, maximum=65535, flag=True
+    )
+    host: str = setting(
+        "127.0.0.1", help="address the ESPino binds", check=check_host, flag="--udp-host"
+    )
+    compat: bool = setting(
+        False,
+        help="faithful read(buf,2) handling of datagrams that are not 2 bytes "
+        "(default: count and drop them)",
+        flag=Flag("--espino-compat", action="store_true"),
+    )
+    i2c_hz: float = setting(
+        100_000.0,
+        help="I2C clock (Wire default on the ESP8266)",
+        unit="Hz",
+        minimum=1_000,
+        maximum=800_000,
+        flag=True,
+    )
+    allow_from: tuple[str, ...] = setting(
+        (),
+        help="accept wheel packets only from this source (repeatable; default: any source); "
+        "others are counted under rejected.source and dropped",
+        check=_source,
+        flag=Flag("", action="append", metavar="HOST[:PORT]"),
+    )
 
     def __post_init__(self) -> None:
-        if isinstance(self.udp_port, bool) or not (
-            isinstance(self.udp_port, int) and 0 <= self.udp_port <= 65535
-        ):
-            raise ConfigError(f"EspinoConfig.udp_port must be 0..65535, got {self.udp_port!r}")
-        _host("EspinoConfig.host", self.host)
-        if not isinstance(self.allow_from, tuple | list):
-            raise ConfigError(
-                f"EspinoConfig.allow_from must be a list of 'HOST[:PORT]', got {self.allow_from!r}"
-            )
-        for i, item in enumerate(self.allow_from):
-            parse_source(f"EspinoConfig.allow_from[{i}]", item)
-        _positive("EspinoConfig.i2c_hz", self.i2c_hz)
-        if not (1_000 <= self.i2c_hz <= 800_000):
-            raise ConfigError(f"EspinoConfig.i2c_hz must be 1 kHz..800 kHz, got {self.i2c_hz!r}")
+        check(self, "espino")
 
 
 @dataclass(frozen=True)
@@ -276,13 +272,15 @@ class SimConfig:
     (its simulations of the same circle start at x=-0.7, y=+0.7, theta=0); the default is the
     origin."""
 
-    physics_hz: float = 1000.0
-    truth_hz: float = 200.0
-    x: float = 0.0
-    y: float = 0.0
-    theta: float = 0.0
-    seed: int = 0
-    motor_scale: tuple[float, float] = (1.0, 1.0)  # per-unit spread of Ke/Kt (right, left)
+    physics_hz: float = setting(1000.0, help="physics step rate", unit="Hz", above=0, flag=True)
+    truth_hz: float = setting(200.0, help="sim/truth publish rate", unit="Hz", above=0, flag=True)
+    x: float = setting(0.0, help="initial x of point a", unit="m", flag=True)
+    y: float = setting(0.0, help="initial y of point a", unit="m", flag=True)
+    theta: float = setting(0.0, help="initial heading", unit="rad", flag=True)
+    seed: int = setting(0, help="random seed")
+    motor_scale: tuple[float, float] = setting(
+        (1.0, 1.0), help="per-unit spread of Ke/Kt (right, left)", above=0
+    )
     motor: EMG30Params = field(default_factory=EMG30Params)
     body: BodyParams = field(default_factory=BodyParams)
     battery: BatteryParams = field(default_factory=BatteryParams)
@@ -291,16 +289,13 @@ class SimConfig:
     espino: EspinoConfig = field(default_factory=EspinoConfig)
 
     def __post_init__(self) -> None:
-        _positive("SimConfig.physics_hz", self.physics_hz)
-        _positive("SimConfig.truth_hz", self.truth_hz)
+        check(self, "firmware_sim")
         if self.truth_hz > self.physics_hz:
             raise ConfigError(
-                f"SimConfig.truth_hz ({self.truth_hz}) must not exceed "
-                f"physics_hz ({self.physics_hz})"
+                f"({self.truth_hz:g}) must not exceed physics_hz ({self.physics_hz:g})",
+                key="truth_hz",
+                where="firmware_sim",
             )
-        for name in ("x", "y", "theta"):
-            _finite(f"SimConfig.{name}", getattr(self, name))
-        _pair("SimConfig.motor_scale", self.motor_scale, _positive)
 
 
 @dataclass(frozen=True)
@@ -321,21 +316,23 @@ class CameraMapping:
     ``theta = -angle`` (then unwrapped). 300 px/m keeps the thesis's +-0.7 m circle and its
     (-0.7, 0.7) start inside the image (about 2.13 m x 1.60 m visible)."""
 
-    width_px: int = 640
-    height_px: int = 480
-    h_a: float = 318.0
-    k_a: float = 225.0
-    px_per_m: float = 300.0
-    flip_y: bool = True
+    width_px: int = setting(640, help="image width", unit="px", minimum=1)
+    height_px: int = setting(480, help="image height", unit="px", minimum=1)
+    h_a: float = setting(318.0, help="pixel column of the world origin", unit="px", flag=True)
+    k_a: float = setting(225.0, help="pixel row of the world origin", unit="px", flag=True)
+    px_per_m: float = setting(300.0, help="scale", unit="px/m", above=0, flag=True)
+    flip_y: bool = setting(
+        True,
+        help="image y = -world y",
+        flag=Flag(
+            "--no-flip-y",
+            action="store_false",
+            help="image y along world y (default: image y = -world y)",
+        ),
+    )
 
     def __post_init__(self) -> None:
-        for name in ("width_px", "height_px"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and v > 0):
-                raise ConfigError(f"CameraMapping.{name} must be an int > 0, got {v!r}")
-        _finite("CameraMapping.h_a", self.h_a)
-        _finite("CameraMapping.k_a", self.k_a)
-        _positive("CameraMapping.px_per_m", self.px_per_m)
+        check(self, "mapping")
 
     def to_pixels(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
         """World (m, m, rad) -> (u px, v px, angle rad in [0, 2 pi))."""
@@ -372,89 +369,99 @@ class CameraConfig:
     ``empty_bundles`` 'once' sends one bundle with an empty alive list when the fiducial is lost
     and nothing while it stays lost (reacTIVision); 'every_frame' sends one each frame."""
 
-    preset: str = "realistic"
-    fps: float = 30.0
-    class_id: int = 0
-    port: int = 3333
-    host: str = "127.0.0.1"
-    source: str = "rtv@127.0.0.1"
-    tuio: bool = True
-    m_frames: bool = False
-    m_port: int = 666
-    m_rotate_rate: float = 0.0  # fraction of 'M' frames sent rotated (fig. A.6)
-    quant_px: float = 1.0  # pixel quantisation step (0 = none)
-    noise_px: float = 0.3  # std of Gaussian position noise, pixels
-    noise_rad: float = 0.005  # std of Gaussian angle noise
-    latency_s: float = 0.03  # capture -> send
-    latency_jitter_s: float = 0.0  # std, order is kept
-    loss_rate: float = 0.02  # long-run fraction of frames without the fiducial
-    loss_burst: int = 3  # frames per loss burst
-    new_session_on_loss: bool = True  # reacTIVision gives a new session id when re-found
-    empty_bundles: str = "once"
-    seed: int = 0
+    preset: str = setting("realistic", help="realistic or ideal", choices=PRESETS, flag=True)
+    fps: float = setting(
+        30.0,
+        help="frame rate",
+        unit="Hz",
+        above=0,
+        maximum=1000,
+        flag=Flag("", help="frame rate (realistic 30, ideal 200)"),
+    )
+    class_id: int = setting(0, help="fiducial class id", minimum=0, maximum=2**31 - 1, flag=True)
+    port: int = setting(3333, help="TUIO UDP port", minimum=1, maximum=65535, flag=True)
+    host: str = setting("127.0.0.1", help="destination host", check=check_host, flag=True)
+    source: str = setting("rtv@127.0.0.1", help="TUIO source of the bundles")
+    tuio: bool = setting(
+        True,
+        help="send TUIO",
+        flag=Flag("--no-tuio", action="store_false", help="do not send TUIO"),
+    )
+    m_frames: bool = setting(
+        False,
+        help="also send the thesis's 14-byte 'M' frames",
+        flag=Flag("", action="store_true"),
+    )
+    m_port: int = setting(666, help="'M' frame UDP port", minimum=1, maximum=65535, flag=True)
+    m_rotate_rate: float = setting(
+        0.0, help="fraction of 'M' frames rotated (A.6)", minimum=0, below=1, flag=True
+    )
+    quant_px: float = setting(
+        1.0, help="pixel quantisation step (0 = none)", unit="px", minimum=0, flag=True
+    )
+    noise_px: float = setting(0.3, help="position noise std", unit="px", minimum=0, flag=True)
+    noise_rad: float = setting(0.005, help="angle noise std", unit="rad", minimum=0, flag=True)
+    latency_s: float = setting(
+        0.03, help="capture -> send delay", unit="s", minimum=0, flag="--latency"
+    )
+    latency_jitter_s: float = setting(
+        0.0, help="std of the latency, order is kept", unit="s", minimum=0
+    )
+    loss_rate: float = setting(
+        0.02,
+        help="long-run fraction of frames without the fiducial",
+        minimum=0,
+        below=1,
+        flag=True,
+    )
+    loss_burst: int = setting(3, help="frames per loss burst", minimum=1, flag=True)
+    new_session_on_loss: bool = setting(
+        True, help="a new session id when the fiducial is found again (reacTIVision)"
+    )
+    empty_bundles: str = setting(
+        "once",
+        help="once: one bundle with an empty alive list when the fiducial is lost; "
+        "every_frame: one each frame",
+        choices=("once", "every_frame"),
+    )
+    seed: int = setting(0, help="random seed", flag=True)
     # fault switches; times are seconds since the camera started streaming (its first frame)
-    occlude_at: float | None = None  # the fiducial disappears at this time ...
-    occlude_for: float = 1.0  # ... for this long (frames captured in [at, at + for))
-    jump_at: float | None = None  # the first frame(s) captured at or after this time ...
-    jump_m: tuple[float, ...] = (0.0, 0.0, 0.0)  # ... report the pose + (dx m, dy m[, dtheta])
-    jump_frames: int = 1  # ... for this many visible frames
+    occlude_at: float | None = setting(
+        None, help="hide the fiducial at S ...", unit="s", minimum=0, flag=Flag("", metavar="S")
+    )
+    occlude_for: float = setting(
+        1.0, help="... for S seconds", unit="s", above=0, flag=Flag("", metavar="S")
+    )
+    jump_at: float | None = setting(
+        None,
+        help="report an offset pose from S on ...",
+        unit="s",
+        minimum=0,
+        flag=Flag("", metavar="S"),
+    )
+    jump_m: tuple[float, ...] = setting(
+        (0.0, 0.0, 0.0),
+        help="... offset by DX, DY metres (and DTHETA rad) ...",
+        minimum=-100,
+        maximum=100,
+        flag=Flag("", parse=_jump, metavar="DX,DY[,DTHETA]"),
+    )
+    jump_frames: int = setting(1, help="... for N frames", minimum=1, flag=Flag("", metavar="N"))
     mapping: CameraMapping = field(default_factory=CameraMapping)
 
     def __post_init__(self) -> None:
-        if self.preset not in PRESETS:
-            raise ConfigError(f"CameraConfig.preset must be one of {PRESETS}, got {self.preset!r}")
-        _positive("CameraConfig.fps", self.fps)
-        if self.fps > 1000:
-            raise ConfigError(f"CameraConfig.fps must be <= 1000, got {self.fps!r}")
-        if not (isinstance(self.class_id, int) and 0 <= self.class_id < 2**31):
-            raise ConfigError(f"CameraConfig.class_id must be an int >= 0, got {self.class_id!r}")
-        for name in ("port", "m_port"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and 0 < v <= 65535):
-                raise ConfigError(f"CameraConfig.{name} must be 1..65535, got {v!r}")
-        for name in ("quant_px", "noise_px", "noise_rad", "latency_s", "latency_jitter_s"):
-            _non_negative(f"CameraConfig.{name}", getattr(self, name))
-        for name in ("loss_rate", "m_rotate_rate"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and 0.0 <= v < 1.0):
-                raise ConfigError(f"CameraConfig.{name} must be in [0, 1), got {v!r}")
-        if not (isinstance(self.loss_burst, int) and self.loss_burst >= 1):
-            raise ConfigError(
-                f"CameraConfig.loss_burst must be an int >= 1, got {self.loss_burst!r}"
-            )
-        if self.empty_bundles not in ("once", "every_frame"):
-            raise ConfigError(
-                f"CameraConfig.empty_bundles must be 'once' or 'every_frame', got "
-                f"{self.empty_bundles!r}"
-            )
+        check(self, "camera_sim")
         if not (self.tuio or self.m_frames):
-            raise ConfigError("CameraConfig: enable tuio or m_frames (or both)")
-        _host("CameraConfig.host", self.host)
-        if not isinstance(self.source, str):
-            raise ConfigError(f"CameraConfig.source must be a string, got {self.source!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ConfigError(f"CameraConfig.seed must be an integer, got {self.seed!r}")
-        for name in ("occlude_at", "jump_at"):
-            if getattr(self, name) is not None:
-                _non_negative(f"CameraConfig.{name}", getattr(self, name))
-        _positive("CameraConfig.occlude_for", self.occlude_for)
-        if not (isinstance(self.jump_m, tuple | list) and len(self.jump_m) in (2, 3)):
+            raise ConfigError("enable tuio or m_frames (or both)", where="camera_sim")
+        if len(self.jump_m) not in (2, 3):
             raise ConfigError(
-                f"CameraConfig.jump_m must be [dx, dy] or [dx, dy, dtheta], got {self.jump_m!r}"
+                f"must be [dx, dy] or [dx, dy, dtheta], got {self.jump_m!r}",
+                key="jump_m",
+                where="camera_sim",
             )
-        for i, v in enumerate(self.jump_m):
-            _finite(f"CameraConfig.jump_m[{i}]", v)
-            if isinstance(v, bool):
-                raise ConfigError(f"CameraConfig.jump_m[{i}] must be a number, got {v!r}")
-        if abs(self.jump_m[0]) > 100 or abs(self.jump_m[1]) > 100:
-            raise ConfigError(f"CameraConfig.jump_m must be within +-100 m, got {self.jump_m!r}")
         if self.jump_at is not None and not any(self.jump_m):
-            raise ConfigError("CameraConfig.jump_at is set but jump_m is zero: give the jump")
-        if isinstance(self.jump_frames, bool) or not (
-            isinstance(self.jump_frames, int) and self.jump_frames >= 1
-        ):
             raise ConfigError(
-                f"CameraConfig.jump_frames must be an int >= 1, got {self.jump_frames!r}"
+                "is set but jump_m is zero: give the jump", key="jump_at", where="camera_sim"
             )
 
     @property
@@ -466,139 +473,22 @@ class CameraConfig:
     @classmethod
     def from_preset(cls, preset: str = "realistic", **overrides: Any) -> CameraConfig:
         """The named preset with keyword overrides (unknown keys are errors)."""
-        if preset not in PRESETS:
-            raise ConfigError(f"camera preset must be one of {PRESETS}, got {preset!r}")
-        base: dict[str, Any] = {"preset": preset}
-        if preset == "ideal":
-            base.update(
-                fps=200.0,
-                quant_px=0.0,
-                noise_px=0.0,
-                noise_rad=0.0,
-                latency_s=0.0,
-                latency_jitter_s=0.0,
-                loss_rate=0.0,
-            )
-        base.update(overrides)
-        return from_mapping(cls, base, "camera")
+        return build(cls, {**preset_values(preset), **overrides}, "camera_sim")
 
 
-@functools.cache
-def _hints(cls: type) -> dict[str, Any]:
-    return get_type_hints(cls)
-
-
-def from_mapping(cls: type, data: dict[str, Any], where: str) -> Any:
-    """Build dataclass ``cls`` from a (TOML) mapping; nested dataclasses from sub-tables.
-    Unknown keys and wrong types are :class:`ConfigError` naming the key and value."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where} must be a table, got {data!r}")
-    hints = _hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        if key not in names:
-            raise ConfigError(f"unknown key {where}.{key} (= {value!r}); known: {sorted(names)}")
-        hint = hints[key]
-        if dataclasses.is_dataclass(hint):
-            kwargs[key] = (
-                value if isinstance(value, hint) else from_mapping(hint, value, f"{where}.{key}")
-            )
-            continue
-        kwargs[key] = _coerce(hint, value, f"{where}.{key}")
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:  # pragma: no cover - dataclass signature mismatch
-        raise ConfigError(f"{where}: {exc}") from exc
-
-
-def _coerce(hint: Any, value: Any, name: str) -> Any:
-    origin = typing.get_origin(hint)
-    if origin in (types.UnionType, typing.Union):
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if value is None:
-            return None
-        return _coerce(args[0], value, name)
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{name} must be true/false, got {value!r}")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{name} must be an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{name} must be a number, got {value!r}")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{name} must be a string, got {value!r}")
-        return value
-    if origin is tuple and len(hint.__args__) == 2 and hint.__args__[1] is Ellipsis:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{name} must be a list, got {value!r}")
-        return tuple(_coerce(hint.__args__[0], v, f"{name}[{i}]") for i, v in enumerate(value))
-    if origin is tuple:
-        if not isinstance(value, list | tuple) or len(value) != len(hint.__args__):
-            raise ConfigError(f"{name} must be a list of {len(hint.__args__)}, got {value!r}")
-        return tuple(
-            _coerce(h, v, f"{name}[{i}]")
-            for i, (h, v) in enumerate(zip(hint.__args__, value, strict=True))
+def preset_values(preset: Any) -> dict[str, Any]:
+    """The values of the camera preset ``preset`` (``realistic``: the declared defaults)."""
+    if preset not in PRESETS:
+        raise ConfigError(f"must be one of {PRESETS!r}, got {preset!r}", key="preset")
+    values: dict[str, Any] = {"preset": preset}
+    if preset == "ideal":
+        values.update(
+            fps=200.0,
+            quant_px=0.0,
+            noise_px=0.0,
+            noise_rad=0.0,
+            latency_s=0.0,
+            latency_jitter_s=0.0,
+            loss_rate=0.0,
         )
-    return value  # pragma: no cover
-
-
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing file or bad syntax is a ConfigError naming the file."""
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError(f"cannot read config file {path}: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"bad TOML in {path}: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"bad TOML in {path} (not UTF-8): {exc}") from None
-
-
-def component_table(data: dict[str, Any], component: str) -> dict[str, Any]:
-    """The ``[component]`` table of a shared TOML file, or the whole file without one (the
-    convention of every process, see components/shell.py)."""
-    table = data.get(component)
-    return dict(table) if isinstance(table, dict) else data
-
-
-LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
-
-
-def log_level(text: str) -> str:
-    """argparse type for ``--log-level``: a logging level name (any case)."""
-    import argparse
-
-    if not isinstance(text, str) or text.upper() not in LOG_LEVELS:
-        raise argparse.ArgumentTypeError(f"expected one of {', '.join(LOG_LEVELS)}, got {text!r}")
-    return text.upper()
-
-
-def finite_float(text: str) -> float:
-    """argparse type: a finite number (``nan``/``inf`` are refused)."""
-    import argparse
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
-def seconds(text: str) -> float:
-    """argparse type: a finite duration >= 0 s."""
-    import argparse
-
-    value = finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {text!r}")
-    return value
+    return values

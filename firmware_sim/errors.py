@@ -1,10 +1,7 @@
-"""Typed errors of the emulated hardware."""
+"""Typed errors of the emulated hardware (a bad parameter is the stack's one
+:class:`~components.settings.ConfigError`)."""
 
 from __future__ import annotations
-
-
-class ConfigError(ValueError):
-    """A parameter, config-file key or command-line value is invalid; the message names it."""
 
 
 class I2CError(RuntimeError):

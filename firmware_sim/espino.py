@@ -32,8 +32,8 @@ import socket
 import threading
 from collections import Counter
 
-from firmware_sim.config import MD25Config, parse_source
-from firmware_sim.errors import ConfigError
+from components.settings import ConfigError, parse_hostport
+from firmware_sim.config import MD25Config
 from firmware_sim.i2c import OK, I2CBus
 from firmware_sim.md25 import (
     CMD_REGULATION_OFF,
@@ -60,12 +60,16 @@ def resolve_sources(items: tuple[str, ...] | list[str]) -> Sources:
     A host that does not resolve is a :class:`ConfigError` naming it."""
     out: set[tuple[str, int | None]] = set()
     for i, item in enumerate(items):
-        host, port = parse_source(f"allow_from[{i}]", item)
+        key = f"allow_from[{i}]"
+        try:
+            host, port = parse_hostport(item)
+        except ConfigError as exc:
+            raise ConfigError(exc.detail, key=key, where="espino") from None
         try:
             infos = socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)
         except (OSError, UnicodeError) as exc:
             raise ConfigError(
-                f"allow_from[{i}] = {item!r}: cannot resolve {host!r}: {exc}"
+                f"= {item!r}: cannot resolve {host!r}: {exc}", key=key, where="espino"
             ) from None
         out.update((info[4][0], port) for info in infos)
     return frozenset(out)

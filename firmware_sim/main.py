@@ -12,25 +12,18 @@ clock as its own process, or with the whole stack on the simulated clock. Liveli
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import logging
 import sys
+from dataclasses import dataclass
 from typing import Any
 
 from components.contract import TRUTH
 from components.runtime import Context, Spec
-from components.shell import setup_logging, shell_main
+from components.settings import Flag, Shell, check, setting, setup_logging
+from components.shell import shell_main
 from firmware_sim.body import World
-from firmware_sim.config import (
-    SimConfig,
-    component_table,
-    from_mapping,
-    load_toml,
-    log_level,
-    seconds,
-)
-from firmware_sim.errors import ConfigError
+from firmware_sim.config import SimConfig
 from firmware_sim.espino import EspinoFirmware, resolve_sources
 
 log = logging.getLogger("firmware_sim")
@@ -39,103 +32,32 @@ COMPONENT = "firmware_sim"
 _SLOT_TOL_S = 1e-9
 
 
-def _on_off(value: str) -> bool:
-    if value not in ("on", "off"):
-        raise argparse.ArgumentTypeError(f"expected on or off, got {value!r}")
-    return value == "on"
+@dataclass(frozen=True)
+class RunOptions:
+    """The run's own flags (not TOML keys)."""
+
+    duration: float | None = setting(
+        None,
+        help="stop after S seconds (default: run until SIGINT/SIGTERM)",
+        minimum=0,
+        flag=Flag("", metavar="S"),
+    )
+    no_bus: bool = setting(
+        False, help="run without zenoh (no truth)", flag=Flag("", action="store_true")
+    )
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from components.bus import add_bus_args
-
-    p = argparse.ArgumentParser(
-        prog="ddr-firmware-sim",
-        description="Emulated DDR hardware: ESPino UDP firmware, I2C, MD25, EMG30s, robot body.",
-    )
-    add_bus_args(p)
-    p.add_argument(
-        "--mode", type=int, choices=range(4), metavar="0-3", help="MD25 mode register (default 0)"
-    )
-    p.add_argument("--config", metavar="FILE", help="TOML file with this process's parameters")
-    p.add_argument("--udp-port", type=int, help="ESPino UDP port (default 8888; 0 = free port)")
-    p.add_argument("--udp-host", help="address the ESPino binds (default 127.0.0.1)")
-    p.add_argument("--accel", type=int, help="MD25 acceleration register 1..10 (default 5)")
-    p.add_argument("--regulation", type=_on_off, metavar="on|off", help="MD25 speed regulation")
-    p.add_argument("--timeout", type=_on_off, metavar="on|off", help="MD25 2 s timeout")
-    p.add_argument(
-        "--espino-compat",
-        action="store_true",
-        default=None,
-        help="faithful read(buf,2) handling of datagrams that are not 2 bytes "
-        "(default: count and drop them)",
-    )
-    p.add_argument("--physics-hz", type=float, help="physics step rate (default 1000)")
-    p.add_argument("--truth-hz", type=float, help="sim/truth publish rate (default 200)")
-    p.add_argument("--i2c-hz", type=float, help="I2C clock (default 100000)")
-    p.add_argument("--x", type=float, help="initial x of point a, m (default 0)")
-    p.add_argument("--y", type=float, help="initial y of point a, m (default 0)")
-    p.add_argument("--theta", type=float, help="initial heading, rad (default 0)")
-    p.add_argument("--h", type=float, help="point p offset for sim/truth p, m (default 0.1)")
-    p.add_argument(
-        "--battery-sag",
-        action="store_true",
-        default=None,
-        help="12 V lead-acid battery with internal resistance and discharge",
-    )
-    p.add_argument("--slip", type=float, nargs=2, metavar=("R", "L"), help="wheel slip ratios")
-    p.add_argument(
-        "--load-torque",
-        type=float,
-        nargs=2,
-        metavar=("R", "L"),
-        help="external wheel torques, N m (robot sense)",
-    )
-    p.add_argument(
-        "--duration", type=seconds, help="stop after S seconds (default: run until SIGINT/SIGTERM)"
-    )
-    p.add_argument(
-        "--allow-from",
-        action="append",
-        metavar="HOST[:PORT]",
-        help="accept wheel packets only from this source (repeatable; default: any source); "
-        "others are counted under rejected.source and dropped",
-    )
-    p.add_argument("--no-bus", action="store_true", help="run without zenoh (no truth)")
-    p.add_argument("--log-level", type=log_level, default="INFO", help="logging level")
-    return p
-
-
-def build_config(args: argparse.Namespace) -> SimConfig:
-    """Defaults <- TOML file <- command line; every value validated."""
-    data: dict[str, Any] = component_table(load_toml(args.config), COMPONENT) if args.config else {}
-
-    def put(table: str | None, key: str, value: Any) -> None:
-        if value is None:
-            return
-        target = data if table is None else data.setdefault(table, {})
-        if not isinstance(target, dict):
-            raise ConfigError(f"config key {table} must be a table")
-        target[key] = value
-
-    put("md25", "mode", args.mode)
-    put("md25", "accel", args.accel)
-    put("md25", "regulation", args.regulation)
-    put("md25", "timeout", args.timeout)
-    put("espino", "udp_port", args.udp_port)
-    put("espino", "host", args.udp_host)
-    put("espino", "compat", args.espino_compat)
-    put("espino", "i2c_hz", args.i2c_hz)
-    put("espino", "allow_from", args.allow_from)
-    put(None, "physics_hz", args.physics_hz)
-    put(None, "truth_hz", args.truth_hz)
-    put(None, "x", args.x)
-    put(None, "y", args.y)
-    put(None, "theta", args.theta)
-    put("body", "h", args.h)
-    put("battery", "sag", args.battery_sag)
-    put("disturbance", "slip", args.slip)
-    put("disturbance", "load_torque", args.load_torque)
-    return from_mapping(SimConfig, data, "firmware_sim")
+SHELL = Shell(
+    "ddr-firmware-sim",
+    "Emulated DDR hardware: ESPino UDP firmware, I2C, MD25, EMG30s, robot body.",
+    SimConfig,
+    COMPONENT,
+    options=RunOptions,
+    config_help="TOML file with this process's parameters ([firmware_sim] table or top level)",
+)
 
 
 class FirmwareSim:
@@ -280,19 +202,20 @@ def _jsonable(obj: Any) -> Any:
 def build(argv: list[str] | None) -> Spec:
     from components.bus import BusOptions
 
-    args = build_parser().parse_args(argv)
+    args = SHELL.parse(argv)
     setup_logging(args.log_level)
-    config = build_config(args)
+    config = SHELL.config(args)
+    run = SHELL.options(args)
     return Spec(
         FirmwareSim(config),
-        None if args.no_bus else BusOptions.from_args(args),
+        None if run.no_bus else BusOptions.from_args(args),
         _jsonable(dataclasses.asdict(config)),
-        duration=args.duration,
+        duration=run.duration,
     )
 
 
 def main(argv: list[str] | None = None) -> int:
-    return shell_main("ddr-firmware-sim", argv, build, usage_errors=(ConfigError,))
+    return shell_main("ddr-firmware-sim", argv, build)
 
 
 if __name__ == "__main__":

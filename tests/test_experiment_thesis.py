@@ -81,7 +81,7 @@ def test_open_loop_command_moves_the_emulated_robot_as_the_thesis_wrote_it():
 
 
 def test_robustness_draws_are_seeded_and_reach_the_emulated_robot(tmp_path):
-    from firmware_sim.main import build_config, build_parser
+    from firmware_sim.main import SHELL
 
     a, b = robustness.draw(3, 7), robustness.draw(3, 7)
     assert a == b and a != robustness.draw(4, 7)
@@ -93,7 +93,7 @@ def test_robustness_draws_are_seeded_and_reach_the_emulated_robot(tmp_path):
         assert all(abs(t) <= 0.05 for t in r["load_torque_nm"])
     path = tmp_path / "fw.toml"
     path.write_text(firmware_toml(robustness._firmware_params(a)))
-    cfg = build_config(build_parser().parse_args(["--config", str(path), "--accel", "2"]))
+    cfg = SHELL.config(SHELL.parse(["--config", str(path), "--accel", "2"]))
     assert cfg.body.r == a["wheel_radius_m"] and cfg.body.d == a["track_width_m"]
     assert cfg.disturbance.load_torque == tuple(a["load_torque_nm"])
     assert cfg.motor_scale == tuple(a["motor_scale"]) and cfg.md25.accel == 2
@@ -118,7 +118,7 @@ def test_robustness_json_form_and_a_failed_run_is_not_converged(tmp_path):
     # a robot the emulator refuses (negative wheel radius) fails: recorded, with its reason
     bad = {**robustness.draw(0, 0), "wheel_radius_m": -0.05}
     run = robustness.run_sample("sta", bad, 0, 2.0)
-    assert run["converged"] is False and "BodyParams.r" in run["reason"]
+    assert run["converged"] is False and "firmware_sim.body.r must be > 0" in run["reason"]
     assert robustness.summarize_runs([run], ["sta"])["sta"]["not_converged"] == 1
 
 

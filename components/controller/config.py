@@ -17,111 +17,146 @@ Example TOML::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import argparse
+from dataclasses import dataclass
 from typing import Any
 
-from components.core.laws import make_law
+from components.core.laws import LAW_NAMES, make_law
 from components.core.robot import RobotParams
 from components.core.tracking import MotorParams, TrackingController
-from components.core.trajectories import make_trajectory
-from components.shell import ConfigError, check_number
+from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
+from components.settings import ConfigError, Flag, check, setting
 
 RECOVERY = ("resume", "restart")
 
 
+def _pair(text: str) -> list[float]:
+    """``X,Y`` of a flag -> [x, y]."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}") from None
+    return [x, y]
+
+
+def _gain(text: str) -> tuple[str, Any]:
+    """``NAME=X`` or ``NAME=X,Y`` of ``--gain`` -> (name, x or [x, y])."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
+    try:
+        vals = [float(v) for v in value.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad gain value in {text!r}") from None
+    if len(vals) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
+    return name, vals[0] if len(vals) == 1 else vals
+
+
+#: The trajectory flags (defaults: the thesis values) and the trajectory fields they set.
+TRAJECTORY_FLAGS = (
+    Flag("--radius", ("radius",), float, metavar="X", help="circle/lemniscate radius R [m] (0.7)"),
+    Flag("--period", ("period",), float, metavar="X", help="circle/lemniscate period T [s] (60)"),
+    Flag("--center", ("center",), _pair, metavar="X,Y", help="circle/lemniscate centre [m]"),
+    Flag("--goal", ("bx", "by"), _pair, metavar="X,Y", help="regulation goal b [m]"),
+    Flag("--slope", ("mx", "my"), _pair, metavar="MX,MY", help="line slope m [m/s]"),
+    Flag("--start", ("bx", "by"), _pair, metavar="BX,BY", help="line start b [m]"),
+)
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Parameters of ``ddr-controller``.
+    """Parameters of ``ddr-controller``; each field's declaration gives its flag, unit and help.
 
-    Attributes
-    ----------
-    law : str
-        sta | sgn | lin (relative degree 1 -> wheel speeds) or cta | twa | ber (relative
-        degree 2 -> voltages).
-    trajectory : str
-        regulation | line | circle | lemniscate.
-    trajectory_params : dict
-        Fields of the trajectory (``radius``, ``period``, ``center``, ``bx``, ``by``, ...).
-    gains : dict
-        Gain fields of the law (each a number or ``[x, y]``); missing ones take the defaults.
-    L : float or None
-        Disturbance constant for the homogeneous gain scaling of section 4.2 (None: gains as
-        given).
-    h, r, d : float
-        The controller's robot model: point-p offset, wheel radius, wheel distance [m].
-    d_right, d_left : float
-        Motor gains of eq. 4.5 [rad/s^2 per V] (voltage laws).
-    emf, coulomb_v : float
-        Compensation of the motors' back-EMF [V s/rad] and friction [V] at the measured wheel
-        speeds (voltage laws; :class:`~components.core.tracking.MotorParams`). Default 0: the
-        thesis's loop, where the law rejects them as the disturbance of eq. 4.5.
-    stale_ms : float
-        No fresh estimate for this long -> stop commands (right = left = 0). Default 150 ms.
-    stop_rate_hz : float
-        Rate of the stop commands while stopped. Default 20 Hz.
-    recovery : str
-        What happens to the reference time when fresh estimates return after a stop:
-        ``resume`` (default) continues the reference from where it stopped (the reference
-        time only runs while tracking); ``restart`` starts it again at 0. In both cases the
-        law's integrators are reset. The first tracking start is always at t = 0.
-    first_dt_ms : float
-        Time step given to the law on the first sample after a (re)start [ms].
-    predict_ms : float
-        Capture-to-action delay tau compensated by prediction [ms], 0 (default, the thesis's
-        controller) to 1000; wheel-speed laws only. The law gets the pose predicted for
-        t_capture + tau from the commands not yet acting and tracks p_d(t + tau)
-        (:mod:`components.core.prediction`).
-    actuator : str
-        Bus component that drives the wheels (default ``gateway``; empty: not watched). Once
-        its liveliness token has been seen, losing it stops tracking (the law would otherwise
-        integrate the growing error of a robot that cannot move, and wind up); its return
-        restarts tracking as after a stale estimate (integrators reset, ``recovery``).
+    Relative-degree-1 laws (sta, sgn, lin) command wheel speeds, relative-degree-2 laws (cta,
+    twa, ber) voltages. ``emf`` and ``coulomb_v`` compensate the motors' back-EMF and friction
+    at the measured wheel speeds (voltage laws; :class:`~components.core.tracking.MotorParams`);
+    0, the default, is the thesis's loop, where the law rejects them as the disturbance of
+    eq. 4.5. ``recovery``: what happens to the reference time when fresh estimates return
+    after a stop: ``resume`` continues the reference from where it stopped (the reference
+    time only runs while tracking); ``restart`` starts it again at 0; in both cases the law's
+    integrators are reset, and the first tracking start is always at t = 0. ``predict_ms``:
+    the law gets the pose predicted for t_capture + tau from the commands not yet acting and
+    tracks p_d(t + tau) (:mod:`components.core.prediction`). ``actuator``: once its
+    liveliness token has been seen, losing it stops tracking (the law would otherwise
+    integrate the growing error of a robot that cannot move, and wind up); its return
+    restarts tracking as after a stale estimate.
     """
 
-    law: str = "sta"
-    trajectory: str = "circle"
-    trajectory_params: dict[str, Any] = field(default_factory=dict)
-    gains: dict[str, Any] = field(default_factory=dict)
-    L: float | None = None
-    h: float = 0.1
-    r: float = 0.05
-    d: float = 0.272
-    d_right: float = 187.0
-    d_left: float = 187.0
-    emf: float = 0.0
-    coulomb_v: float = 0.0
-    stale_ms: float = 150.0
-    stop_rate_hz: float = 20.0
-    recovery: str = "resume"
-    first_dt_ms: float = 10.0
-    actuator: str = "gateway"
-    predict_ms: float = 0.0
+    law: str = setting("sta", help="control law", choices=LAW_NAMES, flag=True)
+    trajectory: str = setting("circle", help="reference", choices=TRAJECTORY_NAMES, flag=True)
+    trajectory_params: dict[str, Any] = setting(
+        help="fields of the trajectory (radius, period, center, bx, by, ...)",
+        default_factory=dict,
+        flag=TRAJECTORY_FLAGS,
+    )
+    gains: dict[str, Any] = setting(
+        help="gain fields of the law, each a number or [x, y]; missing ones take the defaults",
+        default_factory=dict,
+        flag=Flag(
+            "--gain",
+            parse=_gain,
+            action="append",
+            metavar="NAME=X[,Y]",
+            help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)",
+        ),
+    )
+    L: float | None = setting(
+        None,
+        help="disturbance constant for the gain scaling of sec. 4.2 (none: gains as given)",
+        flag=Flag("--L", metavar="X"),
+    )
+    h: float = setting(0.1, help="point-p offset h", unit="m", flag=True)
+    r: float = setting(0.05, help="wheel radius of the controller's model", unit="m")
+    d: float = setting(0.272, help="wheel distance of the controller's model", unit="m")
+    d_right: float = setting(187.0, help="right motor gain of eq. 4.5", unit="rad/s^2 per V")
+    d_left: float = setting(187.0, help="left motor gain of eq. 4.5", unit="rad/s^2 per V")
+    emf: float = setting(0.0, help="back-EMF compensation (voltage laws)", unit="V s/rad")
+    coulomb_v: float = setting(0.0, help="friction compensation (voltage laws)", unit="V")
+    stale_ms: float = setting(
+        150.0, help="stop after this long without a fresh estimate", unit="ms", above=0, flag=True
+    )
+    stop_rate_hz: float = setting(20.0, help="stop command rate", unit="Hz", above=0, flag=True)
+    recovery: str = setting(
+        "resume",
+        help="reference time after a stop: resume or restart at 0",
+        choices=RECOVERY,
+        flag=True,
+    )
+    first_dt_ms: float = setting(
+        10.0,
+        help="time step given to the law on the first sample after a (re)start",
+        unit="ms",
+        above=0,
+    )
+    actuator: str = setting(
+        "gateway",
+        help="stop while this component's liveliness token is gone ('' disables)",
+        flag=Flag("", metavar="COMPONENT"),
+    )
+    predict_ms: float = setting(
+        0.0,
+        help="capture-to-action delay compensated by prediction (0: off; wheel-speed laws)",
+        unit="ms",
+        minimum=0,
+        maximum=1000,
+        flag=True,
+    )
 
     def __post_init__(self) -> None:
-        for name in ("stale_ms", "stop_rate_hz", "first_dt_ms"):
-            check_number("controller", name, getattr(self, name), positive=True)
-        check_number("controller", "predict_ms", self.predict_ms, minimum=0.0, maximum=1000.0)
-        if self.recovery not in RECOVERY:
-            raise ConfigError(
-                f"controller.recovery must be one of {RECOVERY}, got {self.recovery!r}"
-            )
-        if not isinstance(self.actuator, str):
-            raise ConfigError(
-                f"controller.actuator must be a component name, got {self.actuator!r}"
-            )
-        for name in ("trajectory_params", "gains"):
-            if not isinstance(getattr(self, name), dict):
-                raise ConfigError(f"controller.{name} must be a table, got {getattr(self, name)!r}")
+        check(self, "controller")
         tracker = self.make_tracker()  # validates law, gains, trajectory and model
         if self.predict_ms > 0 and tracker.kind != "velocity":
             raise ConfigError(
-                f"controller.predict_ms applies to the wheel-speed laws (sta, sgn, lin), "
-                f"not to {self.law!r} (a voltage does not fix the velocity)"
+                f"applies to the wheel-speed laws (sta, sgn, lin), not to {self.law!r} "
+                "(a voltage does not fix the velocity)",
+                key="predict_ms",
+                where="controller",
             )
         if (self.emf or self.coulomb_v) and tracker.kind != "voltage":
             raise ConfigError(
-                f"controller.emf and coulomb_v apply to the voltage laws (cta, twa, ber), "
-                f"not to {self.law!r}"
+                f"emf and coulomb_v apply to the voltage laws (cta, twa, ber), not to {self.law!r}",
+                where="controller",
             )
 
     def make_tracker(self) -> TrackingController:
@@ -136,4 +171,4 @@ class ControllerConfig:
             )
             return TrackingController(law, traj, robot, motor)
         except (ValueError, TypeError) as exc:
-            raise ConfigError(f"controller: {exc}") from None
+            raise ConfigError(str(exc), where="controller") from None

@@ -10,142 +10,29 @@ estimates return it resets the law's integrators and tracks again (``--recovery`
 
 from __future__ import annotations
 
-import argparse
 import logging
 import sys
 from collections.abc import Sequence
-from typing import Any
 
 from components import bus
-from components.controller.config import RECOVERY, ControllerConfig
+from components.controller.config import ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
-from components.core.laws import LAW_NAMES
-from components.core.trajectories import TRAJECTORY_NAMES
 from components.runtime import Context, Spec
-from components.shell import ConfigError, component_spec, load_table, shell_main
-from components.shell import build as build_config
+from components.settings import Shell
+from components.shell import component_spec, shell_main
 
 log = logging.getLogger("ddr.controller")
 
 COMPONENT = "controller"
 
 
-def _pair(text: str) -> list[float]:
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}") from None
-    return [x, y]
-
-
-def _gain(text: str) -> tuple[str, Any]:
-    name, sep, value = text.partition("=")
-    if not sep or not name:
-        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
-    try:
-        vals = [float(v) for v in value.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"bad gain value in {text!r}") from None
-    if len(vals) not in (1, 2):
-        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
-    return name, vals[0] if len(vals) == 1 else vals
-
-
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="ddr-controller", description=__doc__.splitlines()[0])
-    bus.add_bus_args(p)
-    p.add_argument(
-        "--config",
-        metavar="FILE",
-        help="TOML file ([controller] table or top level; gains in [controller.gains])",
-    )
-    p.add_argument("--law", choices=LAW_NAMES, help="control law (default sta)")
-    p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, help="reference (default circle)")
-    t = p.add_argument_group("trajectory parameters (defaults: the thesis values)")
-    t.add_argument("--radius", type=float, help="circle/lemniscate radius R [m] (0.7)")
-    t.add_argument("--period", type=float, help="circle/lemniscate period T [s] (60)")
-    t.add_argument("--center", type=_pair, metavar="X,Y", help="circle/lemniscate centre [m]")
-    t.add_argument("--goal", type=_pair, metavar="X,Y", help="regulation goal b [m]")
-    t.add_argument("--slope", type=_pair, metavar="MX,MY", help="line slope m [m/s]")
-    t.add_argument("--start", type=_pair, metavar="BX,BY", help="line start b [m]")
-    p.add_argument(
-        "--gain",
-        type=_gain,
-        action="append",
-        metavar="NAME=X[,Y]",
-        help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)",
-    )
-    p.add_argument("--L", type=float, help="disturbance constant for gain scaling (sec. 4.2)")
-    p.add_argument("--h", type=float, help="point-p offset h [m] (default 0.1)")
-    p.add_argument(
-        "--stale-ms", type=float, help="stop after this long without a fresh estimate (default 150)"
-    )
-    p.add_argument("--stop-rate-hz", type=float, help="stop command rate (default 20)")
-    p.add_argument(
-        "--recovery",
-        choices=RECOVERY,
-        help="reference time after a stop: resume (default) or restart at 0",
-    )
-    p.add_argument(
-        "--predict-ms",
-        type=float,
-        help="capture-to-action delay compensated by prediction, ms (default 0: off; "
-        "wheel-speed laws)",
-    )
-    p.add_argument(
-        "--actuator",
-        metavar="COMPONENT",
-        help="stop while this component's liveliness token is gone (default gateway; '' disables)",
-    )
-    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
-    return p.parse_args(argv)
-
-
-def make_config(args: argparse.Namespace) -> ControllerConfig:
-    table = load_table(args.config, COMPONENT)
-    for key, known in (("law", LAW_NAMES), ("trajectory", TRAJECTORY_NAMES)):
-        if key in table and not isinstance(table[key], str):  # a list/table is unhashable
-            raise ConfigError(
-                f"controller.{key}: unknown {key} {table[key]!r}; expected one "
-                f"of {', '.join(known)}"
-            )
-    for key in ("trajectory_params", "gains"):
-        if key in table and not isinstance(table[key], dict):
-            raise ConfigError(f"controller.{key} must be a table, got {table[key]!r}")
-    params = dict(table.pop("trajectory_params", {}))
-    for flag, fields in (
-        ("radius", ("radius",)),
-        ("period", ("period",)),
-        ("center", ("center",)),
-        ("goal", ("bx", "by")),
-        ("slope", ("mx", "my")),
-        ("start", ("bx", "by")),
-    ):
-        value = getattr(args, flag)
-        if value is None:
-            continue
-        if len(fields) == 1:
-            params[fields[0]] = value
-        else:
-            params.update(zip(fields, value, strict=True))
-    gains = dict(table.pop("gains", {}))
-    gains.update(dict(args.gain or ()))
-    return build_config(
-        ControllerConfig,
-        table,
-        "controller",
-        law=args.law,
-        trajectory=args.trajectory,
-        trajectory_params=params,
-        gains=gains,
-        L=args.L,
-        h=args.h,
-        stale_ms=args.stale_ms,
-        stop_rate_hz=args.stop_rate_hz,
-        recovery=args.recovery,
-        actuator=args.actuator,
-        predict_ms=args.predict_ms,
-    )
+SHELL = Shell(
+    "ddr-controller",
+    __doc__.splitlines()[0],
+    ControllerConfig,
+    COMPONENT,
+    config_help="TOML file ([controller] table or top level; gains in [controller.gains])",
+)
 
 
 class Controller:
@@ -217,7 +104,7 @@ class Controller:
 
 
 def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, parse_args, make_config, Controller)
+    return component_spec(argv, SHELL, Controller)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -9,54 +9,46 @@ from components.core.estimation import (
     KalmanParams,
     LevantParams,
 )
-from components.shell import ConfigError, check_number
+from components.settings import ConfigError, check, setting
 
 METHODS = ("kf", "levant")
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Parameters of ``ddr-estimator``.
+    """Parameters of ``ddr-estimator``; each field's declaration gives its flag, unit and help.
 
-    Attributes
-    ----------
-    method : str
-        ``kf`` (default: the thesis's discrete Kalman filter, eq. 3.53-3.54) or ``levant``
-        (the second-order differentiator of eq. 3.51).
-    h : float
-        Offset of point p from point a [m] (eq. 3.1). Default 0.1.
-    coast_ms : float
-        Through lost (``valid: false``) or held frames the estimator predicts only, for at
-        most this long after the last real measurement; beyond it each estimate is published
-        with ``stale: true`` (the last good values, frozen) until a real measurement returns,
-        which restarts the filter from that measurement. Default 200 ms.
-    a_xy, a_theta, r_xy, r_theta, p0_velocity : float
-        Kalman tuning, see :class:`components.core.estimation.KalmanParams`.
-    levant_l_xy, levant_l_theta : float
-        Levant's L for x, y [m/s^3] and theta [rad/s^3].
+    ``method`` ``kf`` is the thesis's discrete Kalman filter (eq. 3.53-3.54), ``levant`` the
+    second-order differentiator of eq. 3.51. Through lost (``valid: false``) or held frames
+    the estimator predicts only, for at most ``coast_ms`` after the last real measurement;
+    beyond it each estimate is published with ``stale: true`` (the last good values, frozen)
+    until a real measurement returns, which restarts the filter from that measurement.
     """
 
-    method: str = "kf"
-    h: float = 0.1
-    coast_ms: float = 200.0
-    a_xy: float = KalmanParams.a_xy
-    a_theta: float = KalmanParams.a_theta
-    r_xy: float = KalmanParams.r_xy
-    r_theta: float = KalmanParams.r_theta
-    p0_velocity: float = KalmanParams.p0_velocity
-    levant_l_xy: float = 1.0
-    levant_l_theta: float = 10.0
+    method: str = setting("kf", help="kf or levant", choices=METHODS, flag=True)
+    h: float = setting(0.1, help="point-p offset h (eq. 3.1)", unit="m", above=0, flag=True)
+    coast_ms: float = setting(
+        200.0,
+        help="predict-only time through lost frames before stale",
+        unit="ms",
+        above=0,
+        flag=True,
+    )
+    a_xy: float = setting(KalmanParams.a_xy, help="Kalman: acceleration noise of x, y")
+    a_theta: float = setting(KalmanParams.a_theta, help="Kalman: acceleration noise of theta")
+    r_xy: float = setting(KalmanParams.r_xy, help="Kalman: measurement noise of x, y")
+    r_theta: float = setting(KalmanParams.r_theta, help="Kalman: measurement noise of theta")
+    p0_velocity: float = setting(KalmanParams.p0_velocity, help="Kalman: initial rate variance")
+    levant_l_xy: float = setting(1.0, help="Levant's L for x, y", unit="m/s^3")
+    levant_l_theta: float = setting(10.0, help="Levant's L for theta", unit="rad/s^3")
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ConfigError(f"estimator.method must be one of {METHODS}, got {self.method!r}")
-        for name in ("h", "coast_ms"):
-            check_number("estimator", name, getattr(self, name), positive=True)
+        check(self, "estimator")
         try:
             self.kalman  # noqa: B018 - validates
             self.levant  # noqa: B018
         except EstimationError as exc:
-            raise ConfigError(f"estimator: {exc}") from None
+            raise ConfigError(str(exc), where="estimator") from None
 
     @property
     def kalman(self) -> KalmanParams:

@@ -9,47 +9,23 @@ held frames it coasts (predicts only) for ``--coast-ms``; after that its estimat
 
 from __future__ import annotations
 
-import argparse
 import logging
 import sys
 from collections.abc import Sequence
 
 from components import bus
-from components.estimator.config import METHODS, EstimatorConfig
+from components.estimator.config import EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
 from components.runtime import Context, Reactive, Spec
-from components.shell import build as build_config
-from components.shell import component_spec, load_table, shell_main
+from components.settings import Shell
+from components.shell import component_spec, shell_main
 
 log = logging.getLogger("ddr.estimator")
 
 COMPONENT = "estimator"
 
 
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="ddr-estimator", description=__doc__.splitlines()[0])
-    bus.add_bus_args(p)
-    p.add_argument("--config", metavar="FILE", help="TOML file ([estimator] table or top level)")
-    p.add_argument("--method", choices=METHODS, help="kf (default) or levant")
-    p.add_argument("--h", type=float, help="point-p offset h [m] (default 0.1)")
-    p.add_argument(
-        "--coast-ms",
-        type=float,
-        help="predict-only time through lost frames before stale (default 200)",
-    )
-    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
-    return p.parse_args(argv)
-
-
-def make_config(args: argparse.Namespace) -> EstimatorConfig:
-    return build_config(
-        EstimatorConfig,
-        load_table(args.config, COMPONENT),
-        "estimator",
-        method=args.method,
-        h=args.h,
-        coast_ms=args.coast_ms,
-    )
+SHELL = Shell("ddr-estimator", __doc__.splitlines()[0], EstimatorConfig, COMPONENT)
 
 
 class Estimator(Reactive):
@@ -91,7 +67,7 @@ class Estimator(Reactive):
 
 
 def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, parse_args, make_config, Estimator)
+    return component_spec(argv, SHELL, Estimator)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -222,15 +222,15 @@ def _zero_dynamics(args) -> int:
 
 
 def _filters(args) -> int:
-    from components.estimator.main import make_config, parse_args
+    from components.estimator.main import SHELL
     from components.experiment.filters import compare, figures, run_filters, thesis_command
 
     root = Path(__file__).resolve().parents[2]
     base = ["--config", str(root / f"deploy/config/estimator-sim-{args.camera}.toml")]
-    levant = make_config(parse_args([*base, "--method", "levant"]))
+    levant = SHELL.config(SHELL.parse([*base, "--method", "levant"]))
     if args.levant_l is not None:
         levant = dataclasses.replace(levant, levant_l_xy=args.levant_l)
-    configs = {"kf": make_config(parse_args([*base, "--method", "kf"])), "levant": levant}
+    configs = {"kf": SHELL.config(SHELL.parse([*base, "--method", "kf"])), "levant": levant}
     run = run_filters(args.duration, args.seed, camera=args.camera)
     results, series = compare(run, configs)
     doc = {

@@ -36,7 +36,6 @@ import math
 import os
 import sys
 import tempfile
-import tomllib
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -48,6 +47,7 @@ import numpy as np
 from components import contract
 from components.clock import stopwatch
 from components.core.metrics import WHOLE_SPAN, tracking_error_of
+from components.settings import read_toml
 
 __all__ = ["CASES", "SETUPS", "Case", "add_parser", "run_one", "summarize_runs"]
 
@@ -142,7 +142,7 @@ def controller_table(law: str, setup: str, table: dict[str, Any] | None = None) 
     """The ``[controller]`` table a run uses: ``table``, or the law's tuning file when None
     (:func:`config_path`); without this project's additions in the ``thesis`` setup."""
     if table is None:
-        table = tomllib.loads(config_path(law, setup).read_text()).get("controller", {})
+        table = read_toml(config_path(law, setup)).get("controller", {})
     table = dict(table)
     if setup == "thesis":
         for key in PROJECT_KEYS:

@@ -5,63 +5,75 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.actuation import SATURATION_MODES, ActuationError, ActuationParams
-from components.shell import ConfigError, check_number, parse_hostport
+from components.settings import ConfigError, Flag, check, parse_hostport, setting
+
+#: The ESPino's UDP port when ``espino`` gives none (its firmware's).
+ESPINO_PORT = 8888
+
+
+def _espino(text: str) -> None:
+    parse_hostport(text, ESPINO_PORT)
 
 
 @dataclass(frozen=True)
 class GatewayConfig:
-    """Parameters of ``ddr-gateway``.
+    """Parameters of ``ddr-gateway``; each field's declaration gives its flag, unit and help.
 
-    Attributes
-    ----------
-    espino : str
-        ``HOST:PORT`` of the ESPino (real or emulated) wheel-packet listener.
-    watchdog_ms : float
-        No valid command for this long -> send stop (128, 128). Default 200 ms.
-    stop_rate_hz : float
-        While stale, repeat the stop packet at this rate. Default 10 Hz.
-    max_age_ms : float
-        Reject a command that arrived this much later than the fastest delivery of the last
-        5 s (a stale backlog after a freeze or a partition), judged by the gateway's own
-        monotonic receive times against the differences of the controller's ``t`` stamps, so
-        hosts whose clocks disagree are fine (:class:`components.core.clocksync.DelayFloor`);
-        0 disables the check. Default 1000 ms.
-    w_sat_rpm, full_rpm, v_full, v_sat : float
-        Eq. A.1 and the voltage map, see :class:`components.core.actuation.ActuationParams`.
-    saturation : str
-        How a wheel pair beyond W_SAT (V_SAT) is limited: ``"scale"`` (default, this project's
-        choice) divides both wheels by the same factor, keeping their ratio and so the path's
-        curvature; ``"clip"`` clips each wheel on its own, as the thesis's eq. A.1 does. See
-        :func:`components.core.actuation.wheels_to_bytes`.
+    ``max_age_ms``: a command that arrived this much later than the fastest delivery of the
+    last 5 s (a stale backlog after a freeze or a partition) is rejected, judged by the
+    gateway's own monotonic receive times against the differences of the controller's ``t``
+    stamps, so hosts whose clocks disagree are fine
+    (:class:`components.core.clocksync.DelayFloor`). ``w_sat_rpm``, ``full_rpm``, ``v_full``,
+    ``v_sat``: eq. A.1 and the voltage map, see
+    :class:`components.core.actuation.ActuationParams`. ``saturation``: how a wheel pair
+    beyond W_SAT (V_SAT) is limited: ``"scale"`` (default, this project's choice) divides both
+    wheels by the same factor, keeping their ratio and so the path's curvature; ``"clip"``
+    clips each wheel on its own, as the thesis's eq. A.1 does
+    (:func:`components.core.actuation.wheels_to_bytes`).
     """
 
-    espino: str = "127.0.0.1:8888"
-    watchdog_ms: float = 200.0
-    stop_rate_hz: float = 10.0
-    max_age_ms: float = 1000.0
-    w_sat_rpm: float = 100.0
-    full_rpm: float = 200.0
-    v_full: float = 12.0
-    v_sat: float = 12.0
-    saturation: str = "scale"
+    espino: str = setting(
+        "127.0.0.1:8888",
+        help="wheel-packet destination, the ESPino (real or emulated)",
+        check=_espino,
+        flag=Flag("", metavar="HOST:PORT"),
+    )
+    watchdog_ms: float = setting(
+        200.0, help="stop after this long without a command", unit="ms", above=0, flag=True
+    )
+    stop_rate_hz: float = setting(
+        10.0, help="stop packet rate while stale", unit="Hz", above=0, flag=True
+    )
+    max_age_ms: float = setting(
+        1000.0,
+        help="reject commands delivered this much later than the fastest of the last 5 s "
+        "(judged on this process's clock, never against the sender's), 0 = off",
+        unit="ms",
+        minimum=0,
+        flag=True,
+    )
+    w_sat_rpm: float = setting(100.0, help="eq. A.1 W_SAT", unit="rpm")
+    full_rpm: float = setting(200.0, help="wheel speed of byte 255 (eq. A.1)", unit="rpm")
+    v_full: float = setting(12.0, help="voltage of byte 255 (voltage map)", unit="V")
+    v_sat: float = setting(12.0, help="voltage saturation V_SAT", unit="V")
+    saturation: str = setting(
+        "scale",
+        help="beyond W_SAT/V_SAT: scale both wheels (keeps the curvature) or clip each "
+        "(thesis eq. A.1)",
+        choices=SATURATION_MODES,
+        flag=True,
+    )
 
     def __post_init__(self) -> None:
-        parse_hostport(self.espino, 8888)
-        if not isinstance(self.saturation, str) or self.saturation not in SATURATION_MODES:
-            raise ConfigError(
-                f"gateway.saturation must be one of {SATURATION_MODES}, got {self.saturation!r}"
-            )
-        check_number("gateway", "watchdog_ms", self.watchdog_ms, positive=True)
-        check_number("gateway", "stop_rate_hz", self.stop_rate_hz, positive=True)
-        check_number("gateway", "max_age_ms", self.max_age_ms, minimum=0.0)
+        check(self, "gateway")
         try:
             self.actuation  # noqa: B018 - validates the eq. A.1 parameters
         except ActuationError as exc:
-            raise ConfigError(f"gateway: {exc}") from None
+            raise ConfigError(str(exc), where="gateway") from None
 
     @property
     def address(self) -> tuple[str, int]:
-        return parse_hostport(self.espino, 8888)
+        return parse_hostport(self.espino, ESPINO_PORT)
 
     @property
     def actuation(self) -> ActuationParams:

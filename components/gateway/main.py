@@ -13,7 +13,6 @@ reaches the motors; stop is sent at start and on shutdown. Every packet sent is 
 
 from __future__ import annotations
 
-import argparse
 import logging
 import socket
 import sys
@@ -21,56 +20,18 @@ from collections.abc import Sequence
 
 from components import bus
 from components.core import wire
-from components.core.actuation import SATURATION_MODES
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
 from components.runtime import Context, Spec
-from components.shell import ConfigError, component_spec, load_table, shell_main
-from components.shell import build as build_config
+from components.settings import ConfigError, Shell
+from components.shell import component_spec, shell_main
 
 log = logging.getLogger("ddr.gateway")
 
 COMPONENT = "gateway"
 
 
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="ddr-gateway", description=__doc__.splitlines()[0])
-    bus.add_bus_args(p)
-    p.add_argument("--config", metavar="FILE", help="TOML file ([gateway] table or top level)")
-    p.add_argument(
-        "--espino", metavar="HOST:PORT", help="wheel-packet destination (default 127.0.0.1:8888)"
-    )
-    p.add_argument(
-        "--watchdog-ms", type=float, help="stop after this long without a command (default 200)"
-    )
-    p.add_argument("--stop-rate-hz", type=float, help="stop packet rate while stale (default 10)")
-    p.add_argument(
-        "--max-age-ms",
-        type=float,
-        help="reject commands delivered this much later than the fastest of the last 5 s "
-        "(judged on this process's clock, never against the sender's), 0 = off (default 1000)",
-    )
-    p.add_argument(
-        "--saturation",
-        choices=SATURATION_MODES,
-        help="beyond W_SAT/V_SAT: scale both wheels (keeps the curvature; default) or clip each "
-        "(thesis eq. A.1)",
-    )
-    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
-    return p.parse_args(argv)
-
-
-def make_config(args: argparse.Namespace) -> GatewayConfig:
-    return build_config(
-        GatewayConfig,
-        load_table(args.config, COMPONENT),
-        "gateway",
-        espino=args.espino,
-        watchdog_ms=args.watchdog_ms,
-        stop_rate_hz=args.stop_rate_hz,
-        max_age_ms=args.max_age_ms,
-        saturation=args.saturation,
-    )
+SHELL = Shell("ddr-gateway", __doc__.splitlines()[0], GatewayConfig, COMPONENT)
 
 
 def resolve_espino(config: GatewayConfig) -> tuple[str, int]:
@@ -80,7 +41,9 @@ def resolve_espino(config: GatewayConfig) -> tuple[str, int]:
     try:
         return socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4][:2]
     except (OSError, UnicodeError) as exc:  # socket.gaierror is an OSError
-        raise ConfigError(f"gateway: espino host {host!r} does not resolve: {exc}") from None
+        raise ConfigError(
+            f"host {host!r} does not resolve: {exc}", key="espino", where=COMPONENT
+        ) from None
 
 
 class Gateway:
@@ -169,7 +132,7 @@ class Gateway:
 
 
 def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, parse_args, make_config, lambda c: Gateway(c, resolve_espino(c)))
+    return component_spec(argv, SHELL, lambda c: Gateway(c, resolve_espino(c)))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -126,17 +126,9 @@ def _check_config(path: str) -> None:
     """The monitor has no parameters of its own: ``--config`` must be a readable TOML file with
     no top-level keys and an empty (or no) ``[monitor]`` table; other tables are ignored (one
     file can configure several processes)."""
-    import tomllib
+    from components.settings import ConfigError, read_toml
 
-    from components.shell import ConfigError
-
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except OSError as exc:
-        raise ConfigError(f"cannot read config file {path!r}: {exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"config file {path!r} is not valid TOML: {exc}") from None
+    data = read_toml(path)
     table = data.get("monitor", {})
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: monitor must be a table, got {table!r}")

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.estimation import EstimationError, GateParams
-from components.shell import ConfigError, check_host, check_number
+from components.settings import ConfigError, check, check_host, setting
 
 FORMATS = ("tuio", "m")
 DEFAULT_PORTS = {"tuio": 3333, "m": 666}
@@ -25,90 +25,63 @@ DEFAULT_PORTS = {"tuio": 3333, "m": 666}
 
 @dataclass(frozen=True)
 class BridgeConfig:
-    """Parameters of ``ddr-vision-bridge``.
+    """Parameters of ``ddr-vision-bridge``; each field's declaration gives its flag, unit and help.
 
-    Attributes
-    ----------
-    format : str
-        ``tuio`` (TUIO 1.1 ``/tuio/2Dobj`` from reacTIVision) or ``m`` (the thesis's 14-byte
-        'M' frames).
-    udp_host : str
-        Address to bind the UDP listener to (default 127.0.0.1).
-    udp_port : int or None
-        UDP port; None -> 3333 for tuio, 666 for m.
-    fiducial : int
-        Fiducial (TUIO class) id of the robot's marker. Default 0.
-    width_px, height_px : int
-        Image size, for TUIO's normalised coordinates.
-    h_a, k_a : float
-        Centring of appendix A.3.3 [px] (thesis: 318, 225).
-    px_per_m : float
-        Scale [px per metre] (camera emulator default 300).
-    flip_y : bool
-        Image y grows downwards while world y grows upwards (reacTIVision), default true.
-    theta_offset : float
-        Added to the raw angle [rad].
-    gate_xy_m, gate_theta_rad : float
-        Thresholds of the gate (fig. A.8): larger jumps between frames hold the last value.
-    gate_max_hold : int
-        After this many consecutive held frames a reading is accepted whatever the jump.
-    gate_reset_ms : float
-        After the fiducial was lost for this long, the gate restarts (the first reading is
-        accepted): the robot may reappear elsewhere.
-    latency_ms : float
-        The camera's latency, capture to datagram [ms] (default 0), 0-1000: ``t_capture`` is
-        the receive time minus it, so every later stage knows when the pose was true
-        (reacTIVision on a LifeCam: about 30 ms, this project's estimate, the thesis gives no
-        latency; firmware_sim's ``realistic`` camera: 30 ms).
+    ``latency_ms`` is the camera's latency, capture to datagram: ``t_capture`` is the receive
+    time minus it, so every later stage knows when the pose was true (reacTIVision on a
+    LifeCam: about 30 ms, this project's estimate, the thesis gives no latency; firmware_sim's
+    ``realistic`` camera: 30 ms). The gate (fig. A.8) holds the last value through larger
+    jumps between frames than its thresholds; after ``gate_max_hold`` consecutive held frames
+    a reading is accepted whatever the jump; after the fiducial was lost for
+    ``gate_reset_ms`` the gate restarts (the robot may reappear elsewhere).
     """
 
-    format: str = "tuio"
-    udp_host: str = "127.0.0.1"
-    udp_port: int | None = None
-    fiducial: int = 0
-    width_px: int = 640
-    height_px: int = 480
-    h_a: float = 318.0
-    k_a: float = 225.0
-    px_per_m: float = 300.0
-    flip_y: bool = True
-    theta_offset: float = 0.0
-    gate_xy_m: float = 0.1
-    gate_theta_rad: float = 0.5
-    gate_max_hold: int = 10
-    gate_reset_ms: float = 500.0
-    latency_ms: float = 0.0
+    format: str = setting(
+        "tuio", help="tuio, or m for the thesis's 14-byte 'M' frames", choices=FORMATS, flag=True
+    )
+    udp_host: str = setting("127.0.0.1", help="address to listen on", check=check_host, flag=True)
+    udp_port: int | None = setting(
+        None,
+        help="UDP port (default 3333 for tuio, 666 for m)",
+        minimum=0,
+        maximum=65535,
+        flag=True,
+    )
+    fiducial: int = setting(0, help="fiducial id of the robot's marker", minimum=0, flag=True)
+    width_px: int = setting(640, help="image width, for TUIO's normalised x", unit="px", minimum=1)
+    height_px: int = setting(
+        480, help="image height, for TUIO's normalised y", unit="px", minimum=1
+    )
+    h_a: float = setting(318.0, help="centring h_a (appendix A.3.3)", unit="px", flag=True)
+    k_a: float = setting(225.0, help="centring k_a (appendix A.3.3)", unit="px", flag=True)
+    px_per_m: float = setting(300.0, help="scale", unit="px/m", above=0, flag=True)
+    flip_y: bool = setting(True, help="image y grows downwards while world y grows upwards")
+    theta_offset: float = setting(0.0, help="added to the raw angle", unit="rad")
+    gate_xy_m: float = setting(0.1, help="gate threshold of x, y (fig. A.8)", unit="m", above=0)
+    gate_theta_rad: float = setting(
+        0.5, help="gate threshold of theta (fig. A.8)", unit="rad", above=0
+    )
+    gate_max_hold: int = setting(
+        10, help="held frames after which a reading is accepted", minimum=1
+    )
+    gate_reset_ms: float = setting(
+        500.0, help="lost this long, the gate restarts", unit="ms", above=0
+    )
+    latency_ms: float = setting(
+        0.0,
+        help="camera latency, capture to datagram: t_capture = receive time - it",
+        unit="ms",
+        minimum=0,
+        maximum=1000,
+        flag=True,
+    )
 
     def __post_init__(self) -> None:
-        where = "vision_bridge"
-        if self.format not in FORMATS:
-            raise ConfigError(f"{where}.format must be one of {FORMATS}, got {self.format!r}")
-        check_host(f"{where}.udp_host", self.udp_host)
-        if self.udp_port is not None and not (
-            isinstance(self.udp_port, int)
-            and not isinstance(self.udp_port, bool)
-            and 0 <= self.udp_port < 65536
-        ):
-            raise ConfigError(f"{where}.udp_port must be 0..65535, got {self.udp_port!r}")
-        for name in ("fiducial", "width_px", "height_px", "gate_max_hold"):
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int)
-                or v < (0 if name == "fiducial" else 1)
-            ):
-                raise ConfigError(f"{where}.{name} must be a positive integer, got {v!r}")
-        for name in ("h_a", "k_a", "theta_offset"):
-            check_number(where, name, getattr(self, name))
-        for name in ("px_per_m", "gate_xy_m", "gate_theta_rad", "gate_reset_ms"):
-            check_number(where, name, getattr(self, name), positive=True)
-        check_number(where, "latency_ms", self.latency_ms, minimum=0.0, maximum=1000.0)
-        if not isinstance(self.flip_y, bool):
-            raise ConfigError(f"{where}.flip_y must be true or false, got {self.flip_y!r}")
+        check(self, "vision_bridge")
         try:
             self.gate  # noqa: B018 - validates
         except EstimationError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
+            raise ConfigError(str(exc), where="vision_bridge") from None
 
     @property
     def port(self) -> int:

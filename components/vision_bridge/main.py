@@ -10,16 +10,15 @@ marker is lost. ``t_capture`` is the time the datagram was received minus the ca
 
 from __future__ import annotations
 
-import argparse
 import logging
 import sys
 from collections.abc import Sequence
 
 from components import bus
 from components.runtime import Context, Reactive, Spec
-from components.shell import build as build_config
-from components.shell import component_spec, load_table, shell_main
-from components.vision_bridge.config import FORMATS, BridgeConfig
+from components.settings import Shell
+from components.shell import component_spec, shell_main
+from components.vision_bridge.config import BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 
 log = logging.getLogger("ddr.vision_bridge")
@@ -29,42 +28,7 @@ COMPONENT = "vision_bridge"
 CAMERA_INPUT = "camera"
 
 
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="ddr-vision-bridge", description=__doc__.splitlines()[0])
-    bus.add_bus_args(p)
-    p.add_argument(
-        "--config", metavar="FILE", help="TOML file ([vision_bridge] table or top level)"
-    )
-    p.add_argument("--format", choices=FORMATS, help="tuio (default) or m ('M' frames)")
-    p.add_argument("--udp-host", help="address to listen on (default 127.0.0.1)")
-    p.add_argument("--udp-port", type=int, help="UDP port (default 3333 tuio, 666 m)")
-    p.add_argument("--fiducial", type=int, help="fiducial id of the robot's marker (default 0)")
-    p.add_argument("--h-a", type=float, help="centring h_a [px] (default 318)")
-    p.add_argument("--k-a", type=float, help="centring k_a [px] (default 225)")
-    p.add_argument("--px-per-m", type=float, help="scale [px/m] (default 300)")
-    p.add_argument(
-        "--latency-ms",
-        type=float,
-        help="camera latency, capture to datagram [ms]: t_capture = receive time - it (default 0)",
-    )
-    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
-    return p.parse_args(argv)
-
-
-def make_config(args: argparse.Namespace) -> BridgeConfig:
-    return build_config(
-        BridgeConfig,
-        load_table(args.config, COMPONENT),
-        "vision_bridge",
-        format=args.format,
-        udp_host=args.udp_host,
-        udp_port=args.udp_port,
-        fiducial=args.fiducial,
-        h_a=args.h_a,
-        k_a=args.k_a,
-        px_per_m=args.px_per_m,
-        latency_ms=args.latency_ms,
-    )
+SHELL = Shell("ddr-vision-bridge", __doc__.splitlines()[0], BridgeConfig, COMPONENT)
 
 
 class VisionBridge(Reactive):
@@ -125,7 +89,7 @@ class VisionBridge(Reactive):
 
 
 def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, parse_args, make_config, VisionBridge)
+    return component_spec(argv, SHELL, VisionBridge)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -26,15 +26,13 @@ def fuzz_module():
 
 @pytest.fixture(scope="module")
 def all_loaders(fuzz_module, tmp_path_factory):
-    import components.shell as shell
-    import deploy.profile as profile
-    import firmware_sim.config as fs_config
+    import components.settings as settings
 
-    saved = shell.tomllib, fs_config.tomllib, profile.tomllib
+    saved = settings.tomllib
     try:
         yield {ld.name: ld for ld in fuzz_module.loaders(tmp_path_factory.mktemp("fuzz"))}
     finally:
-        shell.tomllib, fs_config.tomllib, profile.tomllib = saved
+        settings.tomllib = saved
 
 
 @pytest.mark.parametrize(

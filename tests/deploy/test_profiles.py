@@ -11,7 +11,7 @@ import pytest
 from deploy.profile import (
     PROFILE_DIR,
     TOPICS,
-    ProfileError,
+    ConfigError,
     derived_vars,
     load_profile,
     resolve,
@@ -82,7 +82,7 @@ def test_derived_vars_follow_the_relative_degree():
     }
     for law in ("cta", "twa", "ber"):
         assert derived_vars({"law": law})["regulation"] == "off"
-    with pytest.raises(ProfileError, match="unknown law 'pid'"):
+    with pytest.raises(ConfigError, match="unknown law 'pid'"):
         derived_vars({"law": "pid"})
 
 
@@ -94,7 +94,7 @@ def test_real_has_no_emulators_and_multihost_has_host_groups():
     assert multi.bus.mode == "client"
     assert set(multi.host_groups) == {"control", "vision", "emulators"}
     assert next(p.name for p in multi.select("control")) == "router"
-    with pytest.raises(ProfileError, match="no host group 'kitchen'"):
+    with pytest.raises(ConfigError, match="no host group 'kitchen'"):
         multi.select("kitchen")
 
 
@@ -133,18 +133,18 @@ def test_a_minimal_profile_loads(tmp_path: Path):
     ],
 )
 def test_bad_profiles_are_refused_with_the_key(tmp_path: Path, extra: str, message: str):
-    with pytest.raises(ProfileError, match=message):
+    with pytest.raises(ConfigError, match=message):
         load_profile(write(tmp_path, GOOD + extra + "\n"))
 
 
 def test_bad_topic_duplicate_name_and_missing_command_are_refused(tmp_path: Path):
-    with pytest.raises(ProfileError, match="unknown topic 'estimates'"):
+    with pytest.raises(ConfigError, match="unknown topic 'estimates'"):
         load_profile(write(tmp_path, GOOD.replace('"estimate"', '"estimates"')))
-    with pytest.raises(ProfileError, match=r"duplicate names \['a'\]"):
+    with pytest.raises(ConfigError, match=r"duplicate names \['a'\]"):
         load_profile(write(tmp_path, GOOD + GOOD.split("[vars]")[1].split('robot = "r"')[1]))
-    with pytest.raises(ProfileError, match="exactly one of 'entry'"):
+    with pytest.raises(ConfigError, match="exactly one of 'entry'"):
         load_profile(write(tmp_path, GOOD.replace('command = ["true"]', "")))
-    with pytest.raises(ProfileError, match="no profile 'nonesuch'"):
+    with pytest.raises(ConfigError, match="no profile 'nonesuch'"):
         load_profile("nonesuch")
 
 
@@ -160,7 +160,7 @@ def test_bad_topic_duplicate_name_and_missing_command_are_refused(tmp_path: Path
     ],
 )
 def test_converge_bound_is_a_finite_positive_number(tmp_path: Path, value: str, message: str):
-    with pytest.raises(ProfileError, match=r"\[profile\]\.converge_bound_m: " + message):
+    with pytest.raises(ConfigError, match=r"\[profile\]\.converge_bound_m: " + message):
         load_profile(write(tmp_path, f"[profile]\nconverge_bound_m = {value}\n" + GOOD))
 
 
@@ -256,7 +256,7 @@ def test_a_variable_set_twice_through_vars_from_is_refused(tmp_path: Path):
         '[profile]\nvars_from = ["deploy/config/emulated.toml"]\n[vars]\npx_per_m = 300',
     )
     with pytest.raises(
-        ProfileError, match=r"\[vars\].px_per_m: is already set by \[profile\].vars_from"
+        ConfigError, match=r"\[vars\].px_per_m: is already set by \[profile\].vars_from"
     ):
         load_profile(write(tmp_path, text))
     shared = load_profile(
@@ -268,7 +268,7 @@ def test_a_variable_set_twice_through_vars_from_is_refused(tmp_path: Path):
         )
     )
     assert shared.vars["px_per_m"] == "250" and shared.vars["robot"] == "r"
-    with pytest.raises(ProfileError, match="cannot read"):
+    with pytest.raises(ConfigError, match="cannot read"):
         load_profile(
             write(tmp_path, GOOD.replace("[vars]", '[profile]\nvars_from = ["nope.toml"]\n[vars]'))
         )

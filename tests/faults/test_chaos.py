@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from support import wait_until
 
-from deploy.chaos import ChaosAction, ChaosError, ChaosRunner, expand, load_plan
+from deploy.chaos import ChaosAction, ChaosRunner, ConfigError, expand, load_plan
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -66,7 +66,7 @@ def test_unknown_target_is_reported_not_raised():
     ["5:explode:x", "x:kill:c", "5:kill", "5:freeze:c", "5:kill:c:2", "-1:kill:c", "5:kill::"],
 )
 def test_bad_action_is_refused(text):
-    with pytest.raises(ChaosError):
+    with pytest.raises(ConfigError):
         ChaosAction.parse(text)
 
 
@@ -81,7 +81,7 @@ def test_plan_file(tmp_path):
         ChaosAction(1, "freeze", "gateway", 0.5),
     ]
     f.write_text('[[action]]\nat_s = 2\ndo = "kill"\ntarget = "c"\nwhen = 3\n')
-    with pytest.raises(ChaosError, match="when"):
+    with pytest.raises(ConfigError, match="when"):
         load_plan(f)
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from components.controller.config import ControllerConfig
 from components.controller.logic import ControllerLogic
-from components.shell import ConfigError
+from components.settings import ConfigError
 
 T0 = 5_000_000_000
 DT_NS = 10_000_000

@@ -27,7 +27,7 @@ from components.core.faults import FaultModel, FaultParams, FaultSchedule, Phase
 from deploy.faultproxy import FaultProxy
 from deploy.faults import (
     LINKS,
-    FaultFileError,
+    ConfigError,
     FaultPlan,
     LinkFault,
     Occlusion,
@@ -221,7 +221,7 @@ BAD = [
 @pytest.mark.parametrize(("text", "key", "value"), BAD, ids=[b[1] + "=" + b[2] for b in BAD])
 def test_bad_input_is_refused_naming_file_key_and_value(tmp_path, text, key, value):
     path = _write(tmp_path, text)
-    with pytest.raises(FaultFileError) as info:
+    with pytest.raises(ConfigError) as info:
         load_faults(path, NAMES)
     msg = str(info.value)
     assert str(path) in msg and key in msg and value in msg, msg
@@ -230,10 +230,10 @@ def test_bad_input_is_refused_naming_file_key_and_value(tmp_path, text, key, val
 
 def test_bad_toml_and_missing_file_name_the_file(tmp_path):
     path = _write(tmp_path, "[[link]\nname = 'camera'\n")
-    with pytest.raises(FaultFileError, match="not valid TOML") as info:
+    with pytest.raises(ConfigError, match="not valid TOML") as info:
         load_faults(path, NAMES)
     assert str(path) in str(info.value)
-    with pytest.raises(FaultFileError, match="cannot read"):
+    with pytest.raises(ConfigError, match="cannot read"):
         load_faults(tmp_path / "nope.toml", NAMES)
 
 

@@ -15,7 +15,8 @@ from components.core.faults import (
     FaultSchedule,
     Phase,
 )
-from deploy.faultproxy import load_schedule, parse_hostport
+from components.settings import ConfigError, parse_hostport
+from deploy.faultproxy import load_schedule
 
 
 def _run(model: FaultModel, n: int, gap: float = 0.01) -> list[int]:
@@ -180,9 +181,12 @@ def test_bad_params_are_refused(kw):
 
 @pytest.mark.parametrize("text", ["127.0.0.1", ":80", "h:x", "h:70000"])
 def test_bad_hostport_is_refused(text):
-    with pytest.raises(FaultConfigError):
-        parse_hostport(text)
+    with pytest.raises(ConfigError):
+        parse_hostport(text, need_port=True)
 
 
 def test_hostport_parses():
     assert parse_hostport("127.0.0.1:3333") == ("127.0.0.1", 3333)
+    assert parse_hostport("127.0.0.1:0", port_zero=True) == ("127.0.0.1", 0)
+    assert parse_hostport("[::1]:7", need_port=True) == ("::1", 7)
+    assert parse_hostport("::1", 9) == ("::1", 9)  # IPv6 without a port: the default

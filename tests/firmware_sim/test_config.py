@@ -7,6 +7,7 @@ import math
 import pytest
 
 from components.bus import BusOptions
+from components.settings import ConfigError, build
 from firmware_sim import camera_main
 from firmware_sim import main as fw_main
 from firmware_sim.config import (
@@ -14,14 +15,12 @@ from firmware_sim.config import (
     CameraMapping,
     MD25Config,
     SimConfig,
-    from_mapping,
 )
-from firmware_sim.errors import ConfigError
 
 
 def test_unknown_key_is_an_error_naming_it():
-    with pytest.raises(ConfigError, match=r"md25\.acel"):
-        from_mapping(SimConfig, {"md25": {"acel": 3}}, "firmware_sim")
+    with pytest.raises(ConfigError, match=r"md25: unknown key 'acel'"):
+        build(SimConfig, {"md25": {"acel": 3}}, "firmware_sim")
 
 
 def test_bad_values_are_errors():
@@ -32,7 +31,7 @@ def test_bad_values_are_errors():
     with pytest.raises(ConfigError, match="truth_hz"):
         SimConfig(truth_hz=2000.0)
     with pytest.raises(ConfigError, match="regulation"):
-        from_mapping(SimConfig, {"md25": {"regulation": "yes"}}, "x")
+        build(SimConfig, {"md25": {"regulation": "yes"}}, "x")
 
 
 def test_toml_file_and_command_line(tmp_path):
@@ -40,7 +39,7 @@ def test_toml_file_and_command_line(tmp_path):
     f.write_text(
         "physics_hz = 500.0\nx = -0.7\n[md25]\naccel = 3\n[disturbance]\nslip = [0.1, 0.0]\n"
     )
-    args = fw_main.build_parser().parse_args(
+    args = fw_main.SHELL.parse(
         [
             "--config",
             str(f),
@@ -58,7 +57,7 @@ def test_toml_file_and_command_line(tmp_path):
             "0.7",
         ]
     )
-    cfg = fw_main.build_config(args)
+    cfg = fw_main.SHELL.config(args)
     assert cfg.physics_hz == 500.0 and cfg.x == -0.7 and cfg.y == 0.7
     assert cfg.md25 == MD25Config(mode=1, accel=3, regulation=False, timeout=False)
     assert cfg.disturbance.slip == (0.1, 0.0)
@@ -79,10 +78,10 @@ def test_camera_presets_and_options(tmp_path):
     assert ideal.quant_px == 0.0 and ideal.loss_rate == 0.0
     f = tmp_path / "cam.toml"
     f.write_text("loss_burst = 4\n[mapping]\npx_per_m = 250.0\n")
-    args = camera_main.build_parser().parse_args(
+    args = camera_main.SHELL.parse(
         ["--config", str(f), "--fps", "60", "--m-frames", "--no-flip-y", "--class-id", "7"]
     )
-    cfg = camera_main.build_config(args)
+    cfg = camera_main.SHELL.config(args)
     assert (cfg.preset, cfg.fps, cfg.loss_burst, cfg.class_id, cfg.m_frames) == (
         "realistic",
         60.0,
@@ -91,7 +90,7 @@ def test_camera_presets_and_options(tmp_path):
         True,
     )
     assert cfg.mapping == CameraMapping(px_per_m=250.0, flip_y=False)
-    with pytest.raises(ConfigError, match=r"camera\.bogus"):
+    with pytest.raises(ConfigError, match=r"camera_sim: unknown key 'bogus'"):
         CameraConfig.from_preset("ideal", bogus=1)
 
 

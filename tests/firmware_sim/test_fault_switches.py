@@ -12,14 +12,12 @@ from pythonosc.osc_bundle import OscBundle
 from support import wait_until
 
 from components.runtime import WallThread
+from components.settings import ConfigError
 from firmware_sim.camera import CameraModel, CameraSim
-from firmware_sim.camera_main import build_config as camera_config
-from firmware_sim.camera_main import build_parser as camera_parser
+from firmware_sim.camera_main import SHELL as CAMERA
 from firmware_sim.config import CameraConfig, CameraMapping, EspinoConfig, SimConfig
-from firmware_sim.errors import ConfigError
+from firmware_sim.main import SHELL as FIRMWARE
 from firmware_sim.main import FirmwareSim
-from firmware_sim.main import build_config as sim_config
-from firmware_sim.main import build_parser as sim_parser
 
 MAP = CameraMapping()
 POSE = (0.1, -0.2, 0.4)
@@ -142,13 +140,13 @@ def test_jump_skips_lost_frames_and_has_two_component_form():
 def test_camera_fault_flags_and_toml(tmp_path):
     argv = ["--occlude-at", "2", "--occlude-for", "1.5", "--jump-at", "4"]
     argv += ["--jump-m", "0.3,0.1,0.2", "--jump-frames", "3", "--static", "0", "0", "0"]
-    args = camera_parser().parse_args(argv)
-    cfg = camera_config(args)
+    args = CAMERA.parse(argv)
+    cfg = CAMERA.config(args)
     assert (cfg.occlude_at, cfg.occlude_for, cfg.jump_at, cfg.jump_frames) == (2.0, 1.5, 4.0, 3)
     assert cfg.jump == (0.3, 0.1, 0.2)
     toml = tmp_path / "cam.toml"
     toml.write_text("occlude_at = 5.0\nocclude_for = 0.25\njump_at = 1\njump_m = [0.5, 0.0]\n")
-    cfg = camera_config(camera_parser().parse_args(["--config", str(toml), "--jump-frames", "2"]))
+    cfg = CAMERA.config(CAMERA.parse(["--config", str(toml), "--jump-frames", "2"]))
     assert (cfg.occlude_at, cfg.occlude_for, cfg.jump_at, cfg.jump_m, cfg.jump_frames) == (
         5.0,
         0.25,
@@ -186,10 +184,10 @@ def test_allow_from_only_the_allowed_source_moves_the_wheels():
         bad.bind(("127.0.0.1", 0))
         good_port = good.getsockname()[1]
         assert bad.getsockname()[1] != good_port
-        args = sim_parser().parse_args(
+        args = FIRMWARE.parse(
             ["--no-bus", "--udp-port", "0", "--allow-from", f"127.0.0.1:{good_port}"]
         )
-        cfg = sim_config(args)
+        cfg = FIRMWARE.config(args)
         assert cfg.espino.allow_from == (f"127.0.0.1:{good_port}",)
         host = WallThread(FirmwareSim(cfg)).start()
         sim = host.component
@@ -230,11 +228,11 @@ def test_allow_from_host_only_accepts_any_port_of_that_host():
 @pytest.mark.parametrize(
     ("value", "words"),
     [
-        ("127.0.0.1:0", "port must be 1..65535"),
-        ("127.0.0.1:99999", "port must be 1..65535"),
-        ("127.0.0.1:", "missing port"),
-        ("127.0.0.1:abc", "port must be"),
-        ("", "host name or address"),
+        ("127.0.0.1:0", "with 1 <= PORT <= 65535, got '127.0.0.1:0'"),
+        ("127.0.0.1:99999", "with 1 <= PORT <= 65535, got '127.0.0.1:99999'"),
+        ("127.0.0.1:", "got '127.0.0.1:'"),
+        ("127.0.0.1:abc", "with 1 <= PORT <= 65535"),
+        ("", "allow_from.0. must be 'HOST:PORT'"),
         ("bad host", "host name or address"),
         ("[::1", "HOST:PORT"),
     ],

@@ -18,7 +18,7 @@ from support import free_port, wait_until
 
 from components import bus
 from components.core import wire
-from components.shell import ConfigError
+from components.settings import ConfigError
 from components.vision_bridge.config import BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 

@@ -16,7 +16,7 @@ from support import wait_until
 from components import bus
 from components.controller.config import ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
-from components.shell import ConfigError
+from components.settings import ConfigError
 
 MODULE = "components.controller.main"
 T0 = 5_000_000_000

@@ -17,7 +17,7 @@ from support import wait_until
 from components import bus
 from components.estimator.config import EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
-from components.shell import ConfigError
+from components.settings import ConfigError
 
 MODULE = "components.estimator.main"
 DT_NS = 10_000_000  # 100 Hz camera

@@ -20,7 +20,7 @@ from support import wait_until
 from components import bus
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic
-from components.shell import ConfigError
+from components.settings import ConfigError
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
 MODULE = "components.gateway.main"
@@ -86,7 +86,7 @@ def test_saturation_from_toml_and_flag(tmp_path):
     from components.gateway import main as gateway_main
 
     def config(*argv):
-        return gateway_main.make_config(gateway_main.parse_args(list(argv)))
+        return gateway_main.SHELL.config(gateway_main.SHELL.parse(list(argv)))
 
     assert config().saturation == "scale"
     path = tmp_path / "g.toml"
