@@ -84,7 +84,9 @@ class ControllerConfig:
     """
 
     law: str = setting("sta", help="control law", choices=LAW_NAMES, flag=True)
-    trajectory: str = setting("circle", help="reference", choices=TRAJECTORY_NAMES, flag=True)
+    trajectory: str = setting(
+        "circle", help="reference trajectory", choices=TRAJECTORY_NAMES, flag=True
+    )
     trajectory_params: dict[str, Any] = setting(
         help="fields of the trajectory (radius, period, center, bx, by, ...)",
         default_factory=dict,
