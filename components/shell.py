@@ -32,18 +32,51 @@ def install_stop_handlers(stop: threading.Event) -> None:
     signal.signal(signal.SIGINT, handler)
 
 
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
 def component_spec(
     argv: Sequence[str] | None,
     shell: Shell,
-    make_component: Callable[[Any], runtime.Component],
+    make_component: Callable[..., runtime.Component],
+    offline: Callable[[Any], bool] | None = None,
 ) -> runtime.Spec:
-    """A stack process's ``build(argv)``: flags -> logging -> config -> component and bus."""
+    """A process's ``build(argv)``: flags -> logging -> config -> component and bus.
+
+    With run options (``shell.options_cls``) the component is ``make_component(config,
+    options)``, the run stops after ``options.duration`` and ``offline(options)`` true runs it
+    without a bus; otherwise it is ``make_component(config)`` on the bus."""
     args = shell.parse(argv)
     setup_logging(args.log_level)
     config = shell.config(args)
-    return runtime.Spec(
-        make_component(config), bus.BusOptions.from_args(args), dataclasses.asdict(config)
-    )
+    status = _jsonable(dataclasses.asdict(config))
+    if shell.options_cls is None:
+        return runtime.Spec(make_component(config), bus.BusOptions.from_args(args), status)
+    run = shell.options(args)
+    options = None if offline is not None and offline(run) else bus.BusOptions.from_args(args)
+    return runtime.Spec(make_component(config, run), options, status, duration=run.duration)
+
+
+def entry_points(
+    shell: Shell,
+    make_component: Callable[..., runtime.Component],
+    offline: Callable[[Any], bool] | None = None,
+) -> tuple[Callable[..., runtime.Spec], Callable[..., int]]:
+    """A process module's ``build(argv) -> Spec`` (what the simulated clock runs) and its
+    console script ``main(argv) -> int``."""
+
+    def build(argv: Sequence[str] | None = None) -> runtime.Spec:
+        return component_spec(argv, shell, make_component, offline)
+
+    def main(argv: Sequence[str] | None = None) -> int:
+        return shell_main(shell.prog, argv, build)
+
+    return build, main
 
 
 def shell_main(

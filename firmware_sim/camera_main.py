@@ -7,16 +7,14 @@ Liveliness ``ddr/<robot>/alive/camera_sim``; status ``ddr/<robot>/camera_sim/sta
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import sys
 from dataclasses import dataclass
 from typing import Any
 
 from components import settings
-from components.runtime import Spec
-from components.settings import ConfigError, Flag, Shell, check, setting, setup_logging
-from components.shell import shell_main
+from components.settings import ConfigError, Flag, Shell, check, setting
+from components.shell import entry_points
 from firmware_sim.camera import CameraModel, CameraSim
 from firmware_sim.config import CameraConfig, preset_values
 
@@ -62,23 +60,11 @@ SHELL = Shell(
 )
 
 
-def build(argv: list[str] | None) -> Spec:
-    from components.bus import BusOptions
-
-    args = SHELL.parse(argv)
-    setup_logging(args.log_level)
-    config = SHELL.config(args)
-    run = SHELL.options(args)
-    return Spec(
-        CameraSim(CameraModel(config), run.static),
-        None if run.static is not None else BusOptions.from_args(args),
-        dataclasses.asdict(config),
-        duration=run.duration,
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    return shell_main("ddr-camera-sim", argv, build)
+build, main = entry_points(
+    SHELL,
+    lambda config, run: CameraSim(CameraModel(config), run.static),
+    lambda run: run.static is not None,
+)
 
 
 if __name__ == "__main__":

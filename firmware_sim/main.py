@@ -12,16 +12,15 @@ clock as its own process, or with the whole stack on the simulated clock. Liveli
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import sys
 from dataclasses import dataclass
 from typing import Any
 
 from components.contract import TRUTH
-from components.runtime import Context, Spec
-from components.settings import Flag, Shell, check, setting, setup_logging
-from components.shell import shell_main
+from components.runtime import Context
+from components.settings import Flag, Shell, check, setting
+from components.shell import entry_points
 from firmware_sim.body import World
 from firmware_sim.config import SimConfig
 from firmware_sim.espino import EspinoFirmware, resolve_sources
@@ -191,31 +190,7 @@ class FirmwareSim:
             }
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    return obj
-
-
-def build(argv: list[str] | None) -> Spec:
-    from components.bus import BusOptions
-
-    args = SHELL.parse(argv)
-    setup_logging(args.log_level)
-    config = SHELL.config(args)
-    run = SHELL.options(args)
-    return Spec(
-        FirmwareSim(config),
-        None if run.no_bus else BusOptions.from_args(args),
-        _jsonable(dataclasses.asdict(config)),
-        duration=run.duration,
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    return shell_main("ddr-firmware-sim", argv, build)
+build, main = entry_points(SHELL, lambda config, _run: FirmwareSim(config), lambda run: run.no_bus)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import logging
 import sys
-from collections.abc import Sequence
 
 from components import bus
 from components.controller.config import ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
-from components.runtime import Context, Spec
+from components.runtime import Context
 from components.settings import Shell
-from components.shell import component_spec, shell_main
+from components.shell import entry_points
 
 log = logging.getLogger("ddr.controller")
 
@@ -103,12 +102,7 @@ class Controller:
             self.cmd_pub.put(halt)
 
 
-def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, SHELL, Controller)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("ddr-controller", argv, build)
+build, main = entry_points(SHELL, Controller)
 
 
 if __name__ == "__main__":

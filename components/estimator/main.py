@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import logging
 import sys
-from collections.abc import Sequence
 
 from components import bus
 from components.estimator.config import EstimatorConfig
 from components.estimator.logic import EstimatorLogic, PoseError
-from components.runtime import Context, Reactive, Spec
+from components.runtime import Context, Reactive
 from components.settings import Shell
-from components.shell import component_spec, shell_main
+from components.shell import entry_points
 
 log = logging.getLogger("ddr.estimator")
 
@@ -66,12 +65,7 @@ class Estimator(Reactive):
             self.pub.put(body)
 
 
-def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, SHELL, Estimator)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("ddr-estimator", argv, build)
+build, main = entry_points(SHELL, Estimator)
 
 
 if __name__ == "__main__":

@@ -16,15 +16,14 @@ from __future__ import annotations
 import logging
 import socket
 import sys
-from collections.abc import Sequence
 
 from components import bus
 from components.core import wire
 from components.gateway.config import GatewayConfig
 from components.gateway.logic import CommandError, GatewayLogic, Packet
-from components.runtime import Context, Spec
+from components.runtime import Context
 from components.settings import ConfigError, Shell
-from components.shell import component_spec, shell_main
+from components.shell import entry_points
 
 log = logging.getLogger("ddr.gateway")
 
@@ -131,12 +130,7 @@ class Gateway:
         self.pub.put(msg)
 
 
-def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, SHELL, lambda c: Gateway(c, resolve_espino(c)))
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("ddr-gateway", argv, build)
+build, main = entry_points(SHELL, lambda c: Gateway(c, resolve_espino(c)))
 
 
 if __name__ == "__main__":

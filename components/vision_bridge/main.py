@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import logging
 import sys
-from collections.abc import Sequence
 
 from components import bus
-from components.runtime import Context, Reactive, Spec
+from components.runtime import Context, Reactive
 from components.settings import Shell
-from components.shell import component_spec, shell_main
+from components.shell import entry_points
 from components.vision_bridge.config import BridgeConfig
 from components.vision_bridge.logic import BridgeLogic, FrameError
 
@@ -88,12 +87,7 @@ class VisionBridge(Reactive):
         self.pub.put(body)
 
 
-def build(argv: Sequence[str] | None) -> Spec:
-    return component_spec(argv, SHELL, VisionBridge)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("ddr-vision-bridge", argv, build)
+build, main = entry_points(SHELL, VisionBridge)
 
 
 if __name__ == "__main__":
