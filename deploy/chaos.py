@@ -3,16 +3,20 @@
 ::
 
     python -m deploy.chaos --pid controller=12345 --at 10:kill:controller
-    python -m deploy.chaos --pid gateway=123 --at 5:freeze:gateway:1.5     # stop, cont 1.5 s later
+    python -m deploy.chaos --pid gateway=123 --at 5:freeze:gateway:1.5     # thawed 1.5 s later
     python -m deploy.chaos --bus --connect tcp/127.0.0.1:7447 --plan plan.toml
 
-A plan file lists actions; times are seconds from the start of the chaos run::
+A plan file lists process actions in the words of the fault file (``deploy/faults.py``:
+its ``[[process]]`` tables); times are seconds from the start of the chaos run::
 
-    [[action]]
+    [[process]]
     at_s = 10.0
-    do = "kill"            # kill (SIGKILL) | term (SIGTERM) | stop (SIGSTOP) | cont (SIGCONT)
-    target = "controller"  #   | freeze (stop now, cont after for_s)
-    # for_s = 1.5          # freeze only
+    action = "kill"        # kill (SIGKILL) | term (SIGTERM) | freeze (SIGSTOP) | thaw (SIGCONT)
+    name = "controller"
+    # freeze_s = 1.5       # freeze only: thaw this long after
+
+The plan's earlier words (``[[action]]`` tables, ``do``, ``target``, ``for_s``, ``stop``,
+``cont``) are still read, for one release, with a warning naming the new word.
 
 Targets are resolved to pids when their action is due, so a process restarted by the
 launcher is hit under its new pid: from ``--pid NAME=PID``, from ``--pidfile NAME=FILE``, or
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import signal
 import sys
@@ -36,78 +41,113 @@ from pathlib import Path
 
 from components.settings import ConfigError, read_toml
 
+log = logging.getLogger("ddr.chaos")
+
+#: The signal of each primitive step.
 SIGNALS = {
     "kill": signal.SIGKILL,
     "term": signal.SIGTERM,
     "stop": signal.SIGSTOP,
     "cont": signal.SIGCONT,
 }
-ACTIONS = (*SIGNALS, "freeze")
+#: The process actions, as the fault file names them.
+ACTIONS = ("kill", "term", "freeze", "thaw")
+#: The plan's earlier words, read for one release with a warning: old word -> new word.
+OLD_WORDS = {"do": "action", "target": "name", "for_s": "freeze_s"}
+OLD_ACTIONS = {"stop": "freeze", "cont": "thaw"}
+
+
+def _renamed(old: str, new: str, where: str) -> None:
+    log.warning("%s: %r is the old word for %r (still read for one release)", where, old, new)
 
 
 @dataclass(frozen=True)
 class ChaosAction:
-    """Send ``do`` to ``target`` at ``at_s`` seconds (``freeze``: stop, then cont at +for_s)."""
+    """``action`` on process ``name`` at ``at_s`` seconds (``freeze`` with ``freeze_s``: thaw
+    that long after; without, it stays frozen until a ``thaw``)."""
 
     at_s: float
-    do: str
-    target: str
-    for_s: float = 0.0
+    action: str
+    name: str
+    freeze_s: float | None = None
 
     def __post_init__(self) -> None:
-        if self.do not in ACTIONS:
-            raise ConfigError(f"do must be one of {ACTIONS}, got {self.do!r}")
+        if self.action not in ACTIONS:
+            raise ConfigError(f"must be one of {ACTIONS}, got {self.action!r}", key="action")
         if not isinstance(self.at_s, int | float) or not 0.0 <= self.at_s < 1e7:
-            raise ConfigError(f"at_s must be >= 0 s, got {self.at_s!r}")
-        if not isinstance(self.target, str) or not self.target:
-            raise ConfigError(f"target must be a non-empty name, got {self.target!r}")
-        if self.do == "freeze":
-            if not isinstance(self.for_s, int | float) or not 0.0 < self.for_s < 1e7:
-                raise ConfigError(f"freeze needs for_s > 0, got {self.for_s!r}")
-        elif self.for_s:
-            raise ConfigError(f"for_s is only for freeze, got for_s={self.for_s!r} with {self.do}")
+            raise ConfigError(f"must be >= 0 s, got {self.at_s!r}", key="at_s")
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"must be a non-empty name, got {self.name!r}", key="name")
+        if self.freeze_s is None:
+            return
+        if self.action != "freeze":
+            raise ConfigError(f"is for freeze only, not {self.action}", key="freeze_s")
+        if not isinstance(self.freeze_s, int | float) or not 0.0 < self.freeze_s < 1e7:
+            raise ConfigError(f"must be > 0 s, got {self.freeze_s!r}", key="freeze_s")
 
     @classmethod
     def parse(cls, text: str) -> ChaosAction:
-        """``AT:DO:TARGET[:FOR]``, e.g. ``10:kill:controller`` or ``5:freeze:gateway:1.5``."""
+        """``AT:ACTION:NAME[:FREEZE_S]``, e.g. ``10:kill:controller`` or
+        ``5:freeze:gateway:1.5``."""
         parts = text.split(":")
         if len(parts) not in (3, 4):
-            raise ConfigError(f"expected AT:DO:TARGET[:FOR], got {text!r}")
+            raise ConfigError(f"expected AT:ACTION:NAME[:FREEZE_S], got {text!r}")
         try:
             at = float(parts[0])
-            for_s = float(parts[3]) if len(parts) == 4 else 0.0
+            freeze_s = float(parts[3]) if len(parts) == 4 else None
         except ValueError as exc:
             raise ConfigError(f"bad number in {text!r}") from exc
-        return cls(at, parts[1], parts[2], for_s)
+        action = parts[1]
+        if action in OLD_ACTIONS:
+            _renamed(action, OLD_ACTIONS[action], f"--at {text}")
+            action = OLD_ACTIONS[action]
+        return cls(at, action, parts[2], freeze_s)
 
 
 def expand(actions: Sequence[ChaosAction]) -> list[tuple[float, str, str]]:
-    """Primitive (time, signal name, target) steps in time order; freeze -> stop + cont."""
+    """Primitive (time, signal name, name) steps in time order; freeze -> stop (+ cont)."""
     steps = []
     for a in actions:
-        if a.do == "freeze":
-            steps += [(a.at_s, "stop", a.target), (a.at_s + a.for_s, "cont", a.target)]
+        if a.action == "freeze":
+            steps.append((a.at_s, "stop", a.name))
+            if a.freeze_s is not None:
+                steps.append((a.at_s + a.freeze_s, "cont", a.name))
         else:
-            steps.append((a.at_s, a.do, a.target))
+            steps.append((a.at_s, "cont" if a.action == "thaw" else a.action, a.name))
     return sorted(steps, key=lambda s: s[0])
 
 
 def load_plan(path: str | Path) -> list[ChaosAction]:
-    """Read ``[[action]]`` tables from a TOML plan."""
+    """Read the ``[[process]]`` tables of a TOML plan (the fault file's words)."""
     doc = read_toml(path)
-    if set(doc) - {"action"}:
-        raise ConfigError(f"unknown key(s) in {path}: {sorted(set(doc) - {'action'})}")
+    if "action" in doc:
+        _renamed("[[action]]", "[[process]]", str(path))
+    tables = [*doc.pop("process", []), *doc.pop("action", [])]
+    if doc:
+        raise ConfigError(f"unknown key(s) {sorted(doc)}; expected [[process]]", where=str(path))
     out = []
-    for i, table in enumerate(doc.get("action", [])):
-        bad = set(table) - {"at_s", "do", "target", "for_s"}
+    for i, raw in enumerate(tables):
+        where = f"{path}: process[{i}]"
+        table = dict(raw) if isinstance(raw, dict) else {}
+        for old, new in OLD_WORDS.items():
+            if old in table:
+                _renamed(old, new, where)
+                table.setdefault(new, table.pop(old))
+        if table.get("action") in OLD_ACTIONS:
+            _renamed(table["action"], OLD_ACTIONS[table["action"]], f"{where}.action")
+            table["action"] = OLD_ACTIONS[table["action"]]
+        if table.get("freeze_s") == 0.0 and table.get("action") != "freeze":
+            del table["freeze_s"]  # the old plans wrote for_s = 0 for "none"
+        bad = set(table) - {"at_s", "action", "name", "freeze_s"}
         if bad:
-            raise ConfigError(f"unknown key(s) in action {i} of {path}: {sorted(bad)}")
-        missing = {"at_s", "do", "target"} - set(table)
+            raise ConfigError(f"unknown key(s) {sorted(bad)}", where=where)
+        missing = {"at_s", "action", "name"} - set(table)
         if missing:
-            raise ConfigError(f"action {i} of {path} needs {sorted(missing)}")
-        out.append(
-            ChaosAction(table["at_s"], table["do"], table["target"], table.get("for_s", 0.0))
-        )
+            raise ConfigError(f"needs {sorted(missing)}", where=where)
+        try:
+            out.append(ChaosAction(**table))
+        except ConfigError as exc:
+            raise exc.located(where) from None
     return out
 
 
@@ -211,7 +251,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument(
-        "--at", action="append", metavar="AT:DO:TARGET[:FOR]", help="one action (repeatable)"
+        "--at",
+        action="append",
+        metavar="AT:ACTION:NAME[:FREEZE_S]",
+        help="one action (repeatable): kill, term, freeze or thaw",
     )
     ap.add_argument("--plan", metavar="FILE.toml", help="actions from a plan file")
     ap.add_argument("--pid", action="append", metavar="NAME=PID", help="target pid")

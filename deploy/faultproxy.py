@@ -19,8 +19,11 @@ proxy's start::
 
     [[phase]]
     start_s = 5.0       # inclusive
-    end_s = 15.0        # exclusive; omit for "until the end"
-    loss = 0.5          # any FaultParams field; unset fields take the command-line values
+    stop_s = 15.0       # exclusive; omit for "until the end"
+    loss = 0.5          # loss, duplicate, reorder, delay_ms, ...: the fault file's words;
+                        # unset fields take the command-line values
+
+The earlier words ``end_s`` and ``dup`` are still read, for one release, with a warning.
 
 Outside every phase the command-line settings apply.
 """
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import selectors
 import signal
 import socket
@@ -59,6 +63,8 @@ __all__ = [
     "main",
 ]
 
+log = logging.getLogger("ddr.faultproxy")
+
 
 def load_schedule(path: str | Path, base: FaultParams) -> FaultSchedule:
     """Read ``[[phase]]`` tables from a TOML file; unset fields inherit ``base``."""
@@ -72,7 +78,25 @@ def load_schedule(path: str | Path, base: FaultParams) -> FaultSchedule:
     phases = doc.get("phase", [])
     if not isinstance(phases, list):
         raise FaultConfigError(f"phase in {path} must be an array of tables ([[phase]])")
+    phases = [_new_words(table, f"{path}: phase[{i}]") for i, table in enumerate(phases)]
     return FaultSchedule.from_tables(phases, base, str(path))
+
+
+#: The schedule's earlier words, read for one release with a warning: old -> new.
+OLD_WORDS = {"end_s": "stop_s", "dup": "duplicate"}
+
+
+def _new_words(table: object, where: str) -> object:
+    if not isinstance(table, dict):
+        return table
+    table = dict(table)
+    for old, new in OLD_WORDS.items():
+        if old in table:
+            log.warning(
+                "%s: %r is the old word for %r (still read for one release)", where, old, new
+            )
+            table.setdefault(new, table.pop(old))
+    return table
 
 
 class FaultProxy:
@@ -167,7 +191,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--forward", required=True, metavar="HOST:PORT", help="address of the real receiver"
     )
     ap.add_argument("--loss", type=float, default=0.0, help="drop probability")
-    ap.add_argument("--dup", type=float, default=0.0, help="duplication probability")
+    ap.add_argument(
+        "--duplicate",
+        "--dup",
+        dest="dup",
+        type=float,
+        default=0.0,
+        help="duplication probability (--dup: the earlier spelling)",
+    )
     ap.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
     ap.add_argument("--delay-ms", type=float, default=0.0, help="constant delay, ms")
     ap.add_argument("--jitter-ms", type=float, default=0.0, help="uniform jitter half-width, ms")

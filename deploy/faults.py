@@ -320,13 +320,7 @@ def chaos_action(pf: ProcessFault) -> ChaosAction:
     plain SIGSTOP, thaw a SIGCONT)."""
     from deploy.chaos import ChaosAction
 
-    if pf.action == "freeze":
-        if pf.freeze_s is None:
-            return ChaosAction(pf.at_s, "stop", pf.name)
-        return ChaosAction(pf.at_s, "freeze", pf.name, pf.freeze_s)
-    return ChaosAction(
-        pf.at_s, {"kill": "kill", "term": "term", "thaw": "cont"}[pf.action], pf.name
-    )
+    return ChaosAction(pf.at_s, pf.action, pf.name, pf.freeze_s)
 
 
 def _int_or_none(text: str | None) -> int | None:

@@ -72,6 +72,8 @@ class FaultParams:
 
 #: The field names of :class:`FaultParams`.
 PARAM_FIELDS = frozenset(f.name for f in dataclasses.fields(FaultParams))
+#: A schedule file's key of each FaultParams field: the fault file's words (``duplicate``).
+FILE_KEYS = {("duplicate" if name == "dup" else name): name for name in PARAM_FIELDS}
 
 
 @dataclass(frozen=True)
@@ -123,22 +125,23 @@ class FaultSchedule:
     def from_tables(
         cls, tables: Sequence[Mapping[str, Any]], base: FaultParams, source: str = "schedule"
     ) -> FaultSchedule:
-        """Phases from parsed ``[[phase]]`` tables (``start_s``, ``end_s``, any FaultParams
-        field); unset fields inherit ``base``; errors name ``source`` and the phase."""
+        """Phases from parsed ``[[phase]]`` tables (``start_s``, ``stop_s``, any FaultParams
+        field under its file key, :data:`FILE_KEYS`); unset fields inherit ``base``; errors
+        name ``source`` and the phase."""
         phases = []
         for i, table in enumerate(tables):
             if not isinstance(table, Mapping):
                 raise FaultConfigError(f"phase {i} in {source} is not a table")
-            bad = set(table) - PARAM_FIELDS - {"start_s", "end_s"}
+            bad = set(table) - set(FILE_KEYS) - {"start_s", "stop_s"}
             if bad:
                 raise FaultConfigError(f"unknown key(s) in phase {i} of {source}: {sorted(bad)}")
             if "start_s" not in table:
                 raise FaultConfigError(f"phase {i} of {source} needs start_s")
-            fields = {k: v for k, v in table.items() if k in PARAM_FIELDS}
+            fields = {FILE_KEYS[k]: v for k, v in table.items() if k in FILE_KEYS}
             try:
                 params = dataclasses.replace(base, **fields)
                 start = float(table["start_s"])
-                end = float(table.get("end_s", float("inf")))
+                end = float(table.get("stop_s", float("inf")))
             except (TypeError, ValueError) as exc:
                 raise FaultConfigError(f"phase {i} of {source}: {exc}") from exc
             phases.append(Phase(start, end, params))

@@ -63,26 +63,60 @@ def test_unknown_target_is_reported_not_raised():
 
 @pytest.mark.parametrize(
     "text",
-    ["5:explode:x", "x:kill:c", "5:kill", "5:freeze:c", "5:kill:c:2", "-1:kill:c", "5:kill::"],
+    ["5:explode:x", "x:kill:c", "5:kill", "5:freeze:c:0", "5:kill:c:2", "-1:kill:c", "5:kill::"],
 )
 def test_bad_action_is_refused(text):
     with pytest.raises(ConfigError):
         ChaosAction.parse(text)
 
 
-def test_plan_file(tmp_path):
+def test_plan_file_speaks_the_fault_files_words(tmp_path, caplog):
     f = tmp_path / "p.toml"
     f.write_text(
-        '[[action]]\nat_s = 2\ndo = "kill"\ntarget = "controller"\n\n'
-        '[[action]]\nat_s = 1\ndo = "freeze"\ntarget = "gateway"\nfor_s = 0.5\n'
+        '[[process]]\nat_s = 2\naction = "kill"\nname = "controller"\n\n'
+        '[[process]]\nat_s = 1\naction = "freeze"\nname = "gateway"\nfreeze_s = 0.5\n\n'
+        '[[process]]\nat_s = 3\naction = "thaw"\nname = "estimator"\n'
     )
     assert load_plan(f) == [
         ChaosAction(2, "kill", "controller"),
         ChaosAction(1, "freeze", "gateway", 0.5),
+        ChaosAction(3, "thaw", "estimator"),
     ]
-    f.write_text('[[action]]\nat_s = 2\ndo = "kill"\ntarget = "c"\nwhen = 3\n')
+    assert not caplog.records
+    assert expand(load_plan(f)) == [
+        (1, "stop", "gateway"),
+        (1.5, "cont", "gateway"),
+        (2, "kill", "controller"),
+        (3, "cont", "estimator"),
+    ]
+    f.write_text('[[process]]\nat_s = 2\naction = "kill"\nname = "c"\nwhen = 3\n')
     with pytest.raises(ConfigError, match="when"):
         load_plan(f)
+
+
+def test_old_plan_words_are_read_with_a_warning(tmp_path, caplog):
+    f = tmp_path / "p.toml"
+    f.write_text(
+        '[[action]]\nat_s = 2\ndo = "stop"\ntarget = "controller"\n\n'
+        '[[action]]\nat_s = 1\ndo = "freeze"\ntarget = "gateway"\nfor_s = 0.5\n\n'
+        '[[action]]\nat_s = 3\ndo = "cont"\ntarget = "controller"\nfor_s = 0.0\n'
+    )
+    assert load_plan(f) == [
+        ChaosAction(2, "freeze", "controller"),
+        ChaosAction(1, "freeze", "gateway", 0.5),
+        ChaosAction(3, "thaw", "controller"),
+    ]
+    words = " ".join(r.getMessage() for r in caplog.records)
+    for old, new in (
+        ("[[action]]", "[[process]]"),
+        ("do", "action"),
+        ("target", "name"),
+        ("for_s", "freeze_s"),
+        ("stop", "freeze"),
+        ("cont", "thaw"),
+    ):
+        assert f"{old!r} is the old word for {new!r}" in words
+    assert ChaosAction.parse("4:cont:gateway") == ChaosAction(4, "thaw", "gateway")
 
 
 def _state(pid: int) -> str:

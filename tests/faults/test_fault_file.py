@@ -239,12 +239,12 @@ def test_bad_toml_and_missing_file_name_the_file(tmp_path):
 
 def test_process_faults_map_onto_chaos_actions(tmp_path):
     plan = load_faults(_write(tmp_path, FULL), NAMES)
-    got = [(a.at_s, a.do, a.target, a.for_s) for a in map(chaos_action, plan.processes)]
+    got = [(a.at_s, a.action, a.name, a.freeze_s) for a in map(chaos_action, plan.processes)]
     assert got == [
-        (20.0, "kill", "controller", 0.0),
+        (20.0, "kill", "controller", None),
         (5.0, "freeze", "gateway", 1.5),
-        (7.0, "stop", "estimator", 0.0),
-        (9.0, "cont", "estimator", 0.0),
+        (7.0, "freeze", "estimator", None),
+        (9.0, "thaw", "estimator", None),
     ]
 
 

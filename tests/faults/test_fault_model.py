@@ -134,7 +134,7 @@ def test_schedule_switches_faults_in_time():
 def test_schedule_from_toml_inherits_base(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(
-        "[[phase]]\nstart_s = 5.0\nend_s = 6.0\nloss = 0.5\n\n"
+        "[[phase]]\nstart_s = 5.0\nstop_s = 6.0\nloss = 0.5\n\n"
         "[[phase]]\nstart_s = 10\ndelay_ms = 30\n"
     )
     sched = load_schedule(f, FaultParams(dup=0.1))
@@ -144,12 +144,25 @@ def test_schedule_from_toml_inherits_base(tmp_path):
     assert sched.at(1e9) == FaultParams(dup=0.1, delay_ms=30)
 
 
+def test_schedule_speaks_the_fault_files_words_and_reads_the_old_ones(tmp_path, caplog):
+    f = tmp_path / "s.toml"
+    f.write_text("[[phase]]\nstart_s = 5.0\nstop_s = 6.0\nduplicate = 0.5\n")
+    new = load_schedule(f, FaultParams())
+    assert new.at(5.5) == FaultParams(dup=0.5) and new.at(6.0) == FaultParams()
+    assert not caplog.records
+    f.write_text("[[phase]]\nstart_s = 5.0\nend_s = 6.0\ndup = 0.5\n")
+    assert load_schedule(f, FaultParams()) == new
+    words = " ".join(r.getMessage() for r in caplog.records)
+    assert "'end_s' is the old word for 'stop_s'" in words
+    assert "'dup' is the old word for 'duplicate'" in words
+
+
 @pytest.mark.parametrize(
     "text",
     [
         "[[phase]]\nstart_s = 1\nlos = 0.5\n",
-        "[[phase]]\nend_s = 1\n",
-        "[[phase]]\nstart_s = 2\nend_s = 1\n",
+        "[[phase]]\nstop_s = 1\n",
+        "[[phase]]\nstart_s = 2\nstop_s = 1\n",
         "[[phase]]\nstart_s = 0\nloss = 1.5\n",
         "phases = 3\n",
         "[[phase]\n",

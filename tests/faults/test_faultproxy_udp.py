@@ -157,7 +157,7 @@ def test_delay_is_honoured_on_loopback(sink):
 
 def test_schedule_file_switches_loss_on(sink, tmp_path):
     sched = tmp_path / "s.toml"
-    sched.write_text("[[phase]]\nstart_s = 0.0\nend_s = 600.0\nloss = 1.0\n")
+    sched.write_text("[[phase]]\nstart_s = 0.0\nstop_s = 600.0\nloss = 1.0\n")
     proc, port = _start_proxy(sink.port, "--schedule", str(sched))
     try:
         _send(port, 20, gap=0.002)
