@@ -26,6 +26,8 @@ from components.settings import ConfigError, read_toml
 
 ROOT = Path(__file__).resolve().parent.parent
 PROFILE_DIR = ROOT / "deploy" / "profiles"
+#: The roles: each process the profiles run, declared once (``[role.<name>]`` tables).
+ROLES_PATH = Path(__file__).resolve().parent / "roles.toml"
 
 #: Bus topics of DESIGN.md section 3 a process may produce or consume.
 TOPICS = frozenset(contract.TOPICS)
@@ -160,6 +162,34 @@ class Profile:
 _PROFILE_KEYS = {"name", "description", "frames_component", "converge_bound_m", "vars_from"}
 _BUS_KEYS = {"mode", "listen", "connect", "zenoh_config"}
 _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
+_ROLE_KEYS = _PROCESS_KEYS - {"name"}
+
+
+def load_roles(path: Path = ROLES_PATH) -> dict[str, dict[str, Any]]:
+    """The ``[role.<name>]`` tables of the roles file, each checked as a process of that name."""
+    roles = read_toml(path).get("role", {})
+    if not isinstance(roles, dict):
+        raise _err(path, "[role]", f"must be a table of roles, got {roles!r}")
+    for name, table in roles.items():
+        if not isinstance(table, dict) or set(table) - _ROLE_KEYS:
+            raise _err(path, f"[role.{name}]", f"must be a table of {sorted(_ROLE_KEYS)}")
+        _process(path, 0, {"name": name, **table})
+    return roles
+
+
+def _with_role(path: Path, i: int, raw: Any, roles: dict[str, dict[str, Any]]) -> Any:
+    """A ``[[process]]`` table that names a ``role``: the role's keys, the table's own keys
+    over them, and its ``args`` before the role's."""
+    if not isinstance(raw, dict) or "role" not in raw:
+        return raw
+    raw = dict(raw)
+    role = raw.pop("role")
+    if not isinstance(role, str) or role not in roles:
+        raise _err(path, f"process[{i}].role", f"unknown role {role!r} (known: {sorted(roles)})")
+    own = _str_list(path, f"process[{i}].args", raw.get("args", []))
+    return {"name": role, **roles[role], **raw, "args": [*own, *roles[role].get("args", [])]}
+
+
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_-]*$")
 
 
@@ -337,7 +367,10 @@ def load_profile(name_or_path: str | Path) -> Profile:
     procs_raw = raw.get("process", [])
     if not isinstance(procs_raw, list) or not procs_raw:
         raise _err(path, "[[process]]", "a profile needs at least one [[process]]")
-    processes = tuple(_process(path, i, p) for i, p in enumerate(procs_raw))
+    roles = load_roles() if any(isinstance(p, dict) and "role" in p for p in procs_raw) else {}
+    processes = tuple(
+        _process(path, i, _with_role(path, i, p, roles)) for i, p in enumerate(procs_raw)
+    )
     names = [p.name for p in processes]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

@@ -272,3 +272,35 @@ def test_a_variable_set_twice_through_vars_from_is_refused(tmp_path: Path):
         load_profile(
             write(tmp_path, GOOD.replace("[vars]", '[profile]\nvars_from = ["nope.toml"]\n[vars]'))
         )
+
+
+def test_each_process_is_a_role_declared_once(tmp_path: Path):
+    """The profiles' processes all name a role of deploy/roles.toml; the role's args follow
+    the table's, and the table's own keys win over the role's."""
+    import tomllib
+
+    from deploy.profile import load_roles
+
+    roles = load_roles()
+    tables = [t for path in PROFILES for t in tomllib.loads(path.read_text())["process"]]
+    assert all("role" in t and "entry" not in t for t in tables)
+    assert {t["role"] for t in tables} == set(roles)
+    assert len(tables) > 3 * len(roles)  # each role serves several profiles
+    path = tmp_path / "p.toml"
+    path.write_text(
+        '[vars]\nrobot = "r"\ncontroller_config = ""\nlaw = "sta"\ntrajectory = "circle"\n'
+        '[[process]]\nrole = "estimator"\nproduces = []\nconsumes = []\n'
+        '[[process]]\nrole = "controller"\nname = "ctl"\nconsumes = []\n'
+        'args = ["--robot", "{robot}"]\n'
+    )
+    est, ctl = load_profile(path).processes
+    assert (est.name, est.component, est.entry) == (
+        "estimator",
+        "estimator",
+        "components.estimator.main:main",
+    )
+    assert (ctl.name, ctl.component, ctl.consumes) == ("ctl", "controller", ())
+    assert ctl.args == ("--robot", "{robot}", *roles["controller"]["args"])
+    path.write_text('[[process]]\nrole = "planner"\n')
+    with pytest.raises(ConfigError, match="unknown role 'planner'"):
+        load_profile(path)
