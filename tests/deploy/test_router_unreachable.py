@@ -24,7 +24,7 @@ def profile(tmp_path: Path) -> Path:
     """``multihost`` with a short readiness timeout on each host group's first process."""
     text = (ROOT / "deploy" / "profiles" / "multihost.toml").read_text()
     for first in ("router", "vision-bridge"):
-        line = f'name = "{first}"\n'
+        line = f'role = "{first}"\n'
         assert line in text
         text = text.replace(line, f"{line}ready_timeout_s = {READY_TIMEOUT_S}\n", 1)
     path = tmp_path / "multihost.toml"
