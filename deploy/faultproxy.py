@@ -19,8 +19,11 @@ proxy's start::
 
     [[phase]]
     start_s = 5.0       # inclusive
-    end_s = 15.0        # exclusive; omit for "until the end"
-    loss = 0.5          # any FaultParams field; unset fields take the command-line values
+    stop_s = 15.0       # exclusive; omit for "until the end"
+    loss = 0.5          # loss, duplicate, reorder, delay_ms, ...: the fault file's words;
+                        # unset fields take the command-line values
+
+The earlier words ``end_s`` and ``dup`` are still read, for one release, with a warning.
 
 Outside every phase the command-line settings apply.
 """
@@ -29,13 +32,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import selectors
 import signal
 import socket
 import sys
 import threading
 import time
-import tomllib
 from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -47,6 +50,7 @@ from components.core.faults import (
     FaultSchedule,
     Phase,
 )
+from components.settings import ConfigError, parse_hostport, read_toml
 
 __all__ = [
     "FaultConfigError",
@@ -57,38 +61,42 @@ __all__ = [
     "Phase",
     "load_schedule",
     "main",
-    "parse_hostport",
 ]
+
+log = logging.getLogger("ddr.faultproxy")
 
 
 def load_schedule(path: str | Path, base: FaultParams) -> FaultSchedule:
     """Read ``[[phase]]`` tables from a TOML file; unset fields inherit ``base``."""
     try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise FaultConfigError(f"cannot read schedule {path}: {exc}") from exc
+        doc = read_toml(path)
+    except ConfigError as exc:
+        raise FaultConfigError(f"cannot read schedule {path}: {exc}") from None
     unknown = set(doc) - {"phase"}
     if unknown:
         raise FaultConfigError(f"unknown key(s) in schedule {path}: {sorted(unknown)}")
     phases = doc.get("phase", [])
     if not isinstance(phases, list):
         raise FaultConfigError(f"phase in {path} must be an array of tables ([[phase]])")
+    phases = [_new_words(table, f"{path}: phase[{i}]") for i, table in enumerate(phases)]
     return FaultSchedule.from_tables(phases, base, str(path))
 
 
-def parse_hostport(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` -> (host, port); raises FaultConfigError."""
-    host, sep, port = text.rpartition(":")
-    if not sep or not host:
-        raise FaultConfigError(f"expected HOST:PORT, got {text!r}")
-    try:
-        number = int(port)
-    except ValueError as exc:
-        raise FaultConfigError(f"bad port in {text!r}") from exc
-    if not 0 <= number <= 65535:
-        raise FaultConfigError(f"port out of range in {text!r}")
-    return host, number
+#: The schedule's earlier words, read for one release with a warning: old -> new.
+OLD_WORDS = {"end_s": "stop_s", "dup": "duplicate"}
+
+
+def _new_words(table: object, where: str) -> object:
+    if not isinstance(table, dict):
+        return table
+    table = dict(table)
+    for old, new in OLD_WORDS.items():
+        if old in table:
+            log.warning(
+                "%s: %r is the old word for %r (still read for one release)", where, old, new
+            )
+            table.setdefault(new, table.pop(old))
+    return table
 
 
 class FaultProxy:
@@ -183,7 +191,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--forward", required=True, metavar="HOST:PORT", help="address of the real receiver"
     )
     ap.add_argument("--loss", type=float, default=0.0, help="drop probability")
-    ap.add_argument("--dup", type=float, default=0.0, help="duplication probability")
+    ap.add_argument(
+        "--duplicate",
+        "--dup",
+        dest="dup",
+        type=float,
+        default=0.0,
+        help="duplication probability (--dup: the earlier spelling)",
+    )
     ap.add_argument("--reorder", type=float, default=0.0, help="reordering probability")
     ap.add_argument("--delay-ms", type=float, default=0.0, help="constant delay, ms")
     ap.add_argument("--jitter-ms", type=float, default=0.0, help="uniform jitter half-width, ms")
@@ -211,9 +226,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             reorder_hold_ms=args.reorder_hold_ms,
         )
         schedule = load_schedule(args.schedule, base) if args.schedule else FaultSchedule(base)
-        listen = parse_hostport(args.listen)
-        forward = parse_hostport(args.forward)
-    except FaultConfigError as exc:
+        listen = parse_hostport(args.listen, need_port=True, port_zero=True)
+        forward = parse_hostport(args.forward, need_port=True)
+    except (FaultConfigError, ConfigError) as exc:
         print(f"faultproxy: {exc}", file=sys.stderr)
         return 2
     proxy = FaultProxy(listen, forward, FaultModel(schedule, seed=args.seed))

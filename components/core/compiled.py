@@ -1,9 +1,9 @@
-"""The offline closed loop compiled by numba: the loops of :mod:`components.core.simulate`.
+"""The offline closed loop compiled by numba: the loops of :mod:`components.core.closed_loop`.
 
 Importing this module needs numba (``ImportError`` otherwise; the simulator then runs its plain
-loop). It compiles the *same* loop functions, ``simulate._loop_rd1`` and ``_loop_rd2``, with
+loop). It compiles the *same* loop functions, ``closed_loop.loop_rd1`` and ``loop_rd2``, with
 ``cache=True`` (machine code kept beside the source in ``__pycache__``, so only the first run
-on a machine compiles), and gives :func:`components.core.simulate.law_step` a numba
+on a machine compiles), and gives :func:`components.core.closed_loop.law_step` a numba
 implementation: :func:`law_kernel`, the six laws of :mod:`components.core.laws` on a flat
 gain array and a state array. The law classes stay the readable reference; a test holds this
 kernel to them through whole closed-loop runs.
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 from numba.extending import overload
 
-from components.core import simulate
+from components.core import closed_loop
 
 __all__ = ["law_kernel", "loop_rd1", "loop_rd2"]
 
@@ -22,7 +22,7 @@ _THIRD = 1.0 / 3.0
 
 
 def law_kernel(code, gains, state, dt, ex, ey, vx, vy):
-    """``(nu_x, nu_y)`` of law ``code`` (:data:`simulate.LAW_CODES`), updating ``state``.
+    """``(nu_x, nu_y)`` of law ``code`` (:data:`closed_loop.LAW_CODES`), updating ``state``.
 
     ``gains`` as the law's flat ``_k`` (k1x, k1y, k2x, k2y, ...); ``state``: eta x, y (STA,
     CTA, LIN), then LIN's previous e1 x, y and a flag set after its first sample. Same
@@ -67,10 +67,10 @@ def law_kernel(code, gains, state, dt, ex, ey, vx, vy):
     return nux, nuy
 
 
-@overload(simulate.law_step)
+@overload(closed_loop.law_step)
 def _law_step(code, gains, state, dt, ex, ey, vx, vy):
     return law_kernel
 
 
-loop_rd1 = numba.njit(cache=True)(simulate._loop_rd1)
-loop_rd2 = numba.njit(cache=True)(simulate._loop_rd2)
+loop_rd1 = numba.njit(cache=True)(closed_loop.loop_rd1)
+loop_rd2 = numba.njit(cache=True)(closed_loop.loop_rd2)

@@ -14,8 +14,8 @@ the precision. The controller sees exact p, p', theta, theta' at each sample; it
 (eq. 3.15, 4.16-4.17) are inlined here and tested to agree with
 ``velocity_transform``/``voltage_transform``.
 
-The closed loop is written once per relative degree (:func:`_loop_rd1`, :func:`_loop_rd2`),
-on scalars, calling the law through :func:`law_step`. Run as plain Python, ``law_step`` is the
+The closed loop is written once per relative degree (:mod:`components.core.closed_loop`),
+on scalars, calling the law through ``law_step``. Run as plain Python, ``law_step`` is the
 law object's own ``_step`` (the readable reference of :mod:`components.core.laws`). Where
 numba is installed, the same loop source is compiled (:mod:`components.core.compiled`,
 machine code cached on disk) and ``law_step`` becomes a compiled kernel of the six laws; a
@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from components.core.laws import BER, CTA, LIN, SGN, STA, TWA, Law
+from components.core.closed_loop import LAW_CODES, loop_rd1, loop_rd2
+from components.core.laws import Law
 from components.core.robot import RobotParams
 from components.core.tracking import MotorParams
 from components.core.trajectories import Trajectory
@@ -51,7 +52,6 @@ __all__ = [
     "SimulationError",
     "axis_peak",
     "compiled_available",
-    "law_step",
     "simulate",
     "thesis_initial",
 ]
@@ -203,23 +203,6 @@ def axis_peak(e, start_fraction: float = 0.5) -> float:
     return float(np.max(np.abs(e[:, k0:])))
 
 
-#: Law codes of the compiled kernel (:mod:`components.core.compiled`), by law class: another
-#: Law (a subclass included) runs in the plain loop.
-LAW_CODES = {STA: 0, SGN: 1, LIN: 2, CTA: 3, TWA: 4, BER: 5}
-
-
-def law_step(code, gains, state, dt, ex, ey, vx, vy):
-    """One sample of the law: ``(nu_x, nu_y)``. Plain Python: ``state`` is the Law object.
-
-    The compiled loop replaces this function by a kernel (``code`` from :data:`LAW_CODES`,
-    ``gains`` the law's flat gains, ``state`` an array of its integrator states); here both
-    are unused and the law object runs its own ``_step`` (relative degree 1: no e2).
-    """
-    if state.relative_degree == 1:
-        return state._step(dt, ex, ey, None, None)
-    return state._step(dt, ex, ey, vx, vy)
-
-
 @functools.cache
 def _compiled_loops():
     """``(loop_rd1, loop_rd2)`` compiled by numba, or None (said once) where it cannot be."""
@@ -344,9 +327,9 @@ def simulate(
     x0, y0, th0 = (float(v) for v in initial)
     args = (code, gains, state, *inputs, x0, y0, th0, float(tau), *model, record_every)
     if rd == 1:
-        (_loop_rd1 if loops is None else loops[0])(*args, errors, rec)
+        (loop_rd1 if loops is None else loops[0])(*args, errors, rec)
     else:
-        (_loop_rd2 if loops is None else loops[1])(*args, estimator, errors, rec)
+        (loop_rd2 if loops is None else loops[1])(*args, estimator, errors, rec)
     errors, rec = np.asarray(errors, dtype=float), np.asarray(rec, dtype=float)
     e1, e2 = errors[:2], (errors[2:] if rd == 2 else None)
     ks = slice(0, n, record_every)
@@ -376,112 +359,3 @@ def simulate(
         info={"disturbance": disturbance.description, "steps": n, "compiled": loops is not None},
         **out,
     )
-
-
-# The two loops below run as they are (plain Python on lists, with the law object) and
-# compiled by numba (on arrays, with the law kernel): only scalar operations, indexing and
-# calls of ``law_step`` and ``math``.
-
-
-def _loop_rd1(
-    code, gains, state, pdx, pdy, vdx, vdy, sum0, summ, sume, dim, die,
-    x0, y0, th, tau, a1, a2, h, every, err, rec,
-):  # fmt: skip
-    """Velocity model (eq. 3.11) with ZOH wheel-speed commands; fills ``err`` and ``rec``.
-
-    ``err`` rows: e1 x, y at every sample. ``rec`` rows at every ``every``-th sample: p x, y;
-    a x, y; theta; u_r, u_l; nu x, y.
-    """
-    ia1, iha2 = 1.0 / a1, 1.0 / (h * a2)
-    c, s = math.cos(th), math.sin(th)
-    xa, ya = x0 - h * c, y0 - h * s
-    half, k6 = 0.5 * tau, a1 * tau / 6.0
-    j = 0
-    for k in range(len(pdx)):
-        # eq. 3.1 and 3.13: e1 = p - p_d
-        px, py = xa + h * c, ya + h * s
-        ex, ey = px - pdx[k], py - pdy[k]
-        err[0][k], err[1][k] = ex, ey
-        nux, nuy = law_step(code, gains, state, tau, ex, ey, 0.0, 0.0)
-        # eq. 3.15: u = D^-1 (nu + p_d'), held over [t_k, t_k + tau] (= velocity_transform)
-        qx, qy = nux + vdx[k], nuy + vdy[k]
-        va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2
-        ur, ul = 0.5 * (va + oa), 0.5 * (va - oa)
-        if k % every == 0:
-            rec[0][j], rec[1][j], rec[2][j], rec[3][j], rec[4][j] = px, py, xa, ya, th
-            rec[5][j], rec[6][j], rec[7][j], rec[8][j] = ur, ul, nux, nuy
-            j += 1
-        # eq. 3.11 over one step: theta in closed form, point a by Simpson's rule
-        us, ud = ur + ul, ur - ul
-        thm, the = th + a2 * (ud * half + dim[k]), th + a2 * (ud * tau + die[k])
-        cm, sm, ce, se = math.cos(thm), math.sin(thm), math.cos(the), math.sin(the)
-        v0, vm, ve = us + sum0[k], 4.0 * (us + summ[k]), us + sume[k]
-        xa += k6 * (v0 * c + vm * cm + ve * ce)
-        ya += k6 * (v0 * s + vm * sm + ve * se)
-        th, c, s = the, ce, se
-
-
-def _loop_rd2(
-    code, gains, state, pdx, pdy, vdx, vdy, adx, ady, ire, ile, sim4, djm, dje,
-    x0, y0, th, tau, a1, a2, h, dr, dl, every, est, err, rec,
-):  # fmt: skip
-    """Voltage model (eq. 4.5/4.10) with ZOH voltage commands; fills ``err`` and ``rec``.
-
-    ``err`` rows: e1 x, y and e2 x, y at every sample. ``rec`` rows at every ``every``-th
-    sample: p x, y; a x, y; theta; theta'; V_r, V_l; w_r, w_l; nu x, y. ``est``: None or the
-    estimator of p' (:func:`simulate`).
-    """
-    ia1, iha2, idr, idl = 1.0 / a1, 1.0 / (h * a2), 1.0 / dr, 1.0 / dl
-    half, k6 = 0.5 * tau, a1 * tau / 6.0
-    cm1, cm2, ce1, ce2 = a2 * half, a2 * tau * tau / 8.0, a2 * tau, a2 * tau * tau / 2.0
-    c, s = math.cos(th), math.sin(th)
-    xa, ya = x0 - h * c, y0 - h * s
-    wr = wl = 0.0
-    j = 0
-    for k in range(len(pdx)):
-        # eq. 3.1, 3.11: p and p' from the state (a, theta, w_r, w_l)
-        v, om = a1 * (wr + wl), a2 * (wr - wl)
-        px, py = xa + h * c, ya + h * s
-        hom = h * om
-        pxd, pyd = v * c - hom * s, v * s + hom * c
-        # eq. 4.14: e1 = p - p_d, e2 = p' - p_d'
-        ex, ey = px - pdx[k], py - pdy[k]
-        vx, vy = pxd - vdx[k], pyd - vdy[k]
-        err[0][k], err[1][k], err[2][k], err[3][k] = ex, ey, vx, vy
-        omt = om
-        if est is not None:  # the controller sees an estimated p' (fig. 4.6)
-            pxd, pyd = est(tau, px, py)
-            vx, vy = pxd - vdx[k], pyd - vdy[k]
-            v, hom = c * pxd + s * pyd, c * pyd - s * pxd  # p' = v [c, s] + h om [-s, c]
-            om = hom / h
-        nux, nuy = law_step(code, gains, state, tau, ex, ey, vx, vy)
-        # eq. 4.16-4.17: V = D_m^-1 D^-1 (-f + nu + p_d''), held over the step; f = D' D^-1 p'
-        # = om [-s v - h c om, c v - h s om] with v, om of the state or of the estimated p'
-        # (= voltage_transform)
-        qx = nux + adx[k] + om * (s * v + hom * c)
-        qy = nuy + ady[k] - om * (c * v - hom * s)
-        va, oa = (c * qx + s * qy) * ia1, (c * qy - s * qx) * iha2
-        vr, vl = 0.5 * (va + oa) * idr, 0.5 * (va - oa) * idl
-        if k % every == 0:
-            rec[0][j], rec[1][j], rec[2][j], rec[3][j], rec[4][j], rec[5][j] = (
-                px, py, xa, ya, th, omt,
-            )  # fmt: skip
-            rec[6][j], rec[7][j], rec[8][j], rec[9][j], rec[10][j], rec[11][j] = (
-                vr, vl, wr, wl, nux, nuy,
-            )  # fmt: skip
-            j += 1
-        # eq. 4.5: w' = d_m V + delta(t), so over s in [0, tau]
-        #   w(s) = w + d_m V s + I1(s),  theta(s) = theta + a2 (w_r - w_l) s
-        #   + a2 (d_r V_r - d_l V_l) s^2 / 2 + a2 (I2_r(s) - I2_l(s)); point a by Simpson
-        alr, all_ = dr * vr, dl * vl
-        wd, ad = wr - wl, alr - all_
-        thm = th + wd * cm1 + ad * cm2 + djm[k]
-        the = th + wd * ce1 + ad * ce2 + dje[k]
-        cm, sm, ce, se = math.cos(thm), math.sin(thm), math.cos(the), math.sin(the)
-        v0 = wr + wl
-        wr, wl = wr + alr * tau + ire[k], wl + all_ * tau + ile[k]
-        vm = 4.0 * v0 + (alr + all_) * (2.0 * tau) + sim4[k]
-        ve = wr + wl
-        xa += k6 * (v0 * c + vm * cm + ve * ce)
-        ya += k6 * (v0 * s + vm * sm + ve * se)
-        th, c, s = the, ce, se
