@@ -38,6 +38,18 @@ TRUTH = "sim/truth"
 #: Every message topic, in the order of the loop (DESIGN.md section 1).
 TOPICS = (POSE, ESTIMATE, REFERENCE, CMD_WHEELS, GATEWAY_SENT, TRUTH)
 
+#: What the controller takes besides estimates, and the curve it tracks (DESIGN.md section 3,
+#: "Commands to the controller"): the ROS 2 bridge's cmd_vel, goals and plans, the mode
+#: switch. Not recorded or replayed with :data:`TOPICS`.
+CMD_VEL = "cmd/vel"
+CMD_PLAN = "cmd/plan"
+CMD_MODE = "cmd/mode"
+REFERENCE_PATH = "reference/path"
+COMMAND_TOPICS = (CMD_VEL, CMD_PLAN, CMD_MODE, REFERENCE_PATH)
+#: The controller's modes: the tracking laws, or driving by cmd/vel.
+MODES = ("tracking", "teleop")
+PLAN_KINDS = ("goal", "plan")
+
 
 #: Views derived from the topics for Foxglove (recordings and the live bridge only, never
 #: published on the bus; DESIGN.md, "Recording, replay and live view").
@@ -176,6 +188,29 @@ SCHEMAS: dict[str, tuple[Field, ...]] = {
         _f("encoder", "ints"),
         _f("md25", "ints"),
     ),
+    CMD_VEL: (
+        _f("t", "time"),
+        _f("v", "float"),
+        _f("omega", "float"),
+        _f("source", "str"),
+    ),
+    CMD_PLAN: (
+        _f("t", "time"),
+        _f("kind", "str", choices=PLAN_KINDS),
+        _f("x", "floats"),
+        _f("y", "floats"),
+        _f("speed", "float"),
+    ),
+    CMD_MODE: (
+        _f("t", "time"),
+        _f("mode", "str", choices=MODES),
+    ),
+    REFERENCE_PATH: (
+        _f("t", "time"),
+        _f("x", "floats"),
+        _f("y", "floats"),
+        _f("trajectory", "str"),
+    ),
 }
 
 
@@ -210,6 +245,11 @@ LAWS = MappingProxyType(
     }
 )
 LAW_NAMES = tuple(LAWS)
+
+#: ``--law teleop``: the controller starts in teleop mode (wheel speeds from ``cmd/vel``).
+TELEOP = Law("teleop", 1, "velocity")
+#: What a controller, a profile and the launcher accept as ``--law``.
+CONTROLLER_LAWS = MappingProxyType({**LAWS, TELEOP.name: TELEOP})
 
 #: Reference trajectories (:mod:`components.core.trajectories` builds them).
 TRAJECTORY_NAMES = ("regulation", "line", "circle", "lemniscate")

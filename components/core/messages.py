@@ -115,6 +115,10 @@ def _check(topic: str, field: Field, value: Any) -> Any:
         if not isinstance(value, list | tuple):
             raise MessageError("type", f"{topic}.{name} must be a list of integers, got {value!r}")
         return [_int(topic, f"{name}[{i}]", v) for i, v in enumerate(value)]
+    if kind == "floats":
+        if not isinstance(value, list | tuple):
+            raise MessageError("type", f"{topic}.{name} must be a list of numbers, got {value!r}")
+        return [_finite(topic, f"{name}[{i}]", v) for i, v in enumerate(value)]
     raise AssertionError(f"unknown field kind {kind!r}")  # a schema bug, not bad input
 
 
