@@ -73,7 +73,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=0.0,
         help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
     )
-    p.add_argument("--law", choices=contract.LAW_NAMES)
+    p.add_argument("--law", choices=tuple(contract.CONTROLLER_LAWS))
     p.add_argument("--trajectory", choices=contract.TRAJECTORY_NAMES)
     p.add_argument("--camera", choices=("realistic", "ideal"), help="camera emulator model")
     p.add_argument("--fps", type=float, help="camera frame rate")

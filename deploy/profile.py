@@ -449,9 +449,9 @@ def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
     eq. A.1 after a rescaling); the others command wheel speeds with regulation on.
     """
     name = variables.get("law", "sta")
-    law = contract.LAWS.get(name)
+    law = contract.CONTROLLER_LAWS.get(name)
     if law is None:
-        raise ProfileError(f"unknown law {name!r} (known: {sorted(LAWS)})")
+        raise ProfileError(f"unknown law {name!r} (known: {sorted(contract.CONTROLLER_LAWS)})")
     return {
         "regulation": "on" if law.command == "velocity" else "off",
         "kind": law.command,

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from components.contract import TELEOP
 from components.core.laws import make_law
 from components.core.robot import RobotParams
 from components.core.tracking import MotorParams, TrackingController
@@ -71,6 +72,12 @@ class ControllerConfig:
         controller) to 1000; wheel-speed laws only. The law gets the pose predicted for
         t_capture + tau from the commands not yet acting and tracks p_d(t + tau)
         (:mod:`components.core.prediction`).
+    teleop_timeout_ms : float
+        Teleop (``law = "teleop"`` or ``cmd/mode``): no ``cmd/vel`` for this long on the
+        controller's own receive clock -> stop commands. Default 500 ms (ros2_controllers'
+        ``diff_drive_controller`` ``cmd_vel_timeout``).
+    teleop_rate_hz : float
+        Rate at which teleop repeats the last fresh command. Default 50 Hz.
     actuator : str
         Bus component that drives the wheels (default ``gateway``; empty: not watched). Once
         its liveliness token has been seen, losing it stops tracking (the law would otherwise
@@ -78,7 +85,7 @@ class ControllerConfig:
         restarts tracking as after a stale estimate (integrators reset, ``recovery``).
     """
 
-    law: str = "sta"
+    law: str = "sta"  # or "teleop": start in teleop; tracking then uses sta
     trajectory: str = "circle"
     trajectory_params: dict[str, Any] = field(default_factory=dict)
     gains: dict[str, Any] = field(default_factory=dict)
@@ -96,9 +103,22 @@ class ControllerConfig:
     first_dt_ms: float = 10.0
     actuator: str = "gateway"
     predict_ms: float = 0.0
+    teleop_timeout_ms: float = 500.0
+    teleop_rate_hz: float = 50.0
+
+    @property
+    def tracking_law(self) -> str:
+        """The law used while tracking (``sta`` for a controller started in teleop)."""
+        return "sta" if self.law == TELEOP.name else self.law
 
     def __post_init__(self) -> None:
-        for name in ("stale_ms", "stop_rate_hz", "first_dt_ms"):
+        for name in (
+            "stale_ms",
+            "stop_rate_hz",
+            "first_dt_ms",
+            "teleop_timeout_ms",
+            "teleop_rate_hz",
+        ):
             check_number("controller", name, getattr(self, name), positive=True)
         check_number("controller", "predict_ms", self.predict_ms, minimum=0.0, maximum=1000.0)
         if self.recovery not in RECOVERY:
@@ -128,7 +148,7 @@ class ControllerConfig:
         """A fresh tracking controller for these parameters (ConfigError if they are bad)."""
         try:
             gains = {k: tuple(v) if isinstance(v, list) else v for k, v in self.gains.items()}
-            law = make_law(self.law, L=self.L, **gains)
+            law = make_law(self.tracking_law, L=self.L, **gains)
             traj = make_trajectory(self.trajectory, **dict(self.trajectory_params))
             robot = RobotParams(r=self.r, d=self.d, h=self.h)
             motor = MotorParams(

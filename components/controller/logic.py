@@ -26,6 +26,7 @@ import logging
 from components.controller.config import ControllerConfig
 from components.core.prediction import DelayPredictor
 from components.core.tracking import TrackingError
+from components.core.trajectories import Trajectory
 
 log = logging.getLogger("ddr.controller")
 
@@ -66,6 +67,8 @@ class ControllerLogic:
         self.last_seq = 0
         self.stop_reason = "waiting for the first estimate"
         self.actuator_down = False
+        self.trajectory_name = config.trajectory
+        self._restart_ref = False
 
     # ------------------------------------------------------------------ actuator
     def on_alive(self, component: str, alive: bool, mono: float) -> None:
@@ -132,7 +135,7 @@ class ControllerLogic:
             "p_d": [float(v) for v in ref.p],
             "p_d_dot": [float(v) for v in ref.p_dot],
             "p_d_ddot": [float(v) for v in ref.p_ddot],
-            "trajectory": self.config.trajectory,
+            "trajectory": self.trajectory_name,
             "t_ref": t_act,
         }
         return command, reference
@@ -140,8 +143,9 @@ class ControllerLogic:
     def _start(self, tcap: int) -> None:
         self.tracker.reset()  # integrators restart at 0
         self.predictor.reset()
-        if self.starts == 0 or self.config.recovery == "restart":
+        if self.starts == 0 or self.config.recovery == "restart" or self._restart_ref:
             self._t_ref_base = 0.0
+            self._restart_ref = False
         else:
             self._t_ref_base = self.t_ref
         self._tcap_origin = tcap
@@ -153,6 +157,18 @@ class ControllerLogic:
             self.starts,
             self._t_ref_base,
         )
+
+    # ------------------------------------------------------------------ reference and mode
+    def retarget(self, trajectory: Trajectory, mono: float) -> None:
+        """Track ``trajectory`` from the next estimate on, its time from 0 (a goal, a plan)."""
+        self.tracker.trajectory = trajectory
+        self.trajectory_name = trajectory.name
+        self._restart_ref = True
+        self._stop(mono, f"new reference: {trajectory.name}")
+
+    def suspend(self, mono: float, reason: str) -> None:
+        """Stop tracking (teleop takes the wheels); the next estimate after resumes it."""
+        self._stop(mono, reason)
 
     # ------------------------------------------------------------------ watchdog
     def _stop(self, mono: float, reason: str) -> None:

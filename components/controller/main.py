@@ -16,11 +16,12 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from components import bus
+from components import bus, contract
+from components.controller.commands import Teleop, curve, plan_trajectory
 from components.controller.config import RECOVERY, ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
-from components.core.laws import LAW_NAMES
-from components.core.trajectories import TRAJECTORY_NAMES
+from components.core.robot import RobotParams
+from components.core.trajectories import TRAJECTORY_NAMES, TrajectoryError
 from components.runtime import Context, Spec
 from components.shell import ConfigError, component_spec, load_table, shell_main
 from components.shell import build as build_config
@@ -28,6 +29,10 @@ from components.shell import build as build_config
 log = logging.getLogger("ddr.controller")
 
 COMPONENT = "controller"
+#: ``--law``: the registry's laws and teleop.
+LAW_NAMES = tuple(contract.CONTROLLER_LAWS)
+#: Period at which the whole reference curve is published again (late joiners get it) [s].
+PATH_PERIOD_S = 2.0
 
 
 def _pair(text: str) -> list[float]:
@@ -59,7 +64,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="FILE",
         help="TOML file ([controller] table or top level; gains in [controller.gains])",
     )
-    p.add_argument("--law", choices=LAW_NAMES, help="control law (default sta)")
+    p.add_argument(
+        "--law",
+        choices=LAW_NAMES,
+        help="control law (default sta); teleop: wheel speeds from cmd/vel (tracking: sta)",
+    )
     p.add_argument("--trajectory", choices=TRAJECTORY_NAMES, help="reference (default circle)")
     t = p.add_argument_group("trajectory parameters (defaults: the thesis values)")
     t.add_argument("--radius", type=float, help="circle/lemniscate radius R [m] (0.7)")
@@ -96,6 +105,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--actuator",
         metavar="COMPONENT",
         help="stop while this component's liveliness token is gone (default gateway; '' disables)",
+    )
+    p.add_argument(
+        "--teleop-timeout-ms",
+        type=float,
+        help="teleop: stop when no cmd/vel arrived for this long (default 500)",
     )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p.parse_args(argv)
@@ -145,23 +159,40 @@ def make_config(args: argparse.Namespace) -> ControllerConfig:
         recovery=args.recovery,
         actuator=args.actuator,
         predict_ms=args.predict_ms,
+        teleop_timeout_ms=args.teleop_timeout_ms,
     )
 
 
 class Controller:
-    """The controller's steps: each estimate -> command + reference; deadlines -> stops."""
+    """The controller's steps: each estimate -> command + reference; deadlines -> stops.
+
+    Two modes (``cmd/mode``): ``tracking`` (the law on each estimate) and ``teleop``
+    (:class:`~components.controller.commands.Teleop`: ``cmd/vel`` -> wheel speeds; a tracking
+    controller ignores ``cmd/vel`` and counts it under ``ignored.cmd_vel``). A ``cmd/plan``
+    (a goal or a plan) becomes the tracked reference, from its time 0, in tracking mode. The
+    whole reference curve goes out on ``reference/path`` at every change and every 2 s.
+    """
 
     name = COMPONENT
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
         self.logic = ControllerLogic(config)
+        self.mode = "teleop" if config.law == contract.TELEOP.name else "tracking"
+        self.teleop = Teleop(
+            RobotParams(r=config.r, d=config.d, h=config.h),
+            config.teleop_timeout_ms / 1000.0,
+            config.teleop_rate_hz,
+            config.stop_rate_hz,
+        )
+        self._next_path = 0.0
 
     def start(self, ctx: Context) -> None:
         self.clock, self.node = ctx.clock, ctx.node
         logic, c = self.logic, self.config
         self.cmd_pub = ctx.node.publisher(bus.CMD_WHEELS)
         self.ref_pub = ctx.node.publisher(bus.REFERENCE)
+        self.path_pub = ctx.node.publisher(contract.REFERENCE_PATH)
         ctx.node.add_status(
             lambda: {
                 "tracking": logic.tracking,
@@ -169,6 +200,9 @@ class Controller:
                 "t_ref": logic.t_ref,
                 "stop_reason": logic.stop_reason,
                 "actuator_down": logic.actuator_down,
+                "mode": self.mode,
+                "trajectory": logic.trajectory_name,
+                "teleop_commands": self.teleop.commands,
             }
         )
         if c.actuator:
@@ -184,8 +218,42 @@ class Controller:
         )
         # Every estimate is a sample of the discrete-time law: each is used, in order.
         ctx.subscribe(bus.ESTIMATE, self.on_estimate)
+        ctx.subscribe(contract.CMD_VEL, self.on_cmd_vel)
+        ctx.subscribe(contract.CMD_MODE, self.on_mode)
+        ctx.subscribe(contract.CMD_PLAN, self.on_plan)
+
+    def on_cmd_vel(self, msg: dict) -> None:
+        if self.mode != "teleop":
+            self.node.count("ignored.cmd_vel")
+            return
+        self.teleop.on_cmd(msg, self.clock.monotonic())
+
+    def on_mode(self, msg: dict) -> None:
+        self.set_mode(msg["mode"])
+
+    def set_mode(self, mode: str) -> None:
+        if mode == self.mode:
+            return
+        log.info("controller: mode %s -> %s", self.mode, mode)
+        self.mode = mode
+        self.teleop.reset()
+        if mode == "teleop":
+            self.logic.suspend(self.clock.monotonic(), "teleop")
+
+    def on_plan(self, msg: dict) -> None:
+        try:
+            traj = plan_trajectory(msg)
+        except TrajectoryError as exc:
+            self.node.reject("plan", str(exc))
+            return
+        log.info("controller: new %s with %d point(s)", msg["kind"], len(msg["x"]))
+        self.set_mode("tracking")
+        self.logic.retarget(traj, self.clock.monotonic())
+        self._next_path = 0.0  # publish the new curve at once
 
     def on_estimate(self, msg: dict) -> None:
+        if self.mode == "teleop":
+            return
         try:
             out = self.logic.on_estimate(msg, self.clock.monotonic())
         except EstimateError as exc:
@@ -198,12 +266,30 @@ class Controller:
             self.ref_pub.put(reference)
 
     def tick(self, mono: float) -> float:
+        if mono >= self._next_path:
+            self._next_path = mono + PATH_PERIOD_S
+            xs, ys = curve(self.logic.tracker.trajectory)
+            self.path_pub.put(
+                {
+                    "t": self.clock.now_ns(),
+                    "x": xs,
+                    "y": ys,
+                    "trajectory": self.logic.trajectory_name,
+                }
+            )
+        if self.mode == "teleop":
+            cmd = self.teleop.on_tick(mono, self.logic.last_seq)
+            if cmd is not None:
+                cmd["t"] = self.clock.now_ns()
+                self.node.count("stop_commands" if cmd["stopped"] else "teleop_out")
+                self.cmd_pub.put(cmd)
+            return min(self.teleop.next_deadline(mono), self._next_path)
         halt = self.logic.on_tick(mono)
         if halt is not None:
             halt["t"] = self.clock.now_ns()
             self.node.count("stop_commands")
             self.cmd_pub.put(halt)
-        return self.logic.next_deadline(mono)
+        return min(self.logic.next_deadline(mono), self._next_path)
 
     def close(self) -> None:
         """One last stop command."""

@@ -20,6 +20,7 @@ __all__ = [
     "Circle",
     "Lemniscate",
     "Line",
+    "Polyline",
     "Reference",
     "Regulation",
     "Sum",
@@ -183,6 +184,54 @@ class Lemniscate(Trajectory):
         v = np.stack([-R * w * s1, R * w * c2])
         a = np.stack([-R * w * w * c1, -2.0 * R * w * w * s2])
         return p, v, a
+
+
+@dataclass(frozen=True)
+class Polyline(Trajectory):
+    """Through the vertices ``(xs[i], ys[i])`` at constant ``speed`` [m/s], from the first at
+    t = 0, holding the last: a planner's path timed by a speed (this project's reference for a
+    ROS 2 ``nav_msgs/Path``; the thesis tracks closed forms only). p_d' is ``speed`` along the
+    current segment (0 once the end is reached) and p_d'' is 0 (a corner is a step of p_d').
+    """
+
+    xs: tuple[float, ...]
+    ys: tuple[float, ...]
+    speed: float = 0.1
+    name = "plan"
+
+    def __post_init__(self) -> None:
+        if len(self.xs) != len(self.ys) or not self.xs:
+            raise TrajectoryError("a polyline needs as many x as y, and at least one vertex")
+        for v in (*self.xs, *self.ys):
+            _finite("vertex", v)
+        _positive("speed", self.speed)
+
+    @property
+    def duration(self) -> float:
+        """Time to the last vertex [s]."""
+        return float(self._arc()[-1]) / self.speed
+
+    def _arc(self) -> np.ndarray:
+        seg = np.hypot(np.diff(self.xs), np.diff(self.ys))
+        return np.concatenate([[0.0], np.cumsum(seg)])
+
+    def _eval(self, t):
+        xs, ys, arc = np.asarray(self.xs), np.asarray(self.ys), self._arc()
+        s = np.clip(self.speed * t, 0.0, arc[-1])  # arc length reached at t
+        p = np.stack([np.interp(s, arc, xs), np.interp(s, arc, ys)])
+        if len(xs) == 1:
+            z = np.zeros_like(t)
+            return p, np.stack([z, z]), np.stack([z, z])
+        seg = np.hypot(np.diff(xs), np.diff(ys))
+        ux = np.divide(np.diff(xs), seg, out=np.zeros_like(seg), where=seg > 0)
+        uy = np.divide(np.diff(ys), seg, out=np.zeros_like(seg), where=seg > 0)
+        i = np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(seg) - 1)
+        moving = self.speed * t < arc[-1]
+        v = np.stack(
+            [np.where(moving, self.speed * ux[i], 0.0), np.where(moving, self.speed * uy[i], 0.0)]
+        )
+        z = np.zeros_like(t)
+        return p, v, np.stack([z, z])
 
 
 @dataclass(frozen=True)

@@ -71,7 +71,7 @@ OUT_TOPICS = (
     ("/tf", TF, rmw.QOS_TF),
     ("/tf_static", TF, rmw.QOS_LATCHED),
     ("reference_path", PATH, rmw.QOS_LATCHED),
-    ("reference", POSE_STAMPED, rmw.QOS_DEFAULT),
+    (contract.REFERENCE, POSE_STAMPED, rmw.QOS_DEFAULT),  # the ROS topic has our topic's name
     ("smc/error", VECTOR3_STAMPED, rmw.QOS_DEFAULT),
     ("wheel_commands", JOINT_STATE, rmw.QOS_DEFAULT),
     ("/diagnostics", DIAGNOSTICS, rmw.QOS_DEFAULT),
@@ -234,7 +234,7 @@ class Ros2Bridge:
         )
 
     def _publish(self, topic: str, msg: Any, t_ns: int) -> None:
-        pub, rtype = self.out[topic]
+        pub, _ = self.out[topic]
         data = self.codec.encode(msg)
         pub.put(data, t_ns)
         self.sent[topic] += 1
@@ -262,7 +262,7 @@ class Ros2Bridge:
         t = int(msg["t"])
         (x, y), (vx, vy) = msg["p_d"], msg["p_d_dot"]
         heading = math.atan2(vy, vx) if vx or vy else 0.0
-        self._publish("reference", self.codec.pose_stamped(t, "map", x, y, heading), t)
+        self._publish(contract.REFERENCE, self.codec.pose_stamped(t, "map", x, y, heading), t)
 
     def on_wheels(self, msg: dict) -> None:
         t = int(msg["t"])
@@ -301,7 +301,7 @@ class Ros2Bridge:
     def _diagnostics(self, t_ns: int) -> None:
         robot = self.config.robot
         statuses = [
-            (0 if up else 2, f"ddr/{robot}/{comp}", "alive" if up else "not alive", {})
+            (0 if up else 2, contract.key(robot, comp), "alive" if up else "not alive", {})
             for comp, up in sorted(self.alive.items())
             if comp != COMPONENT
         ]
@@ -309,7 +309,7 @@ class Ros2Bridge:
         own.update({f"sent.{k}": v for k, v in self.sent.items()})
         own.update({f"received.{k}": v for k, v in self.received.items()})
         level = 1 if own.get("rejected", 0) else 0
-        statuses.append((level, f"ddr/{robot}/{COMPONENT}", "bridge", own))
+        statuses.append((level, contract.key(robot, COMPONENT), "bridge", own))
         self._publish("/diagnostics", self.codec.diagnostics(t_ns, statuses), t_ns)
 
     # ------------------------------------------------------------------ in

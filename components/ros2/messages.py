@@ -125,7 +125,15 @@ class Codec:
         )
 
     def odometry(
-        self, t_ns: int, frame: str, child: str, x: float, y: float, theta: float, v: float, w: float
+        self,
+        t_ns: int,
+        frame: str,
+        child: str,
+        x: float,
+        y: float,
+        theta: float,
+        v: float,
+        w: float,
     ) -> Any:
         """Pose in ``frame``; twist in ``child`` (forward speed ``v``, yaw rate ``w``)."""
         T = self.T
@@ -162,7 +170,9 @@ class Codec:
     def vector3_stamped(self, t_ns: int, frame: str, x: float, y: float) -> Any:
         return self.T[VECTOR3_STAMPED](header=self.header(t_ns, frame), vector=self.vec3(x, y))
 
-    def joint_state(self, t_ns: int, names: list[str], velocity: list[float], effort: list[float]) -> Any:
+    def joint_state(
+        self, t_ns: int, names: list[str], velocity: list[float], effort: list[float]
+    ) -> Any:
         return self.T[JOINT_STATE](
             header=self.header(t_ns, ""),
             name=names,

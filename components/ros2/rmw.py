@@ -163,11 +163,12 @@ QOS_SENSOR = replace(QoS(), reliability=BEST_EFFORT, depth=5)
 
 
 # ------------------------------------------------------------------------------ tokens
-def node_token(domain: int, zid: str, nid: int, namespace: str, node: str, enclave: str = "") -> str:
+def node_token(
+    domain: int, zid: str, nid: int, namespace: str, node: str, enclave: str = ""
+) -> str:
     """A node's liveliness token (entity kind ``NN``: its id twice)."""
     return (
-        f"{ADMIN_SPACE}/{domain}/{zid}/{nid}/{nid}/NN/{mangle(enclave)}/"
-        f"{mangle(namespace)}/{node}"
+        f"{ADMIN_SPACE}/{domain}/{zid}/{nid}/{nid}/NN/{mangle(enclave)}/{mangle(namespace)}/{node}"
     )
 
 

@@ -24,13 +24,12 @@ class Procs:
         self.procs: list[subprocess.Popen] = []
 
     def start(self, *argv: str, ready: str | None = None, timeout: float = 20.0):
-        p = subprocess.Popen(
-            list(argv), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
+        p = subprocess.Popen(list(argv), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.procs.append(p)
         if ready is not None:
             line = p.stdout.readline()
-            assert ready in line, f"{argv[:4]} did not say {ready!r}: {line!r} {p.stderr.read() if p.poll() is not None else ''}"
+            err = p.stderr.read() if p.poll() is not None else ""
+            assert ready in line, f"{argv[:4]} did not say {ready!r}: {line!r} {err}"
         return p
 
     def client(self, *args: object, ready: bool = True) -> subprocess.Popen:

@@ -50,7 +50,10 @@ def session(port: int) -> ZenohSession:
 
 
 def definition(type_name: str) -> dict:
-    return {"msg_definition": TS.generate_msgdef(type_name)[0], "type_hash": TS.hash_rihs01(type_name)}
+    return {
+        "msg_definition": TS.generate_msgdef(type_name)[0],
+        "type_hash": TS.hash_rihs01(type_name),
+    }
 
 
 class RecordingSubscriber(ROS2Subscriber):
@@ -114,7 +117,9 @@ def twist(port, topic, v, w, rate, duration, *flags):
     time.sleep(0.5)  # the bridge's subscription meets this publisher through the router
     print("ready", flush=True)
     vec = T["geometry_msgs/msg/Vector3"]
-    tw = T["geometry_msgs/msg/Twist"](linear=vec(x=float(v), y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=float(w)))
+    tw = T["geometry_msgs/msg/Twist"](
+        linear=vec(x=float(v), y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=float(w))
+    )
     end = time.monotonic() + float(duration)
     while time.monotonic() < end:
         if unstamped:
@@ -136,7 +141,9 @@ def _pose_stamped(T, x, y):
         position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
         orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
     )
-    return T["geometry_msgs/msg/PoseStamped"](header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="map"), pose=pose)
+    return T["geometry_msgs/msg/PoseStamped"](
+        header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="map"), pose=pose
+    )
 
 
 def _send_once(pub, **fields):

@@ -29,9 +29,7 @@ def test_data_keys_of_design_md(domain, fqn, expected):
 
 def test_service_key_of_design_md():
     key = rmw.data_key(2, "/add_two_ints", "example_interfaces/srv/AddTwoInts", ADD_TWO_INTS_HASH)
-    assert key == (
-        "2/add_two_ints/example_interfaces::srv::dds_::AddTwoInts_/" + ADD_TWO_INTS_HASH
-    )
+    assert key == ("2/add_two_ints/example_interfaces::srv::dds_::AddTwoInts_/" + ADD_TWO_INTS_HASH)
 
 
 def test_node_token_of_design_md():
@@ -53,7 +51,9 @@ def test_node_token_of_design_md():
     ],
 )  # fmt: skip
 def test_endpoint_tokens_of_design_md(zid, kind, node, depth, rtype, topic, hash_):
-    token = rmw.endpoint_token(2, zid, 0, 10, kind, "", node, topic, rtype, hash_, rmw.QoS(depth=depth))
+    token = rmw.endpoint_token(
+        2, zid, 0, 10, kind, "", node, topic, rtype, hash_, rmw.QoS(depth=depth)
+    )
     dds = rmw.dds_type(rtype)
     name = topic.lstrip("/")
     assert token == (
@@ -99,7 +99,10 @@ def test_humble_writes_type_hash_not_supported():
 
 
 def test_gid_is_xxh3_128_low_then_high_little_endian():
-    token = "@ros2_lv/0/ab/0/1/MP/%/%ddr1/ddr_bridge/%ddr1%odom/nav_msgs::msg::dds_::Odometry_/H/::,10:,:,:,,"
+    token = (
+        "@ros2_lv/0/ab/0/1/MP/%/%ddr1/ddr_bridge/%ddr1%odom/nav_msgs::msg::dds_::Odometry_/H/"
+        "::,10:,:,:,,"
+    )
     h = xxhash.xxh3_128(token.encode())
     low, high = h.intdigest() & (2**64 - 1), h.intdigest() >> 64
     assert rmw.gid(token) == struct.pack("<QQ", low, high)
