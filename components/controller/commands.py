@@ -6,9 +6,9 @@ rate w [rad/s] of point a become the wheel speeds through thesis eq. 2.2 inverte
 [w_r, w_l] = M^-1 [v, w] (w_r = (v + w d / 2) / r, w_l = (v - w d / 2) / r). The last
 command is repeated at ``teleop_rate_hz`` while it is fresh; once no command has arrived
 for ``teleop_timeout_ms`` (default 500 ms, ros2_controllers' ``diff_drive_controller``
-``cmd_vel_timeout``), judged on the controller's own monotonic receive clock, stop commands follow at ``stop_rate_hz``. A stamp
-from another host is never compared with this clock (DESIGN.md section 3, "Stamps across
-hosts").
+``cmd_vel_timeout``), judged on the controller's own monotonic receive clock, stop commands
+follow at ``stop_rate_hz``. A stamp from another host is never compared with this clock
+(DESIGN.md section 3, "Stamps across hosts").
 """
 
 from __future__ import annotations
