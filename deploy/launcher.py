@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from components import contract
+from deploy import ros2_launch
 from deploy.faults import FaultFileError, WallFaults
 from deploy.profile import (
     ProfileError,
@@ -142,7 +143,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="max|X",
         help="--clock sim: max (default, as fast as possible) or X times real time",
     )
+    ros2_launch.add_args(p)
     args = p.parse_args(argv)
+    ros2_launch.check_args(p, args)
     # 'nan < 0' is False: check finiteness first, so NaN/inf never reach the run loop.
     for opt, value in (("--duration", args.duration), ("--grace", args.grace)):
         if not math.isfinite(value) or value < 0:
@@ -442,6 +445,7 @@ def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile)
     given = overrides(args)
+    ros2_launch.settle_port(args, profile, given)
     check_overrides(profile, (item.partition("=")[0] for item in args.set))
     values = resolve_vars(profile, given)
     faults = None
@@ -452,6 +456,7 @@ def run(args: argparse.Namespace) -> int:
         else:  # the simulated links carry the link faults; the camera, the occlusion
             values.update(faults.occlusion_vars())
     procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable, args.host_group)
+    procs = ros2_launch.extend(args, values, procs, sys.executable)
     if args.dry_run:
         for p in procs:
             print(f"{p.name} [{p.spec.ready}]: {' '.join(p.argv)}")
@@ -463,6 +468,12 @@ def run(args: argparse.Namespace) -> int:
         from deploy.simrun import check_simulable
 
         check_simulable(profile, procs)  # before anything is written
+    why = ros2_launch.reachable_or_error(args)
+    if why is not None:
+        if faults is not None:
+            faults.close()
+        print(f"deploy/launch: {why}", file=sys.stderr)
+        return 1
     from components.recording.live import BridgeError
 
     try:

@@ -16,7 +16,8 @@ ROS topic           type                               from
 ``wheel_commands``  sensor_msgs/JointState             ``cmd/wheels``
 ``/diagnostics``    diagnostic_msgs/DiagnosticArray    1 Hz: liveliness of the robot's
                                                        components, the bridge's counters
-``ground_truth``    nav_msgs/Odometry                  ``sim/truth`` (emulated robot only)
+``ground_truth``    nav_msgs/Odometry                  ``sim/truth`` (emulated robot only),
+                                                       at most 50 Hz
 ``/clock``          rosgraph_msgs/Clock                the simulated clock (``--sim-time``)
 ==================  =================================  ===================================
 
@@ -78,6 +79,8 @@ OUT_TOPICS = (
     ("ground_truth", ODOMETRY, rmw.QOS_DEFAULT),
 )
 CLOCK_TOPIC = ("/clock", CLOCK, rmw.QoS(reliability=rmw.BEST_EFFORT, depth=1))
+#: Shortest spacing of ``ground_truth`` [ns of the truth's t] (diff_drive_controller's 50 Hz).
+TRUTH_SPACING_NS = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -277,8 +280,10 @@ class Ros2Bridge:
     def on_truth(self, msg: dict) -> None:
         t, x, y, th = int(msg["t"]), msg["x"], msg["y"], msg["theta"]
         v = w = 0.0
-        if self._last_truth is not None and t > self._last_truth[0]:
+        if self._last_truth is not None:
             t0, x0, y0, th0 = self._last_truth
+            if t - t0 < TRUTH_SPACING_NS:
+                return
             dt = (t - t0) / 1e9
             v = ((x - x0) * math.cos(th) + (y - y0) * math.sin(th)) / dt
             w = (th - th0) / dt
