@@ -3,7 +3,6 @@ outside client (``ros_client.py``, zenoh-ros2-sdk) as processes of their own."""
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -55,7 +54,3 @@ def ros_router(procs: Procs) -> int:
     )  # fmt: skip
     assert wait_until(lambda: bus.unreachable(f"tcp/127.0.0.1:{port}") is None, 10)
     return port
-
-
-def read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
