@@ -23,6 +23,7 @@ import msgpack
 
 from components.contract import (
     CMD_WHEELS,
+    COMMAND_TOPICS,
     ESTIMATE,
     GATEWAY_SENT,
     POSE,
@@ -107,7 +108,7 @@ class Collector:
 
     def on_raw(self, key: str, payload: bytes, t_recv: int) -> None:
         topic = topic_of(key, self.robot)
-        if topic is None:
+        if topic is None or topic in COMMAND_TOPICS:  # not the loop's: not summarized
             return
         try:
             if topic in messages.SCHEMAS:
