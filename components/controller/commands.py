@@ -39,6 +39,7 @@ class Teleop:
         self._t_in = 0  # the cmd/vel's t (the bridge's stamp)
         self._received: float | None = None
         self._last_out: float | None = None
+        self._driving = False  # the last command out drove the wheels
         self.commands = 0
 
     def on_cmd(self, msg: dict, mono: float) -> None:
@@ -54,14 +55,17 @@ class Teleop:
     def reset(self) -> None:
         self._received = None
         self._last_out = None
+        self._driving = False
 
     def on_tick(self, mono: float, seq: int) -> dict | None:
         """A command body (without ``t``) if one is due at ``mono``."""
         fresh = self.fresh(mono)
         period = self._period if fresh else self._stop_period
-        if self._last_out is not None and mono - self._last_out < period:
+        due = self._last_out is None or mono - self._last_out >= period
+        if not due and fresh == self._driving:  # gone stale: the first stop at once
             return None
         self._last_out = mono
+        self._driving = fresh
         if fresh:
             # eq. 2.2: [v, w] = M [w_r, w_l]
             right, left = (float(u) for u in self._M_inv @ (self.v, self.w))
