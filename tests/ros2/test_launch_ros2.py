@@ -77,3 +77,42 @@ def test_launch_sim_clock_with_ros2_is_seen_and_driven_from_outside(ros_router, 
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts["/ddr1/odom"] > 200 and counts["/clock"] > 1000  # 14 s at 30 and 100 Hz
     assert counts["/ddr1/odom"] >= len(got)
+
+
+def _launch(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "deploy.launcher", "sim", *args],
+        capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+
+
+def test_ros2_adds_the_bridge_and_keeps_the_profile_off_the_ros_routers_port(tmp_path):
+    out = _launch("--ros2", "--dry-run", "--run-dir", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    bridge = [line for line in out.stdout.splitlines() if line.startswith("ros2-bridge ")]
+    assert len(bridge) == 1
+    assert "--ros-connect tcp/127.0.0.1:7447" in bridge[0]
+    assert "--connect tcp/127.0.0.1:7448" in bridge[0]  # the profile moved to the next port
+    assert "--connect tcp/127.0.0.1:7447" not in out.stdout
+    sim = _launch("--ros2", "tcp/127.0.0.1:7000", "--clock", "sim", "--dry-run")
+    assert "--sim-time" not in out.stdout  # /clock only on the simulated clock
+    (line,) = [line for line in sim.stdout.splitlines() if line.startswith("ros2-bridge ")]
+    assert line.endswith("--ros-connect tcp/127.0.0.1:7000 --sim-time")
+
+
+def test_a_ros_endpoint_on_the_profiles_own_port_is_refused():
+    out = _launch("--ros2", "tcp/127.0.0.1:7600", "--port", "7600", "--dry-run")
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "--port 7600" in out.stderr
+    bad = _launch("--record-ros2", "/tmp/never", "--dry-run")
+    assert bad.returncode == 2 and "--record-ros2 needs --ros2" in bad.stderr
+
+
+def test_an_unreachable_ros_router_exits_1_before_anything_starts(tmp_path):
+    from support import free_port
+
+    port = free_port()
+    out = _launch("--clock", "sim", "--duration", "1", "--ros2", f"tcp/127.0.0.1:{port}",
+                  "--run-dir", str(tmp_path))  # fmt: skip
+    assert out.returncode == 1
+    assert f"--ros2 tcp/127.0.0.1:{port}" in out.stderr and "rmw_zenohd" in out.stderr

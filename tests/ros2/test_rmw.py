@@ -131,3 +131,22 @@ def test_gap_counter_counts_lost_samples_per_publisher():
     assert [g.see(rmw.Attachment(s, 0, a)) for s in (1, 2, 5)] == [0, 0, 2]
     assert g.see(rmw.Attachment(1, 0, b)) == 0
     assert g.lost == 2
+
+
+# the types of the bridge: rosbags' RIHS01 hashes against an independent implementation
+BRIDGE_TYPES = [
+    "nav_msgs/msg/Odometry", "nav_msgs/msg/Path", "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist",
+    "sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticArray",
+    "rosgraph_msgs/msg/Clock", "std_msgs/msg/String",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", BRIDGE_TYPES)
+def test_rihs01_hashes_agree_with_ros2_pyterfaces(name):
+    from ros2_pyterfaces import core
+    from ros2_pyterfaces.core import all_msgs
+
+    schema = getattr(all_msgs, name.rsplit("/", 1)[1])
+    assert schema["__typename"] == name
+    assert ros_type("jazzy", name).rihs01 == core.hash_rihs01(schema)
