@@ -152,16 +152,18 @@ def _frames(robot: str) -> dict[str, str]:
 
 class Ros2Bridge:
     """The bridge's steps (see the module docstring). ``graph_factory(config)`` opens the ROS
-    side (:class:`~components.ros2.graph.RosGraph`); ``bag`` is a
-    :class:`~components.ros2.bag.BagWriter` or None."""
+    side (:class:`~components.ros2.graph.RosGraph`); ``bag_factory()`` opens a
+    :class:`~components.ros2.bag.BagWriter` (None: no bag). Both open at :meth:`start`."""
 
     name = COMPONENT
 
-    def __init__(self, config: BridgeConfig, graph_factory: Any, bag: Any = None) -> None:
+    def __init__(self, config: BridgeConfig, graph_factory: Any, bag_factory: Any = None) -> None:
         self.config = config
         self.codec = Codec(config.distro)
         self._graph_factory = graph_factory
-        self.bag = bag
+        self.graph: Any = None
+        self._bag_factory = bag_factory
+        self.bag: Any = None
         self.f = _frames(config.robot)
         self.inbox: deque[tuple[str, bytes | None, str, bytes]] = deque(maxlen=256)
         self.out: dict[str, tuple[Any, RosType]] = {}
@@ -186,6 +188,8 @@ class Ros2Bridge:
         self.clock, self.node = ctx.clock, ctx.node
         c = self.config
         self.graph = self._graph_factory(c)
+        if self._bag_factory is not None:
+            self.bag = self._bag_factory()
         self.pubs = {
             CMD: ctx.node.publisher(CMD)
             for CMD in (contract.CMD_VEL, contract.CMD_PLAN, contract.CMD_MODE)
@@ -406,7 +410,8 @@ class Ros2Bridge:
 
     def close(self) -> None:
         try:
-            self.graph.close()
+            if self.graph is not None:
+                self.graph.close()
         finally:
             if self.bag is not None:
                 self.bag.close()

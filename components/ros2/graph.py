@@ -74,7 +74,10 @@ class RosGraph:
         try:
             self.session = zenoh.open(client_config(endpoint))
         except zenoh.ZError as exc:
-            raise GraphError(f"cannot reach the ROS router at {endpoint}: {exc}") from None
+            log.debug("ros2: zenoh.open: %s", exc)
+            raise GraphError(
+                f"cannot reach the ROS router at {endpoint} within 5 s: is rmw_zenohd running?"
+            ) from None
         self.zid = str(self.session.info.zid())
         self._next_id = 0
         self.nid = self._id()

@@ -81,8 +81,10 @@ def make_bridge(config: BridgeConfig) -> Ros2Bridge:
     def open_graph(c: BridgeConfig) -> RosGraph:
         return RosGraph(c.ros_connect, c.namespace, "ddr_bridge", c.distro, c.domain)
 
-    bag = BagWriter(config.record_ros2, config.distro) if config.record_ros2 else None
-    return Ros2Bridge(config, open_graph, bag)
+    def open_bag() -> BagWriter:
+        return BagWriter(config.record_ros2, config.distro)
+
+    return Ros2Bridge(config, open_graph, open_bag if config.record_ros2 else None)
 
 
 def build(argv: Sequence[str] | None) -> Spec:
