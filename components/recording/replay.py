@@ -2,7 +2,7 @@
 
 ::
 
-    ddr-replay FILE.mcap [--robot ID] [--from-robot ID] [--connect ENDPOINT]...
+    ddr-replay FILE.mcap|BAG_DIR [--robot ID] [--from-robot ID] [--connect ENDPOINT]...
                [--rate 1|X|max] [--topics T,...] [--start S] [--end S] [--loop]
                [--stamps now|recorded] [--wait S]
 
@@ -23,6 +23,10 @@ A message that fails its schema is counted and never published; the end line say
 A missing, truncated or corrupt file, one without a channel of this project, or a robot the
 file does not hold is one line naming the file and the problem, exit status 2.
 
+A rosbag2 directory that ``--record-ros2`` wrote (``ddr-replay DIR``) is read back too
+(:func:`components.ros2.bag.read_bag`): ``estimate``, ``reference`` and ``cmd/wheels`` of
+``--from-robot`` (default ddr1), as far as the ROS messages carry them.
+
 Replaying only ``--topics vision/pose`` into a live estimator and controller re-runs a recorded
 camera stream through new code (README, "Recording, replay and live view").
 """
@@ -32,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -91,7 +96,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     from components import bus
 
     p = argparse.ArgumentParser(prog="ddr-replay", description=__doc__.splitlines()[0])
-    p.add_argument("recording", metavar="FILE.mcap", help="recording written by --record")
+    p.add_argument(
+        "recording",
+        metavar="FILE.mcap|BAG_DIR",
+        help="recording written by --record, or a rosbag2 directory written by --record-ros2",
+    )
     bus.add_bus_args(p)
     p.set_defaults(robot=None)
     p.add_argument("--from-robot", metavar="ID", help="the file's robot (default: its only one)")
@@ -123,8 +132,10 @@ class Replay:
         rate: float | None,
         restamp: bool,
         clock: WallClock,
+        entries: list[tuple[int, str, dict[str, Any]]] | None = None,
     ) -> None:
         self.path = path
+        self.entries = entries  # a bag's messages (None: the MCAP file's channels)
         self.channels = channels
         self.publishers = publishers
         self.rate = rate
@@ -140,17 +151,27 @@ class Replay:
             if value:
                 msg[name] = now0 + int((value - t0) * scale)
 
+    def _messages(self, start_ns: int | None, end_ns: int | None):
+        if self.entries is not None:
+            for log_time, topic, msg in self.entries:
+                if (start_ns is None or log_time >= start_ns) and (
+                    end_ns is None or log_time < end_ns
+                ):
+                    yield topic, log_time, dict(msg)
+            return
+        for cid, log_time, _, data in iter_messages(
+            self.path, list(self.channels), start_ns, end_ns
+        ):
+            yield self.channels[cid], log_time, data
+
     def run(self, start_ns: int | None, end_ns: int | None, stop: threading.Event) -> None:
         """One pass; returns early when ``stop`` is set."""
         t0: int | None = None
         mono0 = self.clock.monotonic()
         now0 = self.clock.now_ns()
-        for cid, log_time, _, data in iter_messages(
-            self.path, list(self.channels), start_ns, end_ns
-        ):
+        for topic, log_time, data in self._messages(start_ns, end_ns):
             if stop.is_set():
                 return
-            topic = self.channels[cid]
             if t0 is None:
                 t0 = log_time
             if self.rate is not None:
@@ -159,7 +180,9 @@ class Replay:
                 if delay > 0 and self.clock.wait(stop, delay):
                     return
             try:
-                msg = messages.validate(topic, json.loads(data))
+                msg = messages.validate(
+                    topic, json.loads(data) if isinstance(data, bytes) else data
+                )
             except (ValueError, messages.MessageError):
                 self.invalid[topic] += 1
                 continue
@@ -184,20 +207,42 @@ def _choose_robot(args: argparse.Namespace, robots: list[str]) -> str:
     return robots[0]
 
 
+def _bag(args: argparse.Namespace, wanted: set[str]) -> tuple[str, list, int]:
+    """A rosbag2 directory's messages of the wanted topics: (robot, entries, first log time)."""
+    from components.ros2.bag import BagReadError, read_bag
+
+    robot = args.from_robot or contract.DEFAULT_ROBOT
+    try:
+        entries = [e for e in read_bag(args.recording, robot) if e[1] in wanted]
+    except BagReadError as exc:
+        raise RecordingError(str(exc)) from None
+    if not entries:
+        raise RecordingError(
+            f"{args.recording}: no message of {', '.join(sorted(wanted))} for robot {robot!r}"
+        )
+    return robot, entries, entries[0][0]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     from components import bus
 
+    entries = None
     try:
-        contents = read_contents(args.recording)
-        source = _choose_robot(args, contents.robots)
         wanted = set(args.topics or contract.TOPICS)
-        channels = {
-            cid: topic
-            for cid, (robot, topic) in contents.topics.items()
-            if robot == source and topic in wanted and contents.counts.get(cid, 0)
-        }
-        if not channels:
+        channels: dict[int, str] = {}
+        if os.path.isdir(args.recording):
+            source, entries, first_ns = _bag(args, wanted)
+        else:
+            contents = read_contents(args.recording)
+            source = _choose_robot(args, contents.robots)
+            first_ns = contents.start_ns
+            channels = {
+                cid: topic
+                for cid, (robot, topic) in contents.topics.items()
+                if robot == source and topic in wanted and contents.counts.get(cid, 0)
+            }
+        if not channels and entries is None:
             raise RecordingError(
                 f"{args.recording}: no message of {', '.join(sorted(wanted))} "
                 f"for robot {source!r} in the file"
@@ -215,9 +260,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     clock = WallClock()
-    start_ns = contents.start_ns + int(args.start * 1e9)
-    end_ns = None if args.end is None else contents.start_ns + int(args.end * 1e9)
-    topics = sorted(set(channels.values()))
+    start_ns = first_ns + int(args.start * 1e9)
+    end_ns = None if args.end is None else first_ns + int(args.end * 1e9)
+    topics = sorted(set(channels.values()) if entries is None else {e[1] for e in entries})
     elapsed = 0.0
     try:
         with bus.Node("replay", options, {"recording": args.recording}, clock=clock) as node:
@@ -226,7 +271,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             while not any(node.matched(t) for t in topics):
                 if clock.monotonic() - waited >= args.wait or clock.wait(stop, 0.02):
                     break
-            replay = Replay(args.recording, channels, pubs, args.rate, args.stamps == "now", clock)
+            replay = Replay(
+                args.recording, channels, pubs, args.rate, args.stamps == "now", clock, entries
+            )
             t_start = clock.monotonic()
             while not stop.is_set():
                 replay.run(start_ns, end_ns, stop)

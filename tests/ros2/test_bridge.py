@@ -269,8 +269,10 @@ def test_the_bag_reads_back_in_both_readers_with_the_bridges_counts(ros_router, 
     try:
         est = s.ours.publisher(contract.ESTIMATE)
         wheels = s.ours.publisher(contract.CMD_WHEELS)
+        sent_estimates = []
         for i in range(25):
-            est.put(estimate(i))
+            sent_estimates.append(estimate(i))
+            est.put(sent_estimates[-1])
             now = time.time_ns()
             wheels.put(dict(seq=i, t_capture=now, t=now, kind="velocity", right=1.0, left=0.5,
                             law="sta", e1=[0.01, -0.02], e2=None))  # fmt: skip
@@ -304,4 +306,30 @@ def test_the_bag_reads_back_in_both_readers_with_the_bridges_counts(ros_router, 
     assert decoded == {t: n for t, n in sent.items() if n}
     meta = (bag / "metadata.yaml").read_text()
     assert "storage_identifier: mcap" in meta and "cdr" in meta
-    assert json.loads(json.dumps(counts))  # plain names and numbers
+    _replay_the_bag_onto_our_bus(bag, sent_estimates)
+
+
+def _replay_the_bag_onto_our_bus(bag, sent_estimates):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    got: dict[str, list[dict]] = {contract.ESTIMATE: [], contract.CMD_WHEELS: []}
+    with Node("test", BusOptions(listen=(ep,))) as node:
+        for topic, box in got.items():
+            node.subscribe(topic, box.append)
+        out = subprocess.run(
+            [sys.executable, "-m", "components.recording.replay", str(bag), "--rate", "max",
+             "--stamps", "recorded", "--connect", ep],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        assert wait_until(lambda: len(got[contract.CMD_WHEELS]) == 25, 10)
+    estimates = got[contract.ESTIMATE]
+    assert len(estimates) == 25
+    for e, sent in zip(estimates, sent_estimates, strict=True):
+        assert e["t_capture"] == sent["t_capture"]
+        assert e["a"] == pytest.approx(sent["a"], abs=1e-12)
+        assert e["theta"] == pytest.approx(sent["theta"], abs=1e-12)
+        assert e["p"] == pytest.approx(sent["p"], abs=1e-12)
+        c, s = math.cos(sent["theta"]), math.sin(sent["theta"])
+        v = sent["a_dot"][0] * c + sent["a_dot"][1] * s  # odom keeps the forward speed only
+        assert e["a_dot"] == pytest.approx([v * c, v * s], abs=1e-12)
+    assert all(w["e1"] == [0.01, -0.02] and w["right"] == 1.0 for w in got[contract.CMD_WHEELS])
