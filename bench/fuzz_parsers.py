@@ -255,6 +255,7 @@ def _valid_message(rng: random.Random, topic: str) -> dict:
             "str": rng.choice(f.choices) if f.choices else rng.choice(("sta", "kf", "circle")),
             "bytes2": [rng.randrange(256), rng.randrange(256)],
             "ints": [rng.randrange(-(2**31), 2**31) for _ in range(rng.choice((2, 17)))],
+            "floats": [rng.uniform(-5, 5) for _ in range(rng.choice((1, 5)))],
         }[f.kind]
     return msg
 

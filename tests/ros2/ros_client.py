@@ -78,6 +78,8 @@ def sub(port, topic, type_name, out, count, timeout, *flags):
 
     def on_msg(msg):
         with lock:
+            if done.is_set():  # COUNT reached: what comes later is not kept
+                return
             att = sub_ref[0].attachments[-1] if sub_ref and sub_ref[0].attachments else None
             got.append(
                 {
