@@ -54,11 +54,9 @@ class RosPublisher:
         self._put = put
         self.key = key
         self.sequencer = seq
-        self.published = 0
 
     def put(self, payload: bytes, t_ns: int) -> None:
         self._put(payload, attachment=self.sequencer.next(t_ns))
-        self.published += 1
 
 
 class RosGraph:

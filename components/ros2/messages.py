@@ -62,10 +62,9 @@ def typestore(distro: str) -> Any:
 
 @dataclass(frozen=True)
 class RosType:
-    """One message type as the wire names it: its name, definition and hash."""
+    """One message type as the wire names it: its name and RIHS01 hash."""
 
     name: str
-    definition: str  # the .msg text (rosbag2's ``ros2msg`` encoding, dependencies included)
     rihs01: str
 
     def wire_hash(self, distro: str) -> str:
@@ -74,10 +73,8 @@ class RosType:
 
 @cache
 def ros_type(distro: str, name: str) -> RosType:
-    ts = typestore(distro)
-    text, _ = ts.generate_msgdef(name, ros_version=2)
     # rosbags' Humble store still computes the hash; Humble's rmw_zenoh does not send it
-    return RosType(name, text, ts.hash_rihs01(name))
+    return RosType(name, typestore(distro).hash_rihs01(name))
 
 
 class Codec:
@@ -198,9 +195,6 @@ class Codec:
                 for level, name, message, values in statuses
             ],
         )
-
-    def string(self, text: str) -> Any:
-        return self.T[STRING](data=text)
 
     def twist_stamped(self, t_ns: int, v: float, w: float) -> Any:
         twist = self.T[TWIST](linear=self.vec3(v, 0.0), angular=self.vec3(0.0, 0.0, w))

@@ -22,7 +22,7 @@ profile) and ``attachment_helpers.cpp``. No I/O and no zenoh: strings and bytes 
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Literal
 
 import xxhash
@@ -158,8 +158,6 @@ QOS_TF = QoS(depth=100)
 QOS_LATCHED = QoS(durability=TRANSIENT_LOCAL, depth=1)
 #: A plain topic (rclcpp's default depth 10).
 QOS_DEFAULT = QoS(depth=10)
-#: A sensor stream (rclcpp's SensorDataQoS: best effort, depth 5).
-QOS_SENSOR = replace(QoS(), reliability=BEST_EFFORT, depth=5)
 
 
 # ------------------------------------------------------------------------------ tokens
