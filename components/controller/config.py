@@ -21,7 +21,8 @@ import argparse
 from dataclasses import dataclass
 from typing import Any
 
-from components.core.laws import LAW_NAMES, make_law
+from components.contract import CONTROLLER_LAWS, TELEOP
+from components.core.laws import make_law
 from components.core.robot import RobotParams
 from components.core.tracking import MotorParams, TrackingController
 from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
@@ -80,10 +81,16 @@ class ControllerConfig:
     tracks p_d(t + tau) (:mod:`components.core.prediction`). ``actuator``: once its
     liveliness token has been seen, losing it stops tracking (the law would otherwise
     integrate the growing error of a robot that cannot move, and wind up); its return
-    restarts tracking as after a stale estimate.
+    restarts tracking as after a stale estimate. ``law = "teleop"`` starts the controller in
+    teleop (``cmd/vel`` -> wheel speeds; switched by ``cmd/mode``).
     """
 
-    law: str = setting("sta", help="control law", choices=LAW_NAMES, flag=True)
+    law: str = setting(
+        "sta",
+        help="control law; teleop: wheel speeds from cmd/vel (tracking then uses sta)",
+        choices=tuple(CONTROLLER_LAWS),
+        flag=True,
+    )
     trajectory: str = setting(
         "circle", help="reference trajectory", choices=TRAJECTORY_NAMES, flag=True
     )
@@ -145,6 +152,23 @@ class ControllerConfig:
         flag=True,
     )
 
+    teleop_timeout_ms: float = setting(
+        500.0,
+        help="teleop: stop when no cmd/vel arrived for this long on the controller's own receive"
+        " clock (ros2_controllers' diff_drive_controller cmd_vel_timeout)",
+        unit="ms",
+        above=0,
+        flag=True,
+    )
+    teleop_rate_hz: float = setting(
+        50.0, help="teleop: rate at which the last fresh command is repeated", unit="Hz", above=0
+    )
+
+    @property
+    def tracking_law(self) -> str:
+        """The law used while tracking (``sta`` for a controller started in teleop)."""
+        return "sta" if self.law == TELEOP.name else self.law
+
     def __post_init__(self) -> None:
         check(self, "controller")
         tracker = self.make_tracker()  # validates law, gains, trajectory and model
@@ -165,7 +189,7 @@ class ControllerConfig:
         """A fresh tracking controller for these parameters (ConfigError if they are bad)."""
         try:
             gains = {k: tuple(v) if isinstance(v, list) else v for k, v in self.gains.items()}
-            law = make_law(self.law, L=self.L, **gains)
+            law = make_law(self.tracking_law, L=self.L, **gains)
             traj = make_trajectory(self.trajectory, **dict(self.trajectory_params))
             robot = RobotParams(r=self.r, d=self.d, h=self.h)
             motor = MotorParams(

@@ -13,9 +13,12 @@ from __future__ import annotations
 import logging
 import sys
 
-from components import bus
+from components import bus, contract
+from components.controller.commands import Teleop, curve, plan_trajectory
 from components.controller.config import ControllerConfig
 from components.controller.logic import ControllerLogic, EstimateError
+from components.core.robot import RobotParams
+from components.core.trajectories import TrajectoryError
 from components.runtime import Context
 from components.settings import Shell
 from components.shell import entry_points
@@ -23,6 +26,8 @@ from components.shell import entry_points
 log = logging.getLogger("ddr.controller")
 
 COMPONENT = "controller"
+#: Period at which the whole reference curve is published again (late joiners get it) [s].
+PATH_PERIOD_S = 2.0
 
 
 SHELL = Shell(
@@ -35,19 +40,35 @@ SHELL = Shell(
 
 
 class Controller:
-    """The controller's steps: each estimate -> command + reference; deadlines -> stops."""
+    """The controller's steps: each estimate -> command + reference; deadlines -> stops.
+
+    Two modes (``cmd/mode``): ``tracking`` (the law on each estimate) and ``teleop``
+    (:class:`~components.controller.commands.Teleop`: ``cmd/vel`` -> wheel speeds; a tracking
+    controller ignores ``cmd/vel`` and counts it under ``ignored.cmd_vel``). A ``cmd/plan``
+    (a goal or a plan) becomes the tracked reference, from its time 0, in tracking mode. The
+    whole reference curve goes out on ``reference/path`` at every change and every 2 s.
+    """
 
     name = COMPONENT
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
         self.logic = ControllerLogic(config)
+        self.mode = "teleop" if config.law == contract.TELEOP.name else "tracking"
+        self.teleop = Teleop(
+            RobotParams(r=config.r, d=config.d, h=config.h),
+            config.teleop_timeout_ms / 1000.0,
+            config.teleop_rate_hz,
+            config.stop_rate_hz,
+        )
+        self._next_path = 0.0
 
     def start(self, ctx: Context) -> None:
         self.clock, self.ctx = ctx.clock, ctx
         logic, c = self.logic, self.config
         self.cmd_pub = ctx.publisher(bus.CMD_WHEELS)
         self.ref_pub = ctx.publisher(bus.REFERENCE)
+        self.path_pub = ctx.publisher(contract.REFERENCE_PATH)
         ctx.add_status(
             lambda: {
                 "tracking": logic.tracking,
@@ -55,6 +76,9 @@ class Controller:
                 "t_ref": logic.t_ref,
                 "stop_reason": logic.stop_reason,
                 "actuator_down": logic.actuator_down,
+                "mode": self.mode,
+                "trajectory": logic.trajectory_name,
+                "teleop_commands": self.teleop.commands,
             }
         )
         if c.actuator:
@@ -70,8 +94,42 @@ class Controller:
         )
         # Every estimate is a sample of the discrete-time law: each is used, in order.
         ctx.subscribe(bus.ESTIMATE, self.on_estimate)
+        ctx.subscribe(contract.CMD_VEL, self.on_cmd_vel)
+        ctx.subscribe(contract.CMD_MODE, self.on_mode)
+        ctx.subscribe(contract.CMD_PLAN, self.on_plan)
+
+    def on_cmd_vel(self, msg: dict) -> None:
+        if self.mode != "teleop":
+            self.ctx.count("ignored.cmd_vel")
+            return
+        self.teleop.on_cmd(msg, self.clock.monotonic())
+
+    def on_mode(self, msg: dict) -> None:
+        self.set_mode(msg["mode"])
+
+    def set_mode(self, mode: str) -> None:
+        if mode == self.mode:
+            return
+        log.info("controller: mode %s -> %s", self.mode, mode)
+        self.mode = mode
+        self.teleop.reset()
+        if mode == "teleop":
+            self.logic.suspend(self.clock.monotonic(), "teleop")
+
+    def on_plan(self, msg: dict) -> None:
+        try:
+            traj = plan_trajectory(msg)
+        except TrajectoryError as exc:
+            self.ctx.reject("plan", str(exc))
+            return
+        log.info("controller: new %s with %d point(s)", msg["kind"], len(msg["x"]))
+        self.set_mode("tracking")
+        self.logic.retarget(traj, self.clock.monotonic())
+        self._next_path = 0.0  # publish the new curve at once
 
     def on_estimate(self, msg: dict) -> None:
+        if self.mode == "teleop":
+            return
         try:
             out = self.logic.on_estimate(msg, self.clock.monotonic())
         except EstimateError as exc:
@@ -84,12 +142,30 @@ class Controller:
             self.ref_pub.put(reference)
 
     def tick(self, mono: float) -> float:
+        if mono >= self._next_path:
+            self._next_path = mono + PATH_PERIOD_S
+            xs, ys = curve(self.logic.tracker.trajectory)
+            self.path_pub.put(
+                {
+                    "t": self.clock.now_ns(),
+                    "x": xs,
+                    "y": ys,
+                    "trajectory": self.logic.trajectory_name,
+                }
+            )
+        if self.mode == "teleop":
+            cmd = self.teleop.on_tick(mono, self.logic.last_seq)
+            if cmd is not None:
+                cmd["t"] = self.clock.now_ns()
+                self.ctx.count("stop_commands" if cmd["stopped"] else "teleop_out")
+                self.cmd_pub.put(cmd)
+            return min(self.teleop.next_deadline(mono), self._next_path)
         halt = self.logic.on_tick(mono)
         if halt is not None:
             halt["t"] = self.clock.now_ns()
             self.ctx.count("stop_commands")
             self.cmd_pub.put(halt)
-        return self.logic.next_deadline(mono)
+        return min(self.logic.next_deadline(mono), self._next_path)
 
     def close(self) -> None:
         """One last stop command."""
