@@ -111,6 +111,9 @@ class Context(Protocol):
     def add_status(self, provider: Callable[[], dict[str, Any]]) -> None:
         """Merge ``provider()`` into every status reply."""
 
+    def status(self) -> dict[str, Any]:
+        """This component's own status reply (its counters, as a status query gets them)."""
+
     def watch(self, name: str, label: str, hint: str) -> None:
         """Watch an input other than a topic for silence; call :meth:`heard` on each."""
 
@@ -137,6 +140,9 @@ class _NodeContext:
 
     def add_status(self, provider: Callable[[], dict[str, Any]]) -> None:
         self._node.add_status(provider)
+
+    def status(self) -> dict[str, Any]:
+        return self._node.status()
 
     def watch(self, name: str, label: str, hint: str) -> None:
         self._node.watch(name, label, hint)

@@ -90,9 +90,9 @@ def reachable_or_error(args: argparse.Namespace) -> str | None:
     """Why the ROS router cannot be used (None when it answers)."""
     if args.ros2 is None:
         return None
-    from components import bus
+    from components import zenoh_transport
 
-    why = bus.unresolved(args.ros2) or bus.unreachable(args.ros2)
+    why = zenoh_transport.unresolved(args.ros2) or zenoh_transport.unreachable(args.ros2)
     return None if why is None else f"--ros2 {args.ros2}: {why}; is rmw_zenohd running there?"
 
 

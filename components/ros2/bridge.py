@@ -190,13 +190,13 @@ class Ros2Bridge:
 
     # ------------------------------------------------------------------ start
     def start(self, ctx: Context) -> None:
-        self.clock, self.node = ctx.clock, ctx.node
+        self.clock, self.ctx = ctx.clock, ctx
         c = self.config
         self.graph = self._graph_factory(c)
         if self._bag_factory is not None:
             self.bag = self._bag_factory()
         self.pubs = {
-            CMD: ctx.node.publisher(CMD)
+            CMD: ctx.publisher(CMD)
             for CMD in (contract.CMD_VEL, contract.CMD_PLAN, contract.CMD_MODE)
         }
         topics = [*OUT_TOPICS, *([CLOCK_TOPIC] if c.sim_time else [])]
@@ -221,7 +221,7 @@ class Ros2Bridge:
             ),
             self.clock.now_ns(),
         )
-        ctx.node.add_status(
+        ctx.add_status(
             lambda: {
                 "ros_sent": dict(self.sent),
                 "ros_received": dict(self.received),
@@ -319,7 +319,7 @@ class Ros2Bridge:
             for comp, up in sorted(self.alive.items())
             if comp != COMPONENT
         ]
-        own = {k: v for k, v in self.node.status().items() if isinstance(v, int | float | str)}
+        own = {k: v for k, v in self.ctx.status().items() if isinstance(v, int | float | str)}
         own.update({f"sent.{k}": v for k, v in self.sent.items()})
         own.update({f"received.{k}": v for k, v in self.received.items()})
         level = 1 if own.get("rejected", 0) else 0
@@ -330,25 +330,25 @@ class Ros2Bridge:
     def _take(self, topic: str, att: bytes | None, hash_: str, payload: bytes) -> None:
         rtype = self.in_types[topic]
         if att is None:
-            self.node.reject("no_attachment", f"{topic}: a sample without rmw_zenoh's attachment")
+            self.ctx.reject("no_attachment", f"{topic}: a sample without rmw_zenoh's attachment")
             return
         try:
             attachment = rmw.Attachment.decode(att)
         except rmw.RmwError as exc:
-            self.node.reject("attachment", f"{topic}: {exc}")
+            self.ctx.reject("attachment", f"{topic}: {exc}")
             return
         expected = rtype.wire_hash(self.config.distro)
         if hash_ != expected:
-            self.node.reject("type_hash", f"{topic}: type hash {hash_}, expected {expected}")
+            self.ctx.reject("type_hash", f"{topic}: type hash {hash_}, expected {expected}")
             return
         try:
             msg = self.codec.decode(payload, rtype.name)
         except RosDecodeError as exc:
-            self.node.reject("cdr", f"{topic}: {exc}")
+            self.ctx.reject("cdr", f"{topic}: {exc}")
             return
         lost = self.gaps.see(attachment)
         if lost:
-            self.node.count("ros_lost", lost)
+            self.ctx.count("ros_lost", lost)
         self.received[topic] += 1
         handler = {
             "cmd_vel": self._cmd_vel,
@@ -362,7 +362,7 @@ class Ros2Bridge:
         twist = msg if self.config.twist_unstamped else msg.twist
         v, w = float(twist.linear.x), float(twist.angular.z)
         if not (math.isfinite(v) and math.isfinite(w)):
-            self.node.reject("nan", f"cmd_vel: non-finite twist ({v}, {w})")
+            self.ctx.reject("nan", f"cmd_vel: non-finite twist ({v}, {w})")
             return
         self.pubs[contract.CMD_VEL].put(
             {"t": self.clock.now_ns(), "v": v, "omega": w, "source": "ros2"}
@@ -372,7 +372,7 @@ class Ros2Bridge:
         xs = [float(p.position.x) for p in poses]
         ys = [float(p.position.y) for p in poses]
         if not xs or not all(map(math.isfinite, xs + ys)):
-            self.node.reject("plan", f"{kind}: empty or non-finite points")
+            self.ctx.reject("plan", f"{kind}: empty or non-finite points")
             return
         self.pubs[contract.CMD_PLAN].put(
             {
@@ -393,7 +393,7 @@ class Ros2Bridge:
 
     def _mode(self, msg: Any) -> None:
         if msg.data not in contract.MODES:
-            self.node.reject("mode", f"control_mode {msg.data!r}; expected {contract.MODES}")
+            self.ctx.reject("mode", f"control_mode {msg.data!r}; expected {contract.MODES}")
             return
         self.pubs[contract.CMD_MODE].put({"t": self.clock.now_ns(), "mode": msg.data})
 

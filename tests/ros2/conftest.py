@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from support import free_port, stop_all, wait_until
 
-from components import bus
+from components import zenoh_transport
 
 CLIENT = Path(__file__).with_name("ros_client.py")
 
@@ -52,5 +52,5 @@ def ros_router(procs: Procs) -> int:
         sys.executable, "-m", "deploy.router", "--listen", f"tcp/127.0.0.1:{port}",
         ready="listening",
     )  # fmt: skip
-    assert wait_until(lambda: bus.unreachable(f"tcp/127.0.0.1:{port}") is None, 10)
+    assert wait_until(lambda: zenoh_transport.unreachable(f"tcp/127.0.0.1:{port}") is None, 10)
     return port

@@ -21,7 +21,7 @@ import zenoh.ext
 from support import free_port, wait_until
 
 from components import contract
-from components.bus import BusOptions, Node, query_status
+from components.bus import BusOptions, open_node, query_status
 from components.ros2 import rmw
 from components.ros2.graph import client_config
 from components.ros2.main import build
@@ -40,13 +40,13 @@ class Stack:
 
     def __init__(self, ros_port: int, *extra: str) -> None:
         port = free_port()
-        self.ours = Node("estimator", BusOptions(listen=(f"tcp/127.0.0.1:{port}",)))
+        self.ours = open_node("estimator", BusOptions(listen=(f"tcp/127.0.0.1:{port}",)))
         spec = build(
             ["--connect", f"tcp/127.0.0.1:{port}", "--ros-connect", f"tcp/127.0.0.1:{ros_port}",
              "--log-level", "WARNING", *extra]
         )  # fmt: skip
         self.bridge = spec.component
-        self.node = Node(spec.component.name, spec.options, spec.config)
+        self.node = open_node(spec.component.name, spec.options, spec.config)
         self.thread = WallThread(spec.component, self.node).start()
         assert wait_until(lambda: "ros2" in self.ours.alive(0.2), 10)
 
@@ -312,7 +312,7 @@ def test_the_bag_reads_back_in_both_readers_with_the_bridges_counts(ros_router, 
 def _replay_the_bag_onto_our_bus(bag, sent_estimates):
     ep = f"tcp/127.0.0.1:{free_port()}"
     got: dict[str, list[dict]] = {contract.ESTIMATE: [], contract.CMD_WHEELS: []}
-    with Node("test", BusOptions(listen=(ep,))) as node:
+    with open_node("test", BusOptions(listen=(ep,))) as node:
         for topic, box in got.items():
             node.subscribe(topic, box.append)
         out = subprocess.run(
