@@ -557,7 +557,7 @@ def _run_wall(
     rc = 0
     started = time.monotonic()
     t_ready: float | None = None
-    frames = None
+    frames = status = None
     log.info(
         "profile %s (%s), %d processes, logs in %s", profile.name, profile.path, len(procs), log_dir
     )
@@ -597,12 +597,10 @@ def _run_wall(
         elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
         try:
             if args.summary and watch.node is not None:
-                from components.monitor.summary import frames_from_status
+                from components.monitor.summary import ask_status, frames_from_status
 
-                try:
-                    frames = frames_from_status(watch.status(profile.frames_component))
-                except (ValueError, RuntimeError) as exc:  # then the pose counts are used
-                    log.warning("no status from %s: %s", profile.frames_component, exc)
+                status = ask_status(watch.status, [p.spec.component for p in procs])
+                frames = frames_from_status(status.get(profile.frames_component))
         finally:
             if faults is not None:
                 faults.close()  # proxies, pending actions; thaws what it froze
@@ -612,21 +610,17 @@ def _run_wall(
     summary = None
     if collector is None:
         return rc, summary
-    from components.monitor.summary import align, clock_offsets, summarize
-
-    entries = collector.snapshot()
-    offsets = clock_offsets(entries)
-    received = [(topic, msg) for _, topic, msg in entries]
-    if args.summary:
-        summary = summarize(
-            received,
+    stream = collector.stream
+    if args.summary and stream is not None:
+        summary = stream.summary(
             law=values.get("law", ""),
             trajectory=values.get("trajectory", ""),
             duration=elapsed,
             restarts=sup.restarts,
             frames=frames,
             converge_bound_m=profile.converge_bound_m,
-            clock_offsets=offsets,
+            clock_offsets=stream.offsets(),
+            status=status,
         )
         summary.update(profile=profile.name, clock="wall", seed=args.seed)
         summary["exit_codes"] = codes
@@ -634,12 +628,12 @@ def _run_wall(
         _print_summary(summary)
         if not _converged(summary):
             rc = 1
-    if args.plots:
-        from components.monitor.plots import make_plots
+    if args.plots and stream is not None:
+        from components.monitor.plots import plot_run
+        from components.monitor.summary import clock_report
 
-        moved, _ = align(received, offsets)
-        on_one_clock = [(e[0], topic, msg) for e, (topic, msg) in zip(entries, moved, strict=True)]
-        for path in make_plots(on_one_clock, args.plots):
+        _, shift = clock_report(stream.offsets())
+        for path in plot_run(collector.plots, stream, args.plots, shift):
             log.info("wrote %s", path)
     return rc, summary
 
@@ -706,9 +700,9 @@ def _run_sim(
         _write_json(args.summary, summary)
         _print_summary(summary)
     if args.plots:
-        from components.monitor.plots import make_plots
+        from components.monitor.plots import plot_run
 
-        for path in make_plots(out.collector.snapshot(), args.plots):
+        for path in plot_run(out.collector.plots, out.collector.stream, args.plots):
             log.info("wrote %s", path)
     if summary["down"]:
         log.error("process(es) down for good: %s", summary["down"])

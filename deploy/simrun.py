@@ -235,15 +235,19 @@ def run_resolved(
     should_stop: Callable[[], bool] = lambda: False,
     on_live: Callable[[SimRun, float], None] | None = None,
     meter: bool = False,
+    keep_messages: bool = False,
 ) -> Outcome:
     """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
-    (:func:`check_simulable`)."""
+    (:func:`check_simulable`). ``keep``: the summary's figures and the plots' series, in
+    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``)."""
     from components.monitor.collect import Collector
-    from components.monitor.summary import clock_offsets, frames_from_status, summarize
+    from components.monitor.summary import ask_status, frames_from_status, summarize
 
     seed = int(values.get("seed") or 0)
-    collector = Collector(values["robot"], keep=keep, record=record, sinks=sinks)
+    collector = Collector(
+        values["robot"], keep=keep, record=record, sinks=sinks, messages=keep_messages
+    )
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
     )
@@ -251,19 +255,35 @@ def run_resolved(
     live = None if on_live is None else (lambda t: on_live(sim, t))
     wall_s = sim.run(duration, should_stop, live)
     t_end = sim.clock.monotonic()
-    frames = frames_from_status(sim.status(profile.frames_component))
+    status = ask_status(sim.status, {p.spec.component for p in procs})
+    frames = frames_from_status(status.get(profile.frames_component))
+    # what the fault file's links did, at the moment of the components' counters
+    faults_seen = {
+        n: dict(sorted(k.model.counters.items())) for n, k in sorted(sim.net.links.items())
+    }
     sim.stop()
-    summary = summarize(
-        collector.messages() if keep else [],
-        law=values.get("law", ""),
-        trajectory=values.get("trajectory", ""),
-        duration=t_end,
-        restarts=sim.rt.restarts,
-        frames=frames,
-        # judged on the messages kept; without them (keep false) there is nothing to judge
-        converge_bound_m=profile.converge_bound_m if keep else None,
-        clock_offsets=clock_offsets(collector.snapshot()) if keep else None,
-    )
+    if collector.stream is None:  # nothing kept: nothing to judge
+        summary = summarize(
+            [],
+            law=values.get("law", ""),
+            trajectory=values.get("trajectory", ""),
+            duration=t_end,
+            restarts=sim.rt.restarts,
+            frames=frames,
+        )
+    else:
+        summary = collector.stream.summary(
+            law=values.get("law", ""),
+            trajectory=values.get("trajectory", ""),
+            duration=t_end,
+            restarts=sim.rt.restarts,
+            frames=frames,
+            converge_bound_m=profile.converge_bound_m,
+            clock_offsets=collector.stream.offsets(),
+            status=status,
+        )
+        for name, counters in faults_seen.items():
+            summary["links"].setdefault(name, {})["faults"] = counters
     summary.update(profile=profile.name, clock="sim", seed=seed, down=sim.rt.down())
     return Outcome(summary, collector, sim, wall_s)
 
@@ -278,7 +298,8 @@ def run_profile(
     **kwargs: Any,
 ) -> Outcome:
     """``deploy/launch <profile> --clock sim [--set VAR=VALUE]... --seed N --faults FILE`` as a
-    function, for the tests and benches: ``overrides`` are the profile variables to set."""
+    function, for the tests and benches: ``overrides`` are the profile variables to set; the
+    collector keeps every message unless ``keep_messages=False``."""
     from deploy.faults import WallFaults
     from deploy.profile import load_profile, resolve, resolve_vars
 
@@ -292,4 +313,5 @@ def run_profile(
         plan = loaded.plan
     procs = resolve(profile, values, sys.executable)
     check_simulable(profile, procs)
+    kwargs.setdefault("keep_messages", kwargs.get("keep", True))
     return run_resolved(profile, values, procs, duration=duration, faults=plan, **kwargs)

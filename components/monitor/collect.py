@@ -1,4 +1,4 @@
-"""Collecting a robot's messages: decode, keep, record (JSON Lines; MCAP through a sink), live line.
+"""Collecting a robot's messages: decode, summarise, record (JSON Lines; MCAP by a sink), live line.
 
 A recording is JSON Lines, one message per line::
 
@@ -15,7 +15,7 @@ import logging
 import math
 import threading
 from collections import Counter, deque
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any, Protocol
 
@@ -72,12 +72,20 @@ class Collector:
     ``sinks`` (an MCAP recorder, the live bridge) every one through ``add``; a malformed message
     reaches neither (counted, the first ones logged).
 
+    With ``keep`` the summary's figures (:attr:`stream`, a
+    :class:`~components.monitor.summary.RunStream`) and the plots' series (:attr:`plots`, a
+    :class:`~components.monitor.plots.PlotSeries`) are computed as the messages arrive, in
+    bounded memory; only ``messages`` keeps the messages themselves (:meth:`snapshot`, for
+    the tests and experiments that look at every one of a short run).
+
     Parameters
     ----------
     robot : str
         Robot id.
     keep : bool
-        Keep the messages in memory (for the summary and plots).
+        Compute the summary's figures and the plots' series.
+    messages : bool
+        Also keep every message in memory (memory grows with the run).
     record : text file, optional
         Where to write the JSON Lines recording.
     window_s : float
@@ -93,9 +101,15 @@ class Collector:
         record: IO[str] | None = None,
         window_s: float = 2.0,
         sinks: Sequence[Sink] = (),
+        messages: bool = False,
     ) -> None:
+        from components.monitor.plots import PlotSeries
+        from components.monitor.summary import RunStream
+
         self.robot = robot
-        self.keep = keep
+        self.keep_messages = messages
+        self.stream = RunStream() if keep else None
+        self.plots = PlotSeries() if keep else None
         self.window_ns = int(window_s * 1e9)
         self._record = record
         self.sinks = list(sinks)
@@ -136,7 +150,10 @@ class Collector:
             times.append(t_recv)
             while times and times[0] < t_recv - self.window_ns:
                 times.popleft()
-            if self.keep:
+            if self.stream is not None and self.plots is not None:
+                self.stream.add(t_recv, topic, msg)
+                self.plots.add(topic, msg)
+            if self.keep_messages:
                 self.entries.append((t_recv, topic, msg))
             if self._record is not None:
                 line = {"t": t_recv, "key": key or _key(self.robot, topic), "msg": msg}
@@ -145,11 +162,13 @@ class Collector:
                 sink.add(t_recv, topic, msg)
 
     def messages(self) -> list[tuple[str, dict[str, Any]]]:
-        """``(topic, msg)`` of every kept message, in receive order."""
-        with self._lock:
-            return [(topic, msg) for _, topic, msg in self.entries]
+        """``(topic, msg)`` of every message (``messages`` true), in receive order."""
+        return [(topic, msg) for _, topic, msg in self.snapshot()]
 
     def snapshot(self) -> list[Entry]:
+        """``(t_recv, topic, msg)`` of every message (``messages`` true), in receive order."""
+        if not self.keep_messages:
+            raise ValueError("this collector keeps no messages (Collector(messages=True))")
         with self._lock:
             return list(self.entries)
 
@@ -234,36 +253,79 @@ class Recording:
 
 
 def load_recording(path: str | Path, robot: str | None = None) -> list[Entry]:
-    """Read a recording: ``[(t_recv, topic, msg), ...]`` in file order, JSON Lines or MCAP
-    (``.mcap``, :func:`components.recording.mcap_file.load_mcap`).
+    """Read a recording: ``[(t_recv, topic, msg), ...]`` in file order (:func:`open_recording`)."""
+    entries, _ = open_recording(path, robot)
+    return list(entries)
 
-    ``robot`` keeps only that robot's keys (default: the robot of the first line).
+
+def open_recording(
+    path: str | Path, robot: str | None = None
+) -> tuple[Iterator[Entry], str | None]:
+    """A recording's ``(t_recv, topic, msg)`` one at a time in file order, JSON Lines or MCAP
+    (``.mcap``, :func:`components.recording.mcap_file.iter_mcap`), and one line saying how
+    much of an unfinished file is read (None for a finished one): an MCAP file up to its last
+    whole record, a JSON Lines file without its last line when that line was cut short.
+
+    ``robot`` keeps only that robot's keys (default: the robot of the first line). A file
+    that cannot be read raises :class:`RecordingError` here or while iterating.
     """
     if is_mcap(path):
-        from components.recording.mcap_file import load_mcap
+        from components.recording.mcap_file import iter_mcap, read_contents
 
-        return load_mcap(path, robot)
-    out: list[Entry] = []
+        contents = read_contents(path)
+        note = contents.recovered() if contents.unfinished else None
+        return iter_mcap(path, robot, contents), note
+    with open(path, "rb") as f:
+        f.seek(0, 2)
+        size = f.tell()
+        cut = False
+        if size:
+            f.seek(size - 1)
+            cut = f.read(1) != b"\n"
+    note = None
+    if cut:
+        note = (
+            f"{path}: unfinished recording (its writer stopped mid-line): its last line is "
+            "left out, every whole line before it is read"
+        )
+    return _jsonl(path, robot, cut), note
+
+
+def _jsonl(path: str | Path, robot: str | None, cut: bool) -> Iterator[Entry]:
     with open(path) as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise RecordingError(f"{path}:{n}: not JSON: {exc}") from None
-            if (
-                not isinstance(rec, Mapping)
-                or not isinstance(rec.get("t"), int)
-                or not isinstance(rec.get("key"), str)
-                or not isinstance(rec.get("msg"), Mapping)
-            ):
-                raise RecordingError(f"{path}:{n}: expected {{t: int, key: str, msg: map}}")
-            parsed = parse_key(rec["key"])
-            if parsed is None:
-                raise RecordingError(f"{path}:{n}: key {rec['key']!r} is not ddr/<robot>/...")
-            if robot is None:
-                robot = parsed[0]
-            if parsed[0] == robot:
-                out.append((rec["t"], parsed[1], dict(rec["msg"])))
-    return out
+        line = f.readline()
+        n = 0
+        while line:
+            n += 1
+            nxt = f.readline()
+            if cut and not nxt:
+                return  # the line cut short by the writer's end
+            if line.strip():
+                entry, robot = _jsonl_entry(path, n, line, robot)
+                if entry is not None:
+                    yield entry
+            line = nxt
+
+
+def _jsonl_entry(
+    path: str | Path, n: int, line: str, robot: str | None
+) -> tuple[Entry | None, str | None]:
+    try:
+        rec = json.loads(line)
+    except json.JSONDecodeError as exc:
+        raise RecordingError(f"{path}:{n}: not JSON: {exc}") from None
+    if (
+        not isinstance(rec, Mapping)
+        or not isinstance(rec.get("t"), int)
+        or not isinstance(rec.get("key"), str)
+        or not isinstance(rec.get("msg"), Mapping)
+    ):
+        raise RecordingError(f"{path}:{n}: expected {{t: int, key: str, msg: map}}")
+    parsed = parse_key(rec["key"])
+    if parsed is None:
+        raise RecordingError(f"{path}:{n}: key {rec['key']!r} is not ddr/<robot>/...")
+    if robot is None:
+        robot = parsed[0]
+    if parsed[0] != robot:
+        return None, robot
+    return (rec["t"], parsed[1], dict(rec["msg"])), robot

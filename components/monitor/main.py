@@ -46,28 +46,35 @@ def _plot_main(argv: Sequence[str]) -> int:
     p.add_argument("--robot", help="robot id (default: the first key's)")
     p.add_argument("--summary", metavar="FILE.json", help="also write the run summary")
     args = p.parse_args(argv)
-    from components.monitor.collect import RecordingError, load_recording
-    from components.monitor.plots import make_plots
+    from components.monitor.collect import RecordingError, open_recording
+    from components.monitor.plots import PlotSeries, plot_run
+    from components.monitor.summary import RunStream
 
+    series, stream = PlotSeries(), RunStream()
+    law = trajectory = ""
+    first_ref = last_ref = None  # t of the first and the last reference
     try:
-        entries = load_recording(args.recording, args.robot)
+        entries, note = open_recording(args.recording, args.robot)
+        if note is not None:
+            print(f"ddr-monitor: {note}", file=sys.stderr)
+        for t_recv, topic, msg in entries:
+            series.add(topic, msg)
+            stream.add(t_recv, topic, msg)
+            if topic == contract.CMD_WHEELS:
+                law = msg["law"]
+            elif topic == contract.REFERENCE:
+                trajectory = msg["trajectory"]
+                first_ref = msg["t"] if first_ref is None else first_ref
+                last_ref = msg["t"]
     except (OSError, RecordingError) as exc:
         print(f"ddr-monitor: {exc}", file=sys.stderr)
         return 2
-    for path in make_plots(entries, args.plots):
+    for path in plot_run(series, stream, args.plots):
         print(path)
     if args.summary:
-        from components.monitor.summary import clock_offsets, summarize
-
-        refs = [m for _, t, m in entries if t == contract.REFERENCE]
-        cmds = [m for _, t, m in entries if t == contract.CMD_WHEELS]
-        span = (refs[-1]["t"] - refs[0]["t"]) / 1e9 if len(refs) >= 2 else 0.0
-        summary = summarize(
-            [(t, m) for _, t, m in entries],
-            law=cmds[-1]["law"] if cmds else "",
-            trajectory=refs[-1]["trajectory"] if refs else "",
-            duration=span,
-            clock_offsets=clock_offsets(entries),
+        span = 0.0 if first_ref is None or last_ref is None else (last_ref - first_ref) / 1e9
+        summary = stream.summary(
+            law=law, trajectory=trajectory, duration=span, clock_offsets=stream.offsets()
         )
         Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
         Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
@@ -213,10 +220,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             record.close()
         if tty and not args.quiet:
             sys.stdout.write("\n")
-    if args.plots:
-        from components.monitor.plots import make_plots
+    if args.plots and collector.stream is not None and collector.plots is not None:
+        from components.monitor.plots import plot_run
 
-        for path in make_plots(collector.snapshot(), args.plots):
+        for path in plot_run(collector.plots, collector.stream, args.plots):
             print(path)
     return 0
 

@@ -38,7 +38,10 @@ not a measurement: ``latency_ms`` is then None and ``clocks.note`` says why.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import logging
+from array import array
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -47,6 +50,8 @@ from components.contract import CMD_WHEELS, ESTIMATE, GATEWAY_SENT, POSE, REFERE
 from components.core import metrics
 
 Message = tuple[str, Mapping[str, Any]]
+
+log = logging.getLogger("ddr.summary")
 
 
 #: The time at which each position source's ``p`` was true.
@@ -78,55 +83,47 @@ CLOCK_TOLERANCE_MS = 5.0
 def clock_offsets(entries: Iterable[tuple[int, str, Mapping[str, Any]]]) -> dict[str, int]:
     """``{clock: ns}``: per publisher of :data:`CLOCK_OF`, the minimum over its messages of
     ``receive time - t`` (``entries`` are ``(t_receive_ns, topic, msg)``, as collected)."""
-    lag: dict[str, int] = {}
+    stream = RunStream()
     for t_recv, topic, msg in entries:
-        name = CLOCK_OF.get(topic)
-        t = msg.get("t")
-        if name is None or isinstance(t, bool) or not isinstance(t, int):
-            continue
-        d = int(t_recv) - t
-        if name not in lag or d < lag[name]:
-            lag[name] = d
-    return lag
+        stream.add(t_recv, topic, msg)
+    return stream.offsets()
 
 
-def align(
-    messages: Iterable[Message], offsets: Mapping[str, int] | None
-) -> tuple[list[Message], dict[str, Any]]:
-    """The messages with their stamps on one clock, and the summary's ``clocks`` (module doc).
+def clock_report(
+    offsets: Mapping[str, int] | None, clocks: Iterable[str] = ()
+) -> tuple[dict[str, Any], dict[str, int] | None]:
+    """The summary's ``clocks`` (module doc), and the offset (ns) to add to each clock's
+    stamps: None when the stamps are used as they are.
 
-    ``offsets`` is :func:`clock_offsets` of the run, or None without receive times. Stamps of
-    0 (a stop the gateway or controller made itself) stay 0.
+    ``offsets`` is :func:`clock_offsets` of the run, or None without receive times;
+    ``clocks`` are those whose stamps the run's messages carry (named when no message gave
+    their offset).
     """
-    msgs = list(messages)
     tol = CLOCK_TOLERANCE_MS
     if offsets is None:
         note = "no receive times: the processes' clocks were not shown to agree"
-        return msgs, {"agree": None, "aligned": False, "offsets_ms": {}, "note": note}
+        return {"agree": None, "aligned": False, "offsets_ms": {}, "note": note}, None
     ms = {name: round(v / 1e6, 3) for name, v in sorted(offsets.items())}
     report: dict[str, Any] = {"agree": True, "aligned": False, "offsets_ms": ms}
     if all(abs(v) <= tol for v in ms.values()):
         report["note"] = f"clocks agree within {tol:g} ms; stamps used as they are"
-        return msgs, report
-    missing = sorted({c for t, _ in msgs for c in STAMP_CLOCKS.get(t, {}).values()} - set(ms))
-    out: list[Message] = []
-    for topic, msg in msgs:
-        fields = STAMP_CLOCKS.get(topic)
-        if fields:
-            moved = dict(msg)
-            for name, clock in fields.items():
-                v = moved.get(name)
-                if clock in offsets and isinstance(v, int) and not isinstance(v, bool) and v:
-                    moved[name] = v + offsets[clock]
-            msg = moved
-        out.append((topic, msg))
+        return report, None
+    missing = sorted(set(clocks) - set(ms))
     report.update(agree=False, aligned=True)
     report["note"] = (
         f"clocks disagree by more than {tol:g} ms: each stamp moved onto the collector's clock "
         "by its clock's estimated offset (min of receive time - t: the offset plus the fastest "
         "delivery)" + (f"; no message to estimate {', '.join(missing)}" if missing else "")
     )
-    return out, report
+    return report, dict(offsets)
+
+
+def moved(stamps: np.ndarray, clock: str, shift: Mapping[str, int] | None) -> np.ndarray:
+    """``stamps`` (ns) of ``clock`` moved by its offset in ``shift``; stamps of 0 (a stop the
+    gateway or controller made itself) stay 0."""
+    if not shift or clock not in shift:
+        return stamps
+    return np.where(stamps != 0, stamps + shift[clock], stamps)
 
 
 def tracking_error(
@@ -153,18 +150,7 @@ def tracking_error(
     return metrics.tracking_error_of(references, positions, time_field).figures()
 
 
-def latency_ms(sent: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
-    """``{"p50", "p99", "max"}`` of ``t - t_capture`` (ms) over packets that carried commands;
-    all None when there is none, or when one is negative (stamps of clocks that disagree: not
-    a measurement)."""
-    lat = np.array(
-        [
-            (m["t"] - m["t_capture"]) / 1e6
-            for m in sent
-            if not m.get("stopped", False) and m.get("t_capture", 0) > 0
-        ],
-        dtype=float,
-    )
+def _percentiles(lat: np.ndarray) -> dict[str, float | None]:
     if lat.size == 0 or lat.min() < 0:
         return {"p50": None, "p99": None, "max": None}
     return {
@@ -174,13 +160,16 @@ def latency_ms(sent: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
     }
 
 
-def frames_from_poses(poses: list[Mapping[str, Any]]) -> dict[str, int | None]:
-    """Frame counts seen on ``vision/pose`` (the bridge's rejections are not on the bus)."""
-    return {
-        "received": len(poses),
-        "held": sum(1 for m in poses if m.get("held")),
-        "rejected": None,
-    }
+def _carried_command(m: Mapping[str, Any]) -> bool:
+    return not m.get("stopped", False) and m.get("t_capture", 0) > 0
+
+
+def latency_ms(sent: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
+    """``{"p50", "p99", "max"}`` of ``t - t_capture`` (ms) over packets that carried commands;
+    all None when there is none, or when one is negative (stamps of clocks that disagree: not
+    a measurement)."""
+    lat = [(m["t"] - m["t_capture"]) / 1e6 for m in sent if _carried_command(m)]
+    return _percentiles(np.array(lat, dtype=float))
 
 
 def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | None:
@@ -198,65 +187,194 @@ def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | Non
 #: Below this displacement (m) of ``sim/truth`` from its first sample the robot never moved.
 MOVED_M = 0.01
 
+#: The components whose status counters the loop's links are judged on (:func:`links`).
+LINK_COMPONENTS = ("camera_sim", "vision_bridge", "estimator", "controller", "gateway",
+                   "firmware_sim")  # fmt: skip
 
-def _moves(msgs: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    return [m for m in msgs if not m.get("stopped", False)]
+
+def ask_status(
+    ask: Callable[[str], Mapping[str, Any] | None], components: Iterable[str]
+) -> dict[str, Mapping[str, Any] | None]:
+    """``{component: status}`` of the :data:`LINK_COMPONENTS` among ``components``, each from
+    ``ask(component)`` (None when it does not answer, or the query fails)."""
+    out: dict[str, Mapping[str, Any] | None] = {}
+    wanted = set(components)
+    for name in LINK_COMPONENTS:
+        if name in wanted:
+            try:
+                out[name] = ask(name)
+            except (ValueError, RuntimeError) as exc:  # a bus error: judged without it
+                log.warning("no status from %s: %s", name, exc)
+                out[name] = None
+    return out
 
 
-def _farthest(points: Iterable[Any], origin: Any) -> float:
-    p = np.asarray(list(points), dtype=float).reshape(-1, 2)
-    return float(np.hypot(*(p - np.asarray(origin, dtype=float)).T).max()) if p.size else 0.0
+def _counters(status: Mapping[str, Any] | None) -> Mapping[str, Any] | None:
+    if not status or not isinstance(status.get("counters"), Mapping):
+        return None
+    return status["counters"]
+
+
+def links(status: Mapping[str, Mapping[str, Any] | None]) -> dict[str, Any]:
+    """The summary's ``links``: what each wire link and each bus subscription carried, from
+    the components' own status counters (``status``: component -> its status reply, None when
+    it did not answer).
+
+    ``camera``: datagrams the camera emulator sent (``tuio_sent + m_sent``) and the vision
+    bridge received; ``wheels``: packets the gateway sent and the ESPino (``firmware_sim``)
+    received; ``bus``: per component, the samples of each topic it received
+    (``received.<topic>``). A count is None when its component did not answer.
+    """
+    c = {name: _counters(status.get(name)) for name in LINK_COMPONENTS}
+    cam = (status.get("camera_sim") or {}).get("camera")
+    espino = (status.get("firmware_sim") or {}).get("espino")
+    out: dict[str, Any] = {
+        "camera": {
+            "sent": (
+                int(cam.get("tuio_sent", 0)) + int(cam.get("m_sent", 0))
+                if isinstance(cam, Mapping)
+                else None
+            ),
+            "received": None
+            if c["vision_bridge"] is None
+            else int(c["vision_bridge"].get("received", 0)),
+        },
+        "wheels": {
+            "sent": None if c["gateway"] is None else int(c["gateway"].get("sent", 0)),
+            "received": int(espino.get("datagrams", 0)) if isinstance(espino, Mapping) else None,
+        },
+        "bus": {
+            name: {
+                k.removeprefix("received."): int(v)
+                for k, v in sorted(counters.items())
+                if k.startswith("received.")
+            }
+            for name, counters in c.items()
+            if counters is not None
+        },
+    }
+    return out
+
+
+def _address(status: Mapping[str, Any] | None, *path: str) -> str | None:
+    v: Any = status or {}
+    for k in path:
+        v = v.get(k) if isinstance(v, Mapping) else None
+    return None if v is None else str(v)
+
+
+def _chain(
+    stream: RunStream,
+    status: Mapping[str, Mapping[str, Any] | None],
+    asked: float,
+    moved_m: float | None,
+) -> list[tuple[int | float | None, str, str]]:
+    """The loop's links, upstream first: ``(traffic, passed, failed)``; traffic None: nothing
+    to judge it on."""
+    lk = links(status)
+    n = stream.counts
+    bridge = status.get("vision_bridge")
+    cam_to = _address(status.get("camera_sim"), "config", "port")
+    heard = lk["camera"]["received"]
+    if heard is not None:
+        udp = _address(bridge, "config", "udp_port")
+        camera = (
+            heard,
+            f"{heard} camera datagrams reached the vision bridge",
+            f"the vision bridge heard no camera datagram{f' on udp {udp}' if udp else ''}"
+            + (f": the camera sends to port {cam_to}" if cam_to else ""),
+        )
+    else:
+        camera = (
+            n[POSE] or None,
+            f"{n[POSE]} poses on {POSE}",
+            f"no pose on {POSE}",
+        )
+    espino_heard = lk["wheels"]["received"]
+    sends_to = _address(status.get("gateway"), "espino")
+    port = _address(status.get("firmware_sim"), "udp_port")
+    commands, sent, moving = stream.commands, n[GATEWAY_SENT], stream.sent_moving
+    chain: list[tuple[int | float | None, str, str]] = [
+        camera,
+        (n[ESTIMATE], f"{n[ESTIMATE]} estimates", f"the estimator published no {ESTIMATE}"),
+        (
+            commands,
+            f"{commands} commands other than stop",
+            f"the controller sent no command other than stop on {CMD_WHEELS}",
+        ),
+        (
+            moving,
+            f"{moving} wheel packets other than stop left the gateway",
+            f"every command was rejected by the gateway ({commands} commands on "
+            f"{CMD_WHEELS}, only stop packets left it)"
+            if commands and sent
+            else "no wheel packet other than stop left the gateway "
+            "(gateway -> ESPino link carried nothing)",
+        ),
+        (
+            espino_heard,
+            f"{espino_heard} wheel packets reached the ESPino",
+            f"the ESPino heard no wheel packet{f' on udp {port}' if port else ''}"
+            + (f": the gateway sends to {sends_to}" if sends_to else ""),
+        ),
+    ]
+    if moved_m is not None and (moved_m > MOVED_M or asked > MOVED_M):
+        chain.append(
+            (
+                moved_m if moved_m > MOVED_M else 0,
+                f"the robot moved {moved_m:.2f} m ({TRUTH})",
+                f"the robot never moved ({TRUTH})",
+            )
+        )
+    return chain
 
 
 def convergence(
-    by_topic: Mapping[str, list[Mapping[str, Any]]],
+    stream: RunStream,
     e_max: float | None,
     bound: float | None,
+    status: Mapping[str, Mapping[str, Any] | None] | None = None,
 ) -> tuple[bool | None, str]:
     """``(converged, reason)`` of one run (the module doc): None without a bound.
 
     Parameters
     ----------
-    by_topic : dict
-        The run's messages per topic.
+    stream : RunStream
+        The run's messages, as collected.
     e_max : float or None
         The summary's ``e_max`` (m; None when no position sample entered it).
     bound : float or None
         The profile's ``converge_bound_m`` (m).
+    status : dict, optional
+        Component -> its status reply (None: it did not answer), :data:`LINK_COMPONENTS`.
     """
     if bound is None:
         return None, "not judged: the profile sets no converge_bound_m"
     failed: list[str] = []
     passed: list[str] = []
     skipped: list[str] = []
-    commands = _moves(by_topic.get(CMD_WHEELS, []))
-    sent = by_topic.get(GATEWAY_SENT, [])
-    moving = _moves(sent)
-    if moving:
-        passed.append(f"{len(moving)} wheel packets other than stop left the gateway")
-    elif commands and sent:
-        failed.append(
-            f"every command was rejected by the gateway ({len(commands)} commands on "
-            f"{CMD_WHEELS}, only stop packets left it)"
-        )
-    else:
-        failed.append(
-            "no wheel packet other than stop left the gateway "
-            "(gateway -> ESPino link carried nothing)"
-        )
-    truth = by_topic.get(TRUTH, [])
-    if not truth:
+    asked, moved_m = stream.motion()
+    chain = _chain(stream, status or {}, asked, moved_m)
+    # The first silent link: no traffic there, and none downstream of it (traffic further
+    # down proves the link carried something, whatever its own counter says).
+    heard_below = False
+    first_silent = None
+    for i in range(len(chain) - 1, -1, -1):
+        traffic = chain[i][0]
+        if traffic:
+            heard_below = True
+        elif traffic is not None and not heard_below:
+            first_silent = i
+    for i, (traffic, ok, bad) in enumerate(chain):
+        if i == first_silent:
+            failed.append(bad)
+            break
+        if traffic:
+            passed.append(ok)
+    if moved_m is None:
         skipped.append(f"robot motion (no {TRUTH})")
-    else:
-        start = truth[0]["p"]
-        asked = _farthest((m["p_d"] for m in by_topic.get(REFERENCE, [])), start)
-        moved = _farthest((m["p"] for m in truth), start)
-        if moved > MOVED_M:
-            passed.append(f"the robot moved {moved:.2f} m ({TRUTH})")
-        elif asked > MOVED_M:
-            failed.append(f"the robot never moved ({TRUTH})")
-        else:
-            skipped.append("robot motion (the reference did not ask it to move)")
+    elif not (moved_m > MOVED_M or asked > MOVED_M):
+        skipped.append("robot motion (the reference did not ask it to move)")
     if e_max is None:
         skipped.append("tracking (no position sample in the second half)")
     elif e_max > bound:
@@ -271,6 +389,182 @@ def convergence(
     return not failed, words
 
 
+class _Positions:
+    """Times (ns) and points (m) of one position source, in arrival order, 24 bytes each."""
+
+    def __init__(self) -> None:
+        self.t = array("q")
+        self.x = array("d")
+        self.y = array("d")
+
+    def add(self, t: int, p: Sequence[float]) -> None:
+        self.t.append(t)
+        self.x.append(p[0])
+        self.y.append(p[1])
+
+    def times(self) -> np.ndarray:
+        return np.frombuffer(self.t, dtype=np.int64) if len(self.t) else np.zeros(0, np.int64)
+
+    def points(self) -> np.ndarray:
+        if not len(self.x):
+            return np.zeros((0, 2))
+        return np.column_stack([np.frombuffer(self.x), np.frombuffer(self.y)])
+
+
+class RunStream:
+    """The summary's figures of a run, computed as its messages arrive, in bounded memory.
+
+    :meth:`add` takes each message as collected; :meth:`summary` gives the summary dict. Kept
+    per message: the counts, the clocks' offsets, and only the numbers the figures need (a
+    reference's ``t`` and ``p_d``, a position's time and ``p``: 24 bytes; a latency: 8 bytes),
+    in typed arrays instead of the messages (this project's choice: the figures stay exact, bit
+    for bit those of the messages, for about 5 MB per simulated hour of the ``sim`` profile
+    against the messages' 2 GB).
+
+    Parameters
+    ----------
+    use_truth : bool
+        Measure the error on ``sim/truth`` when there is any (the estimates are then dropped
+        at the first truth); else on ``estimate``.
+    """
+
+    def __init__(self, use_truth: bool = True) -> None:
+        self.use_truth = use_truth
+        self.counts: Counter[str] = Counter()
+        self._lag: dict[str, int] = {}
+        self.references = _Positions()
+        self.positions = {TRUTH: _Positions(), ESTIMATE: _Positions()}
+        self.held = 0
+        self.commands = 0
+        self.sent_moving = 0
+        self._latency = array("q")  # t - t_capture of each packet that carried a command
+
+    def add(self, t_recv: int | None, topic: str, msg: Mapping[str, Any]) -> None:
+        """One message of ``topic``; ``t_recv`` its receive time (ns), None if unknown."""
+        self.counts[topic] += 1
+        t = msg.get("t")
+        name = CLOCK_OF.get(topic)
+        if (
+            t_recv is not None
+            and name is not None
+            and not isinstance(t, bool)
+            and isinstance(t, int)
+        ):
+            d = int(t_recv) - t
+            if name not in self._lag or d < self._lag[name]:
+                self._lag[name] = d
+        if topic == REFERENCE:
+            self.references.add(msg["t"], msg["p_d"])
+        elif topic == TRUTH:
+            if self.use_truth and self.counts[TRUTH] == 1:
+                self.positions[ESTIMATE] = _Positions()  # truth is the source from now on
+            self.positions[TRUTH].add(msg["t"], msg["p"])
+        elif topic == ESTIMATE:
+            if not (self.use_truth and self.counts[TRUTH]):
+                self.positions[ESTIMATE].add(msg[POSITION_TIME[ESTIMATE]], msg["p"])
+        elif topic == POSE:
+            self.held += bool(msg.get("held"))
+        elif topic == CMD_WHEELS:
+            self.commands += not msg.get("stopped", False)
+        elif topic == GATEWAY_SENT:
+            self.sent_moving += not msg.get("stopped", False)
+            if _carried_command(msg):
+                self._latency.append(msg["t"] - msg["t_capture"])
+
+    def offsets(self) -> dict[str, int]:
+        """:func:`clock_offsets` of the messages so far (those with a receive time)."""
+        return dict(self._lag)
+
+    @property
+    def source(self) -> str:
+        """The topic the error is measured on."""
+        return TRUTH if self.use_truth and self.counts[TRUTH] else ESTIMATE
+
+    def tracking(
+        self,
+        shift: Mapping[str, int] | None = None,
+        window: tuple[float, float] = metrics.SECOND_HALF,
+    ) -> metrics.TrackingMetrics:
+        """The tracking error (:func:`components.core.metrics.tracking_error`) of the source's
+        positions, stamps moved by ``shift`` (:func:`clock_report`)."""
+        source = self.source
+        pos = self.positions[source]
+        clock = STAMP_CLOCKS[source][POSITION_TIME[source]]
+        return metrics.tracking_error(
+            moved(self.references.times(), _BRIDGE, shift),
+            self.references.points(),
+            moved(pos.times(), clock, shift),
+            pos.points(),
+            window=window,
+        )
+
+    def motion(self) -> tuple[float, float | None]:
+        """``(asked, moved)``: the farthest the reference and ``sim/truth`` went from the first
+        truth (m); moved None without truth."""
+        truth = self.positions[TRUTH].points()
+        if not truth.size:
+            return 0.0, None
+        start = truth[0]
+        ref = self.references.points()
+        asked = float(np.hypot(*(ref - start).T).max()) if ref.size else 0.0
+        return asked, float(np.hypot(*(truth - start).T).max())
+
+    def latency_ms(self, shift: Mapping[str, int] | None = None) -> dict[str, float | None]:
+        """:func:`latency_ms` of the run, stamps moved by ``shift``."""
+        lat = np.frombuffer(self._latency, dtype=np.int64) if len(self._latency) else np.zeros(0)
+        if shift and lat.size:
+            lat = lat + shift.get(CLOCK_OF[GATEWAY_SENT], 0) - shift.get(_BRIDGE, 0)
+        return _percentiles(lat / 1e6)
+
+    def summary(
+        self,
+        *,
+        law: str,
+        trajectory: str,
+        duration: float,
+        restarts: int = 0,
+        frames: Mapping[str, Any] | None = None,
+        converge_bound_m: float | None = None,
+        clock_offsets: Mapping[str, int] | None = None,
+        status: Mapping[str, Mapping[str, Any] | None] | None = None,
+    ) -> dict[str, Any]:
+        """The summary dict (:func:`summarize`): ``clock_offsets`` are :meth:`offsets` (or
+        another estimate; None: the clocks are not checked), ``status`` component -> its
+        status reply, for the links (:func:`links`, :func:`convergence`)."""
+        present = {c for t in self.counts for c in STAMP_CLOCKS.get(t, {}).values()}
+        clocks, shift = clock_report(clock_offsets, present)
+        err = self.tracking(shift).figures()
+        converged, reason = convergence(self, err["e_max"], converge_bound_m, status)
+        latency = self.latency_ms(shift)
+        if latency["p50"] is None and len(self._latency):
+            clocks["note"] += (
+                "; a capture -> wheel latency came out negative: the clocks disagree and latency "
+                "is not reported"
+            )
+        out = {
+            "law": law,
+            "trajectory": trajectory,
+            "duration": float(duration),
+            "samples": err["samples"],
+            "e_rms": err["e_rms"],
+            "e_max": err["e_max"],
+            "error_source": self.source,
+            "tracked_s": err["tracked_s"],
+            "latency_ms": latency,
+            "frames": dict(frames)
+            if frames is not None
+            else {"received": self.counts[POSE], "held": self.held, "rejected": None},
+            "restarts": int(restarts),
+            "messages": {t: n for t, n in sorted(self.counts.items())},
+            "converged": converged,
+            "reason": reason,
+            "clocks": clocks,
+        }
+        if status is not None:
+            out["links"] = links(status)
+        return out
+
+
 def summarize(
     messages: Iterable[Message],
     *,
@@ -282,8 +576,10 @@ def summarize(
     use_truth: bool = True,
     converge_bound_m: float | None = None,
     clock_offsets: Mapping[str, int] | None = None,
+    status: Mapping[str, Mapping[str, Any] | None] | None = None,
 ) -> dict[str, Any]:
-    """The summary dict of one run.
+    """The summary dict of one run's messages (:class:`RunStream`, which a live run feeds as
+    they arrive).
 
     Parameters
     ----------
@@ -305,40 +601,20 @@ def summarize(
     clock_offsets : dict, optional
         The run's :func:`clock_offsets` (from the collector's receive times); None: the clocks
         are not checked (``clocks.agree`` None).
+    status : dict, optional
+        Component -> its status reply (:func:`links`); None: no ``links``, and the loop is
+        judged on the messages alone.
     """
-    msgs, clocks = align(messages, clock_offsets)
-    by_topic: dict[str, list[Mapping[str, Any]]] = {}
-    for topic, msg in msgs:
-        by_topic.setdefault(topic, []).append(msg)
-    truth = by_topic.get(TRUTH, [])
-    source = TRUTH if use_truth and truth else ESTIMATE
-    err = tracking_error(
-        by_topic.get(REFERENCE, []), by_topic.get(source, []), POSITION_TIME[source]
+    stream = RunStream(use_truth=use_truth)
+    for topic, msg in messages:
+        stream.add(None, topic, msg)
+    return stream.summary(
+        law=law,
+        trajectory=trajectory,
+        duration=duration,
+        restarts=restarts,
+        frames=frames,
+        converge_bound_m=converge_bound_m,
+        clock_offsets=clock_offsets,
+        status=status,
     )
-    converged, reason = convergence(by_topic, err["e_max"], converge_bound_m)
-    sent = by_topic.get(GATEWAY_SENT, [])
-    latency = latency_ms(sent)
-    if latency["p50"] is None and any(
-        not m.get("stopped", False) and m.get("t_capture", 0) > 0 for m in sent
-    ):
-        clocks["note"] += (
-            "; a capture -> wheel latency came out negative: the clocks disagree and latency "
-            "is not reported"
-        )
-    return {
-        "law": law,
-        "trajectory": trajectory,
-        "duration": float(duration),
-        "samples": err["samples"],
-        "e_rms": err["e_rms"],
-        "e_max": err["e_max"],
-        "error_source": source,
-        "tracked_s": err["tracked_s"],
-        "latency_ms": latency,
-        "frames": dict(frames) if frames is not None else frames_from_poses(by_topic.get(POSE, [])),
-        "restarts": int(restarts),
-        "messages": {t: len(v) for t, v in sorted(by_topic.items())},
-        "converged": converged,
-        "reason": reason,
-        "clocks": clocks,
-    }

@@ -9,14 +9,25 @@ per view (:func:`components.recording.channels.channel_defs`), named by its key
 profile, law, gains, trajectory, seed, clock and versions; the run's summary and the resolved
 profile are attachments (``summary.json``, ``profile.json``).
 
-The recorder streams: messages go into zstd-compressed chunks of 1 MiB that are written when
-full (the ``mcap`` library's writer), and nothing is kept per message (the views keep bounded
-paths). Malformed bus messages never reach it (the collector rejects and counts them).
+The recorder streams: messages go into zstd-compressed chunks that are written when they
+reach 1 MiB and at least once a second of run time (by the receive times: simulated time on
+the simulated clock), each followed by a flush of the file, so a recorder that is killed
+loses at most about the last second (the ``mcap`` library's writer). Nothing is kept per
+message (the views keep bounded paths). Malformed bus messages never reach it (the
+collector rejects and counts them).
+
+An unfinished file (its writer killed: no summary section, no closing magic) is read up to
+its last whole record (:func:`read_contents` says so in :attr:`McapContents.unfinished`), and
+:func:`recover` writes a finished, indexed copy of it. What is whole is found by the records'
+own framing (opcode, length: MCAP specification, "Records"); a record cut short by the end of
+the file is what a kill leaves, anything else that does not read (a chunk's CRC, its
+compression) is a corrupt file, refused.
 """
 
 from __future__ import annotations
 
 import json
+import struct
 from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -36,6 +47,8 @@ LIBRARY = "ddr-smc"
 #: The MCAP magic, at both ends of a finished file (MCAP specification).
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 1 << 20
+#: The longest a message waits in the open chunk (ns of receive time) before it is written.
+CHUNK_PERIOD_NS = 1_000_000_000
 
 
 class RecordingError(ValueError):
@@ -106,6 +119,7 @@ class McapRecorder:
         self.views = Views(robot)
         self.counts: Counter[str] = Counter()
         self._last_recv = 0
+        self._chunk_since: int | None = None
         if metadata:
             self._writer.add_metadata("ddr.run", {k: str(v) for k, v in metadata.items()})
         self._closed = False
@@ -116,9 +130,14 @@ class McapRecorder:
             self.counts["unrecorded"] += 1  # not a topic of the contract (no schema)
             return
         self._last_recv = t_recv
+        if self._chunk_since is None:
+            self._chunk_since = t_recv
         self._write(topic, int(msg["t"]), t_recv, msg)
         for view, log_time, vmsg in self.views.feed(topic, msg):
             self._write(view, log_time, t_recv, vmsg)
+        if t_recv - self._chunk_since >= CHUNK_PERIOD_NS:
+            self._writer.flush()  # the open chunk, its indexes, and the file's buffer
+            self._chunk_since = None
 
     def _write(self, topic: str, log_time: int, publish_time: int, msg: dict[str, Any]) -> None:
         seq = self.counts[topic]
@@ -158,7 +177,11 @@ class McapRecorder:
 
 @dataclass
 class McapContents:
-    """What the summary of a recording says: its project channels and their counts."""
+    """What the summary of a recording says: its project channels and their counts.
+
+    For an unfinished file (:attr:`unfinished`) they come from reading it up to its last
+    whole record, which ends at byte :attr:`whole_bytes` of :attr:`size`.
+    """
 
     path: str
     #: channel id -> (robot, topic) of the channels of contract topics
@@ -166,10 +189,23 @@ class McapContents:
     counts: dict[int, int] = field(default_factory=dict)
     start_ns: int = 0
     end_ns: int = 0
+    unfinished: bool = False
+    whole_bytes: int = 0
+    size: int = 0
 
     @property
     def robots(self) -> list[str]:
         return sorted({robot for robot, _ in self.topics.values()})
+
+    def recovered(self) -> str:
+        """One line: how much of an unfinished file was read."""
+        n = sum(self.counts.values())
+        span = (self.end_ns - self.start_ns) / 1e9 if n else 0.0
+        return (
+            f"{self.path}: unfinished recording (its writer stopped before closing it): "
+            f"recovered {n} messages, {span:.1f} s, up to its last whole record "
+            f"(byte {self.whole_bytes} of {self.size})"
+        )
 
 
 def _problem(path: str | Path, exc: BaseException) -> RecordingError:
@@ -185,7 +221,6 @@ def _reader(f: IO[bytes]) -> Any:
 
 #: What the mcap library raises on a truncated or corrupt file.
 def _errors() -> tuple[type[BaseException], ...]:
-    import struct
     import zlib
 
     import zstandard
@@ -205,11 +240,95 @@ def _errors() -> tuple[type[BaseException], ...]:
     )
 
 
-def read_contents(path: str | Path) -> McapContents:
-    """The project channels of a recording, from its summary section.
+def _finished(f: IO[bytes]) -> bool:
+    """Whether the file ends with the MCAP magic (its writer closed it)."""
+    f.seek(0, 2)
+    if f.tell() < 2 * len(MAGIC):
+        return False
+    f.seek(-len(MAGIC), 2)
+    return f.read(len(MAGIC)) == MAGIC
 
-    Raises :class:`RecordingError` (one line) for a missing, truncated or corrupt file and for
-    one without a channel of this project.
+
+def _whole_end(f: IO[bytes], size: int) -> int:
+    """The offset after the last whole top-level record (opcode u8, length u64, body)."""
+    pos = len(MAGIC)
+    while True:
+        f.seek(pos)
+        head = f.read(9)
+        if len(head) < 9:
+            return pos
+        _, length = struct.unpack("<BQ", head)
+        if pos + 9 + length > size:
+            return pos
+        pos += 9 + length
+
+
+class _Prefix:
+    """A binary file read only up to ``end`` (what :func:`_whole_end` found whole)."""
+
+    def __init__(self, f: IO[bytes], end: int) -> None:
+        self._f = f
+        self._end = end
+        f.seek(0)
+
+    def read(self, n: int = -1) -> bytes:
+        left = self._end - self._f.tell()
+        return self._f.read(left if n < 0 else min(n, left))
+
+
+def _records(path: str | Path, f: IO[bytes], end: int) -> Iterator[Any]:
+    """The records of an unfinished file up to byte ``end``, chunks opened and CRCs checked;
+    raises :class:`RecordingError` on a record that does not read (a corrupt file)."""
+    from mcap.exceptions import EndOfFile
+    from mcap.stream_reader import StreamReader
+
+    reader = StreamReader(_Prefix(f, end), validate_crcs=True)  # type: ignore[arg-type]
+    try:
+        yield from reader.records
+    except EndOfFile:
+        return  # the end of the whole records
+    except _errors() as exc:
+        raise _problem(path, exc) from None
+
+
+def _project_channel(ch: Any) -> tuple[str, str] | None:
+    parsed = contract.parse_key(ch.topic)
+    if (
+        parsed is not None
+        and parsed[1] in contract.SCHEMAS
+        and ch.message_encoding == MESSAGE_ENCODING
+    ):
+        return parsed
+    return None
+
+
+def _scan(path: str | Path, f: IO[bytes], size: int) -> McapContents:
+    from mcap.records import Channel, Message
+
+    end = _whole_end(f, size)
+    out = McapContents(str(path), unfinished=True, whole_bytes=end, size=size)
+    first = True
+    for rec in _records(path, f, end):
+        if isinstance(rec, Channel):
+            parsed = _project_channel(rec)
+            if parsed is not None:
+                out.topics[rec.id] = parsed
+        elif isinstance(rec, Message):
+            out.counts[rec.channel_id] = out.counts.get(rec.channel_id, 0) + 1
+            if first:
+                out.start_ns = out.end_ns = rec.log_time
+                first = False
+            out.start_ns = min(out.start_ns, rec.log_time)
+            out.end_ns = max(out.end_ns, rec.log_time)
+    return out
+
+
+def read_contents(path: str | Path) -> McapContents:
+    """The project channels of a recording, from its summary section, or for an unfinished
+    file (no closing magic: its writer was killed) from its whole records (module doc).
+
+    Raises :class:`RecordingError` (one line) for a missing or corrupt file and for one
+    without a channel of this project.
     """
     out = McapContents(str(path))
     try:
@@ -217,36 +336,32 @@ def read_contents(path: str | Path) -> McapContents:
             head = f.read(len(MAGIC))
             if head != MAGIC:
                 raise RecordingError(f"{path}: not an MCAP file (no MCAP magic at its start)")
-            f.seek(-len(MAGIC), 2)
-            if f.read(len(MAGIC)) != MAGIC:
-                raise RecordingError(
-                    f"{path}: truncated or unfinished MCAP file (no MCAP magic at its end)"
-                )
-            f.seek(0)
-            reader = _reader(f)
-            summary = reader.get_summary()
-            if summary is None:
-                raise RecordingError(
-                    f"{path}: truncated or unfinished MCAP file (no summary section)"
-                )
-            for cid, ch in summary.channels.items():
-                parsed = contract.parse_key(ch.topic)
-                if (
-                    parsed is not None
-                    and parsed[1] in contract.SCHEMAS
-                    and ch.message_encoding == MESSAGE_ENCODING
-                ):
-                    out.topics[cid] = parsed
-            if summary.statistics is not None:
-                out.counts = dict(summary.statistics.channel_message_counts)
-                out.start_ns = summary.statistics.message_start_time
-                out.end_ns = summary.statistics.message_end_time
+            if not _finished(f):
+                out = _scan(path, f, f.tell())
+            else:
+                f.seek(0)
+                summary = _reader(f).get_summary()
+                if summary is None:
+                    raise RecordingError(f"{path}: MCAP file without a summary section")
+                for cid, ch in summary.channels.items():
+                    parsed = _project_channel(ch)
+                    if parsed is not None:
+                        out.topics[cid] = parsed
+                if summary.statistics is not None:
+                    out.counts = dict(summary.statistics.channel_message_counts)
+                    out.start_ns = summary.statistics.message_start_time
+                    out.end_ns = summary.statistics.message_end_time
     except RecordingError:
         raise
     except FileNotFoundError:
         raise RecordingError(f"{path}: no such file") from None
     except _errors() as exc:
         raise _problem(path, exc) from None
+    if not out.topics and out.unfinished:
+        raise RecordingError(
+            f"{path}: truncated or unfinished MCAP file with no channel of this project in its "
+            f"whole records (they end at byte {out.whole_bytes} of {out.size})"
+        )
     if not out.topics:
         raise RecordingError(
             f"{path}: no channel of this project (ddr/<robot>/<topic>, JSON) in the file"
@@ -259,10 +374,15 @@ def iter_messages(
     channel_ids: Sequence[int] | None = None,
     start_ns: int | None = None,
     end_ns: int | None = None,
+    contents: McapContents | None = None,
 ) -> Iterator[tuple[int, int, int, bytes]]:
     """``(channel_id, log_time, publish_time, data)`` with log times in ``[start_ns, end_ns)``,
     in file order (the order the recorder received them: no sort, twice as fast as the mcap
-    reader's log-time order); raises :class:`RecordingError` on a corrupt chunk."""
+    reader's log-time order); an unfinished file (``contents``, :func:`read_contents`) up to
+    its last whole record. Raises :class:`RecordingError` on a corrupt chunk."""
+    if contents is not None and contents.unfinished:
+        yield from _iter_unfinished(path, contents.whole_bytes, channel_ids, start_ns, end_ns)
+        return
     try:
         with open(path, "rb") as f:
             reader = _reader(f)
@@ -278,22 +398,115 @@ def iter_messages(
         raise _problem(path, exc) from None
 
 
+def _iter_unfinished(
+    path: str | Path,
+    end: int,
+    channel_ids: Sequence[int] | None,
+    start_ns: int | None,
+    end_ns: int | None,
+) -> Iterator[tuple[int, int, int, bytes]]:
+    from mcap.records import Message
+
+    wanted = None if channel_ids is None else set(channel_ids)
+    try:
+        with open(path, "rb") as f:
+            for rec in _records(path, f, end):
+                if not isinstance(rec, Message):
+                    continue
+                if wanted is not None and rec.channel_id not in wanted:
+                    continue
+                if (start_ns is not None and rec.log_time < start_ns) or (
+                    end_ns is not None and rec.log_time >= end_ns
+                ):
+                    continue
+                yield rec.channel_id, rec.log_time, rec.publish_time, rec.data
+    except OSError as exc:
+        raise _problem(path, exc) from None
+
+
+def recover(src: str | Path, dst: str | Path) -> McapContents:
+    """Write ``src``'s whole records as a finished, indexed MCAP file ``dst`` (schemas,
+    channels, messages with their times and sequence numbers, metadata, attachments: the
+    summary section and indexes are the writer's). ``src`` may be finished (then ``dst`` is
+    a re-indexed copy). Returns what :func:`read_contents` says of ``src``; raises
+    :class:`RecordingError` for a corrupt ``src`` (nothing is left at ``dst``)."""
+    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+    from mcap.writer import CompressionType, Writer
+
+    contents = read_contents(src)
+    if Path(src).resolve() == Path(dst).resolve():
+        raise RecordingError(f"{dst}: the copy must not replace the recording it recovers")
+    tmp = Path(f"{dst}.part")
+    try:
+        with open(src, "rb") as f, open(tmp, "wb") as out:
+            f.seek(0, 2)
+            end = contents.whole_bytes if contents.unfinished else f.tell()
+            writer = Writer(out, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+            writer.start(profile="", library=LIBRARY)
+            schemas: dict[int, int] = {0: 0}
+            channels: dict[int, int] = {}
+            records = _records(src, f, end) if contents.unfinished else _finished_records(src, f)
+            for rec in records:
+                if isinstance(rec, Schema) and rec.id not in schemas:
+                    schemas[rec.id] = writer.register_schema(rec.name, rec.encoding, rec.data)
+                elif isinstance(rec, Channel) and rec.id not in channels:
+                    channels[rec.id] = writer.register_channel(
+                        rec.topic, rec.message_encoding, schemas.get(rec.schema_id, 0), rec.metadata
+                    )
+                elif isinstance(rec, Message) and rec.channel_id in channels:
+                    writer.add_message(
+                        channels[rec.channel_id],
+                        rec.log_time,
+                        rec.data,
+                        rec.publish_time,
+                        sequence=rec.sequence,
+                    )
+                elif isinstance(rec, Metadata):
+                    writer.add_metadata(rec.name, dict(rec.metadata))
+                elif isinstance(rec, Attachment):
+                    writer.add_attachment(
+                        rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data
+                    )
+            writer.finish()
+        tmp.replace(dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return contents
+
+
+def _finished_records(path: str | Path, f: IO[bytes]) -> Iterator[Any]:
+    from mcap.stream_reader import StreamReader
+
+    f.seek(0)
+    try:
+        yield from StreamReader(f, validate_crcs=True).records
+    except _errors() as exc:
+        raise _problem(path, exc) from None
+
+
 def load_mcap(path: str | Path, robot: str | None = None) -> list[tuple[int, str, dict[str, Any]]]:
     """A recording's topic messages as ``[(publish_time, topic, msg), ...]`` in file order
-    (the entries :func:`components.monitor.plots.make_plots` draws); ``robot`` defaults to
-    the file's first robot."""
-    contents = read_contents(path)
+    (:func:`iter_mcap`)."""
+    return list(iter_mcap(path, robot))
+
+
+def iter_mcap(
+    path: str | Path, robot: str | None = None, contents: McapContents | None = None
+) -> Iterator[tuple[int, str, dict[str, Any]]]:
+    """A recording's topic messages, ``(publish_time, topic, msg)`` one at a time in file
+    order (the entries :func:`components.monitor.plots.make_plots` draws); ``robot``
+    defaults to the file's first robot; ``contents`` is :func:`read_contents` if already
+    read."""
+    contents = contents or read_contents(path)
     robot = robot or contents.robots[0]
     if robot not in contents.robots:
         raise RecordingError(
             f"{path}: robot {robot!r} is not in the file (robots: {', '.join(contents.robots)})"
         )
     ids = [cid for cid, (r, _) in contents.topics.items() if r == robot]
-    out = []
-    for cid, _, publish_time, data in iter_messages(path, ids):
+    for cid, _, publish_time, data in iter_messages(path, ids, contents=contents):
         try:
             msg = json.loads(data)
         except ValueError as exc:
             raise RecordingError(f"{path}: a message is not JSON ({exc})") from None
-        out.append((publish_time, contents.topics[cid][1], msg))
-    return out
+        yield publish_time, contents.topics[cid][1], msg

@@ -5,6 +5,7 @@
     ddr-replay FILE.mcap [--robot ID] [--from-robot ID] [--connect ENDPOINT]...
                [--rate 1|X|max] [--topics T,...] [--start S] [--end S] [--loop]
                [--stamps now|recorded] [--wait S]
+    ddr-replay --recover IN.mcap OUT.mcap
 
 Every recorded message of the chosen topics (default: all of the contract's topics in the file;
 never the views) is validated against its schema and published MessagePack-encoded on its key,
@@ -20,7 +21,10 @@ file. ``--wait`` seconds (default 2) are given to a subscriber to appear before 
 message.
 
 A message that fails its schema is counted and never published; the end line says how many.
-A missing, truncated or corrupt file, one without a channel of this project, or a robot the
+An unfinished file (its recorder was killed) is replayed up to its last whole record, and one
+line on stderr says how much was recovered. ``--recover IN OUT`` writes those records as a
+finished, indexed MCAP file (:func:`components.recording.mcap_file.recover`) and publishes
+nothing. A missing or corrupt file, one without a channel of this project, or a robot the
 file does not hold is one line naming the file and the problem, exit status 2.
 
 Replaying only ``--topics vision/pose`` into a live estimator and controller re-runs a recorded
@@ -42,7 +46,13 @@ from typing import Any
 from components import contract
 from components.clock import WallClock
 from components.core import messages
-from components.recording.mcap_file import RecordingError, iter_messages, read_contents
+from components.recording.mcap_file import (
+    McapContents,
+    RecordingError,
+    iter_messages,
+    read_contents,
+    recover,
+)
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -92,6 +102,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
     p = argparse.ArgumentParser(prog="ddr-replay", description=__doc__.splitlines()[0])
     p.add_argument("recording", metavar="FILE.mcap", help="recording written by --record")
+    p.add_argument(
+        "out", nargs="?", metavar="OUT.mcap", help="with --recover: the finished copy to write"
+    )
+    p.add_argument(
+        "--recover",
+        action="store_true",
+        help="write FILE's whole records (an unfinished recording) as a finished, indexed "
+        "OUT.mcap, and exit",
+    )
     bus.add_bus_args(p)
     p.set_defaults(robot=None)
     p.add_argument("--from-robot", metavar="ID", help="the file's robot (default: its only one)")
@@ -105,6 +124,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--stamps", choices=("now", "recorded"), default="now")
     p.add_argument("--wait", type=_seconds, default=2.0, metavar="S")
     args = p.parse_args(argv)
+    if args.recover != (args.out is not None):
+        p.error("--recover takes IN.mcap OUT.mcap (and OUT.mcap needs --recover)")
     if args.end is not None and args.end <= args.start:
         p.error(f"--end ({args.end:g}) must be after --start ({args.start:g})")
     if not args.connect and not args.listen:
@@ -123,8 +144,10 @@ class Replay:
         rate: float | None,
         restamp: bool,
         clock: WallClock,
+        contents: McapContents | None = None,
     ) -> None:
         self.path = path
+        self.contents = contents
         self.channels = channels
         self.publishers = publishers
         self.rate = rate
@@ -146,7 +169,7 @@ class Replay:
         mono0 = self.clock.monotonic()
         now0 = self.clock.now_ns()
         for cid, log_time, _, data in iter_messages(
-            self.path, list(self.channels), start_ns, end_ns
+            self.path, list(self.channels), start_ns, end_ns, self.contents
         ):
             if stop.is_set():
                 return
@@ -184,12 +207,28 @@ def _choose_robot(args: argparse.Namespace, robots: list[str]) -> str:
     return robots[0]
 
 
+def _recover(src: str, dst: str) -> int:
+    try:
+        contents = recover(src, dst)
+    except (RecordingError, OSError) as exc:
+        print(f"ddr-replay: {exc}", file=sys.stderr)
+        return 2
+    n = sum(contents.counts.values())
+    what = "recovered" if contents.unfinished else "copied (the file was finished)"
+    print(f"ddr-replay: {src}: {what} {n} messages into {dst}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.recover:
+        return _recover(args.recording, args.out)
     from components import bus
 
     try:
         contents = read_contents(args.recording)
+        if contents.unfinished:
+            print(f"ddr-replay: {contents.recovered()}", file=sys.stderr)
         source = _choose_robot(args, contents.robots)
         wanted = set(args.topics or contract.TOPICS)
         channels = {
@@ -226,7 +265,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             while not any(node.matched(t) for t in topics):
                 if clock.monotonic() - waited >= args.wait or clock.wait(stop, 0.02):
                     break
-            replay = Replay(args.recording, channels, pubs, args.rate, args.stamps == "now", clock)
+            replay = Replay(
+                args.recording, channels, pubs, args.rate, args.stamps == "now", clock, contents
+            )
             t_start = clock.monotonic()
             while not stop.is_set():
                 replay.run(start_ns, end_ns, stop)
