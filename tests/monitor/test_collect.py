@@ -43,7 +43,7 @@ def sent(t: int) -> dict:
 
 
 def test_valid_messages_are_kept_and_bad_ones_counted():
-    c = Collector("ddr1")
+    c = Collector("ddr1", messages=True)
     c.on_raw("ddr/ddr1/cmd/wheels", messages.encode("cmd/wheels", cmd(10 * S)), 10 * S)
     c.on_raw("ddr/ddr1/cmd/wheels", b"\xc1not msgpack", 10 * S)
     bad = dict(cmd(10 * S), right=float("nan"))

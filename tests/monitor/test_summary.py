@@ -122,7 +122,10 @@ def judge(msgs: list, bound: float | None = 0.2) -> dict:
 def test_a_run_that_tracks_converged():
     s = judge(loop(dy=0.05))
     assert s["converged"] is True
-    assert s["reason"].startswith("loop closed: 5 wheel packets other than stop left the gateway")
+    # no pose or estimate in this stream: the commands downstream show those links carried
+    assert s["reason"].startswith(
+        "loop closed: 5 commands other than stop, 5 wheel packets other than stop left the gateway"
+    )
     assert "e_max 0.050 m over the second half <= bound 0.20 m" in s["reason"]
 
 

@@ -69,7 +69,9 @@ def one_line(err: str) -> str:
 def test_truncated_corrupt_foreign_and_missing_files(tmp_path, good, capsys):
     data = good.read_bytes()
     cases = {
-        "trunc.mcap": (data[: len(data) // 2], "truncated"),
+        # cut inside its first chunk: no whole record holds a channel (a file cut later is
+        # read up to its last whole record: test_crash_recovery.py)
+        "trunc.mcap": (data[:200], "truncated or unfinished MCAP file with no channel"),
         "empty.mcap": (b"", "not an MCAP file"),
         "text.mcap": (b"hello, not a recording\n" * 10, "not an MCAP file"),
     }
