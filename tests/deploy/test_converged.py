@@ -54,10 +54,14 @@ def test_twa_diverges_and_exits_1_with_the_summary_written(tmp_path: Path):
     assert f"the loop never closed: {s['reason']}" in err
 
 
-def test_a_gateway_sending_where_nobody_listens_never_moves_the_robot(tmp_path: Path):
+def test_a_gateway_sending_where_nobody_listens_names_the_espinos_silent_port(tmp_path: Path):
     # the simulated network drops datagrams to an address nobody bound
-    rc, err, s = run(tmp_path, "--set", f"gateway_dest_port={unused_udp_port()}")
+    port = unused_udp_port()
+    rc, err, s = run(tmp_path, "--set", f"gateway_dest_port={port}")
     assert rc == 1
     assert s["converged"] is False
-    assert s["reason"].startswith("the robot never moved (sim/truth)")
-    assert "the robot never moved" in err
+    # the first silent link, named from the components' own counters
+    silent = f"the ESPino heard no wheel packet on udp 8888: the gateway sends to 127.0.0.1:{port}"
+    assert s["reason"].startswith(silent), s["reason"]
+    assert s["links"]["wheels"]["sent"] > 0 and s["links"]["wheels"]["received"] == 0
+    assert silent in err

@@ -175,3 +175,61 @@ def test_checks_without_data_are_skipped_not_failed():
     msgs += [m for m in loop(moved=False) if m[0] != "reference"]
     s = judge(msgs)
     assert s["converged"] is True and "robot motion (the reference did not ask" in s["reason"]
+
+
+# -- the first silent link, from the components' status counters ------------------------------
+def status(**counters: dict) -> dict:
+    """Status replies as the components give them (only what the links read)."""
+    cam = counters.pop("camera", {"tuio_sent": 300, "m_sent": 0})
+    espino = counters.pop("espino", {"datagrams": 5})
+    out = {name: {"counters": c} for name, c in counters.items()}
+    out["camera_sim"] = {"counters": {}, "camera": cam, "config": {"port": 3333}}
+    out["vision_bridge"].setdefault("config", {"udp_port": 3333})
+    out["gateway"]["espino"] = "127.0.0.1:8888"
+    out["firmware_sim"] = {"counters": {}, "espino": espino, "udp_port": 8888}
+    return out
+
+
+def upstream(poses: int, estimates: int, commands: int) -> list:
+    msgs = [ref(t) for t in range(0, 41, 5)]
+    msgs += [("vision/pose", {"t": k * S, "held": False}) for k in range(poses)]
+    msgs += [
+        ("estimate", {"t": k * S, "t_capture": k * S, "p": [0.0, 0.0]}) for k in range(estimates)
+    ]
+    msgs += [("cmd/wheels", {"t": k * S, "stopped": False}) for k in range(commands)]
+    msgs += [("cmd/wheels", {"t": k * S, "stopped": True}) for k in range(3)]
+    return msgs + [still(t) for t in range(0, 41, 5)]
+
+
+@pytest.mark.parametrize(
+    ("bridge", "msgs", "gateway", "espino", "first"),
+    [
+        (0, upstream(0, 0, 0), 0, 0,
+         "the vision bridge heard no camera datagram on udp 3333: the camera sends to port 3333"),
+        (300, upstream(300, 0, 0), 0, 0, "the estimator published no estimate"),
+        (300, upstream(300, 300, 0), 0, 0,
+         "the controller sent no command other than stop on cmd/wheels"),
+        (300, upstream(300, 300, 5), 0, 0,
+         "no wheel packet other than stop left the gateway (gateway -> ESPino link carried "
+         "nothing)"),
+        (300, [*upstream(300, 300, 5), ("gateway/sent", {"t": S, "stopped": False})], 5, 0,
+         "the ESPino heard no wheel packet on udp 8888: the gateway sends to 127.0.0.1:8888"),
+        (300, [*upstream(300, 300, 5), ("gateway/sent", {"t": S, "stopped": False})], 5, 5,
+         "the robot never moved (sim/truth)"),
+    ],
+)  # fmt: skip
+def test_the_reason_names_the_first_silent_link(bridge, msgs, gateway, espino, first):
+    st = status(
+        vision_bridge={"received": bridge},
+        gateway={"sent": gateway},
+        espino={"datagrams": espino},
+    )
+    s = summarize(
+        msgs, law="sta", trajectory="line", duration=40.0, converge_bound_m=0.2, status=st
+    )
+    assert s["converged"] is False
+    assert s["reason"].startswith(first + ";") or s["reason"] == first, s["reason"]
+    # only the first silent link is named: what is downstream of it is its consequence
+    assert s["reason"].count("heard no") + s["reason"].count("never moved") <= 1
+    assert s["links"]["camera"] == {"sent": 300, "received": bridge}
+    assert s["links"]["wheels"] == {"sent": gateway, "received": espino}
