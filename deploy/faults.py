@@ -79,7 +79,7 @@ _PROBABILITIES = ("loss", "duplicate", "reorder")
 _KEYS = {
     "link": ("name", *_LINK_PARAMS, "start_s", "stop_s"),
     "process": ("at_s", "action", "name", "freeze_s"),
-    "occlusion": ("at_s", "for_s"),
+    "occlusion": ("at_s", "for_s", "every_s"),
 }
 _MAX_S = 1e9  # longest time accepted (about 31 years); stop_s may also be inf
 _MAX_MS = 999_999.0  # longest delay or jitter (FaultParams: below 1e6 ms)
@@ -115,10 +115,12 @@ class ProcessFault:
 
 @dataclass(frozen=True)
 class Occlusion:
-    """The camera loses the fiducial at ``at_s`` for ``for_s`` seconds."""
+    """The camera loses the fiducial at ``at_s`` for ``for_s`` seconds (and again every
+    ``every_s`` seconds after, when set)."""
 
     at_s: float
     for_s: float
+    every_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -155,7 +157,8 @@ class FaultPlan:
             extra = f", thaw after {pf.freeze_s:g} s" if pf.freeze_s is not None else ""
             out.append(f"process {pf.name}: {pf.action} at {pf.at_s:g} s{extra}")
         for oc in self.occlusions:
-            out.append(f"occlusion at {oc.at_s:g} s for {oc.for_s:g} s")
+            again = f", again every {oc.every_s:g} s" if oc.every_s is not None else ""
+            out.append(f"occlusion at {oc.at_s:g} s for {oc.for_s:g} s{again}")
         return out
 
 
@@ -263,9 +266,17 @@ def _process(c: _Checker, i: int, raw: Any, names: Sequence[str]) -> ProcessFaul
 
 def _occlusion(c: _Checker, i: int, raw: Any) -> Occlusion:
     where = c.table("occlusion", i, raw, ("at_s", "for_s"))
-    return Occlusion(
+    oc = Occlusion(
         c.number(f"{where}.at_s", raw["at_s"]), c.positive(f"{where}.for_s", raw["for_s"])
     )
+    if "every_s" not in raw:
+        return oc
+    every = c.positive(f"{where}.every_s", raw["every_s"])
+    if every <= oc.for_s:
+        raise c.error(
+            f"{where}.every_s", raw["every_s"], f"must be longer than for_s ({oc.for_s:g})"
+        )
+    return Occlusion(oc.at_s, oc.for_s, every)
 
 
 def load_faults(path: str | Path, process_names: Sequence[str]) -> FaultPlan:
@@ -428,7 +439,16 @@ class WallFaults:
             self._notes.append("occlusion: the camera emulator is not started here; not applied")
             return {}
         oc = plan.occlusions[0]
-        return {"occlude_at": repr(oc.at_s), "occlude_for": repr(oc.for_s)}
+        out = {"occlude_at": repr(oc.at_s), "occlude_for": repr(oc.for_s)}
+        if oc.every_s is not None:
+            if not _users(profile, "occlude_every", cams):
+                raise FaultFileError(
+                    f"{self._where('occlusion', 0, 'every_s', oc.every_s)}: the camera-sim "
+                    f"process of {profile.path} does not pass {{occlude_every}} on to the "
+                    "camera emulator"
+                )
+            out["occlude_every"] = repr(oc.every_s)
+        return out
 
     def bind(self) -> dict[str, str]:
         """Check the plan against the profile and start the link proxies (unfaulted until

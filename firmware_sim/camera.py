@@ -18,7 +18,8 @@ the empty bundle each frame).
 
 Fault switches (:class:`~firmware_sim.config.CameraConfig`), times in seconds since the camera
 started streaming (``t`` of :meth:`CameraModel.capture`, 0 at the runner's first frame):
-``occlude_at``/``occlude_for`` hide the fiducial for the frames captured in [at, at + for),
+``occlude_at``/``occlude_for`` hide the fiducial for the frames captured in [at, at + for) (and
+in each [at + k every, at + k every + for) with ``occlude_every``),
 through the same path as a random loss (one empty-alive bundle, then nothing, a new session id
 when it reappears); ``jump_at``/``jump_m``/``jump_frames`` add (dx, dy[, dtheta]) to the pose of
 the first ``jump_frames`` visible frames captured at or after ``jump_at`` (an outlier reading).
@@ -113,7 +114,10 @@ class CameraModel:
         self.fseq += 1
         self.frames += 1
         lost = self._lost()  # drawn every frame, so the faults do not shift the random stream
-        occluded = c.occlude_at is not None and c.occlude_at <= t < c.occlude_at + c.occlude_for
+        occluded = False
+        if c.occlude_at is not None and t >= c.occlude_at:
+            since = t - c.occlude_at
+            occluded = (since % c.occlude_every if c.occlude_every else since) < c.occlude_for
         if occluded:
             self.occluded_frames += 1
         jumped = False

@@ -81,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.add_argument("--occlude-at", type=float, metavar="S", help="hide the fiducial at S ...")
     f.add_argument("--occlude-for", type=float, metavar="S", help="... for S seconds (default 1)")
+    f.add_argument("--occlude-every", type=float, metavar="S", help="... and again every S seconds")
     f.add_argument("--jump-at", type=float, metavar="S", help="report an offset pose from S on ...")
     f.add_argument(
         "--jump-m",
@@ -129,6 +130,7 @@ def build_config(args: argparse.Namespace) -> CameraConfig:
         "m_frames": args.m_frames,
         "occlude_at": args.occlude_at,
         "occlude_for": args.occlude_for,
+        "occlude_every": args.occlude_every,
         "jump_at": args.jump_at,
         "jump_m": args.jump_m,
         "jump_frames": args.jump_frames,

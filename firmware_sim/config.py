@@ -395,6 +395,7 @@ class CameraConfig:
     # fault switches; times are seconds since the camera started streaming (its first frame)
     occlude_at: float | None = None  # the fiducial disappears at this time ...
     occlude_for: float = 1.0  # ... for this long (frames captured in [at, at + for))
+    occlude_every: float | None = None  # ... and again every this many seconds (None: once)
     jump_at: float | None = None  # the first frame(s) captured at or after this time ...
     jump_m: tuple[float, ...] = (0.0, 0.0, 0.0)  # ... report the pose + (dx m, dy m[, dtheta])
     jump_frames: int = 1  # ... for this many visible frames
@@ -438,6 +439,13 @@ class CameraConfig:
             if getattr(self, name) is not None:
                 _non_negative(f"CameraConfig.{name}", getattr(self, name))
         _positive("CameraConfig.occlude_for", self.occlude_for)
+        if self.occlude_every is not None:
+            _positive("CameraConfig.occlude_every", self.occlude_every)
+            if self.occlude_every <= self.occlude_for:
+                raise ConfigError(
+                    f"CameraConfig.occlude_every must be longer than occlude_for "
+                    f"({self.occlude_for!r}), got {self.occlude_every!r}"
+                )
         if not (isinstance(self.jump_m, tuple | list) and len(self.jump_m) in (2, 3)):
             raise ConfigError(
                 f"CameraConfig.jump_m must be [dx, dy] or [dx, dy, dtheta], got {self.jump_m!r}"
