@@ -198,6 +198,8 @@ BAD = [
     ("[[occlusion]]\nat_s = 1.0\nfor_s = -1.0\n", "occlusion[0].for_s", "-1.0"),
     ("[[occlusion]]\nat_s = 1.0\nfor_s = 0\n", "occlusion[0].for_s", "0"),
     ("[[occlusion]]\nat_s = inf\nfor_s = 1\n", "occlusion[0].at_s", "inf"),
+    ("[[occlusion]]\nat_s = 1.0\nfor_s = 2\nevery_s = 2\n", "occlusion[0].every_s", "2"),
+    ("[[occlusion]]\nat_s = 1.0\nfor_s = 2\nevery_s = -5\n", "occlusion[0].every_s", "-5"),
     # windows
     ("[[link]]\nname = 'camera'\nstart_s = 5\nstop_s = 5\n", "link[0].stop_s", "5"),
     (

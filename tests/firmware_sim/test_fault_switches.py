@@ -107,6 +107,23 @@ def test_occlusion_frames_in_the_model():
     assert m.m_frame(m.capture(0.0, POSE))[-1] == 0
 
 
+def test_a_repeated_occlusion_hides_the_same_window_every_period():
+    cfg = CameraConfig.from_preset(
+        "ideal", fps=10.0, occlude_at=1.0, occlude_for=0.5, occlude_every=2.0
+    )
+    cam = CameraModel(cfg)
+    seen = [cam.capture(k / 10, POSE) for k in range(60)]
+    hidden = [round(o.t, 3) for o in seen if not o.visible]
+    # [1.0, 1.5), [3.0, 3.5), [5.0, 5.5) at 10 fps
+    assert hidden == [round(a + k / 10, 3) for a in (1.0, 3.0, 5.0) for k in range(5)]
+    with pytest.raises(ConfigError, match="occlude_every must be longer than occlude_for"):
+        CameraConfig.from_preset("ideal", occlude_at=1.0, occlude_for=2.0, occlude_every=2.0)
+    args = camera_parser().parse_args(
+        ["--occlude-at", "1", "--occlude-every", "7", "--static", "0", "0", "0"]
+    )
+    assert camera_config(args).occlude_every == 7.0
+
+
 # ------------------------------------------------------------------ camera: jump
 def test_jump_frames_over_udp(udp_port):
     fps, at = 50.0, 0.2
