@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-hosts test-skew test-slow lint bench experiment robot-experiment clean
+.PHONY: run test test-hosts test-skew test-slow soak lint bench experiment robot-experiment clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,12 @@ test-skew: $(STAMP)
 # default offline precision experiment (~1.5 min).
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
+
+# One simulated hour of the sim profile under faults (bench/soak.toml), --summary and --record:
+# flat memory, exact counters, restarts, a complete recording (bench/bench_soak.py; a few
+# minutes on an idle 2-core machine). Not part of `make test`; .ci/run runs it.
+soak: $(STAMP)
+	$(PY) bench/bench_soak.py
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -257,10 +257,11 @@ def run_resolved(
     t_end = sim.clock.monotonic()
     status = ask_status(sim.status, {p.spec.component for p in procs})
     frames = frames_from_status(status.get(profile.frames_component))
-    # what the fault file's links did, at the moment of the components' counters
+    # what the fault file's links did and what was published, as the components counted
     faults_seen = {
         n: dict(sorted(k.model.counters.items())) for n, k in sorted(sim.net.links.items())
     }
+    published = {} if collector.stream is None else dict(sorted(collector.stream.counts.items()))
     sim.stop()
     if collector.stream is None:  # nothing kept: nothing to judge
         summary = summarize(
@@ -284,6 +285,7 @@ def run_resolved(
         )
         for name, counters in faults_seen.items():
             summary["links"].setdefault(name, {})["faults"] = counters
+        summary["links"]["published"] = published
     summary.update(profile=profile.name, clock="sim", seed=seed, down=sim.rt.down())
     return Outcome(summary, collector, sim, wall_s)
 

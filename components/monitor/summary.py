@@ -1,4 +1,7 @@
-"""The run summary of ``deploy/launch --summary FILE.json``: pure functions of the messages.
+"""The run summary of ``deploy/launch --summary FILE.json``, computed as the messages arrive.
+
+:class:`RunStream` takes each message as the collector receives it and keeps only what the
+figures need, in bounded memory; :func:`summarize` is the same over a list of messages.
 
 Tracking error (``e_rms``, ``e_max``, metres): the distance between point p and the reference
 ``p_d`` over the second half of the run. The run is the span of the ``reference`` messages
@@ -15,16 +18,21 @@ Latency (``latency_ms``): ``gateway/sent`` ``t - t_capture`` of every packet tha
 command (``stopped`` false), in milliseconds; percentiles are numpy's linear interpolation.
 
 Convergence (``converged``, ``reason``; :func:`convergence`): with a bound (the profile's
-``converge_bound_m``) the run is judged link by link, upstream first: the gateway let a command
-through (a ``gateway/sent`` packet other than stop: else every command was rejected, or none
-arrived), the robot moved (``sim/truth`` moved more than :data:`MOVED_M` from where it started,
-when the reference asked it to), and it tracked (``e_max`` <= the bound). ``converged`` is
-false when any check failed, and ``reason`` names every failed check in that order; a check
-with nothing to judge (no ``sim/truth`` on the ``real`` profile, no position sample in the
-second half) is skipped and ``reason`` says what was not checked. Without a bound the run is
-not judged: ``converged`` is None.
+``converge_bound_m``) the loop is judged link by link, upstream first: camera datagrams reached
+the vision bridge (its status counter ``received``; without its status, poses on
+``vision/pose``), estimates were published, commands other than stop, wheel packets other than
+stop left the gateway (else every command was rejected, or none arrived), the ESPino received
+wheel packets (``firmware_sim``'s status counter ``espino.datagrams``), the robot moved
+(``sim/truth`` moved more than :data:`MOVED_M` from where it started, when the reference asked
+it to). The first silent link (nothing heard there nor downstream of it) is the reason, named
+with the addresses from the status replies (the port the ESPino listens on, where the gateway
+sends); the links after it are its consequences and are not named. Tracking (``e_max`` <= the
+bound) is judged on its own. ``converged`` is false when a check failed; a check with nothing
+to judge (no status, no ``sim/truth`` on the ``real`` profile, no position sample in the second
+half) is skipped and ``reason`` says what was not checked. Without a bound the run is not
+judged: ``converged`` is None. The counters are in ``links`` (:func:`links`).
 
-Clocks (``clocks``; :func:`clock_offsets`, :func:`align`): the figures above compare stamps
+Clocks (``clocks``; :func:`clock_offsets`, :func:`clock_report`): the figures above compare stamps
 from different processes, which may run on hosts whose wall clocks disagree by seconds. With
 the collector's receive times, the offset of each publisher's clock is estimated as the
 minimum over its messages of ``receive time - t`` (the offset plus the fastest delivery; this
@@ -223,7 +231,9 @@ def links(status: Mapping[str, Mapping[str, Any] | None]) -> dict[str, Any]:
     ``camera``: datagrams the camera emulator sent (``tuio_sent + m_sent``) and the vision
     bridge received; ``wheels``: packets the gateway sent and the ESPino (``firmware_sim``)
     received; ``bus``: per component, the samples of each topic it received
-    (``received.<topic>``). A count is None when its component did not answer.
+    (``received.<topic>``), and ``started`` when (its ``now_ns()``) each component's current
+    life began (a restarted component counts from there). A count is None when its
+    component did not answer.
     """
     c = {name: _counters(status.get(name)) for name in LINK_COMPONENTS}
     cam = (status.get("camera_sim") or {}).get("camera")
@@ -251,6 +261,11 @@ def links(status: Mapping[str, Mapping[str, Any] | None]) -> dict[str, Any]:
             }
             for name, counters in c.items()
             if counters is not None
+        },
+        "started": {
+            name: st["started"]
+            for name, st in status.items()
+            if st is not None and isinstance(st.get("started"), int)
         },
     }
     return out
