@@ -484,12 +484,6 @@ def _finished_records(path: str | Path, f: IO[bytes]) -> Iterator[Any]:
         raise _problem(path, exc) from None
 
 
-def load_mcap(path: str | Path, robot: str | None = None) -> list[tuple[int, str, dict[str, Any]]]:
-    """A recording's topic messages as ``[(publish_time, topic, msg), ...]`` in file order
-    (:func:`iter_mcap`)."""
-    return list(iter_mcap(path, robot))
-
-
 def iter_mcap(
     path: str | Path, robot: str | None = None, contents: McapContents | None = None
 ) -> Iterator[tuple[int, str, dict[str, Any]]]:
