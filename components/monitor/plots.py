@@ -21,7 +21,6 @@ an evenly spread subset of them, so an hour costs the memory of a minute.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,7 @@ import numpy as np
 
 from components.contract import CMD_WHEELS, ESTIMATE, GATEWAY_SENT, REFERENCE, TRUTH
 from components.core import metrics
-from components.monitor.summary import CLOCK_OF, STAMP_CLOCKS, RunStream, moved
+from components.monitor.summary import CLOCK_OF, POSITION_TIME, STAMP_CLOCKS, RunStream, moved
 
 Entry = tuple[int, str, dict[str, Any]]
 
@@ -45,11 +44,15 @@ def _pair(v: Any) -> tuple[float, float]:
     return (_NAN, _NAN) if v is None else (float(v[0]), float(v[1]))
 
 
+_ESTIMATE_TRUE = ESTIMATE + "@" + POSITION_TIME[ESTIMATE]
+
 #: What the figures draw of each topic's messages: a row of floats, ``t`` first.
 _ROWS: dict[str, Callable[[Mapping[str, Any]], tuple[float, ...]]] = {
     REFERENCE: lambda m: (m["t"], *_pair(m.get("p_d"))),
     TRUTH: lambda m: (m["t"], *_pair(m.get("p")), m.get("theta", _NAN)),
     ESTIMATE: lambda m: (m["t"], *_pair(m.get("p")), m.get("theta", _NAN)),
+    # the estimate at the time its pose was true, for the error without truth
+    _ESTIMATE_TRUE: lambda m: (m[POSITION_TIME[ESTIMATE]], *_pair(m.get("p"))),
     CMD_WHEELS: lambda m: (m["t"], *_pair(m.get("e1")), m["right"], m["left"]),
     GATEWAY_SENT: lambda m: (m["t"], *_pair(m.get("bytes"))),
 }
@@ -80,7 +83,7 @@ class PlotSeries:
     :class:`Decimated` series of the fields drawn (``t`` as int nanoseconds)."""
 
     def __init__(self, limit: int = PLOT_POINTS) -> None:
-        self.series = {topic: Decimated(limit) for topic in _ROWS}
+        self.series = {topic: Decimated(limit) for topic in _ROWS}  # ESTIMATE feeds two
         self.kind = "velocity"  # of the last wheel command
 
     def add(self, topic: str, msg: Mapping[str, Any]) -> None:
@@ -90,6 +93,8 @@ class PlotSeries:
         self.series[topic].add(row(msg))
         if topic == CMD_WHEELS:
             self.kind = msg.get("kind", self.kind)
+        elif topic == ESTIMATE and msg.get(POSITION_TIME[ESTIMATE]) is not None:
+            self.series[_ESTIMATE_TRUE].add(_ROWS[_ESTIMATE_TRUE](msg))
 
     def arrays(
         self, shift: Mapping[str, int] | None = None
@@ -108,14 +113,9 @@ class PlotSeries:
 
 
 def _t_clock(topic: str) -> str:
+    if topic == _ESTIMATE_TRUE:
+        return STAMP_CLOCKS[ESTIMATE][POSITION_TIME[ESTIMATE]]
     return STAMP_CLOCKS[topic]["t"] if topic in STAMP_CLOCKS else CLOCK_OF.get(topic, "")
-
-
-def _thin(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Every k-th element so that at most :data:`PLOT_POINTS` remain."""
-    n = arrays[0].shape[0]
-    k = max(1, math.ceil(n / PLOT_POINTS))
-    return tuple(a[::k] for a in arrays)
 
 
 def make_plots(entries: Iterable[Entry], out_dir: str | Path) -> list[Path]:
@@ -137,9 +137,10 @@ def plot_run(
     out_dir: str | Path,
     shift: Mapping[str, int] | None = None,
 ) -> list[Path]:
-    """The figures of one run: ``series`` drawn as they are, the error ``|p - p_d|`` from
-    ``stream`` (the summary's, per sample, thinned to :data:`PLOT_POINTS`); stamps moved by
-    ``shift`` (:func:`components.monitor.summary.clock_report`). Returns the paths written."""
+    """The figures of one run: ``series`` drawn as they are, the error ``|p - p_d|`` of the
+    positions in ``series`` against every reference of ``stream`` (the summary's definition,
+    exact at each sample drawn); stamps moved by ``shift``
+    (:func:`components.monitor.summary.clock_report`). Returns the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -217,12 +218,16 @@ def plot_run(
 
     # fig. 3.34 / 3.35: errors. The position error is the run summary's (same source, same
     # definition, every sample: components.core.metrics); the converged figure is its window.
-    source = "truth" if stream.source == TRUTH else ESTIMATE
+    source, (pos_t, pos_v) = (
+        ("truth", truth) if truth[0].size else (ESTIMATE, data.get(_ESTIMATE_TRUE, empty))
+    )
+    ref_t = moved(stream.references.times(), STAMP_CLOCKS[REFERENCE]["t"], shift)
+    ref_p = stream.references.points()
 
     def errors(name: str, window: tuple[float, float]) -> None:
         fig, ax = plt.subplots(figsize=(8, 3.5))
         drew = False
-        err = stream.tracking(shift, window=window)
+        err = metrics.tracking_error(ref_t, ref_p, pos_t, pos_v[:, :2], window=window)
         if cmd[0].size:
             keep = np.ones(cmd[0].size, dtype=bool)
             if window != metrics.WHOLE_SPAN and err.window_ns is not None:
@@ -232,8 +237,7 @@ def plot_run(
             ax.plot(t, e1[:, 1], "C3", lw=0.8, label="$e_{1,y}$ (controller)")
             drew = True
         if err.samples:
-            t_err, e = _thin(err.t, err.e)
-            ax.plot(ts(t_err), 1000 * e, "C0", lw=1, label=f"$|p - p_d|$ ({source})")
+            ax.plot(ts(err.t), 1000 * err.e, "C0", lw=1, label=f"$|p - p_d|$ ({source})")
             drew = True
         if not drew:
             plt.close(fig)

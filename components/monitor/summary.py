@@ -195,6 +195,12 @@ def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | Non
 #: Below this displacement (m) of ``sim/truth`` from its first sample the robot never moved.
 MOVED_M = 0.01
 
+#: A live stream forgets the positions before the window every this many samples ...
+PRUNE_EVERY = 8192
+#: ... less this margin (ns; this project's choice: what the clocks' estimated offsets may
+#: still move by, and a reference arriving out of order)
+PRUNE_MARGIN_NS = 10_000_000_000
+
 #: The components whose status counters the loop's links are judged on (:func:`links`).
 LINK_COMPONENTS = ("camera_sim", "vision_bridge", "estimator", "controller", "gateway",
                    "firmware_sim")  # fmt: skip
@@ -418,12 +424,26 @@ class _Positions:
         self.y.append(p[1])
 
     def times(self) -> np.ndarray:
-        return np.frombuffer(self.t, dtype=np.int64) if len(self.t) else np.zeros(0, np.int64)
+        return (
+            np.frombuffer(self.t, dtype=np.int64).copy() if len(self.t) else np.zeros(0, np.int64)
+        )
 
     def points(self) -> np.ndarray:
         if not len(self.x):
             return np.zeros((0, 2))
         return np.column_stack([np.frombuffer(self.x), np.frombuffer(self.y)])
+
+    def drop_before(self, t_ns: int) -> np.ndarray:
+        """Forget the samples with a time before ``t_ns``; returns their points."""
+        t = self.times()
+        keep = t >= t_ns
+        pts = self.points()
+        self.t, self.x, self.y = (
+            array("q", t[keep]),
+            array("d", pts[keep, 0]),
+            array("d", pts[keep, 1]),
+        )
+        return pts[~keep]
 
 
 class RunStream:
@@ -432,9 +452,10 @@ class RunStream:
     :meth:`add` takes each message as collected; :meth:`summary` gives the summary dict. Kept
     per message: the counts, the clocks' offsets, and only the numbers the figures need (a
     reference's ``t`` and ``p_d``, a position's time and ``p``: 24 bytes; a latency: 8 bytes),
-    in typed arrays instead of the messages (this project's choice: the figures stay exact, bit
-    for bit those of the messages, for about 5 MB per simulated hour of the ``sim`` profile
-    against the messages' 2 GB).
+    in typed arrays instead of the messages; a live stream (with receive times) forgets the
+    positions that can no longer enter the second half (:data:`PRUNE_EVERY`). The figures stay
+    exact, bit for bit those of the whole list of messages (this project's choice), for about
+    12 MB per simulated hour of the ``sim`` profile against the messages' 2 GB.
 
     Parameters
     ----------
@@ -449,6 +470,8 @@ class RunStream:
         self._lag: dict[str, int] = {}
         self.references = _Positions()
         self.positions = {TRUTH: _Positions(), ESTIMATE: _Positions()}
+        self._start: tuple[float, float] | None = None  # the first truth's p
+        self._moved = 0.0  # the farthest a forgotten truth sample was from it
         self.held = 0
         self.commands = 0
         self.sent_moving = 0
@@ -471,12 +494,14 @@ class RunStream:
         if topic == REFERENCE:
             self.references.add(msg["t"], msg["p_d"])
         elif topic == TRUTH:
-            if self.use_truth and self.counts[TRUTH] == 1:
-                self.positions[ESTIMATE] = _Positions()  # truth is the source from now on
-            self.positions[TRUTH].add(msg["t"], msg["p"])
+            if self.counts[TRUTH] == 1:
+                self._start = (msg["p"][0], msg["p"][1])
+                if self.use_truth:
+                    self.positions[ESTIMATE] = _Positions()  # truth is the source from now on
+            self._position(TRUTH, msg["t"], msg["p"], t_recv is not None)
         elif topic == ESTIMATE:
             if not (self.use_truth and self.counts[TRUTH]):
-                self.positions[ESTIMATE].add(msg[POSITION_TIME[ESTIMATE]], msg["p"])
+                self._position(ESTIMATE, msg[POSITION_TIME[ESTIMATE]], msg["p"], t_recv is not None)
         elif topic == POSE:
             self.held += bool(msg.get("held"))
         elif topic == CMD_WHEELS:
@@ -485,6 +510,28 @@ class RunStream:
             self.sent_moving += not msg.get("stopped", False)
             if _carried_command(msg):
                 self._latency.append(msg["t"] - msg["t_capture"])
+
+    def _position(self, topic: str, t: int, p: Sequence[float], live: bool) -> None:
+        pos = self.positions[topic]
+        pos.add(t, p)
+        if live and len(pos.t) % PRUNE_EVERY == 0:
+            self._forget(topic)
+
+    def _forget(self, topic: str) -> None:
+        """Forget the positions that cannot enter the window: before the current midpoint of
+        the reference span (it only moves later) less :data:`PRUNE_MARGIN_NS`, on the
+        positions' clock by the current offsets (they move by less than the margin)."""
+        if len(self.references.t) < 2:
+            return
+        ref = np.frombuffer(self.references.t, dtype=np.int64)
+        t0, t1 = int(ref.min()), int(ref.max())
+        del ref  # the array may grow again
+        lo = t0 + (t1 - t0) // 2
+        clock = STAMP_CLOCKS[topic][POSITION_TIME[topic]]
+        shift = self._lag.get(clock, 0) - self._lag.get(_BRIDGE, 0)
+        gone = self.positions[topic].drop_before(lo - shift - PRUNE_MARGIN_NS)
+        if topic == TRUTH and gone.size and self._start is not None:
+            self._moved = max(self._moved, float(np.hypot(*(gone - self._start).T).max()))
 
     def offsets(self) -> dict[str, int]:
         """:func:`clock_offsets` of the messages so far (those with a receive time)."""
@@ -516,13 +563,13 @@ class RunStream:
     def motion(self) -> tuple[float, float | None]:
         """``(asked, moved)``: the farthest the reference and ``sim/truth`` went from the first
         truth (m); moved None without truth."""
-        truth = self.positions[TRUTH].points()
-        if not truth.size:
+        if self._start is None:
             return 0.0, None
-        start = truth[0]
-        ref = self.references.points()
+        start = np.asarray(self._start)
+        ref, truth = self.references.points(), self.positions[TRUTH].points()
         asked = float(np.hypot(*(ref - start).T).max()) if ref.size else 0.0
-        return asked, float(np.hypot(*(truth - start).T).max())
+        kept = float(np.hypot(*(truth - start).T).max()) if truth.size else 0.0
+        return asked, max(self._moved, kept)
 
     def latency_ms(self, shift: Mapping[str, int] | None = None) -> dict[str, float | None]:
         """:func:`latency_ms` of the run, stamps moved by ``shift``."""

@@ -38,12 +38,15 @@ def messages(seconds: float, t0: int = 100 * S):
 
 
 def test_the_stream_gives_the_figures_of_the_whole_message_list_bit_for_bit():
-    entries = list(messages(40.0))
+    entries = list(messages(120.0))
     stream = RunStream()
     for t_recv, topic, msg in entries:
         stream.add(t_recv, topic, msg)
+    # the positions before the window were forgotten on the way (the first 60 s, less 10 s)
+    kept = len(stream.positions["sim/truth"].t)
+    assert 60 * 200 < kept < 80 * 200
     s = stream.summary(
-        law="sta", trajectory="circle", duration=40.0, clock_offsets=stream.offsets()
+        law="sta", trajectory="circle", duration=120.0, clock_offsets=stream.offsets()
     )
     # the other route: the definitions on the full lists
     refs = [m for _, t, m in entries if t == "reference"]
@@ -52,13 +55,16 @@ def test_the_stream_gives_the_figures_of_the_whole_message_list_bit_for_bit():
     err = metrics.tracking_error_of(refs, truth).figures()
     assert (s["e_rms"], s["e_max"], s["samples"]) == (err["e_rms"], err["e_max"], err["samples"])
     assert s["latency_ms"] == latency_ms(sent)
-    assert s == summarize(
+    assert s == summarize(  # every position kept: no receive times
         [(t, m) for _, t, m in entries],
         law="sta",
         trajectory="circle",
-        duration=40.0,
+        duration=120.0,
         clock_offsets=stream.offsets(),
+        converge_bound_m=None,
     )
+    judged = stream.summary(law="", trajectory="", duration=1.0, converge_bound_m=0.2)
+    assert "the robot moved 1.40 m" in judged["reason"]  # across the circle, forgotten or not
     assert s["clocks"]["offsets_ms"] == {"firmware_sim": 1.0, "gateway": 1.0}
 
 
