@@ -159,10 +159,10 @@ class SimRun:
         def stop() -> bool:
             return (self.rt.any_down and bool(self.failed_critical())) or should_stop()
 
-        # The run makes millions of short-lived objects and keeps every message it records:
-        # the cyclic collector's default pace (gen0 every 700 allocations) costs ~10 % of the
-        # run (bench/bench_simclock.py). What exists at the start (modules, configs) is frozen
-        # out of its scans and gen0 waits for 20 000 allocations (our tuning).
+        # The run makes millions of short-lived objects: the cyclic collector's default pace
+        # (gen0 every 700 allocations) costs ~10 % of the run (bench/bench_simclock.py). What
+        # exists at the start (modules, configs) is frozen out of its scans and gen0 waits for
+        # 20 000 allocations (our tuning).
         threshold = gc.get_threshold()
         gc.freeze()
         gc.set_threshold(20_000, threshold[1], threshold[2])
