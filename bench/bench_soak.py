@@ -79,10 +79,24 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
-def launch(out: Path, duration: float, seed: int, faults: Path | None) -> dict[str, Any]:
+def soak_profile(out: Path, kills: int) -> Path:
+    """The ``sim`` profile with the controller's restart budget (``max_restarts``, default 3,
+    counted over the process's life) raised to the scheduled kills plus 3: the soak kills it
+    more often than a run's budget allows (this project's choice; the profile is unchanged)."""
+    text = (ROOT / "deploy" / "profiles" / "sim.toml").read_text()
+    marker = 'name = "controller"\n'
+    assert marker in text and "max_restarts" not in text
+    path = out / "sim-soak.toml"
+    path.write_text(text.replace(marker, f"{marker}max_restarts = {kills + 3}\n", 1))
+    return path
+
+
+def launch(
+    out: Path, duration: float, seed: int, faults: Path | None, profile: str | Path = "sim"
+) -> dict[str, Any]:
     """One run of the launcher: its summary, samples ``(sim_s, wall_s, rss_mb)``, peak RSS."""
     cmd = [
-        sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim",
+        sys.executable, "-m", "deploy.launcher", str(profile), "--clock", "sim",
         "--duration", f"{duration:g}", "--seed", str(seed), "--live",
         "--summary", str(out / "summary.json"), "--record", str(out / "soak.mcap"),
         "--run-dir", str(out / "run"),
@@ -199,6 +213,9 @@ def check(
     if s is None:
         return [f"no summary (launcher exit {run['rc']}): {run['log_tail']}"], {}
     fig: dict[str, Any] = {"peak_rss_mb": round(run["peak_mb"], 1)}
+    if s["duration"] < duration:  # judged on what it ran
+        fail.append(f"the run stopped at {s['duration']:g} s of {duration:g}: {s.get('down')}")
+        duration = s["duration"]
     kills = sum(
         1 for f in faults.get("process", []) if f["action"] == "kill" and f["at_s"] < duration
     )
@@ -282,9 +299,11 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path(tmp)
         (out / "lap").mkdir(parents=True, exist_ok=True)
         (out / "soak").mkdir(parents=True, exist_ok=True)
-        lap = launch(out / "lap", 60.0, args.seed, None)
-        soak = launch(out / "soak", args.duration, args.seed, args.faults)
         faults = tomllib.loads(args.faults.read_text())
+        kills = sum(1 for f in faults.get("process", []) if f["action"] == "kill")
+        lap = launch(out / "lap", 60.0, args.seed, None)
+        profile = soak_profile(out, kills)
+        soak = launch(out / "soak", args.duration, args.seed, args.faults, profile)
         failures, fig = check(soak, args.duration, faults, out / "soak" / "soak.mcap")
     fig["speed_lap_60s"] = lap["speed"]
     fig["speed_hour"] = soak["speed"]
