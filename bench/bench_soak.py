@@ -159,17 +159,18 @@ def read_back(path: Path, since_ns: int) -> tuple[Any, Any, int]:
     the estimates the recorder received at or after ``since_ns``."""
     from array import array
 
+    from components import contract
     from components.monitor.collect import open_recording
 
     ref, truth = (array("q"), array("d"), array("d")), (array("q"), array("d"), array("d"))
     since = 0
     entries, _ = open_recording(path)
     for t_recv, topic, m in entries:
-        if topic == "reference":
+        if topic == contract.REFERENCE:
             ref[0].append(m["t"]), ref[1].append(m["p_d"][0]), ref[2].append(m["p_d"][1])
-        elif topic == "sim/truth":
+        elif topic == contract.TRUTH:
             truth[0].append(m["t"]), truth[1].append(m["p"][0]), truth[2].append(m["p"][1])
-        elif topic == "estimate" and t_recv >= since_ns:
+        elif topic == contract.ESTIMATE and t_recv >= since_ns:
             since += 1
     return ref, truth, since
 

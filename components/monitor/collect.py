@@ -278,10 +278,11 @@ def open_recording(
     with open(path, "rb") as f:
         f.seek(0, 2)
         size = f.tell()
-        cut = False
-        if size:
-            f.seek(size - 1)
-            cut = f.read(1) != b"\n"
+        f.seek(max(0, size - _TAIL))
+        tail = f.read()
+    # cut: a last line without its newline that is not JSON, after at least one whole line
+    _, newline, last = tail.rpartition(b"\n")
+    cut = bool(newline and last.strip()) and not _parses(last)
     note = None
     if cut:
         note = (
@@ -289,6 +290,19 @@ def open_recording(
             "left out, every whole line before it is read"
         )
     return _jsonl(path, robot, cut), note
+
+
+#: How much of a JSON Lines file's end is read to tell a line cut short (bytes; a line is
+#: about 500).
+_TAIL = 1 << 16
+
+
+def _parses(line: bytes) -> bool:
+    try:
+        json.loads(line)
+    except ValueError:
+        return False
+    return True
 
 
 def _jsonl(path: str | Path, robot: str | None, cut: bool) -> Iterator[Entry]:
