@@ -429,7 +429,6 @@ def _run_on_clock(
                 observe=bool(keep or args.record or args.live or sinks),
                 keep=keep,
                 summary=bool(args.summary),
-                plots=bool(args.plots),
                 record=record,
                 sinks=sinks,
                 should_stop=stop.is_set,
@@ -445,10 +444,13 @@ def _run_on_clock(
     if args.summary and summary is not None:
         _write_json(args.summary, summary)
         _print_summary(summary)
-    if args.plots and out.collector is not None:
-        from components.monitor.plots import make_plots
+    stream = None if out.collector is None else out.collector.stream
+    if args.plots and stream is not None:
+        from components.monitor.plots import plot_run
+        from components.monitor.summary import clock_report
 
-        for path in make_plots(out.entries, args.plots):
+        shift = clock_report(stream.offsets())[1] if args.clock == "wall" else None
+        for path in plot_run(out.collector.plots, stream, args.plots, shift):
             log.info("wrote %s", path)
     # not judged (None) without --summary or --plots
     if summary is not None and not _converged(summary):

@@ -160,10 +160,10 @@ class SimRun:
         def stop() -> bool:
             return (self.rt.any_down and bool(self.failed_critical())) or should_stop()
 
-        # The run makes millions of short-lived objects and keeps every message it records:
-        # the cyclic collector's default pace (gen0 every 700 allocations) costs ~10 % of the
-        # run (bench/bench_simclock.py). What exists at the start (modules, configs) is frozen
-        # out of its scans and gen0 waits for 20 000 allocations (our tuning).
+        # The run makes millions of short-lived objects: the cyclic collector's default pace
+        # (gen0 every 700 allocations) costs ~10 % of the run (bench/bench_simclock.py). What
+        # exists at the start (modules, configs) is frozen out of its scans and gen0 waits for
+        # 20 000 allocations (our tuning).
         threshold = gc.get_threshold()
         gc.freeze()
         gc.set_threshold(20_000, threshold[1], threshold[2])
@@ -226,15 +226,19 @@ def run_resolved(
     should_stop: Callable[[], bool] = lambda: False,
     on_live: Callable[[SimRun, float], None] | None = None,
     meter: bool = False,
+    keep_messages: bool = False,
 ) -> Outcome:
     """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
-    (:func:`check_simulable`)."""
+    (:func:`check_simulable`). ``keep``: the summary's figures and the plots' series, in
+    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``)."""
     from components.monitor.collect import Collector
-    from components.monitor.summary import clock_offsets, frames_from_status
+    from components.monitor.summary import ask_status, frames_from_status
 
     seed = int(values.get("seed") or 0)
-    collector = Collector(values["robot"], keep=keep, record=record, sinks=sinks)
+    collector = Collector(
+        values["robot"], keep=keep, record=record, sinks=sinks, messages=keep_messages
+    )
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
     )
@@ -242,24 +246,31 @@ def run_resolved(
     live = None if on_live is None else (lambda t: on_live(sim, t))
     wall_s = sim.run(duration, should_stop, live)
     t_end = sim.clock.monotonic()
-    frames = frames_from_status(sim.status(profile.frames_component))
+    status = ask_status(sim.status, {p.spec.component for p in procs})
+    frames = frames_from_status(status.get(profile.frames_component))
+    # what the fault file's links did and what was published, as the components counted
+    faults_seen = {
+        n: dict(sorted(k.model.counters.items())) for n, k in sorted(sim.net.links.items())
+    }
+    published = {} if collector.stream is None else dict(sorted(collector.stream.counts.items()))
     sim.stop()
-    # judged on the messages kept; without them (keep false) there is nothing to judge
-    entries = collector.snapshot() if keep else []
     summary = run_summary(
         profile,
         values,
-        entries,
-        clock_offsets(entries) if keep else None,
+        collector.stream,
         clock="sim",
         seed=seed,
         duration=t_end,
         restarts=sim.rt.restarts,
         frames=frames,
-        judged=keep,
+        status=status,
         down=sim.rt.down(),
     )
-    return Outcome(summary, collector, wall_s, sim.failed_critical(), entries=entries, sim=sim)
+    if collector.stream is not None:
+        for name, counters in faults_seen.items():
+            summary["links"].setdefault(name, {})["faults"] = counters
+        summary["links"]["published"] = published
+    return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
 
 
 def run_profile(
@@ -272,7 +283,8 @@ def run_profile(
     **kwargs: Any,
 ) -> Outcome:
     """``deploy/launch <profile> --clock sim [--set VAR=VALUE]... --seed N --faults FILE`` as a
-    function, for the tests and benches: ``overrides`` are the profile variables to set."""
+    function, for the tests and benches: ``overrides`` are the profile variables to set; the
+    collector keeps every message unless ``keep_messages=False``."""
     from deploy.faults import WallFaults
     from deploy.profile import load_profile, resolve, resolve_vars
 
@@ -286,4 +298,5 @@ def run_profile(
         plan = loaded.plan
     procs = resolve(profile, values, sys.executable)
     check_simulable(profile, procs)
+    kwargs.setdefault("keep_messages", kwargs.get("keep", True))
     return run_resolved(profile, values, procs, duration=duration, faults=plan, **kwargs)

@@ -160,7 +160,6 @@ def run_resolved(
     observe: bool = False,
     keep: bool = False,
     summary: bool = False,
-    plots: bool = False,
     record: Any | None = None,
     sinks: Sequence[Any] = (),
     should_stop: Callable[[], bool] = lambda: False,
@@ -171,10 +170,10 @@ def run_resolved(
     """Start, supervise and stop resolved processes on the wall clock, for ``duration``
     seconds once all are ready (0: until ``should_stop()``).
 
-    ``observe`` opens the collector (kept messages with ``keep``, the recording ``record``,
-    the live ``sinks``); ``summary`` makes the run summary from them, ``plots`` puts them on
-    one clock for the plots (:attr:`Outcome.entries`). ``on_live(line, now)``
-    is shown the live status line. Logs go to ``log_dir``.
+    ``observe`` opens the collector (the summary's figures and the plots' series with
+    ``keep``, computed as the messages arrive; the recording ``record``; the live ``sinks``);
+    ``summary`` makes the run summary from them and the components' status replies.
+    ``on_live(line, now)`` is shown the live status line. Logs go to ``log_dir``.
     """
     connect = [fill(e, values) for e in profile.bus.connect]
     why = router_unusable(connect, procs)
@@ -201,7 +200,7 @@ def run_resolved(
     error = ""
     started = time.monotonic()
     t_ready: float | None = None
-    frames = None
+    frames = status = None
     log.info(
         "profile %s (%s), %d processes, logs in %s", profile.name, profile.path, len(procs), log_dir
     )
@@ -236,12 +235,10 @@ def run_resolved(
         elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
         try:
             if summary and watch.node is not None:
-                from components.monitor.summary import frames_from_status
+                from components.monitor.summary import ask_status, frames_from_status
 
-                try:
-                    frames = frames_from_status(watch.status(profile.frames_component))
-                except (ValueError, RuntimeError) as exc:  # then the pose counts are used
-                    log.warning("no status from %s: %s", profile.frames_component, exc)
+                status = ask_status(watch.status, expected)
+                frames = frames_from_status(status.get(profile.frames_component))
         finally:
             if faults is not None:
                 faults.close()  # proxies, pending actions; thaws what it froze
@@ -250,26 +247,18 @@ def run_resolved(
             watch.close()
     if collector is None:
         return Outcome(None, None, elapsed, failed, error)
-    from components.monitor.summary import align, clock_offsets
-
-    entries = collector.snapshot()
-    offsets = clock_offsets(entries)
     out_summary = None
     if summary:
         out_summary = run_summary(
             profile,
             values,
-            entries,
-            offsets,
+            collector.stream,
             clock="wall",
             seed=seed,
             duration=elapsed,
             restarts=sup.restarts,
             frames=frames,
+            status=status,
             exit_codes=codes,
         )
-    on_one_clock: list[Any] = []
-    if plots:
-        moved, _ = align([(topic, msg) for _, topic, msg in entries], offsets)
-        on_one_clock = [(e[0], t, msg) for e, (t, msg) in zip(entries, moved, strict=True)]
-    return Outcome(out_summary, collector, elapsed, failed, error, on_one_clock)
+    return Outcome(out_summary, collector, elapsed, failed, error)

@@ -432,6 +432,13 @@ class CameraConfig:
     occlude_for: float = setting(
         1.0, help="... for S seconds", unit="s", above=0, flag=Flag("", metavar="S")
     )
+    occlude_every: float | None = setting(
+        None,
+        help="... and again every S seconds",
+        unit="s",
+        above=0,
+        flag=Flag("", metavar="S"),
+    )
     jump_at: float | None = setting(
         None,
         help="report an offset pose from S on ...",
@@ -453,6 +460,13 @@ class CameraConfig:
         check(self, "camera_sim")
         if not (self.tuio or self.m_frames):
             raise ConfigError("enable tuio or m_frames (or both)", where="camera_sim")
+        if self.occlude_every is not None and self.occlude_every <= self.occlude_for:
+            raise ConfigError(
+                f"must be longer than occlude_for ({self.occlude_for!r}), got "
+                f"{self.occlude_every!r}",
+                key="occlude_every",
+                where="camera_sim",
+            )
         if len(self.jump_m) not in (2, 3):
             raise ConfigError(
                 f"must be [dx, dy] or [dx, dy, dtheta], got {self.jump_m!r}",

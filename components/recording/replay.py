@@ -5,6 +5,7 @@
     ddr-replay FILE.mcap|BAG_DIR [--robot ID] [--from-robot ID] [--connect ENDPOINT]...
                [--rate 1|X|max] [--topics T,...] [--start S] [--end S] [--loop]
                [--stamps now|recorded] [--wait S]
+    ddr-replay --recover IN.mcap OUT.mcap
 
 Every recorded message of the chosen topics (default: all of the contract's topics in the file;
 never the views) is validated against its schema and published MessagePack-encoded on its key,
@@ -20,7 +21,10 @@ file. ``--wait`` seconds (default 2) are given to a subscriber to appear before 
 message.
 
 A message that fails its schema is counted and never published; the end line says how many.
-A missing, truncated or corrupt file, one without a channel of this project, or a robot the
+An unfinished file (its recorder was killed) is replayed up to its last whole record, and one
+line on stderr says how much was recovered. ``--recover IN OUT`` writes those records as a
+finished, indexed MCAP file (:func:`components.recording.mcap_file.recover`) and publishes
+nothing. A missing or corrupt file, one without a channel of this project, or a robot the
 file does not hold is one line naming the file and the problem, exit status 2.
 
 A rosbag2 directory that ``--record-ros2`` wrote (``ddr-replay DIR``) is read back too
@@ -48,7 +52,13 @@ from components import contract
 from components.clock import WallClock
 from components.core import messages
 from components.recording.channels import from_json_view
-from components.recording.mcap_file import RecordingError, iter_messages, read_contents
+from components.recording.mcap_file import (
+    McapContents,
+    RecordingError,
+    iter_messages,
+    read_contents,
+    recover,
+)
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -102,6 +112,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="FILE.mcap|BAG_DIR",
         help="recording written by --record, or a rosbag2 directory written by --record-ros2",
     )
+    p.add_argument(
+        "out", nargs="?", metavar="OUT.mcap", help="with --recover: the finished copy to write"
+    )
+    p.add_argument(
+        "--recover",
+        action="store_true",
+        help="write FILE's whole records (an unfinished recording) as a finished, indexed "
+        "OUT.mcap, and exit",
+    )
     bus.add_bus_args(p)
     p.set_defaults(robot=None)
     p.add_argument("--from-robot", metavar="ID", help="the file's robot (default: its only one)")
@@ -115,6 +134,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--stamps", choices=("now", "recorded"), default="now")
     p.add_argument("--wait", type=_seconds, default=2.0, metavar="S")
     args = p.parse_args(argv)
+    if args.recover != (args.out is not None):
+        p.error("--recover takes IN.mcap OUT.mcap (and OUT.mcap needs --recover)")
     if args.end is not None and args.end <= args.start:
         p.error(f"--end ({args.end:g}) must be after --start ({args.start:g})")
     if not args.connect and not args.listen:
@@ -134,9 +155,11 @@ class Replay:
         restamp: bool,
         clock: WallClock,
         entries: list[tuple[int, str, dict[str, Any]]] | None = None,
+        contents: McapContents | None = None,
     ) -> None:
         self.path = path
         self.entries = entries  # a bag's messages (None: the MCAP file's channels)
+        self.contents = contents
         self.channels = channels
         self.publishers = publishers
         self.rate = rate
@@ -161,7 +184,7 @@ class Replay:
                     yield topic, log_time, dict(msg)
             return
         for cid, log_time, _, data in iter_messages(
-            self.path, list(self.channels), start_ns, end_ns
+            self.path, list(self.channels), start_ns, end_ns, self.contents
         ):
             yield self.channels[cid], log_time, data
 
@@ -225,11 +248,25 @@ def _bag(args: argparse.Namespace, wanted: set[str]) -> tuple[str, list, int]:
     return robot, entries, entries[0][0]
 
 
+def _recover(src: str, dst: str) -> int:
+    try:
+        contents = recover(src, dst)
+    except (RecordingError, OSError) as exc:
+        print(f"ddr-replay: {exc}", file=sys.stderr)
+        return 2
+    n = sum(contents.counts.values())
+    what = "recovered" if contents.unfinished else "copied (the file was finished)"
+    print(f"ddr-replay: {src}: {what} {n} messages into {dst}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.recover:
+        return _recover(args.recording, args.out)
     from components import bus
 
-    entries = None
+    entries, contents = None, None
     try:
         wanted = set(args.topics or contract.TOPICS)
         channels: dict[int, str] = {}
@@ -237,6 +274,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             source, entries, first_ns = _bag(args, wanted)
         else:
             contents = read_contents(args.recording)
+            if contents.unfinished:
+                print(f"ddr-replay: {contents.recovered()}", file=sys.stderr)
             source = _choose_robot(args, contents.robots)
             first_ns = contents.start_ns
             channels = {
@@ -274,7 +313,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if clock.monotonic() - waited >= args.wait or clock.wait(stop, 0.02):
                     break
             replay = Replay(
-                args.recording, channels, pubs, args.rate, args.stamps == "now", clock, entries
+                args.recording,
+                channels,
+                pubs,
+                args.rate,
+                args.stamps == "now",
+                clock,
+                entries,
+                contents,
             )
             t_start = clock.monotonic()
             while not stop.is_set():
