@@ -19,6 +19,11 @@
     [[occlusion]]            # the camera loses the fiducial
     at_s = 12.0
     for_s = 1.0
+    [[disturbance]]          # the emulated world: firmware_sim/disturbance.py
+    kind = "drift"           # drift | slope | slip_patch | push | payload | torque
+    at_s = 10.0
+    for_s = 20.0
+    speed_mps = 0.05
 
 :func:`load_faults` parses and checks it into a :class:`FaultPlan` (pure: no sockets, no
 threads, no clock); every time counts from the moment the run is ready. A bad file is a
@@ -31,7 +36,8 @@ thread per faulted link (the sender's destination port moved to the proxy throug
 profile variables ``camera_dest_port`` / ``gateway_dest_port``), the process actions through
 :class:`deploy.chaos.ChaosRunner` on the supervisor's pids, and occlusions as the camera
 emulator's ``--occlude-at`` / ``--occlude-for`` (profile variables ``occlude_at``,
-``occlude_for``). The format and how each clock applies it: ``deploy/profiles/README.md``,
+``occlude_for``); disturbances as the emulated robot's ``--disturbances FILE`` (profile variable
+``disturbances``). The format and how each clock applies it: ``deploy/profiles/README.md``,
 "Faults".
 """
 
@@ -51,6 +57,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from components.core.faults import FaultConfigError, FaultParams, FaultSchedule, Phase
+from firmware_sim import disturbance
+from firmware_sim.disturbance import Disturbance
+from firmware_sim.errors import ConfigError
 
 if TYPE_CHECKING:  # only for annotations: the parser itself needs neither
     from deploy.chaos import ChaosAction, ChaosEvent
@@ -80,6 +89,7 @@ _KEYS = {
     "link": ("name", *_LINK_PARAMS, "start_s", "stop_s"),
     "process": ("at_s", "action", "name", "freeze_s"),
     "occlusion": ("at_s", "for_s"),
+    "disturbance": (),  # checked by firmware_sim.disturbance.parse
 }
 _MAX_S = 1e9  # longest time accepted (about 31 years); stop_s may also be inf
 _MAX_MS = 999_999.0  # longest delay or jitter (FaultParams: below 1e6 ms)
@@ -129,6 +139,7 @@ class FaultPlan:
     processes: tuple[ProcessFault, ...]
     occlusions: tuple[Occlusion, ...]
     path: Path
+    disturbances: tuple[Disturbance, ...] = ()
 
     def link_schedule(self, name: str) -> FaultSchedule | None:
         """Link ``name``'s settings over time (seconds after ready), None when unfaulted.
@@ -156,6 +167,7 @@ class FaultPlan:
             out.append(f"process {pf.name}: {pf.action} at {pf.at_s:g} s{extra}")
         for oc in self.occlusions:
             out.append(f"occlusion at {oc.at_s:g} s for {oc.for_s:g} s")
+        out += [d.describe() for d in self.disturbances]
         return out
 
 
@@ -299,11 +311,16 @@ def load_faults(path: str | Path, process_names: Sequence[str]) -> FaultPlan:
                     f"window {a.start_s:g}..{a.stop_s:g} s overlaps link[{j}] "
                     f"({b.start_s:g}..{b.stop_s:g} s) on the same link {a.name!r}",
                 )
+    try:
+        disturbances = disturbance.parse(doc.get("disturbance", []), str(path))
+    except ConfigError as exc:  # already names the file, the table, the key and the value
+        raise FaultFileError(str(exc)) from None
     return FaultPlan(
         links=links,
         processes=tuple(_process(c, i, t, names) for i, t in enumerate(doc.get("process", []))),
         occlusions=tuple(_occlusion(c, i, t) for i, t in enumerate(doc.get("occlusion", []))),
         path=path,
+        disturbances=disturbances,
     )
 
 
@@ -317,6 +334,8 @@ LINK_VARS = {
 }
 #: The camera emulator's occlusion switches, as profile variables.
 OCCLUSION_VARS = ("occlude_at", "occlude_for")
+#: The emulated robot's disturbance file (``ddr-firmware-sim --disturbances``), a profile variable.
+DISTURBANCE_VAR = "disturbances"
 
 
 def chaos_action(pf: ProcessFault) -> ChaosAction:
@@ -430,6 +449,24 @@ class WallFaults:
         oc = plan.occlusions[0]
         return {"occlude_at": repr(oc.at_s), "occlude_for": repr(oc.for_s)}
 
+    def disturbance_vars(self) -> dict[str, str]:
+        """The emulated robot's disturbance variable (both clocks); raises FaultFileError on a
+        profile without an emulated robot (``real``: the real world brings its own)."""
+        plan, profile = self.plan, self.profile
+        if not plan.disturbances:
+            return {}
+        first = f"{plan.path}: disturbance[0].kind = {plan.disturbances[0].kind!r}"
+        robots = [p.name for p in profile.processes if p.component == "firmware_sim"]
+        if not robots or not _users(profile, DISTURBANCE_VAR, robots):
+            raise FaultFileError(
+                f"{first}: profile {profile.path} has no emulated robot (a firmware-sim process "
+                f"passing {{{DISTURBANCE_VAR}}}) to disturb; a real robot's world brings its own"
+            )
+        if not any(p in self.here for p in robots):
+            self._notes.append("disturbances: the emulated robot is not started here; not applied")
+            return {}
+        return {DISTURBANCE_VAR: str(Path(plan.path).resolve())}
+
     def bind(self) -> dict[str, str]:
         """Check the plan against the profile and start the link proxies (unfaulted until
         :meth:`start`); the template variables to add. Raises :class:`FaultFileError`."""
@@ -443,7 +480,7 @@ class WallFaults:
                     f"has no process sending to {{{var}}}, so no fault proxy can be put on this "
                     f"link (define the variable and use it as the sender's destination port)"
                 )
-        out = self.occlusion_vars()
+        out = {**self.occlusion_vars(), **self.disturbance_vars()}
         try:
             for name in LINKS:
                 schedule = self.plan.link_schedule(name)

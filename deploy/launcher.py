@@ -451,6 +451,7 @@ def run(args: argparse.Namespace) -> int:
             values.update(faults.bind())  # starts the fault proxies the senders point at
         else:  # the simulated links carry the link faults; the camera, the occlusion
             values.update(faults.occlusion_vars())
+            values.update(faults.disturbance_vars())
     procs: tuple[ResolvedProcess, ...] = resolve(profile, values, sys.executable, args.host_group)
     if args.dry_run:
         for p in procs:

@@ -289,6 +289,7 @@ def run_profile(
     if faults is not None:
         loaded = WallFaults.load(faults, profile, values)
         values.update(loaded.occlusion_vars())
+        values.update(loaded.disturbance_vars())
         plan = loaded.plan
     procs = resolve(profile, values, sys.executable)
     check_simulable(profile, procs)

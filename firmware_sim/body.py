@@ -16,6 +16,9 @@ robot forward); motor k turns ``polarity[k]`` times the wheel (default -1: MD25 
 the robot forward; the thesis does not state its mounting, this is this project's inference from
 eq. A.1, see docs/DESIGN.md section 4).
 
+Disturbances that change over time (drift, slope, slip patch, push, payload, torque; declared in
+a fault file's ``[[disturbance]]`` tables) come from :mod:`firmware_sim.disturbance`.
+
 Not modelled: wheel traction limits and lateral skid (slip is a kinematic ratio), the caster,
 a centre of mass away from point a, gearbox backlash, motor heating, H-bridge dead time and
 current limit (stall 2.5 A < 2.8 A), I2C electrical faults.
@@ -25,8 +28,10 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Sequence
 
 from firmware_sim.config import BatteryParams, SimConfig
+from firmware_sim.disturbance import Disturbance, Disturbances
 from firmware_sim.emg30 import EMG30, accelerations, integrate_speed
 from firmware_sim.i2c import I2CBus
 from firmware_sim.md25 import MD25
@@ -67,9 +72,12 @@ class World:
 
     ``lock`` serialises the physics step with the firmware's I2C transactions when they run in
     different threads. ``bus`` is the I2C bus with the MD25 on it; its clock is the sim time.
+    ``disturbances`` act over time (:mod:`firmware_sim.disturbance`; times are ``self.t``).
     """
 
-    def __init__(self, config: SimConfig | None = None) -> None:
+    def __init__(
+        self, config: SimConfig | None = None, disturbances: Sequence[Disturbance] = ()
+    ) -> None:
         cfg = config or SimConfig()
         self.config = cfg
         self.dt = 1.0 / cfg.physics_hz
@@ -90,12 +98,7 @@ class World:
         self.x, self.y, self.theta = cfg.x, cfg.y, cfg.theta
         self.w = [0.0, 0.0]  # wheel speeds, robot sense, rad/s
         self.wheel_angle = [0.0, 0.0]  # rad, robot sense
-        m, inertia, r, d = b.mass, b.inertia, b.r, b.d
-        common = m * r * r / 4
-        yaw = inertia * r * r / (d * d)
-        self._m11 = self.motors[0].params.J + common + yaw
-        self._m22 = self.motors[1].params.J + common + yaw
-        self._m12 = common - yaw
+        self._inertias(1.0)
         dist = cfg.disturbance
         self._load = dist.load_torque
         self._coulomb = (
@@ -103,7 +106,19 @@ class World:
             self.motors[1].params.Tc + dist.rolling_resistance[1],
         )
         self._grip = (1.0 - dist.slip[0], 1.0 - dist.slip[1])
+        self.disturb = Disturbances(disturbances, b.mass, b.r) if disturbances else None
         self.md25.update_encoders(self.encoder_edges())
+
+    def _inertias(self, payload: float) -> None:
+        """The wheels' inertia matrix with the body's mass and yaw inertia times ``payload``."""
+        b = self.config.body
+        m, inertia, r, d = b.mass * payload, b.inertia * payload, b.r, b.d
+        common = m * r * r / 4
+        yaw = inertia * r * r / (d * d)
+        self._m11 = self.motors[0].params.J + common + yaw
+        self._m22 = self.motors[1].params.J + common + yaw
+        self._m12 = common - yaw
+        self.payload = payload
 
     # --------------------------------------------------------------- state views
     def motor_angle(self, k: int) -> float:
@@ -126,6 +141,9 @@ class World:
         md, (m1, m2) = self.md25, self.motors
         pol = self.polarity
         with self.lock:
+            load, grip, drift = self._load, self._grip, None
+            if self.disturb is not None:
+                load, grip, drift = self._disturbed(self.disturb)
             md.sense(self.battery.voltage, (m1.current, m2.current), dt)
             duty1, duty2 = md.step(self.t)
             v_bat = self.battery.step(duty1 * m1.current + duty2 * m2.current, dt)
@@ -134,8 +152,8 @@ class World:
             i1 = m1.electrical_step(duty1 * v_bat, pol[0] * w_r, dt)
             i2 = m2.electrical_step(duty2 * v_bat, pol[1] * w_l, dt)
             p1, p2 = m1.params, m2.params
-            t_r = pol[0] * p1.Kt * i1 - p1.b * w_r + self._load[0]
-            t_l = pol[1] * p2.Kt * i2 - p2.b * w_l + self._load[1]
+            t_r = pol[0] * p1.Kt * i1 - p1.b * w_r + load[0]
+            t_l = pol[1] * p2.Kt * i2 - p2.b * w_l + load[1]
             a_r, a_l = accelerations(
                 self._m11,
                 self._m12,
@@ -153,15 +171,40 @@ class World:
             self.wheel_angle[0] += w_r * dt
             self.wheel_angle[1] += w_l * dt
             md.update_encoders(self.encoder_edges())
-            g_r, g_l = self._grip[0] * w_r, self._grip[1] * w_l
+            g_r, g_l = grip[0] * w_r, grip[1] * w_l
             v = self.r * (g_r + g_l) / 2
             omega = self.r * (g_r - g_l) / self.d
             mid = self.theta + omega * dt / 2
             self.x += v * dt * math.cos(mid)
             self.y += v * dt * math.sin(mid)
+            if drift is not None:
+                self.x += drift[0] * dt
+                self.y += drift[1] * dt
             self.theta += omega * dt
             self.t += dt
             self.steps += 1
+
+    def _disturbed(
+        self, dist: Disturbances
+    ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+        """At the start of a step: apply a payload change and the pushes due; the wheels' load
+        torques, grip (1 - slip) and the ground's drift velocity for this step."""
+        t = self.t
+        k = dist.payload(t)
+        if k != self.payload:
+            self._inertias(k)
+        push = dist.pushes(t, self.theta)
+        if push:  # M dw = [r P / 2, r P / 2]: the impulse along the heading, through the wheels
+            m11, m12, m22 = self._m11, self._m12, self._m22
+            j = self.r * push / 2
+            det = m11 * m22 - m12 * m12
+            self.w[0] += (m22 - m12) * j / det
+            self.w[1] += (m11 - m12) * j / det
+        extra = dist.wheel_torques(t, self.theta, self.config.body.mass * k)
+        load = (self._load[0] + extra[0], self._load[1] + extra[1])
+        slip = dist.slip(t, self.x, self.y)
+        grip = self._grip if slip is None else (1.0 - slip[0], 1.0 - slip[1])
+        return load, grip, dist.drift(t)
 
     def run_for(self, seconds: float) -> None:
         """Step until sim time advanced by ``seconds`` (rounded to whole steps)."""

@@ -6,6 +6,8 @@ clock as its own process, or with the whole stack on the simulated clock. Liveli
 ``ddr/<robot>/alive/firmware_sim``, status queryable ``ddr/<robot>/firmware_sim/status``
 (ESPino, MD25, I2C and timing counters).
 
+``--disturbances FILE`` reads the ``[[disturbance]]`` tables of a fault file
+(:mod:`firmware_sim.disturbance`; the file's other tables are the launcher's).
 ``--mode 0..3`` sets the MD25 mode (DESIGN.md section 5); the zenoh session mode is
 ``--zenoh-mode``. ``--allow-from HOST[:PORT]`` (repeatable) obeys only those senders.
 """
@@ -21,6 +23,7 @@ from typing import Any
 from components.contract import TRUTH
 from components.runtime import Context, Spec
 from components.shell import setup_logging, shell_main
+from firmware_sim import disturbance
 from firmware_sim.body import World
 from firmware_sim.config import (
     SimConfig,
@@ -91,6 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="external wheel torques, N m (robot sense)",
     )
     p.add_argument(
+        "--disturbances",
+        metavar="FILE",
+        help="fault file whose [[disturbance]] tables act on the body (times from the first step)",
+    )
+    p.add_argument(
         "--duration", type=seconds, help="stop after S seconds (default: run until SIGINT/SIGTERM)"
     )
     p.add_argument(
@@ -138,6 +146,13 @@ def build_config(args: argparse.Namespace) -> SimConfig:
     return from_mapping(SimConfig, data, "firmware_sim")
 
 
+def load_disturbances(path: str | None) -> tuple[disturbance.Disturbance, ...]:
+    """The checked ``[[disturbance]]`` tables of fault file ``path`` (none without a path)."""
+    if not path:
+        return ()
+    return disturbance.parse(load_toml(path).get("disturbance", []), path)
+
+
 class FirmwareSim:
     """The emulated robot as a component: the world, the ESPino firmware on its UDP port.
 
@@ -152,9 +167,11 @@ class FirmwareSim:
 
     name = COMPONENT
 
-    def __init__(self, config: SimConfig) -> None:
+    def __init__(
+        self, config: SimConfig, disturbances: tuple[disturbance.Disturbance, ...] = ()
+    ) -> None:
         self.config = config
-        self.world = World(config)
+        self.world = World(config, disturbances)
         self.firmware = EspinoFirmware(
             self.world.bus,
             config.md25.address,
@@ -188,6 +205,8 @@ class FirmwareSim:
             self.config.physics_hz,
             self.config.truth_hz,
         )
+        for d in self.world.disturb.items if self.world.disturb else ():
+            log.info("%s", d.describe())
 
     def _next_truth_slot(self) -> float:
         """Clock time at the end of the next step that publishes truth."""
@@ -284,7 +303,7 @@ def build(argv: list[str] | None) -> Spec:
     setup_logging(args.log_level)
     config = build_config(args)
     return Spec(
-        FirmwareSim(config),
+        FirmwareSim(config, load_disturbances(args.disturbances)),
         None if args.no_bus else BusOptions.from_args(args),
         _jsonable(dataclasses.asdict(config)),
         duration=args.duration,
