@@ -10,6 +10,7 @@ regulation | line | circle | lemniscate
               one scenario with the thesis's initial conditions, figures of section 3.4/4.3
 robot         the robot experiments of sections 3.5 and 4.4 on the emulated stack (robot.py)
 tune          a law's live gains searched on the emulated stack (tune.py)
+disturbance   every law against disturbances over time on the emulated stack (disturbance.py)
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.experiment import robot, tune
+from components.experiment import disturbance, robot, tune
 from components.experiment.estimated import ESTIMATORS, format_estimation
 from components.experiment.runs import Case, format_tables, precision_summary, run_cases
 
@@ -131,6 +132,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--workers", type=int, default=0)
     robot.add_parser(sub)
     tune.add_parser(sub)
+    disturbance.add_parser(sub)
     return parser
 
 

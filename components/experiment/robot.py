@@ -138,11 +138,28 @@ def config_path(law: str, setup: str) -> Path:
     return CONFIG_DIR / f"controller-sim-{law}.toml"
 
 
+#: ``--gains``: the tuning files found on the undisturbed emulator (``nominal``:
+#: :func:`config_path`), or those of ``ddr-experiment tune --objective robust``
+#: (``controller-robust-<law>.toml``).
+GAINS = ("nominal", "robust")
+
+
+def gains_path(law: str, setup: str, gains: str = "nominal") -> Path:
+    """The tuning file of ``law``: :func:`config_path`, or the robust one."""
+    if gains == "robust":
+        return CONFIG_DIR / f"controller-robust-{law}.toml"
+    return config_path(law, setup)
+
+
+def _file_table(path: Path) -> dict[str, Any]:
+    return tomllib.loads(path.read_text()).get("controller", {})
+
+
 def controller_table(law: str, setup: str, table: dict[str, Any] | None = None) -> dict:
     """The ``[controller]`` table a run uses: ``table``, or the law's tuning file when None
     (:func:`config_path`); without this project's additions in the ``thesis`` setup."""
     if table is None:
-        table = tomllib.loads(config_path(law, setup).read_text()).get("controller", {})
+        table = _file_table(config_path(law, setup))
     table = dict(table)
     if setup == "thesis":
         for key in PROJECT_KEYS:
@@ -382,6 +399,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seeds", default="1", help="runs per case and setup, seeds 0..N-1")
     p.add_argument("--duration", default="60", help="simulated seconds per run (default 60)")
     p.add_argument("--workers", default="0", help="processes (default: all cores)")
+    p.add_argument("--gains", default="nominal", help="nominal (default) | robust")
     p.set_defaults(func=main)
 
 
@@ -422,8 +440,13 @@ def main(args: argparse.Namespace) -> int:
         setups = list(SETUPS) if args.setup == "both" else names(args.setup, SETUPS, "setup")
         seeds = positive_int(args.seeds, "--seeds")
         duration = positive_float(args.duration, "--duration")
+        (gains,) = names(args.gains, GAINS, "gains")
+        tables = {
+            c: None if gains == "nominal" else _file_table(gains_path(CASES[c].law, "", gains))
+            for c in cases
+        }
         jobs = [
-            (c, s, seed, duration, None, seed == 0 and args.plots is not None)
+            (c, s, seed, duration, tables[c], seed == 0 and args.plots is not None)
             for c in cases
             for s in setups
             for seed in range(seeds)
@@ -436,6 +459,7 @@ def main(args: argparse.Namespace) -> int:
     runs = run_all(jobs, workers)
     summary = {
         "profile": PROFILE,
+        "gains": gains,
         "duration_s": duration,
         "clock": "sim",
         "cases": summarize_runs(runs),
