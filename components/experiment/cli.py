@@ -121,6 +121,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--plots", type=Path, help="write PNG figures into this folder")
     r.add_argument("--duration", type=_positive, default=12.0, help="seconds per run (default 12)")
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    r.add_argument(
+        "--gains", choices=robot.GAINS, default="nominal", help="nominal (default) | robust"
+    )
 
     for name in TRAJECTORY_NAMES:
         s = sub.add_parser(name, help=f"{name} scenario with the thesis's initial conditions")
@@ -277,7 +280,9 @@ def _robustness(args) -> int:
         args.duration,
         workers=args.workers or 2,
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+        tables=robot.gains_tables(args.laws, args.gains),
     )
+    doc["gains"] = args.gains
     out = sys.stderr if args.json == "-" else sys.stdout
     print(f"{args.samples} robots x {len(args.laws)} laws in {elapsed():.0f} s", file=out)
     print(

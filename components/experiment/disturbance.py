@@ -179,8 +179,10 @@ def run_case(
     duration: float,
     gains: str = "nominal",
     camera: str = "realistic",
+    table: dict | None = None,
 ) -> dict[str, Any]:
-    """One run (``kind`` None: undisturbed); never raises (a failure is a run not converged)."""
+    """One run (``kind`` None: undisturbed) with the ``gains`` tuning file, or the
+    ``[controller]`` ``table`` when given; never raises (a failure is a run not converged)."""
     out: dict[str, Any] = {
         "law": law,
         "kind": kind,
@@ -189,20 +191,22 @@ def run_case(
         "seed": seed,
     }
     try:
-        out.update(_simulate(law, kind, magnitude, frequency, setup, seed, duration, gains, camera))
+        if table is None:
+            table = _gains_table(law, setup, gains)
+        out.update(_simulate(law, kind, magnitude, frequency, setup, seed, duration, table, camera))
     except Exception as exc:  # the sweep goes on: this run failed, and says why
         out.update(e_max=None, e_rms=None, effort=None, converged=False)
         out["reason"] = f"{type(exc).__name__}: {exc}"
     return out
 
 
-def _simulate(law, kind, magnitude, frequency, setup, seed, duration, gains, camera) -> dict:
+def _simulate(law, kind, magnitude, frequency, setup, seed, duration, table, camera) -> dict:
     from components.core.metrics import tracking_error_of
     from components.experiment.robot import CASES, overrides
     from deploy.simrun import run_profile
 
     case = next(c for c in CASES.values() if c.law == law and c.trajectory == "circle")
-    table = controller_table(law, setup, _gains_table(law, setup, gains))
+    table = controller_table(law, setup, table)
     with tempfile.TemporaryDirectory(prefix="ddr-disturbance-") as tmp:
         cfg = Path(tmp) / f"controller-{law}.toml"
         cfg.write_text(toml_text(table))
@@ -433,7 +437,7 @@ def add_parser(sub) -> None:
     p.add_argument("--setup", default="ddr-smc", help="ddr-smc (default) | thesis")
     p.add_argument("--gains", default="nominal", help="nominal (default) | robust")
     p.add_argument("--camera", default="realistic", help="realistic (default) | ideal")
-    p.add_argument("--duration", default="30", help="simulated seconds per run (default 30)")
+    p.add_argument("--duration", default="20", help="simulated seconds per run (default 20)")
     p.add_argument("--workers", default="0", help="processes (default: all cores)")
     p.add_argument("--json", type=Path, help="write the JSON here")
     p.add_argument("--plots", type=Path, help="write PNG figures into this folder")

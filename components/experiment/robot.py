@@ -151,6 +151,14 @@ def gains_path(law: str, setup: str, gains: str = "nominal") -> Path:
     return config_path(law, setup)
 
 
+def gains_tables(laws: Sequence[str], gains: str) -> dict[str, dict] | None:
+    """The laws' robust ``[controller]`` tables, or None for the nominal gains (the profile's
+    own tuning files)."""
+    if gains == "nominal":
+        return None
+    return {law: _file_table(gains_path(law, "ddr-smc", gains)) for law in laws}
+
+
 def _file_table(path: Path) -> dict[str, Any]:
     return tomllib.loads(path.read_text()).get("controller", {})
 

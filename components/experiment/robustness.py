@@ -148,11 +148,14 @@ def _firmware_params(robot: dict) -> dict:
     }
 
 
-def run_sample(law: str, robot: dict, seed: int, duration: float) -> dict:
-    """One law on one drawn robot; never raises (a failure is a run not converged)."""
+def run_sample(
+    law: str, robot: dict, seed: int, duration: float, table: dict | None = None
+) -> dict:
+    """One law on one drawn robot with the ``[controller]`` ``table`` (None: the profile's
+    tuning file); never raises (a failure is a run not converged)."""
     out = {"law": law, "sample": robot["index"], "e_max_mm": None, "e_rms_mm": None}
     try:
-        summary = _simulate(law, robot, seed, duration)
+        summary = _simulate(law, robot, seed, duration, table)
     except Exception as exc:  # the study goes on: this run failed, and says why
         return {**out, "converged": False, "reason": f"{type(exc).__name__}: {exc}"}
     e_max, e_rms = summary.get("e_max"), summary.get("e_rms")
@@ -166,23 +169,25 @@ def run_sample(law: str, robot: dict, seed: int, duration: float) -> dict:
     return {**out, "converged": converged, "reason": reason}
 
 
-def _simulate(law: str, robot: dict, seed: int, duration: float) -> dict:
+def _simulate(law: str, robot: dict, seed: int, duration: float, table: dict | None) -> dict:
+    from components.experiment.robot import toml_text
     from deploy.profile import load_profile, resolve, resolve_vars
     from deploy.simrun import check_simulable, run_resolved
 
     profile = load_profile("sim")
-    values = resolve_vars(
-        profile,
-        {
-            "law": law,
-            "seed": seed,
-            "accel": robot["md25_accel"],
-            "fps": f"{robot['camera_fps']:.3f}",
-        },
-    )
-    procs = resolve(profile, values, sys.executable)
-    check_simulable(profile, procs)
+    over = {
+        "law": law,
+        "seed": seed,
+        "accel": robot["md25_accel"],
+        "fps": f"{robot['camera_fps']:.3f}",
+    }
     with tempfile.TemporaryDirectory(prefix="ddr-robust-") as tmp:
+        if table is not None:
+            over["controller_config"] = str(Path(tmp) / f"controller-{law}.toml")
+            Path(over["controller_config"]).write_text(toml_text(table))
+        values = resolve_vars(profile, over)
+        procs = resolve(profile, values, sys.executable)
+        check_simulable(profile, procs)
         path = Path(tmp) / "firmware.toml"
         path.write_text(firmware_toml(_firmware_params(robot)))
         procs = with_args(procs, "firmware-sim", ["--config", str(path)])
@@ -192,8 +197,7 @@ def _simulate(law: str, robot: dict, seed: int, duration: float) -> dict:
 
 
 def _task(args: tuple) -> dict:
-    law, robot, seed, duration = args
-    return run_sample(law, robot, seed, duration)
+    return run_sample(*args)
 
 
 def _init_worker() -> None:
@@ -232,10 +236,17 @@ def study(
     duration: float,
     workers: int = 2,
     progress: Callable[[str], None] | None = None,
+    tables: dict[str, dict] | None = None,
 ) -> tuple[dict, list[dict], list[dict]]:
-    """(the study's document, every run, every drawn robot)."""
+    """(the study's document, every run, every drawn robot); ``tables`` are the laws'
+    ``[controller]`` tables (a law without one: the profile's tuning file)."""
     robots = [draw(seed, k) for k in range(samples)]
-    tasks = [(law, robot, seed + robot["index"], duration) for robot in robots for law in laws]
+    tables = tables or {}
+    tasks = [
+        (law, robot, seed + robot["index"], duration, tables.get(law))
+        for robot in robots
+        for law in laws
+    ]
     runs: list[dict] = []
     workers = max(1, min(workers, len(tasks), os.cpu_count() or 1))
 

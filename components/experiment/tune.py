@@ -10,6 +10,11 @@ found it, so ``deploy/config/controller-sim-<law>.toml`` can be regenerated (thi
 procedure; the thesis says only that its experimental gains "had to be scaled and adjusted",
 sec. 5.1).
 
+``--objective robust`` scores a point instead by the 95th percentile of e_max over a fixed set
+of robots the model does not know and of disturbances over time
+(:mod:`components.experiment.robust`), which gave ``deploy/config/controller-robust-<law>.toml``;
+``--objective nominal`` (the default) is the score above.
+
 Grid keys: the law's gain fields (``components.core.laws``), ``L`` (the homogeneous scaling of
 sec. 4.2) and ``predict_ms`` for the wheel-speed laws, ``emf`` and ``coulomb_v`` (the motor
 compensation, ``components.core.tracking.MotorParams``) for the voltage laws. A key's values
@@ -57,6 +62,15 @@ DEFAULT_GRIDS = {
         "cta": "L=2:16:4:log,emf=0.5,coulomb_v=0.72",
         "twa": "L=0.5:4:4:log,emf=0.5,coulomb_v=0.72",
         "ber": "L=2:32:5:log,emf=0.5,coulomb_v=0.72",
+    },
+    # the robust objective's grids (ddr-smc setup): the nominal best point and higher gains
+    "robust": {
+        "sta": "k1=0.2:0.4:2,k2=0.024:0.096:3:log,predict_ms=60",
+        "sgn": "k1=0.01:0.04:3:log,predict_ms=60",
+        "lin": "k1=2:4:2,k2=1:3:2,predict_ms=60",
+        "cta": "L=2:16:4:log,emf=0.5,coulomb_v=0.72",
+        "twa": "L=0.5:4:4:log,emf=0.5,coulomb_v=0.72",
+        "ber": "L=8:32:3:log,emf=0.5,coulomb_v=0.72",
     },
     "thesis": {
         "sta": "k1=0.2:0.4:3,k2=0.024:0.048:3",
@@ -146,9 +160,16 @@ def add_parser(sub) -> None:
     p.add_argument("--setup", default="ddr-smc", help="ddr-smc (default) | thesis")
     p.add_argument("--grid", help="KEY=a:b:n[:log],... (default: the law's DEFAULT_GRIDS)")
     p.add_argument("--seeds", default="2", help="runs per point, seeds 0..N-1 (default 2)")
-    p.add_argument("--duration", default="60", help="simulated seconds per run (default 60)")
+    p.add_argument("--duration", help="simulated seconds per run (default 60; robust objective 20)")
     p.add_argument("--out", type=Path, help="TOML to write (default: stdout)")
     p.add_argument("--workers", default="0", help="processes (default: all cores)")
+    p.add_argument(
+        "--objective",
+        default="nominal",
+        help="nominal (default: mean e_max on the undisturbed emulator) | robust (p95 e_max "
+        "over drawn robots and the disturbance set)",
+    )
+    p.add_argument("--robots", default="8", help="robust: robots drawn (seed 0; default 8)")
     p.set_defaults(func=main)
 
 
@@ -157,10 +178,16 @@ def main(args: argparse.Namespace) -> int:
     try:
         (law,) = names(args.law, list(contract.LAW_NAMES), "law")
         (setup,) = names(args.setup, list(SETUPS), "setup")
-        grid_text = args.grid if args.grid is not None else DEFAULT_GRIDS[setup][law]
+        (objective,) = names(args.objective, list(OBJECTIVES), "objective")
+        if objective == "robust" and setup != "ddr-smc":
+            raise UsageError("--objective robust tunes the ddr-smc setup only")
+        robots = positive_int(args.robots, "--robots")
+        grids = DEFAULT_GRIDS["robust" if objective == "robust" else setup]
+        grid_text = args.grid if args.grid is not None else grids[law]
         grid = parse_grid(grid_text, law, setup)
         seeds = positive_int(args.seeds, "--seeds")
-        duration = positive_float(args.duration, "--duration")
+        default_s = "20" if objective == "robust" else "60"
+        duration = positive_float(args.duration or default_s, "--duration")
         points = [
             dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())
         ]
@@ -172,6 +199,8 @@ def main(args: argparse.Namespace) -> int:
     except UsageError as exc:
         print(f"ddr-experiment tune: {exc}", file=sys.stderr)
         return 2
+    if objective == "robust":
+        return _robust(args, law, grid_text, points, robots, duration, workers)
     runs = run_all(jobs, workers)
     ranked = []
     for i, pt in enumerate(points):
@@ -212,6 +241,55 @@ def main(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text)
     return 0 if math.isfinite(best_score) else 1
+
+
+OBJECTIVES = ("nominal", "robust")
+
+
+def _robust(args, law, grid_text, points, robots, duration, workers) -> int:
+    """``--objective robust``: every point scored on the set of :mod:`robust`."""
+    from components.clock import stopwatch
+    from components.experiment import robust
+
+    elapsed = stopwatch()
+    tables = [point_table(pt) for pt in points]
+    scored = robust.score_points(
+        law, tables, robots, duration, workers, lambda m: print(m, file=sys.stderr, flush=True)
+    )
+    ranked = sorted(zip(scored, points, strict=True), key=lambda row: (row[0][0], row[0][1]))
+    for (p95, mean, _), pt in ranked:
+        text = ", ".join(f"{k} = {v:g}" for k, v in pt.items())
+        print(f"{p95 * 1e3:10.2f} mm p95  {mean * 1e3:8.2f} mm mean  {text}", file=sys.stderr)
+    (best_p95, best_mean, _), best = ranked[0]
+    n = len(robust.jobs(law, {}, robots, duration))
+    command = shlex.join(
+        ["ddr-experiment", "tune", "--law", law, "--objective", "robust", "--grid", grid_text]
+        + ["--robots", str(robots), "--duration", f"{duration:g}"]
+        + (["--out", str(args.out)] if args.out else [])
+    )
+    best_text = ", ".join(f"{k} = {v:g}" for k, v in best.items())
+    header = "\n".join(
+        [
+            f"# {law.upper()} robust gains for the emulated robot (sim profile, ddr-smc setup),",
+            "# generated by",
+            f"#   {command}",
+            f"# (components/experiment/tune.py, components/experiment/robust.py): {len(points)}",
+            f"# grid points x {n} runs ({robots} robots drawn with seed 0 and the disturbance",
+            f"# set), {duration:g} s each on the simulated clock, in {elapsed():.0f} s; score =",
+            "# p95 (nearest rank) of e_max over the runs (a run not converged: infinity).",
+            f"# Best: {best_text}: e_max p95 {best_p95 * 1e3:.2f} mm, mean "
+            f"{best_mean * 1e3:.2f} mm.",
+            "# See deploy/config/README.md.",
+        ]
+    )
+    text = toml_text(point_table(best), header)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0 if math.isfinite(best_p95) else 1
 
 
 def point_table(point: dict[str, float]) -> dict:

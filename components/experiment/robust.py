@@ -1,0 +1,90 @@
+"""The robust objective of ``ddr-experiment tune --objective robust``: a candidate's gains scored
+on robots it does not know.
+
+The set (fixed, so every candidate meets the same robots and disturbances): the first
+``robots`` robots the robustness study draws with seed 0 (:func:`robustness.draw`: motor, body,
+camera, MD25 ramp, load torque and slip spread) and every disturbance of
+:mod:`components.experiment.disturbance` at its reference magnitude, constant and, for the
+periodic kinds, at 0.2 Hz (nine runs). The score is the 95th percentile (nearest rank) of
+e_max over the set, a run that did not converge counting as infinite; with fewer than 20 runs
+the nearest rank is the largest, so the score is the worst case of the set. This project's
+procedure: the thesis tunes by hand (sec. 5.1, the gains "had to be scaled and adjusted").
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+
+from components.clock import stopwatch
+from components.experiment import disturbance, robustness
+
+__all__ = ["DISTURBANCES", "FREQUENCY_HZ", "ROBOT_SEED", "jobs", "p95", "run_job", "score_points"]
+
+ROBOT_SEED = 0
+FREQUENCY_HZ = 0.2
+#: (kind, magnitude, frequency) of the disturbance set.
+DISTURBANCES = tuple(
+    (kind, 1.0, f)
+    for kind, k in disturbance.KINDS.items()
+    for f in ((0.0, FREQUENCY_HZ) if k.periodic else (0.0,))
+)
+
+
+def jobs(law: str, table: dict, robots: int, duration: float) -> list[tuple]:
+    """The runs of one candidate ``table`` of ``law``."""
+    out: list[tuple] = [
+        ("robot", law, table, robustness.draw(ROBOT_SEED, k), duration) for k in range(robots)
+    ]
+    out += [("disturbance", law, table, kind, m, f, duration) for kind, m, f in DISTURBANCES]
+    return out
+
+
+def run_job(job: tuple) -> float:
+    """e_max [m] of one run of the set; infinity when it did not converge."""
+    if job[0] == "robot":
+        _, law, table, robot, duration = job
+        r = robustness.run_sample(law, robot, ROBOT_SEED + robot["index"], duration, table)
+        ok, e = r["converged"], r["e_max_mm"]
+        return e / 1e3 if ok and e is not None else math.inf
+    _, law, table, kind, m, f, duration = job
+    r = disturbance.run_case(law, kind, m, f, "ddr-smc", 0, duration, table=table)
+    return r["e_max"] if r["converged"] and r["e_max"] is not None else math.inf
+
+
+def p95(values: Sequence[float]) -> float:
+    """95th percentile, nearest rank (the value at rank ceil(0.95 n))."""
+    ranked = sorted(values)
+    return ranked[max(0, math.ceil(0.95 * len(ranked)) - 1)]
+
+
+def _quiet() -> None:
+    logging.disable(logging.WARNING)
+
+
+def score_points(
+    law: str,
+    tables: Sequence[dict],
+    robots: int,
+    duration: float,
+    workers: int,
+    progress: Callable[[str], None],
+) -> list[tuple[float, float, list[float]]]:
+    """Per candidate: (p95 e_max [m], mean e_max [m] of the converged runs, every e_max)."""
+    per = [jobs(law, t, robots, duration) for t in tables]
+    flat = [job for js in per for job in js]
+    elapsed = stopwatch()
+    results: list[float] = []
+    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=_quiet) as pool:
+        for i, fut in enumerate([pool.submit(run_job, job) for job in flat]):
+            results.append(fut.result())
+            if (i + 1) % len(per[0]) == 0:
+                progress(f"[{(i + 1) // len(per[0])}/{len(tables)}] points ({elapsed():.0f} s)")
+    out = []
+    for k in range(len(tables)):
+        mine = results[k * len(per[0]) : (k + 1) * len(per[0])]
+        finite = [e for e in mine if math.isfinite(e)]
+        out.append((p95(mine), sum(finite) / len(finite) if finite else math.inf, mine))
+    return out
