@@ -437,7 +437,9 @@ CLI_VARS = ("robot", "port", "law", "trajectory", "camera", "fps", "duration", "
 #: Variables the launcher always sets: the run directory and the repository root (absolute).
 LAUNCH_VARS = ("run_dir", "root")
 #: Variables computed from the others by :func:`derived_vars`.
-DERIVED_VARS = ("regulation", "kind", "relative_degree")
+DERIVED_VARS = ("regulation", "kind", "relative_degree", "gains_file")
+#: ``--set gains=...``: which tuning files ``{gains_file}`` names, ``controller-<tag>-<law>.toml``.
+GAINS_FILES = {"nominal": "sim", "robust": "robust"}
 
 
 def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
@@ -447,12 +449,17 @@ def derived_vars(variables: Mapping[str, str]) -> dict[str, str]:
     with its speed regulation off so that the duty follows the voltage (this project's
     inference: the thesis, section 4.4 and appendix A.2.1, only says the voltages go through
     eq. A.1 after a rescaling); the others command wheel speeds with regulation on.
+    ``gains_file`` is the tuning file tag of ``gains`` (:data:`GAINS_FILES`).
     """
     name = variables.get("law", "sta")
     law = contract.LAWS.get(name)
     if law is None:
         raise ProfileError(f"unknown law {name!r} (known: {sorted(LAWS)})")
+    gains = variables.get("gains", "nominal")
+    if gains not in GAINS_FILES:
+        raise ProfileError(f"variable gains = {gains!r}: expected one of {', '.join(GAINS_FILES)}")
     return {
+        "gains_file": GAINS_FILES[gains],
         "regulation": "on" if law.command == "velocity" else "off",
         "kind": law.command,
         "relative_degree": str(law.relative_degree),

@@ -42,16 +42,22 @@ def jobs(law: str, table: dict, robots: int, duration: float) -> list[tuple]:
     return out
 
 
-def run_job(job: tuple) -> float:
-    """e_max [m] of one run of the set; infinity when it did not converge."""
+def run_job(job: tuple) -> tuple[float, str]:
+    """(e_max [m] of one run of the set, infinity when it did not converge; why not)."""
     if job[0] == "robot":
         _, law, table, robot, duration = job
         r = robustness.run_sample(law, robot, ROBOT_SEED + robot["index"], duration, table)
         ok, e = r["converged"], r["e_max_mm"]
-        return e / 1e3 if ok and e is not None else math.inf
-    _, law, table, kind, m, f, duration = job
-    r = disturbance.run_case(law, kind, m, f, "ddr-smc", 0, duration, table=table)
-    return r["e_max"] if r["converged"] and r["e_max"] is not None else math.inf
+        e = e / 1e3 if e is not None else None
+        what = f"robot {robot['index']}"
+    else:
+        _, law, table, kind, m, f, duration = job
+        r = disturbance.run_case(law, kind, m, f, "ddr-smc", 0, duration, table=table)
+        ok, e = r["converged"], r["e_max"]
+        what = f"{kind} at {f:g} Hz"
+    if ok and e is not None:
+        return e, ""
+    return math.inf, f"{what}: {r['reason']}"
 
 
 def p95(values: Sequence[float]) -> float:
@@ -79,7 +85,10 @@ def score_points(
     results: list[float] = []
     with ProcessPoolExecutor(max_workers=max(1, workers), initializer=_quiet) as pool:
         for i, fut in enumerate([pool.submit(run_job, job) for job in flat]):
-            results.append(fut.result())
+            e, why = fut.result()
+            results.append(e)
+            if why:
+                progress(f"point {i // len(per[0]) + 1}: not converged: {why}")
             if (i + 1) % len(per[0]) == 0:
                 progress(f"[{(i + 1) // len(per[0])}/{len(tables)}] points ({elapsed():.0f} s)")
     out = []

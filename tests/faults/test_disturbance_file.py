@@ -4,6 +4,7 @@ refused on the ``real`` profile; passed to the emulated robot on both clocks."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 from pathlib import Path
@@ -187,7 +188,7 @@ def test_on_the_simulated_clock_the_emulated_robot_drifts(tmp_path):
     out = run_profile("sim", {}, duration=2.0, faults=path)
     truth = [m for topic, m in out.collector.messages() if topic.endswith("sim/truth")]
     rolled = [0.0, 0.0]
-    for a, b in zip(truth, truth[1:], strict=False):
+    for a, b in itertools.pairwise(truth):
         dt = (b["t"] - a["t"]) / 1e9
         v = 0.05 * (sum(a["wheel_speed"]) + sum(b["wheel_speed"])) / 4
         mid = (a["theta"] + b["theta"]) / 2
