@@ -21,11 +21,13 @@ the reading of them for the emulated loop is this project's):
 * CTA, one relative degree up (sec. 4.2), rejects a Lipschitz torque at the voltage level,
   where TWA (which needs rho bounded and its own terms) and BER (linear) leave an offset.
 
-The emulated loop departs from that through what sec. 5.1 names: the camera's 30-60 ms of
-latency and 33 ms frames, the MD25's ramp and regulator between the law and the wheels. A
-discontinuous or high-gain action on a delayed loop oscillates at a frequency set by the delay,
-so the gains that stay stable are lower than the disturbance's bound asks. ``--camera ideal``
-(200 Hz, no latency, no noise) is the delay sweep's other end.
+The emulated loop departs from that where sec. 5.1 says the experiments did: point p's
+dynamics are not a pure integrator (here the MD25's ramp and regulator sit between the law and
+the wheels) and the sensor's sampling rate limits the precision. This project's reading: the
+camera's 30 ms of latency and 33 ms frames make a delayed loop, on which a discontinuous or
+high-gain action oscillates at a frequency set by the delay, so the gains that stay stable
+are lower than the disturbance's bound asks. ``--camera ideal`` (200 Hz, no latency, no
+noise) is the delay sweep's other end.
 """
 
 from __future__ import annotations
