@@ -252,6 +252,12 @@ CASES = [
      "udp_port must be an integer"),
     ("firmware_sim", ["--no-bus", "--config", "{cfg}"], "[firmware_sim]\nphysics_hz = inf",
      "physics_hz"),
+    ("firmware_sim", ["--no-bus", "--disturbances", "{cfg}"],
+     "[[disturbance]]\nkind = 'payload'\nat_s = 0\nfactor = -1", "disturbance[0].factor = -1"),
+    ("firmware_sim", ["--no-bus", "--disturbances", "{cfg}"],
+     "[[disturbance]]\nkind = 'gust'\nat_s = 0", "disturbance[0].kind = 'gust'"),
+    ("firmware_sim", ["--no-bus", "--disturbances", "{cfg}"], "disturbance = 3",
+     "must be an array of tables"),
     # ---------------------------------------------------------------- ddr-camera-sim
     ("camera_sim", ["--static", "0", "0", "0", "--fps", "nan"], None, "fps"),
     ("camera_sim", ["--static", "0", "0", "0", "--fps", "0"], None, "fps"),
