@@ -63,14 +63,15 @@ DEFAULT_GRIDS = {
         "twa": "L=0.5:4:4:log,emf=0.5,coulomb_v=0.72",
         "ber": "L=2:32:5:log,emf=0.5,coulomb_v=0.72",
     },
-    # the robust objective's grids (ddr-smc setup): the nominal best point and higher gains
+    # the robust objective's grids (ddr-smc setup): the nominal best point and higher gains;
+    # small, for a shared 2-core machine (STA and CTA with --robots 8, the others 4)
     "robust": {
         "sta": "k1=0.2:0.4:2,k2=0.024:0.096:3:log,predict_ms=60",
-        "sgn": "k1=0.01:0.04:3:log,predict_ms=60",
-        "lin": "k1=2:4:2,k2=1:3:2,predict_ms=60",
+        "sgn": "k1=0.01:0.04:2:log,predict_ms=60",
+        "lin": "k1=2:4:2,k2=1,predict_ms=60",
         "cta": "L=2:16:4:log,emf=0.5,coulomb_v=0.72",
-        "twa": "L=0.5:4:4:log,emf=0.5,coulomb_v=0.72",
-        "ber": "L=8:32:3:log,emf=0.5,coulomb_v=0.72",
+        "twa": "L=2:4:2:log,emf=0.5,coulomb_v=0.72",
+        "ber": "L=16:32:2:log,emf=0.5,coulomb_v=0.72",
     },
     "thesis": {
         "sta": "k1=0.2:0.4:3,k2=0.024:0.048:3",
