@@ -79,7 +79,9 @@ def test_derived_vars_follow_the_relative_degree():
         "regulation": "on",
         "kind": "velocity",
         "relative_degree": "1",
+        "gains_file": "sim",
     }
+    assert derived_vars({"law": "sta", "gains": "robust"})["gains_file"] == "robust"
     for law in ("cta", "twa", "ber"):
         assert derived_vars({"law": law})["regulation"] == "off"
     with pytest.raises(ProfileError, match="unknown law 'pid'"):
