@@ -104,7 +104,8 @@ def test_robustness_json_form_and_a_failed_run_is_not_converged(tmp_path):
     args = ["robustness", "--samples", "1", "--laws", "sta", "--duration", "6", "--workers", "1"]
     assert main([*args, "--json", str(out), "--plots", str(tmp_path)]) == 0
     doc = json.loads(out.read_text())
-    assert set(doc) == {"samples", "seed", "ranges", "laws"}
+    assert set(doc) == {"samples", "seed", "ranges", "laws", "gains"}
+    assert doc["gains"] == "nominal"
     assert doc["samples"] == 1 and doc["seed"] == 0
     assert set(doc["ranges"]) >= {"load_torque", "slip", "camera_latency", "md25_accel"}
     assert all(r["reason"] for r in doc["ranges"].values())
