@@ -6,6 +6,8 @@ clock as its own process, or with the whole stack on the simulated clock. Liveli
 ``ddr/<robot>/alive/firmware_sim``, status queryable ``ddr/<robot>/firmware_sim/status``
 (ESPino, MD25, I2C and timing counters).
 
+``--disturbances FILE`` reads the ``[[disturbance]]`` tables of a fault file
+(:mod:`firmware_sim.disturbance`; the file's other tables are the launcher's).
 ``--mode 0..3`` sets the MD25 mode (DESIGN.md section 5); the zenoh session mode is
 ``--zenoh-mode``. ``--allow-from HOST[:PORT]`` (repeatable) obeys only those senders.
 """
@@ -19,8 +21,9 @@ from typing import Any
 
 from components.contract import TRUTH
 from components.runtime import Context
-from components.settings import Flag, Shell, check, setting
+from components.settings import Flag, Shell, check, read_toml, setting
 from components.shell import entry_points
+from firmware_sim import disturbance
 from firmware_sim.body import World
 from firmware_sim.config import SimConfig
 from firmware_sim.espino import EspinoFirmware, resolve_sources
@@ -44,6 +47,11 @@ class RunOptions:
     no_bus: bool = setting(
         False, help="run without zenoh (no truth)", flag=Flag("", action="store_true")
     )
+    disturbances: str = setting(
+        "",
+        help="fault file whose [[disturbance]] tables act on the body (times from the first step)",
+        flag=Flag("", metavar="FILE"),
+    )
 
     def __post_init__(self) -> None:
         check(self)
@@ -57,6 +65,13 @@ SHELL = Shell(
     options=RunOptions,
     config_help="TOML file with this process's parameters ([firmware_sim] table or top level)",
 )
+
+
+def load_disturbances(path: str | None) -> tuple[disturbance.Disturbance, ...]:
+    """The checked ``[[disturbance]]`` tables of fault file ``path`` (none without a path)."""
+    if not path:
+        return ()
+    return disturbance.parse(read_toml(path).get("disturbance", []), path)
 
 
 class FirmwareSim:
@@ -73,9 +88,11 @@ class FirmwareSim:
 
     name = COMPONENT
 
-    def __init__(self, config: SimConfig) -> None:
+    def __init__(
+        self, config: SimConfig, disturbances: tuple[disturbance.Disturbance, ...] = ()
+    ) -> None:
         self.config = config
-        self.world = World(config)
+        self.world = World(config, disturbances)
         self.firmware = EspinoFirmware(
             self.world.bus,
             config.md25.address,
@@ -109,6 +126,8 @@ class FirmwareSim:
             self.config.physics_hz,
             self.config.truth_hz,
         )
+        for d in self.world.disturb.items if self.world.disturb else ():
+            log.info("%s", d.describe())
 
     def _next_truth_slot(self) -> float:
         """Clock time at the end of the next step that publishes truth."""
@@ -190,7 +209,11 @@ class FirmwareSim:
             }
 
 
-build, main = entry_points(SHELL, lambda config, _run: FirmwareSim(config), lambda run: run.no_bus)
+def _make(config: SimConfig, run: RunOptions) -> FirmwareSim:
+    return FirmwareSim(config, load_disturbances(run.disturbances))
+
+
+build, main = entry_points(SHELL, _make, lambda run: run.no_bus)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ regulation | line | circle | lemniscate
               one scenario with the thesis's initial conditions, figures of section 3.4/4.3
 robot         the robot experiments of sections 3.5 and 4.4 on the emulated stack (robot.py)
 tune          a law's live gains searched on the emulated stack (tune.py)
+disturbance   every law against disturbances over time on the emulated stack (disturbance.py)
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.experiment import robot, tune
+from components.experiment import disturbance, robot, tune
 from components.experiment.estimated import ESTIMATORS
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
@@ -119,6 +120,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--plots", type=Path, help="write PNG figures into this folder")
     r.add_argument("--duration", type=_positive, default=12.0, help="seconds per run (default 12)")
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    r.add_argument(
+        "--gains", choices=robot.GAINS, default="nominal", help="nominal (default) | robust"
+    )
 
     for name in TRAJECTORY_NAMES:
         s = sub.add_parser(name, help=f"{name} scenario with the thesis's initial conditions")
@@ -130,6 +134,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--workers", type=int, default=0)
     robot.add_parser(sub)
     tune.add_parser(sub)
+    disturbance.add_parser(sub)
     return parser
 
 
@@ -272,7 +277,9 @@ def _robustness(args) -> int:
         args.duration,
         workers=args.workers or 2,
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+        tables=robot.gains_tables(args.laws, args.gains),
     )
+    doc["gains"] = args.gains
     out = sys.stderr if args.json == "-" else sys.stdout
     print(f"{args.samples} robots x {len(args.laws)} laws in {elapsed():.0f} s", file=out)
     print(
