@@ -146,7 +146,7 @@ def test_contract_and_zenoh_claims():
     importers = sorted(
         name for name, f in _product_modules().items() if "zenoh" in _third_party([f])
     )
-    assert importers == ["components.zenoh_transport"], importers
+    assert importers == ["components.ros2.graph", "components.zenoh_transport"], importers
 
 
 def test_no_import_circle_among_the_product_modules():

@@ -38,7 +38,6 @@ import logging
 import math
 import sys
 import tempfile
-import tomllib
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -62,6 +61,7 @@ from components.experiment.robot import (
     toml_text,
     workers_of,
 )
+from components.settings import read_toml
 
 __all__ = ["KINDS", "THEORY", "Kind", "fault_text", "format_table", "run_case", "study"]
 
@@ -238,7 +238,7 @@ def _simulate(law, kind, magnitude, frequency, setup, seed, duration, table, cam
 
 
 def _gains_table(law: str, setup: str, gains: str) -> dict:
-    return tomllib.loads(gains_path(law, setup, gains).read_text()).get("controller", {})
+    return read_toml(gains_path(law, setup, gains)).get("controller", {})
 
 
 def _quiet() -> None:

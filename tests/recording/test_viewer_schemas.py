@@ -25,7 +25,7 @@ from websockets.sync.client import connect
 from components import contract
 from components.recording import live
 from components.recording.channels import channel_defs, from_json_view, json_view
-from components.recording.mcap_file import McapRecorder, load_mcap
+from components.recording.mcap_file import McapRecorder, iter_mcap
 from deploy.simrun import run_profile
 
 #: JSON Schema keywords the viewers read, or that only annotate or validate a value the reader
@@ -225,7 +225,7 @@ def test_no_recorded_message_holds_a_nil_and_the_bus_message_comes_back(publishe
     assert len(cmds) > 60 and all("e2" not in m for m in cmds)
     assert all(("e1" in m) == (not m.get("stopped")) for m in cmds)
     assert sum("e1" in m for m in cmds) > 60
-    back = [msg for _, topic, msg in load_mcap(path) if topic == contract.CMD_WHEELS]
+    back = [msg for _, topic, msg in iter_mcap(path) if topic == contract.CMD_WHEELS]
     assert len(back) == len(cmds) and all(m["e2"] is None for m in back)
     assert all(json_view(contract.CMD_WHEELS, m) == c for m, c in zip(back, cmds, strict=True))
 

@@ -23,7 +23,7 @@ def sim_run(law: str) -> tuple[SimRun, Collector]:
     profile = load_profile("sim")
     values = resolve_vars(profile, {"law": law, "seed": 0})
     procs = resolve(profile, values, sys.executable)
-    collector = Collector(ROBOT, keep=True)
+    collector = Collector(ROBOT, keep=True, messages=True)
     return SimRun(procs, ROBOT, 0, None, collector=collector), collector
 
 
