@@ -234,13 +234,7 @@ def main(args: argparse.Namespace) -> int:
             "# See deploy/config/README.md.",
         ]
     )
-    text = toml_text(point_table(best), header)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-        print(f"wrote {args.out}", file=sys.stderr)
-    else:
-        sys.stdout.write(text)
+    _write(args.out, toml_text(point_table(best), header))
     return 0 if math.isfinite(best_score) else 1
 
 
@@ -283,14 +277,18 @@ def _robust(args, law, grid_text, points, robots, duration, workers) -> int:
             "# See deploy/config/README.md.",
         ]
     )
-    text = toml_text(point_table(best), header)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-        print(f"wrote {args.out}", file=sys.stderr)
+    _write(args.out, toml_text(point_table(best), header))
+    return 0 if math.isfinite(best_p95) else 1
+
+
+def _write(out: Path | None, text: str) -> None:
+    """The tuning file to ``out`` (its folders made), or to standard output."""
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+        print(f"wrote {out}", file=sys.stderr)
     else:
         sys.stdout.write(text)
-    return 0 if math.isfinite(best_p95) else 1
 
 
 def point_table(point: dict[str, float]) -> dict:
