@@ -84,7 +84,7 @@ def soak_profile(out: Path, kills: int) -> Path:
     counted over the process's life) raised to the scheduled kills plus 3: the soak kills it
     more often than a run's budget allows (this project's choice; the profile is unchanged)."""
     text = (ROOT / "deploy" / "profiles" / "sim.toml").read_text()
-    marker = 'name = "controller"\n'
+    marker = 'role = "controller"\n'
     assert marker in text and "max_restarts" not in text
     path = out / "sim-soak.toml"
     path.write_text(text.replace(marker, f"{marker}max_restarts = {kills + 3}\n", 1))
