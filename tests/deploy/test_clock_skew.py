@@ -52,7 +52,7 @@ def _skewed_profile(tmp_path: Path, processes: tuple[str, ...], offset: str) -> 
     )
     text = (ROOT / "deploy" / "profiles" / "sim.toml").read_text()
     for name in processes:
-        line = f'name = "{name}"\n'
+        line = f'role = "{name}"\n'
         assert line in text, name
         text = text.replace(line, line + env, 1)
     path = tmp_path / "sim-skewed.toml"
