@@ -35,7 +35,7 @@ test-slow: $(STAMP)
 
 # One simulated hour of the sim profile under faults (bench/soak.toml), --summary and --record:
 # flat memory, exact counters, restarts, a complete recording (bench/bench_soak.py; a few
-# minutes on an idle 2-core machine). Not part of `make test`; .ci/run runs it.
+# minutes on an idle 2-core machine). Not part of `make test`.
 soak: $(STAMP)
 	$(PY) bench/bench_soak.py
 
