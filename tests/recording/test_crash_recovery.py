@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
 
 import pytest
 from mcap.reader import SeekingReader
@@ -34,14 +33,6 @@ def estimate(seq: int, t: int) -> dict:
         "a_dot": [0.0, 0.0], "theta_dot": 0.0, "p": [0.001 * seq + 0.1, 0.0],
         "p_dot": [0.0, 0.0], "method": "kf",
     }  # fmt: skip
-
-
-@pytest.fixture(autouse=True)
-def keep_signal_handlers():
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for s, h in saved.items():
-        signal.signal(s, h)
 
 
 def unfinished(tmp_path, seconds: float = 5.0, hz: int = 100):

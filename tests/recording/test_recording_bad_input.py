@@ -4,7 +4,6 @@ schema-invalid recorded messages, malformed bus messages at the recorder."""
 from __future__ import annotations
 
 import json
-import signal
 import threading
 import time
 
@@ -29,15 +28,6 @@ def estimate(seq: int, t: int) -> dict:
         "a_dot": [0.0, 0.0], "theta_dot": 0.0, "p": [0.1 * seq + 0.1, 0.0],
         "p_dot": [0.0, 0.0], "method": "kf",
     }  # fmt: skip
-
-
-@pytest.fixture(autouse=True)
-def keep_signal_handlers():
-    """replay.main installs SIGINT/SIGTERM handlers: give pytest its own back."""
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for s, h in saved.items():
-        signal.signal(s, h)
 
 
 @pytest.fixture
