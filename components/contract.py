@@ -105,6 +105,33 @@ def topic_of(key_expr: str, robot: str) -> str | None:
     return key_expr[len(prefix) :] if key_expr.startswith(prefix) else None
 
 
+# ---------------------------------------------------------------- fleet naming
+
+#: Fleet naming rule (this project's choice; README, "Fleet"): robot i (0-based, the i-th row
+#: of a formation file) is ``r`` + i+1 zero-padded to at least two digits (``r01``..``rNN``),
+#: so that ids sort in robot order; it carries fiducial id i+1 and its ESPino listens on the
+#: fleet's base UDP port + i.
+FLEET_PREFIX = "r"
+
+
+def fleet_robot_ids(n: int) -> tuple[str, ...]:
+    """The ids of an N-robot fleet, in robot order: ``r01``..``rNN`` (``r001``.. from 100)."""
+    if n < 1:
+        raise ValueError(f"a fleet needs at least one robot, got {n}")
+    width = max(2, len(str(n)))
+    return tuple(f"{FLEET_PREFIX}{i + 1:0{width}d}" for i in range(n))
+
+
+def fleet_fiducial(index: int) -> int:
+    """The fiducial id of robot ``index`` (0-based) of a fleet."""
+    return index + 1
+
+
+def fleet_port(base: int, index: int) -> int:
+    """The UDP port of robot ``index``'s ESPino, from the fleet's base port."""
+    return base + index
+
+
 # ---------------------------------------------------------------- message schemas
 
 #: Values of ``cmd/wheels.kind``: wheel speeds [rad/s] or motor voltages [V].
