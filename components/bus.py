@@ -338,7 +338,12 @@ def query_status(node: Node, component: str, timeout: float = 2.0) -> dict[str, 
 
     Raises :class:`BusError` if the transport cannot query (closed, or access denied).
     """
-    payload = node.transport.get(status_key(node.robot, component), timeout)
+    return query(node, status_key(node.robot, component), timeout)
+
+
+def query(node: Node, key_expr: str, timeout: float) -> dict[str, Any] | None:
+    """The MessagePack map that the queryable ``key_expr`` answers; ``None`` without one."""
+    payload = node.transport.get(key_expr, timeout)
     return None if payload is None else msgpack.unpackb(payload, raw=False)
 
 

@@ -46,6 +46,11 @@ CMD_PLAN = "cmd/plan"
 CMD_MODE = "cmd/mode"
 REFERENCE_PATH = "reference/path"
 COMMAND_TOPICS = (CMD_VEL, CMD_PLAN, CMD_MODE, REFERENCE_PATH)
+#: The mission's time origin, a queryable (not a topic): ``{"epoch_ns": int | nil}``, the camera
+#: time at which the reference time was 0, as the last ``reference`` gives it. The launcher
+#: keeps it (:class:`components.mission.EpochKeeper`) and a starting controller asks for it, so
+#: a restarted controller resumes the mission where it is now (DESIGN.md section 7).
+REFERENCE_EPOCH = "reference/epoch"
 #: The controller's modes: the tracking laws, or driving by cmd/vel.
 MODES = ("tracking", "teleop")
 PLAN_KINDS = ("goal", "plan")

@@ -32,9 +32,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Protocol
 
-from components.bus import Node, Publisher
+from components.bus import Node, Publisher, query
 from components.bus_options import BusOptions
 from components.clock import Clock, SimClock, WallClock, cpu_seconds
+from components.contract import key
 from components.restart import RestartPolicy
 from components.simbus import MemoryBus, SimNetwork, SimSocket
 
@@ -114,6 +115,10 @@ class Context(Protocol):
     def status(self) -> dict[str, Any]:
         """This component's own status reply (its counters, as a status query gets them)."""
 
+    def ask(self, name: str, timeout: float) -> dict[str, Any] | None:
+        """The answer of this robot's queryable ``name`` (``ddr/<robot>/<name>``, for example
+        :data:`~components.contract.REFERENCE_EPOCH`); None when no one answers."""
+
     def watch(self, name: str, label: str, hint: str) -> None:
         """Watch an input other than a topic for silence; call :meth:`heard` on each."""
 
@@ -143,6 +148,9 @@ class _NodeContext:
 
     def status(self) -> dict[str, Any]:
         return self._node.status()
+
+    def ask(self, name: str, timeout: float) -> dict[str, Any] | None:
+        return query(self._node, key(self._node.robot, name), timeout)
 
     def watch(self, name: str, label: str, hint: str) -> None:
         self._node.watch(name, label, hint)

@@ -27,6 +27,7 @@ from typing import Any
 from components import contract
 from components.bus import Node
 from components.clock import SimClock, stopwatch
+from components.mission import EpochKeeper
 from components.restart import RestartPolicy
 from components.runtime import SimRuntime, Spec
 from components.settings import ConfigError
@@ -113,6 +114,7 @@ class SimRun:
             if s.critical:
                 self.critical.add(s.name)
         self.observer = Node("launcher", self.bus.transport(), clock=self.clock, robot=robot)
+        EpochKeeper(self.observer)
         if collector is not None:
             self.observer.subscribe_raw(contract.robot_keys(robot), collector.on_raw)
         if faults is not None:

@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from components import contract
+from components.mission import EpochKeeper
 from deploy.faults import WallFaults
 from deploy.outcome import Outcome, run_summary
 from deploy.profile import Profile, ResolvedProcess, fill
@@ -77,6 +78,7 @@ class BusWatch:
         except bus.BusError as exc:
             raise StartError(f"the launcher's bus session: {exc}") from None
         self.node.watch_alive(self._on_alive)
+        EpochKeeper(self.node)
         if self.collector is not None:
             self.node.subscribe_raw(contract.robot_keys(self.robot), self.collector.on_raw)
         log.info(

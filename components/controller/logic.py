@@ -5,6 +5,8 @@ fresh estimate and runs with the estimates' camera times ``t_capture`` (not with
 times, so bus jitter does not enter the reference). It only runs while tracking. When tracking
 stops (stale estimate) and restarts, the law's integrators are reset and ``t_ref`` either
 continues from where it stopped (``recovery = "resume"``) or restarts at 0 (``"restart"``).
+A controller that starts on a running mission (restarted by its supervisor) takes ``t_ref``
+from the mission's epoch (:meth:`ControllerLogic.resume_at`, :mod:`components.mission`).
 
 Actuator watch: once the ``actuator`` component's (the gateway's) liveliness token has been
 seen, its loss stops tracking until it returns; a controller that kept tracking a robot
@@ -69,6 +71,7 @@ class ControllerLogic:
         self.actuator_down = False
         self.trajectory_name = config.trajectory
         self._restart_ref = False
+        self._epoch_ns: int | None = None
 
     # ------------------------------------------------------------------ actuator
     def on_alive(self, component: str, alive: bool, mono: float) -> None:
@@ -84,6 +87,11 @@ class ControllerLogic:
         else:
             self.actuator_down = True
             self._stop(mono, f"{component} is not alive (no one drives the wheels)")
+
+    def resume_at(self, epoch_ns: int | None) -> None:
+        """Place the first start on a running mission: ``t_ref`` of the first estimate is its
+        camera time less ``epoch_ns`` (:mod:`components.mission`); None: from 0."""
+        self._epoch_ns = epoch_ns
 
     # ------------------------------------------------------------------ estimates
     def on_estimate(self, msg: dict, mono: float) -> tuple[dict, dict] | None:
@@ -143,7 +151,9 @@ class ControllerLogic:
     def _start(self, tcap: int) -> None:
         self.tracker.reset()  # integrators restart at 0
         self.predictor.reset()
-        if self.starts == 0 or self.config.recovery == "restart" or self._restart_ref:
+        if self.starts == 0 and self._epoch_ns is not None:
+            self._t_ref_base = max(0.0, (tcap - self._epoch_ns) / 1e9)
+        elif self.starts == 0 or self.config.recovery == "restart" or self._restart_ref:
             self._t_ref_base = 0.0
             self._restart_ref = False
         else:

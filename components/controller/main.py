@@ -28,6 +28,8 @@ log = logging.getLogger("ddr.controller")
 COMPONENT = "controller"
 #: Period at which the whole reference curve is published again (late joiners get it) [s].
 PATH_PERIOD_S = 2.0
+#: How long a starting controller waits for the mission's epoch [s] (no keeper: from 0).
+EPOCH_TIMEOUT_S = 0.5
 
 
 SHELL = Shell(
@@ -81,6 +83,9 @@ class Controller:
                 "teleop_commands": self.teleop.commands,
             }
         )
+        # a controller restarted mid-mission resumes it (components/mission.py)
+        epoch = ctx.ask(contract.REFERENCE_EPOCH, EPOCH_TIMEOUT_S)
+        logic.resume_at(None if epoch is None else epoch.get("epoch_ns"))
         if c.actuator:
             ctx.watch_alive(lambda comp, alive: logic.on_alive(comp, alive, self.clock.monotonic()))
         log.info(

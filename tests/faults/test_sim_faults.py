@@ -236,3 +236,27 @@ def test_a_critical_process_down_for_good_ends_the_run(tmp_path, action, down, r
     assert run.out.sim.failed_critical() == ["estimator"]
     assert run.summary["restarts"] == restarts
     assert run.summary["duration"] == pytest.approx(t_end, abs=0.01)  # the run stops then
+
+
+def test_a_restarted_controller_resumes_the_mission_where_it_is_now(tmp_path):
+    # The controller killed at 20 s of 40 s: its successor asks the launcher for the mission's
+    # epoch (components/mission.py) and continues the reference from there, not from p_d(0).
+    kill = '[[process]]\nat_s = 20.0\naction = "kill"\nname = "controller"\n'
+    run = sim(tmp_path, kill, duration=40.0, seed=3)
+    refs = [m for _, m in run.select("reference")]
+    gap = next(
+        i
+        for i in range(1, len(refs))
+        if refs[i - 1]["t"] >= at(19.9) and refs[i]["t"] - refs[i - 1]["t"] > S // 10
+    )
+    before, after = refs[gap - 1], refs[gap]
+    lost_s = (after["t"] - before["t"]) / S
+    print(
+        f"\nreference before the kill t_ref {before['t_ref']:.2f} s, after the restart "
+        f"{after['t_ref']:.2f} s ({lost_s:.2f} s later); e_max {run.summary['e_max'] * 1e3:.1f} "
+        f"mm over the second half; {run.summary['reason']}"
+    )
+    assert run.summary["restarts"] == 1
+    # the reference time ran on through the restart, as the clock did
+    assert abs((after["t_ref"] - before["t_ref"]) - lost_s) < 1e-6
+    assert run.summary["converged"] and run.summary["e_max"] <= 0.2
