@@ -23,11 +23,7 @@ from typing import Any
 
 from components import contract
 from components.settings import ConfigError, read_toml
-
-ROOT = Path(__file__).resolve().parent.parent
-PROFILE_DIR = ROOT / "deploy" / "profiles"
-#: The roles: each process the profiles run, declared once (``[role.<name>]`` tables).
-ROLES_PATH = Path(__file__).resolve().parent / "roles.toml"
+from deploy.data import PROFILE_DIR, ROLES_PATH, ROOT, data_path
 
 #: Bus topics of DESIGN.md section 3 a process may produce or consume.
 TOPICS = frozenset(contract.TOPICS)
@@ -309,14 +305,15 @@ def _vars(path: Path, raw: dict[str, Any]) -> dict[str, str]:
 
 
 def _shared_vars(path: Path, files: Any) -> dict[str, str]:
-    """The ``[vars]`` of the ``[profile].vars_from`` files (relative paths: to the repository).
+    """The ``[vars]`` of the ``[profile].vars_from`` files (relative paths: to the folder that
+    holds the ``deploy`` package, :func:`deploy.data.data_path`).
 
     Profiles that run the same robot share their tuning this way (``deploy/config/emulated.toml``
     for ``sim``, ``multihost`` and ``secure``); a variable set twice is refused.
     """
     variables: dict[str, str] = {}
     for name in _str_list(path, "[profile].vars_from", files):
-        shared = ROOT / name
+        shared = data_path(name)
         raw = read_toml(shared)
         if set(raw) - {"vars"} or not isinstance(raw.get("vars", {}), dict):
             raise _err(shared, "top level", "a vars_from file holds only a [vars] table")

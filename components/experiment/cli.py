@@ -226,9 +226,9 @@ def _zero_dynamics(args) -> int:
 def _filters(args) -> int:
     from components.estimator.main import SHELL
     from components.experiment.filters import compare, figures, run_filters, thesis_command
+    from deploy.data import CONFIG_DIR
 
-    root = Path(__file__).resolve().parents[2]
-    base = ["--config", str(root / f"deploy/config/estimator-sim-{args.camera}.toml")]
+    base = ["--config", str(CONFIG_DIR / f"estimator-sim-{args.camera}.toml")]
     levant = SHELL.config(SHELL.parse([*base, "--method", "levant"]))
     if args.levant_l is not None:
         levant = dataclasses.replace(levant, levant_l_xy=args.levant_l)

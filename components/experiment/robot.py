@@ -48,11 +48,10 @@ from components import contract
 from components.clock import stopwatch
 from components.core.metrics import WHOLE_SPAN, tracking_error_of
 from components.settings import read_toml
+from deploy.data import CONFIG_DIR
 
 __all__ = ["CASES", "SETUPS", "Case", "add_parser", "run_one", "summarize_runs"]
 
-ROOT = Path(__file__).resolve().parents[2]
-CONFIG_DIR = ROOT / "deploy" / "config"
 PROFILE = "sim"
 
 
