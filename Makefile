@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-hosts test-skew test-slow test-viewer soak lint bench experiment robot-experiment clean
+.PHONY: run test test-hosts test-skew test-slow test-viewer soak lint bench experiment robot-experiment results results-data clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,16 @@ experiment: $(STAMP)
 
 robot-experiment: $(STAMP)
 	$(PY) -m components.experiment.cli robot --json out/robot.json --plots out/robot --seeds 2
+
+# docs/RESULTS.md rendered from docs/results/RESULTS.in.md and the committed JSON of
+# docs/results/ (reruns nothing: a second). results-data reruns the experiments behind it first,
+# RESULTS_DATA of them (precision and robot: minutes; add disturbance for the hour-long map).
+RESULTS_DATA ?= precision,robot
+results: $(STAMP)
+	$(PY) -m components.experiment.results
+
+results-data: $(STAMP)
+	$(PY) -m components.experiment.results --regenerate $(RESULTS_DATA)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
