@@ -66,8 +66,9 @@ robot-experiment: $(STAMP)
 
 # docs/RESULTS.md rendered from docs/results/RESULTS.in.md and the committed JSON of
 # docs/results/ (reruns nothing: a second). results-data reruns the experiments behind it first,
-# RESULTS_DATA of them (precision and robot: minutes; add disturbance for the hour-long map).
-RESULTS_DATA ?= precision,robot
+# RESULTS_DATA of them (filters, precision and robot: minutes; add disturbance for the hour-long
+# map).
+RESULTS_DATA ?= filters,precision,robot
 results: $(STAMP)
 	$(PY) -m components.experiment.results
 

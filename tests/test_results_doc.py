@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from components.experiment import cli
-from components.experiment.results import RESULTS, main, precision_table, render
+from components.experiment.results import RESULTS, filters_table, main, precision_table, render
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = ROOT / "docs" / "results"
@@ -75,3 +75,20 @@ def test_check_fails_on_a_stale_page_and_passes_once_rendered(tmp_path: Path, ca
     assert "| SGN | e1 [m] | 8.10e-6 | n/a | 1 |" in page
     assert main([*flags, "--regenerate", "nope"]) == 2
     assert "--regenerate: unknown ['nope']" in capsys.readouterr().err
+
+
+def test_filters_table_by_hand():
+    kf = {"position_rms_mm": 1.7404, "velocity_rms_mm_s": 22.3167, "theta_dot_rms_mrad_s": 47.01}
+    levant = {"position_rms_mm": 2.0596, "velocity_rms_mm_s": 17.78, "theta_dot_rms_mrad_s": 77.6}
+    doc = {
+        "camera_frames": {"position_rms_mm": 2.3892},
+        "filters": {
+            "kf": {**kf, "position_lag_ms": 4.0, "velocity_lag_ms": 90.0},
+            "levant": {**levant, "position_lag_ms": 6.0, "velocity_lag_ms": 190.0},
+        },
+    }
+    assert filters_table(doc).splitlines()[2:] == [
+        "| camera poses | 2.39 mm | | | | |",
+        "| Kalman filter | 1.74 mm | 22.3 mm/s | 47 mrad/s | 4 ms | 90 ms |",
+        "| Levant | 2.06 mm | 17.8 mm/s | 78 mrad/s | 6 ms | 190 ms |",
+    ]

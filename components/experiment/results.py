@@ -6,8 +6,8 @@ a template, ``docs/results/RESULTS.in.md``, in which a line ``{{table <name>}}``
 table rendered from ``<name>.json`` and the command that wrote it. Rendering reruns nothing: it
 reads the JSON and writes Markdown, so ``make results`` takes a second and the page cannot drift
 from the JSON (a test renders it and compares). ``--regenerate NAME,...`` reruns the named
-experiments to rewrite their JSON first (minutes for ``precision`` and ``robot``, about an hour
-of two cores for ``disturbance``).
+experiments to rewrite their JSON first (seconds for ``filters``, minutes for ``precision`` and
+``robot``, about an hour of two cores for ``disturbance``).
 
 Usage (from the repository root)::
 
@@ -29,7 +29,7 @@ from pathlib import Path
 from components.experiment import disturbance, robot
 from components.experiment.tables import EXPECTED_ORDERS, RD1, RD2
 
-__all__ = ["RESULTS", "Result", "main", "precision_table", "render"]
+__all__ = ["RESULTS", "Result", "filters_table", "main", "precision_table", "render"]
 
 #: A template line that stands for a rendered table.
 _PLACEHOLDER = re.compile(r"^\{\{table ([a-z-]+)\}\}$", re.MULTILINE)
@@ -79,6 +79,24 @@ def precision_table(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def filters_table(doc: dict) -> str:
+    """The filter comparison of ``ddr-experiment filters --json`` (section 3.5, figs.
+    3.27-3.29): each filter's errors against the truth, and the camera poses' own."""
+    lines = [
+        "| | position rms | velocity rms | theta' rms | position lag | velocity lag |",
+        "|---|---|---|---|---|---|",
+        f"| camera poses | {doc['camera_frames']['position_rms_mm']:.2f} mm | | | | |",
+    ]
+    for key, name in (("kf", "Kalman filter"), ("levant", "Levant")):
+        f = doc["filters"][key]
+        lines.append(
+            f"| {name} | {f['position_rms_mm']:.2f} mm | {f['velocity_rms_mm_s']:.1f} mm/s "
+            f"| {f['theta_dot_rms_mrad_s']:.0f} mrad/s | {f['position_lag_ms']:.0f} ms "
+            f"| {f['velocity_lag_ms']:.0f} ms |"
+        )
+    return "\n".join(lines)
+
+
 @dataclass(frozen=True)
 class Result:
     """One generated table: the command that writes its JSON, and how it is rendered."""
@@ -93,6 +111,7 @@ class Result:
 #: The generated tables, by the name of their JSON file in ``docs/results``.
 RESULTS = {
     "precision": Result(("precision",), precision_table),
+    "filters": Result(("filters",), filters_table),
     "robot": Result(("robot", "--seeds", "2"), lambda doc: robot.format_table(doc["cases"])),
     "disturbance": Result(("disturbance", "--seeds", "3"), disturbance.format_table),
 }
