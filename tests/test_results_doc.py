@@ -9,7 +9,14 @@ from pathlib import Path
 import pytest
 
 from components.experiment import cli
-from components.experiment.results import RESULTS, filters_table, main, precision_table, render
+from components.experiment.results import (
+    RESULTS,
+    estimated_table,
+    filters_table,
+    main,
+    precision_table,
+    render,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = ROOT / "docs" / "results"
@@ -24,14 +31,18 @@ def test_results_md_is_what_the_template_and_the_committed_json_render(monkeypat
 
 def test_every_committed_json_is_rendered_and_every_table_has_its_json():
     used = set(re.findall(r"^\{\{table ([a-z-]+)\}\}$", TEMPLATE.read_text(), re.MULTILINE))
+    assert used == set(RESULTS)
     committed = {p.stem for p in RESULTS_DIR.glob("*.json")}
-    assert used == committed == set(RESULTS)
+    assert committed == {stem for r in RESULTS.values() for stem in r.sources}
 
 
-@pytest.mark.parametrize("name", sorted(RESULTS))
-def test_the_regenerating_command_is_one_ddr_experiment_accepts(name):
-    args = cli._parser().parse_args([*RESULTS[name].argv, "--json", "x.json"])
-    assert args.command == RESULTS[name].argv[0] and str(args.json) == "x.json"
+SOURCES = [argv for r in RESULTS.values() for argv in r.sources.values()]
+
+
+@pytest.mark.parametrize("argv", SOURCES, ids=lambda argv: "-".join(argv[:1] + argv[-1:]))
+def test_the_regenerating_command_is_one_ddr_experiment_accepts(argv):
+    args = cli._parser().parse_args([*argv, "--json", "x.json"])
+    assert args.command == argv[0] and str(args.json) == "x.json"
 
 
 def test_precision_table_by_hand():
@@ -91,4 +102,16 @@ def test_filters_table_by_hand():
         "| camera poses | 2.39 mm | | | | |",
         "| Kalman filter | 1.74 mm | 22.3 mm/s | 47 mrad/s | 4 ms | 90 ms |",
         "| Levant | 2.06 mm | 17.8 mm/s | 78 mrad/s | 6 ms | 190 ms |",
+    ]
+
+
+def test_estimated_table_by_hand():
+    exact = {"cta": {"e1": 2.9906, "e2": 1.9969}, "ber": {"e1": 2.7e-5, "e2": -4.4e-5}}
+    levant = {"orders_exact": exact, "orders": {"cta": {"e1": 2.996, "e2": 2.0}, "ber": {}}}
+    kalman = {"orders_exact": exact, "orders": {"cta": {"e1": 1.481, "e2": 0.915}, "ber": {}}}
+    assert estimated_table(levant, kalman).splitlines()[2:] == [
+        "| CTA | e1 | 2.99 | 3.00 | 1.48 | 3 |",
+        "| CTA | e2 | 2.00 | 2.00 | 0.92 | 2 |",
+        "| BER | e1 | 0.00 | n/a | n/a | bounded |",
+        "| BER | e2 | 0.00 | n/a | n/a | bounded |",
     ]

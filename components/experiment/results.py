@@ -1,13 +1,14 @@
 """``docs/RESULTS.md`` rendered from the experiments' committed JSON (``make results``).
 
 The measured tables that ``ddr-experiment`` writes as JSON are kept in ``docs/results/``
-(``<name>.json``). The page's prose, and the tables measured by hand (benches, fault runs), are
-a template, ``docs/results/RESULTS.in.md``, in which a line ``{{table <name>}}`` stands for the
-table rendered from ``<name>.json`` and the command that wrote it. Rendering reruns nothing: it
-reads the JSON and writes Markdown, so ``make results`` takes a second and the page cannot drift
-from the JSON (a test renders it and compares). ``--regenerate NAME,...`` reruns the named
-experiments to rewrite their JSON first (seconds for ``filters``, minutes for ``precision`` and
-``robot``, about an hour of two cores for ``disturbance``).
+(``<file>.json``). The page's prose, and the tables measured by hand (benches, fault runs),
+are a template, ``docs/results/RESULTS.in.md``, in which a line ``{{table <name>}}`` stands
+for the table :data:`RESULTS` renders from its JSON files, and the commands that wrote them.
+Rendering reruns nothing: it reads the JSON and writes Markdown, so ``make results`` takes a
+second and the page cannot drift from the JSON (a test renders it and compares).
+``--regenerate NAME,...`` reruns the named experiments to rewrite their JSON first (seconds
+for ``filters``, a minute or two each for ``precision``, ``estimated`` and ``robot``, about an
+hour of two cores for ``disturbance``).
 
 Usage (from the repository root)::
 
@@ -29,7 +30,16 @@ from pathlib import Path
 from components.experiment import disturbance, robot
 from components.experiment.tables import EXPECTED_ORDERS, RD1, RD2
 
-__all__ = ["RESULTS", "Result", "filters_table", "main", "precision_table", "render"]
+__all__ = [
+    "RESULTS",
+    "Result",
+    "command",
+    "estimated_table",
+    "filters_table",
+    "main",
+    "precision_table",
+    "render",
+]
 
 #: A template line that stands for a rendered table.
 _PLACEHOLDER = re.compile(r"^\{\{table ([a-z-]+)\}\}$", re.MULTILINE)
@@ -97,41 +107,83 @@ def filters_table(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def estimated_table(levant: dict, kalman: dict) -> str:
+    """Table 4.1's orders with p' estimated (fig. 4.6): ``ddr-experiment precision
+    --estimator levant|kalman --json``, each with the exact p' orders of the same runs."""
+    lines = [
+        "| law | error | exact p' | Levant | Kalman | theory |",
+        "|---|---|---|---|---|---|",
+    ]
+    for law in RD2:
+        if law not in levant["orders_exact"]:
+            continue
+        for key in ("e1", "e2"):
+            expected = EXPECTED_ORDERS[law][key]
+            cells = (
+                levant["orders_exact"][law].get(key),
+                levant["orders"][law].get(key),
+                kalman["orders"][law].get(key),
+            )
+            lines.append(
+                f"| {law.upper()} | {key} | "
+                + " | ".join(_order(v) for v in cells)
+                + f" | {'bounded' if expected is None else f'{expected:g}'} |"
+            )
+    return "\n".join(lines)
+
+
 @dataclass(frozen=True)
 class Result:
-    """One generated table: the command that writes its JSON, and how it is rendered."""
+    """One generated table: the commands that write its JSON files (by file name, without
+    ``.json``), and how the table is rendered from their documents (in that order)."""
 
-    argv: tuple[str, ...]
-    table: Callable[[dict], str]
-
-    def command(self, path: Path) -> str:
-        return " ".join(("ddr-experiment", *self.argv, "--json", str(path)))
+    sources: dict[str, tuple[str, ...]]
+    table: Callable[..., str]
 
 
-#: The generated tables, by the name of their JSON file in ``docs/results``.
+def command(argv: Sequence[str], path: Path) -> str:
+    """The ``ddr-experiment`` command line that writes ``path``."""
+    return " ".join(("ddr-experiment", *argv, "--json", path.as_posix()))
+
+
+_ESTIMATED = ("precision", "--laws", "cta,twa,ber", "--duration", "20", "--taus", "1e-3,2.5e-4")
+
+#: The generated tables, by their name in the template.
 RESULTS = {
-    "precision": Result(("precision",), precision_table),
-    "filters": Result(("filters",), filters_table),
-    "robot": Result(("robot", "--seeds", "2"), lambda doc: robot.format_table(doc["cases"])),
-    "disturbance": Result(("disturbance", "--seeds", "3"), disturbance.format_table),
+    "precision": Result({"precision": ("precision",)}, precision_table),
+    "filters": Result({"filters": ("filters",)}, filters_table),
+    "estimated": Result(
+        {
+            "estimated-levant": (*_ESTIMATED, "--estimator", "levant"),
+            "estimated-kalman": (*_ESTIMATED, "--estimator", "kalman"),
+        },
+        estimated_table,
+    ),
+    "robot": Result(
+        {"robot": ("robot", "--seeds", "2")}, lambda doc: robot.format_table(doc["cases"])
+    ),
+    "disturbance": Result(
+        {"disturbance": ("disturbance", "--seeds", "3")}, disturbance.format_table
+    ),
 }
 
 
 def render(template: str, json_dir: Path) -> str:
-    """The template with each ``{{table <name>}}`` line replaced by the table of
-    ``json_dir/<name>.json`` and a line naming the command that wrote it."""
+    """The template with each ``{{table <name>}}`` line replaced by the table rendered from
+    its JSON files in ``json_dir`` and a line naming each file and the command that wrote it."""
 
     def table(match: re.Match) -> str:
         name = match.group(1)
         if name not in RESULTS:
             raise ValueError(f"{{{{table {name}}}}}: no such table (known: {sorted(RESULTS)})")
-        path = json_dir / f"{name}.json"
         result = RESULTS[name]
-        doc = json.loads(path.read_text())
-        return (
-            f"{result.table(doc)}\n\n"
-            f"*Rendered from `{path.as_posix()}`, written by `{result.command(path)}`.*"
+        paths = {stem: json_dir / f"{stem}.json" for stem in result.sources}
+        docs = [json.loads(path.read_text()) for path in paths.values()]
+        written = "; ".join(
+            f"`{path.as_posix()}`, written by `{command(result.sources[stem], path)}`"
+            for stem, path in paths.items()
         )
+        return f"{result.table(*docs)}\n\n*Rendered from {written}.*"
 
     return _PLACEHOLDER.sub(table, template)
 
@@ -162,11 +214,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     from components.experiment.cli import main as experiment
 
     for name in names:
-        path = args.json_dir / f"{name}.json"
-        print(RESULTS[name].command(path), file=sys.stderr)
-        status = experiment([*RESULTS[name].argv, "--json", str(path)])
-        if status:
-            return status
+        for stem, argv in RESULTS[name].sources.items():
+            path = args.json_dir / f"{stem}.json"
+            print(command(argv, path), file=sys.stderr)
+            status = experiment([*argv, "--json", str(path)])
+            if status:
+                return status
     try:
         text = render(args.template.read_text(), args.json_dir)
     except (OSError, ValueError) as exc:
