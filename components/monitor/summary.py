@@ -195,8 +195,10 @@ def frames_from_status(status: Mapping[str, Any] | None) -> dict[str, int] | Non
 #: Below this displacement (m) of ``sim/truth`` from its first sample the robot never moved.
 MOVED_M = 0.01
 
+#: Rows per chunk of a stored series (:class:`_Positions`).
+CHUNK = 4096
 #: A live stream forgets the positions before the window every this many samples ...
-PRUNE_EVERY = 8192
+PRUNE_EVERY = 2 * CHUNK
 #: ... less this margin (ns; this project's choice: what the clocks' estimated offsets may
 #: still move by, and a reference arriving out of order)
 PRUNE_MARGIN_NS = 10_000_000_000
@@ -411,39 +413,48 @@ def convergence(
 
 
 class _Positions:
-    """Times (ns) and points (m) of one position source, in arrival order, 24 bytes each."""
+    """Times (ns) and points (m) of one position source, in arrival order, 24 bytes each, in
+    chunks of :data:`CHUNK` rows: a long run's store grows and forgets by whole chunks of one
+    size, which the allocator reuses, so memory does not fragment (as copying one growing
+    array did: about 35 MB more resident memory per simulated hour than the rows held)."""
 
     def __init__(self) -> None:
-        self.t = array("q")
-        self.x = array("d")
-        self.y = array("d")
+        self._t: list[np.ndarray] = []
+        self._p: list[np.ndarray] = []
+        self._fill = CHUNK  # rows used in the last chunk
+
+    def __len__(self) -> int:
+        return max(0, (len(self._t) - 1) * CHUNK + self._fill)
 
     def add(self, t: int, p: Sequence[float]) -> None:
-        self.t.append(t)
-        self.x.append(p[0])
-        self.y.append(p[1])
+        if self._fill == CHUNK:
+            self._t.append(np.empty(CHUNK, np.int64))
+            self._p.append(np.empty((CHUNK, 2)))
+            self._fill = 0
+        k = self._fill
+        self._t[-1][k] = t
+        self._p[-1][k] = p[0], p[1]
+        self._fill = k + 1
 
     def times(self) -> np.ndarray:
-        return (
-            np.frombuffer(self.t, dtype=np.int64).copy() if len(self.t) else np.zeros(0, np.int64)
-        )
+        if not self._t:
+            return np.zeros(0, np.int64)
+        return np.concatenate([*self._t[:-1], self._t[-1][: self._fill]])
 
     def points(self) -> np.ndarray:
-        if not len(self.x):
+        if not self._p:
             return np.zeros((0, 2))
-        return np.column_stack([np.frombuffer(self.x), np.frombuffer(self.y)])
+        return np.concatenate([*self._p[:-1], self._p[-1][: self._fill]])
 
     def drop_before(self, t_ns: int) -> np.ndarray:
-        """Forget the samples with a time before ``t_ns``; returns their points."""
-        t = self.times()
-        keep = t >= t_ns
-        pts = self.points()
-        self.t, self.x, self.y = (
-            array("q", t[keep]),
-            array("d", pts[keep, 0]),
-            array("d", pts[keep, 1]),
-        )
-        return pts[~keep]
+        """Forget the whole chunks (but the last) whose samples are all before ``t_ns``;
+        returns their points."""
+        k = 0
+        while k < len(self._t) - 1 and int(self._t[k].max()) < t_ns:
+            k += 1
+        gone = np.concatenate(self._p[:k]) if k else np.zeros((0, 2))
+        del self._t[:k], self._p[:k]
+        return gone
 
 
 class RunStream:
@@ -514,18 +525,17 @@ class RunStream:
     def _position(self, topic: str, t: int, p: Sequence[float], live: bool) -> None:
         pos = self.positions[topic]
         pos.add(t, p)
-        if live and len(pos.t) % PRUNE_EVERY == 0:
+        if live and len(pos) % PRUNE_EVERY == 0:
             self._forget(topic)
 
     def _forget(self, topic: str) -> None:
         """Forget the positions that cannot enter the window: before the current midpoint of
         the reference span (it only moves later) less :data:`PRUNE_MARGIN_NS`, on the
         positions' clock by the current offsets (they move by less than the margin)."""
-        if len(self.references.t) < 2:
+        if len(self.references) < 2:
             return
-        ref = np.frombuffer(self.references.t, dtype=np.int64)
+        ref = self.references.times()
         t0, t1 = int(ref.min()), int(ref.max())
-        del ref  # the array may grow again
         lo = t0 + (t1 - t0) // 2
         clock = STAMP_CLOCKS[topic][POSITION_TIME[topic]]
         shift = self._lag.get(clock, 0) - self._lag.get(_BRIDGE, 0)

@@ -43,7 +43,7 @@ def test_the_stream_gives_the_figures_of_the_whole_message_list_bit_for_bit():
     for t_recv, topic, msg in entries:
         stream.add(t_recv, topic, msg)
     # the positions before the window were forgotten on the way (the first 60 s, less 10 s)
-    kept = len(stream.positions["sim/truth"].t)
+    kept = len(stream.positions["sim/truth"])
     assert 60 * 200 < kept < 80 * 200
     s = stream.summary(
         law="sta", trajectory="circle", duration=120.0, clock_offsets=stream.offsets()
