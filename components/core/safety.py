@@ -1,0 +1,180 @@
+"""Safety between robots, per robot: a barrier filter on the commanded velocity of point p.
+
+The bodies are discs around points a (:data:`~components.core.formation.BODY_RADIUS_M`), so
+the constraints are on points a, while the law commands point p. Point p is h ahead of a
+(eq. 3.1), and a robot commanded q = p' moves point a along its heading only (eq. 3.2 with
+a' = v [cos theta, sin theta], v = e . q, e = [cos theta, sin theta]): the lateral part of q,
+n . q = h omega (n = [-sin theta, cos theta]), turns the body about point a without moving
+it. So each constraint bounds the forward speed v alone, and v = 0 (turning in place) is
+always safe: the filter is a closed form, an interval for v, with no QP to solve.
+
+For each other robot j within :attr:`SafetyParams.radius`, with Delta = a_i - a_j and the
+barrier h_ij = |Delta|^2 - D_s^2 (Wang, Ames and Egerstedt 2017, "Safety barrier
+certificates for collisions-free multirobot systems", the condition
+h_ij' >= -gamma h_ij split reciprocally: each robot takes half, so it needs only where the
+other is, not the other's command):
+
+    2 Delta . a_i' >= -(gamma / 2) h_ij   i.e.   (Delta . e) v >= -(gamma / 4) h_ij.
+
+For each wall, with the clearance s = (distance of point a to the wall) - body radius -
+:attr:`SafetyParams.wall_gap` (the robot takes all of it): -(e . n_w) v >= -gamma s
+(n_w the wall's inward normal, written here per axis). And |v| <= :attr:`SafetyParams.v_max`.
+
+Deadlocks (two robots head-on, or a robot pressed against a pair): when another robot's
+constraint cuts the forward speed, the filter turns the robot right, adding
+-turn_gain |v_nominal - v| to the lateral part of q (a right-hand rule, this project's
+choice: both robots of a head-on pair turn right and pass each other left to left; the
+perturbation is deterministic, so a run is the same every time). The lateral part is then
+bounded by h omega_max.
+
+D_s and the camera's latency: see :data:`components.core.formation.D_S` (0.40 m = 0.34 m of
+contact + 2 v_max x 83 ms). The controller also moves each neighbour's point a forward to its
+own estimate's capture time with the neighbour's velocity (all capture stamps come from the
+one vision bridge), so what is left is its own latency to the command.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from components.core.formation import ARENA, BODY_RADIUS_M, D_S
+
+__all__ = ["V_MAX", "SafeCommand", "SafetyFilter", "SafetyParams"]
+
+#: Speed bound of point a [m/s] (this project's choice: about a third of the EMG30s' 0.89 m/s
+#: at the wheel, 170 rpm x 0.05 m; the formation's transients need less).
+V_MAX = 0.3
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The barrier filter's parameters (module doc); lengths in m, rates in 1/s."""
+
+    d_s: float = D_S
+    gamma: float = 4.0
+    v_max: float = V_MAX
+    radius: float = 1.5
+    zone: float = 0.3
+    head_on: float = 0.2
+    wall_gap: float = 0.05
+    arena: tuple[float, float] = ARENA
+
+    def __post_init__(self) -> None:
+        for name in ("d_s", "gamma", "v_max", "radius", "zone"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SafetyParams.{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.wall_gap) and self.wall_gap >= 0):
+            raise ValueError(f"SafetyParams.wall_gap must be >= 0, got {self.wall_gap!r}")
+
+
+@dataclass(frozen=True)
+class SafeCommand:
+    """The filtered velocity of point p ``q`` [m/s] and what the filter did.
+
+    ``v_nominal``, ``v``: the forward speed asked and allowed; ``blocked_by``: the robots whose
+    constraint bounded v (their indices as given), ``wall``: a wall bounded it; ``closest``:
+    the smallest distance to another point a seen [m] (inf without any).
+    """
+
+    q: np.ndarray
+    v_nominal: float
+    v: float
+    blocked_by: tuple[int, ...]
+    wall: bool
+    closest: float
+
+    @property
+    def active(self) -> bool:
+        return bool(self.blocked_by) or self.wall or self.v != self.v_nominal
+
+
+class SafetyFilter:
+    """One robot's barrier filter (module doc); ``h`` is its point-p offset [m]."""
+
+    def __init__(self, params: SafetyParams | None = None, h: float = 0.1) -> None:
+        self.params = SafetyParams() if params is None else params
+        self.h = float(h)
+
+    def filter(self, a, theta: float, q, others: Iterable[tuple[int, object]]) -> SafeCommand:
+        """Filter the commanded point-p velocity ``q`` of a robot at point ``a``, heading
+        ``theta``, among ``others``: (index, point a [x, y]) of the robots it knows of."""
+        P = self.params
+        c, s = math.cos(theta), math.sin(theta)
+        qx, qy = float(q[0]), float(q[1])
+        ax, ay = float(a[0]), float(a[1])
+        near = []
+        for j, aj in others:
+            dx, dy = ax - float(aj[0]), ay - float(aj[1])
+            dist2 = dx * dx + dy * dy
+            if dist2 <= P.radius * P.radius:
+                near.append((dist2, j, dx, dy))
+        near.sort()
+        # right-hand rule: the part of q towards a close robot turns to the right tangent
+        for dist2, _, dx, dy in near:
+            dist = math.sqrt(dist2)
+            weight = (P.d_s + P.zone - dist) / P.zone
+            if weight <= 0:
+                break
+            ux, uy = -dx / dist, -dy / dist  # towards the other robot
+            toward = qx * ux + qy * uy
+            if toward > 0:
+                weight = min(weight, 1.0)
+                # the tangent on q's side of the other robot; nearly head-on, the right one
+                tx, ty = uy, -ux  # u turned by -90 degrees: the right tangent
+                if qx * tx + qy * ty < -P.head_on * toward:
+                    tx, ty = -tx, -ty
+                # q += w (q . u)(t - u)
+                qx += weight * toward * (tx - ux)
+                qy += weight * toward * (ty - uy)
+        v_nom = c * qx + s * qy  # e . q: the speed of point a
+        lateral = -s * qx + c * qy  # n . q = h omega
+        lo, hi = -P.v_max, P.v_max
+        lo_r, hi_r = -math.inf, math.inf  # the bounds the other robots set
+        blockers: list[int] = []
+        closest = math.sqrt(near[0][0]) if near else math.inf
+        d2 = P.d_s * P.d_s
+        for dist2, j, dx, dy in near:
+            proj = dx * c + dy * s  # Delta . e
+            # (Delta . e) v >= -(gamma / 4) h_ij
+            bound = -0.25 * P.gamma * (dist2 - d2)
+            if proj > 1e-9:
+                low = bound / proj
+                if low > lo_r:
+                    lo_r = low
+                if low > v_nom:
+                    blockers.append(j)
+            elif proj < -1e-9:
+                high = bound / proj
+                if high < hi_r:
+                    hi_r = high
+                if high < v_nom:
+                    blockers.append(j)
+        lo, hi = max(lo, lo_r), min(hi, hi_r)
+        # walls: -(e . n_w) v >= -gamma s per wall, point a's clearance s to it
+        half_w, half_h = P.arena[0] / 2, P.arena[1] / 2
+        keep = BODY_RADIUS_M + P.wall_gap
+        wall = False
+        for clearance, e_out in (
+            (half_w - keep - ax, c),
+            (half_w - keep + ax, -c),
+            (half_h - keep - ay, s),
+            (half_h - keep + ay, -s),
+        ):
+            if e_out > 1e-9:  # heading towards this wall: v e_out <= gamma clearance
+                limit = P.gamma * clearance / e_out
+                if limit < hi:
+                    hi = limit
+                    wall = wall or limit < v_nom
+            elif e_out < -1e-9:
+                limit = P.gamma * clearance / e_out
+                if limit > lo:
+                    lo = limit
+                    wall = wall or limit > v_nom
+        v = 0.0 if lo > hi else min(max(v_nom, lo), hi)  # infeasible: turn in place
+        out = np.array([c * v - s * lateral, s * v + c * lateral])
+        return SafeCommand(out, v_nom, v, tuple(blockers), wall, closest)
