@@ -235,16 +235,22 @@ class Node:
         """Whether some subscriber matches this node's publisher of ``topic``."""
         return self.transport.matched(key(self.robot, topic))
 
-    def subscribe(self, topic: str, callback: Callable[[dict[str, Any]], None]) -> None:
+    def subscribe(
+        self, topic: str, callback: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
         """Call ``callback(msg)`` for every valid message on ``topic``; count and drop the rest.
 
+        ``robot``: another robot's ``topic`` (a fleet's neighbour), watched and counted as
+        ``<robot>/<topic>``; default this node's robot.
         On zenoh the callback runs on a zenoh-owned thread, one per subscription: keep it short
         (:func:`components.runtime.run_wall` hands it to the component's loop).
         """
+        robot = robot or self.robot
+        name = topic if robot == self.robot else f"{robot}/{topic}"
 
         def on_sample(_key: str, payload: bytes) -> None:
-            self.heard(topic)
-            self.count(f"received.{topic}")
+            self.heard(name)
+            self.count(f"received.{name}")
             try:
                 msg = messages.decode(topic, payload)
             except messages.MessageError as exc:
@@ -254,12 +260,12 @@ class Node:
             callback(msg)
 
         self.watch(
-            topic,
-            key(self.robot, topic),
+            name,
+            key(robot, topic),
             "is its publisher running, and can it reach this process (same --robot, --connect "
             "to the profile's endpoint)?",
         )
-        self.transport.subscribe(key(self.robot, topic), on_sample)
+        self.transport.subscribe(key(robot, topic), on_sample)
 
     def watch(self, name: str, label: str, hint: str) -> None:
         """Watch input ``name`` for silence (:meth:`check_silence`): :meth:`subscribe` does it

@@ -85,9 +85,11 @@ class Context(Protocol):
     def publisher(self, topic: str) -> Publisher:
         """A publisher of ``topic`` (``put(msg)`` validates and sends)."""
 
-    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
+    def subscribe(
+        self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
         """``handler(msg)`` for every valid message of ``topic``, run as one of the
-        component's steps."""
+        component's steps; ``robot``: another robot's topic (a fleet's neighbour)."""
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         """``handler(component, alive)`` as the robot's components appear and vanish."""
@@ -191,8 +193,10 @@ class _WallContext(_NodeContext):
                 self._wall.wait(self._cv, timeout)
             return self._events.popleft() if self._events else None
 
-    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        self._node.subscribe(topic, lambda msg: self.post(handler, msg))
+    def subscribe(
+        self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
+        self._node.subscribe(topic, lambda msg: self.post(handler, msg), robot)
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         self._node.watch_alive(lambda comp, alive: self.post(handler, comp, alive))
@@ -351,8 +355,10 @@ class _SimContext(_NodeContext):
         self._rt = rt
         self._inc = inc
 
-    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        self._node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg))
+    def subscribe(
+        self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
+        self._node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg), robot)
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         self._node.watch_alive(lambda c, alive: self._rt.dispatch(self._inc, handler, c, alive))

@@ -22,8 +22,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from components.contract import CONTROLLER_LAWS, TELEOP
+from components.core.formation import D_S
+from components.core.formation import TRAJECTORIES as FORMATION_TRAJECTORIES
 from components.core.laws import make_law
 from components.core.robot import RobotParams
+from components.core.safety import V_MAX
 from components.core.tracking import MotorParams, TrackingController
 from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
 from components.settings import ConfigError, Flag, check, setting
@@ -164,6 +167,63 @@ class ControllerConfig:
         50.0, help="teleop: rate at which the last fresh command is repeated", unit="Hz", above=0
     )
 
+    # formation mode (components/controller/formation.py)
+    formation: str = setting(
+        "",
+        help="formation mode: a shape (line, wedge, hexagon, circle) or a formation file; "
+        "'' tracks the trajectory alone",
+        flag=Flag("", metavar="NAME|FILE"),
+    )
+    robots: int = setting(
+        0, help="formation mode: the fleet's size N (robots r01..rNN)", minimum=0, flag=True
+    )
+    formation_trajectory: str = setting(
+        "",
+        help="formation mode: the centre's trajectory in place of the file's ('' keeps it)",
+        choices=("", *FORMATION_TRAJECTORIES),
+        flag=True,
+    )
+    epoch_ns: int = setting(
+        0,
+        help="formation mode: the mission's time origin on the estimates' clock (ns); "
+        "0: the first estimate",
+        minimum=0,
+        flag=True,
+    )
+    neighbour_stale_ms: float = setting(
+        300.0,
+        help="formation mode: stop while a neighbour's estimate is older than this",
+        unit="ms",
+        above=0,
+        flag=True,
+    )
+    safety_peers: str = setting(
+        "all",
+        help="formation mode: the robots whose estimates the safety filter hears",
+        choices=("all", "neighbours"),
+        flag=True,
+    )
+    feedforward: float = setting(
+        0.5,
+        help="formation mode: share of the neighbours' velocities fed forward",
+        minimum=0,
+        maximum=1,
+    )
+    pinning: float = setting(3.0, help="formation mode: a leader's pinning gain b_i", above=0)
+    d_s: float = setting(
+        D_S,
+        help="formation mode: safety distance between points a",
+        unit="m",
+        minimum=0.34,
+        flag=True,
+    )
+    safety_gamma: float = setting(
+        4.0, help="formation mode: barrier rate gamma", unit="1/s", above=0
+    )
+    v_max: float = setting(
+        V_MAX, help="formation mode: speed bound of point a", unit="m/s", above=0
+    )
+
     @property
     def tracking_law(self) -> str:
         """The law used while tracking (``sta`` for a controller started in teleop)."""
@@ -179,6 +239,18 @@ class ControllerConfig:
                 key="predict_ms",
                 where="controller",
             )
+        if self.formation:
+            if tracker.kind != "velocity" or self.law == TELEOP.name:
+                raise ConfigError(
+                    f"formation mode commands wheel speeds through the safety filter: law "
+                    f"sta, sgn or lin, not {self.law!r}",
+                    key="law",
+                    where="controller",
+                )
+            if self.robots < 1:
+                raise ConfigError(
+                    "must be >= 1 with a formation (--robots N)", key="robots", where="controller"
+                )
         if (self.emf or self.coulomb_v) and tracker.kind != "voltage":
             raise ConfigError(
                 f"emf and coulomb_v apply to the voltage laws (cta, twa, ber), not to {self.law!r}",

@@ -16,12 +16,13 @@ import sys
 from components import bus, contract
 from components.controller.commands import Teleop, curve, plan_trajectory
 from components.controller.config import ControllerConfig
+from components.controller.formation import FormationLogic
 from components.controller.logic import ControllerLogic, EstimateError
 from components.core.robot import RobotParams
 from components.core.trajectories import TrajectoryError
 from components.runtime import Context
 from components.settings import Shell
-from components.shell import entry_points
+from components.shell import component_spec, shell_main
 
 log = logging.getLogger("ddr.controller")
 
@@ -62,6 +63,13 @@ class Controller:
             config.stop_rate_hz,
         )
         self._next_path = 0.0
+        self.fleet: FormationLogic | None = None
+
+    def join_fleet(self, robot: str) -> None:
+        """Formation mode (``--formation``) as fleet robot ``robot`` (ConfigError if it is
+        not one of the fleet's ids)."""
+        self.fleet = FormationLogic(self.config, robot)
+        self.logic = self.fleet
 
     def start(self, ctx: Context) -> None:
         self.clock, self.ctx = ctx.clock, ctx
@@ -92,6 +100,24 @@ class Controller:
             c.stale_ms,
             c.recovery,
         )
+        fleet = self.fleet
+        if fleet is not None:
+            ctx.add_status(fleet.status)
+            log.info(
+                "controller: formation %s as %s (robot %d of %d), neighbours %s, hears %d peer(s)",
+                c.formation,
+                fleet.robot_id,
+                fleet.index,
+                c.robots,
+                ", ".join(fleet.neighbour_ids) or "none",
+                len(fleet.peer_ids),
+            )
+            for peer in fleet.peer_ids:
+                ctx.subscribe(
+                    bus.ESTIMATE,
+                    lambda msg, peer=peer: fleet.on_peer(peer, msg, self.clock.monotonic()),
+                    robot=peer,
+                )
         # Every estimate is a sample of the discrete-time law: each is used, in order.
         ctx.subscribe(bus.ESTIMATE, self.on_estimate)
         ctx.subscribe(contract.CMD_VEL, self.on_cmd_vel)
@@ -144,7 +170,12 @@ class Controller:
     def tick(self, mono: float) -> float:
         if mono >= self._next_path:
             self._next_path = mono + PATH_PERIOD_S
-            xs, ys = curve(self.logic.tracker.trajectory)
+            fleet = self.fleet
+            if fleet is None:
+                traj = self.logic.tracker.trajectory
+            else:  # the centre's reference moved to this robot's offset
+                traj = fleet.centre.offset(*(float(v) for v in fleet.law.offset))
+            xs, ys = curve(traj)
             self.path_pub.put(
                 {
                     "t": self.clock.now_ns(),
@@ -178,7 +209,18 @@ class Controller:
             self.cmd_pub.put(halt)
 
 
-build, main = entry_points(SHELL, Controller)
+def build(argv=None):
+    """The controller's spec from its command line; in formation mode its ``--robot`` must be
+    one of the fleet's (a ConfigError, exit 2, otherwise)."""
+    spec = component_spec(argv, SHELL, Controller)
+    if spec.component.config.formation:
+        robot = spec.options.robot if spec.options is not None else contract.DEFAULT_ROBOT
+        spec.component.join_fleet(robot)
+    return spec
+
+
+def main(argv=None) -> int:
+    return shell_main(SHELL.prog, argv, build)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,249 @@
+"""The controller's formation mode, without the bus: estimates of the fleet -> one robot's
+command, through its formation law and its safety filter.
+
+``ddr-controller --formation NAME|FILE --robots N --robot rXX`` (DESIGN.md section 5):
+
+* robot ``rXX`` is index i of the fleet (:func:`components.contract.fleet_robot_ids`); its
+  neighbours, offset and leadership come from the formation
+  (:func:`components.formation_file.load_formation`);
+* it hears the ``estimate`` of its neighbours (the formation law needs their points p and
+  velocities) and, with ``safety_peers = "all"`` (default), of every other robot of the fleet:
+  the safety filter needs the bodies that are near, and which those are changes as the robots
+  move, so it hears them all and uses those within 1.5 m
+  (:attr:`~components.core.safety.SafetyParams.radius`); ``"neighbours"`` hears the
+  neighbours only (fewer messages for a large fleet, with no guard against the others);
+* on each own estimate: the neighbours' points p and a are moved forward to this robot's
+  capture time plus the prediction horizon with their velocities (every capture stamp comes
+  from the one vision bridge, so they compare); the formation law
+  (:class:`~components.core.consensus.FormationLaw`) gives q, the filter
+  (:class:`~components.core.safety.SafetyFilter`) makes it safe, the wheels realise it;
+* a leader tracks the formation centre's reference
+  (:func:`~components.core.formation.centre_trajectory`) from the mission's time origin
+  (``epoch_ns`` when given, so that several leaders and a restarted controller agree; else
+  from the first estimate, as the single robot);
+* a neighbour without a fresh estimate (none received for ``neighbour_stale_ms``, 300 ms by
+  default, on this process's own receive clock, or one flagged stale) holds the robot: stop
+  commands whose ``reason`` names the neighbour, until it is fresh again (the law's
+  integrators then restart, as after a stale own estimate);
+* the ``reference`` published is the point the neighbours imply, r_i (for a leader with no
+  neighbour: p_d + c_i), and its velocity.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from components import contract
+from components.controller.config import ControllerConfig
+from components.controller.logic import ControllerLogic, EstimateError
+from components.core.consensus import FormationLaw, Neighbour
+from components.core.formation import centre_trajectory
+from components.core.laws import make_law
+from components.core.safety import SafetyFilter, SafetyParams
+from components.formation_file import load_formation
+from components.settings import ConfigError
+
+log = logging.getLogger("ddr.controller")
+
+#: The most a neighbour's estimate is moved forward in time with its velocity [s].
+MAX_EXTRAPOLATION_S = 0.3
+
+
+class FormationLogic(ControllerLogic):
+    """Robot ``robot``'s formation controller (module doc); the stop machinery, the actuator
+    watch and the prediction are :class:`~components.controller.logic.ControllerLogic`'s."""
+
+    def __init__(self, config: ControllerConfig, robot: str) -> None:
+        super().__init__(config)
+        ids = contract.fleet_robot_ids(config.robots)
+        if robot not in ids:
+            raise ConfigError(
+                f"must be a robot of the {config.robots}-robot fleet ({ids[0]}..{ids[-1]}) in "
+                f"formation mode, got {robot!r}",
+                key="--robot",
+            )
+        self.robot_id = robot
+        self.ids = ids
+        self.index = ids.index(robot)
+        self.formation = load_formation(
+            config.formation, config.robots, trajectory=config.formation_trajectory or None
+        )
+        gains = {k: tuple(v) if isinstance(v, list) else v for k, v in config.gains.items()}
+        self.law = FormationLaw(
+            self.formation,
+            self.index,
+            make_law(config.tracking_law, L=config.L, **gains),
+            self.tracker.robot,
+            feedforward=config.feedforward,
+            pinning=config.pinning,
+        )
+        self.filter = SafetyFilter(
+            SafetyParams(
+                d_s=config.d_s,
+                gamma=config.safety_gamma,
+                v_max=config.v_max,
+                arena=self.formation.arena,
+            ),
+            self.tracker.robot.h,
+        )
+        self.centre = centre_trajectory(self.formation.trajectory)
+        self.trajectory_name = f"formation:{self.formation.trajectory}"
+        self.neighbour_ids = tuple(ids[j] for j in self.law.neighbours)
+        others = [j for j in range(config.robots) if j != self.index]
+        peers = others if config.safety_peers == "all" else list(self.law.neighbours)
+        #: The robots whose estimates this controller subscribes to, in index order.
+        self.peer_ids = tuple(ids[j] for j in peers)
+        self._neighbour_stale_s = config.neighbour_stale_ms / 1000.0
+        self._peers: dict[int, dict] = {}  # index -> last estimate
+        self._heard: dict[int, float] = {}  # index -> own monotonic receive time
+        self.holding: str | None = None  # the neighbour that holds the robot
+        self.blocked = 0  # commands whose speed the safety filter cut
+
+    # ------------------------------------------------------------------ the others
+    def on_peer(self, robot: str, msg: dict, mono: float) -> None:
+        """An estimate of another robot of the fleet."""
+        j = self.ids.index(robot)
+        self._peers[j] = msg
+        self._heard[j] = mono
+
+    def _stale_neighbour(self, mono: float) -> str | None:
+        """Why some neighbour is not fresh, or None."""
+        for j in self.law.neighbours:
+            heard = self._heard.get(j)
+            if heard is None:
+                return f"no estimate of neighbour {self.ids[j]} yet"
+            if self._peers[j].get("stale", False):
+                return f"neighbour {self.ids[j]}'s estimator reports a stale estimate"
+            age = mono - heard
+            if age > self._neighbour_stale_s:
+                return (
+                    f"no fresh estimate of neighbour {self.ids[j]} for {age * 1e3:.0f} ms "
+                    f"(neighbour_stale_ms {self.config.neighbour_stale_ms:g})"
+                )
+        return None
+
+    def _moved(self, j: int, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Robot j's points p and a moved to time ``t_ns`` with its velocities, and p'."""
+        msg = self._peers[j]
+        dt = min(max((t_ns - int(msg["t_capture"])) / 1e9, 0.0), MAX_EXTRAPOLATION_S)
+        p_dot = np.asarray(msg["p_dot"], float)
+        p = np.asarray(msg["p"], float) + dt * p_dot
+        a = np.asarray(msg["a"], float) + dt * np.asarray(msg["a_dot"], float)
+        return p, a, p_dot
+
+    # ------------------------------------------------------------------ own estimates
+    def on_estimate(self, msg: dict, mono: float) -> tuple[dict, dict] | None:
+        """Command and reference for this robot's own estimate (None if it cannot be used)."""
+        if msg.get("stale", False):
+            self._stop(mono, f"estimator reports a stale estimate (seq {msg['seq']})")
+            return None
+        if self.actuator_down:
+            return None
+        why = self._stale_neighbour(mono)
+        if why is not None:
+            self.holding = why
+            self._stop(mono, f"holding: {why}")
+            return None
+        self.holding = None
+        tcap = int(msg["t_capture"])
+        if self.tracking:
+            dt = (tcap - self._last_tcap) / 1e9
+            if dt <= 0:
+                raise EstimateError(
+                    "order",
+                    f"estimate seq {msg['seq']} is not newer than the last one "
+                    f"(dt = {dt * 1e3:.3f} ms)",
+                )
+        else:
+            self._start(tcap)
+            dt = self._first_dt
+        if self.config.epoch_ns:
+            t_ref = (tcap - self.config.epoch_ns) / 1e9
+        else:
+            t_ref = self._t_ref_base + (tcap - self._tcap_origin) / 1e9
+        px, py, theta = self.predictor.predict(t_ref, msg["p"], msg["theta"])
+        tau = self.predictor.delay
+        t_act_ns = tcap + self._predict_ns
+        h = self.tracker.robot.h
+        a_i = (px - h * math.cos(theta), py - h * math.sin(theta))
+        neighbours: dict[int, Neighbour] = {}
+        others = []
+        for j in self._peers:
+            p_j, a_j, p_dot_j = self._moved(j, t_act_ns)
+            others.append((j, a_j))
+            if j in self.law.neighbours:
+                neighbours[j] = Neighbour((p_j[0], p_j[1]), (p_dot_j[0], p_dot_j[1]))
+        ref = self.centre(max(t_ref + tau, 0.0))
+        try:
+            step = self.law.velocity(dt, (px, py), neighbours, ref)
+        except ValueError as exc:
+            raise EstimateError("formation", str(exc)) from None
+        safe = self.filter.filter(a_i, theta, step.q, others)
+        self.blocked += bool(safe.blocked_by)
+        right, left = self.law.wheels(safe.q, theta)
+        if not (math.isfinite(right) and math.isfinite(left)):
+            raise EstimateError("tracking", f"non-finite command {right!r}, {left!r}")
+        self.predictor.record(t_ref, right, left, theta)
+        self._last_tcap = tcap
+        self._last_fresh = mono
+        self.t_ref = t_ref
+        self.last_seq = int(msg["seq"])
+        target = step.target
+        command = {
+            "seq": self.last_seq,
+            "t_capture": tcap,
+            "kind": "velocity",
+            "right": right,
+            "left": left,
+            "law": self.law.law.name,
+            "e1": [float(v) for v in step.e1],
+            "e2": None,
+            "stopped": False,
+        }
+        if safe.blocked_by:
+            command["reason"] = "safety: slowed for " + ", ".join(
+                self.ids[j] for j in safe.blocked_by
+            )
+        reference = {
+            "t": t_act_ns,
+            "p_d": [float(v) for v in target.p],
+            "p_d_dot": [float(v) for v in target.p_dot],
+            "p_d_ddot": [float(v) for v in target.p_ddot],
+            "trajectory": self.trajectory_name,
+            "t_ref": t_ref + tau,
+        }
+        return command, reference
+
+    # ------------------------------------------------------------------ watchdog
+    def on_tick(self, mono: float) -> dict | None:
+        if self.tracking:
+            why = self._stale_neighbour(mono)
+            if why is not None:
+                self.holding = why
+                self._stop(mono, f"holding: {why}")
+        return super().on_tick(mono)
+
+    def next_deadline(self, mono: float) -> float:
+        deadline = super().next_deadline(mono)
+        if self.tracking:
+            for j in self.law.neighbours:
+                if j in self._heard:
+                    deadline = min(deadline, self._heard[j] + self._neighbour_stale_s + 1e-6)
+        return deadline
+
+    def status(self) -> dict:
+        """The formation mode's part of the controller's status."""
+        return {
+            "formation": {
+                "index": self.index,
+                "neighbours": list(self.neighbour_ids),
+                "leader": self.law.leader,
+                "offset": [float(v) for v in self.law.offset],
+                "peers": len(self.peer_ids),
+                "holding": self.holding,
+                "safety_blocked": self.blocked,
+            }
+        }

@@ -1,0 +1,164 @@
+"""The controller's formation mode: three robots' estimates in, the expected command out;
+a stale neighbour holds the robot; a robot outside the fleet, a bad formation: exit 2."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from components.controller.config import ControllerConfig
+from components.controller.formation import FormationLogic
+from components.controller.main import build, main
+from components.core.formation import D_S
+from components.core.messages import encode
+from components.settings import ConfigError
+
+T0 = 5_000_000_000
+H = 0.1
+A2 = 0.05 / 0.272  # r / d of the thesis robot (eq. 2.2)
+
+
+def chain(tmp_path, **start):
+    """r01 - r02 - r03 on a line 1 m apart, r01 leading."""
+    path = tmp_path / "chain.toml"
+    path.write_text(
+        "[formation]\noffsets = [[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0]]\n"
+        "edges = [[0, 1], [1, 2]]\nleaders = [0]\n"
+    )
+    return str(path)
+
+
+def est(k, p, theta=0.0, p_dot=(0.0, 0.0), stale=False):
+    """An estimate of point p = ``p`` at heading ``theta``, sample k (10 ms apart)."""
+    a = [p[0] - H * math.cos(theta), p[1] - H * math.sin(theta)]
+    msg = dict(
+        seq=k,
+        t_capture=T0 + k * 10_000_000,
+        t=T0 + k * 10_000_000,
+        a=a,
+        theta=theta,
+        a_dot=list(p_dot),
+        theta_dot=0.0,
+        p=list(p),
+        p_dot=list(p_dot),
+        method="kf",
+        stale=stale,
+    )
+    encode("estimate", msg)  # a valid estimate of the contract
+    return msg
+
+
+def logic_for(tmp_path, robot="r02", **kw):
+    cfg = ControllerConfig(formation=chain(tmp_path), robots=3, gains={"k1": 1.0, "k2": 0.0}, **kw)
+    return FormationLogic(cfg, robot)
+
+
+def test_the_middle_robot_drives_to_the_point_its_neighbours_imply(tmp_path):
+    logic = logic_for(tmp_path)
+    assert logic.neighbour_ids == ("r01", "r03")
+    assert logic.peer_ids == ("r01", "r03")
+    logic.on_peer("r01", est(0, (-1.0, 0.0)), 0.0)
+    logic.on_peer("r03", est(0, (1.0, 0.0)), 0.0)
+    cmd, ref = logic.on_estimate(est(1, (0.0, 0.5)), 0.01)
+    # r_2 = ((p_1 + c_2 - c_1) + (p_3 + c_2 - c_3)) / 2 = (0, 0): e1 = p_2 - r_2 = (0, 0.5)
+    assert ref["p_d"] == pytest.approx([0.0, 0.0])
+    assert cmd["e1"] == pytest.approx([0.0, 0.5])
+    # STA (eq. 3.17), eta = 0: nu = -k1 [e1]^(1/2) = (0, -sqrt(0.5)); neighbours at rest:
+    # q = nu. Heading 0: point a does not move (v = 0; no barrier to cut), the robot turns:
+    # omega = q_y / h, u = M^-1 (0, omega): right = -left = omega / (2 a2)
+    omega = -math.sqrt(0.5) / H
+    assert cmd["right"] == pytest.approx(omega / (2 * A2))
+    assert cmd["left"] == pytest.approx(-omega / (2 * A2))
+    assert cmd["stopped"] is False and "reason" not in cmd
+    assert ref["trajectory"] == "formation:static"
+
+
+def test_the_leader_tracks_the_centre_at_its_offset(tmp_path):
+    logic = logic_for(tmp_path, robot="r01")
+    assert logic.neighbour_ids == ("r02",)
+    logic.on_peer("r02", est(0, (0.0, 0.0)), 0.0)
+    _, ref = logic.on_estimate(est(1, (-1.0, 0.0)), 0.01)
+    # r_1 = ((p_2 + c_1 - c_2) + b (p_d + c_1)) / (1 + b) with p_d = (0, 0): (-1, 0)
+    assert ref["p_d"] == pytest.approx([-1.0, 0.0])
+
+
+def test_a_stale_neighbour_holds_the_robot(tmp_path):
+    logic = logic_for(tmp_path)
+    logic.on_peer("r01", est(0, (-1.0, 0.0)), 0.0)
+    logic.on_peer("r03", est(0, (1.0, 0.0)), 0.0)
+    assert logic.on_estimate(est(1, (0.0, 0.5)), 0.01) is not None
+    logic.on_peer("r03", est(30, (1.0, 0.0)), 0.31)  # r03 goes on, r01 falls silent at 0
+    assert logic.on_estimate(est(31, (0.0, 0.5)), 0.31) is None
+    halt = logic.on_tick(0.31)
+    assert halt["stopped"] is True and halt["right"] == halt["left"] == 0.0
+    assert "neighbour r01" in halt["reason"]
+    assert logic.status()["formation"]["holding"].startswith("no fresh estimate of neighbour r01")
+    # r01 is heard again: tracking restarts with the next estimate
+    logic.on_peer("r01", est(40, (-1.0, 0.0)), 0.4)
+    cmd, _ = logic.on_estimate(est(41, (0.0, 0.5)), 0.41)
+    assert cmd["stopped"] is False
+    assert logic.starts == 2
+
+
+def test_the_watchdog_holds_between_estimates(tmp_path):
+    logic = logic_for(tmp_path)
+    logic.on_peer("r01", est(0, (-1.0, 0.0)), 0.0)
+    logic.on_peer("r03", est(0, (1.0, 0.0)), 0.0)
+    logic.on_estimate(est(1, (0.0, 0.5)), 0.01)
+    assert logic.next_deadline(0.01) == pytest.approx(0.01 + 0.15)  # own stale_ms first
+    halt = logic.on_tick(0.2)
+    assert halt is not None and halt["stopped"]
+
+
+def test_the_filter_keeps_a_body_at_d_s_ahead_from_coming_closer(tmp_path):
+    logic = logic_for(tmp_path)
+    # r02's point a at (0, 0) heading +x; r03's point a D_s ahead at (0.4, 0), facing back;
+    # r01 off to the side: r02's target (0.4, 0.5) lies beyond r03, up and ahead
+    logic.on_peer("r01", est(0, (0.5, 1.0)), 0.0)
+    logic.on_peer("r03", est(0, (D_S - H, 0.0), theta=math.pi), 0.0)
+    cmd, ref = logic.on_estimate(est(1, (H, 0.0)), 0.01)
+    assert ref["p_d"] == pytest.approx([0.4, 0.5])
+    v = 0.05 * 0.5 * (cmd["right"] + cmd["left"])  # point a's speed, a1 (w_r + w_l)
+    assert v == pytest.approx(0.0, abs=1e-9)  # not one step closer to r03
+    assert cmd["right"] > cmd["left"]  # it turns left, round r03 on the side of its target
+
+
+def test_the_fleet_peers_are_every_other_robot_by_default(tmp_path):
+    cfg = ControllerConfig(formation="hexagon", robots=6)
+    logic = FormationLogic(cfg, "r01")
+    assert logic.neighbour_ids == ("r02", "r04", "r06")  # the ring and the diagonal
+    assert logic.peer_ids == ("r02", "r03", "r04", "r05", "r06")
+    few = FormationLogic(
+        ControllerConfig(formation="hexagon", robots=6, safety_peers="neighbours"), "r01"
+    )
+    assert few.peer_ids == ("r02", "r04", "r06")
+
+
+def test_a_robot_outside_the_fleet_is_refused(tmp_path, capsys):
+    argv = ["--formation", chain(tmp_path), "--robots", "3", "--robot", "r04"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--robot must be a robot of the 3-robot fleet (r01..r03)" in err
+
+
+def test_a_bad_formation_file_is_one_line_and_exit_2(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[formation]\noffsets = [[0, 0], [1, 0]]\nedges = [[0, 5]]\nleaders = [0]\n")
+    assert main(["--formation", str(path), "--robots", "2", "--robot", "r01"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"ddr-controller: {path}: formation.edges[0] names robot 5, which does not "
+        "exist (robots 0..1)"
+    ]
+
+
+def test_a_voltage_law_is_refused_in_formation_mode():
+    with pytest.raises(ConfigError, match=r"controller\.law formation mode commands wheel speeds"):
+        ControllerConfig(formation="line", robots=2, law="cta")
+
+
+def test_build_joins_the_fleet(tmp_path):
+    spec = build(["--formation", "wedge", "--robots", "4", "--robot", "r03"])
+    assert spec.component.fleet.index == 2
+    assert spec.component.fleet.neighbour_ids == ("r01",)
