@@ -87,12 +87,13 @@ def simulate_fleet(
 
     state = np.asarray(poses, dtype=float).copy()  # x_a, y_a, theta
     steps = round(duration / dt)
-    hist_a, hist_p, hist_th, hist_pd = [], [], [], []
+    hist_a, hist_p, hist_th, hist_pd, hist_ad = [], [], [], [], []
     metrics = FleetMetrics(formation)
     contacts: list[tuple[float, int, int]] = []
     touching: set[tuple[int, int]] = set()
     blocked = 0
     p_dot = np.zeros((n, 2))
+    a_dot = np.zeros((n, 2))
     half = np.array(formation.arena) / 2 - BODY_RADIUS_M
     h = robot.h
     for k in range(steps + 1):
@@ -104,6 +105,7 @@ def simulate_fleet(
         hist_p.append(p)
         hist_th.append(th.copy())
         hist_pd.append(p_dot.copy())
+        hist_ad.append(a_dot.copy())
         metrics.add(t, p, a)
         # contacts: pairs and walls, counted when they begin
         diff = a[:, None, :] - a[None, :, :]
@@ -117,6 +119,7 @@ def simulate_fleet(
         # what the laws see: the state delay_steps ago
         m = max(0, k - delay_steps)
         a_m, p_m, th_m, pd_m = hist_a[m], hist_p[m], hist_th[m], hist_pd[m]
+        ad_m = hist_ad[m]
         if noise_m > 0:
             p_m = p_m + rng.normal(0.0, noise_m, p_m.shape)
         ref = ref_traj(max(0.0, t - delay_steps * dt))
@@ -129,7 +132,7 @@ def simulate_fleet(
             q = step.q
             if use_safety:
                 others = [(j, a_m[j]) for j in range(n) if j != i]
-                safe = filters[i].filter(a_m[i], th_m[i], q, others)
+                safe = filters[i].filter(a_m[i], th_m[i], q, others, ad_m[i])
                 q = safe.q
                 any_blocked = any_blocked or bool(safe.blocked_by)
             u[i] = fl.wheels(q, th_m[i])
@@ -152,6 +155,7 @@ def simulate_fleet(
         # p' over the period (what an estimator would report at its end)
         p_next = state[:, :2] + h * np.column_stack([np.cos(th1), np.sin(th1)])
         p_dot = (p_next - p) / dt
+        a_dot = (state[:, :2] - a) / dt
     return FleetRun(
         t=np.arange(len(hist_a)) * dt,
         a=np.asarray(hist_a),

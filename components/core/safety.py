@@ -14,7 +14,9 @@ certificates for collisions-free multirobot systems", the condition
 h_ij' >= -gamma h_ij split reciprocally: each robot takes half, so it needs only where the
 other is, not the other's command):
 
-    2 Delta . a_i' >= -(gamma / 2) h_ij   i.e.   (Delta . e) v >= -(gamma / 4) h_ij.
+    2 Delta . a_i' >= -(gamma / 2) h_ij   i.e.   (Delta . e) v >= -(gamma / 4) h_ij,
+
+less Delta . d for a measured drift d of point a across the heading (a' = v e + d).
 
 For each wall, with the clearance s = (distance of point a to the wall) - body radius -
 :attr:`SafetyParams.wall_gap` (the robot takes all of it): -(e . n_w) v >= -gamma s
@@ -100,11 +102,18 @@ class SafetyFilter:
         self.params = SafetyParams() if params is None else params
         self.h = float(h)
 
-    def filter(self, a, theta: float, q, others: Iterable[tuple[int, object]]) -> SafeCommand:
+    def filter(
+        self, a, theta: float, q, others: Iterable[tuple[int, object]], a_dot=None
+    ) -> SafeCommand:
         """Filter the commanded point-p velocity ``q`` of a robot at point ``a``, heading
-        ``theta``, among ``others``: (index, point a [x, y]) of the robots it knows of."""
+        ``theta``, among ``others``: (index, point a [x, y]) of the robots it knows of.
+        ``a_dot``: point a's measured velocity; its part across the heading (a drift: a
+        slope, a slipping wheel, which no wheel command moves) enters the barriers."""
         P = self.params
         c, s = math.cos(theta), math.sin(theta)
+        # the drift across the heading, d = (n . a') n, n = (-s, c)
+        lat = 0.0 if a_dot is None else -s * float(a_dot[0]) + c * float(a_dot[1])
+        dx_drift, dy_drift = -s * lat, c * lat
         qx, qy = float(q[0]), float(q[1])
         ax, ay = float(a[0]), float(a[1])
         near = []
@@ -141,7 +150,8 @@ class SafetyFilter:
         for dist2, j, dx, dy in near:
             proj = dx * c + dy * s  # Delta . e
             # (Delta . e) v >= -(gamma / 4) h_ij
-            bound = -0.25 * P.gamma * (dist2 - d2)
+            # ... with the drift: (Delta . e) v >= -(gamma / 4) h_ij - Delta . d
+            bound = -0.25 * P.gamma * (dist2 - d2) - (dx * dx_drift + dy * dy_drift)
             if proj > 1e-9:
                 low = bound / proj
                 if low > lo_r:

@@ -11,6 +11,7 @@ regulation | line | circle | lemniscate
 robot         the robot experiments of sections 3.5 and 4.4 on the emulated stack (robot.py)
 tune          a law's live gains searched on the emulated stack (tune.py)
 disturbance   every law against disturbances over time on the emulated stack (disturbance.py)
+fleet-offline the formation law and the safety filter on the offline fleet (fleet.py)
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.experiment import disturbance, robot, tune
+from components.experiment import disturbance, fleet, robot, tune
 from components.experiment.estimated import ESTIMATORS
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
@@ -135,6 +136,7 @@ def _parser() -> argparse.ArgumentParser:
     robot.add_parser(sub)
     tune.add_parser(sub)
     disturbance.add_parser(sub)
+    fleet.add_parser(sub)
     return parser
 
 
