@@ -162,3 +162,18 @@ def test_build_joins_the_fleet(tmp_path):
     spec = build(["--formation", "wedge", "--robots", "4", "--robot", "r03"])
     assert spec.component.fleet.index == 2
     assert spec.component.fleet.neighbour_ids == ("r01",)
+
+
+def test_with_an_epoch_the_mission_time_survives_a_restart(tmp_path):
+    # the leader of a moving centre: a controller started 2 s into the mission (a restart)
+    # takes the reference at 2 s, not at 0
+    epoch = T0 - 2_000_000_000
+    logic = logic_for(tmp_path, robot="r01", epoch_ns=epoch, formation_trajectory="circle")
+    logic.on_peer("r02", est(0, (0.0, 0.0)), 0.0)
+    _, ref = logic.on_estimate(est(1, (-1.0, 0.0)), 0.01)
+    assert ref["t_ref"] == pytest.approx(2.01)
+    fresh = logic_for(tmp_path, robot="r01", formation_trajectory="circle")
+    fresh.on_peer("r02", est(0, (0.0, 0.0)), 0.0)
+    _, ref0 = fresh.on_estimate(est(1, (-1.0, 0.0)), 0.01)
+    assert ref0["t_ref"] == pytest.approx(0.0)
+    assert ref["p_d"] != pytest.approx(ref0["p_d"])
