@@ -15,13 +15,15 @@ edge, every pair) and keeps three floats per sample, never the positions.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from components.core.formation import Formation
 
-__all__ = ["FleetMetrics", "edge_errors", "min_pair_distance"]
+__all__ = ["FleetMetrics", "edge_errors", "fleet_figures_of", "min_pair_distance"]
 
 
 def edge_errors(p, formation: Formation) -> np.ndarray:
@@ -104,3 +106,40 @@ class FleetMetrics:
             "min_pair": None if self.min_pair[0] < 0 else list(self.min_pair),
             "min_time_s": self.min_time,
         }
+
+
+def fleet_figures_of(
+    truths: Mapping[int, Sequence[Mapping[str, Any]]],
+    formation: Formation,
+    period_ns: int = 40_000_000,
+    **options: Any,
+) -> dict:
+    """:class:`FleetMetrics` figures of a run's ``sim/truth`` messages, per robot index.
+
+    The robots' samples are taken together on a grid of ``period_ns`` (default 40 ms) from
+    the latest first sample to the earliest last one, each robot at its last sample at or
+    before the grid time (``t`` ns, ``x``/``y`` point a, ``p`` point p). ``options`` go to
+    :class:`FleetMetrics` (``final_s``, ``reach_m``). Times in the figures are seconds from
+    the grid's start.
+    """
+    if sorted(truths) != list(range(formation.n)):
+        raise ValueError(f"need sim/truth of robots 0..{formation.n - 1}, got {sorted(truths)}")
+    series = []
+    for i in range(formation.n):
+        msgs = sorted(truths[i], key=lambda m: m["t"])
+        if not msgs:
+            return FleetMetrics(formation, **options).figures()
+        t = np.array([int(m["t"]) for m in msgs], dtype=np.int64)
+        series.append((t, msgs))
+    start = max(int(t[0]) for t, _ in series)
+    end = min(int(t[-1]) for t, _ in series)
+    metrics = FleetMetrics(formation, **options)
+    for now in range(start, end + 1, period_ns):
+        p = np.empty((formation.n, 2))
+        a = np.empty((formation.n, 2))
+        for i, (t, msgs) in enumerate(series):
+            m = msgs[int(np.searchsorted(t, now, side="right")) - 1]
+            p[i] = m["p"]
+            a[i] = (m["x"], m["y"])
+        metrics.add((now - start) / 1e9, p, a)
+    return metrics.figures()

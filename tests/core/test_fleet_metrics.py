@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from components.core.fleet_metrics import FleetMetrics, edge_errors, min_pair_distance
+from components.core.fleet_metrics import (
+    FleetMetrics,
+    edge_errors,
+    fleet_figures_of,
+    min_pair_distance,
+)
 from components.core.formation import Formation
 
 TRI = Formation(((0.0, 0.5), (0.5, -0.25), (-0.5, -0.25)), ((0, 1), (1, 2)), (0,), "static")
@@ -43,3 +48,25 @@ def test_the_figures_of_a_run():
     assert fig["min_distance_m"] == pytest.approx(0.15)
     assert fig["min_pair"] == [0, 2]
     assert fig["min_time_s"] == pytest.approx(5.0)
+
+
+def test_the_figures_of_sim_truth_messages():
+    # robot 2 reaches its place at t = 2 s; robot 1 samples at other instants than the rest
+    shape = np.array(TRI.offsets)
+
+    def truth(i, t_s):
+        x, y = shape[i] + ((0.1, 0.0) if i == 2 and t_s < 2.0 else (0.0, 0.0))
+        return {"t": int(1e18 + t_s * 1e9), "x": x - 0.1, "y": y, "p": [x, y]}
+
+    truths = {
+        0: [truth(0, 0.02 * k) for k in range(500)],
+        1: [truth(1, 0.013 + 0.03 * k) for k in range(333)],
+        2: [truth(2, 0.02 * k) for k in range(500)],
+    }
+    fig = fleet_figures_of(truths, TRI)
+    # the grid starts at robot 1's first sample, 13 ms, every 40 ms: 2.013 s is the first
+    # grid time that sees robot 2 in place (its sample of 2.0 s)
+    assert fig["reach_time_s"] == pytest.approx(2.0, abs=1e-6)
+    assert fig["formation_error_m"]["final"] == pytest.approx(0.0, abs=1e-12)
+    # closest: robots 0 and 2 while robot 2 is 0.1 m out, (0, 0.5) - (-0.4, -0.25)
+    assert fig["min_distance_m"] == pytest.approx(float(np.hypot(0.4, 0.75)), abs=1e-9)
