@@ -17,7 +17,7 @@ import math
 import re
 import string
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +83,11 @@ class ProcessSpec:
         Expected publishing rate (documentation, shown by the monitor).
     env : dict
         Extra environment variables (templates allowed in values).
+    per_robot : bool
+        A fleet profile runs this process once per robot (:func:`expand_fleet`).
+    robot_index : int or None
+        Set by :func:`expand_fleet` on each robot's instance: the robot (0-based) whose
+        variables (:func:`robot_overrides`) fill its templates; not a TOML key.
     """
 
     name: str
@@ -103,6 +108,23 @@ class ProcessSpec:
     host_group: str = "local"
     rate_hz: float | None = None
     env: Mapping[str, str] = field(default_factory=dict)
+    per_robot: bool = False
+    robot_index: int | None = None
+
+
+@dataclass(frozen=True)
+class FleetSpec:
+    """A fleet profile's ``[fleet]`` table (deploy/profiles/README.md, "Fleet").
+
+    ``robots``: N when the launcher's ``--robots`` is not given. ``host_groups``: the machines
+    the robots are split over, round-robin (robot i runs on ``host_groups[i % len]``, this
+    project's choice); empty: each per-robot process keeps its table's ``host_group``.
+    ``spacing_m``: the default start grid's spacing (:func:`grid_starts`).
+    """
+
+    robots: int = 3
+    host_groups: tuple[str, ...] = ()
+    spacing_m: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -129,6 +151,10 @@ class Profile:
     #: Bound (m) on the summary's ``e_max`` for the run to count as converged; None: the run
     #: is not judged (:func:`components.monitor.summary.convergence`).
     converge_bound_m: float | None = None
+    #: The ``[fleet]`` table (None: a single-robot profile).
+    fleet: FleetSpec | None = None
+    #: The robot ids once :func:`expand_fleet` has instantiated the per-robot processes.
+    robots: tuple[str, ...] = ()
 
     def process(self, name: str) -> ProcessSpec:
         """The process called ``name``."""
@@ -161,7 +187,8 @@ class Profile:
 
 _PROFILE_KEYS = {"name", "description", "frames_component", "converge_bound_m", "vars_from"}
 _BUS_KEYS = {"mode", "listen", "connect", "zenoh_config"}
-_PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__}
+_PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__} - {"robot_index"}
+_FLEET_KEYS = {"robots", "host_groups", "spacing_m"}
 _ROLE_KEYS = _PROCESS_KEYS - {"name"}
 
 
@@ -266,8 +293,9 @@ def _process(path: Path, i: int, raw: Any) -> ProcessSpec:
         if v < 0:
             raise _err(path, f"{where}.max_restarts", f"must be >= 0, got {v!r}")
         kw["max_restarts"] = v
-    if "critical" in raw:
-        kw["critical"] = _typed(path, f"{where}.critical", raw["critical"], bool)
+    for key in ("critical", "per_robot"):
+        if key in raw:
+            kw[key] = _typed(path, f"{where}.{key}", raw[key], bool)
     if "env" in raw:
         env = _typed(path, f"{where}.env", raw["env"], dict)
         if not all(isinstance(v, str) for v in env.values()):
@@ -327,8 +355,13 @@ def _shared_vars(path: Path, files: Any) -> dict[str, str]:
     return variables
 
 
-def load_profile(name_or_path: str | Path) -> Profile:
-    """Load and check a profile: a name in ``deploy/profiles`` or a path to a TOML file."""
+def load_profile(name_or_path: str | Path, robots: int | None = None) -> Profile:
+    """Load and check a profile: a name in ``deploy/profiles`` or a path to a TOML file.
+
+    A fleet profile (one with a ``[fleet]`` table) comes back expanded for ``robots`` robots
+    (its ``[fleet].robots`` when None, :func:`expand_fleet`); ``robots`` on any other profile
+    is a :class:`ConfigError`.
+    """
     path = Path(name_or_path)
     if not path.suffix and not path.exists():
         path = PROFILE_DIR / f"{name_or_path}.toml"
@@ -336,10 +369,10 @@ def load_profile(name_or_path: str | Path) -> Profile:
         known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
         raise ConfigError(f"no profile {str(name_or_path)!r} (known: {known})")
     raw = read_toml(path)
-    unknown = set(raw) - {"profile", "bus", "vars", "process"}
+    unknown = set(raw) - {"profile", "bus", "vars", "process", "fleet"}
     if unknown:
         raise _err(path, "top level", f"unknown tables {sorted(unknown)}")
-    for section in ("profile", "bus", "vars"):
+    for section in ("profile", "bus", "vars", "fleet"):
         if not isinstance(raw.get(section, {}), dict):
             raise _err(path, f"[{section}]", f"must be a table, got {raw[section]!r}")
     head = raw.get("profile", {})
@@ -396,10 +429,168 @@ def load_profile(name_or_path: str | Path) -> Profile:
         processes=processes,
         frames_component=frames_component,
         converge_bound_m=bound,
+        fleet=_fleet(path, raw["fleet"]) if "fleet" in raw else None,
     )
+    if profile.fleet is None and any(p.per_robot for p in processes):
+        raise _err(path, "[[process]].per_robot", "needs a [fleet] table in the profile")
     check_wiring(profile)
     check_templates(profile)
-    return profile
+    return expand_fleet(profile, robots)
+
+
+def _fleet(path: Path, raw: Any) -> FleetSpec:
+    if set(raw) - _FLEET_KEYS:
+        raise _err(path, "[fleet]", f"unknown keys {sorted(set(raw) - _FLEET_KEYS)}")
+    robots = _typed(path, "[fleet].robots", raw.get("robots", FleetSpec.robots), int)
+    if robots < 1:
+        raise _err(path, "[fleet].robots", f"must be >= 1, got {robots!r}")
+    groups = _str_list(path, "[fleet].host_groups", raw.get("host_groups", []))
+    spacing = float(_typed(path, "[fleet].spacing_m", raw.get("spacing_m", 0.6), (int, float)))
+    if not math.isfinite(spacing) or not spacing > 0:
+        raise _err(path, "[fleet].spacing_m", f"must be > 0 and finite, got {spacing!r}")
+    return FleetSpec(robots=robots, host_groups=groups, spacing_m=spacing)
+
+
+def expand_fleet(profile: Profile, robots: int | None) -> Profile:
+    """The profile with each ``per_robot`` process instantiated once per robot.
+
+    Robot i (0-based) of N is ``contract.fleet_robot_ids(N)[i]`` (``r01``..``rNN``); its
+    instance of process ``controller`` is ``controller@r03`` (robot index 2), in the place of
+    the table, robots in order. With ``[fleet].host_groups`` robot i's processes run on
+    ``host_groups[i % len]`` (round-robin, this project's choice). A profile without
+    ``[fleet]`` is returned as it is, and refuses ``robots``.
+    """
+    fleet = profile.fleet
+    if fleet is None:
+        if robots is not None:
+            raise ConfigError(
+                f"{profile.path}: --robots {robots}: profile {profile.name!r} runs one robot "
+                "(no [fleet] table); --robots needs a fleet profile such as 'fleet'"
+            )
+        return profile
+    n = fleet.robots if robots is None else robots
+    if n < 1:
+        raise ConfigError(f"{profile.path}: --robots must be >= 1, got {n}")
+    ids = contract.fleet_robot_ids(n)
+    groups = fleet.host_groups
+    processes: list[ProcessSpec] = []
+    for spec in profile.processes:
+        if not spec.per_robot:
+            processes.append(spec)
+            continue
+        for i, rid in enumerate(ids):
+            host = groups[i % len(groups)] if groups else spec.host_group
+            processes.append(
+                replace(spec, name=f"{spec.name}@{rid}", robot_index=i, host_group=host)
+            )
+    return replace(profile, processes=tuple(processes), robots=ids)
+
+
+def grid_starts(n: int, spacing: float, x0: float, y0: float, theta0: float) -> list[Pose]:
+    """Default start poses (point a, heading) of N robots: a grid of ``ceil(sqrt(N))``
+    columns, ``spacing`` apart, centred on ``(x0, y0)``, all heading ``theta0``, robot 0 at
+    the bottom left, rows filled left to right (this project's choice)."""
+    cols = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    return [
+        (
+            x0 + (i % cols - (cols - 1) / 2) * spacing,
+            y0 + (i // cols - (rows - 1) / 2) * spacing,
+            theta0,
+        )
+        for i in range(n)
+    ]
+
+
+Pose = tuple[float, float, float]
+
+
+def parse_starts(text: str, n: int) -> list[Pose]:
+    """``"x,y,theta;x,y,theta;..."`` (m, m, rad; point a), exactly N of them."""
+    poses: list[Pose] = []
+    for item in text.split(";"):
+        try:
+            x, y, th = (float(v) for v in item.split(","))
+        except ValueError:
+            raise ConfigError(f"variable starts: expected 'x,y,theta;...', got {item!r}") from None
+        if not all(math.isfinite(v) for v in (x, y, th)):
+            raise ConfigError(f"variable starts: must be finite numbers, got {item!r}")
+        poses.append((x, y, th))
+    if len(poses) != n:
+        raise ConfigError(f"variable starts: {len(poses)} poses for {n} robots")
+    return poses
+
+
+def _number(values: Mapping[str, str], name: str) -> float:
+    try:
+        v = float(values[name])
+    except KeyError:
+        raise ConfigError(f"a fleet profile needs the variable {name!r}") from None
+    except ValueError:
+        raise ConfigError(f"variable {name} = {values[name]!r}: expected a number") from None
+    if not math.isfinite(v):
+        raise ConfigError(f"variable {name} = {values[name]!r}: expected a finite number")
+    return v
+
+
+def fleet_vars(profile: Profile, values: Mapping[str, str]) -> dict[str, str]:
+    """The fleet-level variables (:data:`FLEET_VARS`) of an expanded fleet profile: ``robots``
+    (N), ``robot_ids`` (``r01,r02,...``), ``fiducials`` (``1=r01,2=r02,...``) and ``starts``
+    (the ``starts`` variable when set, else :func:`grid_starts` around ``x0, y0``)."""
+    assert profile.fleet is not None and profile.robots
+    ids = profile.robots
+    if values.get("starts"):
+        starts = parse_starts(values["starts"], len(ids))
+    else:
+        starts = grid_starts(
+            len(ids),
+            profile.fleet.spacing_m,
+            _number(values, "x0"),
+            _number(values, "y0"),
+            _number(values, "theta0"),
+        )
+    return {
+        "robots": str(len(ids)),
+        "robot_ids": ",".join(ids),
+        "fiducials": ",".join(f"{contract.fleet_fiducial(i)}={r}" for i, r in enumerate(ids)),
+        "starts": ";".join(",".join(f"{v:.6g}" for v in pose) for pose in starts),
+    }
+
+
+def robot_overrides(profile: Profile, values: Mapping[str, str], index: int) -> dict[str, str]:
+    """The variables of robot ``index`` (:data:`ROBOT_VARS`), laid over the run's ``values``
+    (already filled: a ``[vars]`` value that names ``{espino_port}`` sees the base port).
+
+    ``robot`` is its id; ``fiducial`` its fiducial id; ``espino_port`` and ``tuio_port`` the
+    base ports + index (:func:`components.contract.fleet_port`); ``x0, y0, theta0`` its start
+    pose (point a) from ``starts``; ``goal`` its point p at the start moved by ``goal_dx,
+    goal_dy`` (0 when unset), as ``x,y`` (p = a + h (cos theta, sin theta), thesis eq. 3.1,
+    with the variable ``h``). A ``[vars]`` value built from one of these
+    (``camera_dest_port = "{tuio_port}"``) is filled again with the robot's."""
+    x, y, th = parse_starts(values["starts"], len(profile.robots))[index]
+    h = _number(values, "h")
+    dx = _number(values, "goal_dx") if values.get("goal_dx") else 0.0
+    dy = _number(values, "goal_dy") if values.get("goal_dy") else 0.0
+    out = {
+        "robot": profile.robots[index],
+        "index": str(index),
+        "fiducial": str(contract.fleet_fiducial(index)),
+        "x0": f"{x:.6g}",
+        "y0": f"{y:.6g}",
+        "theta0": f"{th:.6g}",
+        "goal": f"{x + h * math.cos(th) + dx:.6g},{y + h * math.sin(th) + dy:.6g}",
+    }
+    for base in ("espino_port", "tuio_port"):
+        port = int(_number(values, base))
+        out[base] = str(contract.fleet_port(port, index))
+    # A [vars] value built from a robot's variable (camera_dest_port = "{tuio_port}") is
+    # filled again with the robot's, unless the command line set it (it then differs).
+    own = {**values, **out}
+    for name, raw in profile.vars.items():
+        mine = name not in out and _template_names(raw) & set(out)
+        if mine and values[name] == fill(raw, values):
+            out[name] = fill(raw, own)
+    return out
 
 
 def check_wiring(profile: Profile) -> None:
@@ -415,7 +606,8 @@ def check_wiring(profile: Profile) -> None:
 
 def known_vars(profile: Profile) -> set[str]:
     """Template variables available to ``profile`` (its vars, CLI options, derived ones)."""
-    return set(profile.vars) | set(CLI_VARS) | set(DERIVED_VARS) | set(LAUNCH_VARS)
+    fleet = set(FLEET_VARS) | set(ROBOT_VARS) if profile.fleet is not None else set()
+    return set(profile.vars) | set(CLI_VARS) | set(DERIVED_VARS) | set(LAUNCH_VARS) | fleet
 
 
 def check_overrides(profile: Profile, names: Iterable[str]) -> None:
@@ -453,6 +645,10 @@ def check_templates(profile: Profile) -> None:
 CLI_VARS = ("robot", "port", "law", "trajectory", "camera", "fps", "duration", "seed")
 #: Variables the launcher always sets: the run directory and the repository root (absolute).
 LAUNCH_VARS = ("run_dir", "root")
+#: Variables of a fleet profile (:func:`fleet_vars`), and of each robot's instance of a
+#: per-robot process (:func:`robot_overrides`).
+FLEET_VARS = ("robots", "robot_ids", "fiducials", "starts")
+ROBOT_VARS = ("index", "fiducial", "goal")
 #: Variables computed from the others by :func:`derived_vars`.
 DERIVED_VARS = ("regulation", "kind", "relative_degree", "gains_file")
 #: ``--set gains=...``: which tuning files ``{gains_file}`` names, ``controller-<tag>-<law>.toml``.
@@ -502,6 +698,8 @@ def resolve_vars(profile: Profile, overrides: Mapping[str, Any]) -> dict[str, st
         before = dict(values)
         values = {k: fill(v, before) for k, v in before.items()}
         if values == before:
+            if profile.robots:
+                values.update(fleet_vars(profile, values))
             return values
     raise ConfigError(f"{profile.path}: [vars] refer to each other in a cycle")
 
@@ -539,6 +737,8 @@ class ResolvedProcess:
     argv: tuple[str, ...]
     env: Mapping[str, str]
     ready_endpoint: str = ""
+    #: The robot whose keys it uses (its liveliness token ``ddr/<robot>/alive/<component>``).
+    robot: str = ""
 
     @property
     def name(self) -> str:
@@ -548,21 +748,26 @@ class ResolvedProcess:
 def resolve(
     profile: Profile, values: Mapping[str, str], python: str, host_group: str | None = None
 ) -> tuple[ResolvedProcess, ...]:
-    """Fill every process's templates; ``python`` runs ``entry`` processes."""
+    """Fill every process's templates; ``python`` runs ``entry`` processes. A fleet's
+    per-robot instance fills its own with its robot's variables (:func:`robot_overrides`)."""
     out = []
     for spec in profile.select(host_group):
+        own = values
+        if spec.robot_index is not None:
+            own = {**values, **robot_overrides(profile, values, spec.robot_index)}
         if spec.entry is not None:
             head: list[str] = [python, "-m", "deploy.run", spec.entry]
         else:
-            head = [fill(w, values) for w in spec.command]
-        argv = (*head, *drop_empty([fill(a, values) for a in spec.args]))
-        env = {k: fill(v, values) for k, v in spec.env.items()}
+            head = [fill(w, own) for w in spec.command]
+        argv = (*head, *drop_empty([fill(a, own) for a in spec.args]))
+        env = {k: fill(v, own) for k, v in spec.env.items()}
         out.append(
             ResolvedProcess(
                 spec=spec,
                 argv=tuple(argv),
                 env=env,
-                ready_endpoint=fill(spec.ready_endpoint, values),
+                ready_endpoint=fill(spec.ready_endpoint, own),
+                robot=own.get("robot", ""),
             )
         )
     return tuple(out)

@@ -54,8 +54,8 @@ def test_every_template_resolves(path: Path):
     values = resolve_vars(profile, {"port": 17447, "law": "cta"})
     for proc in resolve(profile, values, sys.executable):
         assert not any("{" in a or "}" in a for a in proc.argv), proc.argv
-        if "--robot" in proc.argv:
-            assert proc.argv[proc.argv.index("--robot") + 1] == "ddr1"
+        if "--robot" in proc.argv:  # a fleet's per-robot process carries its own robot's id
+            assert proc.argv[proc.argv.index("--robot") + 1] == (proc.robot or "ddr1")
 
 
 def test_sim_meets_on_the_port_and_derives_regulation_from_the_law():
@@ -173,7 +173,7 @@ def test_converge_bound_is_optional_and_set_where_the_emulated_robot_runs(tmp_pa
         == 1.0
     )
     bounds = {p.stem: load_profile(p).converge_bound_m for p in PROFILES}
-    assert bounds == {"sim": 0.2, "multihost": 0.2, "secure": 0.2, "real": None}
+    assert bounds == {"sim": 0.2, "multihost": 0.2, "secure": 0.2, "real": None, "fleet": 0.2}
 
 
 def test_a_set_of_an_unknown_variable_is_refused_naming_it_and_the_known_ones(tmp_path, capsys):

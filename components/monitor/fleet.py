@@ -1,0 +1,265 @@
+"""A fleet's run: its robots' collectors, and the fleet figures of its summary, streamed.
+
+:class:`FleetStream` takes every robot's ``sim/truth`` as it arrives and samples the fleet on
+a fixed grid of simulated time (:data:`SAMPLE_S`, this project's choice): the distance between
+every pair of points a, contacts, and, when a formation is given, the formation error
+
+    max over edges (i, j) of | (p_i - p_j) - (c_i - c_j) |
+
+(point p of robot i, its offset c_i from the formation's centre; thesis section 5.3, where
+point p turns each robot into an integrator and formation laws for point masses apply). Its
+memory is a few floats per sample (about 1 MB per simulated hour) and a path per robot
+thinned to :data:`PATH_S`.
+
+:class:`FleetCollector` gives each robot its own :class:`~components.monitor.collect.Collector`
+(the single-robot summary's figures, per robot) and feeds their truths to one
+:class:`FleetStream`; :func:`fleet_summary` makes the summary of DESIGN.md section 8, "Fleet".
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from collections.abc import Callable, Mapping, Sequence
+from typing import IO, Any
+
+import numpy as np
+
+from components.contract import TRUTH, topic_of
+
+#: The safety distance between points a (m): two body discs of radius 0.17 m (track 0.275 m
+#: plus the wheels, this project's estimate) touch below it.
+D_S = 0.34
+#: Body radius (m) around point a, half of :data:`D_S`.
+BODY_RADIUS_M = D_S / 2
+#: Period of the fleet's samples, in seconds of the robots' clock (this project's choice:
+#: 20 Hz, a fifth of the truth's 100 Hz, finer than a body's 0.5 m/s x 0.05 s = 2.5 cm).
+SAMPLE_S = 0.05
+#: Period of the kept path points of each robot (plots only).
+PATH_S = 0.2
+#: Formation error under which the formation counts as reached (m).
+REACH_M = 0.01
+#: The window of ``formation_error_m.final``: the last seconds of the run.
+FINAL_WINDOW_S = 5.0
+
+
+def pair_distances(points: np.ndarray) -> np.ndarray:
+    """Distances of every pair (i < j) of ``points`` (N x 2), in ``np.triu_indices`` order."""
+    i, j = np.triu_indices(len(points), k=1)
+    return np.hypot(*(points[i] - points[j]).T)
+
+
+def formation_error(p: np.ndarray, offsets: np.ndarray, edges: np.ndarray) -> float:
+    """max over edges (i, j) of |(p_i - p_j) - (c_i - c_j)|; 0 without edges."""
+    if not len(edges):
+        return 0.0
+    i, j = edges[:, 0], edges[:, 1]
+    d = (p[i] - p[j]) - (offsets[i] - offsets[j])
+    return float(np.max(np.hypot(d[:, 0], d[:, 1])))
+
+
+def reach_time(t: Sequence[float], err: Sequence[float], bound: float = REACH_M) -> float | None:
+    """The first sample time from which ``err`` stays within ``bound`` to the end; None when
+    the last sample is above it (or there is none)."""
+    if not len(err) or err[-1] > bound:
+        return None
+    above = [k for k, e in enumerate(err) if e > bound]
+    return float(t[above[-1] + 1] if above else t[0])
+
+
+class FleetStream:
+    """The fleet figures of a run, computed as the robots' truths arrive (bounded memory).
+
+    Parameters
+    ----------
+    robots : sequence of str
+        The robot ids, in robot order (row i of ``offsets`` is robot i).
+    offsets : (N, 2) array or None
+        Each robot's point p from the formation's centre (m); None: no formation.
+    edges : (E, 2) int array or None
+        The formation graph's undirected edges (robot indices).
+    """
+
+    def __init__(
+        self,
+        robots: Sequence[str],
+        offsets: Any = None,
+        edges: Any = None,
+        sample_s: float = SAMPLE_S,
+    ) -> None:
+        self.robots = tuple(robots)
+        self.index = {r: i for i, r in enumerate(self.robots)}
+        n = len(self.robots)
+        self.offsets = None if offsets is None else np.asarray(offsets, dtype=float)
+        self.edges = np.zeros((0, 2), dtype=int) if edges is None else np.asarray(edges, int)
+        if self.offsets is not None and self.offsets.shape != (n, 2):
+            raise ValueError(f"offsets: expected {n} rows of 2, got shape {self.offsets.shape}")
+        if self.edges.size and (self.edges.min() < 0 or self.edges.max() >= n):
+            raise ValueError(f"edges: a robot index outside 0..{n - 1}")
+        self.sample_ns = int(sample_s * 1e9)
+        self._a = np.full((n, 2), np.nan)
+        self._p = np.full((n, 2), np.nan)
+        self._next: int | None = None
+        self.t = array("d")  # sample times (s)
+        self.min_d = array("d")  # min pair distance at each sample
+        self.err = array("d")  # formation error at each sample (with a formation)
+        self.min_distance = math.inf
+        self.min_pair: tuple[str, str] | None = None
+        self.min_at = math.nan
+        self.contacts: list[dict[str, Any]] = []
+        self._touching: set[tuple[int, int]] = set()
+        self.paths: list[array] = [array("d") for _ in range(n)]
+        self._path_next: int | None = None
+        self._pairs = np.triu_indices(n, k=1)
+
+    def add_truth(self, robot: str, msg: Mapping[str, Any]) -> None:
+        """One ``sim/truth`` of ``robot`` (``t`` ns, point a ``x, y``, point p ``p``)."""
+        i = self.index.get(robot)
+        if i is None:
+            return
+        t = int(msg["t"])
+        if self._next is None:
+            self._next = t
+            self._path_next = t
+        while self._next is not None and t >= self._next + self.sample_ns:
+            self._sample(self._next)
+            self._next += self.sample_ns
+        self._a[i] = (msg["x"], msg["y"])
+        self._p[i] = msg["p"]
+
+    def _sample(self, t_ns: int) -> None:
+        if np.isnan(self._a).any():
+            return  # not every robot has been seen yet
+        t = t_ns / 1e9
+        self.t.append(t)
+        i, j = self._pairs
+        if len(i):
+            d = np.hypot(*(self._a[i] - self._a[j]).T)
+            k = int(np.argmin(d))
+            self.min_d.append(float(d[k]))
+            if d[k] < self.min_distance:
+                self.min_distance = float(d[k])
+                self.min_pair = (self.robots[i[k]], self.robots[j[k]])
+                self.min_at = t
+            close = {(int(i[c]), int(j[c])): float(d[c]) for c in np.flatnonzero(d < D_S)}
+            for a, b in sorted(set(close) - self._touching):  # a pair that just touched
+                pair = [self.robots[a], self.robots[b]]
+                self.contacts.append({"t": t, "pair": pair, "distance_m": close[a, b]})
+            self._touching = set(close)
+        if self.offsets is not None:
+            self.err.append(formation_error(self._p, self.offsets, self.edges))
+        assert self._path_next is not None
+        if t_ns >= self._path_next:
+            self._path_next = t_ns + int(PATH_S * 1e9)
+            for r, path in enumerate(self.paths):
+                path.extend(self._p[r])
+
+    def summary(self) -> dict[str, Any]:
+        """The fleet's figures: ``robots``, ``min_distance_m`` (None for one robot),
+        ``min_distance_pair``, ``contacts`` (count) and ``contact_log``, and with a formation
+        ``formation_error_m`` {``final``: max over the last :data:`FINAL_WINDOW_S`, ``rms``:
+        over the second half} and ``reach_time_s`` (seconds from the first sample)."""
+        out: dict[str, Any] = {
+            "robots": len(self.robots),
+            "min_distance_m": None if math.isinf(self.min_distance) else self.min_distance,
+            "min_distance_pair": None if self.min_pair is None else list(self.min_pair),
+            "min_distance_at_s": None if math.isnan(self.min_at) else self.min_at - self._t0(),
+            "contacts": len(self.contacts),
+            "contact_log": [{**c, "t": c["t"] - self._t0()} for c in self.contacts[:100]],
+            "formation_error_m": None,
+            "reach_time_s": None,
+        }
+        if self.offsets is not None and len(self.err):
+            t = np.asarray(self.t)
+            err = np.asarray(self.err)
+            last = err[t >= t[-1] - FINAL_WINDOW_S]
+            half = err[t >= (t[0] + t[-1]) / 2]
+            reach = reach_time(self.t, self.err)
+            out["formation_error_m"] = {
+                "final": float(np.max(last)),
+                "rms": float(np.sqrt(np.mean(half**2))),
+            }
+            out["reach_time_s"] = None if reach is None else reach - self._t0()
+        return out
+
+    def _t0(self) -> float:
+        return self.t[0] if len(self.t) else 0.0
+
+
+class FleetCollector:
+    """One :class:`~components.monitor.collect.Collector` per robot, their truths fed to one
+    :class:`FleetStream`; :meth:`subscriptions` gives what to subscribe, robot by robot."""
+
+    def __init__(
+        self,
+        robots: Sequence[str],
+        keep: bool = True,
+        record: IO[str] | None = None,
+        offsets: Any = None,
+        edges: Any = None,
+    ) -> None:
+        from components.monitor.collect import Collector
+
+        self.robots = tuple(robots)
+        self.collectors = {r: Collector(r, keep=keep, record=record) for r in self.robots}
+        self.fleet = FleetStream(self.robots, offsets, edges)
+
+    def on_raw_of(self, robot: str) -> Callable[[str, bytes, int], None]:
+        """The raw-sample callback of ``robot``'s keys."""
+        collector = self.collectors[robot]
+
+        def on_raw(key: str, payload: bytes, t_recv: int) -> None:
+            collector.on_raw(key, payload, t_recv)
+            if topic_of(key, robot) == TRUTH and collector.last.get(TRUTH) is not None:
+                self.fleet.add_truth(robot, collector.last[TRUTH])
+
+        return on_raw
+
+    @property
+    def stream(self) -> Any:
+        """The first robot's stream (the launcher's plots take the fleet's from :attr:`fleet`)."""
+        return self.collectors[self.robots[0]].stream
+
+
+def fleet_summary(
+    fleet: FleetStream,
+    per_robot: Mapping[str, Mapping[str, Any]],
+    restarts: Mapping[str, int],
+    common: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The fleet's run summary: ``common`` (law, duration, ...), the :class:`FleetStream`'s
+    figures, ``per_robot`` {id: e_rms, e_max, restarts, converged, links ...} from each robot's
+    own summary, and the fleet's ``converged`` and ``reason``: every robot converged, no
+    contact, and the formation reached when there is one (``formation_error_m.final`` within
+    :data:`REACH_M`)."""
+    out: dict[str, Any] = {**common, **fleet.summary()}
+    rows: dict[str, Any] = {}
+    reasons: list[str] = []
+    converged = True
+    for rid, s in per_robot.items():
+        rows[rid] = {
+            "e_rms": s.get("e_rms"),
+            "e_max": s.get("e_max"),
+            "restarts": restarts.get(rid, 0),
+            "converged": s.get("converged"),
+            "samples": s.get("samples"),
+            "links": s.get("links", {}),
+        }
+        if s.get("converged") is False:
+            converged = False
+            reasons.append(f"{rid}: {s.get('reason')}")
+    if out["contacts"]:
+        converged = False
+        first = fleet.contacts[0]
+        t = first["t"] - fleet.t[0]
+        reasons.append(f"{out['contacts']} contact(s), the first {first['pair']} at {t:.2f} s")
+    err = out["formation_error_m"]
+    if fleet.offsets is not None and (err is None or err["final"] > REACH_M):
+        converged = False
+        final = "no sample" if err is None else f"{err['final']:.3f} m"
+        reasons.append(f"formation not reached: final error {final} > {REACH_M} m")
+    out["per_robot"] = rows
+    out["restarts"] = sum(restarts.values())
+    out["converged"] = converged
+    out["reason"] = "; ".join(reasons) if reasons else "every robot converged, no contact"
+    return out

@@ -1,0 +1,87 @@
+"""The fleet profile: each role declared once, instantiated per robot by the naming rule."""
+
+from __future__ import annotations
+
+import pytest
+
+from components.settings import ConfigError
+from deploy.profile import grid_starts, load_profile, resolve, resolve_vars
+
+
+def _argv(proc) -> list[str]:
+    return list(proc.argv[4:])  # after: python -m deploy.run <entry>
+
+
+def _flag(argv: list[str], flag: str) -> str:
+    # the last occurrence wins, as argparse reads it
+    return argv[len(argv) - 1 - argv[::-1].index(flag) + 1]
+
+
+def test_three_robots_expand_to_named_instances_with_their_ports():
+    profile = load_profile("fleet", robots=3)
+    assert profile.robots == ("r01", "r02", "r03")
+    procs = {p.name: p for p in resolve(profile, resolve_vars(profile, {}), "py")}
+    roles = ("firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller")
+    assert sorted(procs) == sorted(f"{r}@r0{i}" for r in roles for i in (1, 2, 3))
+    for i, rid in enumerate(("r01", "r02", "r03")):
+        fw = _argv(procs[f"firmware-sim@{rid}"])
+        assert _flag(fw, "--robot") == rid
+        assert _flag(fw, "--udp-port") == str(8888 + i)
+        assert _flag(_argv(procs[f"gateway@{rid}"]), "--espino") == f"127.0.0.1:{8888 + i}"
+        cam = _argv(procs[f"camera-sim@{rid}"])
+        assert _flag(cam, "--port") == str(3333 + i)
+        assert _flag(cam, "--class-id") == str(i + 1)
+        bridge = _argv(procs[f"vision-bridge@{rid}"])
+        assert _flag(bridge, "--udp-port") == str(3333 + i)
+        assert _flag(bridge, "--fiducial") == str(i + 1)
+        assert procs[f"controller@{rid}"].robot == rid
+    # the default grid: 2 columns 0.6 m apart around (0, 0); robot 2 starts on the second row
+    fw3 = _argv(procs["firmware-sim@r03"])
+    assert (_flag(fw3, "--x"), _flag(fw3, "--y")) == ("-0.3", "0.3")
+    # its goal: point p at the start (h = 0.1 m ahead, heading +y) moved 0.2 m along x
+    assert _flag(_argv(procs["controller@r03"]), "--goal") == "-0.1,0.4"
+
+
+def test_starts_variable_sets_each_robots_pose():
+    profile = load_profile("fleet", robots=2)
+    values = resolve_vars(profile, {"starts": "1,2,0;3,4,1.5"})
+    fw = [_argv(p) for p in resolve(profile, values, "py") if p.spec.component == "firmware_sim"]
+    assert [(_flag(a, "--x"), _flag(a, "--y"), _flag(a, "--theta")) for a in fw] == [
+        ("1", "2", "0"),
+        ("3", "4", "1.5"),
+    ]
+    with pytest.raises(ConfigError, match="starts: 1 poses for 2 robots"):
+        resolve_vars(profile, {"starts": "1,2,0"})
+
+
+def test_host_groups_split_four_robots_round_robin():
+    profile = load_profile("fleet", robots=4)
+    a = {p.name.split("@")[1] for p in profile.select("a")}
+    b = {p.name.split("@")[1] for p in profile.select("b")}
+    assert (a, b) == ({"r01", "r03"}, {"r02", "r04"})
+    assert len(profile.select("a")) == len(profile.select("b")) == 12
+
+
+def test_grid_starts_are_spaced_and_centred():
+    starts = grid_starts(5, 0.6, 1.0, 2.0, 0.5)  # 3 columns, 2 rows
+    assert starts[0] == pytest.approx((0.4, 1.7, 0.5))
+    assert starts[4] == pytest.approx((1.0, 2.3, 0.5))
+    xs = [s[0] for s in starts]
+    assert min(xs) + max(xs) == pytest.approx(2.0)
+
+
+def test_robots_below_one_is_refused():
+    with pytest.raises(ConfigError, match="--robots must be >= 1, got 0"):
+        load_profile("fleet", robots=0)
+
+
+def test_robots_on_a_single_robot_profile_is_refused():
+    with pytest.raises(ConfigError, match="runs one robot"):
+        load_profile("sim", robots=3)
+
+
+def test_per_robot_without_fleet_table_is_refused(tmp_path):
+    path = tmp_path / "p.toml"
+    path.write_text('[[process]]\nname = "x"\nentry = "m:f"\nper_robot = true\n', encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"per_robot.*needs a \[fleet\] table"):
+        load_profile(path)
