@@ -65,6 +65,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     p.add_argument("--robot", help="robot id (profile default: ddr1)")
     p.add_argument(
+        "--robots",
+        type=int,
+        metavar="N",
+        help="a fleet profile's number of robots, r01..rNN (fleet default 3)",
+    )
+    p.add_argument(
         "--port", type=int, help="zenoh TCP port where the processes meet (sim default 7447)"
     )
     p.add_argument(
@@ -320,7 +326,12 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
-    profile = load_profile(args.profile)
+    profile = load_profile(args.profile, args.robots)
+    if profile.robots and (args.record or args.foxglove is not None or args.faults):
+        raise ConfigError(
+            f"{profile.path}: --record, --foxglove and --faults take one robot's topics; "
+            "the fleet profile does not offer them yet"
+        )
     given = overrides(args)
     ros2_launch.settle_port(args, profile, given)
     check_overrides(profile, (item.partition("=")[0] for item in args.set))
@@ -446,7 +457,12 @@ def _run_on_clock(
         _write_json(args.summary, summary)
         _print_summary(summary)
     stream = None if out.collector is None else out.collector.stream
-    if args.plots and stream is not None:
+    if args.plots and profile.robots and out.collector is not None:
+        from components.monitor.fleet_plots import plot_fleet
+
+        for path in plot_fleet(out.collector.fleet, args.plots):
+            log.info("wrote %s", path)
+    elif args.plots and stream is not None:
         from components.monitor.plots import plot_run
         from components.monitor.summary import clock_report
 
@@ -526,6 +542,10 @@ def _converged(summary: dict[str, Any]) -> bool:
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
+    if "per_robot" in summary:  # a fleet's
+        keys = ("robots", "duration", "min_distance_m", "contacts", "formation_error_m")
+        print(json.dumps({k: summary[k] for k in (*keys, "restarts", "converged", "reason")}))
+        return
     keys = ("law", "trajectory", "duration", "samples", "e_rms", "e_max", "latency_ms")
     print(json.dumps({k: summary[k] for k in (*keys, "frames", "restarts", "converged")}))
 

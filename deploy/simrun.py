@@ -113,7 +113,14 @@ class SimRun:
             if s.critical:
                 self.critical.add(s.name)
         self.observer = Node("launcher", self.bus.transport(), clock=self.clock, robot=robot)
-        if collector is not None:
+        #: A fleet's observers, one per robot (its keys, its components' status).
+        self.observers: dict[str, Node] = {}
+        robots = getattr(collector, "robots", ())
+        for rid in robots:
+            node = Node("launcher", self.bus.transport(), clock=self.clock, robot=rid)
+            node.subscribe_raw(contract.robot_keys(rid), collector.on_raw_of(rid))
+            self.observers[rid] = node
+        if collector is not None and not robots:
             self.observer.subscribe_raw(contract.robot_keys(robot), collector.on_raw)
         if faults is not None:
             self._schedule(faults)
@@ -174,16 +181,24 @@ class SimRun:
             gc.unfreeze()
         return elapsed()
 
-    def status(self, component: str) -> dict[str, Any] | None:
+    def status(self, component: str, robot: str | None = None) -> dict[str, Any] | None:
+        """``component``'s status reply (of the fleet's ``robot`` when given)."""
         from components.bus import query_status
 
-        return query_status(self.observer, component) if component else None
+        node = self.observer if robot is None else self.observers[robot]
+        return query_status(node, component) if component else None
+
+    def restarts_of(self, robot: str) -> int:
+        """Restarts of the fleet's ``robot``'s processes (``<name>@<robot>``)."""
+        return sum(p.restarts for n, p in self.rt.processes.items() if n.endswith(f"@{robot}"))
 
     def stop(self) -> None:
         self.rt.stop_all()
         # what the last components sent on their way out still arrives
         self.clock.run(until=self.clock.monotonic() + 0.01)
         self.observer.close()
+        for node in self.observers.values():
+            node.close()
 
 
 def parse_speed(text: str) -> float | None:
@@ -236,6 +251,10 @@ def run_resolved(
     from components.monitor.summary import ask_status, frames_from_status
 
     seed = int(values.get("seed") or 0)
+    if profile.robots:
+        return _run_fleet(
+            profile, values, procs, duration, speed, faults, keep, record, seed, should_stop, meter
+        )
     collector = Collector(
         values["robot"], keep=keep, record=record, sinks=sinks, messages=keep_messages
     )
@@ -270,6 +289,62 @@ def run_resolved(
         for name, counters in faults_seen.items():
             summary["links"].setdefault(name, {})["faults"] = counters
         summary["links"]["published"] = published
+    return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
+
+
+def _run_fleet(
+    profile: Profile,
+    values: dict[str, str],
+    procs: Sequence[ResolvedProcess],
+    duration: float,
+    speed: float | None,
+    faults: FaultPlan | None,
+    keep: bool,
+    record: Any | None,
+    seed: int,
+    should_stop: Callable[[], bool] = lambda: False,
+    meter: bool = False,
+) -> Outcome:
+    """A fleet profile's run: each robot observed on its own keys, its summary made as a
+    single robot's, and the fleet's figures around them
+    (:func:`components.monitor.fleet.fleet_summary`)."""
+    from components.monitor.fleet import FleetCollector, fleet_summary
+    from components.monitor.summary import ask_status, frames_from_status
+
+    collector = FleetCollector(profile.robots, keep=keep, record=record)
+    sim = SimRun(
+        procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
+    )
+    sim.start()
+    wall_s = sim.run(duration, should_stop)
+    t_end = sim.clock.monotonic()
+    per_robot: dict[str, Any] = {}
+    for rid in profile.robots:
+        mine = [p for p in procs if p.robot == rid]
+        status = ask_status(lambda c, r=rid: sim.status(c, r), {p.spec.component for p in mine})
+        per_robot[rid] = run_summary(
+            profile,
+            {**values, "robot": rid},
+            collector.collectors[rid].stream,
+            clock="sim",
+            seed=seed,
+            duration=t_end,
+            restarts=sim.restarts_of(rid),
+            frames=frames_from_status(status.get(profile.frames_component)),
+            status=status,
+        )
+    sim.stop()
+    common = {
+        "law": values.get("law", ""),
+        "trajectory": values.get("trajectory", ""),
+        "duration": t_end,
+        "profile": profile.name,
+        "clock": "sim",
+        "seed": seed,
+        "down": sim.rt.down(),
+    }
+    restarts = {rid: sim.restarts_of(rid) for rid in profile.robots}
+    summary = fleet_summary(collector.fleet, per_robot, restarts, common)
     return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
 
 

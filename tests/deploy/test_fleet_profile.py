@@ -39,7 +39,7 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
     fw3 = _argv(procs["firmware-sim@r03"])
     assert (_flag(fw3, "--x"), _flag(fw3, "--y")) == ("-0.3", "0.3")
     # its goal: point p at the start (h = 0.1 m ahead, heading +y) moved 0.2 m along x
-    assert _flag(_argv(procs["controller@r03"]), "--goal") == "-0.1,0.4"
+    assert "--goal=-0.1,0.4" in _argv(procs["controller@r03"])
 
 
 def test_starts_variable_sets_each_robots_pose():
