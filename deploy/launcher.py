@@ -79,6 +79,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=0.0,
         help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
     )
+    p.add_argument(
+        "--formation",
+        metavar="NAME|FILE.toml",
+        help="a fleet's formation: line, wedge, hexagon, circle or a formation file "
+        "(deploy/formations/README.md)",
+    )
     p.add_argument("--law", choices=tuple(contract.CONTROLLER_LAWS))
     p.add_argument("--trajectory", choices=contract.TRAJECTORY_NAMES)
     p.add_argument("--camera", choices=("realistic", "ideal"), help="camera emulator model")
@@ -336,6 +342,12 @@ def run(args: argparse.Namespace) -> int:
     ros2_launch.settle_port(args, profile, given)
     check_overrides(profile, (item.partition("=")[0] for item in args.set))
     values = resolve_vars(profile, given)
+    formation = None
+    if args.formation:
+        from deploy.fleet import formation_overrides
+
+        formation, extra = formation_overrides(profile, args.formation, values)
+        values = resolve_vars(profile, {**given, **extra})
     faults = None
     if args.faults:  # checked before anything starts (exit 2); deploy/faults.py
         faults = WallFaults.load(args.faults, profile, values, args.host_group)
@@ -372,6 +384,7 @@ def run(args: argparse.Namespace) -> int:
             faults.close()
         print(f"deploy/launch: --foxglove: {exc}", file=sys.stderr)
         return 2
+    args.formation_spec = formation  # the fleet summary's offsets and edges
     try:
         return _run_observed(args, profile, values, procs, faults, bridge)
     finally:
@@ -519,6 +532,7 @@ def _run_sim(
         sinks=sinks,
         should_stop=stop.is_set,
         on_live=on_live,
+        formation=args.formation_spec,
     )
     summary = out.summary
     log.info(

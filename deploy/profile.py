@@ -521,6 +521,22 @@ def parse_starts(text: str, n: int) -> list[Pose]:
     return poses
 
 
+def _points(text: str, n: int) -> list[tuple[float, float]]:
+    """``"x,y;x,y;..."`` (the variable ``anchors``), exactly N finite points."""
+    points: list[tuple[float, float]] = []
+    for item in text.split(";"):
+        try:
+            x, y = (float(v) for v in item.split(","))
+        except ValueError:
+            raise ConfigError(f"variable anchors: expected 'x,y;...', got {item!r}") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ConfigError(f"variable anchors: must be finite numbers, got {item!r}")
+        points.append((x, y))
+    if len(points) != n:
+        raise ConfigError(f"variable anchors: {len(points)} points for {n} robots")
+    return points
+
+
 def _number(values: Mapping[str, str], name: str) -> float:
     try:
         v = float(values[name])
@@ -563,14 +579,23 @@ def robot_overrides(profile: Profile, values: Mapping[str, str], index: int) -> 
 
     ``robot`` is its id; ``fiducial`` its fiducial id; ``espino_port`` and ``tuio_port`` the
     base ports + index (:func:`components.contract.fleet_port`); ``x0, y0, theta0`` its start
-    pose (point a) from ``starts``; ``goal`` its point p at the start moved by ``goal_dx,
-    goal_dy`` (0 when unset), as ``x,y`` (p = a + h (cos theta, sin theta), thesis eq. 3.1,
-    with the variable ``h``). A ``[vars]`` value built from one of these
+    pose (point a) from ``starts``. Its reference's anchor, ``x,y``, is its row of
+    ``anchors`` (``x,y;x,y;...``) when set, else its point p at the start moved by ``goal_dx,
+    goal_dy`` (0 when unset; p = a + h (cos theta, sin theta), thesis eq. 3.1, with the
+    variable ``h``); it is the ``goal`` of a ``regulation``, the ``center`` of a ``circle``
+    or ``lemniscate``, the ``line_start`` of a ``line`` (the others empty, so that
+    ``"--goal={goal}"`` is dropped, :func:`drop_empty`). A ``[vars]`` value built from one of these
     (``camera_dest_port = "{tuio_port}"``) is filled again with the robot's."""
     x, y, th = parse_starts(values["starts"], len(profile.robots))[index]
-    h = _number(values, "h")
-    dx = _number(values, "goal_dx") if values.get("goal_dx") else 0.0
-    dy = _number(values, "goal_dy") if values.get("goal_dy") else 0.0
+    if values.get("anchors"):
+        anchor = _points(values["anchors"], len(profile.robots))[index]
+    else:
+        h = _number(values, "h")
+        dx = _number(values, "goal_dx") if values.get("goal_dx") else 0.0
+        dy = _number(values, "goal_dy") if values.get("goal_dy") else 0.0
+        anchor = (x + h * math.cos(th) + dx, y + h * math.sin(th) + dy)
+    point = f"{anchor[0]:.6g},{anchor[1]:.6g}"
+    kind = values.get("trajectory", "")
     out = {
         "robot": profile.robots[index],
         "index": str(index),
@@ -578,7 +603,9 @@ def robot_overrides(profile: Profile, values: Mapping[str, str], index: int) -> 
         "x0": f"{x:.6g}",
         "y0": f"{y:.6g}",
         "theta0": f"{th:.6g}",
-        "goal": f"{x + h * math.cos(th) + dx:.6g},{y + h * math.sin(th) + dy:.6g}",
+        "goal": point if kind == "regulation" else "",
+        "center": point if kind in ("circle", "lemniscate") else "",
+        "line_start": point if kind == "line" else "",
     }
     for base in ("espino_port", "tuio_port"):
         port = int(_number(values, base))
@@ -648,7 +675,7 @@ LAUNCH_VARS = ("run_dir", "root")
 #: Variables of a fleet profile (:func:`fleet_vars`), and of each robot's instance of a
 #: per-robot process (:func:`robot_overrides`).
 FLEET_VARS = ("robots", "robot_ids", "fiducials", "starts")
-ROBOT_VARS = ("index", "fiducial", "goal")
+ROBOT_VARS = ("index", "fiducial", "goal", "center", "line_start")
 #: Variables computed from the others by :func:`derived_vars`.
 DERIVED_VARS = ("regulation", "kind", "relative_degree", "gains_file")
 #: ``--set gains=...``: which tuning files ``{gains_file}`` names, ``controller-<tag>-<law>.toml``.
@@ -715,12 +742,16 @@ def fill(text: str, values: Mapping[str, str]) -> str:
 
 
 def drop_empty(args: list[str]) -> list[str]:
-    """Drop arguments that resolved to ``""``, with the ``--option`` word just before each.
+    """Drop arguments that resolved to ``""``, with the ``--option`` word just before each,
+    and ``--option=`` words whose value resolved to ``""``.
 
-    So ``["--fps", "{fps}"]`` with ``fps = ""`` leaves the process its own default.
+    So ``["--fps", "{fps}"]`` with ``fps = ""`` leaves the process its own default, and so
+    does ``"--goal={goal}"`` (the form for values that may start with ``-``).
     """
     out: list[str] = []
     for a in args:
+        if a.startswith("--") and a.endswith("=") and a.count("=") == 1:
+            continue
         if a == "":
             if out and out[-1].startswith("-"):
                 out.pop()

@@ -242,18 +242,32 @@ def run_resolved(
     on_live: Callable[[SimRun, float], None] | None = None,
     meter: bool = False,
     keep_messages: bool = False,
+    formation: Any = None,
 ) -> Outcome:
     """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
     (:func:`check_simulable`). ``keep``: the summary's figures and the plots' series, in
-    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``)."""
+    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``). A fleet
+    profile's run (:func:`_run_fleet`) measures ``formation``'s error (a
+    :class:`~components.core.formation.Formation`, or None)."""
     from components.monitor.collect import Collector
     from components.monitor.summary import ask_status, frames_from_status
 
     seed = int(values.get("seed") or 0)
     if profile.robots:
         return _run_fleet(
-            profile, values, procs, duration, speed, faults, keep, record, seed, should_stop, meter
+            profile,
+            values,
+            procs,
+            duration,
+            speed,
+            faults,
+            keep,
+            record,
+            seed,
+            should_stop,
+            meter,
+            formation,
         )
     collector = Collector(
         values["robot"], keep=keep, record=record, sinks=sinks, messages=keep_messages
@@ -304,6 +318,7 @@ def _run_fleet(
     seed: int,
     should_stop: Callable[[], bool] = lambda: False,
     meter: bool = False,
+    formation: Any = None,
 ) -> Outcome:
     """A fleet profile's run: each robot observed on its own keys, its summary made as a
     single robot's, and the fleet's figures around them
@@ -311,7 +326,11 @@ def _run_fleet(
     from components.monitor.fleet import FleetCollector, fleet_summary
     from components.monitor.summary import ask_status, frames_from_status
 
-    collector = FleetCollector(profile.robots, keep=keep, record=record)
+    offsets = None if formation is None else formation.offsets
+    edges = None if formation is None else formation.edges
+    collector = FleetCollector(
+        profile.robots, keep=keep, record=record, offsets=offsets, edges=edges
+    )
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
     )
