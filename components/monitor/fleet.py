@@ -121,7 +121,9 @@ class FleetStream:
         if self._next is None:
             self._next = t
             self._path_next = t
-        while self._next is not None and t >= self._next + self.sample_ns:
+        # a sample at T holds every robot's last truth at or before T: taken when the first
+        # truth after T arrives (robots publish in turn at the same instants)
+        while t > self._next:
             self._sample(self._next)
             self._next += self.sample_ns
         self._a[i] = (msg["x"], msg["y"])
@@ -157,8 +159,8 @@ class FleetStream:
     def summary(self) -> dict[str, Any]:
         """The fleet's figures: ``robots``, ``min_distance_m`` (None for one robot),
         ``min_distance_pair``, ``contacts`` (count) and ``contact_log``, and with a formation
-        ``formation_error_m`` {``final``: max over the last :data:`FINAL_WINDOW_S`, ``rms``:
-        over the second half} and ``reach_time_s`` (seconds from the first sample)."""
+        ``formation_error_m`` {``final``: max over the last :data:`FINAL_WINDOW_S` (the
+        samples after the last one's time minus it), ``rms``: over the second half} and ``reach_time_s`` (seconds from the first sample)."""
         out: dict[str, Any] = {
             "robots": len(self.robots),
             "min_distance_m": None if math.isinf(self.min_distance) else self.min_distance,
@@ -172,7 +174,7 @@ class FleetStream:
         if self.offsets is not None and len(self.err):
             t = np.asarray(self.t)
             err = np.asarray(self.err)
-            last = err[t >= t[-1] - FINAL_WINDOW_S]
+            last = err[t > t[-1] - FINAL_WINDOW_S + 1e-6]  # 1 us: the grid's rounding
             half = err[t >= (t[0] + t[-1]) / 2]
             reach = reach_time(self.t, self.err)
             out["formation_error_m"] = {

@@ -1,0 +1,143 @@
+"""The fleet summary's figures on hand-made truths: distances, contacts, formation error."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from components.monitor.fleet import (
+    D_S,
+    FleetStream,
+    fleet_summary,
+    formation_error,
+    pair_distances,
+    reach_time,
+)
+
+S = 1_000_000_000  # ns per second
+
+
+def truth(t_s: float, x: float, y: float, p: tuple[float, float] | None = None) -> dict:
+    return {"t": round(t_s * S), "x": x, "y": y, "p": list(p or (x, y))}
+
+
+def test_pair_distances_in_upper_triangle_order():
+    d = pair_distances(np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 1.0]]))
+    assert d == pytest.approx([5.0, 1.0, math.hypot(3, 3)])
+
+
+def test_formation_error_is_zero_for_a_translated_shape_and_the_worst_edge_otherwise():
+    offsets = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    edges = np.array([[0, 1], [1, 2], [2, 0]])
+    assert formation_error(offsets + [2.0, -3.0], offsets, edges) == pytest.approx(0.0)
+    p = offsets + [2.0, -3.0]
+    p[2] += (0.03, 0.04)  # robot 2 off its slot by 5 cm: both its edges see 5 cm
+    assert formation_error(p, offsets, edges) == pytest.approx(0.05)
+
+
+def test_reach_time_is_the_first_sample_from_which_the_error_stays_within_the_bound():
+    t = [0.0, 1.0, 2.0, 3.0]
+    assert reach_time(t, [0.5, 0.005, 0.02, 0.004]) == 3.0
+    assert reach_time(t, [0.005, 0.005, 0.005, 0.005]) == 0.0
+    assert reach_time(t, [0.005, 0.005, 0.005, 0.02]) is None
+    assert reach_time([], []) is None
+
+
+def head_on(stream: FleetStream, gap: callable, t_end: float = 2.0, dt: float = 0.01) -> None:
+    """Two robots on the x axis, ``gap(t)`` apart, at 100 Hz (as sim/truth)."""
+    for k in range(round(t_end / dt) + 1):
+        t = k * dt
+        g = gap(t)
+        stream.add_truth("r01", truth(t, -g / 2, 0.0))
+        stream.add_truth("r02", truth(t, g / 2, 0.0))
+
+
+def test_head_on_pair_gives_its_closest_distance_and_one_contact():
+    stream = FleetStream(("r01", "r02"))
+    # 1.0 m apart closing at 0.5 m/s to 0.2 m at t = 1.6 s, then held
+    head_on(stream, lambda t: max(1.0 - 0.5 * t, 0.2))
+    s = stream.summary()
+    assert s["robots"] == 2
+    assert s["min_distance_m"] == pytest.approx(0.2, abs=1e-9)
+    assert s["min_distance_pair"] == ["r01", "r02"]
+    assert s["contacts"] == 1  # one contact, however long it lasts
+    # the contact starts at the first 20 Hz sample below D_s: gap 1 - 0.5 t < 0.34 -> t > 1.32
+    assert s["contact_log"][0]["t"] == pytest.approx(1.35, abs=1e-6)
+    assert s["contact_log"][0]["distance_m"] == pytest.approx(1.0 - 0.5 * 1.35, abs=1e-9)
+    assert s["formation_error_m"] is None and s["reach_time_s"] is None
+
+
+def test_a_pair_that_parts_and_touches_again_counts_two_contacts():
+    stream = FleetStream(("r01", "r02"))
+    head_on(stream, lambda t: 0.3 if t < 0.5 or t >= 1.5 else 1.0)
+    s = stream.summary()
+    assert s["contacts"] == 2
+    assert s["min_distance_m"] == pytest.approx(0.3)
+
+
+def test_bodies_kept_apart_have_no_contact():
+    stream = FleetStream(("r01", "r02"))
+    head_on(stream, lambda t: max(1.0 - 0.5 * t, D_S + 0.01))
+    assert stream.summary()["contacts"] == 0
+    assert stream.summary()["min_distance_m"] == pytest.approx(D_S + 0.01)
+
+
+def test_formation_error_final_rms_and_reach_time_on_a_closing_pair():
+    # offsets 0.5 m apart; the pair starts 1.0 m apart and closes 0.1 m/s to 0.5 m at t = 5 s
+    stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
+    head_on(stream, lambda t: max(1.0 - 0.1 * t, 0.5), t_end=12.0)
+    s = stream.summary()
+    err = s["formation_error_m"]
+    # the last 5 s (7..12 s... up to the last sample) are all at the slot: 0
+    assert err["final"] == pytest.approx(0.0, abs=1e-12)
+    # second half (t >= 5.975 s of samples 0..11.95 s): all 0
+    assert err["rms"] == pytest.approx(0.0, abs=1e-12)
+    # error 0.5 - 0.1 t <= 0.01 from t = 4.9 s on: the first 20 Hz sample after the last above
+    assert s["reach_time_s"] == pytest.approx(4.9, abs=0.051)
+
+
+def test_rms_is_over_the_second_half():
+    stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
+    head_on(stream, lambda t: 0.5 + (0.02 if t >= 5.0 else 0.1), t_end=10.0)
+    err = stream.summary()["formation_error_m"]
+    assert err["rms"] == pytest.approx(0.02, abs=1e-9)  # samples from 4.975 s: only t >= 5
+    assert err["final"] == pytest.approx(0.02, abs=1e-9)
+
+
+def test_robots_not_yet_seen_are_not_sampled():
+    stream = FleetStream(("r01", "r02"))
+    for k in range(50):
+        stream.add_truth("r01", truth(k * 0.01, 0.0, 0.0))
+    s = stream.summary()
+    assert len(stream.t) == 0 and s["min_distance_m"] is None and s["contacts"] == 0
+
+
+def test_fleet_summary_judges_contacts_the_formation_and_every_robot():
+    stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
+    head_on(stream, lambda t: 0.3, t_end=6.0)  # in contact, 0.2 m off the formation
+    ok = {"e_rms": 0.01, "e_max": 0.02, "converged": True, "samples": 10}
+    bad = {**ok, "converged": False, "reason": "tracking diverged"}
+    s = fleet_summary(stream, {"r01": ok, "r02": bad}, {"r01": 0, "r02": 2}, {"law": "sta"})
+    assert s["law"] == "sta" and s["restarts"] == 2
+    assert s["per_robot"]["r02"]["restarts"] == 2 and s["per_robot"]["r01"]["e_rms"] == 0.01
+    assert s["converged"] is False
+    assert "r02: tracking diverged" in s["reason"]
+    assert "1 contact(s), the first ['r01', 'r02'] at 0.00 s" in s["reason"]
+    assert "formation not reached: final error 0.200 m" in s["reason"]
+
+
+def test_fleet_summary_converges_without_contact_when_every_robot_does():
+    stream = FleetStream(("r01", "r02"))
+    head_on(stream, lambda t: 1.0)
+    ok = {"e_rms": 0.01, "e_max": 0.02, "converged": True, "samples": 10}
+    s = fleet_summary(stream, {"r01": ok, "r02": ok}, {}, {})
+    assert s["converged"] is True and s["contacts"] == 0
+
+
+def test_offsets_and_edges_must_fit_the_robots():
+    with pytest.raises(ValueError, match="offsets: expected 2 rows"):
+        FleetStream(("r01", "r02"), offsets=[[0.0, 0.0]])
+    with pytest.raises(ValueError, match="edges: a robot index outside 0..1"):
+        FleetStream(("r01", "r02"), offsets=[[0.0, 0.0], [1.0, 0.0]], edges=[[0, 2]])
