@@ -160,7 +160,8 @@ class FleetStream:
         """The fleet's figures: ``robots``, ``min_distance_m`` (None for one robot),
         ``min_distance_pair``, ``contacts`` (count) and ``contact_log``, and with a formation
         ``formation_error_m`` {``final``: max over the last :data:`FINAL_WINDOW_S` (the
-        samples after the last one's time minus it), ``rms``: over the second half} and ``reach_time_s`` (seconds from the first sample)."""
+        samples after the last one's time minus it), ``rms``: over the second half} and
+        ``reach_time_s`` (seconds from the first sample)."""
         out: dict[str, Any] = {
             "robots": len(self.robots),
             "min_distance_m": None if math.isinf(self.min_distance) else self.min_distance,

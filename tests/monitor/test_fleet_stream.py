@@ -31,8 +31,9 @@ def test_pair_distances_in_upper_triangle_order():
 def test_formation_error_is_zero_for_a_translated_shape_and_the_worst_edge_otherwise():
     offsets = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
     edges = np.array([[0, 1], [1, 2], [2, 0]])
-    assert formation_error(offsets + [2.0, -3.0], offsets, edges) == pytest.approx(0.0)
-    p = offsets + [2.0, -3.0]
+    shift = np.array([2.0, -3.0])
+    assert formation_error(offsets + shift, offsets, edges) == pytest.approx(0.0)
+    p = offsets + shift
     p[2] += (0.03, 0.04)  # robot 2 off its slot by 5 cm: both its edges see 5 cm
     assert formation_error(p, offsets, edges) == pytest.approx(0.05)
 
@@ -139,5 +140,5 @@ def test_fleet_summary_converges_without_contact_when_every_robot_does():
 def test_offsets_and_edges_must_fit_the_robots():
     with pytest.raises(ValueError, match="offsets: expected 2 rows"):
         FleetStream(("r01", "r02"), offsets=[[0.0, 0.0]])
-    with pytest.raises(ValueError, match="edges: a robot index outside 0..1"):
+    with pytest.raises(ValueError, match=r"edges: a robot index outside 0\.\.1"):
         FleetStream(("r01", "r02"), offsets=[[0.0, 0.0], [1.0, 0.0]], edges=[[0, 2]])
