@@ -1,0 +1,85 @@
+"""``deploy/launch fleet --robots N --clock sim``: N robots' stacks in one simulated run.
+
+Each robot's estimates and commands flow on its own keys (its links counted in the summary),
+the fleet's figures judge the run (a contact exits 1), and bad fleet options exit 2 with one
+line naming them.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCH = [sys.executable, "-m", "deploy.launcher"]
+
+
+def launch(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*LAUNCH, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_three_robots_each_close_their_loop_on_the_simulated_clock(tmp_path):
+    out = tmp_path / "s.json"
+    p = launch(
+        "fleet", "--robots", "3", "--clock", "sim", "--duration", "5", "--summary", str(out),
+        "--plots", str(tmp_path / "plots"), "--run-dir", str(tmp_path / "run"),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(out.read_text())
+    assert (s["robots"], s["clock"], s["duration"], s["contacts"]) == (3, "sim", 5.0, 0)
+    assert sorted(s["per_robot"]) == ["r01", "r02", "r03"]
+    for rid, row in s["per_robot"].items():
+        links = row["links"]
+        # 5 s of a 30 fps camera: ~150 frames; each one an estimate, a command, a packet
+        assert links["camera"]["received"] > 100, (rid, links)
+        assert links["wheels"]["received"] > 100, (rid, links)
+        assert links["bus"]["controller"]["estimate"] > 100, (rid, links)
+        assert links["bus"]["gateway"]["cmd/wheels"] > 100, (rid, links)
+        assert row["converged"] is True and row["restarts"] == 0
+    # every goal is its start moved 0.2 m along x: the 0.6 m grid keeps its spacing
+    assert s["min_distance_m"] == pytest.approx(0.6, abs=0.05)
+    assert s["converged"] is True
+    assert {f.name for f in (tmp_path / "plots").glob("*.png")} == {
+        "fleet_paths.png",
+        "fleet_distance.png",
+    }
+
+
+def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):
+    out = tmp_path / "s.json"
+    p = launch(
+        "fleet", "--robots", "2", "--clock", "sim", "--duration", "12", "--summary", str(out),
+        "--set", "starts=-0.6,0,0;0.6,0,3.14159", "--set", "anchors=0.7,0;-0.7,0",
+        "--run-dir", str(tmp_path / "run"),
+    )  # fmt: skip
+    assert p.returncode == 1, p.stderr
+    s = json.loads(out.read_text())
+    assert s["contacts"] >= 1 and s["min_distance_m"] < 0.34
+    assert s["contact_log"][0]["pair"] == ["r01", "r02"]
+    assert s["converged"] is False and "contact" in s["reason"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["fleet", "--robots", "0"], "--robots must be >= 1, got 0"),
+        (["sim", "--robots", "3"], "--robots 3: profile 'sim' runs one robot"),
+        (["sim", "--formation", "hexagon"], "--formation needs a fleet profile"),
+        (
+            ["fleet", "--robots", "5", "--formation", "deploy/formations/hexagon.toml"],
+            "hexagon.toml",
+        ),
+        (["fleet", "--robots", "2", "--set", "starts=0,0,0"], "starts: 1 poses for 2 robots"),
+    ],
+)
+def test_bad_fleet_options_exit_2_with_one_line(tmp_path, args, message):
+    p = launch(*args, "--clock", "sim", "--duration", "1", "--run-dir", str(tmp_path))
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], p.stderr
