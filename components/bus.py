@@ -223,28 +223,39 @@ class Node:
         return msgpack.packb(self.status(), use_bin_type=True, default=str)
 
     # -- pub/sub ---------------------------------------------------------------------------
-    def publisher(self, topic: str, blocking: bool | None = None) -> Publisher:
-        """A publisher for ``topic`` of this robot (commands block, state drops; ``blocking``
-        decides for every topic, e.g. a replay that must not lose a message)."""
+    def publisher(
+        self, topic: str, blocking: bool | None = None, robot: str | None = None
+    ) -> Publisher:
+        """A publisher for ``topic`` of this robot, or of ``robot`` (a fleet's emulators
+        publish for every robot they hold); commands block, state drops; ``blocking``
+        decides for every topic, e.g. a replay that must not lose a message."""
         if blocking is None:
             blocking = topic in _BLOCKING_TOPICS
-        put = self.transport.publisher(key(self.robot, topic), blocking)
+        put = self.transport.publisher(key(robot or self.robot, topic), blocking)
         return Publisher(self, topic, put)
 
     def matched(self, topic: str) -> bool:
         """Whether some subscriber matches this node's publisher of ``topic``."""
         return self.transport.matched(key(self.robot, topic))
 
-    def subscribe(self, topic: str, callback: Callable[[dict[str, Any]], None]) -> None:
-        """Call ``callback(msg)`` for every valid message on ``topic``; count and drop the rest.
+    def subscribe(
+        self, topic: str, callback: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
+        """Call ``callback(msg)`` for every valid message on ``topic`` of this robot (or of
+        ``robot``: the fleet's camera films every robot's truth); count and drop the rest.
+        The silence watch and the counters name ``topic``, or ``<robot>/<topic>`` for another
+        robot's.
 
         On zenoh the callback runs on a zenoh-owned thread, one per subscription: keep it short
         (:func:`components.runtime.run_wall` hands it to the component's loop).
         """
 
+        source = robot or self.robot
+        name = topic if source == self.robot else f"{source}/{topic}"
+
         def on_sample(_key: str, payload: bytes) -> None:
-            self.heard(topic)
-            self.count(f"received.{topic}")
+            self.heard(name)
+            self.count(f"received.{name}")
             try:
                 msg = messages.decode(topic, payload)
             except messages.MessageError as exc:
@@ -254,12 +265,12 @@ class Node:
             callback(msg)
 
         self.watch(
-            topic,
-            key(self.robot, topic),
+            name,
+            key(source, topic),
             "is its publisher running, and can it reach this process (same --robot, --connect "
             "to the profile's endpoint)?",
         )
-        self.transport.subscribe(key(self.robot, topic), on_sample)
+        self.transport.subscribe(key(source, topic), on_sample)
 
     def watch(self, name: str, label: str, hint: str) -> None:
         """Watch input ``name`` for silence (:meth:`check_silence`): :meth:`subscribe` does it

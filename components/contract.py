@@ -4,7 +4,8 @@ Every other module takes these names from here; none writes a topic name, a ``dd
 or a law list of its own. This module is pure: standard library only, no I/O, no zenoh, and
 it imports nothing from :mod:`components.core` (the core may import it).
 
-* Topics: :data:`POSE` ... :data:`TRUTH`, all of them in :data:`TOPICS`.
+* Topics: :data:`POSE` ... :data:`TRUTH`, all of them in :data:`TOPICS`; the fleet's own
+  (:data:`CONTACT`) in :data:`FLEET_TOPICS`, on ``ddr/fleet/<topic>``.
 * Key layout: ``ddr/<robot>/<topic>`` (:func:`key`), ``ddr/<robot>/alive/<component>``
   (:func:`alive_key`), ``ddr/<robot>/<component>/status`` (:func:`status_key`), everything of
   one robot (:func:`robot_keys`), and back from a key to its robot and topic
@@ -37,6 +38,17 @@ TRUTH = "sim/truth"
 
 #: Every message topic, in the order of the loop (DESIGN.md section 1).
 TOPICS = (POSE, ESTIMATE, REFERENCE, CMD_WHEELS, GATEWAY_SENT, TRUTH)
+
+#: The fleet's own keys sit under this robot segment: ``ddr/fleet/<topic>`` (the key layout
+#: ``ddr/<robot>/<topic>`` kept, with ``fleet`` as the robot; this project's choice).
+FLEET = "fleet"
+#: ``ddr/fleet/sim/contact``: one message per start of an overlap between two bodies, or
+#: between a body and the arena's wall (the arena emulation, ``ddr-firmware-sim --robots N``).
+CONTACT = "sim/contact"
+#: The fleet-level topics (published on ``key(FLEET, topic)``).
+FLEET_TOPICS = (CONTACT,)
+#: ``b`` of a contact with the arena's wall.
+WALL = "wall"
 
 #: What the controller takes besides estimates, and the curve it tracks (DESIGN.md section 3,
 #: "Commands to the controller"): the ROS 2 bridge's cmd_vel, goals and plans, the mode
@@ -223,6 +235,13 @@ SCHEMAS: dict[str, tuple[Field, ...]] = {
         _f("voltage", "vec2"),
         _f("encoder", "ints"),
         _f("md25", "ints"),
+    ),
+    CONTACT: (
+        _f("t", "time"),
+        _f("a", "str"),
+        _f("b", "str"),
+        _f("distance", "float"),
+        _f("sim_time", "float", required=False),
     ),
     CMD_VEL: (
         _f("t", "time"),

@@ -82,12 +82,15 @@ class Context(Protocol):
     #: The component's configuration, as its status answers it.
     settings: Mapping[str, Any]
 
-    def publisher(self, topic: str) -> Publisher:
-        """A publisher of ``topic`` (``put(msg)`` validates and sends)."""
+    def publisher(self, topic: str, robot: str | None = None) -> Publisher:
+        """A publisher of ``topic`` (``put(msg)`` validates and sends), of this robot or of
+        ``robot`` (a fleet's emulators and bridge speak for every robot)."""
 
-    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        """``handler(msg)`` for every valid message of ``topic``, run as one of the
-        component's steps."""
+    def subscribe(
+        self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
+        """``handler(msg)`` for every valid message of ``topic`` (of this robot, or of
+        ``robot``), run as one of the component's steps."""
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         """``handler(component, alive)`` as the robot's components appear and vanish."""
@@ -129,8 +132,8 @@ class _NodeContext:
         self.settings: Mapping[str, Any] = MappingProxyType(node.config)
         self._node = node
 
-    def publisher(self, topic: str) -> Publisher:
-        return self._node.publisher(topic)
+    def publisher(self, topic: str, robot: str | None = None) -> Publisher:
+        return self._node.publisher(topic, robot=robot)
 
     def count(self, name: str, n: int = 1) -> None:
         self._node.count(name, n)
@@ -191,8 +194,10 @@ class _WallContext(_NodeContext):
                 self._wall.wait(self._cv, timeout)
             return self._events.popleft() if self._events else None
 
-    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        self._node.subscribe(topic, lambda msg: self.post(handler, msg))
+    def subscribe(
+        self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
+        self._node.subscribe(topic, lambda msg: self.post(handler, msg), robot)
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         self._node.watch_alive(lambda comp, alive: self.post(handler, comp, alive))
@@ -351,8 +356,10 @@ class _SimContext(_NodeContext):
         self._rt = rt
         self._inc = inc
 
-    def subscribe(self, topic: str, handler: Callable[[dict[str, Any]], None]) -> None:
-        self._node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg))
+    def subscribe(
+        self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
+    ) -> None:
+        self._node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg), robot)
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         self._node.watch_alive(lambda c, alive: self._rt.dispatch(self._inc, handler, c, alive))

@@ -21,6 +21,35 @@ def _source(text: object) -> None:
     parse_hostport(text)
 
 
+def _starts(text: str) -> list[list[float]]:
+    """``x,y,theta;x,y,theta;...`` of ``--starts`` (one pose of point a per robot)."""
+    poses = []
+    for item in text.split(";"):
+        try:
+            pose = [float(v) for v in item.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected x,y,theta;x,y,theta;... (m, m, rad), got {text!r}"
+            ) from None
+        if len(pose) != 3:
+            raise argparse.ArgumentTypeError(
+                f"expected x,y,theta;x,y,theta;... (m, m, rad), got {item!r} in {text!r}"
+            )
+        poses.append(pose)
+    return poses
+
+
+def _extent(text: str) -> list[float]:
+    """``W,H`` of ``--arena`` (m)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected W,H in m, got {text!r}") from None
+    if len(values) != 2:
+        raise argparse.ArgumentTypeError(f"expected W,H in m, got {text!r}")
+    return values
+
+
 def _on_off(text: str) -> bool:
     """``on``/``off`` of a flag -> True/False."""
     if text not in ("on", "off"):
@@ -266,17 +295,47 @@ class EspinoConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """The whole emulated robot: physics step, truth rate, initial pose and its parts.
+    """The whole emulated robot: physics step, truth rate, initial pose and its parts; and the
+    arena that holds ``robots`` of them (:mod:`firmware_sim.arena`).
 
     The initial pose is point a. The thesis does not state the experiments' initial conditions
     (its simulations of the same circle start at x=-0.7, y=+0.7, theta=0); the default is the
-    origin."""
+    origin. With ``robots`` > 1 every robot has these parts, ``starts`` gives each one's pose
+    (else robot 0 starts at x, y, theta and the others in a row along +x); the robots are
+    ``r01``..``rNN`` (``components.contract.fleet_robot_ids``) on UDP ports ``udp_port + i``."""
 
     physics_hz: float = setting(1000.0, help="physics step rate", unit="Hz", above=0, flag=True)
     truth_hz: float = setting(200.0, help="sim/truth publish rate", unit="Hz", above=0, flag=True)
     x: float = setting(0.0, help="initial x of point a", unit="m", flag=True)
     y: float = setting(0.0, help="initial y of point a", unit="m", flag=True)
     theta: float = setting(0.0, help="initial heading", unit="rad", flag=True)
+    robots: int = setting(
+        1,
+        help="robots in the arena: 1 is the single robot on --robot; N > 1 are r01..rNN, "
+        "robot i's ESPino on --udp-port + i",
+        minimum=1,
+        maximum=999,
+        flag=True,
+    )
+    starts: tuple[tuple[float, float, float], ...] = setting(
+        (),
+        help="each robot's start: point a and heading (m, m, rad); default: --x/--y/--theta "
+        "for robot 0, the others in a row along +x",
+        flag=Flag("", parse=_starts, metavar="X,Y,THETA;..."),
+    )
+    arena_m: tuple[float, float] = setting(
+        (6.4, 4.0),
+        help="the arena's floor, W,H, origin at its centre, walled",
+        unit="m",
+        above=0,
+        flag=Flag("--arena", parse=_extent, metavar="W,H"),
+    )
+    body_radius: float = setting(
+        0.17,
+        help="a body's disc around point a, for contacts (estimate: half track + wheels)",
+        unit="m",
+        above=0,
+    )
     seed: int = setting(0, help="random seed")
     motor_scale: tuple[float, float] = setting(
         (1.0, 1.0), help="per-unit spread of Ke/Kt (right, left)", above=0
@@ -296,6 +355,37 @@ class SimConfig:
                 key="truth_hz",
                 where="firmware_sim",
             )
+        self._check_starts()
+
+    def _check_starts(self) -> None:
+        """``starts``: one per robot, inside the arena, no two bodies overlapping."""
+        if not self.starts:
+            return
+        where, r = "firmware_sim", self.body_radius
+        if len(self.starts) != self.robots:
+            raise ConfigError(
+                f"gives {len(self.starts)} poses for {self.robots} robots: one per robot",
+                key="starts",
+                where=where,
+            )
+        hw, hh = self.arena_m[0] / 2 - r, self.arena_m[1] / 2 - r
+        for i, (x, y, _theta) in enumerate(self.starts):
+            if abs(x) > hw or abs(y) > hh:
+                raise ConfigError(
+                    f"[{i}] = ({x:g}, {y:g}): the body leaves the {self.arena_m[0]:g} x "
+                    f"{self.arena_m[1]:g} m arena (|x| <= {hw:g}, |y| <= {hh:g})",
+                    key="starts",
+                    where=where,
+                )
+            for j in range(i):
+                xj, yj, _ = self.starts[j]
+                if math.hypot(x - xj, y - yj) < 2 * r:
+                    raise ConfigError(
+                        f"[{j}] and [{i}] overlap: points a {math.hypot(x - xj, y - yj):.3f} m "
+                        f"apart < {2 * r:g} m (two body radii)",
+                        key="starts",
+                        where=where,
+                    )
 
 
 @dataclass(frozen=True)

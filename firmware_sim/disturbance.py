@@ -5,6 +5,8 @@ Declared as ``[[disturbance]]`` tables of a fault file (``deploy/profiles/README
 tables, :class:`Disturbances` gives the physics step (``firmware_sim.body.World.step``) what
 each one does at time t. Times are seconds of the emulator's own time (its first step is 0);
 a disturbance acts for ``at_s <= t < at_s + for_s`` (``for_s`` omitted: to the end of the run).
+In an arena of several robots (``--robots N``) a table acts on every robot, or on the one its
+``robot = "rXX"`` key names (:mod:`firmware_sim.arena`).
 A periodic one (``frequency_hz`` > 0) scales its magnitude by ``sin(2 pi f (t - at_s))``.
 
 What each kind does to the body of ``firmware_sim.body`` (centre of mass at point a, wheels
@@ -42,7 +44,7 @@ __all__ = ["FIELDS", "GRAVITY", "KINDS", "Disturbance", "Disturbances", "parse"]
 #: Standard gravity, m/s^2.
 GRAVITY = 9.80665
 KINDS = ("drift", "slope", "slip_patch", "push", "payload", "torque")
-_COMMON = ("kind", "at_s")
+_COMMON = ("kind", "at_s", "robot")
 #: Keys of each kind's table (besides ``kind`` and ``at_s``); ``push`` has no duration.
 FIELDS: dict[str, tuple[str, ...]] = {
     "drift": ("for_s", "speed_mps", "direction_deg", "frequency_hz"),
@@ -72,6 +74,7 @@ class Disturbance:
 
     kind: str
     at_s: float = 0.0
+    robot: str = ""  # the robot it acts on in an arena of several; "" = every robot
     for_s: float = math.inf
     speed_mps: float = 0.0
     angle_deg: float = 0.0
@@ -94,7 +97,7 @@ class Disturbance:
 
     def describe(self) -> str:
         """One line for logs."""
-        keys = ("at_s", *FIELDS[self.kind])
+        keys = ("at_s", *(("robot",) if self.robot else ()), *FIELDS[self.kind])
         parts = [
             f"{k} {getattr(self, k)!r}" for k in keys if k != "for_s" or self.for_s != math.inf
         ]
@@ -145,6 +148,10 @@ def _one(path: str, i: int, raw: Any) -> Disturbance:
         if key not in raw:
             raise ConfigError(f"{c.where}.{key}: missing (required for {kind})")
     out: dict[str, Any] = {"kind": kind, "at_s": c.number("at_s", raw["at_s"], 0.0, _MAX_S)}
+    if "robot" in raw:
+        if not isinstance(raw["robot"], str) or not raw["robot"]:
+            raise c.error("robot", raw["robot"], "must be a robot id (r01, ...)")
+        out["robot"] = raw["robot"]
     if "for_s" in raw:
         out["for_s"] = c.number("for_s", raw["for_s"], 0.0, _MAX_S)
         if out["for_s"] == 0.0:

@@ -4,7 +4,13 @@ One component (:class:`FirmwareSim`): the physics at its fixed step, the ESPino 
 UDP port (8888), ``ddr/<robot>/sim/truth`` every ``physics_hz / truth_hz`` steps; on the wall
 clock as its own process, or with the whole stack on the simulated clock. Liveliness
 ``ddr/<robot>/alive/firmware_sim``, status queryable ``ddr/<robot>/firmware_sim/status``
-(ESPino, MD25, I2C and timing counters).
+(ESPino, MD25, I2C, timing and contact counters).
+
+``--robots N`` makes it an arena of N robots ``r01``..``rNN`` (:mod:`firmware_sim.arena`:
+one physics loop, an ESPino per robot on UDP ``--udp-port + i``, each robot's truth on
+``ddr/<rid>/sim/truth``, contacts on ``ddr/fleet/sim/contact``); ``--starts``, ``--arena``.
+The process's own liveliness and status stay under ``--robot`` (a fleet passes
+``--robot fleet``).
 
 ``--disturbances FILE`` reads the ``[[disturbance]]`` tables of a fault file
 (:mod:`firmware_sim.disturbance`; the file's other tables are the launcher's).
@@ -19,11 +25,12 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from components.contract import TRUTH
+from components.contract import CONTACT, FLEET, TRUTH, fleet_port, fleet_robot_ids
 from components.runtime import Context
 from components.settings import Flag, Shell, check, read_toml, setting
 from components.shell import entry_points
 from firmware_sim import disturbance
+from firmware_sim.arena import Arena, Contact
 from firmware_sim.body import World
 from firmware_sim.config import SimConfig
 from firmware_sim.espino import EspinoFirmware, resolve_sources
@@ -75,15 +82,22 @@ def load_disturbances(path: str | None) -> tuple[disturbance.Disturbance, ...]:
 
 
 class FirmwareSim:
-    """The emulated robot as a component: the world, the ESPino firmware on its UDP port.
+    """The emulated robots as one component: the arena, each robot's ESPino on its UDP port.
+
+    ``--robots 1`` (the default) is the single robot of the thesis on the node's robot id;
+    ``--robots N`` holds robots ``r01``..``rNN`` (:func:`components.contract.fleet_robot_ids`),
+    robot i's ESPino on UDP ``udp_port + i`` (:func:`components.contract.fleet_port`; every
+    one on a free port with ``udp_port = 0``), its truth on ``ddr/<rid>/sim/truth``. Contacts
+    (:mod:`firmware_sim.arena`) go out on ``ddr/fleet/sim/contact`` and are counted in the
+    status (``contacts``).
 
     The physics runs at its fixed step against the component's clock: step k ends at
-    ``t0 + k dt``. Before a datagram is handled and at every truth period the world is
+    ``t0 + k dt``. Before a datagram is handled and at every truth period the arena is
     stepped up to the present, so a wheel packet acts from the first step after it arrived,
     on the wall clock as on the simulated one. ``sim/truth`` is published every
     ``physics_hz / truth_hz`` steps, stamped with the clock time at the end of its step (not
     of its publication): after a stall of the process the steps that catch up keep the
-    robot's true timeline.
+    robots' true timeline.
     """
 
     name = COMPONENT
@@ -92,70 +106,118 @@ class FirmwareSim:
         self, config: SimConfig, disturbances: tuple[disturbance.Disturbance, ...] = ()
     ) -> None:
         self.config = config
-        self.world = World(config, disturbances)
-        self.firmware = EspinoFirmware(
-            self.world.bus,
-            config.md25.address,
-            config.espino.compat,
-            self.world.lock,
-            allow=resolve_sources(config.espino.allow_from),
+        self._disturbances = disturbances
+        ids = fleet_robot_ids(config.robots) if config.robots > 1 else ("",)
+        self.arena = Arena(config, ids, disturbances)
+        self.firmwares = tuple(
+            EspinoFirmware(
+                world.bus,
+                config.md25.address,
+                config.espino.compat,
+                world.lock,
+                allow=resolve_sources(config.espino.allow_from),
+            )
+            for world in self.arena.worlds
         )
-        self.firmware.setup(config.md25)
+        for fw in self.firmwares:
+            fw.setup(config.md25)
         self.truth_every = max(1, round(config.physics_hz / config.truth_hz))
-        self.port: int | None = None
+        self.ports: list[int] = []
         self.truth_published = 0
         self.truth_errors = 0
+        self.contact_errors = 0
         self.ticks = 0
         self.late_5ms = 0  # truth periods handled more than 5 ms after their slot
         self.max_late_s = 0.0
-        self._md25_timed_out = False  # last seen by tick(), to log the change once
+        self._md25_timed_out = [False] * len(self.firmwares)  # last seen by tick()
+
+    @property
+    def world(self) -> World:
+        """Robot 0's world (the single robot's)."""
+        return self.arena.worlds[0]
+
+    @property
+    def firmware(self) -> EspinoFirmware:
+        """Robot 0's ESPino firmware."""
+        return self.firmwares[0]
+
+    @property
+    def port(self) -> int | None:
+        """Robot 0's UDP port once started."""
+        return self.ports[0] if self.ports else None
 
     def start(self, ctx: Context) -> None:
         self.clock = ctx.clock
-        e = self.config.espino
-        sock = ctx.udp(bind=(e.host, e.udp_port), on_receive=self.on_datagram)
-        self.port = sock.getsockname()[1]
-        self.pub = ctx.publisher(TRUTH)
+        e, n = self.config.espino, len(self.firmwares)
+        if n == 1:
+            self.arena.ids = (ctx.status()["robot"],)
+        for i, fw in enumerate(self.firmwares):
+            port = fleet_port(e.udp_port, i) if e.udp_port else 0
+            sock = ctx.udp(
+                bind=(e.host, port),
+                on_receive=lambda data, source, fw=fw: self.on_datagram(fw, data, source),
+            )
+            self.ports.append(sock.getsockname()[1])
+        rids = self.arena.ids
+        self.pubs = [ctx.publisher(TRUTH, robot=rid if n > 1 else None) for rid in rids]
+        self.contact_pub = ctx.publisher(CONTACT, robot=FLEET)
         ctx.add_status(self.status)
         self._t0 = self.clock.monotonic()
         self._wall0_ns = self.clock.now_ns() - round(self._t0 * 1e9)
         log.info(
-            "ESPino listening on udp %s:%d, physics %.0f Hz, truth %.0f Hz",
+            "%s listening on udp %s:%s, physics %.0f Hz, truth %.0f Hz, arena %g x %g m",
+            "ESPino" if n == 1 else f"{n} ESPinos ({rids[0]}..{rids[-1]})",
             e.host,
-            self.port,
+            self.ports[0] if n == 1 else f"{self.ports[0]}..{self.ports[-1]}",
             self.config.physics_hz,
             self.config.truth_hz,
+            *self.config.arena_m,
         )
-        for d in self.world.disturb.items if self.world.disturb else ():
+        for d in self._disturbances:
             log.info("%s", d.describe())
 
     def _next_truth_slot(self) -> float:
         """Clock time at the end of the next step that publishes truth."""
-        k, every = self.world.steps, self.truth_every
-        return self._t0 + (k + every - k % every) * self.world.dt
+        k, every = self.arena.steps, self.truth_every
+        return self._t0 + (k + every - k % every) * self.arena.dt
 
     def _advance(self, mono: float) -> None:
         # the hot path of the emulator: the slot arithmetic inline
-        world, t0, dt, every = self.world, self._t0, self.world.dt, self.truth_every
-        k = world.steps
+        arena, t0, dt, every = self.arena, self._t0, self.arena.dt, self.truth_every
+        k = arena.steps
         while t0 + (k + 1) * dt <= mono + _SLOT_TOL_S:  # the end of step k + 1 has come
-            world.step()
+            for contact in arena.step():
+                self._contact(contact)
             k += 1
             if k % every == 0:
                 self._publish(self._wall0_ns + round((t0 + k * dt) * 1e9))
 
     def _publish(self, t_ns: int) -> None:
-        try:
-            self.pub.put(self.world.truth(t_ns))
-            self.truth_published += 1
-        except (ValueError, RuntimeError, OSError) as exc:  # a failed put must not stop physics
-            self.truth_errors += 1
-            if self.truth_errors <= 5:
-                log.warning("truth publish failed: %s: %s", type(exc).__name__, exc)
+        for world, pub in zip(self.arena.worlds, self.pubs, strict=True):
+            try:
+                pub.put(world.truth(t_ns))
+                self.truth_published += 1
+            except (ValueError, RuntimeError, OSError) as exc:  # must not stop physics
+                self.truth_errors += 1
+                if self.truth_errors <= 5:
+                    log.warning("truth publish failed: %s: %s", type(exc).__name__, exc)
 
-    def on_datagram(self, data: bytes, source: tuple[str, int]) -> None:
+    def _contact(self, c: Contact) -> None:
+        log.warning(
+            "contact #%d at %.3f s: %s - %s, %.3f m", len(self.arena.contacts), c.t, c.a, c.b,
+            c.distance,
+        )  # fmt: skip
+        t_ns = self._wall0_ns + round((self._t0 + self.arena.steps * self.arena.dt) * 1e9)
+        msg = {"t": t_ns, "a": c.a, "b": c.b, "distance": c.distance, "sim_time": c.t}
+        try:
+            self.contact_pub.put(msg)
+        except (ValueError, RuntimeError, OSError) as exc:
+            self.contact_errors += 1
+            log.warning("contact publish failed: %s: %s", type(exc).__name__, exc)
+
+    def on_datagram(self, fw: EspinoFirmware, data: bytes, source: tuple[str, int]) -> None:
         self._advance(self.clock.monotonic())
-        self.firmware.handle_datagram(data, source)
+        fw.handle_datagram(data, source)
 
     def tick(self, mono: float) -> float:
         due = self._next_truth_slot()
@@ -166,47 +228,69 @@ class FirmwareSim:
             if late > 0.005:
                 self.late_5ms += 1
         self._advance(mono)
-        md25 = self.world.md25
-        if md25.timed_out != self._md25_timed_out:
-            self._md25_timed_out = md25.timed_out
-            if md25.timed_out:
-                log.warning(
-                    "MD25 timeout: no I2C traffic for %.1f s, motors stopped",
-                    self.config.md25.timeout_s,
-                )
-            else:
-                log.info("MD25: traffic again after its timeout")
+        for i, world in enumerate(self.arena.worlds):
+            timed_out = world.md25.timed_out
+            if timed_out != self._md25_timed_out[i]:
+                self._md25_timed_out[i] = timed_out
+                who = f"{self.arena.ids[i]} " if len(self.arena.worlds) > 1 else ""
+                if timed_out:
+                    log.warning(
+                        "%sMD25 timeout: no I2C traffic for %.1f s, motors stopped",
+                        who,
+                        self.config.md25.timeout_s,
+                    )
+                else:
+                    log.info("%sMD25: traffic again after its timeout", who)
         return self._next_truth_slot()
 
     def close(self) -> None:
         log.info("stopped: %s", self.stats())
 
     def stats(self) -> dict[str, Any]:
+        worlds = self.arena.worlds
         return {
-            "steps": self.world.steps,
-            "sim_time_s": self.world.steps * self.world.dt,
+            "steps": self.arena.steps,
+            "sim_time_s": self.arena.steps * self.arena.dt,
             "truth_published": self.truth_published,
             "truth_errors": self.truth_errors,
             "late_5ms": self.late_5ms,
             "max_late_ms": 1e3 * self.max_late_s,
-            "md25_timeouts": self.world.md25.counters["timeouts"],
+            "md25_timeouts": sum(w.md25.counters["timeouts"] for w in worlds),
+            "contacts": len(self.arena.contacts),
         }
 
-    def status(self) -> dict[str, Any]:
-        with self.world.lock:
+    def _robot_status(self, i: int) -> dict[str, Any]:
+        world, fw = self.arena.worlds[i], self.firmwares[i]
+        with world.lock:
             return {
-                "espino": dict(self.firmware.counters),
+                "espino": dict(fw.counters),
                 "md25": {
-                    **dict(self.world.md25.counters),
-                    "address": self.world.md25.address,
-                    "timed_out": self.world.md25.timed_out,
-                    "registers": self.world.md25.snapshot(),
+                    **dict(world.md25.counters),
+                    "address": world.md25.address,
+                    "timed_out": world.md25.timed_out,
+                    "registers": world.md25.snapshot(),
                 },
-                "i2c": {**dict(self.world.bus.counters), "busy_s": self.world.bus.busy_s},
-                "physics": self.stats(),
-                "udp_port": self.port,
-                "allow_from": list(self.config.espino.allow_from) or "any",
+                "i2c": {**dict(world.bus.counters), "busy_s": world.bus.busy_s},
+                "udp_port": self.ports[i] if i < len(self.ports) else None,
             }
+
+    def status(self) -> dict[str, Any]:
+        """Robot 0's counters at the top level (the single robot's status), the physics and
+        contacts, and with several robots each one's under ``robots``."""
+        out = {
+            **self._robot_status(0),
+            "physics": self.stats(),
+            "allow_from": list(self.config.espino.allow_from) or "any",
+            "contacts": len(self.arena.contacts),
+            "arena_m": list(self.config.arena_m),
+        }
+        if len(self.arena.worlds) > 1:
+            out["robots"] = {rid: self._robot_status(i) for i, rid in enumerate(self.arena.ids)}
+            out["contact_log"] = [
+                {"t": c.t, "a": c.a, "b": c.b, "distance": c.distance}
+                for c in self.arena.contacts[-20:]
+            ]
+        return out
 
 
 def _make(config: SimConfig, run: RunOptions) -> FirmwareSim:

@@ -54,8 +54,11 @@ def test_trajectory_names_agree_with_the_factories():
 
 
 def test_every_topic_has_a_schema():
-    assert set(contract.SCHEMAS) == set(contract.TOPICS) | set(contract.COMMAND_TOPICS)
+    assert set(contract.SCHEMAS) == (
+        set(contract.TOPICS) | set(contract.COMMAND_TOPICS) | set(contract.FLEET_TOPICS)
+    )
     assert not set(contract.TOPICS) & set(contract.COMMAND_TOPICS)
+    assert not set(contract.FLEET_TOPICS) & (set(contract.TOPICS) | set(contract.COMMAND_TOPICS))
     assert len(set(contract.TOPICS)) == len(contract.TOPICS)
     assert messages.SCHEMAS is contract.SCHEMAS
     assert messages.Field is contract.Field

@@ -1,0 +1,183 @@
+"""The arena: N thesis robots on one floor, their contacts with each other and with the wall.
+
+Each robot is a whole :class:`firmware_sim.body.World` (its own MD25, two EMG30s, battery and
+body), stepped by the arena's one physics loop. Bodies are discs of radius ``body_radius``
+(0.17 m around point a: half the 0.275 m track plus the wheels' width and a margin; this
+project's estimate, the thesis gives no outline). The arena is the rectangle ``arena_m`` =
+(W, H) with its origin at the centre (walls at x = +-W/2, y = +-H/2; this project's choice,
+so the single robot of the thesis, at the origin, stands in its middle and the camera's
+centring h_a, k_a maps its centre).
+
+Contacts (after every physics step):
+
+* two bodies touch when the distance between their points a is below ``2 body_radius``, a
+  body touches the wall when point a is nearer to it than ``body_radius``;
+* a contact is counted once per start of an overlap: it ends when the bodies are
+  :data:`RELEASE_M` farther apart than touching (a hysteresis, this project's choice, so
+  that two robots that keep pushing into each other count one contact);
+* physics on contact (this project's choice): the bodies do not penetrate. Each of two
+  overlapping bodies is moved back by half the overlap along the line between their points
+  a, a body in the wall back inside it; the wheels keep turning (they slip on the floor, and
+  the encoders count their turns). Momentum is not exchanged and nothing rotates: a contact
+  is a failure of the fleet's control, counted and reported, not a scene to reproduce.
+
+Pair detection is vectorised (numpy) for N > 1, so its cost per step stays small against the
+robots' own physics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from components.contract import WALL
+from components.settings import ConfigError
+from firmware_sim.body import World
+from firmware_sim.config import SimConfig
+from firmware_sim.disturbance import Disturbance
+
+#: Bodies this much farther apart than touching (m) end a contact (hysteresis, our choice).
+RELEASE_M = 0.001
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The start of one overlap: at sim time ``t`` (s), robots ``a`` and ``b`` (``b`` is
+    ``"wall"`` for the arena's wall), ``distance`` between the points a (for the wall: from
+    point a to the wall), m, before the bodies were moved apart."""
+
+    t: float
+    a: str
+    b: str
+    distance: float
+
+
+def start_poses(config: SimConfig) -> tuple[tuple[float, float, float], ...]:
+    """Point a and heading of each robot: ``starts``, or robot 0 at ``x, y, theta`` and the
+    others in a row along +x, ``3 body_radius`` apart (this project's default; a fleet run
+    gives ``starts``). Raises :class:`ConfigError` for a row that leaves the arena."""
+    if config.starts:
+        return config.starts
+    gap = 3 * config.body_radius
+    poses = tuple((config.x + gap * i, config.y, config.theta) for i in range(config.robots))
+    half_w = config.arena_m[0] / 2 - config.body_radius
+    if config.robots > 1 and poses[-1][0] > half_w:
+        raise ConfigError(
+            f"= {config.robots} robots in a row from x = {config.x:g} m leave the arena "
+            f"(|x| <= {half_w:g} m): give their poses (--starts)",
+            key="robots",
+            where="firmware_sim",
+        )
+    return poses
+
+
+def robot_disturbances(
+    items: Sequence[Disturbance], robot: str, ids: Sequence[str]
+) -> tuple[Disturbance, ...]:
+    """The disturbances acting on ``robot``: those that name no robot, and those naming it.
+
+    Raises :class:`ConfigError` for a table naming a robot the arena does not hold."""
+    for d in items:
+        if d.robot and d.robot not in ids:
+            raise ConfigError(
+                f"names robot {d.robot!r}, which this arena does not hold ({', '.join(ids)})",
+                key="robot",
+                where=f"disturbance {d.kind} at {d.at_s:g} s",
+            )
+    return tuple(d for d in items if not d.robot or d.robot == robot)
+
+
+class Arena:
+    """The robots ``ids`` and their contacts, stepped with one dt (no clock inside)."""
+
+    def __init__(
+        self, config: SimConfig, ids: Sequence[str], disturbances: Sequence[Disturbance] = ()
+    ) -> None:
+        self.config = config
+        self.ids = tuple(ids)
+        poses = start_poses(config)
+        self.worlds = tuple(
+            World(
+                replace(config, x=x, y=y, theta=theta, starts=(), robots=1),
+                robot_disturbances(disturbances, rid, self.ids),
+            )
+            for rid, (x, y, theta) in zip(self.ids, poses, strict=True)
+        )
+        self.radius = config.body_radius
+        self.half = (config.arena_m[0] / 2, config.arena_m[1] / 2)
+        self.dt = self.worlds[0].dt
+        self.steps = 0
+        self.contacts: list[Contact] = []  # every contact so far, in order
+        self._touching: set[tuple[int, int]] = set()  # pairs (i < j) in contact now
+        self._at_wall: set[int] = set()
+        n = len(self.worlds)
+        self._pairs = np.triu_indices(n, 1) if n > 1 else None
+
+    @property
+    def t(self) -> float:
+        return self.worlds[0].t
+
+    def step(self) -> list[Contact]:
+        """One physics step of every robot, then the contacts; the contacts that began."""
+        for world in self.worlds:
+            world.step()
+        self.steps += 1
+        return self.resolve()
+
+    def resolve(self) -> list[Contact]:
+        """Detect the overlaps, push the bodies apart; the contacts that began now."""
+        new: list[Contact] = []
+        if self._pairs is not None:
+            new += self._bodies()
+        new += self._walls()
+        self.contacts += new
+        return new
+
+    def _bodies(self) -> list[Contact]:
+        worlds, touch = self.worlds, 2 * self.radius
+        xs = np.fromiter((w.x for w in worlds), float, len(worlds))
+        ys = np.fromiter((w.y for w in worlds), float, len(worlds))
+        ii, jj = self._pairs
+        d2 = (xs[ii] - xs[jj]) ** 2 + (ys[ii] - ys[jj]) ** 2
+        release = (touch + RELEASE_M) ** 2
+        near = np.flatnonzero(d2 < release)
+        if not near.size and not self._touching:
+            return []
+        new: list[Contact] = []
+        still: set[tuple[int, int]] = set()
+        for k in near:
+            i, j = int(ii[k]), int(jj[k])
+            a, b = worlds[i], worlds[j]
+            dx, dy = b.x - a.x, b.y - a.y
+            dist = math.hypot(dx, dy)
+            if dist < touch:
+                if (i, j) not in self._touching:
+                    new.append(Contact(a.t, self.ids[i], self.ids[j], dist))
+                ux, uy = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
+                push = (touch - dist) / 2
+                a.x -= push * ux
+                a.y -= push * uy
+                b.x += push * ux
+                b.y += push * uy
+            if dist < touch or (i, j) in self._touching:
+                still.add((i, j))  # in contact until RELEASE_M apart
+        self._touching = still
+        return new
+
+    def _walls(self) -> list[Contact]:
+        r, (hw, hh) = self.radius, self.half
+        new: list[Contact] = []
+        for i, w in enumerate(self.worlds):
+            gap = min(hw - w.x, w.x + hw, hh - w.y, w.y + hh)  # point a to the nearest wall
+            if gap < r:
+                if i not in self._at_wall:
+                    self._at_wall.add(i)
+                    new.append(Contact(w.t, self.ids[i], WALL, gap))
+                w.x = min(max(w.x, r - hw), hw - r)
+                w.y = min(max(w.y, r - hh), hh - r)
+            elif gap >= r + RELEASE_M:
+                self._at_wall.discard(i)
+        return new
