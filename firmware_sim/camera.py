@@ -16,28 +16,36 @@ is sent and then nothing until it is found again, with a new session id ('every_
 the empty bundle each frame).
 'M' frames are sent every frame; a lost fiducial gives count 0 and x = y = theta = 0.
 
+Several fiducials (``robots`` N > 1, a fleet under one camera): robot i's fiducial has id
+i + 1; every frame is one bundle ``source, alive (the session ids of all fiducials in view),
+set (one per fiducial in view, class id = fiducial id), fseq``, as reacTIVision's TuioServer
+(TUIO11_CPP ``commitFrame``) sends several markers; a frame whose sets do not fit in
+``max_datagram`` bytes goes out as several such bundles with the same alive list and fseq.
+Each fiducial has its own loss bursts and velocities; session ids come from one counter.
+With one fiducial the stream is the single robot's, byte for byte.
+
 Fault switches (:class:`~firmware_sim.config.CameraConfig`), times in seconds since the camera
 started streaming (``t`` of :meth:`CameraModel.capture`, 0 at the runner's first frame):
-``occlude_at``/``occlude_for`` hide the fiducial for the frames captured in [at, at + for) (and
-in each [at + k every, at + k every + for) with ``occlude_every``),
-through the same path as a random loss (one empty-alive bundle, then nothing, a new session id
-when it reappears); ``jump_at``/``jump_m``/``jump_frames`` add (dx, dy[, dtheta]) to the pose of
-the first ``jump_frames`` visible frames captured at or after ``jump_at`` (an outlier reading).
+``occlude_at``/``occlude_for`` hide the fiducial (``occlude_robot``'s only, if set) for the
+frames captured in [at, at + for) (and in each [at + k every, at + k every + for) with
+``occlude_every``), through the same path as a random loss (one empty-alive bundle, then
+nothing, a new session id when it reappears); ``jump_at``/``jump_m``/``jump_frames`` add
+(dx, dy[, dtheta]) to the pose of the first ``jump_frames`` visible frames captured at or
+after ``jump_at`` (an outlier reading; of each fiducial).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import random
 import struct
 import threading
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
-from components.contract import TRUTH
+from components.contract import TRUTH, fleet_fiducial, fleet_robot_ids
 from firmware_sim.config import CameraConfig
 
 log = logging.getLogger("firmware_sim.camera")
@@ -68,37 +76,60 @@ class Observation:
     lost_by_loss: bool = False
     occluded: bool = False  # hidden by the occlusion fault
     jumped: bool = False  # reported with the jump fault's offset
+    class_id: int = 0  # the fiducial id (TUIO class id)
+
+
+class _Track:
+    """One fiducial's tracker state: its loss burst, its session, its last visible frame."""
+
+    def __init__(self, class_id: int, jumps: int) -> None:
+        self.class_id = class_id
+        self.burst_left = 0
+        self.session_id = 0
+        self.prev: Observation | None = None
+        self.was_visible = False
+        self.jumps_left = jumps
 
 
 class CameraModel:
-    """Pure camera + tracker model; all randomness from ``random.Random(config.seed)``."""
+    """Pure camera + tracker model; all randomness from ``random.Random(config.seed)``.
+
+    It films ``config.robots`` fiducials: one (class id ``class_id``) for the single robot,
+    or robot i's fiducial ``i + 1`` (:func:`components.contract.fleet_fiducial`) in a fleet.
+    Each fiducial has its own loss bursts and TUIO velocities; session ids are handed out by
+    one counter, in the order the fiducials are found, as reacTIVision does. The random
+    stream is drawn fiducial by fiducial in robot order, so one fiducial's frames are the
+    single-robot camera's, draw for draw.
+    """
 
     def __init__(self, config: CameraConfig | None = None) -> None:
         self.config = config or CameraConfig()
-        self.rng = random.Random(self.config.seed)
+        c = self.config
+        self.rng = random.Random(c.seed)
         self.fseq = 0
-        self.session_id = 0
-        self._burst_left = 0
-        self._prev: Observation | None = None
-        self._was_visible = False
+        self.session_id = 0  # the last session id handed out
         self.frames = 0
         self.lost_frames = 0
         self.occluded_frames = 0
         self.jumped_frames = 0
-        self._jumps_left = self.config.jump_frames if self.config.jump_at is not None else 0
-        c = self.config
+        jumps = c.jump_frames if c.jump_at is not None else 0
+        ids = [c.class_id] if c.robots == 1 else [fleet_fiducial(i) for i in range(c.robots)]
+        self.tracks = [_Track(fid, jumps) for fid in ids]
+        self._occluded_track = (
+            None if not c.occlude_robot else fleet_robot_ids(c.robots).index(c.occlude_robot)
+        )
         self._source = _element(_ADDRESS + _osc_string(",ss") + _osc_string("source")
                                 + _osc_string(c.source))  # fmt: skip
         # start probability of a burst so that the long-run lost fraction is loss_rate:
         # q B / (1 + q B) = L  =>  q = L / (B (1 - L))
         self._q = c.loss_rate / (c.loss_burst * (1.0 - c.loss_rate)) if c.loss_rate else 0.0
 
-    def _lost(self) -> bool:
-        if self._burst_left > 0:
-            self._burst_left -= 1
+    def _lost(self, track: _Track) -> bool:
+        if track.burst_left > 0:
+            track.burst_left -= 1
             return True
         if self._q and self.rng.random() < self._q:
-            self._burst_left = self.config.loss_burst - 1
+            track.burst_left = self.config.loss_burst - 1
             return True
         return False
 
@@ -107,20 +138,43 @@ class CameraModel:
         return round(value / q) * q if q > 0 else value
 
     def capture(self, t: float, pose: tuple[float, float, float] | None) -> Observation:
-        """Frame captured at ``t`` of the robot at ``pose`` (x, y, theta of point a), or of an
-        empty scene when ``pose`` is None."""
-        c, mp = self.config, self.config.mapping
+        """Frame captured at ``t`` of the single robot at ``pose`` (x, y, theta of point a), or
+        of an empty scene when ``pose`` is None."""
+        return self.capture_all(t, (pose,))[0]
+
+    def capture_all(
+        self, t: float, poses: Sequence[tuple[float, float, float] | None]
+    ) -> tuple[Observation, ...]:
+        """One frame captured at ``t`` of every fiducial: ``poses[i]`` is robot i's point a
+        and heading (None: not in the scene). One observation per fiducial, one fseq."""
+        if len(poses) != len(self.tracks):
+            raise ValueError(f"{len(poses)} poses for a camera of {len(self.tracks)} fiducials")
+        c = self.config
         self.fseq += 1
         self.frames += 1
-        lost = self._lost()  # drawn every frame, so the faults do not shift the random stream
         occluded = False
         if c.occlude_at is not None and t >= c.occlude_at:
             since = t - c.occlude_at
             occluded = (since % c.occlude_every if c.occlude_every else since) < c.occlude_for
+        target = self._occluded_track
+        return tuple(
+            self._observe(t, track, pose, occluded and (target is None or target == i))
+            for i, (track, pose) in enumerate(zip(self.tracks, poses, strict=True))
+        )
+
+    def _observe(
+        self,
+        t: float,
+        track: _Track,
+        pose: tuple[float, float, float] | None,
+        occluded: bool,
+    ) -> Observation:
+        c, mp = self.config, self.config.mapping
+        lost = self._lost(track)  # drawn every frame, so the faults do not shift the stream
         if occluded:
             self.occluded_frames += 1
         jumped = False
-        if pose is not None and self._jumps_left and t >= c.jump_at and not (lost or occluded):
+        if pose is not None and track.jumps_left and t >= c.jump_at and not (lost or occluded):
             dx, dy, dth = c.jump
             pose = (pose[0] + dx, pose[1] + dy, pose[2] + dth)
             jumped = True
@@ -136,27 +190,29 @@ class CameraModel:
             u, v = self._quantise(u), self._quantise(v)
             visible = 0.0 <= u < mp.width_px and 0.0 <= v < mp.height_px
         if jumped:  # counted even if the offset pose falls outside the image
-            self._jumps_left -= 1
+            track.jumps_left -= 1
             self.jumped_frames += 1
         if not visible:
             self.lost_frames += 1
-            self._was_visible = False
-            self._prev = None
+            track.was_visible = False
+            track.prev = None
             return Observation(
                 t,
                 self.fseq,
                 False,
-                self.session_id,
+                track.session_id,
                 lost_by_loss=lost,
                 occluded=occluded,
                 jumped=jumped,
+                class_id=track.class_id,
             )
-        if not self._was_visible and (c.new_session_on_loss or self.session_id == 0):
+        if not track.was_visible and (c.new_session_on_loss or track.session_id == 0):
             self.session_id += 1
-        self._was_visible = True
+            track.session_id = self.session_id
+        track.was_visible = True
         x_n, y_n = u / mp.width_px, v / mp.height_px
         X = Y = A = m = r = 0.0
-        prev = self._prev
+        prev = track.prev
         if prev is not None and t > prev.t:
             dt = t - prev.t
             X, Y = (x_n - prev.x_n) / dt, (y_n - prev.y_n) / dt
@@ -164,31 +220,51 @@ class CameraModel:
             A = da / TWO_PI / dt
             m = (math.hypot(X, Y) - math.hypot(prev.X, prev.Y)) / dt
             r = (A - prev.A) / dt
-        obs = Observation(t, self.fseq, True, self.session_id, u, v, angle, x_n, y_n, X, Y, A, m, r)
-        if jumped:
-            obs = dataclasses.replace(obs, jumped=True)
-        self._prev = obs
+        obs = Observation(
+            t, self.fseq, True, track.session_id, u, v, angle, x_n, y_n, X, Y, A, m, r,
+            jumped=jumped, class_id=track.class_id,
+        )  # fmt: skip
+        track.prev = obs
         return obs
 
     # ------------------------------------------------------------------ encodings
     def tuio_bundle(self, obs: Observation, first_lost: bool = True) -> bytes | None:
-        """The TUIO 1.1 bundle for ``obs``; None when reacTIVision would send nothing (the
-        fiducial is still lost and ``empty_bundles`` is 'once'; pass ``first_lost``)."""
-        if not obs.visible and not first_lost and self.config.empty_bundles == "once":
-            return None
-        alive = _ALIVE_ONE + _INT.pack(obs.session_id) if obs.visible else _ALIVE_EMPTY
-        parts = [_BUNDLE_HEAD, self._source, _INT.pack(len(alive)), alive]
-        if obs.visible:
+        """The TUIO 1.1 bundle for the single robot's ``obs``; None when reacTIVision would
+        send nothing (the fiducial is still lost and ``empty_bundles`` is 'once'; pass
+        ``first_lost``)."""
+        bundles = self.tuio_bundles((obs,), first_lost)
+        return bundles[0] if bundles else None
+
+    def tuio_bundles(self, frame: Sequence[Observation], first_lost: bool = True) -> list[bytes]:
+        """The TUIO 1.1 datagrams of one frame, as reacTIVision's TuioServer sends them: one
+        bundle ``source, alive (every visible session id), set (one per visible fiducial),
+        fseq``; when the next ``set`` would not fit in ``max_datagram`` bytes, the bundle is
+        sent and a new one begins with the same ``source`` and ``alive`` (the same fseq).
+        Nothing while no fiducial is visible, but the first such frame's empty ``alive`` (with
+        ``empty_bundles`` 'once'; ``first_lost``: the previous frame had one in view)."""
+        seen = [o for o in frame if o.visible]
+        if not seen and not first_lost and self.config.empty_bundles == "once":
+            return []
+        alive = _alive(o.session_id for o in seen)
+        head = [_BUNDLE_HEAD, self._source, _INT.pack(len(alive)), alive]
+        fseq = (_FSEQ_HEAD, _INT.pack(frame[0].fseq))
+        room = self.config.max_datagram - len(_FSEQ_HEAD) - _INT.size
+        out: list[bytes] = []
+        parts, size = list(head), sum(map(len, head))
+        for obs in seen:
+            if size + _SET_SIZE > room and len(parts) > len(head):
+                out.append(b"".join((*parts, *fseq)))
+                parts, size = list(head), sum(map(len, head))
             parts.append(_SET_HEAD)
             parts.append(
                 _SET.pack(
-                    obs.session_id, self.config.class_id, obs.x_n, obs.y_n, obs.angle,
+                    obs.session_id, obs.class_id, obs.x_n, obs.y_n, obs.angle,
                     obs.X, obs.Y, obs.A, obs.m, obs.r,
                 )
             )  # fmt: skip
-        parts.append(_FSEQ_HEAD)
-        parts.append(_INT.pack(obs.fseq))
-        return b"".join(parts)
+            size += _SET_SIZE
+        out.append(b"".join((*parts, *fseq)))
+        return out
 
     def m_frame(self, obs: Observation) -> bytes:
         """The thesis's 14-byte 'M' frame (pixels), rotated at ``m_rotate_rate``."""
@@ -218,12 +294,20 @@ def _element(message: bytes) -> bytes:
 _INT = struct.Struct(">i")
 _ADDRESS = _osc_string(TUIO_ADDRESS)
 _BUNDLE_HEAD = b"#bundle\0" + struct.pack(">Q", 1)  # time tag 1: immediately
-_ALIVE_EMPTY = _ADDRESS + _osc_string(",s") + _osc_string("alive")
-_ALIVE_ONE = _ADDRESS + _osc_string(",si") + _osc_string("alive")
+
+
+def _alive(sessions: Iterable[int]) -> bytes:
+    """The ``alive`` message of the session ids ``sessions``."""
+    ids = list(sessions)
+    tags = _osc_string(",s" + "i" * len(ids)) + _osc_string("alive")
+    return _ADDRESS + tags + struct.pack(f">{len(ids)}i", *ids)
+
+
 # set s i x y a X Y A m r: its size prefix, address, tags and "set", then the ten arguments
 _SET_BODY = _ADDRESS + _osc_string(",siiffffffff") + _osc_string("set")
 _SET = struct.Struct(">iiffffffff")
 _SET_HEAD = _INT.pack(len(_SET_BODY) + _SET.size) + _SET_BODY
+_SET_SIZE = len(_SET_HEAD) + _SET.size
 _FSEQ_BODY = _ADDRESS + _osc_string(",si") + _osc_string("fseq")
 _FSEQ_HEAD = _INT.pack(len(_FSEQ_BODY) + _INT.size) + _FSEQ_BODY
 
@@ -291,9 +375,10 @@ class LatestTruth:
 class CameraSim:
     """The camera as a component: frames at ``fps`` on its clock, datagrams after the latency.
 
-    Films ``sim/truth`` (:class:`LatestTruth`, moved on to each capture instant), or a fixed
-    ``static`` pose. Sends TUIO to (host, port) and/or 'M' frames to (host, m_port) on the
-    ``camera`` link. Counters in :attr:`counters`.
+    Films ``sim/truth`` (:class:`LatestTruth`, moved on to each capture instant; with
+    ``robots`` N > 1 every robot's, ``ddr/r01/sim/truth``..``ddr/rNN/sim/truth``, in one
+    frame), or a fixed ``static`` pose (the single robot). Sends TUIO to (host, port) and/or
+    'M' frames to (host, m_port) on the ``camera`` link. Counters in :attr:`counters`.
     """
 
     name = "camera_sim"
@@ -321,13 +406,23 @@ class CameraSim:
         self._lost_before = False
 
     def start(self, ctx) -> None:
-        self.truth = LatestTruth(monotonic=ctx.clock.monotonic)
+        n = self.model.config.robots
+        self.truths = [LatestTruth(monotonic=ctx.clock.monotonic) for _ in range(n)]
+        self.truth = self.truths[0]
         if self.static is not None:
             self.truth.set_pose(self.static)
-        else:
+        elif n == 1:
             ctx.subscribe(TRUTH, self.truth.update)
+        else:
+            for rid, truth in zip(fleet_robot_ids(n), self.truths, strict=True):
+                ctx.subscribe(TRUTH, truth.update, robot=rid)
         self.sock = ctx.udp(link="camera")
-        ctx.add_status(lambda: {"camera": dict(self.counters), "truth_updates": self.truth.updates})
+        ctx.add_status(
+            lambda: {
+                "camera": dict(self.counters),
+                "truth_updates": sum(t.updates for t in self.truths),
+            }
+        )
         self._t0 = self._next_frame = self._last_send = ctx.clock.monotonic()
         c = self.model.config
         log.info(
@@ -361,28 +456,28 @@ class CameraSim:
         period = 1.0 / c.fps
         if now - self._next_frame > period:
             self.counters["late_frames"] += 1
-        obs = self.model.capture(now - self._t0, self.truth.get())
+        frame = self.model.capture_all(now - self._t0, [t.get() for t in self.truths])
         self.counters["frames"] += 1
-        if not obs.visible:
-            self.counters["lost_frames"] += 1
-        if obs.occluded:
-            self.counters["occluded_frames"] += 1
-        if obs.jumped:
-            self.counters["jumped_frames"] += 1
+        for obs in frame:  # per fiducial: a fleet's frame counts each one's loss
+            if not obs.visible:
+                self.counters["lost_frames"] += 1
+            if obs.occluded:
+                self.counters["occluded_frames"] += 1
+            if obs.jumped:
+                self.counters["jumped_frames"] += 1
         delay = c.latency_s
         if c.latency_jitter_s:
             delay = max(0.0, delay + self.model.rng.gauss(0.0, c.latency_jitter_s))
         at = max(now + delay, self._last_send)  # keep the order
         self._last_send = at
         if c.tuio:
-            dgram = self.model.tuio_bundle(obs, first_lost=not self._lost_before)
-            if dgram is not None:
+            for dgram in self.model.tuio_bundles(frame, first_lost=not self._lost_before):
                 self._pending.append((at, dgram, c.port, "tuio_sent"))
-        if c.m_frames:
-            self._pending.append((at, self.model.m_frame(obs), c.m_port, "m_sent"))
-        self._lost_before = not obs.visible
+        if c.m_frames:  # the single robot's (a fleet's camera sends TUIO only)
+            self._pending.append((at, self.model.m_frame(frame[0]), c.m_port, "m_sent"))
+        self._lost_before = not any(obs.visible for obs in frame)
         if self.on_frame is not None:
-            self.on_frame(obs)
+            self.on_frame(frame[0])
         self._next_frame += period
         if now - self._next_frame > 10 * period:
             self._next_frame = now + period  # fell far behind: re-anchor

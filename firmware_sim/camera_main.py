@@ -2,6 +2,9 @@
 
 Films the true pose from ``ddr/<robot>/sim/truth`` (or a fixed ``--static X Y THETA`` pose
 without the bus) and sends TUIO 1.1 bundles to UDP 3333 and/or 'M' frames to UDP 666.
+``--robots N`` films robots ``r01``..``rNN`` (``ddr/<rid>/sim/truth``, fiducial ids 1..N) in
+one TUIO stream (``--occlude-robot rXX`` hides one of them); its view is ``--px-per-m``,
+``--h-a``, ``--k-a`` (the fleet's 6.4 x 4.0 m arena: 100, 320, 240).
 Liveliness ``ddr/<robot>/alive/camera_sim``; status ``ddr/<robot>/camera_sim/status``.
 """
 
@@ -60,11 +63,14 @@ SHELL = Shell(
 )
 
 
-build, main = entry_points(
-    SHELL,
-    lambda config, run: CameraSim(CameraModel(config), run.static),
-    lambda run: run.static is not None,
-)
+def _camera(config: CameraConfig, run: RunOptions) -> CameraSim:
+    if run.static is not None and config.robots > 1:
+        raise ConfigError(f"films the single robot's pose: not with --robots {config.robots}",
+                          key="--static")  # fmt: skip
+    return CameraSim(CameraModel(config), run.static)
+
+
+build, main = entry_points(SHELL, _camera, lambda run: run.static is not None)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from components.contract import fleet_robot_ids
 from components.settings import ConfigError, Flag, build, check, check_host, parse_hostport, setting
 
 
@@ -460,6 +461,22 @@ class CameraConfig:
     and nothing while it stays lost (reacTIVision); 'every_frame' sends one each frame."""
 
     preset: str = setting("realistic", help="realistic or ideal", choices=PRESETS, flag=True)
+    robots: int = setting(
+        1,
+        help="fiducials filmed: 1 is the single robot's (class_id, its --robot's truth); N > 1 "
+        "robots r01..rNN with fiducial ids 1..N, every one in each frame",
+        minimum=1,
+        maximum=999,
+        flag=True,
+    )
+    max_datagram: int = setting(
+        4096,
+        help="TUIO packet capacity: a frame whose sets do not fit goes out in several bundles "
+        "of the same fseq (TUIO11_CPP UdpSender: 4096 to localhost, 1500 otherwise)",
+        unit="bytes",
+        minimum=512,
+        maximum=65507,
+    )
     fps: float = setting(
         30.0,
         help="frame rate",
@@ -519,6 +536,11 @@ class CameraConfig:
     occlude_at: float | None = setting(
         None, help="hide the fiducial at S ...", unit="s", minimum=0, flag=Flag("", metavar="S")
     )
+    occlude_robot: str = setting(
+        "",
+        help="... only robot rXX's fiducial (default: every fiducial) ...",
+        flag=Flag("", metavar="rXX"),
+    )
     occlude_for: float = setting(
         1.0, help="... for S seconds", unit="s", above=0, flag=Flag("", metavar="S")
     )
@@ -550,6 +572,19 @@ class CameraConfig:
         check(self, "camera_sim")
         if not (self.tuio or self.m_frames):
             raise ConfigError("enable tuio or m_frames (or both)", where="camera_sim")
+        if self.m_frames and self.robots > 1:
+            raise ConfigError(
+                f"carry one fiducial: use TUIO for {self.robots} robots",
+                key="m_frames",
+                where="camera_sim",
+            )
+        if self.occlude_robot and self.occlude_robot not in fleet_robot_ids(self.robots):
+            raise ConfigError(
+                f"must be one of the camera's robots r01..{fleet_robot_ids(self.robots)[-1]}, "
+                f"got {self.occlude_robot!r}",
+                key="occlude_robot",
+                where="camera_sim",
+            )
         if self.occlude_every is not None and self.occlude_every <= self.occlude_for:
             raise ConfigError(
                 f"must be longer than occlude_for ({self.occlude_for!r}), got "
