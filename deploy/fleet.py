@@ -30,7 +30,8 @@ def formation_overrides(
 ) -> tuple[Formation, dict[str, str]]:
     """The formation ``spec`` for the expanded fleet ``profile``, and the variables it sets:
     ``starts`` (the file's, else drawn from ``seed``), ``trajectory`` (the kind every robot
-    tracks), ``anchors`` (c_i + the centre's anchor) and ``radius``, ``period``, ``slope``.
+    tracks), ``anchors`` (c_i + the centre's anchor), ``radius``, ``period``, ``slope`` and
+    the ``arena``.
 
     ``values["trajectory"]`` other than the profile's default names the centre's reference
     (``--set trajectory=circle``), replacing the formation's own.
@@ -66,5 +67,6 @@ def formation_overrides(
         "radius": str(params.get("radius", "")),
         "period": str(params.get("period", "")),
         "slope": f"{params['mx']:g},{params['my']:g}" if "mx" in params else "",
+        "arena": f"{formation.arena[0]:g},{formation.arena[1]:g}",
     }
     return formation, out

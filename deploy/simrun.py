@@ -120,6 +120,10 @@ class SimRun:
             node = Node("launcher", self.bus.transport(), clock=self.clock, robot=rid)
             node.subscribe_raw(contract.robot_keys(rid), collector.on_raw_of(rid))
             self.observers[rid] = node
+        if robots:
+            self.observer.subscribe_raw(
+                contract.key(contract.FLEET, contract.CONTACT), collector.on_contact
+            )
         if collector is not None and not robots:
             self.observer.subscribe_raw(contract.robot_keys(robot), collector.on_raw)
         if faults is not None:
@@ -306,6 +310,14 @@ def run_resolved(
     return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
 
 
+def robot_status(arena: dict[str, Any] | None, robot: str) -> dict[str, Any] | None:
+    """One robot's part of the arena emulator's status (its ESPino's counters: the wheel
+    link's far end), as a single robot's ``firmware_sim`` status reads."""
+    if arena is None:
+        return None
+    return arena.get("robots", {}).get(robot, arena)
+
+
 def _run_fleet(
     profile: Profile,
     values: dict[str, str],
@@ -338,9 +350,11 @@ def _run_fleet(
     wall_s = sim.run(duration, should_stop)
     t_end = sim.clock.monotonic()
     per_robot: dict[str, Any] = {}
+    arena = sim.status("firmware_sim", profile.robots[0])
     for rid in profile.robots:
-        mine = [p for p in procs if p.robot == rid]
+        mine = [p for p in procs if p.robot == rid and p.spec.robot_index is not None]
         status = ask_status(lambda c, r=rid: sim.status(c, r), {p.spec.component for p in mine})
+        status["firmware_sim"] = robot_status(arena, rid)
         per_robot[rid] = run_summary(
             profile,
             {**values, "robot": rid},

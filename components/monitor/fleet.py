@@ -2,14 +2,15 @@
 
 :class:`FleetStream` takes every robot's ``sim/truth`` as it arrives and samples the fleet on
 a fixed grid of simulated time (:data:`SAMPLE_S`, this project's choice): the distance between
-every pair of points a, contacts, and, when a formation is given, the formation error
+every pair of points a and, when a formation is given, the formation error
 
     max over edges (i, j) of | (p_i - p_j) - (c_i - c_j) |
 
 (point p of robot i, its offset c_i from the formation's centre; thesis section 5.3, where
-point p turns each robot into an integrator and formation laws for point masses apply). Its
-memory is a few floats per sample (about 1 MB per simulated hour) and a path per robot
-thinned to :data:`PATH_S`.
+point p turns each robot into an integrator and formation laws for point masses apply). The
+contacts are the arena emulation's own (``ddr/fleet/sim/contact``, detected at its physics
+rate), counted as they arrive. Its memory is a few floats per sample (about 1 MB per
+simulated hour) and a path per robot thinned to :data:`PATH_S`.
 
 :class:`FleetCollector` gives each robot its own :class:`~components.monitor.collect.Collector`
 (the single-robot summary's figures, per robot) and feeds their truths to one
@@ -25,18 +26,19 @@ from typing import IO, Any
 
 import numpy as np
 
-from components.contract import TRUTH, topic_of
+from components.contract import CONTACT, TRUTH, topic_of
+from components.core import messages
 
 #: The safety distance between points a (m): two body discs of radius 0.17 m (track 0.275 m
 #: plus the wheels, this project's estimate) touch below it.
 D_S = 0.34
-#: Body radius (m) around point a, half of :data:`D_S`.
-BODY_RADIUS_M = D_S / 2
 #: Period of the fleet's samples, in seconds of the robots' clock (this project's choice:
 #: 20 Hz, a fifth of the truth's 100 Hz, finer than a body's 0.5 m/s x 0.05 s = 2.5 cm).
 SAMPLE_S = 0.05
 #: Period of the kept path points of each robot (plots only).
 PATH_S = 0.2
+#: Contacts kept one by one in the summary's ``contact_log`` (the others only counted).
+CONTACT_LOG = 100
 #: Formation error under which the formation counts as reached (m).
 REACH_M = 0.01
 #: The window of ``formation_error_m.final``: the last seconds of the run.
@@ -107,7 +109,7 @@ class FleetStream:
         self.min_pair: tuple[str, str] | None = None
         self.min_at = math.nan
         self.contacts: list[dict[str, Any]] = []
-        self._touching: set[tuple[int, int]] = set()
+        self.n_contacts = 0
         self.paths: list[array] = [array("d") for _ in range(n)]
         self._path_next: int | None = None
         self._pairs = np.triu_indices(n, k=1)
@@ -129,6 +131,14 @@ class FleetStream:
         self._a[i] = (msg["x"], msg["y"])
         self._p[i] = msg["p"]
 
+    def add_contact(self, msg: Mapping[str, Any]) -> None:
+        """One ``ddr/fleet/sim/contact`` of the arena (``t`` ns, robots ``a``, ``b`` (``wall``
+        for the wall), ``distance`` m): counted; the first :data:`CONTACT_LOG` kept."""
+        self.n_contacts += 1
+        if len(self.contacts) < CONTACT_LOG:
+            pair = [msg["a"], msg["b"]]
+            self.contacts.append({"t": msg["t"] / 1e9, "pair": pair, "distance_m": msg["distance"]})
+
     def _sample(self, t_ns: int) -> None:
         if np.isnan(self._a).any():
             return  # not every robot has been seen yet
@@ -143,11 +153,6 @@ class FleetStream:
                 self.min_distance = float(d[k])
                 self.min_pair = (self.robots[i[k]], self.robots[j[k]])
                 self.min_at = t
-            close = {(int(i[c]), int(j[c])): float(d[c]) for c in np.flatnonzero(d < D_S)}
-            for a, b in sorted(set(close) - self._touching):  # a pair that just touched
-                pair = [self.robots[a], self.robots[b]]
-                self.contacts.append({"t": t, "pair": pair, "distance_m": close[a, b]})
-            self._touching = set(close)
         if self.offsets is not None:
             self.err.append(formation_error(self._p, self.offsets, self.edges))
         assert self._path_next is not None
@@ -158,7 +163,8 @@ class FleetStream:
 
     def summary(self) -> dict[str, Any]:
         """The fleet's figures: ``robots``, ``min_distance_m`` (None for one robot),
-        ``min_distance_pair``, ``contacts`` (count) and ``contact_log``, and with a formation
+        ``min_distance_pair``, ``contacts`` (the arena's, counted) and ``contact_log`` (times
+        from the first sample), and with a formation
         ``formation_error_m`` {``final``: max over the last :data:`FINAL_WINDOW_S` (the
         samples after the last one's time minus it), ``rms``: over the second half} and
         ``reach_time_s`` (seconds from the first sample)."""
@@ -167,8 +173,8 @@ class FleetStream:
             "min_distance_m": None if math.isinf(self.min_distance) else self.min_distance,
             "min_distance_pair": None if self.min_pair is None else list(self.min_pair),
             "min_distance_at_s": None if math.isnan(self.min_at) else self.min_at - self._t0(),
-            "contacts": len(self.contacts),
-            "contact_log": [{**c, "t": c["t"] - self._t0()} for c in self.contacts[:100]],
+            "contacts": self.n_contacts,
+            "contact_log": [{**c, "t": c["t"] - self._t0()} for c in self.contacts],
             "formation_error_m": None,
             "reach_time_s": None,
         }
@@ -206,6 +212,7 @@ class FleetCollector:
         self.robots = tuple(robots)
         self.collectors = {r: Collector(r, keep=keep, record=record) for r in self.robots}
         self.fleet = FleetStream(self.robots, offsets, edges)
+        self.rejected_contacts = 0
 
     def on_raw_of(self, robot: str) -> Callable[[str, bytes, int], None]:
         """The raw-sample callback of ``robot``'s keys."""
@@ -217,6 +224,16 @@ class FleetCollector:
                 self.fleet.add_truth(robot, collector.last[TRUTH])
 
         return on_raw
+
+    def on_contact(self, key: str, payload: bytes, t_recv: int) -> None:
+        """The raw-sample callback of ``ddr/fleet/sim/contact`` (a malformed one is counted
+        under ``rejected_contacts`` and dropped)."""
+        try:
+            msg = messages.decode(CONTACT, payload)
+        except (messages.MessageError, ValueError):
+            self.rejected_contacts += 1
+            return
+        self.fleet.add_contact(msg)
 
     @property
     def stream(self) -> Any:
@@ -253,9 +270,10 @@ def fleet_summary(
             reasons.append(f"{rid}: {s.get('reason')}")
     if out["contacts"]:
         converged = False
-        first = fleet.contacts[0]
-        t = first["t"] - fleet.t[0]
-        reasons.append(f"{out['contacts']} contact(s), the first {first['pair']} at {t:.2f} s")
+        first = out["contact_log"][0]
+        reasons.append(
+            f"{out['contacts']} contact(s), the first {first['pair']} at {first['t']:.2f} s"
+        )
     err = out["formation_error_m"]
     if fleet.offsets is not None and (err is None or err["final"] > REACH_M):
         converged = False

@@ -21,12 +21,19 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
     profile = load_profile("fleet", robots=3)
     assert profile.robots == ("r01", "r02", "r03")
     procs = {p.name: p for p in resolve(profile, resolve_vars(profile, {}), "py")}
-    roles = ("firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller")
-    assert sorted(procs) == sorted(f"{r}@r0{i}" for r in roles for i in (1, 2, 3))
+    roles = ("gateway", "camera-sim", "vision-bridge", "estimator", "controller")
+    per_robot = [f"{r}@r0{i}" for r in roles for i in (1, 2, 3)]
+    assert sorted(procs) == sorted(["firmware-sim", *per_robot])
+    # one arena for the three, on the first robot's node; robot i's ESPino on 8888 + i
+    fw = _argv(procs["firmware-sim"])
+    assert (_flag(fw, "--robot"), _flag(fw, "--robots"), _flag(fw, "--udp-port")) == (
+        "r01",
+        "3",
+        "8888",
+    )
+    # the default grid: 2 columns 0.6 m apart around (0, 0), robot 2 on the second row
+    assert "--starts=-0.3,-0.3,1.5708;0.3,-0.3,1.5708;-0.3,0.3,1.5708" in fw
     for i, rid in enumerate(("r01", "r02", "r03")):
-        fw = _argv(procs[f"firmware-sim@{rid}"])
-        assert _flag(fw, "--robot") == rid
-        assert _flag(fw, "--udp-port") == str(8888 + i)
         assert _flag(_argv(procs[f"gateway@{rid}"]), "--espino") == f"127.0.0.1:{8888 + i}"
         cam = _argv(procs[f"camera-sim@{rid}"])
         assert _flag(cam, "--port") == str(3333 + i)
@@ -35,31 +42,28 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
         assert _flag(bridge, "--udp-port") == str(3333 + i)
         assert _flag(bridge, "--fiducial") == str(i + 1)
         assert procs[f"controller@{rid}"].robot == rid
-    # the default grid: 2 columns 0.6 m apart around (0, 0); robot 2 starts on the second row
-    fw3 = _argv(procs["firmware-sim@r03"])
-    assert (_flag(fw3, "--x"), _flag(fw3, "--y")) == ("-0.3", "0.3")
-    # its goal: point p at the start (h = 0.1 m ahead, heading +y) moved 0.2 m along x
+    # robot 2's goal: point p at the start (h = 0.1 m ahead, heading +y) moved 0.2 m along x
     assert "--goal=-0.1,0.4" in _argv(procs["controller@r03"])
 
 
 def test_starts_variable_sets_each_robots_pose():
     profile = load_profile("fleet", robots=2)
     values = resolve_vars(profile, {"starts": "1,2,0;3,4,1.5"})
-    fw = [_argv(p) for p in resolve(profile, values, "py") if p.spec.component == "firmware_sim"]
-    assert [(_flag(a, "--x"), _flag(a, "--y"), _flag(a, "--theta")) for a in fw] == [
-        ("1", "2", "0"),
-        ("3", "4", "1.5"),
-    ]
+    procs = {p.name: _argv(p) for p in resolve(profile, values, "py")}
+    assert "--starts=1,2,0;3,4,1.5" in procs["firmware-sim"]
+    # each goal: its start's point p (h = 0.1 m ahead) moved 0.2 m along x
+    assert "--goal=1.3,2" in procs["controller@r01"]
+    assert "--goal=3.20707,4.09975" in procs["controller@r02"]
     with pytest.raises(ConfigError, match="starts: 1 poses for 2 robots"):
         resolve_vars(profile, {"starts": "1,2,0"})
 
 
 def test_host_groups_split_four_robots_round_robin():
     profile = load_profile("fleet", robots=4)
-    a = {p.name.split("@")[1] for p in profile.select("a")}
-    b = {p.name.split("@")[1] for p in profile.select("b")}
-    assert (a, b) == ({"r01", "r03"}, {"r02", "r04"})
-    assert len(profile.select("a")) == len(profile.select("b")) == 12
+    a = {p.name.partition("@")[2] for p in profile.select("a")}
+    b = {p.name.partition("@")[2] for p in profile.select("b")}
+    assert (a, b) == ({"", "r01", "r03"}, {"r02", "r04"})  # "": the arena, on a
+    assert (len(profile.select("a")), len(profile.select("b"))) == (11, 10)
 
 
 def test_grid_starts_are_spaced_and_centred():

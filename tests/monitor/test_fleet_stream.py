@@ -7,8 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from components.contract import CONTACT
+from components.core import messages
 from components.monitor.fleet import (
-    D_S,
+    CONTACT_LOG,
+    FleetCollector,
     FleetStream,
     fleet_summary,
     formation_error,
@@ -55,7 +58,7 @@ def head_on(stream: FleetStream, gap: callable, t_end: float = 2.0, dt: float = 
         stream.add_truth("r02", truth(t, g / 2, 0.0))
 
 
-def test_head_on_pair_gives_its_closest_distance_and_one_contact():
+def test_head_on_pair_gives_its_closest_distance_pair_and_time():
     stream = FleetStream(("r01", "r02"))
     # 1.0 m apart closing at 0.5 m/s to 0.2 m at t = 1.6 s, then held
     head_on(stream, lambda t: max(1.0 - 0.5 * t, 0.2))
@@ -63,26 +66,28 @@ def test_head_on_pair_gives_its_closest_distance_and_one_contact():
     assert s["robots"] == 2
     assert s["min_distance_m"] == pytest.approx(0.2, abs=1e-9)
     assert s["min_distance_pair"] == ["r01", "r02"]
-    assert s["contacts"] == 1  # one contact, however long it lasts
-    # the contact starts at the first 20 Hz sample below D_s: gap 1 - 0.5 t < 0.34 -> t > 1.32
-    assert s["contact_log"][0]["t"] == pytest.approx(1.35, abs=1e-6)
-    assert s["contact_log"][0]["distance_m"] == pytest.approx(1.0 - 0.5 * 1.35, abs=1e-9)
+    assert s["min_distance_at_s"] == pytest.approx(1.6, abs=1e-6)  # the first 20 Hz sample at it
+    assert s["contacts"] == 0  # contacts are the arena's, not inferred from the truths
     assert s["formation_error_m"] is None and s["reach_time_s"] is None
 
 
-def test_a_pair_that_parts_and_touches_again_counts_two_contacts():
+def test_the_arenas_contacts_are_counted_and_logged_from_the_first_sample():
     stream = FleetStream(("r01", "r02"))
-    head_on(stream, lambda t: 0.3 if t < 0.5 or t >= 1.5 else 1.0)
+    head_on(stream, lambda t: 1.0, t_end=1.0)  # the first sample at t = 0
+    for k in range(CONTACT_LOG + 5):
+        stream.add_contact({"t": round((0.5 + k) * S), "a": "r01", "b": "wall", "distance": 0.1})
     s = stream.summary()
-    assert s["contacts"] == 2
-    assert s["min_distance_m"] == pytest.approx(0.3)
+    assert s["contacts"] == CONTACT_LOG + 5
+    assert len(s["contact_log"]) == CONTACT_LOG
+    assert s["contact_log"][0] == {"t": 0.5, "pair": ["r01", "wall"], "distance_m": 0.1}
 
 
-def test_bodies_kept_apart_have_no_contact():
-    stream = FleetStream(("r01", "r02"))
-    head_on(stream, lambda t: max(1.0 - 0.5 * t, D_S + 0.01))
-    assert stream.summary()["contacts"] == 0
-    assert stream.summary()["min_distance_m"] == pytest.approx(D_S + 0.01)
+def test_a_malformed_contact_message_is_counted_and_dropped():
+    fleet = FleetCollector(("r01", "r02"), keep=True)
+    good = messages.encode(CONTACT, {"t": 5, "a": "r01", "b": "r02", "distance": 0.3})
+    fleet.on_contact("ddr/fleet/sim/contact", good, 10)
+    fleet.on_contact("ddr/fleet/sim/contact", b"\x81\xa1t\xa1x", 11)
+    assert (fleet.fleet.n_contacts, fleet.rejected_contacts) == (1, 1)
 
 
 def test_formation_error_final_rms_and_reach_time_on_a_closing_pair():
@@ -117,7 +122,8 @@ def test_robots_not_yet_seen_are_not_sampled():
 
 def test_fleet_summary_judges_contacts_the_formation_and_every_robot():
     stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
-    head_on(stream, lambda t: 0.3, t_end=6.0)  # in contact, 0.2 m off the formation
+    head_on(stream, lambda t: 0.3, t_end=6.0)  # 0.2 m off the formation
+    stream.add_contact({"t": 0, "a": "r01", "b": "r02", "distance": 0.3})
     ok = {"e_rms": 0.01, "e_max": 0.02, "converged": True, "samples": 10}
     bad = {**ok, "converged": False, "reason": "tracking diverged"}
     s = fleet_summary(stream, {"r01": ok, "r02": bad}, {"r01": 0, "r02": 2}, {"law": "sta"})
