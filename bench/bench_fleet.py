@@ -109,8 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         mark = "" if goal is None else (f">={goal:g} ok" if quiet >= goal else f">={goal:g} NO")
         print(
             f"{r['robots']:>4} {ratio:>7.2f}x [{quiet:>7.2f}x] "
-            f"{per * 1e3:>10.1f} [{per * 1e3 * scale:>8.1f}] {per / base:>6.2f} {r['peak_mb']:>8.0f} {mark:>6} {r['min_wheel_packets']:>14} "
-            f"{r['contacts']:>9}"
+            f"{per * 1e3:>10.1f} [{per * 1e3 * scale:>8.1f}] {per / base:>6.2f} "
+            f"{r['peak_mb']:>8.0f} {mark:>6} {r['min_wheel_packets']:>14} {r['contacts']:>9}"
         )
         failed |= r["min_wheel_packets"] == 0
     if failed:
