@@ -521,6 +521,12 @@ def parse_starts(text: str, n: int) -> list[Pose]:
     return poses
 
 
+def _num(v: float) -> str:
+    """A coordinate as a word of a command line: 6 significant digits, rounded to 1 nm so that
+    sums such as -0.3 + 0.1 + 0.2 read 0 (and never -0)."""
+    return f"{round(v, 9) + 0.0:.6g}"
+
+
 def _points(text: str, n: int) -> list[tuple[float, float]]:
     """``"x,y;x,y;..."`` (the variable ``anchors``), exactly N finite points."""
     points: list[tuple[float, float]] = []
@@ -572,7 +578,7 @@ def fleet_vars(profile: Profile, values: Mapping[str, str]) -> dict[str, str]:
         "robots": str(len(ids)),
         "robot_ids": ",".join(ids),
         "fiducials": ",".join(f"{contract.fleet_fiducial(i)}={r}" for i, r in enumerate(ids)),
-        "starts": ";".join(",".join(f"{v:.6g}" for v in pose) for pose in starts),
+        "starts": ";".join(",".join(_num(v) for v in pose) for pose in starts),
     }
 
 
@@ -597,15 +603,15 @@ def robot_overrides(profile: Profile, values: Mapping[str, str], index: int) -> 
         dx = _number(values, "goal_dx") if values.get("goal_dx") else 0.0
         dy = _number(values, "goal_dy") if values.get("goal_dy") else 0.0
         anchor = (x + h * math.cos(th) + dx, y + h * math.sin(th) + dy)
-    point = f"{anchor[0]:.6g},{anchor[1]:.6g}"
+    point = f"{_num(anchor[0])},{_num(anchor[1])}"
     kind = values.get("trajectory", "")
     out = {
         "robot": profile.robots[index],
         "index": str(index),
         "fiducial": str(contract.fleet_fiducial(index)),
-        "x0": f"{x:.6g}",
-        "y0": f"{y:.6g}",
-        "theta0": f"{th:.6g}",
+        "x0": _num(x),
+        "y0": _num(y),
+        "theta0": _num(th),
         "goal": point if kind == "regulation" else "",
         "center": point if kind in ("circle", "lemniscate") else "",
         "line_start": point if kind == "line" else "",

@@ -32,7 +32,7 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
         "8888",
     )
     # the default grid: 2 columns 0.6 m apart around (0, 0), robot 2 on the second row
-    assert "--starts=-0.3,-0.3,1.5708;0.3,-0.3,1.5708;-0.3,0.3,1.5708" in fw
+    assert "--starts=-0.3,-0.3,0;0.3,-0.3,0;-0.3,0.3,0" in fw
     for i, rid in enumerate(("r01", "r02", "r03")):
         assert _flag(_argv(procs[f"gateway@{rid}"]), "--espino") == f"127.0.0.1:{8888 + i}"
         cam = _argv(procs[f"camera-sim@{rid}"])
@@ -42,8 +42,8 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
         assert _flag(bridge, "--udp-port") == str(3333 + i)
         assert _flag(bridge, "--fiducial") == str(i + 1)
         assert procs[f"controller@{rid}"].robot == rid
-    # robot 2's goal: point p at the start (h = 0.1 m ahead, heading +y) moved 0.2 m along x
-    assert "--goal=-0.1,0.4" in _argv(procs["controller@r03"])
+    # robot 2's goal: point p at the start (h = 0.1 m ahead, heading +x) moved 0.2 m along x
+    assert "--goal=0,0.3" in _argv(procs["controller@r03"])
 
 
 def test_starts_variable_sets_each_robots_pose():
