@@ -460,6 +460,7 @@ def _run_on_clock(
                 on_live=None if live is None else live.show,
                 grace=args.grace,
                 seed=args.seed,
+                formation=args.formation_spec,
             )
     finally:
         if live is not None:

@@ -7,6 +7,7 @@ it returns.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,3 +71,63 @@ def run_summary(
         )
     summary.update(profile=profile.name, clock=clock, seed=seed, **extra)
     return summary
+
+
+def fleet_run_summary(
+    profile: Any,
+    values: dict[str, str],
+    collector: Any,
+    status_of: Callable[[str, str], dict[str, Any] | None],
+    restarts: dict[str, int],
+    *,
+    clock: str,
+    seed: Any,
+    duration: float,
+    **extra: Any,
+) -> dict[str, Any]:
+    """A fleet's run summary (:func:`components.monitor.fleet.fleet_summary`): each robot's
+    own, made by :func:`run_summary` from its collector's stream and its components' status
+    (``status_of(robot, component)``; the arena's ``firmware_sim`` status is asked of the
+    first robot and each robot's part of it taken), with the fleet's figures around them."""
+    from components.monitor.fleet import fleet_summary
+    from components.monitor.summary import LINK_COMPONENTS, frames_from_status
+
+    arena = status_of(profile.robots[0], "firmware_sim")
+    per_robot: dict[str, Any] = {}
+    for rid in profile.robots:
+        status = {c: status_of(rid, c) for c in LINK_COMPONENTS if c in profile_components(profile)}
+        status["firmware_sim"] = robot_status(arena, rid)
+        per_robot[rid] = run_summary(
+            profile,
+            {**values, "robot": rid},
+            collector.collectors[rid].stream,
+            clock=clock,
+            seed=seed,
+            duration=duration,
+            restarts=restarts.get(rid, 0),
+            frames=frames_from_status(status.get(profile.frames_component)),
+            status=status,
+        )
+    common = {
+        "law": values.get("law", ""),
+        "trajectory": values.get("trajectory", ""),
+        "duration": duration,
+        "profile": profile.name,
+        "clock": clock,
+        "seed": seed,
+        **extra,
+    }
+    return fleet_summary(collector.fleet, per_robot, restarts, common)
+
+
+def profile_components(profile: Any) -> set[str]:
+    """The bus components of a profile's per-robot processes."""
+    return {p.component for p in profile.processes if p.robot_index is not None}
+
+
+def robot_status(arena: dict[str, Any] | None, robot: str) -> dict[str, Any] | None:
+    """One robot's part of the arena emulator's status (its ESPino's counters: the wheel
+    link's far end), as a single robot's ``firmware_sim`` status reads."""
+    if arena is None:
+        return None
+    return arena.get("robots", {}).get(robot, arena)

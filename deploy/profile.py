@@ -777,12 +777,18 @@ class ResolvedProcess:
     argv: tuple[str, ...]
     env: Mapping[str, str]
     ready_endpoint: str = ""
-    #: The robot whose keys it uses (its liveliness token ``ddr/<robot>/alive/<component>``).
+    #: A fleet's process: the robot whose node it runs (its liveliness token
+    #: ``ddr/<robot>/alive/<component>``); "" in a single-robot profile.
     robot: str = ""
 
     @property
     def name(self) -> str:
         return self.spec.name
+
+    @property
+    def alive_name(self) -> str:
+        """What readiness waits for: ``component``, or in a fleet ``<robot>/<component>``."""
+        return f"{self.robot}/{self.spec.component}" if self.robot else self.spec.component
 
 
 def resolve(
@@ -807,7 +813,7 @@ def resolve(
                 argv=tuple(argv),
                 env=env,
                 ready_endpoint=fill(spec.ready_endpoint, own),
-                robot=own.get("robot", ""),
+                robot=own["robot"] if profile.robots else "",
             )
         )
     return tuple(out)

@@ -32,7 +32,7 @@ from components.runtime import SimRuntime, Spec
 from components.settings import ConfigError
 from components.simbus import MemoryBus, SimNetwork
 from deploy.faults import FaultPlan
-from deploy.outcome import Outcome, run_summary
+from deploy.outcome import Outcome, fleet_run_summary, run_summary
 from deploy.profile import Profile, ResolvedProcess
 
 log = logging.getLogger("ddr.launch")
@@ -310,12 +310,11 @@ def run_resolved(
     return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
 
 
-def robot_status(arena: dict[str, Any] | None, robot: str) -> dict[str, Any] | None:
-    """One robot's part of the arena emulator's status (its ESPino's counters: the wheel
-    link's far end), as a single robot's ``firmware_sim`` status reads."""
-    if arena is None:
-        return None
-    return arena.get("robots", {}).get(robot, arena)
+def _ask(ask: Callable[[str], Any], component: str) -> Any:
+    """One component's status (None when it does not answer), as ``ask_status`` asks it."""
+    from components.monitor.summary import ask_status
+
+    return ask_status(ask, {component}).get(component)
 
 
 def _run_fleet(
@@ -335,8 +334,7 @@ def _run_fleet(
     """A fleet profile's run: each robot observed on its own keys, its summary made as a
     single robot's, and the fleet's figures around them
     (:func:`components.monitor.fleet.fleet_summary`)."""
-    from components.monitor.fleet import FleetCollector, fleet_summary
-    from components.monitor.summary import ask_status, frames_from_status
+    from components.monitor.fleet import FleetCollector
 
     offsets = None if formation is None else formation.offsets
     edges = None if formation is None else formation.edges
@@ -349,35 +347,19 @@ def _run_fleet(
     sim.start()
     wall_s = sim.run(duration, should_stop)
     t_end = sim.clock.monotonic()
-    per_robot: dict[str, Any] = {}
-    arena = sim.status("firmware_sim", profile.robots[0])
-    for rid in profile.robots:
-        mine = [p for p in procs if p.robot == rid and p.spec.robot_index is not None]
-        status = ask_status(lambda c, r=rid: sim.status(c, r), {p.spec.component for p in mine})
-        status["firmware_sim"] = robot_status(arena, rid)
-        per_robot[rid] = run_summary(
-            profile,
-            {**values, "robot": rid},
-            collector.collectors[rid].stream,
-            clock="sim",
-            seed=seed,
-            duration=t_end,
-            restarts=sim.restarts_of(rid),
-            frames=frames_from_status(status.get(profile.frames_component)),
-            status=status,
-        )
-    sim.stop()
-    common = {
-        "law": values.get("law", ""),
-        "trajectory": values.get("trajectory", ""),
-        "duration": t_end,
-        "profile": profile.name,
-        "clock": "sim",
-        "seed": seed,
-        "down": sim.rt.down(),
-    }
     restarts = {rid: sim.restarts_of(rid) for rid in profile.robots}
-    summary = fleet_summary(collector.fleet, per_robot, restarts, common)
+    summary = fleet_run_summary(
+        profile,
+        values,
+        collector,
+        lambda rid, comp: _ask(lambda c: sim.status(c, rid), comp),
+        restarts,
+        clock="sim",
+        seed=seed,
+        duration=t_end,
+        down=sim.rt.down(),
+    )
+    sim.stop()
     return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
 
 

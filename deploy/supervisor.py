@@ -89,7 +89,8 @@ class Supervisor:
     run_dir : Path
         Directory for the per-process log files.
     alive : callable(component) -> bool, optional
-        Readiness for ``ready = "alive"`` (the launcher's liveliness watch).
+        Readiness for ``ready = "alive"`` (the launcher's liveliness watch), asked with each
+        process's ``alive_name`` (``<robot>/<component>`` in a fleet).
     env : dict, optional
         Base environment of the children (default: this process's).
     clock : callable() -> float
@@ -151,7 +152,7 @@ class Supervisor:
             return tcp_ready(child.proc.ready_endpoint)
         if self._alive is None:
             raise StartError(f"{child.name}: ready = 'alive' but no bus to watch liveliness")
-        return self._alive(child.proc.spec.component)
+        return self._alive(child.proc.alive_name)
 
     def _event(self, text: str) -> None:
         log.info("%s", text)

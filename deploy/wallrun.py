@@ -20,7 +20,7 @@ from typing import Any
 
 from components import contract
 from deploy.faults import WallFaults
-from deploy.outcome import Outcome, run_summary
+from deploy.outcome import Outcome, fleet_run_summary, profile_components, run_summary
 from deploy.profile import Profile, ResolvedProcess, fill
 from deploy.supervisor import StartError, Supervisor
 
@@ -45,8 +45,12 @@ class BusWatch:
         collector: Any | None = None,
         zenoh_config: str | None = None,
         open_timeout_s: float | None = None,
+        robots: Sequence[str] = (),
     ) -> None:
         self.robot = robot
+        #: A fleet's robots: liveliness of every robot's components (``<robot>/<component>``),
+        #: each robot's keys to the fleet collector.
+        self.robots = tuple(robots)
         self.open_timeout_s = open_timeout_s
         self.mode = mode
         self.listen = tuple(listen)
@@ -76,8 +80,19 @@ class BusWatch:
             )
         except bus.BusError as exc:
             raise StartError(f"the launcher's bus session: {exc}") from None
-        self.node.watch_alive(self._on_alive)
-        if self.collector is not None:
+        if self.robots:
+            self.node.transport.watch_tokens(
+                contract.alive_key("*", "*"), lambda k, alive: self._on_alive(_fleet_name(k), alive)
+            )
+        else:
+            self.node.watch_alive(self._on_alive)
+        if self.collector is not None and self.robots:
+            for rid in self.robots:
+                self.node.subscribe_raw(contract.robot_keys(rid), self.collector.on_raw_of(rid))
+            self.node.subscribe_raw(
+                contract.key(contract.FLEET, contract.CONTACT), self.collector.on_contact
+            )
+        elif self.collector is not None:
             self.node.subscribe_raw(contract.robot_keys(self.robot), self.collector.on_raw)
         log.info(
             "bus: %s session, listen %s, connect %s",
@@ -99,17 +114,31 @@ class BusWatch:
         with self._lock:
             return set(self._alive)
 
-    def status(self, component: str, timeout: float = 2.0) -> dict[str, Any] | None:
+    def status(
+        self, component: str, timeout: float = 2.0, robot: str | None = None
+    ) -> dict[str, Any] | None:
+        """``component``'s status reply (of the fleet's ``robot`` when given)."""
         if self.node is None or not component:
             return None
+        import msgpack
+
         from components import bus
 
-        return bus.query_status(self.node, component, timeout=timeout)
+        if robot is None:
+            return bus.query_status(self.node, component, timeout=timeout)
+        payload = self.node.transport.get(contract.status_key(robot, component), timeout)
+        return None if payload is None else msgpack.unpackb(payload, raw=False)
 
     def close(self) -> None:
         if self.node is not None:
             self.node.close()
             self.node = None
+
+
+def _fleet_name(key: str) -> str:
+    """``ddr/<robot>/alive/<component>`` -> ``<robot>/<component>``."""
+    parts = key.split("/")
+    return f"{parts[1]}/{parts[-1]}"
 
 
 def router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -> str | None:
@@ -149,6 +178,24 @@ def router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) ->
     return None
 
 
+def _fleet_status(
+    watch: BusWatch, profile: Profile, procs: Sequence[ResolvedProcess]
+) -> dict[tuple[str, str], Any]:
+    """Every fleet process's status reply, ``(robot, component)`` -> reply (None when it does
+    not answer), asked before the processes stop."""
+    out: dict[tuple[str, str], Any] = {}
+    wanted = profile_components(profile) | {"firmware_sim"}
+    for proc in procs:
+        if proc.spec.component in wanted:
+            try:
+                out[proc.robot, proc.spec.component] = watch.status(
+                    proc.spec.component, robot=proc.robot
+                )
+            except (ValueError, RuntimeError) as exc:  # a bus error: judged without it
+                log.warning("no status from %s: %s", proc.name, exc)
+    return out
+
+
 def run_resolved(
     profile: Profile,
     values: dict[str, str],
@@ -166,6 +213,7 @@ def run_resolved(
     on_live: Callable[[str, float], None] | None = None,
     grace: float = 5.0,
     seed: Any = None,
+    formation: Any = None,
 ) -> Outcome:
     """Start, supervise and stop resolved processes on the wall clock, for ``duration``
     seconds once all are ready (0: until ``should_stop()``).
@@ -173,7 +221,9 @@ def run_resolved(
     ``observe`` opens the collector (the summary's figures and the plots' series with
     ``keep``, computed as the messages arrive; the recording ``record``; the live ``sinks``);
     ``summary`` makes the run summary from them and the components' status replies.
-    ``on_live(line, now)`` is shown the live status line. Logs go to ``log_dir``.
+    ``on_live(line, now)`` is shown the live status line. Logs go to ``log_dir``. A fleet
+    profile's run watches and collects every robot (:class:`BusWatch` ``robots``) and
+    measures ``formation``'s error (:func:`deploy.outcome.fleet_run_summary`).
     """
     connect = [fill(e, values) for e in profile.bus.connect]
     why = router_unusable(connect, procs)
@@ -181,7 +231,15 @@ def run_resolved(
         log.error("%s", why)
         return Outcome(None, None, 0.0, error=why)
     collector = None
-    if observe:
+    if observe and profile.robots:
+        from components.monitor.fleet import FleetCollector
+
+        offsets = None if formation is None else formation.offsets
+        edges = None if formation is None else formation.edges
+        collector = FleetCollector(
+            profile.robots, keep=keep, record=record, offsets=offsets, edges=edges
+        )
+    elif observe:
         from components.monitor.collect import Collector
 
         collector = Collector(values["robot"], keep=keep, record=record, sinks=list(sinks))
@@ -193,6 +251,7 @@ def run_resolved(
         collector,
         zenoh_config=fill(profile.bus.zenoh_config, values),
         open_timeout_s=procs[0].spec.ready_timeout_s if procs else None,
+        robots=profile.robots,
     )
     sup = Supervisor(procs, log_dir, alive=watch.alive)
     expected = [p.spec.component for p in procs]
@@ -204,6 +263,7 @@ def run_resolved(
     log.info(
         "profile %s (%s), %d processes, logs in %s", profile.name, profile.path, len(procs), log_dir
     )
+    fleet_status: dict[tuple[str, str], Any] = {}
     try:
         if sup.start_all(should_stop=should_stop):
             t_ready = time.monotonic()
@@ -222,7 +282,7 @@ def run_resolved(
                 if failed:
                     log.error("critical process(es) down for good: %s", failed)
                     break
-                if on_live is not None and collector is not None:
+                if on_live is not None and collector is not None and not profile.robots:
                     line = collector.status_line(
                         time.time_ns(), watch.alive_set(), expected, now - t_ready
                     )
@@ -234,7 +294,9 @@ def run_resolved(
     finally:
         elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
         try:
-            if summary and watch.node is not None:
+            if summary and watch.node is not None and profile.robots:
+                fleet_status = _fleet_status(watch, profile, procs)
+            elif summary and watch.node is not None:
                 from components.monitor.summary import ask_status, frames_from_status
 
                 status = ask_status(watch.status, expected)
@@ -248,7 +310,28 @@ def run_resolved(
     if collector is None:
         return Outcome(None, None, elapsed, failed, error)
     out_summary = None
-    if summary:
+    if summary and profile.robots:
+        restarts = {
+            rid: sum(c.restarts for c in sup.children if c.proc.robot == rid)
+            for rid in profile.robots
+        }
+        restarts[profile.robots[0]] -= sum(  # the fleet-level processes run as the first robot
+            c.restarts
+            for c in sup.children
+            if c.proc.robot == profile.robots[0] and c.proc.spec.robot_index is None
+        )
+        out_summary = fleet_run_summary(
+            profile,
+            values,
+            collector,
+            lambda rid, comp: fleet_status.get((rid, comp)),
+            restarts,
+            clock="wall",
+            seed=seed,
+            duration=elapsed,
+            exit_codes=codes,
+        )
+    elif summary:
         out_summary = run_summary(
             profile,
             values,
