@@ -8,11 +8,15 @@ line naming them.
 from __future__ import annotations
 
 import json
+import re
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from proc_util import pid_alive
+from support import free_port, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = [sys.executable, "-m", "deploy.launcher"]
@@ -83,3 +87,47 @@ def test_bad_fleet_options_exit_2_with_one_line(tmp_path, args, message):
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], p.stderr
+
+
+def free_udp_range(n: int) -> int:
+    """A base port with ``n`` consecutive free UDP ports on 127.0.0.1 (base .. base + n - 1)."""
+    for _ in range(50):
+        base = free_port(socket.SOCK_DGRAM)
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError(f"no {n} consecutive free UDP ports")
+
+
+def test_two_robots_as_processes_on_the_wall_clock(tmp_path):
+    out = tmp_path / "s.json"
+    p = launch(
+        "fleet", "--robots", "2", "--duration", "6", "--port", str(free_port()),
+        "--set", f"tuio_port={free_udp_range(2)}", "--set", f"espino_port={free_udp_range(2)}",
+        "--summary", str(out), "--run-dir", str(tmp_path / "run"),
+    )  # fmt: skip
+    pids = [int(v) for v in re.findall(r"started pid (\d+)", p.stderr)]
+    assert (
+        len(pids) == 11
+    )  # the arena, and per robot: camera, bridge, estimator, controller, gateway
+    assert wait_until(lambda: not any(pid_alive(v) for v in pids), 10), "a process survived"
+    assert p.returncode == 0, p.stderr
+    assert {"controller@r01: ready", "controller@r02: ready", "firmware-sim: ready"} <= set(
+        re.findall(r"\S+: ready", p.stderr)
+    )
+    s = json.loads(out.read_text())
+    assert (s["robots"], s["clock"], s["contacts"], s["converged"]) == (2, "wall", 0, True)
+    for rid, row in s["per_robot"].items():
+        # 6 s of the 30 fps camera; the machine is shared: loose counts
+        assert row["links"]["camera"]["received"] > 60, (rid, row["links"])
+        assert row["links"]["wheels"]["received"] > 60, (rid, row["links"])
+        assert row["e_max"] < 0.2, (rid, row)
