@@ -16,10 +16,25 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from components.contract import fleet_fiducial, fleet_robot_ids
 from components.core.estimation import EstimationError, GateParams
-from components.settings import ConfigError, check, check_host, setting
+from components.settings import ConfigError, Flag, check, check_host, setting
 
 FORMATS = ("tuio", "m")
+
+
+def _pairs(text: str) -> list[str]:
+    """``ID=ROBOT,ID=ROBOT,...`` of ``--fiducials``."""
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
+def _pair(item: object) -> None:
+    """One ``ID=ROBOT`` entry: a fiducial id >= 0 and a robot id (a plain key segment)."""
+    fid, sep, rid = str(item).partition("=")
+    if not (sep and fid.strip().isdigit() and rid.strip()) or any(c in rid for c in "/*?$# "):
+        raise ConfigError(f"must be ID=ROBOT (a fiducial id and a robot id), got {item!r}")
+
+
 DEFAULT_PORTS = {"tuio": 3333, "m": 666}
 
 
@@ -48,6 +63,21 @@ class BridgeConfig:
         flag=True,
     )
     fiducial: int = setting(0, help="fiducial id of the robot's marker", minimum=0, flag=True)
+    robots: int = setting(
+        1,
+        help="robots under the camera: N > 1 maps fiducial i+1 to robot r01..rNN's vision/pose "
+        "(the fleet's naming rule); 1: the single robot on --robot, marker --fiducial",
+        minimum=1,
+        maximum=999,
+        flag=True,
+    )
+    fiducials: tuple[str, ...] = setting(
+        (),
+        help="fiducial id -> robot: each fiducial's pose on ddr/<robot>/vision/pose "
+        "(overrides the naming rule of --robots)",
+        check=_pair,
+        flag=Flag("", parse=_pairs, metavar="ID=ROBOT,..."),
+    )
     width_px: int = setting(640, help="image width, for TUIO's normalised x", unit="px", minimum=1)
     height_px: int = setting(
         480, help="image height, for TUIO's normalised y", unit="px", minimum=1
@@ -82,6 +112,50 @@ class BridgeConfig:
             self.gate  # noqa: B018 - validates
         except EstimationError as exc:
             raise ConfigError(str(exc), where="vision_bridge") from None
+        fleet = self.fleet  # validates the mapping
+        if fleet is not None and self.format != "tuio":
+            raise ConfigError(
+                "'M' frames carry one fiducial: several robots need format tuio",
+                key="format",
+                where="vision_bridge",
+            )
+        if self.fiducials and self.robots not in (1, len(self.fiducials)):
+            raise ConfigError(
+                f"maps {len(self.fiducials)} fiducials for {self.robots} robots (--robots)",
+                key="fiducials",
+                where="vision_bridge",
+            )
+
+    @property
+    def fleet(self) -> dict[int, str] | None:
+        """Fiducial id -> robot id of a fleet's bridge (None: the single robot's bridge).
+
+        ``fiducials`` when given, else with ``robots`` > 1 the naming rule (fiducial i+1 is
+        robot r01..rNN). A fiducial id given twice, or a robot given two fiducials, is a
+        :class:`ConfigError`."""
+        if not self.fiducials:
+            if self.robots == 1:
+                return None
+            ids = fleet_robot_ids(self.robots)
+            return {fleet_fiducial(i): rid for i, rid in enumerate(ids)}
+        mapping: dict[int, str] = {}
+        for item in self.fiducials:
+            fid_text, _, rid = item.partition("=")
+            fid, rid = int(fid_text), rid.strip()
+            if fid in mapping:
+                raise ConfigError(
+                    f"gives fiducial {fid} twice ({mapping[fid]}, {rid}): one robot per fiducial",
+                    key="fiducials",
+                    where="vision_bridge",
+                )
+            if rid in mapping.values():
+                raise ConfigError(
+                    f"gives robot {rid} two fiducials: one fiducial per robot",
+                    key="fiducials",
+                    where="vision_bridge",
+                )
+            mapping[fid] = rid
+        return mapping
 
     @property
     def port(self) -> int:

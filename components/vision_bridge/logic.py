@@ -8,10 +8,12 @@ restarted tracker), else it is a late frame and is dropped (``rejected.late``); 
 (-1, "immediate") is always applied. At most one pose is published per frame: a second bundle
 of an already published frame is a duplicate (``rejected.duplicate``), unless it carries the
 marker's ``set`` for the first time (reacTIVision splits large frames into several bundles
-with the same fseq). The tracked marker is the ``set`` of class id ``fiducial`` (the lowest
-session id if several; it stays with that session while it is alive). A bundle whose
-``alive`` list lacks the tracked session (and has no other marker of that class) publishes
-``valid: false`` (lost) once per frame.
+with the same fseq, each with the whole alive list: when the marker was not yet tracked and
+the first bundle, listing sessions it had no ``set`` for, gave a lost pose, the bundle with
+the marker's ``set`` gives the frame's pose after it). The tracked marker is the ``set`` of
+class id ``fiducial`` (the lowest session id if several; it stays with that session while it
+is alive). A bundle whose ``alive`` list lacks the tracked session (and has no other marker of
+that class) publishes ``valid: false`` (lost) once per frame.
 
 As the reference TuioClient, only the ``/tuio/2Dobj`` messages of a bundle count (a bundle
 that also carries ``/tuio/2Dcur`` or ``/tuio/2Dblb`` ones still delivers its objects), and
@@ -31,7 +33,7 @@ last accepted value with ``held: true``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from components.core import wire
 from components.core.estimation import OutlierGate, Unwrapper
@@ -53,7 +55,17 @@ class FrameError(ValueError):
 class _Source:
     current: int = 0  # last applied fseq > 0
     published: int | None = None  # fseq of the last frame a pose was published for
+    published_valid: bool = False  # whether that pose had the marker
+    published_partial: bool = False  # its bundle listed alive sessions without their set
     session: int | None = None  # tracked session id
+
+
+def parse_bundle(data: bytes) -> wire.TuioBundle | None:
+    """A TUIO datagram's ``/tuio/2Dobj`` bundle (None: another profile); raises FrameError."""
+    try:
+        return wire.parse_tuio(data)
+    except wire.WireError as exc:
+        raise FrameError(exc.reason, str(exc)) from None
 
 
 class BridgeLogic:
@@ -129,12 +141,11 @@ class BridgeLogic:
     # ---------------------------------------------------------------- TUIO
     def on_tuio(self, data: bytes, t_ns: int) -> dict | None:
         """One TUIO datagram -> a pose or None (nothing to publish); raises FrameError."""
-        try:
-            bundle = wire.parse_tuio(data)
-        except wire.WireError as exc:
-            raise FrameError(exc.reason, str(exc)) from None
-        if bundle is None:
-            return None  # another TUIO profile (2Dcur, 2Dblb): not ours
+        bundle = parse_bundle(data)
+        return None if bundle is None else self.on_bundle(bundle, t_ns)
+
+    def on_bundle(self, bundle: wire.TuioBundle, t_ns: int) -> dict | None:
+        """One parsed TUIO bundle -> a pose or None (nothing to publish); raises FrameError."""
         name = bundle.source or "localhost"
         src = self._sources.setdefault(name, _Source())
         fseq = bundle.fseq
@@ -155,16 +166,61 @@ class BridgeLogic:
         extra = {"fseq": fseq, "source": name}
         if bundle.nonfinite:
             extra["nonfinite_unused"] = len(bundle.nonfinite)
-        if fseq > 0 and src.published == fseq:
+        if (
+            fseq > 0
+            and src.published == fseq
+            and (obj is None or src.published_valid or not src.published_partial)
+        ):
             raise FrameError("duplicate", f"frame fseq {fseq} from {name} already published")
         if obj is None:
             src.session = None
             if fseq > 0:
-                src.published = fseq
+                src.published, src.published_valid = fseq, False
+                src.published_partial = not set(bundle.alive) <= bundle.objects.keys()
             return self._lost(len(bundle.alive), t_ns, extra)
         src.session = obj.session_id
         if fseq > 0:
-            src.published = fseq
+            src.published, src.published_valid = fseq, True
         u = obj.x * self.config.width_px
         v = obj.y * self.config.height_px
         return self._pose(u, v, obj.angle, len(bundle.alive), t_ns, extra)
+
+
+class FleetLogic:
+    """One camera stream, several robots: fiducial id -> robot (``BridgeConfig.fleet``).
+
+    Each robot has its own :class:`BridgeLogic` (its marker, session, unwrapper and gate),
+    fed every bundle of the stream; all of them see the same frames, so a late frame is late
+    for every robot. A ``set`` of a fiducial no robot owns is reported in ``unknown`` (the
+    shell counts and ignores it).
+    """
+
+    def __init__(self, config: BridgeConfig, mapping: dict[int, str]) -> None:
+        self.robots = {
+            rid: BridgeLogic(replace(config, fiducial=fid, fiducials=(), robots=1))
+            for fid, rid in mapping.items()
+        }
+        self.fiducials = frozenset(mapping)
+
+    def on_tuio(self, data: bytes, t_ns: int) -> tuple[list[tuple[str, dict]], list, list[int]]:
+        """One TUIO datagram -> (robot, pose) pairs to publish, (robot, FrameError) pairs that
+        were dropped, and the fiducial ids of its sets that no robot owns. Raises FrameError
+        for a datagram that is not TUIO or a late frame (every robot's)."""
+        bundle = parse_bundle(data)
+        if bundle is None:
+            return [], [], []
+        unknown = sorted(o.class_id for o in bundle.objects.values()
+                         if o.class_id not in self.fiducials)  # fmt: skip
+        poses: list[tuple[str, dict]] = []
+        dropped: list[tuple[str, FrameError]] = []
+        for i, (rid, logic) in enumerate(self.robots.items()):
+            try:
+                body = logic.on_bundle(bundle, t_ns)
+            except FrameError as exc:
+                if exc.reason == "late" and i == 0:
+                    raise  # the same frames reach every robot: late for all of them
+                dropped.append((rid, exc))
+                continue
+            if body is not None:
+                poses.append((rid, body))
+        return poses, dropped, unknown

@@ -6,6 +6,11 @@ selects the robot's marker (``--fiducial``), maps pixels or normalised coordinat
 the threshold gate (fig. A.8) and publishes one pose per frame, ``valid: false`` when the
 marker is lost. ``t_capture`` is the time the datagram was received minus the camera's latency
 (``--latency-ms``, default 0), in ns of the wall clock.
+
+A fleet's bridge (``--robots N``: fiducial i+1 is robot r01..rNN; or ``--fiducials
+"1=r01,2=r02"``) reads one TUIO stream of several markers and publishes each fiducial's pose
+on its robot's ``ddr/<robot>/vision/pose``; a fiducial that no robot owns is counted
+(``rejected.unknown_fiducial``) and ignored.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from components.runtime import Context, Reactive
 from components.settings import Shell
 from components.shell import entry_points
 from components.vision_bridge.config import BridgeConfig
-from components.vision_bridge.logic import BridgeLogic, FrameError
+from components.vision_bridge.logic import BridgeLogic, FleetLogic, FrameError
 
 log = logging.getLogger("ddr.vision_bridge")
 
@@ -38,28 +43,38 @@ class VisionBridge(Reactive):
     def __init__(self, config: BridgeConfig) -> None:
         self.config = config
         self.logic = BridgeLogic(config)
+        mapping = config.fleet
+        self.fleet = None if mapping is None else FleetLogic(config, mapping)
         self._latency_ns = int(config.latency_ms * 1e6)
         self._valid: bool | None = None
+        self._valid_of: dict[str, bool] = {}
 
     def start(self, ctx: Context) -> None:
         self.clock, self.ctx = ctx.clock, ctx
         c = self.config
         sock = ctx.udp(bind=(c.udp_host, c.port), on_receive=self.on_datagram)
-        self.pub = ctx.publisher(bus.POSE)
+        self.pub = ctx.publisher(bus.POSE) if self.fleet is None else None
         self._handle = self.logic.on_tuio if c.format == "tuio" else self.logic.on_m_frame
+        mapping = c.fleet or {}
+        self.pubs = {rid: ctx.publisher(bus.POSE, robot=rid) for rid in mapping.values()}
         host, port = sock.getsockname()[:2]
-        ctx.add_status(lambda: {"udp": f"{host}:{port}", "format": c.format})
+        fiducials = {str(fid): rid for fid, rid in mapping.items()}
+        ctx.add_status(
+            lambda: {"udp": f"{host}:{port}", "format": c.format, "fiducials": fiducials}
+        )
         ctx.watch(
             CAMERA_INPUT,
             f"{c.format} datagrams on udp {host}:{port}",
             "is the camera (reacTIVision or ddr-camera-sim) running and sending to this address?",
         )
         log.info(
-            "vision_bridge: %s on udp %s:%d, fiducial %d -> vision/pose",
+            "vision_bridge: %s on udp %s:%d, %s -> vision/pose",
             c.format,
             host,
             port,
-            c.fiducial,
+            f"fiducial {c.fiducial}"
+            if not mapping
+            else f"fiducials {', '.join(f'{f}={r}' for f, r in mapping.items())}",
         )
 
     def on_datagram(self, data: bytes, _source: tuple) -> None:
@@ -67,6 +82,9 @@ class VisionBridge(Reactive):
         t_capture = self.clock.now_ns() - self._latency_ns
         ctx.count("received")
         ctx.heard(CAMERA_INPUT)
+        if self.fleet is not None:
+            self._fleet_datagram(data, t_capture)
+            return
         try:
             body = self._handle(data, t_capture)
         except FrameError as exc:
@@ -85,6 +103,34 @@ class VisionBridge(Reactive):
         ctx.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
         body["t"] = self.clock.now_ns()
         self.pub.put(body)
+
+    def _fleet_datagram(self, data: bytes, t_capture: int) -> None:
+        """One datagram of a fleet's stream: each robot's pose on its own key; a fiducial no
+        robot owns is counted (``rejected.unknown_fiducial``) and ignored."""
+        ctx = self.ctx
+        try:
+            poses, dropped, unknown = self.fleet.on_tuio(data, t_capture)
+        except FrameError as exc:
+            ctx.reject(exc.reason, str(exc))
+            return
+        for fid in unknown:
+            ctx.reject("unknown_fiducial", f"fiducial {fid} belongs to no robot: ignored")
+        for rid, exc in dropped:
+            ctx.reject(exc.reason, f"{rid}: {exc}")
+        if not poses:
+            ctx.count("ignored")
+        t = self.clock.now_ns()
+        for rid, body in poses:
+            if body["valid"] != self._valid_of.get(rid):
+                self._valid_of[rid] = body["valid"]
+                log.info("vision_bridge: %s marker %s", rid, "found" if body["valid"] else "lost")
+            if body["held"]:
+                ctx.count("held")
+            if not body["valid"]:
+                ctx.count("lost")
+            ctx.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
+            body["t"] = t
+            self.pubs[rid].put(body)
 
 
 build, main = entry_points(SHELL, VisionBridge)
