@@ -115,31 +115,49 @@ class Arena:
         self._at_wall: set[int] = set()
         n = len(self.worlds)
         self._pairs = np.triu_indices(n, 1) if n > 1 else None
+        # a single robot farther than this from every wall has nothing to resolve
+        self._clear = (
+            self.half[0] - self.radius - RELEASE_M,
+            self.half[1] - self.radius - RELEASE_M,
+        )
 
     @property
     def t(self) -> float:
         return self.worlds[0].t
 
-    def step(self) -> list[Contact]:
+    def step(self) -> Sequence[Contact]:
         """One physics step of every robot, then the contacts; the contacts that began."""
         for world in self.worlds:
             world.step()
         self.steps += 1
+        if self._pairs is None and not self._at_wall:  # the single robot's fast path
+            w, (cx, cy) = self.worlds[0], self._clear
+            if -cx < w.x < cx and -cy < w.y < cy:
+                return ()
         return self.resolve()
 
     def resolve(self) -> list[Contact]:
         """Detect the overlaps, push the bodies apart; the contacts that began now."""
-        new: list[Contact] = []
-        if self._pairs is not None:
-            new += self._bodies()
-        new += self._walls()
+        if self._pairs is None:
+            new = self._wall(0, self.worlds[0])
+        else:
+            worlds = self.worlds
+            xs = np.fromiter((w.x for w in worlds), float, len(worlds))
+            ys = np.fromiter((w.y for w in worlds), float, len(worlds))
+            new = self._bodies(xs, ys)
+            if new or self._touching:  # bodies moved: the walls see where they are now
+                xs = np.fromiter((w.x for w in worlds), float, len(worlds))
+                ys = np.fromiter((w.y for w in worlds), float, len(worlds))
+            hw, hh = self.half
+            gap = np.minimum(np.minimum(hw - xs, xs + hw), np.minimum(hh - ys, ys + hh))
+            near = np.flatnonzero(gap < self.radius + RELEASE_M)
+            for i in (*near.tolist(), *(self._at_wall - set(near.tolist()))):
+                new += self._wall(i, worlds[i])
         self.contacts += new
         return new
 
-    def _bodies(self) -> list[Contact]:
+    def _bodies(self, xs: np.ndarray, ys: np.ndarray) -> list[Contact]:
         worlds, touch = self.worlds, 2 * self.radius
-        xs = np.fromiter((w.x for w in worlds), float, len(worlds))
-        ys = np.fromiter((w.y for w in worlds), float, len(worlds))
         ii, jj = self._pairs
         d2 = (xs[ii] - xs[jj]) ** 2 + (ys[ii] - ys[jj]) ** 2
         release = (touch + RELEASE_M) ** 2
@@ -148,7 +166,7 @@ class Arena:
             return []
         new: list[Contact] = []
         still: set[tuple[int, int]] = set()
-        for k in near:
+        for k in near.tolist():
             i, j = int(ii[k]), int(jj[k])
             a, b = worlds[i], worlds[j]
             dx, dy = b.x - a.x, b.y - a.y
@@ -167,17 +185,16 @@ class Arena:
         self._touching = still
         return new
 
-    def _walls(self) -> list[Contact]:
+    def _wall(self, i: int, w: World) -> list[Contact]:
+        """Robot ``i`` against the wall: its contact if one began, the body kept inside."""
         r, (hw, hh) = self.radius, self.half
-        new: list[Contact] = []
-        for i, w in enumerate(self.worlds):
-            gap = min(hw - w.x, w.x + hw, hh - w.y, w.y + hh)  # point a to the nearest wall
-            if gap < r:
-                if i not in self._at_wall:
-                    self._at_wall.add(i)
-                    new.append(Contact(w.t, self.ids[i], WALL, gap))
-                w.x = min(max(w.x, r - hw), hw - r)
-                w.y = min(max(w.y, r - hh), hh - r)
-            elif gap >= r + RELEASE_M:
-                self._at_wall.discard(i)
-        return new
+        gap = min(hw - w.x, w.x + hw, hh - w.y, w.y + hh)  # point a to the nearest wall
+        if gap < r:
+            w.x = min(max(w.x, r - hw), hw - r)
+            w.y = min(max(w.y, r - hh), hh - r)
+            if i not in self._at_wall:
+                self._at_wall.add(i)
+                return [Contact(w.t, self.ids[i], WALL, gap)]
+        elif gap >= r + RELEASE_M:
+            self._at_wall.discard(i)
+        return []

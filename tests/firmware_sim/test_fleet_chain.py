@@ -17,7 +17,8 @@ from components.restart import RestartPolicy
 from components.runtime import SimRuntime
 from components.simbus import MemoryBus, SimNetwork
 from components.vision_bridge import main as bridge
-from firmware_sim import camera_main, main as firmware
+from firmware_sim import camera_main
+from firmware_sim import main as firmware
 
 STARTS = [(-1.0, 0.5, 0.0), (0.0, 0.0, math.pi / 2), (2.0, -1.5, -1.0)]
 VIEW = ["--px-per-m", "100", "--h-a", "320", "--k-a", "240"]
