@@ -87,16 +87,20 @@ def fleet_run_summary(
 ) -> dict[str, Any]:
     """A fleet's run summary (:func:`components.monitor.fleet.fleet_summary`): each robot's
     own, made by :func:`run_summary` from its collector's stream and its components' status
-    (``status_of(robot, component)``; the arena's ``firmware_sim`` status is asked of the
-    first robot and each robot's part of it taken), with the fleet's figures around them."""
+    (``status_of(robot, component)``), with the fleet's figures around them. The fleet-level
+    processes' status is asked of the first robot, whose node they run: the arena's
+    ``firmware_sim`` gives each robot its part (its ESPino's counters), the one camera's and
+    bridge's counters are the fleet's stream, the same in every robot's ``links``."""
     from components.monitor.fleet import fleet_summary
     from components.monitor.summary import LINK_COMPONENTS, frames_from_status
 
-    arena = status_of(profile.robots[0], "firmware_sim")
+    mine, shared = profile_components(profile), profile_components(profile, per_robot=False)
+    fleet_level = {c: status_of(profile.robots[0], c) for c in LINK_COMPONENTS if c in shared}
     per_robot: dict[str, Any] = {}
     for rid in profile.robots:
-        status = {c: status_of(rid, c) for c in LINK_COMPONENTS if c in profile_components(profile)}
-        status["firmware_sim"] = robot_status(arena, rid)
+        status = {**fleet_level, **{c: status_of(rid, c) for c in LINK_COMPONENTS if c in mine}}
+        if "firmware_sim" in fleet_level:
+            status["firmware_sim"] = robot_status(fleet_level["firmware_sim"], rid)
         per_robot[rid] = run_summary(
             profile,
             {**values, "robot": rid},
@@ -120,9 +124,9 @@ def fleet_run_summary(
     return fleet_summary(collector.fleet, per_robot, restarts, common)
 
 
-def profile_components(profile: Any) -> set[str]:
-    """The bus components of a profile's per-robot processes."""
-    return {p.component for p in profile.processes if p.robot_index is not None}
+def profile_components(profile: Any, per_robot: bool = True) -> set[str]:
+    """The bus components of a fleet profile's per-robot processes (or of the others)."""
+    return {p.component for p in profile.processes if (p.robot_index is not None) == per_robot}
 
 
 def robot_status(arena: dict[str, Any] | None, robot: str) -> dict[str, Any] | None:

@@ -586,8 +586,8 @@ def robot_overrides(profile: Profile, values: Mapping[str, str], index: int) -> 
     """The variables of robot ``index`` (:data:`ROBOT_VARS`), laid over the run's ``values``
     (already filled: a ``[vars]`` value that names ``{espino_port}`` sees the base port).
 
-    ``robot`` is its id; ``fiducial`` its fiducial id; ``espino_port`` and ``tuio_port`` the
-    base ports + index (:func:`components.contract.fleet_port`); ``x0, y0, theta0`` its start
+    ``robot`` is its id; ``fiducial`` its fiducial id; ``espino_port`` the base port +
+    index (:func:`components.contract.fleet_port`); ``x0, y0, theta0`` its start
     pose (point a) from ``starts``. Its reference's anchor, ``x,y``, is its row of
     ``anchors`` (``x,y;x,y;...``) when set, else its point p at the start moved by ``goal_dx,
     goal_dy`` (0 when unset; p = a + h (cos theta, sin theta), thesis eq. 3.1, with the
@@ -616,9 +616,7 @@ def robot_overrides(profile: Profile, values: Mapping[str, str], index: int) -> 
         "center": point if kind in ("circle", "lemniscate") else "",
         "line_start": point if kind == "line" else "",
     }
-    for base in ("espino_port", "tuio_port"):
-        port = int(_number(values, base))
-        out[base] = str(contract.fleet_port(port, index))
+    out["espino_port"] = str(contract.fleet_port(int(_number(values, "espino_port")), index))
     # A [vars] value built from a robot's variable (camera_dest_port = "{tuio_port}") is
     # filled again with the robot's, unless the command line set it (it then differs).
     own = {**values, **out}

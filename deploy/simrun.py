@@ -336,11 +336,7 @@ def _run_fleet(
     (:func:`components.monitor.fleet.fleet_summary`)."""
     from components.monitor.fleet import FleetCollector
 
-    offsets = None if formation is None else formation.offsets
-    edges = None if formation is None else formation.edges
-    collector = FleetCollector(
-        profile.robots, keep=keep, record=record, offsets=offsets, edges=edges
-    )
+    collector = FleetCollector(profile.robots, keep=keep, record=record, formation=formation)
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
     )

@@ -20,7 +20,7 @@ from typing import Any
 
 from components import contract
 from deploy.faults import WallFaults
-from deploy.outcome import Outcome, fleet_run_summary, profile_components, run_summary
+from deploy.outcome import Outcome, fleet_run_summary, run_summary
 from deploy.profile import Profile, ResolvedProcess, fill
 from deploy.supervisor import StartError, Supervisor
 
@@ -178,15 +178,14 @@ def router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) ->
     return None
 
 
-def _fleet_status(
-    watch: BusWatch, profile: Profile, procs: Sequence[ResolvedProcess]
-) -> dict[tuple[str, str], Any]:
+def _fleet_status(watch: BusWatch, procs: Sequence[ResolvedProcess]) -> dict[tuple[str, str], Any]:
     """Every fleet process's status reply, ``(robot, component)`` -> reply (None when it does
     not answer), asked before the processes stop."""
+    from components.monitor.summary import LINK_COMPONENTS
+
     out: dict[tuple[str, str], Any] = {}
-    wanted = profile_components(profile) | {"firmware_sim"}
     for proc in procs:
-        if proc.spec.component in wanted:
+        if proc.spec.component in LINK_COMPONENTS:
             try:
                 out[proc.robot, proc.spec.component] = watch.status(
                     proc.spec.component, robot=proc.robot
@@ -234,11 +233,7 @@ def run_resolved(
     if observe and profile.robots:
         from components.monitor.fleet import FleetCollector
 
-        offsets = None if formation is None else formation.offsets
-        edges = None if formation is None else formation.edges
-        collector = FleetCollector(
-            profile.robots, keep=keep, record=record, offsets=offsets, edges=edges
-        )
+        collector = FleetCollector(profile.robots, keep=keep, record=record, formation=formation)
     elif observe:
         from components.monitor.collect import Collector
 
@@ -295,7 +290,7 @@ def run_resolved(
         elapsed = 0.0 if t_ready is None else time.monotonic() - t_ready
         try:
             if summary and watch.node is not None and profile.robots:
-                fleet_status = _fleet_status(watch, profile, procs)
+                fleet_status = _fleet_status(watch, procs)
             elif summary and watch.node is not None:
                 from components.monitor.summary import ask_status, frames_from_status
 

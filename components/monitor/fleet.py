@@ -28,6 +28,8 @@ import numpy as np
 
 from components.contract import CONTACT, TRUTH, topic_of
 from components.core import messages
+from components.core.fleet_metrics import FleetMetrics, min_pair_distance
+from components.core.formation import Formation
 
 #: The safety distance between points a (m): two body discs of radius 0.17 m (track 0.275 m
 #: plus the wheels, this project's estimate) touch below it.
@@ -45,66 +47,38 @@ REACH_M = 0.01
 FINAL_WINDOW_S = 5.0
 
 
-def pair_distances(points: np.ndarray) -> np.ndarray:
-    """Distances of every pair (i < j) of ``points`` (N x 2), in ``np.triu_indices`` order."""
-    i, j = np.triu_indices(len(points), k=1)
-    return np.hypot(*(points[i] - points[j]).T)
-
-
-def formation_error(p: np.ndarray, offsets: np.ndarray, edges: np.ndarray) -> float:
-    """max over edges (i, j) of |(p_i - p_j) - (c_i - c_j)|; 0 without edges."""
-    if not len(edges):
-        return 0.0
-    i, j = edges[:, 0], edges[:, 1]
-    d = (p[i] - p[j]) - (offsets[i] - offsets[j])
-    return float(np.max(np.hypot(d[:, 0], d[:, 1])))
-
-
-def reach_time(t: Sequence[float], err: Sequence[float], bound: float = REACH_M) -> float | None:
-    """The first sample time from which ``err`` stays within ``bound`` to the end; None when
-    the last sample is above it (or there is none)."""
-    if not len(err) or err[-1] > bound:
-        return None
-    above = [k for k, e in enumerate(err) if e > bound]
-    return float(t[above[-1] + 1] if above else t[0])
-
-
 class FleetStream:
     """The fleet figures of a run, computed as the robots' truths arrive (bounded memory).
 
     Parameters
     ----------
     robots : sequence of str
-        The robot ids, in robot order (row i of ``offsets`` is robot i).
-    offsets : (N, 2) array or None
-        Each robot's point p from the formation's centre (m); None: no formation.
-    edges : (E, 2) int array or None
-        The formation graph's undirected edges (robot indices).
+        The robot ids, in robot order (robot i of ``formation`` is ``robots[i]``).
+    formation : Formation or None
+        Its offsets and edges give the formation figures
+        (:class:`components.core.fleet_metrics.FleetMetrics`); None: none.
     """
 
     def __init__(
         self,
         robots: Sequence[str],
-        offsets: Any = None,
-        edges: Any = None,
+        formation: Formation | None = None,
         sample_s: float = SAMPLE_S,
     ) -> None:
         self.robots = tuple(robots)
         self.index = {r: i for i, r in enumerate(self.robots)}
         n = len(self.robots)
-        self.offsets = None if offsets is None else np.asarray(offsets, dtype=float)
-        self.edges = np.zeros((0, 2), dtype=int) if edges is None else np.asarray(edges, int)
-        if self.offsets is not None and self.offsets.shape != (n, 2):
-            raise ValueError(f"offsets: expected {n} rows of 2, got shape {self.offsets.shape}")
-        if self.edges.size and (self.edges.min() < 0 or self.edges.max() >= n):
-            raise ValueError(f"edges: a robot index outside 0..{n - 1}")
+        if formation is not None and formation.n != n:
+            raise ValueError(f"a formation of {formation.n} robots for {n} robots")
+        self.formation = formation
+        self.metrics = None if formation is None else FleetMetrics(formation, FINAL_WINDOW_S)
         self.sample_ns = int(sample_s * 1e9)
         self._a = np.full((n, 2), np.nan)
         self._p = np.full((n, 2), np.nan)
         self._next: int | None = None
         self.t = array("d")  # sample times (s)
-        self.min_d = array("d")  # min pair distance at each sample
-        self.err = array("d")  # formation error at each sample (with a formation)
+        self.min_d = array("d")  # min pair distance at each sample (plots)
+        self.err = array("d")  # max edge error at each sample, with a formation (plots)
         self.min_distance = math.inf
         self.min_pair: tuple[str, str] | None = None
         self.min_at = math.nan
@@ -112,7 +86,6 @@ class FleetStream:
         self.n_contacts = 0
         self.paths: list[array] = [array("d") for _ in range(n)]
         self._path_next: int | None = None
-        self._pairs = np.triu_indices(n, k=1)
 
     def add_truth(self, robot: str, msg: Mapping[str, Any]) -> None:
         """One ``sim/truth`` of ``robot`` (``t`` ns, point a ``x, y``, point p ``p``)."""
@@ -144,17 +117,16 @@ class FleetStream:
             return  # not every robot has been seen yet
         t = t_ns / 1e9
         self.t.append(t)
-        i, j = self._pairs
-        if len(i):
-            d = np.hypot(*(self._a[i] - self._a[j]).T)
-            k = int(np.argmin(d))
-            self.min_d.append(float(d[k]))
-            if d[k] < self.min_distance:
-                self.min_distance = float(d[k])
-                self.min_pair = (self.robots[i[k]], self.robots[j[k]])
+        if self.metrics is not None:
+            emax, _ = self.metrics.add(t, self._p, self._a)
+            self.err.append(emax)
+        d, i, j = min_pair_distance(self._a)
+        if i >= 0:
+            self.min_d.append(d)
+            if d < self.min_distance:
+                self.min_distance = d
+                self.min_pair = (self.robots[i], self.robots[j])
                 self.min_at = t
-        if self.offsets is not None:
-            self.err.append(formation_error(self._p, self.offsets, self.edges))
         assert self._path_next is not None
         if t_ns >= self._path_next:
             self._path_next = t_ns + int(PATH_S * 1e9)
@@ -163,11 +135,10 @@ class FleetStream:
 
     def summary(self) -> dict[str, Any]:
         """The fleet's figures: ``robots``, ``min_distance_m`` (None for one robot),
-        ``min_distance_pair``, ``contacts`` (the arena's, counted) and ``contact_log`` (times
-        from the first sample), and with a formation
-        ``formation_error_m`` {``final``: max over the last :data:`FINAL_WINDOW_S` (the
-        samples after the last one's time minus it), ``rms``: over the second half} and
-        ``reach_time_s`` (seconds from the first sample)."""
+        ``min_distance_pair``, ``min_distance_at_s``, ``contacts`` (the arena's, counted) and
+        ``contact_log`` (times from the first sample), and with a formation
+        ``formation_error_m`` {``final``, ``rms``} and ``reach_time_s``
+        (:meth:`components.core.fleet_metrics.FleetMetrics.figures`)."""
         out: dict[str, Any] = {
             "robots": len(self.robots),
             "min_distance_m": None if math.isinf(self.min_distance) else self.min_distance,
@@ -178,17 +149,10 @@ class FleetStream:
             "formation_error_m": None,
             "reach_time_s": None,
         }
-        if self.offsets is not None and len(self.err):
-            t = np.asarray(self.t)
-            err = np.asarray(self.err)
-            last = err[t > t[-1] - FINAL_WINDOW_S + 1e-6]  # 1 us: the grid's rounding
-            half = err[t >= (t[0] + t[-1]) / 2]
-            reach = reach_time(self.t, self.err)
-            out["formation_error_m"] = {
-                "final": float(np.max(last)),
-                "rms": float(np.sqrt(np.mean(half**2))),
-            }
-            out["reach_time_s"] = None if reach is None else reach - self._t0()
+        if self.metrics is not None and len(self.t):
+            figures = self.metrics.figures()
+            out["formation_error_m"] = figures["formation_error_m"]
+            out["reach_time_s"] = figures["reach_time_s"]
         return out
 
     def _t0(self) -> float:
@@ -204,14 +168,13 @@ class FleetCollector:
         robots: Sequence[str],
         keep: bool = True,
         record: IO[str] | None = None,
-        offsets: Any = None,
-        edges: Any = None,
+        formation: Formation | None = None,
     ) -> None:
         from components.monitor.collect import Collector
 
         self.robots = tuple(robots)
         self.collectors = {r: Collector(r, keep=keep, record=record) for r in self.robots}
-        self.fleet = FleetStream(self.robots, offsets, edges)
+        self.fleet = FleetStream(self.robots, formation)
         self.rejected_contacts = 0
 
     def on_raw_of(self, robot: str) -> Callable[[str, bytes, int], None]:
@@ -275,7 +238,7 @@ def fleet_summary(
             f"{out['contacts']} contact(s), the first {first['pair']} at {first['t']:.2f} s"
         )
     err = out["formation_error_m"]
-    if fleet.offsets is not None and (err is None or err["final"] > REACH_M):
+    if fleet.formation is not None and (err is None or err["final"] > REACH_M):
         converged = False
         final = "no sample" if err is None else f"{err['final']:.3f} m"
         reasons.append(f"formation not reached: final error {final} > {REACH_M} m")

@@ -49,10 +49,10 @@ def plot_fleet(fleet: FleetStream, out_dir: str | Path) -> list[Path]:
         ax.plot(*path[0], "o", color=line.get_color(), ms=4)
         ax.plot(*path[-1], "s", color=line.get_color(), ms=4)
     steps = min(len(p) for p in paths)
-    if fleet.offsets is not None and len(fleet.edges) and steps:
+    if fleet.formation is not None and fleet.formation.edges and steps:
         for frac in GRAPH_AT:
             k = min(int(frac * (steps - 1)), steps - 1)
-            for i, j in fleet.edges:
+            for i, j in fleet.formation.edges:
                 a, b = paths[i][k], paths[j][k]
                 ax.plot([a[0], b[0]], [a[1], b[1]], "k-", lw=0.6, alpha=0.3 + 0.7 * frac)
     ax.set_xlabel("x [m]")
@@ -72,7 +72,7 @@ def plot_fleet(fleet: FleetStream, out_dir: str | Path) -> list[Path]:
         ax.legend()
         written.append(_save(fig, out / "fleet_distance.png"))
 
-    if fleet.offsets is not None and len(fleet.err):
+    if fleet.formation is not None and len(fleet.err):
         fig, ax = plt.subplots(figsize=(8, 3.5))
         ax.semilogy(t[: len(fleet.err)], np.maximum(np.asarray(fleet.err), 1e-5), lw=1)
         ax.axhline(REACH_M, color="r", ls="--", lw=1, label=f"{REACH_M * 100:g} cm")

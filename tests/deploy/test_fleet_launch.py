@@ -112,13 +112,13 @@ def test_two_robots_as_processes_on_the_wall_clock(tmp_path):
     out = tmp_path / "s.json"
     p = launch(
         "fleet", "--robots", "2", "--duration", "6", "--port", str(free_port()),
-        "--set", f"tuio_port={free_udp_range(2)}", "--set", f"espino_port={free_udp_range(2)}",
+        "--set", f"tuio_port={free_port(socket.SOCK_DGRAM)}",
+        "--set", f"espino_port={free_udp_range(2)}",
         "--summary", str(out), "--run-dir", str(tmp_path / "run"),
     )  # fmt: skip
     pids = [int(v) for v in re.findall(r"started pid (\d+)", p.stderr)]
-    assert (
-        len(pids) == 11
-    )  # the arena, and per robot: camera, bridge, estimator, controller, gateway
+    # the arena, the camera and the bridge; per robot: estimator, controller, gateway
+    assert len(pids) == 3 + 2 * 3
     assert wait_until(lambda: not any(pid_alive(v) for v in pids), 10), "a process survived"
     assert p.returncode == 0, p.stderr
     assert {"controller@r01: ready", "controller@r02: ready", "firmware-sim: ready"} <= set(

@@ -21,9 +21,9 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
     profile = load_profile("fleet", robots=3)
     assert profile.robots == ("r01", "r02", "r03")
     procs = {p.name: p for p in resolve(profile, resolve_vars(profile, {}), "py")}
-    roles = ("gateway", "camera-sim", "vision-bridge", "estimator", "controller")
+    roles = ("gateway", "estimator", "controller")
     per_robot = [f"{r}@r0{i}" for r in roles for i in (1, 2, 3)]
-    assert sorted(procs) == sorted(["firmware-sim", *per_robot])
+    assert sorted(procs) == sorted(["firmware-sim", "camera-sim", "vision-bridge", *per_robot])
     # one arena for the three, on the first robot's node; robot i's ESPino on 8888 + i
     fw = _argv(procs["firmware-sim"])
     assert (_flag(fw, "--robot"), _flag(fw, "--robots"), _flag(fw, "--udp-port")) == (
@@ -33,14 +33,13 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
     )
     # the default grid: 2 columns 0.6 m apart around (0, 0), robot 2 on the second row
     assert "--starts=-0.3,-0.3,0;0.3,-0.3,0;-0.3,0.3,0" in fw
+    # one camera filming the three fiducials into the one bridge's port
+    cam, bridge = _argv(procs["camera-sim"]), _argv(procs["vision-bridge"])
+    assert (_flag(cam, "--robots"), _flag(cam, "--port")) == ("3", "3333")
+    assert (_flag(bridge, "--robots"), _flag(bridge, "--udp-port")) == ("3", "3333")
     for i, rid in enumerate(("r01", "r02", "r03")):
         assert _flag(_argv(procs[f"gateway@{rid}"]), "--espino") == f"127.0.0.1:{8888 + i}"
-        cam = _argv(procs[f"camera-sim@{rid}"])
-        assert _flag(cam, "--port") == str(3333 + i)
-        assert _flag(cam, "--class-id") == str(i + 1)
-        bridge = _argv(procs[f"vision-bridge@{rid}"])
-        assert _flag(bridge, "--udp-port") == str(3333 + i)
-        assert _flag(bridge, "--fiducial") == str(i + 1)
+        assert _flag(_argv(procs[f"estimator@{rid}"]), "--robot") == rid
         assert procs[f"controller@{rid}"].robot == rid
     # robot 2's goal: point p at the start (h = 0.1 m ahead, heading +x) moved 0.2 m along x
     assert "--goal=0,0.3" in _argv(procs["controller@r03"])
@@ -62,8 +61,9 @@ def test_host_groups_split_four_robots_round_robin():
     profile = load_profile("fleet", robots=4)
     a = {p.name.partition("@")[2] for p in profile.select("a")}
     b = {p.name.partition("@")[2] for p in profile.select("b")}
-    assert (a, b) == ({"", "r01", "r03"}, {"r02", "r04"})  # "": the arena, on a
-    assert (len(profile.select("a")), len(profile.select("b"))) == (11, 10)
+    # "": the arena, the camera and the bridge, on a
+    assert (a, b) == ({"", "r01", "r03"}, {"r02", "r04"})
+    assert (len(profile.select("a")), len(profile.select("b"))) == (3 + 6, 6)
 
 
 def test_grid_starts_are_spaced_and_centred():

@@ -4,49 +4,20 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from components.contract import CONTACT
 from components.core import messages
-from components.monitor.fleet import (
-    CONTACT_LOG,
-    FleetCollector,
-    FleetStream,
-    fleet_summary,
-    formation_error,
-    pair_distances,
-    reach_time,
-)
+from components.core.formation import Formation
+from components.monitor.fleet import CONTACT_LOG, FleetCollector, FleetStream, fleet_summary
 
 S = 1_000_000_000  # ns per second
+#: Two robots whose points p sit 0.5 m apart along x, one edge, robot 0 leads.
+PAIR = Formation(offsets=((-0.25, 0.0), (0.25, 0.0)), edges=((0, 1),), leaders=(0,))
 
 
 def truth(t_s: float, x: float, y: float, p: tuple[float, float] | None = None) -> dict:
     return {"t": round(t_s * S), "x": x, "y": y, "p": list(p or (x, y))}
-
-
-def test_pair_distances_in_upper_triangle_order():
-    d = pair_distances(np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 1.0]]))
-    assert d == pytest.approx([5.0, 1.0, math.hypot(3, 3)])
-
-
-def test_formation_error_is_zero_for_a_translated_shape_and_the_worst_edge_otherwise():
-    offsets = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
-    edges = np.array([[0, 1], [1, 2], [2, 0]])
-    shift = np.array([2.0, -3.0])
-    assert formation_error(offsets + shift, offsets, edges) == pytest.approx(0.0)
-    p = offsets + shift
-    p[2] += (0.03, 0.04)  # robot 2 off its slot by 5 cm: both its edges see 5 cm
-    assert formation_error(p, offsets, edges) == pytest.approx(0.05)
-
-
-def test_reach_time_is_the_first_sample_from_which_the_error_stays_within_the_bound():
-    t = [0.0, 1.0, 2.0, 3.0]
-    assert reach_time(t, [0.5, 0.005, 0.02, 0.004]) == 3.0
-    assert reach_time(t, [0.005, 0.005, 0.005, 0.005]) == 0.0
-    assert reach_time(t, [0.005, 0.005, 0.005, 0.02]) is None
-    assert reach_time([], []) is None
 
 
 def head_on(stream: FleetStream, gap: callable, t_end: float = 2.0, dt: float = 0.01) -> None:
@@ -92,7 +63,7 @@ def test_a_malformed_contact_message_is_counted_and_dropped():
 
 def test_formation_error_final_rms_and_reach_time_on_a_closing_pair():
     # offsets 0.5 m apart; the pair starts 1.0 m apart and closes 0.1 m/s to 0.5 m at t = 5 s
-    stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
+    stream = FleetStream(("r01", "r02"), PAIR)
     head_on(stream, lambda t: max(1.0 - 0.1 * t, 0.5), t_end=12.0)
     s = stream.summary()
     err = s["formation_error_m"]
@@ -104,12 +75,15 @@ def test_formation_error_final_rms_and_reach_time_on_a_closing_pair():
     assert s["reach_time_s"] == pytest.approx(4.9, abs=0.051)
 
 
-def test_rms_is_over_the_second_half():
-    stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
-    head_on(stream, lambda t: 0.5 + (0.02 if t >= 5.0 else 0.1), t_end=10.0)
+def test_final_is_over_the_last_5_s_and_rms_over_the_second_half():
+    stream = FleetStream(("r01", "r02"), PAIR)
+    # 0.1 m off the shape until 4 s, 0.02 m after, 0.03 m in the last second (from 9 s)
+    head_on(stream, lambda t: 0.5 + (0.1 if t < 4.0 else 0.02 if t < 9.0 else 0.03), t_end=10.0)
     err = stream.summary()["formation_error_m"]
-    assert err["rms"] == pytest.approx(0.02, abs=1e-9)  # samples from 4.975 s: only t >= 5
-    assert err["final"] == pytest.approx(0.02, abs=1e-9)
+    # the second half (samples 0 .. 9.95 s: from 4.975 s): 80 samples at 0.02, 20 at 0.03
+    assert err["rms"] == pytest.approx(math.sqrt((80 * 0.02**2 + 20 * 0.03**2) / 100), abs=1e-9)
+    assert err["final"] == pytest.approx(0.03, abs=1e-9)
+    assert stream.summary()["reach_time_s"] is None  # 3 cm at the end: never within 1 cm
 
 
 def test_robots_not_yet_seen_are_not_sampled():
@@ -121,7 +95,7 @@ def test_robots_not_yet_seen_are_not_sampled():
 
 
 def test_fleet_summary_judges_contacts_the_formation_and_every_robot():
-    stream = FleetStream(("r01", "r02"), offsets=[[-0.25, 0.0], [0.25, 0.0]], edges=[[0, 1]])
+    stream = FleetStream(("r01", "r02"), PAIR)
     head_on(stream, lambda t: 0.3, t_end=6.0)  # 0.2 m off the formation
     stream.add_contact({"t": 0, "a": "r01", "b": "r02", "distance": 0.3})
     ok = {"e_rms": 0.01, "e_max": 0.02, "converged": True, "samples": 10}
@@ -143,8 +117,6 @@ def test_fleet_summary_converges_without_contact_when_every_robot_does():
     assert s["converged"] is True and s["contacts"] == 0
 
 
-def test_offsets_and_edges_must_fit_the_robots():
-    with pytest.raises(ValueError, match="offsets: expected 2 rows"):
-        FleetStream(("r01", "r02"), offsets=[[0.0, 0.0]])
-    with pytest.raises(ValueError, match=r"edges: a robot index outside 0\.\.1"):
-        FleetStream(("r01", "r02"), offsets=[[0.0, 0.0], [1.0, 0.0]], edges=[[0, 2]])
+def test_the_formation_must_have_one_robot_per_robot():
+    with pytest.raises(ValueError, match="a formation of 2 robots for 3 robots"):
+        FleetStream(("r01", "r02", "r03"), PAIR)
