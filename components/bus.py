@@ -249,7 +249,6 @@ class Node:
         On zenoh the callback runs on a zenoh-owned thread, one per subscription: keep it short
         (:func:`components.runtime.run_wall` hands it to the component's loop).
         """
-
         source = robot or self.robot
         name = topic if source == self.robot else f"{source}/{topic}"
 
