@@ -69,6 +69,27 @@ def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):
     assert s["converged"] is False and "contact" in s["reason"]
 
 
+def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_path):
+    out = tmp_path / "s.json"
+    p = launch(
+        "fleet", "--robots", "6", "--formation", "hexagon", "--clock", "sim", "--duration", "30",
+        "--seed", "1", "--summary", str(out), "--plots", str(tmp_path / "plots"),
+        "--run-dir", str(tmp_path / "run"),
+    )  # fmt: skip
+    assert p.returncode in (0, 1), p.stderr  # 1: the formation not yet within 1 cm
+    s = json.loads(out.read_text())
+    assert s["contacts"] == 0 and s["min_distance_m"] >= 0.34
+    # seed 1 starts the robots metres off the hexagon: over 25..30 s the edges are within 10 cm
+    assert s["formation_error_m"]["final"] < 0.1
+    # each controller hears every robot's estimate (its neighbours' for the law, all the
+    # others' for the safety filter) over the bus
+    for rid, row in s["per_robot"].items():
+        heard = row["links"]["bus"]["controller"]
+        others = {f"{r}/estimate" for r in s["per_robot"] if r != rid}
+        assert others <= set(heard) and min(heard[k] for k in others) > 500, (rid, heard)
+    assert (tmp_path / "plots" / "formation_error.png").exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
