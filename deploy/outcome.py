@@ -88,14 +88,14 @@ def fleet_run_summary(
     """A fleet's run summary (:func:`components.monitor.fleet.fleet_summary`): each robot's
     own, made by :func:`run_summary` from its collector's stream and its components' status
     (``status_of(robot, component)``), with the fleet's figures around them. The fleet-level
-    processes' status is asked of the first robot, whose node they run: the arena's
+    processes' status is asked of their node (``values["robot"]``, ``fleet``): the arena's
     ``firmware_sim`` gives each robot its part (its ESPino's counters), the one camera's and
     bridge's counters are the fleet's stream, the same in every robot's ``links``."""
     from components.monitor.fleet import fleet_summary
     from components.monitor.summary import LINK_COMPONENTS, frames_from_status
 
     mine, shared = profile_components(profile), profile_components(profile, per_robot=False)
-    fleet_level = {c: status_of(profile.robots[0], c) for c in LINK_COMPONENTS if c in shared}
+    fleet_level = {c: status_of(values["robot"], c) for c in LINK_COMPONENTS if c in shared}
     per_robot: dict[str, Any] = {}
     for rid in profile.robots:
         status = {**fleet_level, **{c: status_of(rid, c) for c in LINK_COMPONENTS if c in mine}}

@@ -557,8 +557,9 @@ def _number(values: Mapping[str, str], name: str) -> float:
 
 def fleet_vars(profile: Profile, values: Mapping[str, str]) -> dict[str, str]:
     """The fleet-level variables (:data:`FLEET_VARS`) of an expanded fleet profile: ``robot``
-    (the first robot's id: the fleet-level processes' node, whose liveliness and status the
-    launcher reads; the arena and the camera publish every robot's keys), ``robots``
+    (the fleet-level processes' node, whose liveliness and status the launcher reads:
+    ``fleet``, :data:`components.contract.FLEET`; for one robot its own id, since the arena
+    and the camera of one robot are that robot's), ``robots``
     (N), ``robot_ids`` (``r01,r02,...``), ``fiducials`` (``1=r01,2=r02,...``) and ``starts``
     (the ``starts`` variable when set, else :func:`grid_starts` around ``x0, y0``)."""
     assert profile.fleet is not None and profile.robots
@@ -574,7 +575,7 @@ def fleet_vars(profile: Profile, values: Mapping[str, str]) -> dict[str, str]:
             _number(values, "theta0"),
         )
     return {
-        "robot": ids[0],
+        "robot": contract.FLEET if len(ids) > 1 else ids[0],
         "robots": str(len(ids)),
         "robot_ids": ",".join(ids),
         "fiducials": ",".join(f"{contract.fleet_fiducial(i)}={r}" for i, r in enumerate(ids)),

@@ -189,7 +189,7 @@ class SimRun:
         """``component``'s status reply (of the fleet's ``robot`` when given)."""
         from components.bus import query_status
 
-        node = self.observer if robot is None else self.observers[robot]
+        node = self.observers.get(robot or self.robot, self.observer)
         return query_status(node, component) if component else None
 
     def restarts_of(self, robot: str) -> int:

@@ -310,7 +310,7 @@ def run_resolved(
             rid: sum(c.restarts for c in sup.children if c.proc.robot == rid)
             for rid in profile.robots
         }
-        restarts[profile.robots[0]] -= sum(  # the fleet-level processes run as the first robot
+        restarts[profile.robots[0]] -= sum(  # one robot: the arena runs as that robot
             c.restarts
             for c in sup.children
             if c.proc.robot == profile.robots[0] and c.proc.spec.robot_index is None

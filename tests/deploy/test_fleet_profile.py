@@ -24,10 +24,10 @@ def test_three_robots_expand_to_named_instances_with_their_ports():
     roles = ("gateway", "estimator", "controller")
     per_robot = [f"{r}@r0{i}" for r in roles for i in (1, 2, 3)]
     assert sorted(procs) == sorted(["firmware-sim", "camera-sim", "vision-bridge", *per_robot])
-    # one arena for the three, on the first robot's node; robot i's ESPino on 8888 + i
+    # one arena for the three, on the fleet's node; robot i's ESPino on 8888 + i
     fw = _argv(procs["firmware-sim"])
     assert (_flag(fw, "--robot"), _flag(fw, "--robots"), _flag(fw, "--udp-port")) == (
-        "r01",
+        "fleet",
         "3",
         "8888",
     )
@@ -72,6 +72,13 @@ def test_grid_starts_are_spaced_and_centred():
     assert starts[4] == pytest.approx((1.0, 2.3, 0.5))
     xs = [s[0] for s in starts]
     assert min(xs) + max(xs) == pytest.approx(2.0)
+
+
+def test_one_robot_fleet_runs_its_arena_as_that_robot():
+    profile = load_profile("fleet", robots=1)
+    procs = {p.name: p for p in resolve(profile, resolve_vars(profile, {}), "py")}
+    assert _flag(_argv(procs["firmware-sim"]), "--robot") == "r01"
+    assert procs["camera-sim"].robot == procs["controller@r01"].robot == "r01"
 
 
 def test_robots_below_one_is_refused():
