@@ -74,7 +74,6 @@ class Disturbance:
 
     kind: str
     at_s: float = 0.0
-    robot: str = ""  # the robot it acts on in an arena of several; "" = every robot
     for_s: float = math.inf
     speed_mps: float = 0.0
     angle_deg: float = 0.0
@@ -85,6 +84,7 @@ class Disturbance:
     impulse_ns: float = 0.0
     factor: float = 1.0
     torque_nm: tuple[float, float] = (0.0, 0.0)
+    robot: str = ""  # the robot it acts on in an arena of several; "" = every robot
 
     def active(self, t: float) -> bool:
         return self.at_s <= t + _TOL_S < self.at_s + self.for_s

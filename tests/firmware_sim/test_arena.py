@@ -198,3 +198,9 @@ def test_a_disturbance_naming_a_robot_the_arena_does_not_hold_is_an_error(tmp_pa
     path.write_text('[[disturbance]]\nkind = "drift"\nat_s = 0\nspeed_mps = 0.1\nrobot = "r07"\n')
     with pytest.raises(ConfigError, match="r07"):
         FirmwareSim(SimConfig(robots=2), load_disturbances(str(path)))
+    path.write_text(path.read_text().replace("r07", "r02"))
+    sim = FirmwareSim(SimConfig(robots=2), load_disturbances(str(path)))
+    for _ in range(1000):  # 1 s of a 0.1 m/s drift, on r02 only
+        sim.arena.step()
+    a, b = sim.arena.worlds
+    assert a.x == 0.0 and b.x == pytest.approx(0.51 + 0.1, abs=1e-6)
