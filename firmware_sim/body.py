@@ -168,12 +168,14 @@ class World:
             w_r = integrate_speed(w_r, a_r, dt)
             w_l = integrate_speed(w_l, a_l, dt)
             self.w[0], self.w[1] = w_r, w_l
-            self.wheel_angle[0] += w_r * dt
-            self.wheel_angle[1] += w_l * dt
-            md.update_encoders(self.encoder_edges())
+            angle = self.wheel_angle
+            angle[0] += w_r * dt
+            angle[1] += w_l * dt
+            md.update_encoders((m1.counts(pol[0] * angle[0]), m2.counts(pol[1] * angle[1])))
             g_r, g_l = grip[0] * w_r, grip[1] * w_l
-            v = self.r * (g_r + g_l) / 2
-            omega = self.r * (g_r - g_l) / self.d
+            r = self.r
+            v = r * (g_r + g_l) / 2
+            omega = r * (g_r - g_l) / self.d
             mid = self.theta + omega * dt / 2
             self.x += v * dt * math.cos(mid)
             self.y += v * dt * math.sin(mid)
