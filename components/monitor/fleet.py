@@ -212,9 +212,11 @@ def fleet_summary(
 ) -> dict[str, Any]:
     """The fleet's run summary: ``common`` (law, duration, ...), the :class:`FleetStream`'s
     figures, ``per_robot`` {id: e_rms, e_max, restarts, converged, links ...} from each robot's
-    own summary, and the fleet's ``converged`` and ``reason``: every robot converged, no
-    contact, and the formation reached when there is one (``formation_error_m.final`` within
-    :data:`REACH_M`)."""
+    own summary, and the fleet's ``converged`` and ``reason``: no contact, and with a
+    formation the formation reached (``formation_error_m.final`` within :data:`REACH_M`),
+    without one every robot converged on its own reference (a robot's own verdict is then
+    reported, not judged: in formation mode its reference is its share of the law's, which
+    the formation error judges)."""
     out: dict[str, Any] = {**common, **fleet.summary()}
     rows: dict[str, Any] = {}
     reasons: list[str] = []
@@ -228,7 +230,7 @@ def fleet_summary(
             "samples": s.get("samples"),
             "links": s.get("links", {}),
         }
-        if s.get("converged") is False:
+        if s.get("converged") is False and fleet.formation is None:
             converged = False
             reasons.append(f"{rid}: {s.get('reason')}")
     if out["contacts"]:
