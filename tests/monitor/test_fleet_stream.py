@@ -104,7 +104,7 @@ def test_fleet_summary_judges_contacts_the_formation_and_every_robot():
     assert s["law"] == "sta" and s["restarts"] == 2
     assert s["per_robot"]["r02"]["restarts"] == 2 and s["per_robot"]["r01"]["e_rms"] == 0.01
     assert s["converged"] is False
-    assert "r02" not in s["reason"]  # with a formation, its error judges the robots
+    assert "r02: " not in s["reason"]  # with a formation, its error judges the robots
     assert s["per_robot"]["r02"]["converged"] is False
     assert "1 contact(s), the first ['r01', 'r02'] at 0.00 s" in s["reason"]
     assert "formation not reached: final error 0.200 m" in s["reason"]
