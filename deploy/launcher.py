@@ -333,10 +333,11 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile, args.robots)
-    if profile.robots and (args.record or args.foxglove is not None or args.faults):
+    mcap = bool(args.record) and args.record.endswith(".mcap")
+    if profile.robots and (mcap or args.foxglove is not None or args.faults):
         raise ConfigError(
-            f"{profile.path}: --record, --foxglove and --faults take one robot's topics; "
-            "the fleet profile does not offer them yet"
+            f"{profile.path}: --record FILE.mcap, --foxglove and --faults take one robot's "
+            "topics; the fleet profile does not offer them yet (--record FILE.jsonl does)"
         )
     given = overrides(args)
     ros2_launch.settle_port(args, profile, given)

@@ -20,6 +20,7 @@ simulated hour) and a path per robot thinned to :data:`PATH_S`.
 from __future__ import annotations
 
 import math
+import threading
 from array import array
 from collections.abc import Callable, Mapping, Sequence
 from typing import IO, Any
@@ -159,6 +160,19 @@ class FleetStream:
         return self.t[0] if len(self.t) else 0.0
 
 
+class _Lines:
+    """One JSON Lines file written by every robot's collector: a whole line at a time (on the
+    wall clock each robot's samples arrive on their own zenoh threads)."""
+
+    def __init__(self, file: IO[str]) -> None:
+        self.file = file
+        self._lock = threading.Lock()
+
+    def write(self, line: str) -> int:
+        with self._lock:
+            return self.file.write(line)
+
+
 class FleetCollector:
     """One :class:`~components.monitor.collect.Collector` per robot, their truths fed to one
     :class:`FleetStream`; :meth:`subscriptions` gives what to subscribe, robot by robot."""
@@ -173,7 +187,8 @@ class FleetCollector:
         from components.monitor.collect import Collector
 
         self.robots = tuple(robots)
-        self.collectors = {r: Collector(r, keep=keep, record=record) for r in self.robots}
+        lines = None if record is None else _Lines(record)
+        self.collectors = {r: Collector(r, keep=keep, record=lines) for r in self.robots}
         self.fleet = FleetStream(self.robots, formation)
         self.rejected_contacts = 0
 

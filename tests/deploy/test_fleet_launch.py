@@ -55,6 +55,19 @@ def test_three_robots_each_close_their_loop_on_the_simulated_clock(tmp_path):
     }
 
 
+def test_record_holds_every_robots_topics(tmp_path):
+    rec = tmp_path / "rec.jsonl"
+    p = launch(
+        "fleet", "--robots", "2", "--clock", "sim", "--duration", "2", "--record", str(rec),
+        "--run-dir", str(tmp_path / "run"),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    keys = [json.loads(line)["key"] for line in rec.read_text().splitlines()]
+    for rid in ("r01", "r02"):
+        for topic in ("sim/truth", "vision/pose", "estimate", "cmd/wheels", "gateway/sent"):
+            assert f"ddr/{rid}/{topic}" in keys, (rid, topic)
+
+
 def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):
     out = tmp_path / "s.json"
     p = launch(
@@ -96,6 +109,7 @@ def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_p
         (["fleet", "--robots", "0"], "--robots must be >= 1, got 0"),
         (["sim", "--robots", "3"], "--robots 3: profile 'sim' runs one robot"),
         (["sim", "--formation", "hexagon"], "--formation needs a fleet profile"),
+        (["fleet", "--record", "x.mcap"], "--record FILE.mcap, --foxglove and --faults"),
         (
             ["fleet", "--robots", "5", "--formation", "deploy/formations/hexagon.toml"],
             "hexagon.toml",
