@@ -334,10 +334,16 @@ def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile, args.robots)
     mcap = bool(args.record) and args.record.endswith(".mcap")
-    if profile.robots and (mcap or args.foxglove is not None or args.faults):
+    if profile.robots and (mcap or args.foxglove is not None or args.faults or args.live):
         raise ConfigError(
-            f"{profile.path}: --record FILE.mcap, --foxglove and --faults take one robot's "
-            "topics; the fleet profile does not offer them yet (--record FILE.jsonl does)"
+            f"{profile.path}: --record FILE.mcap, --foxglove, --faults and --live take one "
+            "robot's topics; the fleet profile does not offer them yet (--record FILE.jsonl "
+            "does)"
+        )
+    if profile.robots and args.robot:
+        raise ConfigError(
+            f"{profile.path}: --robot {args.robot}: a fleet's robot ids follow the naming rule "
+            f"({', '.join(profile.robots[:2])}, ...); --robots N sets how many"
         )
     given = overrides(args)
     ros2_launch.settle_port(args, profile, given)
