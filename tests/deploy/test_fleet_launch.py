@@ -55,6 +55,19 @@ def test_three_robots_each_close_their_loop_on_the_simulated_clock(tmp_path):
     }
 
 
+def test_same_seed_same_fleet_summary(tmp_path):
+    files = []
+    for run in ("a", "b"):
+        out = tmp_path / f"{run}.json"
+        p = launch(
+            "fleet", "--robots", "3", "--clock", "sim", "--duration", "3", "--seed", "4",
+            "--summary", str(out), "--run-dir", str(tmp_path / run),
+        )  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        files.append(out.read_bytes())
+    assert files[0] == files[1]
+
+
 def test_record_holds_every_robots_topics(tmp_path):
     rec = tmp_path / "rec.jsonl"
     p = launch(
