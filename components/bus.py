@@ -223,12 +223,15 @@ class Node:
         return msgpack.packb(self.status(), use_bin_type=True, default=str)
 
     # -- pub/sub ---------------------------------------------------------------------------
-    def publisher(self, topic: str, blocking: bool | None = None) -> Publisher:
-        """A publisher for ``topic`` of this robot (commands block, state drops; ``blocking``
-        decides for every topic, e.g. a replay that must not lose a message)."""
+    def publisher(
+        self, topic: str, blocking: bool | None = None, robot: str | None = None
+    ) -> Publisher:
+        """A publisher for ``topic`` of this robot, or of ``robot`` (a fleet's emulators
+        publish for every robot they hold); commands block, state drops; ``blocking``
+        decides for every topic, e.g. a replay that must not lose a message."""
         if blocking is None:
             blocking = topic in _BLOCKING_TOPICS
-        put = self.transport.publisher(key(self.robot, topic), blocking)
+        put = self.transport.publisher(key(robot or self.robot, topic), blocking)
         return Publisher(self, topic, put)
 
     def matched(self, topic: str) -> bool:
@@ -238,15 +241,16 @@ class Node:
     def subscribe(
         self, topic: str, callback: Callable[[dict[str, Any]], None], robot: str | None = None
     ) -> None:
-        """Call ``callback(msg)`` for every valid message on ``topic``; count and drop the rest.
+        """Call ``callback(msg)`` for every valid message on ``topic`` of this robot (or of
+        ``robot``: the fleet's camera films every robot's truth); count and drop the rest.
+        The silence watch and the counters name ``topic``, or ``<robot>/<topic>`` for another
+        robot's.
 
-        ``robot``: another robot's ``topic`` (a fleet's neighbour), watched and counted as
-        ``<robot>/<topic>``; default this node's robot.
         On zenoh the callback runs on a zenoh-owned thread, one per subscription: keep it short
         (:func:`components.runtime.run_wall` hands it to the component's loop).
         """
-        robot = robot or self.robot
-        name = topic if robot == self.robot else f"{robot}/{topic}"
+        source = robot or self.robot
+        name = topic if source == self.robot else f"{source}/{topic}"
 
         def on_sample(_key: str, payload: bytes) -> None:
             self.heard(name)
@@ -261,11 +265,11 @@ class Node:
 
         self.watch(
             name,
-            key(robot, topic),
+            key(source, topic),
             "is its publisher running, and can it reach this process (same --robot, --connect "
             "to the profile's endpoint)?",
         )
-        self.transport.subscribe(key(robot, topic), on_sample)
+        self.transport.subscribe(key(source, topic), on_sample)
 
     def watch(self, name: str, label: str, hint: str) -> None:
         """Watch input ``name`` for silence (:meth:`check_silence`): :meth:`subscribe` does it

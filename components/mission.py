@@ -28,13 +28,14 @@ def epoch_of(reference: Mapping[str, Any]) -> int:
 
 
 class EpochKeeper:
-    """Answers ``ddr/<robot>/reference/epoch`` with the epoch of the last reference heard
-    (``{"epoch_ns": None}`` before the first)."""
+    """Answers ``ddr/<robot>/reference/epoch`` with the epoch of the last reference of
+    ``robot`` (default the node's) heard (``{"epoch_ns": None}`` before the first)."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, robot: str | None = None) -> None:
         self.epoch_ns: int | None = None
-        node.subscribe(REFERENCE, self._on_reference)
-        node.transport.queryable(key(node.robot, REFERENCE_EPOCH), self._reply)
+        robot = robot or node.robot
+        node.subscribe(REFERENCE, self._on_reference, robot=robot)
+        node.transport.queryable(key(robot, REFERENCE_EPOCH), self._reply)
 
     def _on_reference(self, msg: dict[str, Any]) -> None:
         if "t_ref" in msg:

@@ -65,6 +65,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     p.add_argument("--robot", help="robot id (profile default: ddr1)")
     p.add_argument(
+        "--robots",
+        type=int,
+        metavar="N",
+        help="a fleet profile's number of robots, r01..rNN (fleet default 3)",
+    )
+    p.add_argument(
         "--port", type=int, help="zenoh TCP port where the processes meet (sim default 7447)"
     )
     p.add_argument(
@@ -72,6 +78,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         type=float,
         default=0.0,
         help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
+    )
+    p.add_argument(
+        "--formation",
+        metavar="NAME|FILE.toml",
+        help="a fleet's formation: line, wedge, hexagon, circle or a formation file "
+        "(deploy/formations/README.md)",
     )
     p.add_argument("--law", choices=tuple(contract.CONTROLLER_LAWS))
     p.add_argument("--trajectory", choices=contract.TRAJECTORY_NAMES)
@@ -320,11 +332,29 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
-    profile = load_profile(args.profile)
+    profile = load_profile(args.profile, args.robots)
+    mcap = bool(args.record) and args.record.endswith(".mcap")
+    if profile.robots and (mcap or args.foxglove is not None or args.faults or args.live):
+        raise ConfigError(
+            f"{profile.path}: --record FILE.mcap, --foxglove, --faults and --live take one "
+            "robot's topics; the fleet profile does not offer them yet (--record FILE.jsonl "
+            "does)"
+        )
+    if profile.robots and args.robot:
+        raise ConfigError(
+            f"{profile.path}: --robot {args.robot}: a fleet's robot ids follow the naming rule "
+            f"({', '.join(profile.robots[:2])}, ...); --robots N sets how many"
+        )
     given = overrides(args)
     ros2_launch.settle_port(args, profile, given)
     check_overrides(profile, (item.partition("=")[0] for item in args.set))
     values = resolve_vars(profile, given)
+    formation = None
+    if args.formation:
+        from deploy.fleet import formation_overrides
+
+        formation, extra = formation_overrides(profile, args.formation, values)
+        values = resolve_vars(profile, {**given, **extra})
     faults = None
     if args.faults:  # checked before anything starts (exit 2); deploy/faults.py
         faults = WallFaults.load(args.faults, profile, values, args.host_group)
@@ -361,6 +391,7 @@ def run(args: argparse.Namespace) -> int:
             faults.close()
         print(f"deploy/launch: --foxglove: {exc}", file=sys.stderr)
         return 2
+    args.formation_spec = formation  # the fleet summary's offsets and edges
     try:
         return _run_observed(args, profile, values, procs, faults, bridge)
     finally:
@@ -436,6 +467,7 @@ def _run_on_clock(
                 on_live=None if live is None else live.show,
                 grace=args.grace,
                 seed=args.seed,
+                formation=args.formation_spec,
             )
     finally:
         if live is not None:
@@ -446,7 +478,12 @@ def _run_on_clock(
         _write_json(args.summary, summary)
         _print_summary(summary)
     stream = None if out.collector is None else out.collector.stream
-    if args.plots and stream is not None:
+    if args.plots and profile.robots and out.collector is not None:
+        from components.monitor.fleet_plots import plot_fleet
+
+        for path in plot_fleet(out.collector.fleet, args.plots):
+            log.info("wrote %s", path)
+    elif args.plots and stream is not None:
         from components.monitor.plots import plot_run
         from components.monitor.summary import clock_report
 
@@ -503,6 +540,7 @@ def _run_sim(
         sinks=sinks,
         should_stop=stop.is_set,
         on_live=on_live,
+        formation=args.formation_spec,
     )
     summary = out.summary
     log.info(
@@ -526,6 +564,10 @@ def _converged(summary: dict[str, Any]) -> bool:
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
+    if "per_robot" in summary:  # a fleet's
+        keys = ("robots", "duration", "min_distance_m", "contacts", "formation_error_m")
+        print(json.dumps({k: summary[k] for k in (*keys, "restarts", "converged", "reason")}))
+        return
     keys = ("law", "trajectory", "duration", "samples", "e_rms", "e_max", "latency_ms")
     print(json.dumps({k: summary[k] for k in (*keys, "frames", "restarts", "converged")}))
 

@@ -33,7 +33,7 @@ from components.runtime import SimRuntime, Spec
 from components.settings import ConfigError
 from components.simbus import MemoryBus, SimNetwork
 from deploy.faults import FaultPlan
-from deploy.outcome import Outcome, run_summary
+from deploy.outcome import Outcome, fleet_run_summary, run_summary
 from deploy.profile import Profile, ResolvedProcess
 
 log = logging.getLogger("ddr.launch")
@@ -114,8 +114,20 @@ class SimRun:
             if s.critical:
                 self.critical.add(s.name)
         self.observer = Node("launcher", self.bus.transport(), clock=self.clock, robot=robot)
-        EpochKeeper(self.observer)
-        if collector is not None:
+        #: A fleet's observers, one per robot (its keys, its components' status).
+        self.observers: dict[str, Node] = {}
+        robots = getattr(collector, "robots", ())
+        for rid in robots:
+            node = Node("launcher", self.bus.transport(), clock=self.clock, robot=rid)
+            node.subscribe_raw(contract.robot_keys(rid), collector.on_raw_of(rid))
+            self.observers[rid] = node
+        if robots:
+            self.observer.subscribe_raw(
+                contract.key(contract.FLEET, contract.CONTACT), collector.on_contact
+            )
+        for rid in robots or (robot,):
+            EpochKeeper(self.observer, rid)
+        if collector is not None and not robots:
             self.observer.subscribe_raw(contract.robot_keys(robot), collector.on_raw)
         if faults is not None:
             self._schedule(faults)
@@ -176,16 +188,24 @@ class SimRun:
             gc.unfreeze()
         return elapsed()
 
-    def status(self, component: str) -> dict[str, Any] | None:
+    def status(self, component: str, robot: str | None = None) -> dict[str, Any] | None:
+        """``component``'s status reply (of the fleet's ``robot`` when given)."""
         from components.bus import query_status
 
-        return query_status(self.observer, component) if component else None
+        node = self.observers.get(robot or self.robot, self.observer)
+        return query_status(node, component) if component else None
+
+    def restarts_of(self, robot: str) -> int:
+        """Restarts of the fleet's ``robot``'s processes (``<name>@<robot>``)."""
+        return sum(p.restarts for n, p in self.rt.processes.items() if n.endswith(f"@{robot}"))
 
     def stop(self) -> None:
         self.rt.stop_all()
         # what the last components sent on their way out still arrives
         self.clock.run(until=self.clock.monotonic() + 0.01)
         self.observer.close()
+        for node in self.observers.values():
+            node.close()
 
 
 def parse_speed(text: str) -> float | None:
@@ -229,15 +249,33 @@ def run_resolved(
     on_live: Callable[[SimRun, float], None] | None = None,
     meter: bool = False,
     keep_messages: bool = False,
+    formation: Any = None,
 ) -> Outcome:
     """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
     (:func:`check_simulable`). ``keep``: the summary's figures and the plots' series, in
-    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``)."""
+    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``). A fleet
+    profile's run (:func:`_run_fleet`) measures ``formation``'s error (a
+    :class:`~components.core.formation.Formation`, or None)."""
     from components.monitor.collect import Collector
     from components.monitor.summary import ask_status, frames_from_status
 
     seed = int(values.get("seed") or 0)
+    if profile.robots:
+        return _run_fleet(
+            profile,
+            values,
+            procs,
+            duration,
+            speed,
+            faults,
+            keep,
+            record,
+            seed,
+            should_stop,
+            meter,
+            formation,
+        )
     collector = Collector(
         values["robot"], keep=keep, record=record, sinks=sinks, messages=keep_messages
     )
@@ -272,6 +310,55 @@ def run_resolved(
         for name, counters in faults_seen.items():
             summary["links"].setdefault(name, {})["faults"] = counters
         summary["links"]["published"] = published
+    return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
+
+
+def _ask(ask: Callable[[str], Any], component: str) -> Any:
+    """One component's status (None when it does not answer), as ``ask_status`` asks it."""
+    from components.monitor.summary import ask_status
+
+    return ask_status(ask, {component}).get(component)
+
+
+def _run_fleet(
+    profile: Profile,
+    values: dict[str, str],
+    procs: Sequence[ResolvedProcess],
+    duration: float,
+    speed: float | None,
+    faults: FaultPlan | None,
+    keep: bool,
+    record: Any | None,
+    seed: int,
+    should_stop: Callable[[], bool] = lambda: False,
+    meter: bool = False,
+    formation: Any = None,
+) -> Outcome:
+    """A fleet profile's run: each robot observed on its own keys, its summary made as a
+    single robot's, and the fleet's figures around them
+    (:func:`components.monitor.fleet.fleet_summary`)."""
+    from components.monitor.fleet import FleetCollector
+
+    collector = FleetCollector(profile.robots, keep=keep, record=record, formation=formation)
+    sim = SimRun(
+        procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
+    )
+    sim.start()
+    wall_s = sim.run(duration, should_stop)
+    t_end = sim.clock.monotonic()
+    restarts = {rid: sim.restarts_of(rid) for rid in profile.robots}
+    summary = fleet_run_summary(
+        profile,
+        values,
+        collector,
+        lambda rid, comp: _ask(lambda c: sim.status(c, rid), comp),
+        restarts,
+        clock="sim",
+        seed=seed,
+        duration=t_end,
+        down=sim.rt.down(),
+    )
+    sim.stop()
     return Outcome(summary, collector, wall_s, sim.failed_critical(), sim=sim)
 
 
