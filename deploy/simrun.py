@@ -277,7 +277,12 @@ def run_resolved(
             formation,
         )
     collector = Collector(
-        values["robot"], keep=keep, record=record, sinks=sinks, messages=keep_messages
+        values["robot"],
+        keep=keep,
+        record=record,
+        sinks=sinks,
+        messages=keep_messages,
+        expect_s=duration,
     )
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter

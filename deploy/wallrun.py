@@ -240,7 +240,9 @@ def run_resolved(
     elif observe:
         from components.monitor.collect import Collector
 
-        collector = Collector(values["robot"], keep=keep, record=record, sinks=list(sinks))
+        collector = Collector(
+            values["robot"], keep=keep, record=record, sinks=list(sinks), expect_s=duration
+        )
     watch = BusWatch(
         values["robot"],
         profile.bus.mode,

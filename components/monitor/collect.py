@@ -93,6 +93,9 @@ class Collector:
         Window of the live rates.
     sinks : sequence of Sink
         Also given every kept message.
+    expect_s : float, optional
+        How long the run is set to last (s): a long one folds its settled errors as they
+        come (:class:`components.monitor.summary.RunStream`).
     """
 
     def __init__(
@@ -103,13 +106,14 @@ class Collector:
         window_s: float = 2.0,
         sinks: Sequence[Sink] = (),
         messages: bool = False,
+        expect_s: float | None = None,
     ) -> None:
         from components.monitor.plots import PlotSeries
         from components.monitor.summary import RunStream
 
         self.robot = robot
         self.keep_messages = messages
-        self.stream = RunStream() if keep else None
+        self.stream = RunStream(expect_s=expect_s) if keep else None
         self.plots = PlotSeries() if keep else None
         self.window_ns = int(window_s * 1e9)
         self._record = record

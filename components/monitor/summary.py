@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import logging
 from array import array
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -197,6 +197,12 @@ MOVED_M = 0.01
 
 #: Rows per chunk of a stored series (:class:`_Positions`).
 CHUNK = 4096
+#: A run set to last this long (s) or more folds the errors surely in its window as they come
+#: (:class:`_Settled`; this project's choice: shorter runs keep every sample, and their
+#: figures stay bit for bit those of the whole message list) ...
+SETTLE_MIN_S = 600.0
+#: ... interpolating each sample between the last this many references.
+SETTLE_REFS = 256
 #: A live stream forgets the positions before the window every this many samples ...
 PRUNE_EVERY = 2 * CHUNK
 #: ... less this margin (ns; this project's choice: what the clocks' estimated offsets may
@@ -457,6 +463,67 @@ class _Positions:
         return gone
 
 
+class _Settled:
+    """The errors of the truth samples surely inside the window of a long run, folded into
+    sums as their references arrive, so that the second half of an hour is not stored.
+
+    A run of a set length ``expect`` (at least :data:`SETTLE_MIN_S`) ends its reference span
+    within ``expect`` of its first reference ``t0``, so the window's start stays before
+    ``t0 + expect / 2``: a sample after that plus :data:`PRUNE_MARGIN_NS` is in the window.
+    Each such sample's error is computed as :func:`components.core.metrics.tracking_error`
+    computes it (the reference interpolated in float on times from ``t0``, then ``hypot``),
+    from the references around it, and only ``n``, the sum of squares and the maximum are
+    kept. ``exact`` turns False if that could differ from the whole list's figures (a
+    reference out of order, a sample older than the recent references, the clocks moved, the
+    span longer than expected): the summary says so.
+    """
+
+    def __init__(self, t0: int, from_ns: int) -> None:
+        self.t0 = t0
+        self.from_ns = from_ns
+        self.refs: deque[tuple[int, float, float]] = deque(maxlen=SETTLE_REFS)
+        self.pending: list[tuple[int, float, float]] = []
+        self.n = 0
+        self.sq = 0.0
+        self.max: float | None = None
+        self.exact = True
+
+    def reference(self, t: int, p: Sequence[float]) -> None:
+        if self.refs and t < self.refs[-1][0]:
+            self.exact = False
+        self.refs.append((t, float(p[0]), float(p[1])))
+        if self.pending and self.pending[0][0] <= t:
+            self._fold(t)
+
+    def _fold(self, t_ref: int) -> None:
+        due = [q for q in self.pending if q[0] <= t_ref]
+        self.pending = [q for q in self.pending if q[0] > t_ref]
+        if due[0][0] < self.refs[0][0] or len(self.refs) < 2:
+            self.exact = False  # older than the recent references: not interpolated here
+        rt = (np.array([r[0] for r in self.refs], np.int64) - self.t0).astype(float)
+        qt = (np.array([q[0] for q in due], np.int64) - self.t0).astype(float)
+        ref_x = np.interp(qt, rt, [r[1] for r in self.refs])
+        ref_y = np.interp(qt, rt, [r[2] for r in self.refs])
+        e = np.hypot(np.array([q[1] for q in due]) - ref_x, np.array([q[2] for q in due]) - ref_y)
+        self.n += e.size
+        self.sq += float(np.sum(e**2))
+        top = float(e.max())
+        self.max = top if self.max is None else max(self.max, top)
+
+    def figures(self, raw: metrics.TrackingMetrics) -> dict[str, Any]:
+        """``raw``'s figures (the samples kept as they came) with the folded ones added."""
+        out = raw.figures()
+        if not self.n:
+            return out
+        n = raw.samples + self.n
+        out["samples"] = n
+        out["e_rms"] = float(np.sqrt((float(np.sum(raw.e**2)) + self.sq) / n))
+        out["e_max"] = self.max if raw.e_max is None else max(raw.e_max, self.max)
+        if raw.window_ns is not None and raw.window_ns[0] > self.from_ns:
+            self.exact = False
+        return out
+
+
 class RunStream:
     """The summary's figures of a run, computed as its messages arrive, in bounded memory.
 
@@ -466,17 +533,26 @@ class RunStream:
     in typed arrays instead of the messages; a live stream (with receive times) forgets the
     positions that can no longer enter the second half (:data:`PRUNE_EVERY`). The figures stay
     exact, bit for bit those of the whole list of messages (this project's choice), for about
-    12 MB per simulated hour of the ``sim`` profile against the messages' 2 GB.
+    12 MB per simulated hour of the ``sim`` profile against the messages' 2 GB; a run set to
+    last long (``expect_s``) stores no more after its first half.
 
     Parameters
     ----------
     use_truth : bool
         Measure the error on ``sim/truth`` when there is any (the estimates are then dropped
         at the first truth); else on ``estimate``.
+    expect_s : float, optional
+        How long the run is set to last (s). From :data:`SETTLE_MIN_S` on, a live stream
+        folds the truth samples surely in the window into sums as they come
+        (:class:`_Settled`), so that its memory stays flat after the first half; the
+        figures then differ from the whole list's by rounding (the sum of squares in another
+        order) and are otherwise the same.
     """
 
-    def __init__(self, use_truth: bool = True) -> None:
+    def __init__(self, use_truth: bool = True, expect_s: float | None = None) -> None:
         self.use_truth = use_truth
+        self._expect_ns = int(expect_s * 1e9) if expect_s and expect_s >= SETTLE_MIN_S else 0
+        self._settled: _Settled | None = None
         self.counts: Counter[str] = Counter()
         self._lag: dict[str, int] = {}
         self.references = _Positions()
@@ -504,6 +580,11 @@ class RunStream:
                 self._lag[name] = d
         if topic == REFERENCE:
             self.references.add(msg["t"], msg["p_d"])
+            if self._settled is not None:
+                self._settled.reference(msg["t"], msg["p_d"])
+            elif self._expect_ns and self.use_truth and t_recv is not None:
+                t0 = msg["t"]
+                self._settled = _Settled(t0, t0 + self._expect_ns // 2 + PRUNE_MARGIN_NS)
         elif topic == TRUTH:
             if self.counts[TRUTH] == 1:
                 self._start = (msg["p"][0], msg["p"][1])
@@ -523,6 +604,13 @@ class RunStream:
                 self._latency.append(msg["t"] - msg["t_capture"])
 
     def _position(self, topic: str, t: int, p: Sequence[float], live: bool) -> None:
+        settled = self._settled
+        if topic == TRUTH and settled is not None and t > settled.from_ns and self._agree():
+            settled.pending.append((t, float(p[0]), float(p[1])))
+            if self._start is not None:
+                far = float(np.hypot(p[0] - self._start[0], p[1] - self._start[1]))
+                self._moved = max(self._moved, far)
+            return
         pos = self.positions[topic]
         pos.add(t, p)
         if live and len(pos) % PRUNE_EVERY == 0:
@@ -542,6 +630,10 @@ class RunStream:
         gone = self.positions[topic].drop_before(lo - shift - PRUNE_MARGIN_NS)
         if topic == TRUTH and gone.size and self._start is not None:
             self._moved = max(self._moved, float(np.hypot(*(gone - self._start).T).max()))
+
+    def _agree(self) -> bool:
+        """The clocks' offsets so far all within :data:`CLOCK_TOLERANCE_MS` (no shift)."""
+        return all(abs(v) <= CLOCK_TOLERANCE_MS * 1e6 for v in self._lag.values())
 
     def offsets(self) -> dict[str, int]:
         """:func:`clock_offsets` of the messages so far (those with a receive time)."""
@@ -605,7 +697,14 @@ class RunStream:
         status reply, for the links (:func:`links`, :func:`convergence`)."""
         present = {c for t in self.counts for c in STAMP_CLOCKS.get(t, {}).values()}
         clocks, shift = clock_report(clock_offsets, present)
-        err = self.tracking(shift).figures()
+        raw = self.tracking(shift)
+        settled = self._settled
+        err = raw.figures() if settled is None else settled.figures(raw)
+        if settled is not None and (shift is not None or not settled.exact):
+            clocks["note"] += (
+                "; the long run's figures folded as they came may differ from the whole "
+                "message list's (a reference out of order, moved clocks or a longer span)"
+            )
         converged, reason = convergence(self, err["e_max"], converge_bound_m, status)
         latency = self.latency_ms(shift)
         if latency["p50"] is None and len(self._latency):

@@ -111,3 +111,38 @@ def test_plot_series_of_an_hour_stay_within_the_plot_points():
     assert t.size < PLOT_POINTS and values.shape == (t.size, 3)
     assert np.all(np.diff(t) >= 0)
     assert arrays["reference"][0].size == pytest.approx(60 * 200 / 7, abs=1)  # all kept
+
+
+def test_a_long_run_folds_its_settled_errors_and_keeps_the_figures():
+    # A run set to last 1200 s: the truth samples after 600 s + the margin are folded into
+    # sums as their references come; the figures are the whole list's (the rms within
+    # rounding: the squares are summed in another order), and no position is stored after.
+    entries = list(messages(1200.0))
+    stream = RunStream(expect_s=1200.0)
+    kept_at = {}
+    for t_recv, topic, msg in entries:
+        stream.add(t_recv, topic, msg)
+        if topic == "sim/truth" and msg["t"] in (100 * S + 700 * S, 100 * S + 1190 * S):
+            kept_at[msg["t"]] = len(stream.positions["sim/truth"])
+    s = stream.summary(
+        law="sta", trajectory="circle", duration=1200.0, clock_offsets=stream.offsets()
+    )
+    refs = [m for _, t, m in entries if t == "reference"]
+    truth = [m for _, t, m in entries if t == "sim/truth"]
+    err = metrics.tracking_error_of(refs, truth).figures()
+    assert s["samples"] == err["samples"] and s["e_max"] == err["e_max"]
+    assert s["e_rms"] == pytest.approx(err["e_rms"], rel=1e-12)
+    assert "folded" not in s["clocks"]["note"]
+    # the stored positions stopped growing once the samples settled
+    assert kept_at[100 * S + 1190 * S] == kept_at[100 * S + 700 * S]
+    # a run set to last long that stops at half its length: the window moved earlier, and
+    # the folded samples are still inside it, so the figures hold too
+    half = [e for e in entries if e[2]["t"] < 100 * S + 700 * S]
+    short = RunStream(expect_s=1200.0)
+    for t_recv, topic, msg in half:
+        short.add(t_recv, topic, msg)
+    s = short.summary(law="sta", trajectory="circle", duration=600.0, clock_offsets=None)
+    err = metrics.tracking_error_of(
+        [m for _, t, m in half if t == "reference"], [m for _, t, m in half if t == "sim/truth"]
+    ).figures()
+    assert s["samples"] == err["samples"] and s["e_max"] == err["e_max"]
