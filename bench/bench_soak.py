@@ -18,9 +18,11 @@ Checks (exit status 1, each failed one said on its own line):
   back within the profile's bound (0.2 m) and stays there until the next one; the error is
   the summary's (truth against the reference, :mod:`components.core.metrics`) over each span
   from :data:`SETTLE_S` after a fault to the next fault, from the recording. (The summary's
-  own ``converged`` judges the second half as one window, and a restarted controller starts
-  its reference again from the trajectory's start, DESIGN.md section 7: 0.9 m off for a few
-  seconds after each kill, so it is printed, not checked.)
+  own ``converged`` judges the second half as one window: a restarted controller resumes the
+  mission where it is now (DESIGN.md section 7, "The mission's epoch"), but the robot stood
+  still through the restart's backoff, which doubles per restart to 8 s, and it is as far
+  behind as the reference went meanwhile, up to about 0.6 m for a few seconds; so it is
+  printed, not checked.)
 - peak RSS < 400 MB, and the largest RSS of the last ten simulated minutes within 10 % of that
   of the second ten (the first ten hold the start-up);
 - each link and bus subscription received what was sent to it less what the faults dropped

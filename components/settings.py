@@ -509,10 +509,14 @@ class Shell:
     def parse(self, argv: Sequence[str] | None) -> argparse.Namespace:
         return self.parser().parse_args(argv)
 
-    def config(self, args: argparse.Namespace) -> Any:
-        """Defaults <- the ``--config`` file's table <- the flags; every value checked."""
+    def config(self, args: argparse.Namespace, settings: Mapping[str, Any] | None = None) -> Any:
+        """Defaults <- the ``--config`` file's table (or ``settings``, the same table given as
+        an object, in its place) <- the flags; every value checked."""
         path = args.config
-        data = component_table(read_toml(path), self.table) if path is not None else {}
+        if settings is not None:
+            data, path = dict(settings), f"{self.table} settings given as an object"
+        else:
+            data = component_table(read_toml(path), self.table) if path is not None else {}
         try:
             origins = overrides(args, self.config_cls, data)
         except ConfigError as exc:

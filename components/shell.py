@@ -14,7 +14,7 @@ import dataclasses
 import signal
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from components import bus, runtime
@@ -45,15 +45,18 @@ def component_spec(
     shell: Shell,
     make_component: Callable[..., runtime.Component],
     offline: Callable[[Any], bool] | None = None,
+    settings: Mapping[str, Any] | None = None,
 ) -> runtime.Spec:
     """A process's ``build(argv)``: flags -> logging -> config -> component and bus.
 
-    With run options (``shell.options_cls``) the component is ``make_component(config,
-    options)``, the run stops after ``options.duration`` and ``offline(options)`` true runs it
-    without a bus; otherwise it is ``make_component(config)`` on the bus."""
+    ``settings`` is the component's TOML table given as an object, in place of its
+    ``--config`` file's (the experiments' gains, on the simulated clock). With run options
+    (``shell.options_cls``) the component is ``make_component(config, options)``, the run
+    stops after ``options.duration`` and ``offline(options)`` true runs it without a bus;
+    otherwise it is ``make_component(config)`` on the bus."""
     args = shell.parse(argv)
     setup_logging(args.log_level)
-    config = shell.config(args)
+    config = shell.config(args, settings)
     status = _jsonable(dataclasses.asdict(config))
     if shell.options_cls is None:
         return runtime.Spec(make_component(config), bus.BusOptions.from_args(args), status)
@@ -67,11 +70,13 @@ def entry_points(
     make_component: Callable[..., runtime.Component],
     offline: Callable[[Any], bool] | None = None,
 ) -> tuple[Callable[..., runtime.Spec], Callable[..., int]]:
-    """A process module's ``build(argv) -> Spec`` (what the simulated clock runs) and its
-    console script ``main(argv) -> int``."""
+    """A process module's ``build(argv, settings=None) -> Spec`` (what the simulated clock
+    runs) and its console script ``main(argv) -> int``."""
 
-    def build(argv: Sequence[str] | None = None) -> runtime.Spec:
-        return component_spec(argv, shell, make_component, offline)
+    def build(
+        argv: Sequence[str] | None = None, settings: Mapping[str, Any] | None = None
+    ) -> runtime.Spec:
+        return component_spec(argv, shell, make_component, offline, settings)
 
     def main(argv: Sequence[str] | None = None) -> int:
         return shell_main(shell.prog, argv, build)

@@ -776,6 +776,9 @@ class ResolvedProcess:
     #: A fleet's process: the robot whose node it runs (its liveliness token
     #: ``ddr/<robot>/alive/<component>``); "" in a single-robot profile.
     robot: str = ""
+    #: The component's TOML table given as an object, in place of its ``--config`` file's
+    #: (the simulated clock only: the experiments' gains and robots; None: the file's).
+    settings: Mapping[str, Any] | None = None
 
     @property
     def name(self) -> str:
@@ -813,3 +816,14 @@ def resolve(
             )
         )
     return tuple(out)
+
+
+def with_settings(
+    procs: Iterable[ResolvedProcess], name: str, settings: Mapping[str, Any]
+) -> list[ResolvedProcess]:
+    """``procs`` with ``settings`` as the TOML table of ``name``'s component, given as an
+    object in place of its ``--config`` file's (:func:`components.shell.component_spec`)."""
+    procs = list(procs)
+    if not any(p.spec.name == name for p in procs):
+        raise ValueError(f"no process {name!r} in the profile")
+    return [replace(p, settings=dict(settings)) if p.spec.name == name else p for p in procs]

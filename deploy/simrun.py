@@ -20,7 +20,7 @@ import gc
 import importlib
 import logging
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ from components.settings import ConfigError
 from components.simbus import MemoryBus, SimNetwork
 from deploy.faults import FaultPlan
 from deploy.outcome import Outcome, fleet_run_summary, run_summary
-from deploy.profile import Profile, ResolvedProcess
+from deploy.profile import Profile, ResolvedProcess, with_settings
 
 log = logging.getLogger("ddr.launch")
 
@@ -64,9 +64,11 @@ def builder(proc: ResolvedProcess) -> Callable[[], Spec] | None:
         )
     argv = list(proc.argv[4:])  # after: python -m deploy.run <entry>
 
+    settings = proc.settings
+
     def make() -> Spec:
         try:
-            return build(argv)
+            return build(argv) if settings is None else build(argv, settings=settings)
         except SystemExit as exc:  # argparse's usage error
             raise ConfigError(f"process {spec.name!r}: bad arguments {argv}") from exc
 
@@ -374,11 +376,14 @@ def run_profile(
     duration: float,
     seed: int = 0,
     faults: str | Path | None = None,
+    settings: Mapping[str, Mapping[str, Any]] | None = None,
     **kwargs: Any,
 ) -> Outcome:
     """``deploy/launch <profile> --clock sim [--set VAR=VALUE]... --seed N --faults FILE`` as a
-    function, for the tests and benches: ``overrides`` are the profile variables to set; the
-    collector keeps every message unless ``keep_messages=False``."""
+    function, for the tests, benches and experiments: ``overrides`` are the profile variables
+    to set, ``settings`` process name -> its component's TOML table given as an object (in
+    place of its ``--config`` file); the collector keeps every message unless
+    ``keep_messages=False``."""
     from deploy.faults import WallFaults
     from deploy.profile import load_profile, resolve, resolve_vars
 
@@ -393,5 +398,7 @@ def run_profile(
         plan = loaded.plan
     procs = resolve(profile, values, sys.executable)
     check_simulable(profile, procs)
+    for name, table in (settings or {}).items():
+        procs = with_settings(procs, name, table)
     kwargs.setdefault("keep_messages", kwargs.get("keep", True))
     return run_resolved(profile, values, procs, duration=duration, faults=plan, **kwargs)

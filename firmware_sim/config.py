@@ -294,6 +294,12 @@ class EspinoConfig:
         check(self, "espino")
 
 
+def _disturbance_table(table: dict) -> None:
+    from firmware_sim.disturbance import parse
+
+    parse([table], "disturbances")
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """The whole emulated robot: physics step, truth rate, initial pose and its parts; and the
@@ -338,6 +344,12 @@ class SimConfig:
         above=0,
     )
     seed: int = setting(0, help="random seed")
+    disturbances: tuple[dict, ...] = setting(
+        (),
+        help="[[disturbances]] tables, each as a fault file's [[disturbance]] "
+        "(firmware_sim/disturbance.py); times from the first step",
+        check=_disturbance_table,
+    )
     motor_scale: tuple[float, float] = setting(
         (1.0, 1.0), help="per-unit spread of Ke/Kt (right, left)", above=0
     )

@@ -294,7 +294,8 @@ class FirmwareSim:
 
 
 def _make(config: SimConfig, run: RunOptions) -> FirmwareSim:
-    return FirmwareSim(config, load_disturbances(run.disturbances))
+    declared = disturbance.parse(list(config.disturbances), f"{COMPONENT}.disturbances")
+    return FirmwareSim(config, load_disturbances(run.disturbances) + declared)
 
 
 build, main = entry_points(SHELL, _make, lambda run: run.no_bus)

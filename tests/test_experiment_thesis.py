@@ -7,7 +7,6 @@ import pytest
 
 from components.experiment import robustness
 from components.experiment.cli import main
-from components.experiment.emulated import firmware_toml
 from components.experiment.zero_dynamics import report
 
 
@@ -91,9 +90,8 @@ def test_robustness_draws_are_seeded_and_reach_the_emulated_robot(tmp_path):
         assert 1 <= r["md25_accel"] <= 10
         assert 15 <= r["camera_fps"] <= 60
         assert all(abs(t) <= 0.05 for t in r["load_torque_nm"])
-    path = tmp_path / "fw.toml"
-    path.write_text(firmware_toml(robustness._firmware_params(a)))
-    cfg = SHELL.config(SHELL.parse(["--config", str(path), "--accel", "2"]))
+    # the drawn robot given to the emulator as its settings object, a flag still on top
+    cfg = SHELL.config(SHELL.parse(["--accel", "2"]), robustness._firmware_params(a))
     assert cfg.body.r == a["wheel_radius_m"] and cfg.body.d == a["track_width_m"]
     assert cfg.disturbance.load_torque == tuple(a["load_torque_nm"])
     assert cfg.motor_scale == tuple(a["motor_scale"]) and cfg.md25.accel == 2

@@ -218,10 +218,11 @@ class Controller:
             self.cmd_pub.put(halt)
 
 
-def build(argv=None):
-    """The controller's spec from its command line; in formation mode its ``--robot`` must be
-    one of the fleet's (a ConfigError, exit 2, otherwise)."""
-    spec = component_spec(argv, SHELL, Controller)
+def build(argv=None, settings=None):
+    """The controller's spec from its command line (and its table given as an object,
+    :func:`components.shell.component_spec`); in formation mode its ``--robot`` must be one of
+    the fleet's (a ConfigError, exit 2, otherwise)."""
+    spec = component_spec(argv, SHELL, Controller, settings=settings)
     if spec.component.config.formation:
         robot = spec.options.robot if spec.options is not None else contract.DEFAULT_ROBOT
         spec.component.join_fleet(robot)

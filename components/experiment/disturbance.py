@@ -34,12 +34,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import sys
-import tempfile
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,19 +46,20 @@ import numpy as np
 from components import contract
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
+from components.experiment.pool import run_jobs
 from components.experiment.robot import (
     GAINS,
     SETUPS,
     UsageError,
+    config_path,
     controller_table,
     gains_path,
     names,
     positive_float,
     positive_int,
-    toml_text,
     workers_of,
 )
-from components.settings import read_toml
+from components.settings import parse_toml, read_toml
 
 __all__ = ["KINDS", "THEORY", "Kind", "fault_text", "format_table", "run_case", "study"]
 
@@ -208,16 +206,12 @@ def _simulate(law, kind, magnitude, frequency, setup, seed, duration, table, cam
     from deploy.simrun import run_profile
 
     case = next(c for c in CASES.values() if c.law == law and c.trajectory == "circle")
-    table = controller_table(law, setup, table)
-    with tempfile.TemporaryDirectory(prefix="ddr-disturbance-") as tmp:
-        cfg = Path(tmp) / f"controller-{law}.toml"
-        cfg.write_text(toml_text(table))
-        faults = None
-        if kind is not None:
-            faults = Path(tmp) / "faults.toml"
-            faults.write_text(fault_text(kind, magnitude, frequency, duration / 2))
-        over = {**overrides(case, setup, str(cfg)), "camera": camera}
-        res = run_profile("sim", over, duration=duration, seed=seed, faults=faults)
+    settings: dict[str, dict] = {"controller": controller_table(law, setup, table)}
+    if kind is not None:
+        text = fault_text(kind, magnitude, frequency, duration / 2)
+        settings["firmware-sim"] = {"disturbances": parse_toml(text, kind)["disturbance"]}
+    over = {**overrides(case, setup, str(config_path(law, setup))), "camera": camera}
+    res = run_profile("sim", over, duration=duration, seed=seed, settings=settings)
     s = res.summary
     by_topic: dict[str, list[dict]] = {}
     for topic, msg in res.collector.messages():
@@ -241,23 +235,14 @@ def _gains_table(law: str, setup: str, gains: str) -> dict:
     return read_toml(gains_path(law, setup, gains)).get("controller", {})
 
 
-def _quiet() -> None:
-    logging.basicConfig(level=logging.WARNING)
-    logging.getLogger().setLevel(logging.WARNING)
-    logging.disable(logging.WARNING)
-
-
-def _task(job: tuple) -> dict:
-    return run_case(*job)
-
-
 def study(jobs: Sequence[tuple], workers: int, progress=None) -> list[dict]:
     """``run_case(*job)`` for each job on ``workers`` processes; results in job order."""
     elapsed = stopwatch()
-    results: list[dict] = []
+    finished = 0
 
     def done(r: dict) -> None:
-        results.append(r)
+        nonlocal finished
+        finished += 1
         if progress is not None:
             e = "-" if r["e_max"] is None else f"{r['e_max'] * 1e3:.1f} mm"
             what = "undisturbed" if r["kind"] is None else f"{r['kind']} x{r['magnitude']:g}"
@@ -265,19 +250,11 @@ def study(jobs: Sequence[tuple], workers: int, progress=None) -> list[dict]:
                 what += f" at {r['frequency_hz']:g} Hz"
             flag = "" if r["converged"] else f"  NOT CONVERGED: {r['reason']}"
             progress(
-                f"[{len(results)}/{len(jobs)}] {r['law']} {what} seed {r['seed']}: "
+                f"[{finished}/{len(jobs)}] {r['law']} {what} seed {r['seed']}: "
                 f"e_max {e}{flag} ({elapsed():.0f} s)"
             )
 
-    if workers <= 1:
-        _quiet()
-        for job in jobs:
-            done(_task(job))
-        return results
-    with ProcessPoolExecutor(max_workers=workers, initializer=_quiet) as pool:
-        for fut in [pool.submit(_task, job) for job in jobs]:
-            done(fut.result())
-    return results
+    return run_jobs(run_case, jobs, workers, lambda _i, r: done(r))
 
 
 def _mm(values: list[float | None]) -> dict[str, float | None]:

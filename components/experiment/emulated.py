@@ -1,41 +1,20 @@
 """Runs of the ``sim`` profile with emulated hardware the controller's model does not know.
 
-:func:`firmware_toml` writes the emulated robot's parameters (``firmware_sim.config``) as the
-TOML file that ``ddr-firmware-sim --config`` reads; :func:`with_args` appends arguments to one
-process of a resolved profile (argparse keeps the last value, so they override the profile's).
+:func:`with_settings` gives one process of a resolved profile its component's settings as an
+object (the emulated robot's parameters, ``firmware_sim.config``; a controller's gains), in
+place of its ``--config`` file; :func:`with_args` appends arguments to one process (argparse
+keeps the last value, so they override the profile's).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["firmware_toml", "quiet", "with_args"]
+from deploy.profile import with_settings
 
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        if not math.isfinite(v):
-            raise ValueError(f"not a finite number: {v!r}")
-        return repr(v)
-    if isinstance(v, tuple | list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise ValueError(f"no TOML form for {v!r}")
-
-
-def firmware_toml(params: Mapping[str, Any]) -> str:
-    """``{"motor_scale": [..], "body": {"r": ..}, ...}`` -> TOML text (numbers and lists)."""
-    top = [f"{k} = {_value(v)}" for k, v in params.items() if not isinstance(v, Mapping)]
-    tables = [
-        "\n".join([f"[{k}]", *(f"{kk} = {_value(vv)}" for kk, vv in v.items())])
-        for k, v in params.items()
-        if isinstance(v, Mapping)
-    ]
-    return "\n".join([*top, *tables]) + "\n"
+__all__ = ["quiet", "with_args", "with_settings"]
 
 
 def with_args(procs: Sequence[Any], name: str, extra: Sequence[str]) -> list[Any]:

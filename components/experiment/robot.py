@@ -31,13 +31,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +44,7 @@ import numpy as np
 from components import contract
 from components.clock import stopwatch
 from components.core.metrics import WHOLE_SPAN, tracking_error_of
+from components.experiment.pool import run_jobs
 from components.settings import read_toml
 from deploy.data import CONFIG_DIR
 
@@ -240,10 +238,13 @@ def run_one(
 
     case = CASES[case_name]
     table = controller_table(case.law, setup, table)
-    with tempfile.TemporaryDirectory(prefix="ddr-robot-") as tmp:
-        cfg = Path(tmp) / f"controller-{case.law}.toml"
-        cfg.write_text(toml_text(table))
-        out = run_profile(PROFILE, overrides(case, setup, str(cfg)), duration=duration, seed=seed)
+    out = run_profile(
+        PROFILE,
+        overrides(case, setup, str(config_path(case.law, setup))),
+        duration=duration,
+        seed=seed,
+        settings={"controller": table},
+    )
     s = out.summary
     by_topic: dict[str, list[dict]] = {}
     for topic, msg in out.collector.messages():
@@ -341,31 +342,19 @@ def summarize_runs(runs: Sequence[dict]) -> list[dict[str, Any]]:
     return out
 
 
-def _quiet() -> None:
-    """Worker processes: the components' INFO lines would drown the progress lines."""
-    logging.basicConfig(level=logging.WARNING)
-    logging.getLogger().setLevel(logging.WARNING)
-
-
 def run_all(
     jobs: Sequence[tuple], workers: int, progress=lambda msg: print(msg, file=sys.stderr)
 ) -> list[dict]:
     """Run ``run_one(*job)`` for each job on ``workers`` processes; results in job order."""
     elapsed = stopwatch()
-    if workers <= 1:
-        _quiet()
-        results = []
-        for i, job in enumerate(jobs):
-            results.append(run_one(*job))
-            progress(_line(i + 1, len(jobs), results[-1], elapsed()))
-        return results
-    with ProcessPoolExecutor(max_workers=workers, initializer=_quiet) as pool:
-        futures = [pool.submit(run_one, *job) for job in jobs]
-        results = []
-        for i, fut in enumerate(futures):
-            results.append(fut.result())
-            progress(_line(i + 1, len(jobs), results[-1], elapsed()))
-    return results
+    finished = 0
+
+    def done(_i: int, result: dict) -> None:
+        nonlocal finished
+        finished += 1
+        progress(_line(finished, len(jobs), result, elapsed()))
+
+    return run_jobs(run_one, jobs, workers, done)
 
 
 def _line(i: int, n: int, r: dict, seconds: float) -> str:

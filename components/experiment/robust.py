@@ -13,13 +13,12 @@ procedure: the thesis tunes by hand (sec. 5.1, the gains "had to be scaled and a
 
 from __future__ import annotations
 
-import logging
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 
 from components.clock import stopwatch
 from components.experiment import disturbance, robustness
+from components.experiment.pool import run_jobs
 
 __all__ = ["DISTURBANCES", "FREQUENCY_HZ", "ROBOT_SEED", "jobs", "p95", "run_job", "score_points"]
 
@@ -66,10 +65,6 @@ def p95(values: Sequence[float]) -> float:
     return ranked[max(0, math.ceil(0.95 * len(ranked)) - 1)]
 
 
-def _quiet() -> None:
-    logging.disable(logging.WARNING)
-
-
 def score_points(
     law: str,
     tables: Sequence[dict],
@@ -83,14 +78,17 @@ def score_points(
     flat = [job for js in per for job in js]
     elapsed = stopwatch()
     results: list[float] = []
-    with ProcessPoolExecutor(max_workers=max(1, workers), initializer=_quiet) as pool:
-        for i, fut in enumerate([pool.submit(run_job, job) for job in flat]):
-            e, why = fut.result()
-            results.append(e)
-            if why:
-                progress(f"point {i // len(per[0]) + 1}: not converged: {why}")
-            if (i + 1) % len(per[0]) == 0:
-                progress(f"[{(i + 1) // len(per[0])}/{len(tables)}] points ({elapsed():.0f} s)")
+    finished = 0
+
+    def done(i: int, result: tuple[float, str]) -> None:
+        nonlocal finished
+        finished += 1
+        if result[1]:
+            progress(f"point {i // len(per[0]) + 1}: not converged: {result[1]}")
+        if finished % len(per[0]) == 0:
+            progress(f"[{finished // len(per[0])}/{len(tables)}] points ({elapsed():.0f} s)")
+
+    results = [e for e, _why in run_jobs(run_job, [(job,) for job in flat], workers, done)]
     out = []
     for k in range(len(tables)):
         mine = results[k * len(per[0]) : (k + 1) * len(per[0])]

@@ -15,18 +15,16 @@ robot's parameters).
 
 from __future__ import annotations
 
-import logging
 import math
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
-from components.experiment.emulated import firmware_toml, quiet, with_args
+from components.experiment.emulated import quiet, with_args
+from components.experiment.pool import run_jobs
 
 __all__ = [
     "DEFAULT_LAWS",
@@ -170,8 +168,7 @@ def run_sample(
 
 
 def _simulate(law: str, robot: dict, seed: int, duration: float, table: dict | None) -> dict:
-    from components.experiment.robot import toml_text
-    from deploy.profile import load_profile, resolve, resolve_vars
+    from deploy.profile import load_profile, resolve, resolve_vars, with_settings
     from deploy.simrun import check_simulable, run_resolved
 
     profile = load_profile("sim")
@@ -181,27 +178,14 @@ def _simulate(law: str, robot: dict, seed: int, duration: float, table: dict | N
         "accel": robot["md25_accel"],
         "fps": f"{robot['camera_fps']:.3f}",
     }
-    with tempfile.TemporaryDirectory(prefix="ddr-robust-") as tmp:
-        if table is not None:
-            over["controller_config"] = str(Path(tmp) / f"controller-{law}.toml")
-            Path(over["controller_config"]).write_text(toml_text(table))
-        values = resolve_vars(profile, over)
-        procs = resolve(profile, values, sys.executable)
-        check_simulable(profile, procs)
-        path = Path(tmp) / "firmware.toml"
-        path.write_text(firmware_toml(_firmware_params(robot)))
-        procs = with_args(procs, "firmware-sim", ["--config", str(path)])
-        procs = with_args(procs, "camera-sim", ["--latency", f"{robot['camera_latency_s']:.4f}"])
-        outcome = run_resolved(profile, values, quiet(procs), duration=duration)
-    return outcome.summary
-
-
-def _task(args: tuple) -> dict:
-    return run_sample(*args)
-
-
-def _init_worker() -> None:
-    logging.disable(logging.WARNING)
+    values = resolve_vars(profile, over)
+    procs = resolve(profile, values, sys.executable)
+    check_simulable(profile, procs)
+    if table is not None:
+        procs = with_settings(procs, "controller", table)
+    procs = with_settings(procs, "firmware-sim", _firmware_params(robot))
+    procs = with_args(procs, "camera-sim", ["--latency", f"{robot['camera_latency_s']:.4f}"])
+    return run_resolved(profile, values, quiet(procs), duration=duration).summary
 
 
 def _stats(values: Sequence[float]) -> dict:
@@ -257,14 +241,7 @@ def study(
             flag = "" if run["converged"] else f"  NOT CONVERGED: {run['reason']}"
             progress(f"[{len(runs)}/{len(tasks)}] {run['law']} sample {run['sample']}: {e}{flag}")
 
-    if workers == 1:
-        _init_worker()
-        for task in tasks:
-            done(_task(task))
-    else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
-            for fut in as_completed([pool.submit(_task, t) for t in tasks]):
-                done(fut.result())
+    run_jobs(run_sample, tasks, workers, lambda _i, run: done(run))
     runs.sort(key=lambda r: (list(laws).index(r["law"]), r["sample"]))
     doc = {
         "samples": samples,

@@ -11,7 +11,6 @@ import math
 import os
 import sys
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +21,7 @@ from components.core.laws import make_law
 from components.core.simulate import SimResult, compiled_available, simulate, thesis_initial
 from components.core.trajectories import make_trajectory
 from components.experiment.estimated import make_estimator
+from components.experiment.pool import run_jobs
 
 __all__ = ["Case", "fit_orders", "precision_summary", "run_case", "run_cases"]
 
@@ -94,19 +94,14 @@ def run_cases(
             f"[{done}/{len(cases)}] {c.law} tau={c.tau:g} {c.trajectory}{est} ({seconds:.1f} s)"
         )
 
-    if workers <= 1:
-        for i in order:
-            results[i], seconds = _timed(cases[i])
-            done += 1
-            report(i, seconds)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_timed, cases[i]): i for i in order}
-            for fut in as_completed(futures):
-                i = futures[fut]
-                results[i], seconds = fut.result()
-                done += 1
-                report(i, seconds)
+    def finished(k: int, timed: tuple) -> None:
+        nonlocal done
+        i = order[k]
+        results[i], seconds = timed
+        done += 1
+        report(i, seconds)
+
+    run_jobs(_timed, [(cases[i],) for i in order], workers, finished)
     return results  # type: ignore[return-value]
 
 
