@@ -296,7 +296,10 @@ def _recording(
         "seed": values.get("seed", ""),
         "gains": json.dumps(_gains(procs), sort_keys=True),
     }
-    return Recording(args.record, values["robot"], meta)
+    if profile.robots:
+        meta["robots"] = ",".join(profile.robots)
+    # a fleet's file holds every robot's channels (components/recording/mcap_file.py)
+    return Recording(args.record, "" if profile.robots else values["robot"], meta)
 
 
 def _attachments(
@@ -333,12 +336,10 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile, args.robots)
-    mcap = bool(args.record) and args.record.endswith(".mcap")
-    if profile.robots and (mcap or args.foxglove is not None or args.faults or args.live):
+    if profile.robots and (args.foxglove is not None or args.faults or args.live):
         raise ConfigError(
-            f"{profile.path}: --record FILE.mcap, --foxglove, --faults and --live take one "
-            "robot's topics; the fleet profile does not offer them yet (--record FILE.jsonl "
-            "does)"
+            f"{profile.path}: --foxglove, --faults and --live take one robot's topics; the "
+            "fleet profile does not offer them yet (--record FILE.mcap|FILE.jsonl does)"
         )
     if profile.robots and args.robot:
         raise ConfigError(

@@ -277,6 +277,7 @@ def run_resolved(
             should_stop,
             meter,
             formation,
+            sinks,
         )
     collector = Collector(
         values["robot"],
@@ -340,13 +341,16 @@ def _run_fleet(
     should_stop: Callable[[], bool] = lambda: False,
     meter: bool = False,
     formation: Any = None,
+    sinks: Sequence[Any] = (),
 ) -> Outcome:
     """A fleet profile's run: each robot observed on its own keys, its summary made as a
     single robot's, and the fleet's figures around them
     (:func:`components.monitor.fleet.fleet_summary`)."""
     from components.monitor.fleet import FleetCollector
 
-    collector = FleetCollector(profile.robots, keep=keep, record=record, formation=formation)
+    collector = FleetCollector(
+        profile.robots, keep=keep, record=record, formation=formation, sinks=sinks
+    )
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
     )

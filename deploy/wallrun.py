@@ -236,7 +236,9 @@ def run_resolved(
     if observe and profile.robots:
         from components.monitor.fleet import FleetCollector
 
-        collector = FleetCollector(profile.robots, keep=keep, record=record, formation=formation)
+        collector = FleetCollector(
+            profile.robots, keep=keep, record=record, formation=formation, sinks=sinks
+        )
     elif observe:
         from components.monitor.collect import Collector
 

@@ -175,7 +175,9 @@ class _Lines:
 
 class FleetCollector:
     """One :class:`~components.monitor.collect.Collector` per robot, their truths fed to one
-    :class:`FleetStream`; :meth:`subscriptions` gives what to subscribe, robot by robot."""
+    :class:`FleetStream`; :meth:`subscriptions` gives what to subscribe, robot by robot.
+    ``sinks`` are a fleet's recorders (``for_robot(rid)``: a robot's sink, as
+    :class:`components.recording.mcap_file.McapRecorder` gives one)."""
 
     def __init__(
         self,
@@ -183,12 +185,16 @@ class FleetCollector:
         keep: bool = True,
         record: IO[str] | None = None,
         formation: Formation | None = None,
+        sinks: Sequence[Any] = (),
     ) -> None:
         from components.monitor.collect import Collector
 
         self.robots = tuple(robots)
         lines = None if record is None else _Lines(record)
-        self.collectors = {r: Collector(r, keep=keep, record=lines) for r in self.robots}
+        self.collectors = {
+            r: Collector(r, keep=keep, record=lines, sinks=[s.for_robot(r) for s in sinks])
+            for r in self.robots
+        }
         self.fleet = FleetStream(self.robots, formation)
         self.rejected_contacts = 0
 

@@ -77,14 +77,17 @@ def versions() -> dict[str, str]:
 
 
 class McapRecorder:
-    """A :class:`~components.monitor.collect.Collector` sink writing one robot's MCAP file.
+    """A :class:`~components.monitor.collect.Collector` sink writing a run's MCAP file: one
+    robot's, or a fleet's (:meth:`for_robot`: each robot's channels, views and counts, in one
+    file; the collectors of several robots may write from several threads).
 
     Parameters
     ----------
     path : str or Path
         The file (created, or replaced).
     robot : str
-        Robot id: the channels are ``ddr/<robot>/...``.
+        Robot id: the channels are ``ddr/<robot>/...`` ("": a fleet's file, whose robots
+        come with :meth:`for_robot`).
     metadata : dict of str, optional
         Written at once as the ``ddr.run`` metadata record (string values).
     """
@@ -92,6 +95,8 @@ class McapRecorder:
     def __init__(
         self, path: str | Path, robot: str, metadata: Mapping[str, str] | None = None
     ) -> None:
+        import threading
+
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
@@ -99,54 +104,56 @@ class McapRecorder:
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=LIBRARY)
-        self._channels: dict[str, int] = {}
-        schemas: dict[str, int] = {}
-        for cd in channel_defs():
-            if cd.schema_name not in schemas:
-                schemas[cd.schema_name] = self._writer.register_schema(
-                    name=cd.schema_name,
-                    encoding=SCHEMA_ENCODING,
-                    data=json.dumps(cd.schema, sort_keys=True).encode(),
-                )
-            self._channels[cd.topic] = self._writer.register_channel(
-                topic=contract.key(robot, cd.topic),
-                message_encoding=MESSAGE_ENCODING,
-                schema_id=schemas[cd.schema_name],
-                metadata={
-                    "ddr.robot": robot,
-                    "ddr.topic": cd.topic,
-                    "ddr.kind": "view" if cd.is_view else "topic",
-                },
-            )
-        self.views = Views(robot)
-        self.counts: Counter[str] = Counter()
+        self._lock = threading.Lock()
+        self._schemas: dict[str, int] = {}
+        self._robots: dict[str, _RobotChannels] = {}
         self._last_recv = 0
         self._chunk_since: int | None = None
         if metadata:
             self._writer.add_metadata("ddr.run", {k: str(v) for k, v in metadata.items()})
         self._closed = False
+        if robot:
+            self.views = self.for_robot(robot).views
+
+    @property
+    def counts(self) -> Counter[str]:
+        """Messages written per channel topic (views included), of every robot."""
+        out: Counter[str] = Counter()
+        for one in self._robots.values():
+            out.update(one.counts)
+        return out
+
+    def for_robot(self, robot: str) -> _RobotChannels:
+        """The sink of ``robot``'s messages (its channels registered at the first call)."""
+        with self._lock:
+            if robot not in self._robots:
+                self._robots[robot] = _RobotChannels(self, robot)
+            return self._robots[robot]
+
+    def _schema(self, name: str, schema: Mapping[str, Any]) -> int:
+        if name not in self._schemas:
+            data = json.dumps(schema, sort_keys=True).encode()
+            self._schemas[name] = self._writer.register_schema(
+                name=name, encoding=SCHEMA_ENCODING, data=data
+            )
+        return self._schemas[name]
 
     def add(self, t_recv: int, topic: str, msg: dict[str, Any]) -> None:
-        """Record one validated message of ``topic`` and the views it gives."""
-        if topic not in contract.SCHEMAS:
-            self.counts["unrecorded"] += 1  # not a topic of the contract (no schema)
-            return
-        self._last_recv = t_recv
-        if self._chunk_since is None:
-            self._chunk_since = t_recv
-        self._write(topic, int(msg["t"]), t_recv, json_view(topic, msg))
-        for view, log_time, vmsg in self.views.feed(topic, msg):
-            self._write(view, log_time, t_recv, vmsg)
-        if t_recv - self._chunk_since >= CHUNK_PERIOD_NS:
-            self._writer.flush()  # the open chunk, its indexes, and the file's buffer
-            self._chunk_since = None
+        """Record one validated message of ``topic`` of the file's robot and its views."""
+        self._robots[self.robot].add(t_recv, topic, msg)
 
-    def _write(self, topic: str, log_time: int, publish_time: int, msg: dict[str, Any]) -> None:
-        seq = self.counts[topic]
-        self.counts[topic] = seq + 1
-        self._writer.add_message(
-            self._channels[topic], log_time, encode_json(msg), publish_time, sequence=seq
-        )
+    def _write(
+        self, channel: int, log_time: int, publish_time: int, seq: int, msg: dict[str, Any]
+    ) -> None:
+        with self._lock:
+            self._last_recv = publish_time
+            if self._chunk_since is None:
+                self._chunk_since = publish_time
+            data = encode_json(msg)
+            self._writer.add_message(channel, log_time, data, publish_time, sequence=seq)
+            if publish_time - self._chunk_since >= CHUNK_PERIOD_NS:
+                self._writer.flush()  # the open chunk, its indexes, and the file's buffer
+                self._chunk_since = None
 
     def close(
         self,
@@ -172,6 +179,41 @@ class McapRecorder:
             self._writer.finish()
         finally:
             self._file.close()
+
+
+class _RobotChannels:
+    """One robot's channels (``ddr/<robot>/...``) and views in a :class:`McapRecorder`."""
+
+    def __init__(self, recorder: McapRecorder, robot: str) -> None:
+        self._recorder = recorder
+        self._channels: dict[str, int] = {}
+        for cd in channel_defs():
+            self._channels[cd.topic] = recorder._writer.register_channel(
+                topic=contract.key(robot, cd.topic),
+                message_encoding=MESSAGE_ENCODING,
+                schema_id=recorder._schema(cd.schema_name, cd.schema),
+                metadata={
+                    "ddr.robot": robot,
+                    "ddr.topic": cd.topic,
+                    "ddr.kind": "view" if cd.is_view else "topic",
+                },
+            )
+        self.views = Views(robot)
+        self.counts: Counter[str] = Counter()
+
+    def add(self, t_recv: int, topic: str, msg: dict[str, Any]) -> None:
+        """Record one validated message of ``topic`` and the views it gives."""
+        if topic not in contract.SCHEMAS:
+            self.counts["unrecorded"] += 1  # not a topic of the contract (no schema)
+            return
+        self._write(topic, int(msg["t"]), t_recv, json_view(topic, msg))
+        for view, log_time, vmsg in self.views.feed(topic, msg):
+            self._write(view, log_time, t_recv, vmsg)
+
+    def _write(self, topic: str, log_time: int, publish_time: int, msg: dict[str, Any]) -> None:
+        seq = self.counts[topic]
+        self.counts[topic] = seq + 1
+        self._recorder._write(self._channels[topic], log_time, publish_time, seq, msg)
 
 
 # ---------------------------------------------------------------- reading

@@ -81,6 +81,41 @@ def test_record_holds_every_robots_topics(tmp_path):
             assert f"ddr/{rid}/{topic}" in keys, (rid, topic)
 
 
+def test_an_mcap_recording_holds_every_robots_channels_and_messages(tmp_path):
+    # the same seeded run recorded twice, as MCAP and as JSON Lines: the MCAP file has each
+    # robot's channels and, per robot and topic, as many messages as the lines
+    from mcap.reader import make_reader
+
+    from components.recording.mcap_file import read_contents
+
+    recs = {ext: tmp_path / f"fleet.{ext}" for ext in ("mcap", "jsonl")}
+    for ext, rec in recs.items():
+        p = launch(
+            "fleet", "--robots", "3", "--clock", "sim", "--duration", "3", "--seed", "4",
+            "--record", str(rec), "--run-dir", str(tmp_path / ext),
+        )  # fmt: skip
+        assert p.returncode == 0, p.stderr
+    lines: dict[tuple[str, str], int] = {}
+    for line in recs["jsonl"].read_text().splitlines():
+        _, rid, topic = json.loads(line)["key"].split("/", 2)
+        lines[(rid, topic)] = lines.get((rid, topic), 0) + 1
+    contents = read_contents(recs["mcap"])
+    assert contents.robots == ["r01", "r02", "r03"] and not contents.unfinished
+    counted = {
+        pair: contents.counts.get(cid, 0)
+        for cid, pair in contents.topics.items()
+        if contents.counts.get(cid, 0)
+    }
+    assert counted == lines and len({rid for rid, _ in lines}) == 3
+    with open(recs["mcap"], "rb") as f:
+        reader = make_reader(f)  # the mcap library's seeking reader
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        channels = {c.topic for c in reader.get_summary().channels.values()}
+    assert meta["ddr.run"]["robots"] == "r01,r02,r03"
+    for rid in ("r01", "r02", "r03"):
+        assert f"ddr/{rid}/view/scene" in channels  # each robot's views for the 3D panel
+
+
 def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):
     out = tmp_path / "s.json"
     p = launch(
@@ -122,7 +157,7 @@ def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_p
         (["fleet", "--robots", "0"], "--robots must be >= 1, got 0"),
         (["sim", "--robots", "3"], "--robots 3: profile 'sim' runs one robot"),
         (["sim", "--formation", "hexagon"], "--formation needs a fleet profile"),
-        (["fleet", "--record", "x.mcap"], "--record FILE.mcap, --foxglove, --faults and --live"),
+        (["fleet", "--live"], "--foxglove, --faults and --live take one robot's topics"),
         (["fleet", "--robot", "ddr1"], "--robot ddr1: a fleet's robot ids follow the naming rule"),
         (
             ["fleet", "--robots", "5", "--formation", "deploy/formations/hexagon.toml"],
