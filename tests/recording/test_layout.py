@@ -40,3 +40,26 @@ def test_every_panel_has_a_title_both_apps_read_and_plots_have_ranges():
         if pid.startswith("Plot!"):
             assert cfg["minYValue"] < cfg["maxYValue"], pid
             assert cfg["showPlotValuesInLegend"] is True, pid
+
+
+FLEET_LAYOUT = LAYOUT.with_name("ddr-smc-fleet.json")
+
+
+def test_the_fleet_layout_is_the_generators_and_names_every_robots_channels():
+    from components.recording.layout import fleet_layout
+
+    shipped = json.loads(FLEET_LAYOUT.read_text())
+    assert shipped == fleet_layout(6)  # python -m components.recording.layout --robots 6
+    ids = contract.fleet_robot_ids(6)
+    channels = {contract.key(r, cd.topic): cd for r in ids for cd in channel_defs()}
+    panels = shipped["configById"]
+    three = panels["3D!fleet"]
+    assert set(three["topics"]) <= set(channels)
+    for rid in ids:  # every body and its paths drawn, no robot followed
+        assert three["topics"][contract.key(rid, contract.VIEW_SCENE)]["visible"] is True
+    assert three["followMode"] == "follow-none"
+    for path in (p["value"] for p in panels["Plot!formation"]["paths"]):
+        topic, field = re.fullmatch(r"([a-z0-9_/]+)\.([a-z_0-9]+)(\[\d\])?", path).groups()[:2]
+        assert field in channels[topic].schema["properties"], path
+    for pid, cfg in panels.items():
+        assert cfg["foxglovePanelTitle"] == cfg["lichtblickPanelTitle"] != "", pid
