@@ -86,6 +86,9 @@ VIEWS = (
     VIEW_LATENCY,
     VIEW_TRUTH,
 )
+#: The fleet's own view (recordings only): the formation graph's edges between the robots'
+#: points p, on ``ddr/fleet/view/graph`` (DESIGN.md section 8).
+VIEW_GRAPH = "view/graph"
 
 
 def key(robot: str, topic: str) -> str:

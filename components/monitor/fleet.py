@@ -27,10 +27,11 @@ from typing import IO, Any
 
 import numpy as np
 
-from components.contract import CONTACT, TRUTH, topic_of
+from components.contract import CONTACT, FLEET, TRUTH, VIEW_GRAPH, key, topic_of
 from components.core import messages
 from components.core.fleet_metrics import FleetMetrics, min_pair_distance
 from components.core.formation import Formation
+from components.recording.channels import graph_scene
 
 #: The safety distance between points a (m): two body discs of radius 0.17 m (track 0.275 m
 #: plus the wheels, this project's estimate) touch below it.
@@ -42,6 +43,8 @@ SAMPLE_S = 0.05
 PATH_S = 0.2
 #: Contacts kept one by one in the summary's ``contact_log`` (the others only counted).
 CONTACT_LOG = 100
+#: Period of the formation graph drawn in a recording (s of truth time).
+GRAPH_S = 0.5
 #: Formation error under which the formation counts as reached (m).
 REACH_M = 0.01
 #: The window of ``formation_error_m.final``: the last seconds of the run.
@@ -87,6 +90,10 @@ class FleetStream:
         self.n_contacts = 0
         self.paths: list[array] = [array("d") for _ in range(n)]
         self._path_next: int | None = None
+
+    def points(self) -> np.ndarray:
+        """Each robot's last point p (m; nan before its first truth), in robot order."""
+        return self._p.copy()
 
     def add_truth(self, robot: str, msg: Mapping[str, Any]) -> None:
         """One ``sim/truth`` of ``robot`` (``t`` ns, point a ``x, y``, point p ``p``)."""
@@ -197,6 +204,8 @@ class FleetCollector:
         }
         self.fleet = FleetStream(self.robots, formation)
         self.rejected_contacts = 0
+        self._sinks = list(sinks)
+        self._next_graph: int | None = None
 
     def on_raw_of(self, robot: str) -> Callable[[str, bytes, int], None]:
         """The raw-sample callback of ``robot``'s keys."""
@@ -206,8 +215,23 @@ class FleetCollector:
             collector.on_raw(key, payload, t_recv)
             if topic_of(key, robot) == TRUTH and collector.last.get(TRUTH) is not None:
                 self.fleet.add_truth(robot, collector.last[TRUTH])
+                self._graph(int(collector.last[TRUTH]["t"]), t_recv)
 
         return on_raw
+
+    def _graph(self, t: int, t_recv: int) -> None:
+        """Every :data:`GRAPH_S` of truth time, the formation's edges between the robots'
+        points p to the recorders (``ddr/fleet/view/graph``)."""
+        formation = self.fleet.formation
+        if not self._sinks or formation is None:
+            return
+        if self._next_graph is not None and t < self._next_graph:
+            return
+        self._next_graph = t + int(GRAPH_S * 1e9)
+        points = [(float(x), float(y)) for x, y in self.fleet.points()]
+        scene = graph_scene(t, points, formation.edges)
+        for sink in self._sinks:
+            sink.add_scene(key(FLEET, VIEW_GRAPH), t, t_recv, scene)
 
     def on_contact(self, key: str, payload: bytes, t_recv: int) -> None:
         """The raw-sample callback of ``ddr/fleet/sim/contact`` (a malformed one is counted

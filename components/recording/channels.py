@@ -37,6 +37,7 @@ from __future__ import annotations
 import json
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -459,6 +460,36 @@ class _Path:
             "colors": [],
             "indices": [],
         }
+
+
+#: The formation graph's edges (r, g, b, a) and width (px; our choice: thin and light, above
+#: the paths).
+_GRAPH = (0.9, 0.9, 0.9, 0.6)
+_GRAPH_PX = 1.5
+
+
+def graph_scene(
+    t: int, points: Sequence[tuple[float, float]], edges: Sequence[tuple[int, int]]
+) -> dict[str, Any]:
+    """The formation graph as a ``foxglove.SceneUpdate``: one line list in the world frame,
+    a segment between the points p of each edge's robots (an edge to a robot not seen yet is
+    left out)."""
+    pts = []
+    for i, j in edges:
+        (xi, yi), (xj, yj) = points[i], points[j]
+        if all(math.isfinite(v) for v in (xi, yi, xj, yj)):
+            pts += [{"x": xi, "y": yi, "z": 0.006}, {"x": xj, "y": yj, "z": 0.006}]
+    line = {
+        "type": 2,  # LINE_LIST
+        "pose": _IDENTITY,
+        "thickness": _GRAPH_PX,
+        "scale_invariant": True,
+        "points": pts,
+        "color": _rgba(_GRAPH),
+        "colors": [],
+        "indices": [],
+    }
+    return {"deletions": [], "entities": [_entity(t, WORLD, "graph", lines=[line])]}
 
 
 View = tuple[str, int, dict[str, Any]]

@@ -1,13 +1,14 @@
 """The Foxglove / Lichtblick layout of a fleet's run: every robot's body and paths in one 3D
-view over the arena, and each robot's share of the formation error.
+view over the arena, the formation graph, and each robot's share of the formation error.
 
 ``python -m components.recording.layout --robots N > layout.json`` writes it for N robots
 (``r01``..``rNN``, :func:`components.contract.fleet_robot_ids`); the shipped
 ``deploy/foxglove/ddr-smc-fleet.json`` is the six-robot one (``tests/recording/test_layout.py``
 keeps it equal to this output). The 3D view looks down on the whole 6.4 x 4 m arena from a
 fixed camera (no robot to follow), each robot's ``view/scene`` (its body, reference and paths,
-to scale) and truth pose on. The plot draws each controller's ``e1``: in formation mode, its
-error e_i over the graph divided by its weight (``docs/DESIGN.md`` section 10).
+to scale) and truth pose on, and the formation graph's edges (``ddr/fleet/view/graph``). The
+plot draws each controller's ``e1``: in formation mode, its error e_i over the graph divided
+by its weight (``docs/DESIGN.md`` section 10).
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ def fleet_layout(n: int) -> dict[str, Any]:
                     "color": colour,
                 }
             )
-    title = f"Fleet of {n}: every body, its reference and paths (arena 6.4 x 4 m)"
+    topics[contract.key(contract.FLEET, contract.VIEW_GRAPH)] = {"visible": True}
+    title = f"Fleet of {n}: every body, its reference and paths, the graph (arena 6.4 x 4 m)"
     three = {
         "foxglovePanelTitle": title,
         "lichtblickPanelTitle": title,

@@ -36,8 +36,10 @@ from typing import IO, Any
 
 from components import contract
 from components.recording.channels import (
+    FOXGLOVE_SCHEMAS,
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
+    VIEW_SCHEMA,
     Views,
     channel_defs,
     encode_json,
@@ -107,6 +109,7 @@ class McapRecorder:
         self._lock = threading.Lock()
         self._schemas: dict[str, int] = {}
         self._robots: dict[str, _RobotChannels] = {}
+        self._scenes: dict[str, list[int]] = {}  # key -> [channel id, next sequence]
         self._last_recv = 0
         self._chunk_since: int | None = None
         if metadata:
@@ -141,6 +144,25 @@ class McapRecorder:
     def add(self, t_recv: int, topic: str, msg: dict[str, Any]) -> None:
         """Record one validated message of ``topic`` of the file's robot and its views."""
         self._robots[self.robot].add(t_recv, topic, msg)
+
+    def add_scene(self, key: str, log_time: int, t_recv: int, scene: dict[str, Any]) -> None:
+        """Record a ``foxglove.SceneUpdate`` that belongs to no robot on channel ``key`` (a
+        fleet's graph, ``ddr/fleet/view/graph``), registered at its first message."""
+        with self._lock:
+            if key not in self._scenes:
+                name = VIEW_SCHEMA[contract.VIEW_SCENE]
+                self._scenes[key] = [
+                    self._writer.register_channel(
+                        topic=key,
+                        message_encoding=MESSAGE_ENCODING,
+                        schema_id=self._schema(name, FOXGLOVE_SCHEMAS[name]),
+                        metadata={"ddr.robot": contract.FLEET, "ddr.kind": "view"},
+                    ),
+                    0,
+                ]
+            entry = self._scenes[key]
+            seq, entry[1] = entry[1], entry[1] + 1
+        self._write(entry[0], log_time, t_recv, seq, scene)
 
     def _write(
         self, channel: int, log_time: int, publish_time: int, seq: int, msg: dict[str, Any]

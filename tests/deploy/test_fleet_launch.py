@@ -91,10 +91,11 @@ def test_an_mcap_recording_holds_every_robots_channels_and_messages(tmp_path):
     recs = {ext: tmp_path / f"fleet.{ext}" for ext in ("mcap", "jsonl")}
     for ext, rec in recs.items():
         p = launch(
-            "fleet", "--robots", "3", "--clock", "sim", "--duration", "3", "--seed", "4",
-            "--record", str(rec), "--run-dir", str(tmp_path / ext),
+            "fleet", "--robots", "3", "--formation", "line", "--clock", "sim",
+            "--duration", "3", "--seed", "4", "--record", str(rec),
+            "--run-dir", str(tmp_path / ext),
         )  # fmt: skip
-        assert p.returncode == 0, p.stderr
+        assert p.returncode in (0, 1), p.stderr  # 3 s: the line is not formed yet (exit 1)
     lines: dict[tuple[str, str], int] = {}
     for line in recs["jsonl"].read_text().splitlines():
         _, rid, topic = json.loads(line)["key"].split("/", 2)
@@ -111,9 +112,18 @@ def test_an_mcap_recording_holds_every_robots_channels_and_messages(tmp_path):
         reader = make_reader(f)  # the mcap library's seeking reader
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         channels = {c.topic for c in reader.get_summary().channels.values()}
+        graph = [
+            json.loads(m.data)
+            for _, ch, m in reader.iter_messages(topics=["ddr/fleet/view/graph"])
+            if ch.topic == "ddr/fleet/view/graph"
+        ]
     assert meta["ddr.run"]["robots"] == "r01,r02,r03"
     for rid in ("r01", "r02", "r03"):
         assert f"ddr/{rid}/view/scene" in channels  # each robot's views for the 3D panel
+    # the formation's graph, twice a second: the line's two edges between the points p
+    assert len(graph) >= 5
+    (line,) = graph[-1]["entities"][0]["lines"]
+    assert line["type"] == 2 and len(line["points"]) == 4
 
 
 def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):

@@ -52,9 +52,10 @@ def test_the_fleet_layout_is_the_generators_and_names_every_robots_channels():
     assert shipped == fleet_layout(6)  # python -m components.recording.layout --robots 6
     ids = contract.fleet_robot_ids(6)
     channels = {contract.key(r, cd.topic): cd for r in ids for cd in channel_defs()}
+    graph = contract.key(contract.FLEET, contract.VIEW_GRAPH)  # the fleet's own view
     panels = shipped["configById"]
     three = panels["3D!fleet"]
-    assert set(three["topics"]) <= set(channels)
+    assert set(three["topics"]) <= {*channels, graph} and three["topics"][graph]["visible"]
     for rid in ids:  # every body and its paths drawn, no robot followed
         assert three["topics"][contract.key(rid, contract.VIEW_SCENE)]["visible"] is True
     assert three["followMode"] == "follow-none"
