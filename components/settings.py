@@ -161,6 +161,21 @@ def setting(
     return dataclasses.field(default=default, metadata={"setting": meta})
 
 
+def span_ms(default: float, help: str, flag: bool | str | Flag = False) -> float:
+    """A setting that is a time span in ms (a timeout, a staleness bound): > 0."""
+    return setting(default, help=help, unit="ms", above=0, flag=flag)
+
+
+def delay_ms(default: float, help: str, flag: bool | str | Flag = False) -> float:
+    """A setting that is a latency in ms, measured or compensated: 0 (none) to 1000."""
+    return setting(default, help=help, unit="ms", minimum=0, maximum=1000, flag=flag)
+
+
+def rate_hz(default: float, help: str, flag: bool | str | Flag = False) -> float:
+    """A setting that is a rate in Hz: > 0."""
+    return setting(default, help=help, unit="Hz", above=0, flag=flag)
+
+
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
@@ -346,6 +361,21 @@ def log_level(text: str) -> str:
     if text.upper() not in LOG_LEVELS:
         raise argparse.ArgumentTypeError(f"expected one of {', '.join(LOG_LEVELS)}, got {text!r}")
     return text.upper()
+
+
+def number_list(
+    text: str, counts: Sequence[int], expected: str, shown: str | None = None
+) -> list[float]:
+    """``A,B,...`` of a flag -> floats, of one of the lengths ``counts``; otherwise an
+    ``argparse.ArgumentTypeError`` "expected EXPECTED, got SHOWN" (``shown``: ``text``)."""
+    bad = argparse.ArgumentTypeError(f"expected {expected}, got {shown or text!r}")
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise bad from None
+    if len(values) not in counts:
+        raise bad
+    return values
 
 
 def setup_logging(level: str) -> None:

@@ -13,7 +13,17 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from components.settings import ConfigError, Flag, build, check, check_host, parse_hostport, setting
+from components.settings import (
+    ConfigError,
+    Flag,
+    build,
+    check,
+    check_host,
+    number_list,
+    parse_hostport,
+    rate_hz,
+    setting,
+)
 
 
 def _source(text: object) -> None:
@@ -30,13 +40,7 @@ def _on_off(text: str) -> bool:
 
 def _jump(text: str) -> list[float]:
     """``DX,DY[,DTHETA]`` of ``--jump-m``."""
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected DX,DY[,DTHETA], got {text!r}") from None
-    if len(values) not in (2, 3):
-        raise argparse.ArgumentTypeError(f"expected DX,DY[,DTHETA], got {text!r}")
-    return values
+    return number_list(text, (2, 3), "DX,DY[,DTHETA]")
 
 
 @dataclass(frozen=True)
@@ -272,8 +276,8 @@ class SimConfig:
     (its simulations of the same circle start at x=-0.7, y=+0.7, theta=0); the default is the
     origin."""
 
-    physics_hz: float = setting(1000.0, help="physics step rate", unit="Hz", above=0, flag=True)
-    truth_hz: float = setting(200.0, help="sim/truth publish rate", unit="Hz", above=0, flag=True)
+    physics_hz: float = rate_hz(1000.0, "physics step rate", flag=True)
+    truth_hz: float = rate_hz(200.0, "sim/truth publish rate", flag=True)
     x: float = setting(0.0, help="initial x of point a", unit="m", flag=True)
     y: float = setting(0.0, help="initial y of point a", unit="m", flag=True)
     theta: float = setting(0.0, help="initial heading", unit="rad", flag=True)

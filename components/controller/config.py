@@ -29,31 +29,32 @@ from components.core.robot import RobotParams
 from components.core.safety import V_MAX
 from components.core.tracking import MotorParams, TrackingController
 from components.core.trajectories import TRAJECTORY_NAMES, make_trajectory
-from components.settings import ConfigError, Flag, check, setting
+from components.settings import (
+    ConfigError,
+    Flag,
+    check,
+    delay_ms,
+    number_list,
+    rate_hz,
+    setting,
+    span_ms,
+)
 
 RECOVERY = ("resume", "restart")
 
 
 def _pair(text: str) -> list[float]:
     """``X,Y`` of a flag -> [x, y]."""
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}") from None
-    return [x, y]
+    return number_list(text, (2,), "X,Y")
 
 
 def _gain(text: str) -> tuple[str, Any]:
     """``NAME=X`` or ``NAME=X,Y`` of ``--gain`` -> (name, x or [x, y])."""
+    expected = "NAME=X or NAME=X,Y"
     name, sep, value = text.partition("=")
     if not sep or not name:
-        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
-    try:
-        vals = [float(v) for v in value.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"bad gain value in {text!r}") from None
-    if len(vals) not in (1, 2):
-        raise argparse.ArgumentTypeError(f"expected NAME=X or NAME=X,Y, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    vals = number_list(value, (1, 2), expected, shown=text)
     return name, vals[0] if len(vals) == 1 else vals
 
 
@@ -125,46 +126,36 @@ class ControllerConfig:
     d_left: float = setting(187.0, help="left motor gain of eq. 4.5", unit="rad/s^2 per V")
     emf: float = setting(0.0, help="back-EMF compensation (voltage laws)", unit="V s/rad")
     coulomb_v: float = setting(0.0, help="friction compensation (voltage laws)", unit="V")
-    stale_ms: float = setting(
-        150.0, help="stop after this long without a fresh estimate", unit="ms", above=0, flag=True
-    )
-    stop_rate_hz: float = setting(20.0, help="stop command rate", unit="Hz", above=0, flag=True)
+    stale_ms: float = span_ms(150.0, "stop after this long without a fresh estimate", flag=True)
+    stop_rate_hz: float = rate_hz(20.0, "stop command rate", flag=True)
     recovery: str = setting(
         "resume",
         help="reference time after a stop: resume or restart at 0",
         choices=RECOVERY,
         flag=True,
     )
-    first_dt_ms: float = setting(
-        10.0,
-        help="time step given to the law on the first sample after a (re)start",
-        unit="ms",
-        above=0,
+    first_dt_ms: float = span_ms(
+        10.0, "time step given to the law on the first sample after a (re)start"
     )
     actuator: str = setting(
         "gateway",
         help="stop while this component's liveliness token is gone ('' disables)",
         flag=Flag("", metavar="COMPONENT"),
     )
-    predict_ms: float = setting(
+    predict_ms: float = delay_ms(
         0.0,
-        help="capture-to-action delay compensated by prediction (0: off; wheel-speed laws)",
-        unit="ms",
-        minimum=0,
-        maximum=1000,
+        "capture-to-action delay compensated by prediction (0: off; wheel-speed laws)",
         flag=True,
     )
 
-    teleop_timeout_ms: float = setting(
+    teleop_timeout_ms: float = span_ms(
         500.0,
-        help="teleop: stop when no cmd/vel arrived for this long on the controller's own receive"
+        "teleop: stop when no cmd/vel arrived for this long on the controller's own receive"
         " clock (ros2_controllers' diff_drive_controller cmd_vel_timeout)",
-        unit="ms",
-        above=0,
         flag=True,
     )
-    teleop_rate_hz: float = setting(
-        50.0, help="teleop: rate at which the last fresh command is repeated", unit="Hz", above=0
+    teleop_rate_hz: float = rate_hz(
+        50.0, "teleop: rate at which the last fresh command is repeated"
     )
 
     # formation mode (components/controller/formation.py)
@@ -190,12 +181,8 @@ class ControllerConfig:
         minimum=0,
         flag=True,
     )
-    neighbour_stale_ms: float = setting(
-        300.0,
-        help="formation mode: stop while a neighbour's estimate is older than this",
-        unit="ms",
-        above=0,
-        flag=True,
+    neighbour_stale_ms: float = span_ms(
+        300.0, "formation mode: stop while a neighbour's estimate is older than this", flag=True
     )
     safety_peers: str = setting(
         "all",

@@ -9,7 +9,7 @@ from components.core.estimation import (
     KalmanParams,
     LevantParams,
 )
-from components.settings import ConfigError, check, setting
+from components.settings import ConfigError, check, setting, span_ms
 
 METHODS = ("kf", "levant")
 
@@ -27,12 +27,8 @@ class EstimatorConfig:
 
     method: str = setting("kf", help="kf or levant", choices=METHODS, flag=True)
     h: float = setting(0.1, help="point-p offset h (eq. 3.1)", unit="m", above=0, flag=True)
-    coast_ms: float = setting(
-        200.0,
-        help="predict-only time through lost frames before stale",
-        unit="ms",
-        above=0,
-        flag=True,
+    coast_ms: float = span_ms(
+        200.0, "predict-only time through lost frames before stale", flag=True
     )
     a_xy: float = setting(KalmanParams.a_xy, help="Kalman: acceleration noise of x, y")
     a_theta: float = setting(KalmanParams.a_theta, help="Kalman: acceleration noise of theta")

@@ -21,7 +21,9 @@ import dataclasses
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
@@ -40,13 +42,6 @@ def _laws(text: str) -> list[str]:
     if bad or not names:
         raise argparse.ArgumentTypeError(f"unknown law(s) {bad}; choose from {','.join(LAW_NAMES)}")
     return names
-
-
-def _law(text: str) -> str:
-    names = _laws(text)
-    if len(names) != 1:
-        raise argparse.ArgumentTypeError(f"expected one law of {','.join(LAW_NAMES)}, got {text!r}")
-    return names[0]
 
 
 def _count(text: str) -> int:
@@ -69,11 +64,20 @@ def _floats(text: str) -> list[float]:
     return values
 
 
-def _positive(text: str) -> float:
-    values = _floats(text)
-    if len(values) != 1:
-        raise argparse.ArgumentTypeError(f"expected one positive number, got {text!r}")
-    return values[0]
+def _one(parse: Callable[[str], list[Any]], what: str) -> Callable[[str], Any]:
+    """A flag's parser of exactly one ``what``, from ``parse`` of a comma-separated list."""
+
+    def one(text: str) -> Any:
+        values = parse(text)
+        if len(values) != 1:
+            raise argparse.ArgumentTypeError(f"expected one {what}, got {text!r}")
+        return values[0]
+
+    return one
+
+
+_law = _one(_laws, f"law of {','.join(LAW_NAMES)}")
+_positive = _one(_floats, "positive number")
 
 
 def _parser() -> argparse.ArgumentParser:

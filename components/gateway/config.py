@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.actuation import SATURATION_MODES, ActuationError, ActuationParams
-from components.settings import ConfigError, Flag, check, parse_hostport, setting
+from components.settings import ConfigError, Flag, check, parse_hostport, rate_hz, setting, span_ms
 
 #: The ESPino's UDP port when ``espino`` gives none (its firmware's).
 ESPINO_PORT = 8888
@@ -38,12 +38,8 @@ class GatewayConfig:
         check=_espino,
         flag=Flag("", metavar="HOST:PORT"),
     )
-    watchdog_ms: float = setting(
-        200.0, help="stop after this long without a command", unit="ms", above=0, flag=True
-    )
-    stop_rate_hz: float = setting(
-        10.0, help="stop packet rate while stale", unit="Hz", above=0, flag=True
-    )
+    watchdog_ms: float = span_ms(200.0, "stop after this long without a command", flag=True)
+    stop_rate_hz: float = rate_hz(10.0, "stop packet rate while stale", flag=True)
     max_age_ms: float = setting(
         1000.0,
         help="reject commands delivered this much later than the fastest of the last 5 s "

@@ -60,7 +60,7 @@ from components.ros2.messages import (
     yaw,
 )
 from components.runtime import Context
-from components.settings import ConfigError, Flag, check, setting
+from components.settings import ConfigError, Flag, check, rate_hz, setting
 
 log = logging.getLogger("ddr.ros2")
 
@@ -127,7 +127,7 @@ class BridgeConfig:
         help="publish /clock (the launcher sets it on --clock sim)",
         flag=Flag("", action="store_true"),
     )
-    clock_hz: float = setting(100.0, help="rate of /clock", unit="Hz", above=0)
+    clock_hz: float = rate_hz(100.0, "rate of /clock")
     record_ros2: str = setting(
         "",
         help="write a rosbag2 bag (MCAP) of the outbound topics here ('' none)",

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from components.core.estimation import EstimationError, GateParams
-from components.settings import ConfigError, check, check_host, setting
+from components.settings import ConfigError, check, check_host, delay_ms, setting, span_ms
 
 FORMATS = ("tuio", "m")
 DEFAULT_PORTS = {"tuio": 3333, "m": 666}
@@ -64,16 +64,9 @@ class BridgeConfig:
     gate_max_hold: int = setting(
         10, help="held frames after which a reading is accepted", minimum=1
     )
-    gate_reset_ms: float = setting(
-        500.0, help="lost this long, the gate restarts", unit="ms", above=0
-    )
-    latency_ms: float = setting(
-        0.0,
-        help="camera latency, capture to datagram: t_capture = receive time - it",
-        unit="ms",
-        minimum=0,
-        maximum=1000,
-        flag=True,
+    gate_reset_ms: float = span_ms(500.0, "lost this long, the gate restarts")
+    latency_ms: float = delay_ms(
+        0.0, "camera latency, capture to datagram: t_capture = receive time - it", flag=True
     )
 
     def __post_init__(self) -> None:
