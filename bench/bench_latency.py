@@ -58,6 +58,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))
+
+from support import UdpSink, free_port, stop_all  # noqa: E402
 
 from components import bus, zenoh_transport  # noqa: E402
 from components.core import wire  # noqa: E402
@@ -68,12 +71,6 @@ from deploy.wallrun import BusWatch  # noqa: E402
 GOAL_P50_MS = 1.0
 GOAL_P99_MS = 3.0
 GOAL_RATIO = 3.0
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def forwarder(in_port: int, out_port: int) -> int:
@@ -94,7 +91,7 @@ _SO_TIMESTAMPNS = 35
 _TIMESPEC = struct.Struct("@qq")
 
 
-class Sink:
+class Sink(UdpSink):
     """UDP socket recording the arrival time of every datagram (ns, wall clock).
 
     The time is the kernel's receive stamp (SO_TIMESTAMPNS) where available, so it does not
@@ -105,44 +102,21 @@ class Sink:
     """
 
     def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        super().__init__(rcvbuf=1 << 20, timeout=0.2)
         try:
             self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
             self.kernel_stamps = sys.platform.startswith("linux")
         except OSError:
             self.kernel_stamps = False
-        self.sock.settimeout(0.2)
-        self.port = self.sock.getsockname()[1]
-        self.arrivals: list[tuple[int, bytes]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
 
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, anc, _, _ = self.sock.recvmsg(2048, 64)
-            except TimeoutError:
-                continue
-            t = time.time_ns()
-            for level, kind, raw in anc:
-                if (level, kind) == (socket.SOL_SOCKET, _SO_TIMESTAMPNS) and len(
-                    raw
-                ) >= _TIMESPEC.size:
-                    sec, nsec = _TIMESPEC.unpack_from(raw)
-                    t = sec * 1_000_000_000 + nsec
-            self.arrivals.append((t, data))
-
-    def take(self) -> list[tuple[int, bytes]]:
-        out, self.arrivals = self.arrivals, []
-        return out
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.sock.close()
+    def receive(self) -> tuple[int, bytes]:
+        data, anc, _, _ = self.sock.recvmsg(2048, 64)
+        t = time.time_ns()
+        for level, kind, raw in anc:
+            if (level, kind) == (socket.SOL_SOCKET, _SO_TIMESTAMPNS) and len(raw) >= _TIMESPEC.size:
+                sec, nsec = _TIMESPEC.unpack_from(raw)
+                t = sec * 1_000_000_000 + nsec
+        return t, data
 
 
 def frame(k: int) -> bytes:
@@ -182,18 +156,6 @@ def percentiles(values_ns: list[int]) -> dict[str, float]:
         return v[min(len(v) - 1, round(p * (len(v) - 1)))] / 1e6
 
     return {"n": len(v), "p50": q(0.5), "p99": q(0.99), "max": v[-1] / 1e6}
-
-
-def stop_all(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def zenoh_forwarder(endpoint: str, stage: int, in_port: int, out_port: int) -> int:
@@ -255,7 +217,7 @@ def run_chain(
     try:
         # Wait until the chain passes a datagram.
         deadline = time.monotonic() + 20
-        while not sink.arrivals and time.monotonic() < deadline:
+        while not sink.snapshot() and time.monotonic() < deadline:
             send_frames(ports[0], 100, 0.05, 0)
             time.sleep(0.1)
         time.sleep(0.2)

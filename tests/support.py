@@ -1,4 +1,5 @@
-"""Helpers for tests: free ports, waiting on a condition with a deadline, stopping processes.
+"""Helpers for tests: free ports, waiting on a condition with a deadline, stopping processes,
+a UDP sink.
 
 ``tests`` is on ``sys.path`` (pyproject ``pythonpath``): ``from support import wait_until``.
 """
@@ -8,8 +9,10 @@ from __future__ import annotations
 import signal
 import socket
 import subprocess
+import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
@@ -46,14 +49,72 @@ def velocity_command(seq: int, w: float) -> dict:
     )
 
 
+def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
+    """SIGTERM ``proc`` if it still runs and wait for it; SIGKILL it after ``timeout`` s.
+    Returns its exit code (negative: the signal that ended it, so -9 tells of a hang)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 def stop_all(procs: list[subprocess.Popen]) -> None:
     """SIGTERM every process still running, then wait; SIGKILL what is left after 10 s."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGTERM)
     for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+        stop(p)
+
+
+class UdpSink:
+    """A UDP socket on a free loopback port whose thread records every datagram it receives,
+    as ``(time, data)`` (:meth:`receive`: monotonic seconds), in :attr:`packets`."""
+
+    def __init__(self, rcvbuf: int = 0, timeout: float = 0.05) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if rcvbuf:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(timeout)
+        self.port = self.sock.getsockname()[1]
+        self.packets: list[tuple[Any, bytes]] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def receive(self) -> tuple[Any, bytes]:
+        """One datagram and its arrival time (a subclass may stamp it otherwise)."""
+        data, _ = self.sock.recvfrom(2048)
+        return time.monotonic(), data
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                item = self.receive()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            with self._lock:
+                self.packets.append(item)
+
+    def snapshot(self) -> list[tuple[Any, bytes]]:
+        """What has arrived so far."""
+        with self._lock:
+            return list(self.packets)
+
+    def take(self) -> list[tuple[Any, bytes]]:
+        """What has arrived since the last take, forgotten here."""
+        with self._lock:
+            out, self.packets = self.packets, []
+        return out
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.sock.close()

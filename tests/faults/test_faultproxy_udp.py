@@ -9,42 +9,21 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
-from support import wait_until
+from support import UdpSink, wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-class Sink:
-    """A UDP receiver on a free loopback port that records (arrival time, seq)."""
+class SeqSink(UdpSink):
+    """Records (arrival time, seq) of the ``SEQ:payload`` datagrams :func:`_send` sends."""
 
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.port = self.sock.getsockname()[1]
-        self.got: list[tuple[float, int]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
-
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, _ = self.sock.recvfrom(2048)
-            except TimeoutError:
-                continue
-            self.got.append((time.monotonic(), int(data.split(b":")[0])))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        self.sock.close()
+    def receive(self) -> tuple[float, int]:
+        t, data = super().receive()
+        return t, int(data.split(b":")[0])
 
 
 def _start_proxy(forward_port: int, *extra: str) -> tuple[subprocess.Popen, int]:
@@ -79,7 +58,7 @@ def _stop_proxy(proc: subprocess.Popen) -> dict:
 
 @pytest.fixture
 def sink():
-    s = Sink()
+    s = SeqSink(rcvbuf=4 << 20)
     yield s
     s.close()
 
@@ -99,11 +78,11 @@ def test_loss_and_duplication_rates_on_loopback(sink):
     proc, port = _start_proxy(sink.port, "--loss", str(p_loss), "--dup", str(p_dup), "--seed", "1")
     try:
         _send(port, n, gap=0.0005)
-        wait_until(lambda: len(sink.got) >= n * 0.8, timeout=10.0)
+        wait_until(lambda: len(sink.snapshot()) >= n * 0.8, timeout=10.0)
         time.sleep(0.2)
     finally:
         stats = _stop_proxy(proc)
-    seqs = [s for _, s in sink.got]
+    seqs = [s for _, s in sink.snapshot()]
     distinct = set(seqs)
     lost = n - len(distinct)
     dups = len(seqs) - len(distinct)
@@ -126,10 +105,10 @@ def test_reordering_is_observed_on_loopback(sink):
     proc, port = _start_proxy(sink.port, "--reorder", "0.2", "--seed", "2")
     try:
         _send(port, n, gap=0.001)
-        wait_until(lambda: len(sink.got) >= n, timeout=10.0)
+        wait_until(lambda: len(sink.snapshot()) >= n, timeout=10.0)
     finally:
         stats = _stop_proxy(proc)
-    seqs = [s for _, s in sink.got]
+    seqs = [s for _, s in sink.snapshot()]
     inversions = sum(1 for a, b in itertools.pairwise(seqs) if a > b)
     print(f"\nreordered {stats['reordered']}, inversions seen {inversions}")
     assert sorted(seqs) == list(range(n))
@@ -141,10 +120,10 @@ def test_delay_is_honoured_on_loopback(sink):
     proc, port = _start_proxy(sink.port, "--delay-ms", str(delay * 1000))
     try:
         sent = _send(port, n, gap=0.01)
-        wait_until(lambda: len(sink.got) >= n, timeout=10.0)
+        wait_until(lambda: len(sink.snapshot()) >= n, timeout=10.0)
     finally:
         stats = _stop_proxy(proc)
-    lat = sorted(t - sent[s] for t, s in sink.got)
+    lat = sorted(t - sent[s] for t, s in sink.snapshot())
     print(
         f"\ndelay set {delay * 1e3:.0f} ms: min {lat[0] * 1e3:.1f} ms, "
         f"median {lat[len(lat) // 2] * 1e3:.1f} ms"
@@ -164,7 +143,7 @@ def test_schedule_file_switches_loss_on(sink, tmp_path):
         time.sleep(0.3)
     finally:
         stats = _stop_proxy(proc)
-    assert sink.got == []
+    assert sink.snapshot() == []
     assert stats["dropped"] == 20
 
 

@@ -4,9 +4,7 @@ does find the true pose within the quantisation; frame rate and loss rate are as
 from __future__ import annotations
 
 import math
-import os
 import random
-import signal
 import socket
 import struct
 import subprocess
@@ -15,7 +13,7 @@ import time
 
 import pytest
 from pythonosc.osc_bundle import OscBundle
-from support import free_port, wait_until
+from support import free_port, stop, wait_until
 
 from components.runtime import WallThread
 from firmware_sim.camera import CameraModel, CameraSim
@@ -270,13 +268,7 @@ def test_console_script_films_the_truth_from_zenoh(udp_port, tcp_port):
             assert wait_until(filmed, timeout=20.0, interval=0.0)
             assert found[0] == pytest.approx((0.2, -0.1, -0.3), abs=1e-5)
         finally:
-            os.kill(proc.pid, signal.SIGTERM)
-            try:
-                rc = proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(proc.pid, signal.SIGKILL)
-                proc.wait()
-                raise
+            rc = stop(proc)
     assert rc == 0, proc.stderr.read().decode()
 
 

@@ -3,29 +3,17 @@ robot forward, and the emulated camera sees it move along +x (the sign chain end
 
 from __future__ import annotations
 
-import os
-import signal
 import socket
 import subprocess
 import sys
 
 import pytest
 from pythonosc.osc_bundle import OscBundle
-from support import free_port, wait_until
+from support import free_port, stop, wait_until
 
 from firmware_sim.config import CameraMapping
 
 PEER = "tcp/127.0.0.1:0"  # each peer also listens, so peers reach each other directly
-
-
-def _stop(proc: subprocess.Popen) -> int:
-    os.kill(proc.pid, signal.SIGTERM)
-    try:
-        return proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-        raise
 
 
 @pytest.mark.slow
@@ -113,5 +101,5 @@ def test_forward_bytes_move_the_filmed_fiducial_along_plus_x(tcp_port):
             _, y, theta = seen[-1]
             assert y == pytest.approx(0.2, abs=0.01) and abs(theta) < 0.05
         finally:
-            codes = [_stop(p) for p in procs]
+            codes = [stop(p) for p in procs]
     assert codes == [0] * len(procs), [p.stderr.read().decode()[-2000:] for p in procs]

@@ -4,14 +4,12 @@ datagrams are counted and dropped, and the console script publishes sim/truth on
 from __future__ import annotations
 
 import math
-import os
-import signal
 import socket
 import subprocess
 import sys
 
 import pytest
-from support import wait_until
+from support import stop, wait_until
 
 from components.bus import Node
 from components.clock import SimClock
@@ -184,11 +182,5 @@ def test_console_script_publishes_truth_on_zenoh(udp_port, tcp_port):
             assert wait_until(has_status, timeout=10.0, interval=0.2)
             assert status["udp_port"] == udp_port
     finally:
-        os.kill(proc.pid, signal.SIGTERM)
-        try:
-            rc = proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.kill(proc.pid, signal.SIGKILL)
-            proc.wait()
-            raise
+        rc = stop(proc)
     assert rc == 0, proc.stderr.read().decode()

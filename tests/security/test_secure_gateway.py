@@ -8,46 +8,22 @@ Hand-derived bytes (eq. A.1, W_SAT = 100 rpm, full scale 200 rpm):
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
-from support import free_port, velocity_command
+from support import UdpSink, stop, velocity_command
 
 from components import bus
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-class UdpSink:
-    """Stands in for the ESPino: records every 2-byte wheel packet."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", free_port(socket.SOCK_DGRAM)))
-        self.sock.settimeout(0.05)
-        self.port = self.sock.getsockname()[1]
-        self.packets: list[tuple[int, ...]] = []
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._loop, daemon=True)
-        self._t.start()
-
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, _ = self.sock.recvfrom(64)
-            except TimeoutError:
-                continue
-            self.packets.append(tuple(data))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._t.join(2.0)
-        self.sock.close()
+def _wheel_bytes(sink: UdpSink) -> list[tuple[int, ...]]:
+    """The 2-byte wheel packets the stand-in ESPino has received, as tuples of bytes."""
+    return [tuple(data) for _, data in sink.snapshot()]
 
 
 def _node(certs, component: str) -> bus.Node:
@@ -78,13 +54,7 @@ def gateway_proc(certs, router, tmp_path):
         stderr=subprocess.STDOUT,
     )
     yield proc, sink
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    stop(proc)
     log.close()
     sink.close()
     if proc.returncode not in (0, -signal.SIGTERM):
@@ -101,14 +71,14 @@ def test_real_gateway_obeys_only_the_controller(certs, gateway_proc):
         assert bus.wait_alive(mon, ["gateway", "camera_sim", "controller"], timeout=20.0)
         # A valid certificate with the wrong identity tries to drive the robot for 1.5 s.
         pub_cam = cam.publisher(bus.CMD_WHEELS)
-        n0 = len(sink.packets)
+        n0 = len(_wheel_bytes(sink))
         end = time.monotonic() + 1.5
         seq = 0
         while time.monotonic() < end:
             seq += 1
             pub_cam.put(velocity_command(seq, -5.0))
             time.sleep(0.05)
-        during_attack = sink.packets[n0:]
+        during_attack = _wheel_bytes(sink)[n0:]
         # The controller drives it.
         pub = ctl.publisher(bus.CMD_WHEELS)
         ok = False
@@ -118,7 +88,7 @@ def test_real_gateway_obeys_only_the_controller(certs, gateway_proc):
             s += 1
             pub.put(velocity_command(s, 2.0))
             time.sleep(0.05)
-            ok = (116, 116) in sink.packets
+            ok = (116, 116) in _wheel_bytes(sink)
         status = bus.query_status(mon, "gateway", timeout=3.0)
     print(
         f"\nsecure gateway: {len(during_attack)} packets during camera_sim's attack, all "
@@ -128,5 +98,5 @@ def test_real_gateway_obeys_only_the_controller(certs, gateway_proc):
     assert proc.poll() is None
     assert during_attack, "the gateway's watchdog should keep sending stop packets"
     assert set(during_attack) == {(128, 128)}
-    assert (158, 158) not in sink.packets
+    assert (158, 158) not in _wheel_bytes(sink)
     assert ok

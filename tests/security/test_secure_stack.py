@@ -3,7 +3,6 @@ a component with a valid certificate of another identity cannot drive the robot.
 
 from __future__ import annotations
 
-import signal
 import socket
 import subprocess
 import time
@@ -11,7 +10,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from support import free_port, velocity_command, wait_until
+from support import free_port, stop, velocity_command, wait_until
 
 from components import bus
 
@@ -71,12 +70,7 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
             time.sleep(0.5)
             status = bus.query_status(mon, "gateway", timeout=3.0)
     finally:
-        launch.send_signal(signal.SIGTERM)
-        try:
-            launch.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            launch.kill()
-            launch.wait()
+        stop(launch, timeout=30)
         log.close()
     moving = [m for m in sent if not m["stopped"]]
     forged = [m for m in sent if m["seq"] == 987_654]

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from support import free_port
+from support import UdpSink, free_port, stop_all
 
 from components import bus
 
@@ -49,58 +49,11 @@ def procs(tmp_path):
 
     start.logs = tmp_path
     yield start
-    for _, p, _ in reversed(started):
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
+    stop_all([p for _, p, _ in reversed(started)])
     for name, p, log in reversed(started):
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
         log.close()
         if p.returncode not in (0, -signal.SIGTERM):
             print(f"--- {name} exited {p.returncode}:\n{(tmp_path / f'{name}.log').read_text()}")
-
-
-class UdpSink:
-    """A plain UDP socket on a free loopback port recording (monotonic time, datagram)."""
-
-    def __init__(self) -> None:
-        import socket
-        import threading
-        import time
-
-        self._time = time.monotonic
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.1)
-        self.port = self.sock.getsockname()[1]
-        self.packets: list[tuple[float, bytes]] = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
-
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, _ = self.sock.recvfrom(2048)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            with self._lock:
-                self.packets.append((self._time(), data))
-
-    def snapshot(self) -> list[tuple[float, bytes]]:
-        with self._lock:
-            return list(self.packets)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.sock.close()
 
 
 @pytest.fixture
