@@ -12,7 +12,11 @@ import subprocess
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
+
+#: The repository's root.
+REPO = Path(__file__).resolve().parents[1]
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:

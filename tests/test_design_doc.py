@@ -16,8 +16,9 @@ import re
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DESIGN = ROOT / "docs" / "DESIGN.md"
+from support import REPO
+
+DESIGN = REPO / "docs" / "DESIGN.md"
 PRODUCT = ("components", "firmware_sim", "deploy")
 #: Folders whose every module (``*.py`` but ``__init__.py``) the layout names.
 MODULE_SCOPES = ("components", "components/core", "deploy", "firmware_sim")
@@ -60,13 +61,13 @@ def layout() -> set[str]:
 
 def _ignored(name: str) -> bool:
     patterns = [
-        p.rstrip("/") for p in (ROOT / ".gitignore").read_text().split() if "/" not in p[:-1]
+        p.rstrip("/") for p in (REPO / ".gitignore").read_text().split() if "/" not in p[:-1]
     ]
     return name.startswith(".") or any(fnmatch.fnmatch(name, p) for p in patterns)
 
 
 def test_every_path_the_layout_names_exists():
-    missing = sorted(p for p in layout() if not (ROOT / p.rstrip("/")).exists())
+    missing = sorted(p for p in layout() if not (REPO / p.rstrip("/")).exists())
     assert not missing, f"docs/DESIGN.md names paths that do not exist: {missing}"
 
 
@@ -74,12 +75,12 @@ def test_the_layout_names_every_module_and_folder():
     named = layout()
     unnamed = []
     for scope in MODULE_SCOPES:
-        for f in sorted((ROOT / scope).glob("*.py")):
+        for f in sorted((REPO / scope).glob("*.py")):
             rel = f"{scope}/{f.name}"
             if f.name != "__init__.py" and rel not in named:
                 unnamed.append(rel)
     for scope in FOLDER_SCOPES:
-        for d in sorted((ROOT / scope).iterdir()):
+        for d in sorted((REPO / scope).iterdir()):
             rel = f"{scope}/{d.name}/" if scope else f"{d.name}/"
             if d.is_dir() and not _ignored(d.name) and rel not in named:
                 unnamed.append(rel)
@@ -89,7 +90,7 @@ def test_the_layout_names_every_module_and_folder():
 def _imports(path: Path) -> set[str]:
     """Absolute modules ``path`` imports (inside functions too), relative imports resolved."""
     out: set[str] = set()
-    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    package = ".".join(path.relative_to(REPO).with_suffix("").parts[:-1])
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
@@ -121,7 +122,7 @@ def test_the_core_imports_what_the_doc_says():
     packages = [p for p in re.split(r",\s*|\s+and\s+", claim.group(1)) if p]
     claimed = {p: _import_names(p) for p in packages}
     assert all(claimed.values()), f"not installed distributions: {claimed}"
-    core = sorted((ROOT / "components" / "core").glob("*.py"))
+    core = sorted((REPO / "components" / "core").glob("*.py"))
     # "pure logic: no sockets, no zenoh, no threads", and section 7: the core reads no clock
     tops = {m.split(".")[0] for f in core for m in _imports(f)}
     assert not tops & {"socket", "threading", "asyncio", "zenoh", "time"}, tops
@@ -134,14 +135,14 @@ def test_the_core_imports_what_the_doc_says():
 def _product_modules() -> dict[str, Path]:
     mods = {}
     for top in PRODUCT:
-        for f in (ROOT / top).rglob("*.py"):
-            name = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+        for f in (REPO / top).rglob("*.py"):
+            name = ".".join(f.relative_to(REPO).with_suffix("").parts)
             mods[name.removesuffix(".__init__")] = f
     return mods
 
 
 def test_contract_and_zenoh_claims():
-    contract = ROOT / "components" / "contract.py"
+    contract = REPO / "components" / "contract.py"
     assert not _third_party([contract]), "contract.py imports beyond the standard library"
     importers = sorted(
         name for name, f in _product_modules().items() if "zenoh" in _third_party([f])

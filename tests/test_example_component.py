@@ -8,23 +8,21 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from support import REPO
 
 
 def test_the_example_component_logs_the_summarys_tracking_error(tmp_path):
     profile = tmp_path / "sim-with-logger.toml"
-    entry = (ROOT / "examples" / "error_logger.toml").read_text()
-    profile.write_text((ROOT / "deploy" / "profiles" / "sim.toml").read_text() + "\n" + entry)
+    entry = (REPO / "examples" / "error_logger.toml").read_text()
+    profile.write_text((REPO / "deploy" / "profiles" / "sim.toml").read_text() + "\n" + entry)
     run_dir, summary = tmp_path / "run", tmp_path / "s.json"
     argv = [
         sys.executable, "-m", "deploy.launcher", str(profile), "--clock", "sim",
         "--duration", "10", "--summary", str(summary), "--run-dir", str(run_dir),
     ]  # fmt: skip
-    p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    p = subprocess.run(argv, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "all 7 components started" in p.stderr
     lines = [json.loads(x) for x in (run_dir / "error-log.jsonl").read_text().splitlines()]

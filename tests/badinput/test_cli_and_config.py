@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from support import REPO
 
 import components.bus as bus
 import components.controller.main as controller_main
@@ -29,7 +30,6 @@ import deploy.wallrun as wallrun
 import firmware_sim.camera_main as camera_main
 import firmware_sim.main as firmware_main
 
-ROOT = Path(__file__).resolve().parents[2]
 NOT_UTF8 = b"\xff\xfe\x00 = 1\n"
 
 
@@ -396,7 +396,7 @@ def test_subprocess_bad_input_exits_2(argv, words, tmp_path):
     path = config_file(tmp_path, content)
     argv = [path if a == "{cfg}" else a for a in argv]
     proc = subprocess.run(
-        [sys.executable, *argv], cwd=ROOT, capture_output=True, text=True, timeout=60
+        [sys.executable, *argv], cwd=REPO, capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr

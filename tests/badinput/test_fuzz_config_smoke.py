@@ -8,16 +8,14 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from support import REPO
 
 
 @pytest.fixture(scope="module")
 def fuzz_module():
-    spec = importlib.util.spec_from_file_location("fuzz_config", ROOT / "bench/fuzz_config.py")
+    spec = importlib.util.spec_from_file_location("fuzz_config", REPO / "bench/fuzz_config.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules["fuzz_config"] = module
     spec.loader.exec_module(module)

@@ -8,18 +8,18 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
+from support import REPO
 
 from components import contract
 from components.core import laws, messages, trajectories
 from components.core.tracking import TrackingController
 
-ROOT = Path(__file__).resolve().parents[2]
 SCANNED = ("components", "firmware_sim", "deploy", "bench")
 CONTRACT = "components/contract.py"
 
 
 def test_contract_is_pure():
-    tree = ast.parse((ROOT / CONTRACT).read_text(encoding="utf-8"))
+    tree = ast.parse((REPO / CONTRACT).read_text(encoding="utf-8"))
     imported = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -84,8 +84,8 @@ def test_alive_status_and_wildcard_keys():
 
 def _python_files():
     for top in SCANNED:
-        for path in sorted((ROOT / top).rglob("*.py")):
-            rel = path.relative_to(ROOT).as_posix()
+        for path in sorted((REPO / top).rglob("*.py")):
+            rel = path.relative_to(REPO).as_posix()
             if rel != CONTRACT and not any(p.startswith(".") for p in path.parts):
                 yield rel, path
 

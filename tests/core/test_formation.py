@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 from itertools import combinations
-from pathlib import Path
 
 import numpy as np
 import pytest
+from support import REPO
 
 from components.core.formation import (
     BODY_RADIUS_M,
@@ -24,8 +24,7 @@ from components.core.formation import (
 from components.formation_file import load_formation
 from components.settings import ConfigError
 
-ROOT = Path(__file__).resolve().parents[2]
-FORMATIONS = ROOT / "deploy" / "formations"
+FORMATIONS = REPO / "deploy" / "formations"
 
 
 def tri(**extra):

@@ -5,15 +5,14 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
-from pathlib import Path
 
 import pytest
+from support import REPO
 
 from components import settings
 from components.controller.config import ControllerConfig
 from components.settings import ConfigError, parse_hostport
 
-ROOT = Path(__file__).resolve().parents[2]
 SHELLS = {
     "vision_bridge": "components.vision_bridge.main",
     "estimator": "components.estimator.main",
@@ -30,15 +29,15 @@ def _shell(name: str) -> settings.Shell:
 
 @pytest.mark.parametrize("name", sorted(SHELLS))
 def test_no_shell_writes_a_flag_by_hand(name):
-    source = (ROOT / (SHELLS[name].replace(".", "/") + ".py")).read_text()
+    source = (REPO / (SHELLS[name].replace(".", "/") + ".py")).read_text()
     assert "add_argument" not in source and "argparse" not in source
 
 
 def test_one_toml_reader_in_the_tree():
     places = [
-        str(p.relative_to(ROOT))
+        str(p.relative_to(REPO))
         for top in ("components", "firmware_sim", "deploy")
-        for p in (ROOT / top).rglob("*.py")
+        for p in (REPO / top).rglob("*.py")
         if "tomllib.load" in p.read_text()
     ]
     assert places == ["components/settings.py"]

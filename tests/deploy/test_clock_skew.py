@@ -18,9 +18,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from support import free_port
-
-ROOT = Path(__file__).resolve().parents[2]
+from support import REPO, free_port
 
 pytestmark = [
     pytest.mark.skew,
@@ -50,7 +48,7 @@ def _skewed_profile(tmp_path: Path, processes: tuple[str, ...], offset: str) -> 
         f'env = {{ LD_PRELOAD = "{lib}", FAKETIME = "{offset}", '
         'FAKETIME_DONT_FAKE_MONOTONIC = "1", FAKETIME_FORCE_MONOTONIC_FIX = "1" }\n'
     )
-    text = (ROOT / "deploy" / "profiles" / "sim.toml").read_text()
+    text = (REPO / "deploy" / "profiles" / "sim.toml").read_text()
     for name in processes:
         line = f'role = "{name}"\n'
         assert line in text, name
@@ -85,7 +83,7 @@ def test_the_loop_tracks_with_one_hosts_clock_moved(tmp_path, processes, offset,
         f"tuio_port={free_port(socket.SOCK_DGRAM)}",
         f"espino_port={free_port(socket.SOCK_DGRAM)}",
     )
-    argv = [str(ROOT / "deploy" / "launch"), str(profile), "--port", str(free_port())]
+    argv = [str(REPO / "deploy" / "launch"), str(profile), "--port", str(free_port())]
     for setting in ports:
         argv += ["--set", setting]
     p = subprocess.run(

@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from support import REPO
 
 
 def run(tmp_path: Path, *args: str) -> tuple[int, str, dict]:
@@ -23,7 +23,7 @@ def run(tmp_path: Path, *args: str) -> tuple[int, str, dict]:
             sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim", "--duration", "10",
             "--summary", str(summary), "--run-dir", str(tmp_path / "run"), *args,
         ],
-        cwd=ROOT, capture_output=True, text=True, timeout=60,
+        cwd=REPO, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     return p.returncode, p.stderr, json.loads(summary.read_text())
 

@@ -11,11 +11,10 @@ import sys
 import time
 from pathlib import Path
 
-from support import free_port, stop_all, wait_until
+from support import REPO, free_port, stop_all, wait_until
 
 from components import bus
 
-ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
 
@@ -32,7 +31,7 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
     run_dir = tmp_path / "run"
     launcher = subprocess.Popen(
         [
-            str(ROOT / "deploy" / "launch"),
+            str(REPO / "deploy" / "launch"),
             "real",
             "--port",
             str(port),

@@ -18,11 +18,10 @@ from pathlib import Path
 import pytest
 from mcap.reader import SeekingReader
 from proc_util import pid_alive
-from support import free_port, wait_until
+from support import REPO, free_port, wait_until
 
 from components.recording.mcap_file import read_contents
 
-ROOT = Path(__file__).resolve().parents[2]
 KILL_AFTER_S = 20.0
 
 
@@ -37,7 +36,7 @@ def test_sigkilled_recorders_leave_files_that_replay_and_recover(tmp_path: Path)
     launched, monitored = tmp_path / "launch.mcap", tmp_path / "monitor.mcap"
     err_path = tmp_path / "launch.err"
     launcher_cmd = [
-        str(ROOT / "deploy" / "launch"), "sim", "--port", str(port),
+        str(REPO / "deploy" / "launch"), "sim", "--port", str(port),
         "--set", f"tuio_port={tuio}", "--set", f"espino_port={espino}",
         "--duration", "120", "--run-dir", str(tmp_path / "run"), "--record", str(launched),
     ]  # fmt: skip
@@ -47,13 +46,13 @@ def test_sigkilled_recorders_leave_files_that_replay_and_recover(tmp_path: Path)
     ]  # fmt: skip
     children: list[int] = []
     with open(err_path, "w") as err:
-        launcher = subprocess.Popen(launcher_cmd, stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT)
+        launcher = subprocess.Popen(launcher_cmd, stdout=subprocess.DEVNULL, stderr=err, cwd=REPO)
     monitor = None
     try:
         assert wait_until(lambda: "processes ready" in err_path.read_text(), 90, 0.2), (
             err_path.read_text()
         )
-        monitor = subprocess.Popen(monitor_cmd, stdout=subprocess.DEVNULL, cwd=ROOT)
+        monitor = subprocess.Popen(monitor_cmd, stdout=subprocess.DEVNULL, cwd=REPO)
         assert wait_until(lambda: monitored.exists() and monitored.stat().st_size > 20_000, 30)
         time.sleep(KILL_AFTER_S)  # the scenario: a recording about 20 s long, then the kill
         children = [int(p) for p in re.findall(r"started pid (\d+)", err_path.read_text())]
@@ -85,7 +84,7 @@ def test_sigkilled_recorders_leave_files_that_replay_and_recover(tmp_path: Path)
         rp = subprocess.run(
             [sys.executable, "-m", "components.recording.replay", str(path), "--rate", "max",
              "--listen", f"tcp/127.0.0.1:{free_port()}", "--wait", "0"],
-            capture_output=True, text=True, timeout=120, cwd=ROOT,
+            capture_output=True, text=True, timeout=120, cwd=REPO,
         )  # fmt: skip
         assert rp.returncode == 0, rp.stderr
         assert rp.stderr.count("unfinished recording") == 1 and "Traceback" not in rp.stderr
@@ -96,7 +95,7 @@ def test_sigkilled_recorders_leave_files_that_replay_and_recover(tmp_path: Path)
         rc = subprocess.run(
             [sys.executable, "-m", "components.recording.replay", "--recover", str(path),
              str(fixed)],
-            capture_output=True, text=True, timeout=120, cwd=ROOT,
+            capture_output=True, text=True, timeout=120, cwd=REPO,
         )  # fmt: skip
         assert rc.returncode == 0, rc.stderr
         with open(fixed, "rb") as f:
@@ -107,7 +106,7 @@ def test_sigkilled_recorders_leave_files_that_replay_and_recover(tmp_path: Path)
         plots = subprocess.run(
             [sys.executable, "-m", "components.monitor.main", "--plots",
              str(tmp_path / f"plots-{path.stem}"), "--from", str(path)],
-            capture_output=True, text=True, timeout=300, cwd=ROOT,
+            capture_output=True, text=True, timeout=300, cwd=REPO,
         )  # fmt: skip
         assert plots.returncode == 0 and "xy.png" in plots.stdout, plots.stderr
         assert plots.stderr.count("unfinished recording") == 1

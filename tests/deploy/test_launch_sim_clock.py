@@ -11,17 +11,16 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from support import REPO
 
-ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = [sys.executable, "-m", "deploy.launcher"]
 
 
 def launch(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [*LAUNCH, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout
+        [*LAUNCH, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout
     )
 
 

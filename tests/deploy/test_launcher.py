@@ -13,10 +13,9 @@ from pathlib import Path
 
 import pytest
 from proc_util import pid_alive
-from support import free_port, wait_until
+from support import REPO, free_port, wait_until
 
-ROOT = Path(__file__).resolve().parents[2]
-LAUNCH = ROOT / "deploy" / "launch"
+LAUNCH = REPO / "deploy" / "launch"
 
 # A child that records its pid (and its grandchild's) and sleeps until terminated.
 PIDS_CHILD = """

@@ -10,9 +10,7 @@ import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import free_port, wait_until
-
-ROOT = Path(__file__).resolve().parents[2]
+from support import REPO, free_port, wait_until
 
 
 def test_three_host_groups_meet_through_the_router(tmp_path: Path):
@@ -31,7 +29,7 @@ def test_three_host_groups_meet_through_the_router(tmp_path: Path):
     def launch(group: str, *extra: str) -> subprocess.Popen:
         return subprocess.Popen(
             [
-                str(ROOT / "deploy" / "launch"),
+                str(REPO / "deploy" / "launch"),
                 *common,
                 "--host-group",
                 group,

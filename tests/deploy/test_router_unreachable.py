@@ -13,16 +13,15 @@ from pathlib import Path
 
 import pytest
 from proc_util import pid_alive
-from support import free_port, wait_until
+from support import REPO, free_port, wait_until
 
-ROOT = Path(__file__).resolve().parents[2]
 READY_TIMEOUT_S = 2
 
 
 @pytest.fixture
 def profile(tmp_path: Path) -> Path:
     """``multihost`` with a short readiness timeout on each host group's first process."""
-    text = (ROOT / "deploy" / "profiles" / "multihost.toml").read_text()
+    text = (REPO / "deploy" / "profiles" / "multihost.toml").read_text()
     for first in ("router", "vision-bridge"):
         line = f'role = "{first}"\n'
         assert line in text
@@ -33,7 +32,7 @@ def profile(tmp_path: Path) -> Path:
 
 
 def _launch(profile: Path, tmp_path: Path, group: str, *sets: str) -> tuple[int, str, float]:
-    argv = [str(ROOT / "deploy" / "launch"), str(profile), "--host-group", group]
+    argv = [str(REPO / "deploy" / "launch"), str(profile), "--host-group", group]
     for s in sets:
         argv += ["--set", s]
     t0 = time.monotonic()

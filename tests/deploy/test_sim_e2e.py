@@ -11,9 +11,8 @@ import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import free_port, wait_until
+from support import REPO, free_port, wait_until
 
-ROOT = Path(__file__).resolve().parents[2]
 COMPONENTS = {"firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller"}
 
 
@@ -21,7 +20,7 @@ def run_sim(tmp_path: Path, *extra: str, duration: float = 10.0) -> tuple[dict, 
     port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
     summary = tmp_path / "summary.json"
     cmd = [
-        str(ROOT / "deploy" / "launch"),
+        str(REPO / "deploy" / "launch"),
         "sim",
         "--port",
         str(port),

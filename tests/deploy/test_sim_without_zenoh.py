@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from support import REPO
 
 BLOCKER = """\
 import sys
@@ -30,7 +30,7 @@ def _env(tmp_path: Path) -> dict[str, str]:
     blocker = tmp_path / "blocker"
     blocker.mkdir()
     (blocker / "sitecustomize.py").write_text(BLOCKER)
-    return {**os.environ, "PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
+    return {**os.environ, "PYTHONPATH": f"{blocker}{os.pathsep}{REPO}"}
 
 
 def test_the_blocker_blocks(tmp_path):
@@ -53,7 +53,7 @@ def test_a_simulated_run_passes_without_zenoh(tmp_path):
     ]  # fmt: skip
     p = subprocess.run(
         argv,
-        cwd=ROOT,
+        cwd=REPO,
         env=_env(tmp_path),
         capture_output=True,
         text=True,

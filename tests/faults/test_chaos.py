@@ -10,11 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
-from support import wait_until
+from support import REPO, wait_until
 
 from deploy.chaos import ChaosAction, ChaosRunner, ConfigError, expand, load_plan
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 class FakeTime:

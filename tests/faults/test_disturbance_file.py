@@ -10,13 +10,13 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from support import REPO
 
 from components.settings import ConfigError
 from deploy.faults import load_faults
 from deploy.simrun import run_profile
 from firmware_sim.disturbance import Disturbance
 
-REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / "deploy" / "launch"
 
 

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import free_port, wait_until
+from support import REPO, free_port, wait_until
 
 from components.core.faults import FaultModel, FaultParams, FaultSchedule, Phase
 from deploy.faultproxy import FaultProxy
@@ -36,7 +36,6 @@ from deploy.faults import (
     load_faults,
 )
 
-REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / "deploy" / "launch"
 NAMES = ("firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller")
 #: Fault-free bound of STA on the circle, realistic camera (test_sim_tracking.py).

@@ -10,12 +10,9 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
-from support import UdpSink, wait_until
-
-REPO = Path(__file__).resolve().parents[2]
+from support import REPO, UdpSink, wait_until
 
 
 class SeqSink(UdpSink):

@@ -10,18 +10,15 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
-from support import free_port
+from support import REPO, free_port
 from websockets.sync.client import connect
 
 from components import bus, contract
 from components.recording import live
 from components.recording.channels import topic_schema
 from deploy import launcher
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def estimate(seq: int) -> dict:
@@ -47,7 +44,7 @@ def test_websocket_client_gets_channels_schemas_and_data():
 
         proc = subprocess.Popen(
             [sys.executable, "-m", "components.recording.live", "--connect", ep, "--port", "0"],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         thread = threading.Thread(target=publish)
         thread.start()

@@ -14,13 +14,11 @@ from pathlib import Path
 import msgpack
 import pytest
 from mcap.reader import make_reader
-from support import free_port
+from support import REPO, free_port
 
 from components import bus, contract
 from components.core import messages
 from components.recording.channels import topic_schema
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +28,7 @@ def run(tmp_path_factory) -> tuple[Path, dict]:
     p = subprocess.run(
         [sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim", "--duration", "8",
          "--record", str(mcap), "--summary", str(summary), "--run-dir", str(tmp / "out")],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        cwd=REPO, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     return mcap, json.loads(summary.read_text())
@@ -104,7 +102,7 @@ def test_replay_at_max_rate_delivers_every_estimate_to_a_zenoh_subscriber(run):
         p = subprocess.run(
             [sys.executable, "-m", "components.recording.replay", str(path), "--rate", "max",
              "--connect", ep, "--robot", "r9"],
-            cwd=ROOT, capture_output=True, text=True, timeout=60,
+            cwd=REPO, capture_output=True, text=True, timeout=60,
         )  # fmt: skip
         assert p.returncode == 0, p.stderr
     estimates = [m for k, m in got if k == contract.key("r9", contract.ESTIMATE)]

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from support import free_port
+from support import REPO, free_port
 
-REPO = Path(__file__).resolve().parents[2]
 GEN_CERTS = REPO / "deploy" / "gen-certs"
 
 

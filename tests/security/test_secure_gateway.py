@@ -11,14 +11,11 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
-from support import UdpSink, stop, velocity_command
+from support import REPO, UdpSink, stop, velocity_command
 
 from components import bus
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 def _wheel_bytes(sink: UdpSink) -> list[tuple[int, ...]]:

@@ -6,15 +6,13 @@ from __future__ import annotations
 import socket
 import subprocess
 import time
-from pathlib import Path
 
 import msgpack
 import pytest
-from support import free_port, stop, velocity_command, wait_until
+from support import REPO, free_port, stop, velocity_command, wait_until
 
 from components import bus
 
-REPO = Path(__file__).resolve().parents[2]
 COMPONENTS = ("gateway", "estimator", "controller", "vision_bridge", "firmware_sim", "camera_sim")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]

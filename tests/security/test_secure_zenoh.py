@@ -12,15 +12,13 @@ import json
 import os
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 import zenoh
-from support import wait_until
+from support import REPO, wait_until
 
 from components import bus
 
-REPO = Path(__file__).resolve().parents[2]
 GEN_CERTS = REPO / "deploy" / "gen-certs"
 WHEELS = "ddr/ddr1/cmd/wheels"
 PROBES = "ddr/ddr1/*/probe"

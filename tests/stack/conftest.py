@@ -10,14 +10,11 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-from support import UdpSink, free_port, stop_all
+from support import REPO, UdpSink, free_port, stop_all
 
 from components import bus
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture

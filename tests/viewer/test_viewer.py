@@ -29,7 +29,7 @@ from pathlib import Path
 from urllib.parse import urlencode
 
 import pytest
-from support import free_port
+from support import REPO, free_port
 from viewer.static_server import serve
 
 from components import contract
@@ -37,10 +37,9 @@ from components import contract
 #: A browser session takes 1-3 min on two shared cores; the live run adds its start.
 pytestmark = [pytest.mark.viewer, pytest.mark.timeout(900)]
 
-ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
-LAYOUT = ROOT / "deploy" / "foxglove" / "ddr-smc.json"
-OUT = ROOT / "out" / "viewer"
+LAYOUT = REPO / "deploy" / "foxglove" / "ddr-smc.json"
+OUT = REPO / "out" / "viewer"
 ROBOT = contract.DEFAULT_ROBOT
 #: The simulated clock's epoch (README, "Topics"): a recording's time 0.
 EPOCH = "2026-01-01T00:00:{:02d}Z"
@@ -67,7 +66,7 @@ PATH_RGB = {
 
 def viewer_dir() -> Path:
     env = os.environ.get("DDR_VIEWER_DIR")
-    return Path(env) if env else ROOT.parent / "shared" / "viewer" / "lichtblick-web"
+    return Path(env) if env else REPO.parent / "shared" / "viewer" / "lichtblick-web"
 
 
 @pytest.fixture(scope="module")
@@ -177,7 +176,7 @@ def recording(tmp_path_factory) -> Path:
     p = subprocess.run(
         [sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim", "--duration", "20",
          "--seed", "4", "--record", str(tmp / "run.mcap"), "--run-dir", str(tmp / "out")],
-        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        cwd=REPO, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     shutil.copy(LAYOUT, tmp / "ddr-smc.json")
@@ -207,7 +206,7 @@ def test_a_live_run_in_lichtblick_shows_every_channel_and_plot(tools, tmp_path):
         proc = subprocess.Popen(
             [sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim", "--speed", "1",
              "--foxglove", str(port), "--duration", "600", "--run-dir", str(tmp_path / "out")],
-            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
+            cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
         )  # fmt: skip
     try:
         deadline = time.monotonic() + 120
