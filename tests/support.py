@@ -6,6 +6,9 @@ a UDP sink.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import queue
 import signal
 import socket
 import subprocess
@@ -53,15 +56,48 @@ def velocity_command(seq: int, w: float) -> dict:
     )
 
 
-def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
-    """SIGTERM ``proc`` if it still runs and wait for it; SIGKILL it after ``timeout`` s.
-    Returns its exit code (negative: the signal that ended it, so -9 tells of a hang)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
+def estimate(seq: int, t: int, step: float = 0.1) -> dict:
+    """A valid ``estimate`` message stamped ``t`` [ns], point a at x = ``step * seq``."""
+    return {
+        "seq": seq, "t_capture": t - 1000, "t": t, "a": [step * seq, 0.0], "theta": 0.0,
+        "a_dot": [0.0, 0.0], "theta_dot": 0.0, "p": [step * seq + 0.1, 0.0],
+        "p_dot": [0.0, 0.0], "method": "kf",
+    }  # fmt: skip
+
+
+def first_match(inbox: queue.Queue, pred: Callable[[Any], object], timeout: float) -> tuple:
+    """``(monotonic time, item)`` of the first item taken from ``inbox`` for which
+    ``pred(item)`` is true, within ``timeout`` s; ``(None, None)`` if none came."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            item = inbox.get(timeout=0.05)
+        except queue.Empty:
+            continue
+        if pred(item):
+            return time.monotonic(), item
+    return None, None
+
+
+def stop(proc: subprocess.Popen, timeout: float = 10.0, group: bool = False) -> int:
+    """SIGTERM ``proc`` and wait for it; SIGKILL it after ``timeout`` s. ``group``: signal its
+    whole process group (one started with ``start_new_session=True``, e.g. a launcher and its
+    children), even after the leader has exited. Returns its exit code (negative: the signal
+    that ended it, so -9 tells of a hang)."""
+
+    def send(sig: int) -> None:
+        if not group:
+            proc.send_signal(sig)  # a no-op once the process is gone
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, sig)
+
+    if group or proc.poll() is None:
+        send(signal.SIGTERM)
     try:
         return proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
-        proc.kill()
+        send(signal.SIGKILL)
         return proc.wait()
 
 

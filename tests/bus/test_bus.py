@@ -8,7 +8,7 @@ import time
 
 import msgpack
 import pytest
-from support import wait_until
+from support import velocity_command, wait_until
 
 from components import bus, zenoh_transport
 from components.core import messages
@@ -22,19 +22,7 @@ def _pair(port: int, robot: str = "ddr1"):
 
 
 def _cmd(**over):
-    msg = dict(
-        seq=1,
-        t_capture=10,
-        t=20,
-        kind="velocity",
-        right=1.5,
-        left=-1.5,
-        law="sta",
-        e1=[0.01, -0.02],
-        e2=None,
-    )
-    msg.update(over)
-    return msg
+    return {**velocity_command(1, 1.5), "left": -1.5, **over}
 
 
 def test_flags_build_options():

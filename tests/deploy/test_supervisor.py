@@ -13,10 +13,27 @@ from components.restart import RestartPolicy
 from deploy.supervisor import StartError, Supervisor
 
 
+def _settles(sup: Supervisor, name: str, state: str, timeout: float) -> bool:
+    """Polls ``sup`` until child ``name`` is in ``state`` (False after ``timeout`` s)."""
+
+    def settled() -> bool:
+        sup.poll()
+        return sup.child(name).state == state
+
+    return wait_until(settled, timeout)
+
+
 @pytest.fixture
-def supervisors():
+def supervisors(tmp_path: Path):
+    """``supervisors(procs, **kw)``: a Supervisor of ``procs`` logging under ``tmp_path``;
+    each is stopped after the test, which then checks that none of its pids is alive."""
     made: list[Supervisor] = []
-    yield made
+
+    def make(procs, log_dir: Path = tmp_path, **kw) -> Supervisor:
+        made.append(Supervisor(procs, log_dir, **kw))
+        return made[-1]
+
+    yield make
     for s in made:
         s.stop_all(grace_s=1.0)
         assert not [p for p in s.all_pids() if pid_alive(p)]
@@ -57,8 +74,7 @@ def test_start_in_order_and_stop_leaves_no_process(tmp_path: Path, supervisors):
     for name in ("a", "b", "c"):
         p = dummy(name, code)
         procs.append(type(p)(spec=p.spec, argv=(*p.argv, name), env={}))
-    sup = Supervisor(procs, tmp_path / "logs")
-    supervisors.append(sup)
+    sup = supervisors(procs, tmp_path / "logs")
     assert sup.start_all()
     assert wait_until(lambda: stamp.exists() and len(stamp.read_text().split()) == 3, 10)
     pids = sup.all_pids()
@@ -79,8 +95,7 @@ def test_alive_readiness_waits_for_the_token(tmp_path: Path, supervisors):
     )
     first = dummy("first", code, ready="alive")
     second = dummy("second", SLEEPER)
-    sup = Supervisor([first, second], tmp_path, alive=lambda component: flag.exists())
-    supervisors.append(sup)
+    sup = supervisors([first, second], alive=lambda component: flag.exists())
     assert sup.start_all()
     # "second" is spawned only once "first" is ready, i.e. after the flag appeared.
     assert flag.exists()
@@ -89,8 +104,7 @@ def test_alive_readiness_waits_for_the_token(tmp_path: Path, supervisors):
 
 def test_not_ready_in_time_is_a_start_error(tmp_path: Path, supervisors):
     p = dummy("mute", SLEEPER, ready="alive", ready_timeout_s=0.5)
-    sup = Supervisor([p], tmp_path, alive=lambda component: False)
-    supervisors.append(sup)
+    sup = supervisors([p], alive=lambda component: False)
     with pytest.raises(StartError, match=r"mute: not ready after 0\.5 s"):
         sup.start_all()
 
@@ -111,15 +125,10 @@ def test_crashing_process_is_restarted_with_backoff_up_to_the_limit(tmp_path: Pa
         backoff_max_s=5.0,
         restart="on-failure",
     )
-    sup = Supervisor([p], tmp_path)
-    supervisors.append(sup)
+    sup = supervisors([p])
     assert sup.start_all()
 
-    def settled() -> bool:
-        sup.poll()
-        return sup.child("crasher").state == "failed"
-
-    assert wait_until(settled, 20)
+    assert _settles(sup, "crasher", "failed", 20)
     child = sup.child("crasher")
     assert child.restarts == 2 and sup.restarts == 2
     assert child.exits == [3, 3, 3]
@@ -134,45 +143,33 @@ def test_crashing_process_is_restarted_with_backoff_up_to_the_limit(tmp_path: Pa
 
 def test_clean_exit_is_not_restarted_under_on_failure(tmp_path: Path, supervisors):
     p = dummy("once", "print('done')", restart="on-failure")
-    sup = Supervisor([p], tmp_path)
-    supervisors.append(sup)
+    sup = supervisors([p])
     sup.start_all()
 
-    def settled() -> bool:
-        sup.poll()
-        return sup.child("once").state == "exited"
-
-    assert wait_until(settled, 10)
+    assert _settles(sup, "once", "exited", 10)
     assert sup.restarts == 0
     assert "done" in sup.child("once").log_path.read_text()
 
 
 def test_always_restarts_a_clean_exit(tmp_path: Path, supervisors):
     p = dummy("loop", "print('x')", restart="always", max_restarts=1, backoff_s=0.05)
-    sup = Supervisor([p], tmp_path)
-    supervisors.append(sup)
+    sup = supervisors([p])
     sup.start_all()
 
-    def settled() -> bool:
-        sup.poll()
-        return sup.child("loop").state == "failed"
-
-    assert wait_until(settled, 10)
+    assert _settles(sup, "loop", "failed", 10)
     assert sup.restarts == 1 and sup.child("loop").exits == [0, 0]
 
 
 def test_exit_during_start_without_restart_is_a_start_error(tmp_path: Path, supervisors):
     p = dummy("dies", "import time, sys\ntime.sleep(0.1)\nsys.exit(7)", ready="alive", restart="no")
-    sup = Supervisor([p], tmp_path, alive=lambda component: False)
-    supervisors.append(sup)
+    sup = supervisors([p], alive=lambda component: False)
     with pytest.raises(StartError, match=r"dies: exited during start \(codes \[7\]\)"):
         sup.start_all()
 
 
 def test_sigterm_ignoring_process_is_killed_after_the_grace(tmp_path: Path, supervisors):
     p = dummy("stubborn", IGNORE_TERM)
-    sup = Supervisor([p], tmp_path)
-    supervisors.append(sup)
+    sup = supervisors([p])
     sup.start_all()
     log = sup.child("stubborn").log_path
     assert wait_until(lambda: "ignoring-1" in log.read_text(), 10)
@@ -186,8 +183,7 @@ def test_sigterm_ignoring_process_is_killed_after_the_grace(tmp_path: Path, supe
 def test_grandchildren_are_stopped_with_their_group(tmp_path: Path, supervisors):
     pidfile = tmp_path / "grandchild.pid"
     p = dummy("parent", with_grandchild(pidfile))
-    sup = Supervisor([p], tmp_path)
-    supervisors.append(sup)
+    sup = supervisors([p])
     sup.start_all()
     assert wait_until(lambda: pidfile.exists() and pidfile.read_text().strip(), 10)
     grandchild = int(pidfile.read_text())

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import socket
 import subprocess
 import sys
@@ -21,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import REPO, free_port, wait_until
+from support import REPO, free_port, stop, wait_until
 
 from components.core.faults import FaultModel, FaultParams, FaultSchedule, Phase
 from deploy.faultproxy import FaultProxy
@@ -457,12 +455,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
             rc = proc.wait(timeout=180)
         finally:
             if proc.poll() is None:  # stop the launcher; it stops its processes
-                os.killpg(proc.pid, signal.SIGTERM)
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait()
+                stop(proc, timeout=30, group=True)
     launch_log = (tmp_path / "launch.log").read_text()
     assert rc == 0, launch_log[-3000:]
     summary = json.loads(summary_path.read_text())

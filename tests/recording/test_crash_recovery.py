@@ -9,7 +9,7 @@ import shutil
 
 import pytest
 from mcap.reader import SeekingReader
-from support import free_port
+from support import estimate, free_port
 
 from components import contract
 from components.monitor import main as monitor_main
@@ -27,14 +27,6 @@ T0 = 1_767_225_600 * 10**9
 MS = 1_000_000
 
 
-def estimate(seq: int, t: int) -> dict:
-    return {
-        "seq": seq, "t_capture": t - 1000, "t": t, "a": [0.001 * seq, 0.0], "theta": 0.0,
-        "a_dot": [0.0, 0.0], "theta_dot": 0.0, "p": [0.001 * seq + 0.1, 0.0],
-        "p_dot": [0.0, 0.0], "method": "kf",
-    }  # fmt: skip
-
-
 def unfinished(tmp_path, seconds: float = 5.0, hz: int = 100):
     """A recorder fed ``seconds`` of estimates at ``hz`` and never closed (as a killed
     recorder leaves its file); returns its path, a copy of the bytes on disk, the recorder."""
@@ -43,7 +35,7 @@ def unfinished(tmp_path, seconds: float = 5.0, hz: int = 100):
     n = int(seconds * hz)
     for i in range(n):
         t = T0 + i * 1_000_000_000 // hz
-        rec.add(t, contract.ESTIMATE, estimate(i, t))
+        rec.add(t, contract.ESTIMATE, estimate(i, t, step=0.001))
     copy = tmp_path / "killed.mcap"
     shutil.copyfile(path, copy)  # what is on disk now: flushed chunks only
     return copy, n, rec
@@ -147,7 +139,7 @@ def test_a_json_lines_recording_cut_mid_line_keeps_its_whole_lines(tmp_path):
     rec = Recording(path, "ddr1")
     c = Collector("ddr1", keep=False, record=rec.file)
     for i in range(10):
-        c.add(T0 + i * MS, contract.ESTIMATE, estimate(i, T0 + i * MS))
+        c.add(T0 + i * MS, contract.ESTIMATE, estimate(i, T0 + i * MS, step=0.001))
     rec.close()
     data = path.read_bytes()
     path.write_bytes(data[: len(data) - 40])  # the last line cut short

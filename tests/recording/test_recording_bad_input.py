@@ -11,7 +11,7 @@ import msgpack
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
-from support import free_port, wait_until
+from support import estimate, free_port, wait_until
 
 from components import bus, contract
 from components.monitor import main as monitor_main
@@ -20,14 +20,6 @@ from components.recording import replay
 from components.recording.mcap_file import McapRecorder
 
 T0 = 1_767_225_600 * 10**9
-
-
-def estimate(seq: int, t: int) -> dict:
-    return {
-        "seq": seq, "t_capture": t - 1000, "t": t, "a": [0.1 * seq, 0.0], "theta": 0.0,
-        "a_dot": [0.0, 0.0], "theta_dot": 0.0, "p": [0.1 * seq + 0.1, 0.0],
-        "p_dot": [0.0, 0.0], "method": "kf",
-    }  # fmt: skip
 
 
 @pytest.fixture

@@ -7,11 +7,10 @@ a freshly built TrackingController (integrators at 0) fed the same sample.
 from __future__ import annotations
 
 import math
-import queue
 import time
 
 import pytest
-from support import wait_until
+from support import first_match, wait_until
 
 from components import bus
 from components.controller.config import ControllerConfig
@@ -130,15 +129,8 @@ def test_bad_config_is_refused(bad):
 
 
 def _get(inbox, pred, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            topic, msg = inbox.get(timeout=0.05)
-        except queue.Empty:
-            continue
-        if pred(topic, msg):
-            return time.monotonic(), msg
-    return None, None
+    t, item = first_match(inbox, lambda item: pred(*item), timeout)
+    return t, None if item is None else item[1]
 
 
 def test_controller_process_stops_on_stale_estimate_and_restarts(hub, procs, tmp_path):

@@ -9,13 +9,12 @@ Voltage map, V_FULL = 12 V: +12 V -> 0; -12 V -> 255; +3 V -> 96; -6 V -> 128 + 
 from __future__ import annotations
 
 import math
-import queue
 import signal
 import time
 
 import msgpack
 import pytest
-from support import wait_until
+from support import first_match, wait_until
 
 from components import bus
 from components.gateway.config import GatewayConfig
@@ -150,15 +149,8 @@ def _sent_inbox(hub):
 
 
 def _wait_sent(inbox, seq, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            _, msg = inbox.get(timeout=0.1)
-        except queue.Empty:
-            continue
-        if msg["seq"] == seq and not msg["stopped"]:
-            return msg
-    return None
+    _, item = first_match(inbox, lambda i: i[1]["seq"] == seq and not i[1]["stopped"], timeout)
+    return None if item is None else item[1]
 
 
 def test_gateway_process_sends_exact_bytes_and_brakes(hub, procs, udp_sink):

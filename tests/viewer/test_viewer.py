@@ -29,7 +29,7 @@ from pathlib import Path
 from urllib.parse import urlencode
 
 import pytest
-from support import REPO, free_port
+from support import REPO, free_port, stop
 from viewer.static_server import serve
 
 from components import contract
@@ -225,10 +225,5 @@ def test_a_live_run_in_lichtblick_shows_every_channel_and_plot(tools, tmp_path):
             report = drive(tools, f"{app}/?{urlencode(query)}", "live", timeout_s=480)
         assert proc.poll() is None, "the live run ended before the viewer was done"
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        stop(proc, timeout=60, group=True)
     check_what_the_user_sees(report)
