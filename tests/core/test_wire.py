@@ -166,13 +166,18 @@ def _bundle(*msgs: bytes) -> bytes:
 SET7 = ("siiffffffff", "set", 7, 42, 0.25, 0.75, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def test_build_tuio_is_byte_identical_to_hand_written_reactivision_layout():
-    expected = _bundle(
+def _rtv_bundle() -> bytes:
+    """A reacTIVision bundle written out by hand: source, alive 7 9, object 7, fseq 1234."""
+    return _bundle(
         _msg("ss", "source", "rtv@127.0.0.1"),
         _msg("sii", "alive", 7, 9),
         _msg(*SET7),
         _msg("si", "fseq", 1234),
     )
+
+
+def test_build_tuio_is_byte_identical_to_hand_written_reactivision_layout():
+    expected = _rtv_bundle()
     obj = TuioObject(7, 42, 0.25, 0.75, 1.5)
     got = build_tuio("rtv@127.0.0.1", [obj], 1234, alive=[7, 9])
     assert got == expected
@@ -183,12 +188,7 @@ def test_build_tuio_is_byte_identical_to_hand_written_reactivision_layout():
 
 
 def test_parse_tuio_reads_reactivision_bundle():
-    dgram = _bundle(
-        _msg("ss", "source", "rtv@127.0.0.1"),
-        _msg("sii", "alive", 7, 9),
-        _msg(*SET7),
-        _msg("si", "fseq", 1234),
-    )
+    dgram = _rtv_bundle()
     bundle = parse_tuio(dgram)
     assert bundle == TuioBundle(
         source="rtv@127.0.0.1",

@@ -23,18 +23,23 @@ class SeqSink(UdpSink):
         return t, int(data.split(b":")[0])
 
 
+def _proxy_argv(forward_port: int, *extra: str) -> list[str]:
+    """The fault proxy on a free loopback port, forwarding to ``forward_port``."""
+    return [
+        sys.executable,
+        "-m",
+        "deploy.faultproxy",
+        "--listen",
+        "127.0.0.1:0",
+        "--forward",
+        f"127.0.0.1:{forward_port}",
+        *extra,
+    ]
+
+
 def _start_proxy(forward_port: int, *extra: str) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "deploy.faultproxy",
-            "--listen",
-            "127.0.0.1:0",
-            "--forward",
-            f"127.0.0.1:{forward_port}",
-            *extra,
-        ],
+        _proxy_argv(forward_port, *extra),
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -146,17 +151,7 @@ def test_schedule_file_switches_loss_on(sink, tmp_path):
 
 def test_bad_option_exits_2_with_a_reason():
     r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "deploy.faultproxy",
-            "--listen",
-            "127.0.0.1:0",
-            "--forward",
-            "127.0.0.1:9",
-            "--loss",
-            "2",
-        ],
+        _proxy_argv(9, "--loss", "2"),
         cwd=REPO,
         capture_output=True,
         text=True,
