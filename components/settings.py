@@ -363,6 +363,16 @@ def log_level(text: str) -> str:
     return text.upper()
 
 
+def parse_number(text: str, kind: type = float, ok: Callable[[Any], bool] = bool) -> Any:
+    """``text`` as a ``kind`` (int or float) that is finite and for which ``ok(value)`` holds;
+    None otherwise (the caller raises its own error, naming its flag)."""
+    try:
+        value = kind(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) and ok(value) else None
+
+
 def number_list(
     text: str, counts: Sequence[int], expected: str, shown: str | None = None
 ) -> list[float]:

@@ -125,17 +125,14 @@ class Line(Trajectory):
 
 
 @dataclass(frozen=True)
-class Circle(Trajectory):
-    """Circle (eq. 3.50 / 4.34): p_d = c + R [cos wt, sin wt], w = 2 pi / T.
-
-    Thesis: R = 0.7 m, centre (0, 0) m, T = 60 s.
-    """
+class _Periodic(Trajectory):
+    """A closed curve of size ``radius`` [m] about ``center`` [m], run once per ``period`` [s]
+    from time ``t0`` [s]: the parameters (and their checks) of the circle and the figure-eight."""
 
     radius: float = 0.7
     period: float = 60.0
     center: tuple[float, float] = (0.0, 0.0)
     t0: float = 0.0
-    name = "circle"
 
     def __post_init__(self) -> None:
         _positive("radius", self.radius)
@@ -145,6 +142,16 @@ class Circle(Trajectory):
             raise TrajectoryError(f"center must be (x, y), got {self.center!r}")
         for value in self.center:
             _finite("center", value)
+
+
+@dataclass(frozen=True)
+class Circle(_Periodic):
+    """Circle (eq. 3.50 / 4.34): p_d = c + R [cos wt, sin wt], w = 2 pi / T.
+
+    Thesis: R = 0.7 m, centre (0, 0) m, T = 60 s.
+    """
+
+    name = "circle"
 
     def _eval(self, t):
         R, w = self.radius, 2.0 * math.pi / self.period
@@ -157,7 +164,7 @@ class Circle(Trajectory):
 
 
 @dataclass(frozen=True)
-class Lemniscate(Trajectory):
+class Lemniscate(_Periodic):
     """Figure-eight (eq. 3.55): x_d = R cos wt + h_c, y_d = 0.5 R sin 2wt + k_c.
 
     The thesis gives only the form (eq. 3.55, the STA experiment of section 3.5, figs.
@@ -165,14 +172,7 @@ class Lemniscate(Trajectory):
     and centre (0, 0) m are this project's choice: the thesis circle's (eq. 3.50).
     """
 
-    radius: float = 0.7
-    period: float = 60.0
-    center: tuple[float, float] = (0.0, 0.0)
-    t0: float = 0.0
     name = "lemniscate"
-
-    def __post_init__(self) -> None:
-        Circle.__post_init__(self)  # same checks
 
     def _eval(self, t):
         R, w = self.radius, 2.0 * math.pi / self.period

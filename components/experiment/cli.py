@@ -32,6 +32,7 @@ from components.experiment import disturbance, fleet, robot, tune
 from components.experiment.estimated import ESTIMATORS
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
+from components.settings import parse_number
 
 __all__ = ["main"]
 
@@ -45,11 +46,8 @@ def _laws(text: str) -> list[str]:
 
 
 def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
+    value = parse_number(text, int, lambda v: v >= 1)
+    if value is None:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return value
 

@@ -47,7 +47,7 @@ import numpy as np
 from components import contract
 from components.clock import stopwatch
 from components.core.metrics import WHOLE_SPAN, tracking_error_of
-from components.settings import read_toml
+from components.settings import parse_number, read_toml
 from deploy.data import CONFIG_DIR
 
 __all__ = ["CASES", "SETUPS", "Case", "add_parser", "run_one", "summarize_runs"]
@@ -411,31 +411,22 @@ def add_parser(sub) -> None:
 
 
 def positive_int(text: str, what: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise UsageError(f"{what} must be an integer >= 1, got {text!r}") from None
-    if value < 1:
+    value = parse_number(text, int, lambda v: v >= 1)
+    if value is None:
         raise UsageError(f"{what} must be an integer >= 1, got {text!r}")
     return value
 
 
 def positive_float(text: str, what: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (math.isfinite(value) and value > 0):
+    value = parse_number(text, float, lambda v: v > 0)
+    if value is None:
         raise UsageError(f"{what} must be a positive number of seconds, got {text!r}")
     return value
 
 
 def workers_of(text: str, jobs: int) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
+    value = parse_number(text, int, lambda v: v >= 0)
+    if value is None:
         raise UsageError(f"--workers must be an integer >= 0, got {text!r}")
     return max(1, min(jobs, value or os.cpu_count() or 1))
 

@@ -23,6 +23,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -329,6 +330,16 @@ def format_sensitivity(table: dict) -> str:
     return "\n".join(lines)
 
 
+def _finish(plt: Any, fig: Any, ax: Any, title: str, path: Path) -> Path:
+    """Titles, labels the legend of, and writes one figure; returns its path."""
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def figures(runs: Sequence[dict], robots: Sequence[dict], laws: Sequence[str], out: Path):
     """e_max per law (sorted, as a distribution) and e_max against the load torque."""
     import matplotlib
@@ -345,12 +356,11 @@ def figures(runs: Sequence[dict], robots: Sequence[dict], laws: Sequence[str], o
         if e:
             ax.semilogy(np.linspace(0, 100, len(e)), e, lw=1.2, label=law.upper())
     ax.set(xlabel="percentile of the samples", ylabel="e_max [mm] (second half)")
-    ax.set_title("Robustness: e_max over the drawn robots")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "robustness_emax.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(
+        _finish(
+            plt, fig, ax, "Robustness: e_max over the drawn robots", out / "robustness_emax.png"
+        )
+    )
     fig, ax = plt.subplots(figsize=(7, 4))
     for law in laws:
         pts = [
@@ -361,10 +371,9 @@ def figures(runs: Sequence[dict], robots: Sequence[dict], laws: Sequence[str], o
         if pts:
             ax.semilogy(*zip(*pts, strict=True), ".", label=law.upper())
     ax.set(xlabel="larger |load torque| of the two wheels [N m]", ylabel="e_max [mm]")
-    ax.set_title("Robustness: e_max against the load torque")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "robustness_load.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(
+        _finish(
+            plt, fig, ax, "Robustness: e_max against the load torque", out / "robustness_load.png"
+        )
+    )
     return paths

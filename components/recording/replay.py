@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import sys
@@ -59,6 +58,7 @@ from components.recording.mcap_file import (
     read_contents,
     recover,
 )
+from components.settings import parse_number
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -73,13 +73,9 @@ def parse_rate(text: str) -> float | None:
     """``max`` -> None; a positive finite number -> itself."""
     if text == "max":
         return None
-    bad = argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}")
-    try:
-        value = float(text)
-    except ValueError:
-        raise bad from None
-    if not (math.isfinite(value) and value > 0):
-        raise bad
+    value = parse_number(text, float, lambda v: v > 0)
+    if value is None:
+        raise argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}")
     return value
 
 
@@ -94,11 +90,8 @@ def parse_topics(text: str) -> tuple[str, ...]:
 
 
 def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
+    value = parse_number(text, float, lambda v: v >= 0)
+    if value is None:
         raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}")
     return value
 
