@@ -16,6 +16,23 @@ from components import zenoh_transport
 CLIENT = Path(__file__).with_name("ros_client.py")
 
 
+@pytest.fixture
+def bridge_topics() -> dict[str, str]:
+    """The ROS topics the bridge publishes for robot ``ddr1``, with their types (``/clock``
+    only on the simulated clock, so not among them)."""
+    return {
+        "/ddr1/odom": "nav_msgs/msg/Odometry",
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+        "/ddr1/reference_path": "nav_msgs/msg/Path",
+        "/ddr1/reference": "geometry_msgs/msg/PoseStamped",
+        "/ddr1/smc/error": "geometry_msgs/msg/Vector3Stamped",
+        "/ddr1/wheel_commands": "sensor_msgs/msg/JointState",
+        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+        "/ddr1/ground_truth": "nav_msgs/msg/Odometry",
+    }
+
+
 class Procs:
     """Processes a test started; every one is stopped at its end, by pid."""
 

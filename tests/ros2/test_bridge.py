@@ -92,24 +92,16 @@ def sdk_topics(port: int) -> dict[str, str]:
     return topics
 
 
-EXPECTED = {
-    "/ddr1/odom": "nav_msgs/msg/Odometry",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/tf_static": "tf2_msgs/msg/TFMessage",
-    "/ddr1/reference_path": "nav_msgs/msg/Path",
-    "/ddr1/reference": "geometry_msgs/msg/PoseStamped",
-    "/ddr1/smc/error": "geometry_msgs/msg/Vector3Stamped",
-    "/ddr1/wheel_commands": "sensor_msgs/msg/JointState",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/ddr1/ground_truth": "nav_msgs/msg/Odometry",
-    "/ddr1/cmd_vel": "geometry_msgs/msg/TwistStamped",
-    "/goal_pose": "geometry_msgs/msg/PoseStamped",
-    "/ddr1/plan": "nav_msgs/msg/Path",
-    "/ddr1/control_mode": "std_msgs/msg/String",
-}
-
-
-def test_outside_cli_lists_every_topic_and_the_tokens_vanish_within_2s_of_death(ros_router, procs):
+def test_outside_cli_lists_every_topic_and_the_tokens_vanish_within_2s_of_death(
+    ros_router, procs, bridge_topics
+):
+    expected = {
+        **bridge_topics,
+        "/ddr1/cmd_vel": "geometry_msgs/msg/TwistStamped",
+        "/goal_pose": "geometry_msgs/msg/PoseStamped",
+        "/ddr1/plan": "nav_msgs/msg/Path",
+        "/ddr1/control_mode": "std_msgs/msg/String",
+    }
     bus_port = free_port()
     bridge = procs.start(
         sys.executable, "-m", "deploy.run", "components.ros2.main:main",
@@ -129,9 +121,9 @@ def test_outside_cli_lists_every_topic_and_the_tokens_vanish_within_2s_of_death(
                     gone.set()
 
         sub = watcher.liveliness().declare_subscriber("@ros2_lv/0/**", on_token, history=True)
-        assert wait_until(lambda: len(present) >= 1 + len(EXPECTED), 30), present
+        assert wait_until(lambda: len(present) >= 1 + len(expected), 30), present
         topics = sdk_topics(ros_router)
-        assert {t: topics.get(t) for t in EXPECTED} == EXPECTED
+        assert {t: topics.get(t) for t in expected} == expected
         node = [k for k in present if "/NN/" in k]
         assert node and node[0].endswith("/NN/%/%ddr1/ddr_bridge")
         killed = time.monotonic()

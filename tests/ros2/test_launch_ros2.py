@@ -13,21 +13,10 @@ import zenoh
 
 from components.ros2.graph import client_config
 
-OUT_TOPICS = {
-    "/ddr1/odom": "nav_msgs/msg/Odometry",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/tf_static": "tf2_msgs/msg/TFMessage",
-    "/ddr1/reference_path": "nav_msgs/msg/Path",
-    "/ddr1/reference": "geometry_msgs/msg/PoseStamped",
-    "/ddr1/smc/error": "geometry_msgs/msg/Vector3Stamped",
-    "/ddr1/wheel_commands": "sensor_msgs/msg/JointState",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/ddr1/ground_truth": "nav_msgs/msg/Odometry",
-    "/clock": "rosgraph_msgs/msg/Clock",
-}
 
-
-def test_launch_sim_clock_with_ros2_is_seen_and_driven_from_outside(ros_router, procs, tmp_path):
+def test_launch_sim_clock_with_ros2_is_seen_and_driven_from_outside(
+    ros_router, procs, tmp_path, bridge_topics
+):
     from rosbags.highlevel import AnyReader
 
     port = ros_router
@@ -59,7 +48,8 @@ def test_launch_sim_clock_with_ros2_is_seen_and_driven_from_outside(ros_router, 
         for line in cli.stdout.splitlines()
         if " " in line
     )
-    assert {t: listed.get(t) for t in OUT_TOPICS} == OUT_TOPICS
+    out_topics = {**bridge_topics, "/clock": "rosgraph_msgs/msg/Clock"}
+    assert {t: listed.get(t) for t in out_topics} == out_topics
     drive = procs.client("twist", port, "/ddr1/cmd_vel", 0.15, 0.0, 10, 2.0)
     assert drive.wait(30) == 0
     assert launch.wait(60) == 0, launch.stderr.read()[-3000:]
