@@ -79,6 +79,23 @@ def first_match(inbox: queue.Queue, pred: Callable[[Any], object], timeout: floa
     return None, None
 
 
+def record_sim_run(path: Path, duration: float, *sinks: Any) -> None:
+    """The ``sim`` profile on the simulated clock for ``duration`` s, its messages recorded to
+    the MCAP file ``path`` (robot ``ddr1``) and fed to ``sinks``; the run's INFO logs muted."""
+    import logging
+
+    from components.recording.mcap_file import McapRecorder
+    from deploy.simrun import run_profile
+
+    rec = McapRecorder(path, "ddr1")
+    logging.disable(logging.INFO)
+    try:
+        run_profile("sim", {}, duration=duration, keep=False, sinks=[rec, *sinks])
+    finally:
+        logging.disable(logging.NOTSET)
+    rec.close()
+
+
 def stop(proc: subprocess.Popen, timeout: float = 10.0, group: bool = False) -> int:
     """SIGTERM ``proc`` and wait for it; SIGKILL it after ``timeout`` s. ``group``: signal its
     whole process group (one started with ``start_new_session=True``, e.g. a launcher and its

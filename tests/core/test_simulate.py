@@ -27,18 +27,18 @@ def _still(x, y):
     return make_trajectory("regulation", bx=x, by=y)
 
 
+def _drift(dist, dt, t_end, initial, law=None):
+    """The robot under disturbance ``dist`` alone: zero gains (no feedback) held at the
+    origin, from pose ``initial``."""
+    law = make_law("sgn", k1=0.0) if law is None else law
+    return simulate(law, _still(0.0, 0.0), dt, t_end, initial=initial, disturbance=dist)
+
+
 def test_constant_wheel_disturbance_drives_straight_exactly():
     # nu = 0 (zero gain) and p_d' = 0 -> u = 0; both wheels slip forward at 0.5 rad/s
     dist = Disturbance(offset=(0.5, 0.5))
     th0 = 0.3
-    res = simulate(
-        make_law("sgn", k1=0.0),
-        _still(0.0, 0.0),
-        0.01,
-        2.0,
-        initial=(0.0, 0.0, th0),
-        disturbance=dist,
-    )
+    res = _drift(dist, 0.01, 2.0, (0.0, 0.0, th0))
     # v = a1 (0.5 + 0.5) = 0.025 m/s; after the last step t = 2.0 - 0.01 is sampled
     t = res.t[-1]
     assert res.p[:, -1] == pytest.approx([0.025 * t * math.cos(th0), 0.025 * t * math.sin(th0)])
@@ -47,14 +47,7 @@ def test_constant_wheel_disturbance_drives_straight_exactly():
 
 def test_opposite_wheel_disturbance_spins_about_point_a():
     dist = Disturbance(offset=(0.5, -0.5))
-    res = simulate(
-        make_law("sgn", k1=0.0),
-        _still(0.0, 0.0),
-        0.01,
-        1.0,
-        initial=(P.h, 0.0, 0.0),
-        disturbance=dist,
-    )
+    res = _drift(dist, 0.01, 1.0, (P.h, 0.0, 0.0))
     assert res.theta == pytest.approx(P.a2 * 1.0 * res.t)  # theta' = a2 (0.5 + 0.5)
     assert res.a == pytest.approx(np.zeros_like(res.a), abs=1e-15)
 
@@ -62,14 +55,7 @@ def test_opposite_wheel_disturbance_spins_about_point_a():
 def test_sinusoidal_disturbance_integrated_accurately():
     # rotation only: theta(t) = theta0 + a2 * int (rho_r - rho_l) in closed form
     dist = Disturbance(right=((0.4, 3.0, 0.2),), left=((-0.4, 3.0, 0.2),))
-    res = simulate(
-        make_law("sgn", k1=0.0),
-        _still(0.0, 0.0),
-        0.02,
-        2.0,
-        initial=(P.h, 0.0, 0.0),
-        disturbance=dist,
-    )
+    res = _drift(dist, 0.02, 2.0, (P.h, 0.0, 0.0))
     expected = P.a2 * 2 * 0.4 / 3.0 * (np.cos(0.2) - np.cos(3.0 * res.t + 0.2))
     assert res.theta == pytest.approx(expected, abs=1e-12)
 
@@ -77,14 +63,7 @@ def test_sinusoidal_disturbance_integrated_accurately():
 def test_constant_acceleration_disturbance_relative_degree_2():
     # V = 0 (zero gains, regulation, no rotation) and w' = 1 rad/s^2 on both wheels
     dist = Disturbance(offset=(1.0, 1.0))
-    res = simulate(
-        make_law("twa", k1=0.0, k2=0.0),
-        _still(0.0, 0.0),
-        0.01,
-        1.0,
-        initial=(0.0, 0.0, 0.0),
-        disturbance=dist,
-    )
+    res = _drift(dist, 0.01, 1.0, (0.0, 0.0, 0.0), law=make_law("twa", k1=0.0, k2=0.0))
     # x = a1 * (w_r + w_l) integrated = a1 t^2
     assert res.p[0] == pytest.approx(P.a1 * res.t**2)
     assert res.wheel_speed[0] == pytest.approx(res.t)

@@ -12,7 +12,7 @@ import threading
 import time
 
 import pytest
-from support import REPO, free_port
+from support import REPO, free_port, record_sim_run
 from websockets.sync.client import connect
 
 from components import bus, contract
@@ -123,12 +123,7 @@ def test_port_in_use_is_refused_with_exit_2(busy_port, capsys, tmp_path):
 def test_bridge_as_a_sink_of_a_simulated_run_serves_the_recording_channels(tmp_path):
     """What ``deploy/launch sim --clock sim --foxglove`` does: the bridge fed by the run's
     collector, next to the MCAP recorder, the same channels on both."""
-    import logging
-
     from mcap.reader import make_reader
-
-    from components.recording.mcap_file import McapRecorder
-    from deploy.simrun import run_profile
 
     bridge = live.FoxgloveBridge("ddr1", port=0)
     try:
@@ -145,13 +140,7 @@ def test_bridge_as_a_sink_of_a_simulated_run_serves_the_recording_channels(tmp_p
                 )
             )
             time.sleep(0.2)  # the subscription reaches the server
-            rec = McapRecorder(tmp_path / "run.mcap", "ddr1")
-            logging.disable(logging.INFO)
-            try:
-                run_profile("sim", {}, duration=0.5, keep=False, sinks=[rec, bridge])
-            finally:
-                logging.disable(logging.NOTSET)
-            rec.close()
+            record_sim_run(tmp_path / "run.mcap", 0.5, bridge)
             frames = []
             while len(frames) < 100:  # truth at 200 Hz for 0.5 simulated seconds
                 frame = ws.recv(timeout=5)

@@ -14,19 +14,18 @@ structure the viewer never sees, so only the ones listed in :data:`KEYWORDS` are
 from __future__ import annotations
 
 import json
-import logging
 import time
 from typing import Any
 
 import pytest
 from mcap.reader import make_reader
+from support import record_sim_run
 from websockets.sync.client import connect
 
 from components import contract
 from components.recording import live
 from components.recording.channels import channel_defs, from_json_view, json_view
-from components.recording.mcap_file import McapRecorder, iter_mcap
-from deploy.simrun import run_profile
+from components.recording.mcap_file import iter_mcap
 
 #: JSON Schema keywords the viewers read, or that only annotate or validate a value the reader
 #: maps anyway.
@@ -174,13 +173,7 @@ def published(tmp_path_factory):
                 msg = json.loads(ws.recv(timeout=10))
                 if msg["op"] == "advertise":
                     advertised.update({c["topic"]: c for c in msg["channels"]})
-            rec = McapRecorder(tmp / "run.mcap", "ddr1")
-            logging.disable(logging.INFO)
-            try:
-                run_profile("sim", {}, duration=3.0, keep=False, sinks=[rec, bridge])
-            finally:
-                logging.disable(logging.NOTSET)
-            rec.close()
+            record_sim_run(tmp / "run.mcap", 3.0, bridge)
     finally:
         bridge.close()
     with open(tmp / "run.mcap", "rb") as f:
