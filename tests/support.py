@@ -22,6 +22,24 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 
 
+def launch_argv(
+    profile: str, *extra: str, port: int = 0, tuio: int = 0, espino: int = 0
+) -> list[str]:
+    """``deploy/launch PROFILE`` on bus port ``port``, the camera's datagrams on UDP ``tuio``
+    and the wheel packets on UDP ``espino`` (each 0: a free one), then ``extra``."""
+    return [
+        str(REPO / "deploy" / "launch"),
+        profile,
+        "--port",
+        str(port or free_port()),
+        "--set",
+        f"tuio_port={tuio or free_port(socket.SOCK_DGRAM)}",
+        "--set",
+        f"espino_port={espino or free_port(socket.SOCK_DGRAM)}",
+        *extra,
+    ]
+
+
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
     """A port on 127.0.0.1 that is free now (TCP by default, UDP with SOCK_DGRAM)."""
     with socket.socket(socket.AF_INET, kind) as s:

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from support import REPO, free_port, stop_all, wait_until
+from support import free_port, launch_argv, stop_all, wait_until
 
 from components import bus
 
@@ -30,24 +30,20 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
     summary = tmp_path / "summary.json"
     run_dir = tmp_path / "run"
     launcher = subprocess.Popen(
-        [
-            str(REPO / "deploy" / "launch"),
+        launch_argv(
             "real",
-            "--port",
-            str(port),
             "--set",
             "espino_host=127.0.0.1",
-            "--set",
-            f"espino_port={espino}",
-            "--set",
-            f"tuio_port={tuio}",
             "--duration",
             "3",
             "--summary",
             str(summary),
             "--run-dir",
             str(run_dir),
-        ],
+            port=port,
+            tuio=tuio,
+            espino=espino,
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -132,6 +132,14 @@ def finish(p: subprocess.Popen, timeout: float = 60) -> tuple[int, str, str]:
     return p.returncode, out, err
 
 
+def _three_seconds(launch, prof: Path, port: int, tmp_path: Path, summary: Path, *extra: str):
+    """The launcher running profile ``prof`` for 3 s on bus port ``port``, its run directory
+    under ``tmp_path`` and its summary written to ``summary``."""
+    run = str(tmp_path / "run")
+    args = ["--port", str(port), "--duration", "3", "--run-dir", run, "--summary", str(summary)]
+    return launch(str(prof), *args, *extra)
+
+
 def test_duration_stops_every_process_and_grandchild(tmp_path: Path, launch):
     run = tmp_path / "run"
     rc, _, err = finish(
@@ -225,20 +233,8 @@ ready_timeout_s = 30
     record = tmp_path / "rec.jsonl"
     plots = tmp_path / "plots"
     rc, _out, err = finish(
-        launch(
-            str(prof),
-            "--port",
-            str(port),
-            "--duration",
-            "3",
-            "--run-dir",
-            str(tmp_path / "run"),
-            "--summary",
-            str(summary),
-            "--record",
-            str(record),
-            "--plots",
-            str(plots),
+        _three_seconds(
+            launch, prof, port, tmp_path, summary, "--record", str(record), "--plots", str(plots)
         ),
         timeout=120,
     )
@@ -290,19 +286,7 @@ backoff_s = 0.1
 """,
     )
     summary = tmp_path / "s.json"
-    rc, _, err = finish(
-        launch(
-            str(prof),
-            "--port",
-            str(free_port()),
-            "--duration",
-            "3",
-            "--run-dir",
-            str(tmp_path / "run"),
-            "--summary",
-            str(summary),
-        )
-    )
+    rc, _, err = finish(_three_seconds(launch, prof, free_port(), tmp_path, summary))
     assert rc == 0, err
     assert "flaky: exited with 9; restart in 0.10 s" in err
     s = json.loads(summary.read_text())

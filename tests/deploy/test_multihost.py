@@ -10,33 +10,26 @@ import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import REPO, free_port, wait_until
+from support import free_port, launch_argv, wait_until
 
 
 def test_three_host_groups_meet_through_the_router(tmp_path: Path):
     port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
-    common = [
-        "multihost",
-        "--port",
-        str(port),
-        "--set",
-        f"tuio_port={tuio}",
-        "--set",
-        f"espino_port={espino}",
-    ]
     summary = tmp_path / "summary.json"
 
     def launch(group: str, *extra: str) -> subprocess.Popen:
         return subprocess.Popen(
-            [
-                str(REPO / "deploy" / "launch"),
-                *common,
+            launch_argv(
+                "multihost",
                 "--host-group",
                 group,
                 "--run-dir",
                 str(tmp_path / group),
                 *extra,
-            ],
+                port=port,
+                tuio=tuio,
+                espino=espino,
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,

@@ -6,28 +6,19 @@ from __future__ import annotations
 
 import json
 import re
-import socket
 import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import REPO, free_port, wait_until
+from support import launch_argv, wait_until
 
 COMPONENTS = {"firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller"}
 
 
 def run_sim(tmp_path: Path, *extra: str, duration: float = 10.0) -> tuple[dict, str]:
-    port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
     summary = tmp_path / "summary.json"
-    cmd = [
-        str(REPO / "deploy" / "launch"),
+    cmd = launch_argv(
         "sim",
-        "--port",
-        str(port),
-        "--set",
-        f"tuio_port={tuio}",
-        "--set",
-        f"espino_port={espino}",
         "--duration",
         str(duration),
         "--run-dir",
@@ -36,7 +27,7 @@ def run_sim(tmp_path: Path, *extra: str, duration: float = 10.0) -> tuple[dict, 
         str(summary),
         "--live",
         *extra,
-    ]
+    )
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=duration + 120)
     pids = [int(p) for p in re.findall(r"started pid (\d+)", proc.stderr)]
     assert wait_until(lambda: not any(pid_alive(p) for p in pids), 10), "a process survived"

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import REPO, free_port, stop, wait_until
+from support import REPO, free_port, launch_argv, stop, wait_until
 
 from components.core.faults import FaultModel, FaultParams, FaultSchedule, Phase
 from deploy.faultproxy import FaultProxy
@@ -427,8 +427,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
     )
     summary_path, record = tmp_path / "summary.json", tmp_path / "record.jsonl"
     run_dir = tmp_path / "run"
-    args = [
-        str(LAUNCH),
+    args = launch_argv(
         "sim",
         "--duration",
         "20",
@@ -438,15 +437,9 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
         str(summary_path),
         "--record",
         str(record),
-        "--port",
-        str(free_port()),
-        "--set",
-        f"tuio_port={free_port(socket.SOCK_DGRAM)}",
-        "--set",
-        f"espino_port={free_port(socket.SOCK_DGRAM)}",
         "--run-dir",
         str(run_dir),
-    ]
+    )
     with open(tmp_path / "launch.log", "w") as out:
         proc = subprocess.Popen(
             args, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True

@@ -3,13 +3,12 @@ a component with a valid certificate of another identity cannot drive the robot.
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import time
 
 import msgpack
 import pytest
-from support import REPO, free_port, stop, velocity_command, wait_until
+from support import REPO, free_port, launch_argv, stop, velocity_command, wait_until
 
 from components import bus
 
@@ -22,22 +21,9 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
     d, _ = certs
     port = free_port()
     ep = f"tls/localhost:{port}"
-    sets = [
-        f"--set=certs={d}",
-        f"--set=tuio_port={free_port(socket.SOCK_DGRAM)}",
-        f"--set=espino_port={free_port(socket.SOCK_DGRAM)}",
-    ]
     log = open(tmp_path / "launch.log", "w")  # noqa: SIM115 - closed below
     launch = subprocess.Popen(
-        [
-            str(REPO / "deploy" / "launch"),
-            "secure",
-            "--port",
-            str(port),
-            "--run-dir",
-            str(tmp_path),
-            *sets,
-        ],
+        launch_argv("secure", "--run-dir", str(tmp_path), f"--set=certs={d}", port=port),
         cwd=REPO,
         stdout=log,
         stderr=subprocess.STDOUT,
