@@ -61,7 +61,39 @@ class Component(Protocol):
 
 
 class Reactive:
-    """Base of a component that only reacts to what arrives: no deadlines, no last words."""
+    """Base of a component that only reacts to what arrives: no deadlines, no last words.
+
+    ``class C(Reactive, name="c", logic=CLogic)``: ``C(config)`` keeps ``config`` and its pure
+    logic, ``CLogic(config)``, as ``self.config`` and ``self.logic``; ``start(ctx)`` keeps the
+    context and its clock (``self.ctx``, ``self.clock``), then calls ``on_start(ctx)``, where
+    ``C`` declares what it hears and sends.
+    """
+
+    name: str = ""
+    logic_type: Callable[[Any], Any] | None = None
+
+    def __init_subclass__(
+        cls, name: str = "", logic: Callable[[Any], Any] | None = None, **kw: Any
+    ) -> None:
+        super().__init_subclass__(**kw)
+        cls.name = name or cls.name
+        cls.logic_type = logic or cls.logic_type
+
+    def __init__(self, config: Any = None) -> None:
+        self.config = config
+        self.logic: Any = None if self.logic_type is None else self.logic_type(config)
+
+    def start(self, ctx: Context) -> None:
+        self.ctx, self.clock = ctx, ctx.clock
+        self.on_start(ctx)
+
+    def on_start(self, ctx: Context) -> None:
+        """Declares the component's subscriptions, publishers, sockets and status."""
+
+    def send(self, pub: Publisher, body: dict[str, Any]) -> None:
+        """``body`` stamped with its send time (``t``, ns of the clock), put on ``pub``."""
+        body["t"] = self.clock.now_ns()
+        pub.put(body)
 
     def tick(self, mono: float) -> float | None:
         return None

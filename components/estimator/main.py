@@ -21,25 +21,13 @@ from components.shell import entry_points
 
 log = logging.getLogger("ddr.estimator")
 
-COMPONENT = "estimator"
 
-
-SHELL = Shell("ddr-estimator", __doc__.splitlines()[0], EstimatorConfig, COMPONENT)
-
-
-class Estimator(Reactive):
+class Estimator(Reactive, name="estimator", logic=EstimatorLogic):
     """The estimator's steps: each pose -> one estimate, in arrival order."""
 
-    name = COMPONENT
-
-    def __init__(self, config: EstimatorConfig) -> None:
-        self.config = config
-        self.logic = EstimatorLogic(config)
-        self._was_stale = True
-
-    def start(self, ctx: Context) -> None:
-        self.clock, self.ctx = ctx.clock, ctx
+    def on_start(self, ctx: Context) -> None:
         self.pub = ctx.publisher(bus.ESTIMATE)
+        self._was_stale = True
         ctx.add_status(lambda: {"stale": self.logic.stale})
         c = self.config
         log.info("estimator: method %s, h %g m, coast %g ms", c.method, c.h, c.coast_ms)
@@ -61,10 +49,10 @@ class Estimator(Reactive):
             log.info("estimator: measurement (seq %d): filter (re)started", msg["seq"])
         self._was_stale = event in ("stale", "no_fix")
         if body is not None:
-            body["t"] = self.clock.now_ns()
-            self.pub.put(body)
+            self.send(self.pub, body)
 
 
+SHELL = Shell("ddr-estimator", __doc__.splitlines()[0], EstimatorConfig, Estimator.name)
 build, main = entry_points(SHELL, Estimator)
 
 

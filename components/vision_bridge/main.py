@@ -22,27 +22,16 @@ from components.vision_bridge.logic import BridgeLogic, FrameError
 
 log = logging.getLogger("ddr.vision_bridge")
 
-COMPONENT = "vision_bridge"
 #: The name of the camera's datagrams among the inputs watched for silence (``status`` ``silent``).
 CAMERA_INPUT = "camera"
 
 
-SHELL = Shell("ddr-vision-bridge", __doc__.splitlines()[0], BridgeConfig, COMPONENT)
-
-
-class VisionBridge(Reactive):
+class VisionBridge(Reactive, name="vision_bridge", logic=BridgeLogic):
     """The bridge's steps: each datagram -> at most one ``vision/pose``."""
 
-    name = COMPONENT
-
-    def __init__(self, config: BridgeConfig) -> None:
-        self.config = config
-        self.logic = BridgeLogic(config)
-        self._latency_ns = int(config.latency_ms * 1e6)
+    def on_start(self, ctx: Context) -> None:
+        self._latency_ns = int(self.config.latency_ms * 1e6)
         self._valid: bool | None = None
-
-    def start(self, ctx: Context) -> None:
-        self.clock, self.ctx = ctx.clock, ctx
         c = self.config
         sock = ctx.udp(bind=(c.udp_host, c.port), on_receive=self.on_datagram)
         self.pub = ctx.publisher(bus.POSE)
@@ -83,10 +72,10 @@ class VisionBridge(Reactive):
         if not body["valid"]:
             ctx.count("lost")
         ctx.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
-        body["t"] = self.clock.now_ns()
-        self.pub.put(body)
+        self.send(self.pub, body)
 
 
+SHELL = Shell("ddr-vision-bridge", __doc__.splitlines()[0], BridgeConfig, VisionBridge.name)
 build, main = entry_points(SHELL, VisionBridge)
 
 

@@ -5,31 +5,20 @@ from __future__ import annotations
 import json
 import re
 import signal
-import socket
 import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import free_port, launch_argv, wait_until
+from support import launch_argv, wait_until
 
 
 def test_three_host_groups_meet_through_the_router(tmp_path: Path):
-    port, tuio, espino = free_port(), free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
+    common = launch_argv("multihost")  # the same free ports for every host group
     summary = tmp_path / "summary.json"
 
     def launch(group: str, *extra: str) -> subprocess.Popen:
         return subprocess.Popen(
-            launch_argv(
-                "multihost",
-                "--host-group",
-                group,
-                "--run-dir",
-                str(tmp_path / group),
-                *extra,
-                port=port,
-                tuio=tuio,
-                espino=espino,
-            ),
+            [*common, "--host-group", group, "--run-dir", str(tmp_path / group), *extra],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
