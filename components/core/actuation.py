@@ -45,9 +45,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from numbers import Real
 
 import numpy as np
+
+from components.core.checks import check_numbers
 
 __all__ = [
     "RPM_PER_RAD_S",
@@ -94,14 +95,7 @@ class ActuationParams:
     v_sat: float = 12.0
 
     def __post_init__(self) -> None:
-        for name in ("w_sat_rpm", "full_rpm", "v_full", "v_sat"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, Real):
-                raise ActuationError(f"ActuationParams.{name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise ActuationError(
-                    f"ActuationParams.{name} must be finite and > 0, got {value!r}"
-                )
+        check_numbers(self, ("w_sat_rpm", "full_rpm", "v_full", "v_sat"), ActuationError)
         if self.w_sat_rpm > self.full_rpm:
             raise ActuationError(
                 f"ActuationParams.w_sat_rpm={self.w_sat_rpm!r} exceeds full_rpm={self.full_rpm!r}"

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from components.core.checks import check_numbers
+
 __all__ = [
     "D",
     "D_dot",
@@ -58,12 +60,7 @@ class RobotParams:
     h: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("r", "d", "h"):
-            value = getattr(self, name)
-            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-                raise RobotParamError(
-                    f"RobotParams.{name} must be a finite number > 0, got {value!r}"
-                )
+        check_numbers(self, ("r", "d", "h"), RobotParamError)
 
     @property
     def a1(self) -> float:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from components.core.checks import check_numbers
 from components.core.laws import Law
 from components.core.robot import RobotParams
 from components.core.trajectories import Reference, Trajectory
@@ -52,19 +53,8 @@ class MotorParams:
     coulomb_v: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("d_right", "d_left", "emf", "coulomb_v"):
-            value = getattr(self, name)
-            positive = name.startswith("d_")
-            if (
-                not isinstance(value, int | float)
-                or not math.isfinite(value)
-                or value < 0
-                or (positive and value == 0)
-            ):
-                rule = "> 0" if positive else ">= 0"
-                raise TrackingError(
-                    f"MotorParams.{name} must be a finite number {rule}, got {value!r}"
-                )
+        check_numbers(self, ("d_right", "d_left"), TrackingError)
+        check_numbers(self, ("emf", "coulomb_v"), TrackingError, ">= 0", lambda v: v >= 0)
 
 
 @dataclass(frozen=True)
