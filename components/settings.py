@@ -373,6 +373,19 @@ def parse_number(text: str, kind: type = float, ok: Callable[[Any], bool] = bool
     return value if math.isfinite(value) and ok(value) else None
 
 
+def number_type(kind: type, ok: Callable[[Any], bool], expected: str) -> Callable[[str], Any]:
+    """An argparse ``type=``: :func:`parse_number` of ``kind`` and ``ok``, and otherwise an
+    ``argparse.ArgumentTypeError`` "EXPECTED, got TEXT"."""
+
+    def parse(text: str) -> Any:
+        value = parse_number(text, kind, ok)
+        if value is None:
+            raise argparse.ArgumentTypeError(f"{expected}, got {text!r}")
+        return value
+
+    return parse
+
+
 def number_list(
     text: str, counts: Sequence[int], expected: str, shown: str | None = None
 ) -> list[float]:

@@ -32,7 +32,7 @@ from components.experiment import disturbance, fleet, robot, tune
 from components.experiment.estimated import ESTIMATORS
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
-from components.settings import parse_number
+from components.settings import number_type
 
 __all__ = ["main"]
 
@@ -45,11 +45,7 @@ def _laws(text: str) -> list[str]:
     return names
 
 
-def _count(text: str) -> int:
-    value = parse_number(text, int, lambda v: v >= 1)
-    if value is None:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+_count = number_type(int, lambda v: v >= 1, "expected an integer >= 1")
 
 
 def _floats(text: str) -> list[float]:

@@ -58,7 +58,7 @@ from components.recording.mcap_file import (
     read_contents,
     recover,
 )
-from components.settings import parse_number
+from components.settings import number_type
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -69,14 +69,12 @@ TIME_FIELDS = {
 }
 
 
+_positive = number_type(float, lambda v: v > 0, "must be a positive number or 'max'")
+
+
 def parse_rate(text: str) -> float | None:
     """``max`` -> None; a positive finite number -> itself."""
-    if text == "max":
-        return None
-    value = parse_number(text, float, lambda v: v > 0)
-    if value is None:
-        raise argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}")
-    return value
+    return None if text == "max" else _positive(text)
 
 
 def parse_topics(text: str) -> tuple[str, ...]:
@@ -89,11 +87,7 @@ def parse_topics(text: str) -> tuple[str, ...]:
     return topics
 
 
-def _seconds(text: str) -> float:
-    value = parse_number(text, float, lambda v: v >= 0)
-    if value is None:
-        raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}")
-    return value
+_seconds = number_type(float, lambda v: v >= 0, "must be seconds >= 0")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:

@@ -31,22 +31,28 @@ def _run(model: FaultModel, n: int, gap: float = 0.01) -> list[int]:
     return out
 
 
+def _faulty(n: int, seed: int, **params: float) -> tuple[FaultModel, list[int]]:
+    """A model of ``FaultParams(**params)`` seeded ``seed``, fed ``n`` datagrams: the model and
+    the numbers it released, in order."""
+    model = FaultModel(FaultParams(**params), seed=seed)
+    return model, _run(model, n)
+
+
 def _within(count: int, n: int, p: float, k: float = 4.0) -> bool:
     """count within k binomial standard deviations of n*p."""
     return abs(count - n * p) <= k * math.sqrt(n * p * (1.0 - p))
 
 
 def test_no_faults_forwards_everything_in_order():
-    model = FaultModel(FaultParams(), seed=1)
-    assert _run(model, 100) == list(range(100))
+    model, out = _faulty(100, 1)
+    assert out == list(range(100))
     assert model.counters["forwarded"] == 100
     assert model.counters["dropped"] == 0
 
 
 def test_loss_rate_is_binomial_for_a_seeded_run():
     n, p = 10_000, 0.10
-    model = FaultModel(FaultParams(loss=p), seed=7)
-    out = _run(model, n)
+    model, out = _faulty(n, 7, loss=p)
     dropped = model.counters["dropped"]
     # sd = sqrt(10000 * 0.1 * 0.9) = 30: 4 sd = 120 around 1000.
     assert 880 <= dropped <= 1120
@@ -55,15 +61,14 @@ def test_loss_rate_is_binomial_for_a_seeded_run():
 
 
 def test_total_loss_drops_everything():
-    model = FaultModel(FaultParams(loss=1.0), seed=0)
-    assert _run(model, 50) == []
+    model, out = _faulty(50, 0, loss=1.0)
+    assert out == []
     assert model.counters["dropped"] == 50
 
 
 def test_duplication_sends_copies():
     n, p = 10_000, 0.05
-    model = FaultModel(FaultParams(dup=p), seed=3)
-    out = _run(model, n)
+    model, out = _faulty(n, 3, dup=p)
     dup = model.counters["duplicated"]
     assert _within(dup, n, p)  # 500 +- 87
     assert len(out) == n + dup
@@ -71,8 +76,7 @@ def test_duplication_sends_copies():
 
 
 def test_reordering_swaps_with_the_next_datagram():
-    model = FaultModel(FaultParams(reorder=1.0), seed=0)
-    out = _run(model, 6)
+    model, out = _faulty(6, 0, reorder=1.0)
     # Every other datagram is held and released right after its successor.
     assert out == [1, 0, 3, 2, 5, 4]
     assert model.counters["reordered"] == 3
@@ -80,8 +84,7 @@ def test_reordering_swaps_with_the_next_datagram():
 
 def test_reorder_rate_and_inversions():
     n, p = 10_000, 0.10
-    model = FaultModel(FaultParams(reorder=p), seed=11)
-    out = _run(model, n)
+    model, out = _faulty(n, 11, reorder=p)
     inversions = sum(1 for a, b in itertools.pairwise(out) if a > b)
     # A held datagram is held only when none is held already, so the rate is a bit under p.
     assert 0.8 * n * p <= model.counters["reordered"] <= 1.1 * n * p
