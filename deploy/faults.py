@@ -441,8 +441,7 @@ class WallFaults:
                 f"{self._where('occlusion', 1, 'at_s', plan.occlusions[1].at_s)}: the camera "
                 f"emulator takes one occlusion per run"
             )
-        if not any(p in self.here for p in cams):
-            self._notes.append("occlusion: the camera emulator is not started here; not applied")
+        if not self._started_here(cams, "occlusion: the camera emulator"):
             return {}
         oc = plan.occlusions[0]
         out = {"occlude_at": repr(oc.at_s), "occlude_for": repr(oc.for_s)}
@@ -455,6 +454,14 @@ class WallFaults:
                 )
             out["occlude_every"] = repr(oc.every_s)
         return out
+
+    def _started_here(self, names: Sequence[str], what: str) -> bool:
+        """Whether one of the processes ``names`` runs on this host; if none does, the fault
+        is noted as "WHAT is not started here; not applied"."""
+        if any(p in self.here for p in names):
+            return True
+        self._notes.append(f"{what} is not started here; not applied")
+        return False
 
     def disturbance_vars(self) -> dict[str, str]:
         """The emulated robot's disturbance variable (both clocks); raises ConfigError on a
@@ -469,8 +476,7 @@ class WallFaults:
                 f"{first}: profile {profile.path} has no emulated robot (a firmware-sim process "
                 f"passing {{{DISTURBANCE_VAR}}}) to disturb; a real robot's world brings its own"
             )
-        if not any(p in self.here for p in robots):
-            self._notes.append("disturbances: the emulated robot is not started here; not applied")
+        if not self._started_here(robots, "disturbances: the emulated robot"):
             return {}
         return {DISTURBANCE_VAR: str(Path(plan.path).resolve())}
 
@@ -495,8 +501,7 @@ class WallFaults:
                     continue
                 dest_var, port_var, host_var = LINK_VARS[name]
                 senders = _users(self.profile, dest_var, self.here)
-                if not senders:
-                    self._notes.append(f"link {name}: its sender is not started here; not applied")
+                if not self._started_here(senders, f"link {name}: its sender"):
                     continue
                 host = self.values.get(host_var, "127.0.0.1")
                 seed = link_seed(name, _int_or_none(self.values.get("seed")))
