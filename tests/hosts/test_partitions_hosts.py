@@ -74,14 +74,16 @@ def timeline(run: HostRun, t0: int, t1: int) -> Timeline:
     )
 
 
-def _row(case: str, stop: str, tl: Timeline, note: str) -> str:
-    """One line of the README table (``-s`` prints it)."""
+def _print_row(case: str, stop_s: float | None, stopped_by: str, tl: Timeline, note: str) -> None:
+    """Prints one line of the README table (``-s`` shows it): the case, when the wheels were
+    told to stop (``stop_s`` after the fault, by ``stopped_by``), the timeline, a note."""
 
     def f(v: float | None) -> str:
         return "-" if v is None else f"{v:.2f} s"
 
-    return (
-        f"| {case} | {stop} | {f(tl.wheels_still_s)} | {f(tl.commands_back_s)} "
+    stop = "-" if stop_s is None else f"{f(stop_s)} ({stopped_by})"
+    print(
+        f"\n| {case} | {stop} | {f(tl.wheels_still_s)} | {f(tl.commands_back_s)} "
         f"| {f(tl.tracking_back_s)} | {tl.e_rms_tail_m * 1000:.1f} mm over {tl.tail_s:.1f} s "
         f"| {note} |"
     )
@@ -121,8 +123,7 @@ def test_vision_host_cut_stops_the_wheels_and_tracking_resumes(network: Network,
     run = run_profile_on_hosts(network, tmp_path, "multihost", RUN_S, during=during)
     _assert_clean(run)
     tl = timeline(run, *span)
-    stop = f"{tl.stop_sent_s:.2f} s (gateway/sent stop)" if tl.stop_sent_s is not None else "-"
-    print("\n" + _row("vision host cut 3 s", stop, tl, "no restart"))
+    _print_row("vision host cut 3 s", tl.stop_sent_s, "gateway/sent stop", tl, "no restart")
     # Stale bounds: the controller stops after 150 ms without a fresh estimate (the estimator
     # would report stale after 200 ms of coasting); 0.15 s for the bus, the gateway, the load.
     assert tl.stop_sent_s is not None and tl.stop_sent_s <= 0.15 + 0.15
@@ -154,14 +155,12 @@ def test_control_cut_from_emulators_stops_the_wheels_and_they_resume(
     # (the controller stops too, once the camera has no truth, but its stops cannot arrive).
     md25_stop = _since(_log_times(run.log("emulators", "firmware-sim"), r"MD25 timeout"), span[0])
     decided = _since(_log_times(run.log("control", "controller"), r"stopping the wheels"), span[0])
-    print(
-        "\n"
-        + _row(
-            "control host cut from the emulators' 3 s",
-            "-" if md25_stop is None else f"{md25_stop:.2f} s (MD25 timeout)",
-            tl,
-            f"controller stop {decided:.2f} s (cannot arrive)" if decided is not None else "",
-        )
+    _print_row(
+        "control host cut from the emulators' 3 s",
+        md25_stop,
+        "MD25 timeout",
+        tl,
+        f"controller stop {decided:.2f} s (cannot arrive)" if decided is not None else "",
     )
     assert md25_stop is not None and md25_stop <= 2.0 + 0.2, run.log("emulators", "firmware-sim")
     assert tl.commands_back_s is not None and tl.commands_back_s < 3.0
@@ -193,15 +192,13 @@ def test_router_restart_every_client_reconnects_and_tracking_resumes(
     assert t_bus is not None
     tl = timeline(run, span[0], t_bus)
     gw_stop = _since(_log_times(run.log("control", "gateway"), r"-> stop"), span[0])
-    print(
-        "\n"
-        + _row(
-            "router killed, restarted by the launcher",
-            "-" if gw_stop is None else f"{gw_stop:.2f} s (gateway watchdog)",
-            tl,
-            f"router restarted after {(restart[0] - span[0]) / 1e9:.2f} s, "
-            f"bus messages again after {(t_bus - span[0]) / 1e9:.2f} s",
-        )
+    _print_row(
+        "router killed, restarted by the launcher",
+        gw_stop,
+        "gateway watchdog",
+        tl,
+        f"router restarted after {(restart[0] - span[0]) / 1e9:.2f} s, "
+        f"bus messages again after {(t_bus - span[0]) / 1e9:.2f} s",
     )
     assert gw_stop is not None and gw_stop <= 0.2 + 0.1
     assert tl.commands_back_s is not None
