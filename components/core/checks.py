@@ -28,3 +28,16 @@ def check_numbers(
         ):
             what = f"{type(obj).__name__}.{name}"
             raise error(f"{what} must be a finite number {rule}, got {value!r}")
+
+
+def number_fault(value: Any, max_abs: float, kinds: Any = (int, float)) -> str | None:
+    """Why ``value`` is no number a wire or message field can carry: ``"type"`` (not one of
+    ``kinds``, or a bool), ``"nan"`` (not finite) or ``"range"`` (beyond +-``max_abs``); None
+    when it is one."""
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        return "type"
+    if not math.isfinite(value):
+        return "nan"
+    if abs(value) > max_abs:
+        return "range"
+    return None

@@ -11,13 +11,13 @@ never turned into a default value: it is rejected as a whole.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
 import msgpack
 
 from components.contract import SCHEMAS, Field
+from components.core.checks import number_fault
 
 __all__ = [
     "MAX_ABS",
@@ -55,15 +55,19 @@ class MessageError(ValueError):
         self.detail = detail
 
 
+#: What a rejected number field's detail says, by reason.
+_NUMBER_FAULTS = {
+    "type": "must be a number, got",
+    "nan": "is not finite:",
+    "range": "out of range:",
+}
+
+
 def _finite(topic: str, name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise MessageError("type", f"{topic}.{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise MessageError("nan", f"{topic}.{name} is not finite: {value!r}")
-    if abs(v) > MAX_ABS:
-        raise MessageError("range", f"{topic}.{name} out of range: {value!r}")
-    return v
+    fault = number_fault(value, MAX_ABS)
+    if fault is not None:
+        raise MessageError(fault, f"{topic}.{name} {_NUMBER_FAULTS[fault]} {value!r}")
+    return float(value)
 
 
 def _vec2(topic: str, name: str, value: Any) -> list[float]:

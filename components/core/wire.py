@@ -30,6 +30,8 @@ from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.parsing import osc_types
 
+from components.core.checks import number_fault
+
 __all__ = [
     "M_FRAME_LEN",
     "M_FRAME_MAX_ABS",
@@ -101,15 +103,19 @@ def _check_int(value, lo: int, hi: int, what: str) -> int:
     return int(value)
 
 
+#: What a rejected float32 field's message says, by reason.
+_FLOAT32_FAULTS = {
+    "type": "must be a real number, got",
+    "nan": "must be finite, got",
+    "range": "does not fit a float32:",
+}
+
+
 def _check_float32(value, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise WireError("type", f"{what} must be a real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise WireError("nan", f"{what} must be finite, got {value!r}")
-    if abs(value) > _FLOAT32_MAX:
-        raise WireError("range", f"{what} does not fit a float32: {value!r}")
-    return value
+    fault = number_fault(value, _FLOAT32_MAX, Real)
+    if fault is not None:
+        raise WireError(fault, f"{what} {_FLOAT32_FAULTS[fault]} {value!r}")
+    return float(value)
 
 
 # --------------------------------------------------------------------------------------------
