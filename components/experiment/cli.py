@@ -21,7 +21,9 @@ import dataclasses
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
@@ -30,6 +32,7 @@ from components.experiment import disturbance, fleet, robot, tune
 from components.experiment.estimated import ESTIMATORS
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
+from components.settings import number_type
 
 __all__ = ["main"]
 
@@ -42,21 +45,7 @@ def _laws(text: str) -> list[str]:
     return names
 
 
-def _law(text: str) -> str:
-    names = _laws(text)
-    if len(names) != 1:
-        raise argparse.ArgumentTypeError(f"expected one law of {','.join(LAW_NAMES)}, got {text!r}")
-    return names[0]
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+_count = number_type(int, lambda v: v >= 1, "expected an integer >= 1")
 
 
 def _floats(text: str) -> list[float]:
@@ -69,11 +58,20 @@ def _floats(text: str) -> list[float]:
     return values
 
 
-def _positive(text: str) -> float:
-    values = _floats(text)
-    if len(values) != 1:
-        raise argparse.ArgumentTypeError(f"expected one positive number, got {text!r}")
-    return values[0]
+def _one(parse: Callable[[str], list[Any]], what: str) -> Callable[[str], Any]:
+    """A flag's parser of exactly one ``what``, from ``parse`` of a comma-separated list."""
+
+    def one(text: str) -> Any:
+        values = parse(text)
+        if len(values) != 1:
+            raise argparse.ArgumentTypeError(f"expected one {what}, got {text!r}")
+        return values[0]
+
+    return one
+
+
+_law = _one(_laws, f"law of {','.join(LAW_NAMES)}")
+_positive = _one(_floats, "positive number")
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import sys
@@ -59,6 +58,7 @@ from components.recording.mcap_file import (
     read_contents,
     recover,
 )
+from components.settings import number_type
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -69,18 +69,12 @@ TIME_FIELDS = {
 }
 
 
+_positive = number_type(float, lambda v: v > 0, "must be a positive number or 'max'")
+
+
 def parse_rate(text: str) -> float | None:
     """``max`` -> None; a positive finite number -> itself."""
-    if text == "max":
-        return None
-    bad = argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}")
-    try:
-        value = float(text)
-    except ValueError:
-        raise bad from None
-    if not (math.isfinite(value) and value > 0):
-        raise bad
-    return value
+    return None if text == "max" else _positive(text)
 
 
 def parse_topics(text: str) -> tuple[str, ...]:
@@ -93,14 +87,7 @@ def parse_topics(text: str) -> tuple[str, ...]:
     return topics
 
 
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be seconds >= 0, got {text!r}")
-    return value
+_seconds = number_type(float, lambda v: v >= 0, "must be seconds >= 0")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:

@@ -27,30 +27,19 @@ from components.vision_bridge.logic import BridgeLogic, FleetLogic, FrameError
 
 log = logging.getLogger("ddr.vision_bridge")
 
-COMPONENT = "vision_bridge"
 #: The name of the camera's datagrams among the inputs watched for silence (``status`` ``silent``).
 CAMERA_INPUT = "camera"
 
 
-SHELL = Shell("ddr-vision-bridge", __doc__.splitlines()[0], BridgeConfig, COMPONENT)
-
-
-class VisionBridge(Reactive):
+class VisionBridge(Reactive, name="vision_bridge", logic=BridgeLogic):
     """The bridge's steps: each datagram -> at most one ``vision/pose``."""
 
-    name = COMPONENT
-
-    def __init__(self, config: BridgeConfig) -> None:
-        self.config = config
-        self.logic = BridgeLogic(config)
-        mapping = config.fleet
-        self.fleet = None if mapping is None else FleetLogic(config, mapping)
-        self._latency_ns = int(config.latency_ms * 1e6)
+    def on_start(self, ctx: Context) -> None:
+        mapping = self.config.fleet
+        self.fleet = None if mapping is None else FleetLogic(self.config, mapping)
+        self._latency_ns = int(self.config.latency_ms * 1e6)
         self._valid: bool | None = None
         self._valid_of: dict[str, bool] = {}
-
-    def start(self, ctx: Context) -> None:
-        self.clock, self.ctx = ctx.clock, ctx
         c = self.config
         sock = ctx.udp(bind=(c.udp_host, c.port), on_receive=self.on_datagram)
         self.pub = ctx.publisher(bus.POSE) if self.fleet is None else None
@@ -101,8 +90,7 @@ class VisionBridge(Reactive):
         if not body["valid"]:
             ctx.count("lost")
         ctx.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
-        body["t"] = self.clock.now_ns()
-        self.pub.put(body)
+        self.send(self.pub, body)
 
     def _fleet_datagram(self, data: bytes, t_capture: int) -> None:
         """One datagram of a fleet's stream: each robot's pose on its own key; a fiducial no
@@ -133,6 +121,7 @@ class VisionBridge(Reactive):
             self.pubs[rid].put(body)
 
 
+SHELL = Shell("ddr-vision-bridge", __doc__.splitlines()[0], BridgeConfig, VisionBridge.name)
 build, main = entry_points(SHELL, VisionBridge)
 
 

@@ -11,11 +11,10 @@ import sys
 import time
 from pathlib import Path
 
-from support import free_port, stop_all, wait_until
+from support import free_port, launch_argv, stop_all, wait_until
 
 from components import bus
 
-ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
 
@@ -31,24 +30,20 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
     summary = tmp_path / "summary.json"
     run_dir = tmp_path / "run"
     launcher = subprocess.Popen(
-        [
-            str(ROOT / "deploy" / "launch"),
+        launch_argv(
             "real",
-            "--port",
-            str(port),
             "--set",
             "espino_host=127.0.0.1",
-            "--set",
-            f"espino_port={espino}",
-            "--set",
-            f"tuio_port={tuio}",
             "--duration",
             "3",
             "--summary",
             str(summary),
             "--run-dir",
             str(run_dir),
-        ],
+            port=port,
+            tuio=tuio,
+            espino=espino,
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

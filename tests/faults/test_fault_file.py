@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import socket
 import subprocess
 import sys
@@ -21,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import free_port, wait_until
+from support import REPO, free_port, launch_argv, stop, wait_until
 
 from components.core.faults import FaultModel, FaultParams, FaultSchedule, Phase
 from deploy.faultproxy import FaultProxy
@@ -36,7 +34,6 @@ from deploy.faults import (
     load_faults,
 )
 
-REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / "deploy" / "launch"
 NAMES = ("firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller")
 #: Fault-free bound of STA on the circle, realistic camera (test_sim_tracking.py).
@@ -430,8 +427,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
     )
     summary_path, record = tmp_path / "summary.json", tmp_path / "record.jsonl"
     run_dir = tmp_path / "run"
-    args = [
-        str(LAUNCH),
+    args = launch_argv(
         "sim",
         "--duration",
         "20",
@@ -441,15 +437,9 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
         str(summary_path),
         "--record",
         str(record),
-        "--port",
-        str(free_port()),
-        "--set",
-        f"tuio_port={free_port(socket.SOCK_DGRAM)}",
-        "--set",
-        f"espino_port={free_port(socket.SOCK_DGRAM)}",
         "--run-dir",
         str(run_dir),
-    ]
+    )
     with open(tmp_path / "launch.log", "w") as out:
         proc = subprocess.Popen(
             args, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
@@ -458,12 +448,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
             rc = proc.wait(timeout=180)
         finally:
             if proc.poll() is None:  # stop the launcher; it stops its processes
-                os.killpg(proc.pid, signal.SIGTERM)
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait()
+                stop(proc, timeout=30, group=True)
     launch_log = (tmp_path / "launch.log").read_text()
     assert rc == 0, launch_log[-3000:]
     summary = json.loads(summary_path.read_text())

@@ -10,18 +10,15 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
-from support import free_port
+from support import REPO, free_port, record_sim_run
 from websockets.sync.client import connect
 
 from components import bus, contract
 from components.recording import live
 from components.recording.channels import topic_schema
 from deploy import launcher
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def estimate(seq: int) -> dict:
@@ -47,7 +44,7 @@ def test_websocket_client_gets_channels_schemas_and_data():
 
         proc = subprocess.Popen(
             [sys.executable, "-m", "components.recording.live", "--connect", ep, "--port", "0"],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         thread = threading.Thread(target=publish)
         thread.start()
@@ -126,12 +123,7 @@ def test_port_in_use_is_refused_with_exit_2(busy_port, capsys, tmp_path):
 def test_bridge_as_a_sink_of_a_simulated_run_serves_the_recording_channels(tmp_path):
     """What ``deploy/launch sim --clock sim --foxglove`` does: the bridge fed by the run's
     collector, next to the MCAP recorder, the same channels on both."""
-    import logging
-
     from mcap.reader import make_reader
-
-    from components.recording.mcap_file import McapRecorder
-    from deploy.simrun import run_profile
 
     bridge = live.FoxgloveBridge("ddr1", port=0)
     try:
@@ -148,13 +140,7 @@ def test_bridge_as_a_sink_of_a_simulated_run_serves_the_recording_channels(tmp_p
                 )
             )
             time.sleep(0.2)  # the subscription reaches the server
-            rec = McapRecorder(tmp_path / "run.mcap", "ddr1")
-            logging.disable(logging.INFO)
-            try:
-                run_profile("sim", {}, duration=0.5, keep=False, sinks=[rec, bridge])
-            finally:
-                logging.disable(logging.NOTSET)
-            rec.close()
+            record_sim_run(tmp_path / "run.mcap", 0.5, bridge)
             frames = []
             while len(frames) < 100:  # truth at 200 Hz for 0.5 simulated seconds
                 frame = ws.recv(timeout=5)

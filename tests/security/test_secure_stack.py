@@ -3,19 +3,15 @@ a component with a valid certificate of another identity cannot drive the robot.
 
 from __future__ import annotations
 
-import signal
-import socket
 import subprocess
 import time
-from pathlib import Path
 
 import msgpack
 import pytest
-from support import free_port, velocity_command, wait_until
+from support import REPO, free_port, launch_argv, stop, velocity_command, wait_until
 
 from components import bus
 
-REPO = Path(__file__).resolve().parents[2]
 COMPONENTS = ("gateway", "estimator", "controller", "vision_bridge", "firmware_sim", "camera_sim")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
@@ -25,22 +21,9 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
     d, _ = certs
     port = free_port()
     ep = f"tls/localhost:{port}"
-    sets = [
-        f"--set=certs={d}",
-        f"--set=tuio_port={free_port(socket.SOCK_DGRAM)}",
-        f"--set=espino_port={free_port(socket.SOCK_DGRAM)}",
-    ]
     log = open(tmp_path / "launch.log", "w")  # noqa: SIM115 - closed below
     launch = subprocess.Popen(
-        [
-            str(REPO / "deploy" / "launch"),
-            "secure",
-            "--port",
-            str(port),
-            "--run-dir",
-            str(tmp_path),
-            *sets,
-        ],
+        launch_argv("secure", "--run-dir", str(tmp_path), f"--set=certs={d}", port=port),
         cwd=REPO,
         stdout=log,
         stderr=subprocess.STDOUT,
@@ -71,12 +54,7 @@ def test_secure_stack_runs_and_ignores_a_wrong_identity(certs, tmp_path):
             time.sleep(0.5)
             status = bus.query_status(mon, "gateway", timeout=3.0)
     finally:
-        launch.send_signal(signal.SIGTERM)
-        try:
-            launch.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            launch.kill()
-            launch.wait()
+        stop(launch, timeout=30)
         log.close()
     moving = [m for m in sent if not m["stopped"]]
     forged = [m for m in sent if m["seq"] == 987_654]
