@@ -13,20 +13,37 @@ for days would keep a window instead.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
-from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
-from components import bus
 from components.contract import REFERENCE, TRUTH
 from components.core.metrics import tracking_error_of
-from components.runtime import Context, Spec
-from components.shell import shell_main
+from components.runtime import Context
+from components.settings import ConfigError, Flag, Shell, check, setting
+from components.shell import entry_points
 
 log = logging.getLogger(__name__)
+
+
+def _a_path(text: str) -> None:
+    if not text:
+        raise ConfigError("must name the JSON Lines file the lines go to")
+
+
+@dataclass(frozen=True)
+class LoggerSettings:
+    """The logger's settings, each declared once: its flag, TOML key, check and --help."""
+
+    out: str = setting("", help="where the lines go", check=_a_path, flag=Flag("", metavar="FILE"))
+    period_s: float = setting(
+        1.0, help="seconds between lines", unit="s", above=0, flag=Flag("--period", metavar="S")
+    )
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 class ErrorLogger:
@@ -34,8 +51,8 @@ class ErrorLogger:
 
     name = "error_logger"
 
-    def __init__(self, out: str, period_s: float) -> None:
-        self.out, self.period_s = out, period_s
+    def __init__(self, settings: LoggerSettings) -> None:
+        self.out, self.period_s = settings.out, settings.period_s
 
     def start(self, ctx: Context) -> None:
         self.clock = ctx.clock
@@ -70,21 +87,9 @@ class ErrorLogger:
         log.info("error_logger: %s", line)
 
 
-def build(argv: Sequence[str] | None) -> Spec:
-    """The component from its command line (the shared bus flags and its own two)."""
-    p = argparse.ArgumentParser(prog="error-logger", description=__doc__.splitlines()[0])
-    bus.add_bus_args(p)
-    p.add_argument("--out", required=True, metavar="FILE.jsonl", help="where the lines go")
-    p.add_argument("--period", type=float, default=1.0, help="seconds between lines (default 1)")
-    args = p.parse_args(argv)
-    if not args.period > 0:
-        p.error(f"--period must be > 0, got {args.period!r}")
-    config = {"out": args.out, "period_s": args.period}
-    return Spec(ErrorLogger(args.out, args.period), bus.BusOptions.from_args(args), config)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return shell_main("error-logger", argv, build)
+#: Its command line: the bus flags every process shares, then its settings' flags.
+SHELL = Shell("error-logger", __doc__.splitlines()[0], LoggerSettings, ErrorLogger.name)
+build, main = entry_points(SHELL, ErrorLogger)
 
 
 if __name__ == "__main__":
