@@ -122,22 +122,6 @@ def _check(topic: str, field: Field, value: Any) -> Any:
     raise AssertionError(f"unknown field kind {kind!r}")  # a schema bug, not bad input
 
 
-def _fast_float(v: Any) -> bool:
-    # a plain float, finite and within MAX_ABS: a NaN fails both comparisons, +-inf one
-    return type(v) is float and -MAX_ABS <= v <= MAX_ABS
-
-
-def _fast_vec2(v: Any) -> bool:
-    return (
-        type(v) is list
-        and len(v) == 2
-        and type(v[0]) is float
-        and type(v[1]) is float
-        and -MAX_ABS <= v[0] <= MAX_ABS
-        and -MAX_ABS <= v[1] <= MAX_ABS
-    )
-
-
 def _fast_ints(v: Any) -> bool:
     if type(v) is not list:
         return False
@@ -147,33 +131,73 @@ def _fast_ints(v: Any) -> bool:
     return True
 
 
-def _fast_check(field: Field) -> Callable[[Any], bool]:
-    """A predicate true if a value is certainly valid for ``field`` and :func:`_check` would
-    return it unchanged (floats as float, vectors as a list of floats): the common case,
-    checked without building error messages; anything else goes through :func:`_check`."""
-    kind = field.kind
-    if kind == "float":
-        return _fast_float
-    if kind == "int":
-        return lambda v: type(v) is int
-    if kind == "time":
-        return lambda v: type(v) is int and v >= 0
-    if kind == "bool":
-        return lambda v: type(v) is bool
-    if kind == "str":
-        choices = field.choices
-        return lambda v: type(v) is str and (not choices or v in choices)
-    if kind == "vec2":
-        return _fast_vec2
-    if kind == "vec2_or_nil":
-        return lambda v: v is None or _fast_vec2(v)
-    if kind == "ints":
-        return _fast_ints
-    return lambda v: False
+def _fast_floats(v: Any) -> bool:
+    if type(v) is not list:
+        return False
+    for x in v:  # noqa: SIM110 - a loop: faster than all(); a NaN fails both comparisons
+        if type(x) is not float or not -MAX_ABS <= x <= MAX_ABS:
+            return False
+    return True
 
 
-#: Per topic: (field, fast predicate) for every field of its schema.
-_FAST = {topic: tuple((f, _fast_check(f)) for f in schema) for topic, schema in SCHEMAS.items()}
+_VEC2 = (
+    "type(v) is list and len(v) == 2 and type(v[0]) is float and type(v[1]) is float "
+    "and -MAX_ABS <= v[0] <= MAX_ABS and -MAX_ABS <= v[1] <= MAX_ABS"
+)
+_BYTES2 = (
+    "type(v) is list and len(v) == 2 and type(v[0]) is int and type(v[1]) is int "
+    "and 0 <= v[0] <= 255 and 0 <= v[1] <= 255"
+)
+#: Per field kind: a Python expression in ``v``, true if ``v`` is certainly valid and
+#: :func:`_check` would return it unchanged (floats as float, vectors as a list of floats).
+_FAST_EXPR = {
+    "float": "type(v) is float and -MAX_ABS <= v <= MAX_ABS",  # NaN fails, +-inf too
+    "int": "type(v) is int",
+    "time": "type(v) is int and v >= 0",
+    "bool": "type(v) is bool",
+    "str": "type(v) is str",
+    "vec2": _VEC2,
+    "vec2_or_nil": f"v is None or ({_VEC2})",
+    "bytes2": _BYTES2,
+    "ints": "_fast_ints(v)",
+    "floats": "_fast_floats(v)",
+}
+
+
+def _fast_check(topic: str, schema: tuple[Field, ...]) -> Callable[[dict[str, Any]], bool]:
+    """One function for the whole of ``topic``'s schema, true if a map certainly passes
+    :func:`validate` unchanged: the common case, checked in one call without building error
+    messages (one generated function per message type rather than a call per field, as
+    :func:`collections.namedtuple` builds its classes; this project's choice, measured by
+    ``bench/bench_simclock.py``). Anything else goes field by field through :func:`_check`."""
+    lines = ["def fast(m):"]
+    for i, field in enumerate(schema):
+        expr = _FAST_EXPR[field.kind]
+        if field.choices:
+            expr += f" and v in _CHOICES[{i}]"
+        if field.required:  # a missing field is _MISSING, which no expression accepts
+            lines += [f"    v = m.get({field.name!r}, _MISSING)", f"    if not ({expr}):"]
+        else:
+            lines += [
+                f"    v = m.get({field.name!r}, _MISSING)",
+                f"    if v is not _MISSING and not ({expr}):",
+            ]
+        lines.append("        return False")
+    lines.append("    return True")
+    scope: dict[str, Any] = {
+        "MAX_ABS": MAX_ABS,
+        "_MISSING": _MISSING,
+        "_CHOICES": [f.choices for f in schema],
+        "_fast_ints": _fast_ints,
+        "_fast_floats": _fast_floats,
+    }
+    exec(compile("\n".join(lines), f"<validate {topic}>", "exec"), scope)
+    return scope["fast"]
+
+
+_MISSING = object()
+#: Per topic: its schema and its generated whole-message check.
+_FAST = {topic: (schema, _fast_check(topic, schema)) for topic, schema in SCHEMAS.items()}
 
 
 def validate(topic: str, msg: Any) -> dict[str, Any]:
@@ -183,21 +207,21 @@ def validate(topic: str, msg: Any) -> dict[str, Any]:
     types, non-finite or out-of-range numbers raise :class:`MessageError`.
     """
     try:
-        schema = _FAST[topic]
+        schema, fast = _FAST[topic]
     except KeyError:
         raise MessageError("topic", f"no schema for topic {topic!r}") from None
+    if type(msg) is dict and fast(msg):
+        return dict(msg)
     if not isinstance(msg, dict):
         raise MessageError("type", f"{topic} message must be a map, got {type(msg).__name__}")
     out = dict(msg)
-    for field, fast in schema:
+    for field in schema:
         name = field.name
         if name not in msg:
             if field.required:
                 raise MessageError("missing", f"{topic}.{name} is missing")
             continue
-        value = msg[name]
-        if not fast(value):
-            out[name] = _check(topic, field, value)
+        out[name] = _check(topic, field, msg[name])
     return out
 
 
