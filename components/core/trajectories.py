@@ -56,13 +56,18 @@ def _positive(name: str, value) -> float:
 
 
 class Trajectory:
-    """Base class: subclasses implement ``_eval(t) -> (p, p_dot, p_ddot)`` on float arrays."""
+    """Base class: subclasses implement ``_eval(t) -> (p, p_dot, p_ddot)`` on float arrays
+    (pairs built with ``np.array([x, y])``, a tenth of ``np.stack``'s cost on one instant)."""
 
     name = "trajectory"
 
     def __call__(self, t) -> Reference:
         t = np.asarray(t, dtype=float)
         p, v, a = self._eval(t)
+        if t.ndim == 0:  # one instant (a controller's step): fresh (2,) arrays, no broadcast
+            return Reference(
+                np.array(p, dtype=float), np.array(v, dtype=float), np.array(a, dtype=float)
+            )
         shape = (2, *t.shape)
         return Reference(
             np.broadcast_to(p, shape).copy(),
@@ -98,7 +103,7 @@ class Regulation(Trajectory):
     def _eval(self, t):
         z = np.zeros_like(t)
         # eq. 3.25
-        return np.stack([z + self.bx, z + self.by]), np.stack([z, z]), np.stack([z, z])
+        return np.array([z + self.bx, z + self.by]), np.array([z, z]), np.array([z, z])
 
 
 @dataclass(frozen=True)
@@ -120,8 +125,8 @@ class Line(Trajectory):
         tt = t - self.t0
         z = np.zeros_like(t)
         # eq. 3.27
-        p = np.stack([self.mx * tt + self.bx, self.my * tt + self.by])
-        return p, np.stack([z + self.mx, z + self.my]), np.stack([z, z])
+        p = np.array([self.mx * tt + self.bx, self.my * tt + self.by])
+        return p, np.array([z + self.mx, z + self.my]), np.array([z, z])
 
 
 @dataclass(frozen=True)
@@ -150,9 +155,9 @@ class Circle(Trajectory):
         R, w = self.radius, 2.0 * math.pi / self.period
         c, s = np.cos(w * (t - self.t0)), np.sin(w * (t - self.t0))
         # eq. 4.34
-        p = np.stack([R * c + self.center[0], R * s + self.center[1]])
-        v = np.stack([-R * w * s, R * w * c])
-        a = np.stack([-R * w * w * c, -R * w * w * s])
+        p = np.array([R * c + self.center[0], R * s + self.center[1]])
+        v = np.array([-R * w * s, R * w * c])
+        a = np.array([-R * w * w * c, -R * w * w * s])
         return p, v, a
 
 
@@ -180,9 +185,9 @@ class Lemniscate(Trajectory):
         c1, s1 = np.cos(w * tt), np.sin(w * tt)
         c2, s2 = np.cos(2 * w * tt), np.sin(2 * w * tt)
         # eq. 3.55 and its derivatives
-        p = np.stack([R * c1 + self.center[0], 0.5 * R * s2 + self.center[1]])
-        v = np.stack([-R * w * s1, R * w * c2])
-        a = np.stack([-R * w * w * c1, -2.0 * R * w * w * s2])
+        p = np.array([R * c1 + self.center[0], 0.5 * R * s2 + self.center[1]])
+        v = np.array([-R * w * s1, R * w * c2])
+        a = np.array([-R * w * w * c1, -2.0 * R * w * w * s2])
         return p, v, a
 
 
@@ -218,20 +223,20 @@ class Polyline(Trajectory):
     def _eval(self, t):
         xs, ys, arc = np.asarray(self.xs), np.asarray(self.ys), self._arc()
         s = np.clip(self.speed * t, 0.0, arc[-1])  # arc length reached at t
-        p = np.stack([np.interp(s, arc, xs), np.interp(s, arc, ys)])
+        p = np.array([np.interp(s, arc, xs), np.interp(s, arc, ys)])
         if len(xs) == 1:
             z = np.zeros_like(t)
-            return p, np.stack([z, z]), np.stack([z, z])
+            return p, np.array([z, z]), np.array([z, z])
         seg = np.hypot(np.diff(xs), np.diff(ys))
         ux = np.divide(np.diff(xs), seg, out=np.zeros_like(seg), where=seg > 0)
         uy = np.divide(np.diff(ys), seg, out=np.zeros_like(seg), where=seg > 0)
         i = np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(seg) - 1)
         moving = self.speed * t < arc[-1]
-        v = np.stack(
+        v = np.array(
             [np.where(moving, self.speed * ux[i], 0.0), np.where(moving, self.speed * uy[i], 0.0)]
         )
         z = np.zeros_like(t)
-        return p, v, np.stack([z, z])
+        return p, v, np.array([z, z])
 
 
 @dataclass(frozen=True)
