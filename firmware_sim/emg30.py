@@ -74,6 +74,12 @@ def accelerations(
     is within ``c``, otherwise it breaks away with kinetic friction opposing the drive. For a
     single shaft pass m12 = 0.
     """
+    if (w1 > 0.0 or w1 < 0.0) and (w2 > 0.0 or w2 < 0.0):
+        # both shafts moving, the common case: the loop's first pass below without its calls
+        # (c sign(w) is +-c exactly), a third of its cost in the arena's 1 kHz step
+        r1, r2 = t1 - (c1 if w1 > 0.0 else -c1), t2 - (c2 if w2 > 0.0 else -c2)
+        det = m11 * m22 - m12 * m12
+        return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
     stuck1, stuck2 = w1 == 0.0, w2 == 0.0
     f1 = c1 * _sign(w1)
     f2 = c2 * _sign(w2)

@@ -123,8 +123,9 @@ class MD25:
         """Battery terminal volts and the motors' currents (A) for the analogue registers."""
         self.battery_v = battery_v
         a = min(1.0, dt / self.config.current_tau_s)
-        for k in (0, 1):
-            self._current_avg[k] += a * (abs(currents[k]) - self._current_avg[k])
+        avg = self._current_avg  # both motors unrolled: this runs at the physics rate
+        avg[0] += a * (abs(currents[0]) - avg[0])
+        avg[1] += a * (abs(currents[1]) - avg[1])
 
     def encoder(self, k: int) -> int:
         """Live signed 32-bit count of motor k (0 = motor 1)."""
@@ -270,7 +271,7 @@ class MD25:
             self._ramp_next = t + RAMP_STEP_S
 
     def _ramp(self, t: float) -> None:
-        while t >= self._ramp_next - 1e-12:
+        while t >= self._ramp_next - 1e-12:  # (step() calls it when one is due)
             for k in (0, 1):
                 delta = self.target[k] - self.demand[k]
                 step = max(-self.accel, min(self.accel, delta))
@@ -296,7 +297,8 @@ class MD25:
             self.timed_out = True
             self.counters["timeouts"] += 1
             self._stop_outputs()
-        self._ramp(t)
+        if t >= self._ramp_next - 1e-12:
+            self._ramp(t)
         if t >= self._reg_next:
             self._reg_next = max(self._reg_next + cfg.reg_period_s, t)
             self._regulate()
