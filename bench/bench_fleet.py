@@ -17,17 +17,26 @@ so that its peak memory is its own. Printed per N:
   N = 1's, the baseline of the same call (1.0: the fleet costs N single robots).
 * ``peak MB``: the child's peak resident memory (``ru_maxrss``), startup included.
 
-Run: ``.venv/bin/python bench/bench_fleet.py [--quick] [--duration S] [--robots 1,5,10]``;
-``--quick`` is N = 1, 5, 10 for 2 simulated seconds.
+Then where the milliseconds go, for ``--where N`` robots (default 20; 0 skips it), in a child
+of its own: each component's CPU ms per robot per simulated second from the runtime's meter
+(``SimRuntime(meter=True)``, summed over the robots' instances; the rest is the event loop,
+the bus and the launcher's observers, which decode every robot's messages for the summary),
+then a cProfile run of the same fleet: the top 10 frames by own time.
+
+Run: ``.venv/bin/python bench/bench_fleet.py [--quick] [--duration S] [--robots 1,5,10]
+[--where N]``; ``--quick`` is N = 1, 5, 10 for 2 simulated seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
+import pstats
 import resource
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from reference import QUIET_STEP_S, reference_step
@@ -65,8 +74,40 @@ def child(n: int, duration: float) -> dict:
     }
 
 
-def run_child(n: int, duration: float) -> dict:
-    cmd = [sys.executable, __file__, "--child", str(n), "--duration", str(duration)]
+def where(n: int, duration: float) -> dict:
+    """CPU ms per robot per simulated second of each role, and cProfile's top 10 frames."""
+    from deploy.profile import load_profile
+    from deploy.simrun import run_profile
+
+    run_profile(load_profile("fleet", robots=1), duration=0.2, seed=1, keep_messages=False)
+    profile = load_profile("fleet", robots=n)
+    t0 = time.process_time()
+    out = run_profile(profile, duration=duration, seed=1, keep_messages=False, meter=True)
+    total = time.process_time() - t0
+    roles: dict[str, float] = {}
+    for name, cpu in (out.sim.rt.cpu_s or {}).items():
+        role = name.split("@")[0]  # estimator@r01 -> estimator
+        roles[role] = roles.get(role, 0.0) + cpu
+    roles["(event loop, bus, observers)"] = total - sum(roles.values())
+    prof = cProfile.Profile()
+    prof.enable()
+    run_profile(profile, duration=duration, seed=1, keep_messages=False)
+    prof.disable()
+    rows = [(key, st[2]) for key, st in pstats.Stats(prof).stats.items()]  # own time
+    own = sum(t for _, t in rows)
+    top = sorted(rows, key=lambda kv: -kv[1])[:10]
+    return {
+        "robots": n,
+        "ms": {k: 1e3 * v / (n * duration) for k, v in roles.items()},
+        "top": [
+            [100 * t / own, f"{Path(path).name}:{line}({name})" if line else name]
+            for (path, line, name), t in top
+        ],
+    }
+
+
+def run_child(n: int, duration: float, mode: str = "--child") -> dict:
+    cmd = [sys.executable, __file__, mode, str(n), "--duration", str(duration)]
     p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
     if p.returncode != 0:
         raise SystemExit(f"bench_fleet: N = {n} failed:\n{p.stderr[-2000:]}")
@@ -78,11 +119,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="N = 1, 5, 10 for 2 simulated s")
     ap.add_argument("--duration", type=float, help="simulated seconds per run (default 3)")
     ap.add_argument("--robots", help="comma-separated N values (default 1,5,10,20,50)")
+    ap.add_argument("--where", type=int, default=20, help="robots of the cost split (20; 0: none)")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--child-where", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     duration = args.duration or (2.0 if args.quick else 3.0)
     if args.child is not None:
         print(json.dumps(child(args.child, duration)))
+        return 0
+    if args.child_where is not None:
+        print(json.dumps(where(args.child_where, duration)))
         return 0
     ns = tuple(int(v) for v in args.robots.split(",")) if args.robots else None
     ns = ns or (QUICK if args.quick else FULL)
@@ -113,6 +159,16 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['peak_mb']:>8.0f} {mark:>6} {r['min_wheel_packets']:>14} {r['contacts']:>9}"
         )
         failed |= r["min_wheel_packets"] == 0
+    if args.where > 0:
+        w = run_child(args.where, duration, "--child-where")
+        print(f"N = {w['robots']}: CPU ms per robot per simulated second, raw [scaled]:")
+        for name, ms in sorted(w["ms"].items(), key=lambda kv: -kv[1]):
+            print(f"   {name:30s} {ms:7.2f} [{ms * scale:6.2f}]")
+        total = sum(w["ms"].values())
+        print(f"   {'total':30s} {total:7.2f} [{total * scale:6.2f}]")
+        print("   cProfile of the same run, top 10 frames by own time:")
+        for share, frame in w["top"]:
+            print(f"     {share:5.1f} %  {frame}")
     if failed:
         print("bench_fleet: some robot's loop never closed (no wheel packet reached its ESPino)")
         return 1

@@ -21,8 +21,13 @@ Contacts (after every physics step):
   the encoders count their turns). Momentum is not exchanged and nothing rotates: a contact
   is a failure of the fleet's control, counted and reported, not a scene to reproduce.
 
-Pair detection is vectorised (numpy) for N > 1, so its cost per step stays small against the
-robots' own physics.
+Pair detection is vectorised (numpy) for N > 1, and skipped while it cannot find anything:
+after a check that finds no overlap, the bodies' nearest approach and the nearest wall leave a
+margin, and a distance between two points a shrinks by at most the sum of their moves (each
+bounded by |dx| + |dy| of its step). Until twice the largest move per step, summed, reaches
+the pairs' margin or once that sum reaches the walls' margin, no check could begin a contact
+or move a body, so the result is the same as checking every step (this project's choice: the
+check's fixed cost per step was more than a small fleet's physics; bench/bench_fleet.py).
 """
 
 from __future__ import annotations
@@ -120,6 +125,8 @@ class Arena:
             self.half[0] - self.radius - RELEASE_M,
             self.half[1] - self.radius - RELEASE_M,
         )
+        # N > 1: margins left by the last check (m) and the largest moves summed since
+        self._pair_margin = self._wall_margin = self._moved = 0.0
 
     @property
     def t(self) -> float:
@@ -127,13 +134,32 @@ class Arena:
 
     def step(self) -> Sequence[Contact]:
         """One physics step of every robot, then the contacts; the contacts that began."""
+        if self._pairs is None:
+            w = self.worlds[0]
+            w.step()
+            self.steps += 1
+            if not self._at_wall:  # the single robot's fast path
+                cx, cy = self._clear
+                if -cx < w.x < cx and -cy < w.y < cy:
+                    return ()
+            return self.resolve()
+        moved = 0.0
         for world in self.worlds:
+            x, y = world.x, world.y
             world.step()
+            d = abs(world.x - x) + abs(world.y - y)
+            if d > moved:
+                moved = d
         self.steps += 1
-        if self._pairs is None and not self._at_wall:  # the single robot's fast path
-            w, (cx, cy) = self.worlds[0], self._clear
-            if -cx < w.x < cx and -cy < w.y < cy:
-                return ()
+        self._moved += moved
+        total = self._moved + 1e-9  # rounding slack
+        if (
+            not self._touching
+            and not self._at_wall
+            and 2 * total < self._pair_margin
+            and total < self._wall_margin
+        ):
+            return ()
         return self.resolve()
 
     def resolve(self) -> list[Contact]:
@@ -151,6 +177,8 @@ class Arena:
             hw, hh = self.half
             gap = np.minimum(np.minimum(hw - xs, xs + hw), np.minimum(hh - ys, ys + hh))
             near = np.flatnonzero(gap < self.radius + RELEASE_M)
+            self._wall_margin = float(gap.min()) - self.radius - RELEASE_M
+            self._moved = 0.0
             for i in (*near.tolist(), *(self._at_wall - set(near.tolist()))):
                 new += self._wall(i, worlds[i])
         self.contacts += new
@@ -161,6 +189,7 @@ class Arena:
         ii, jj = self._pairs
         d2 = (xs[ii] - xs[jj]) ** 2 + (ys[ii] - ys[jj]) ** 2
         release = (touch + RELEASE_M) ** 2
+        self._pair_margin = math.sqrt(float(d2.min())) - touch - RELEASE_M
         near = np.flatnonzero(d2 < release)
         if not near.size and not self._touching:
             return []

@@ -68,6 +68,36 @@ def test_a_contact_ends_only_once_the_bodies_part_and_a_new_one_counts_again():
     assert [(c.a, c.b) for c in arena.contacts] == [("r01", "r02")] * 2
 
 
+def test_skipping_the_check_while_nothing_can_touch_finds_what_checking_every_step_finds():
+    # a head-on pair that keeps pushing, a crossing robot and one driven into the wall: the
+    # arena's step (which skips the pair and wall check while the margins allow it) against
+    # the same arena checked after every physics step
+    cfg = SimConfig(
+        robots=4,
+        starts=((-0.5, 0.0, 0.0), (0.5, 0.0, math.pi), (0.0, -1.2, 0.0), (2.6, 1.0, 0.0)),
+    )
+    drifts = (
+        _drift("r01", 0.2, 0.0),
+        _drift("r02", 0.25, 180.0),
+        _drift("r03", 0.3, 90.0),
+        _drift("r04", 0.3, 0.0),
+    )
+    ids = fleet_robot_ids(4)
+    fast, every = Arena(cfg, ids, drifts), Arena(cfg, ids, drifts)
+    skipped = 0
+    for _ in range(4000):
+        skipped += fast.step() == () and not fast._touching and fast._moved > 0
+        for w in every.worlds:
+            w.step()
+        every.resolve()
+        assert [(w.x, w.y, w.theta) for w in fast.worlds] == [
+            (w.x, w.y, w.theta) for w in every.worlds
+        ]
+    assert fast.contacts == every.contacts
+    assert {(c.a, c.b) for c in fast.contacts} >= {("r01", "r02"), ("r04", WALL)}
+    assert skipped > 1000  # the check was skipped for most steps
+
+
 def test_a_body_drifting_into_the_wall_makes_a_wall_contact_and_stays_inside():
     # the 6.4 m wide arena's wall at x = +3.2; the body touches it when point a is at 3.03 m
     cfg = SimConfig(robots=1, x=2.9)
