@@ -192,3 +192,22 @@ def test_validate_converts_ints_and_tuples_like_the_full_check():
     assert out["theta"] == 1.0 and type(out["theta"]) is float
     assert out["a"] == [1.0, 2.0] and out["p_dot"] == [0.0, 0.0]
     assert all(type(v) is float for v in out["a"] + out["p_dot"])
+
+
+@pytest.mark.parametrize(
+    "xs",
+    [[0.0, 1.5, -2.25], [], [1, 2.0], [0.5, math.nan], [math.inf], [2e6], [True], (0.1, 0.2)],
+)
+@pytest.mark.parametrize("topic", ["reference/path", "cmd/plan"])
+def test_lists_of_numbers_take_the_same_path_as_the_full_check(topic, xs):
+    msg = {"t": 5, "x": xs, "y": [0.0] * len(xs), "trajectory": "plan", "kind": "plan"}
+    msg["speed"] = 0.1
+    try:
+        ref = _validate_slow(topic, msg)
+    except m.MessageError as exc:
+        with pytest.raises(m.MessageError) as got:
+            m.validate(topic, msg)
+        assert got.value.reason == exc.reason
+        return
+    out = m.validate(topic, msg)
+    assert out == ref and all(type(v) is float for v in out["x"])
