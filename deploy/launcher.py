@@ -52,9 +52,14 @@ from deploy.profile import (
 log = logging.getLogger("ddr.launch")
 
 
+#: The launcher's name in its usage and errors: the console script's when run as
+#: ``ddr-launch`` (an installed wheel), else the repository's wrapper.
+PROG = "ddr-launch" if Path(sys.argv[0]).name == "ddr-launch" else "deploy/launch"
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
-        prog="deploy/launch",
+        prog=PROG,
         description=__doc__.splitlines()[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -381,7 +386,7 @@ def run(args: argparse.Namespace) -> int:
     if why is not None:
         if faults is not None:
             faults.close()
-        print(f"deploy/launch: {why}", file=sys.stderr)
+        print(f"{PROG}: {why}", file=sys.stderr)
         return 1
     from components.recording.live import BridgeError
 
@@ -390,7 +395,7 @@ def run(args: argparse.Namespace) -> int:
     except BridgeError as exc:
         if faults is not None:
             faults.close()
-        print(f"deploy/launch: --foxglove: {exc}", file=sys.stderr)
+        print(f"{PROG}: --foxglove: {exc}", file=sys.stderr)
         return 2
     args.formation_spec = formation  # the fleet summary's offsets and edges
     try:
@@ -417,7 +422,7 @@ def _run_observed(
     except OSError as exc:
         if faults is not None:
             faults.close()
-        print(f"deploy/launch: --record: {exc}", file=sys.stderr)
+        print(f"{PROG}: --record: {exc}", file=sys.stderr)
         return 2
     sinks = [*([] if recording is None else recording.sinks), *([bridge] if bridge else [])]
     summary = None
@@ -578,7 +583,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(args)
     except ConfigError as exc:
-        print(f"deploy/launch: {exc}", file=sys.stderr)
+        print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
 
 
