@@ -174,16 +174,24 @@ def _validate_slow(topic, msg):
 def test_validate_fast_path_equals_the_full_check(topic, field, value):
     name = field if field else next(iter(GOOD[topic]))
     for msg in (dict(GOOD[topic], **{name: value}), GOOD[topic]):
-        try:
-            ref = _validate_slow(topic, msg)
-        except m.MessageError as exc:
-            with pytest.raises(m.MessageError) as got:
-                m.validate(topic, msg)
-            assert got.value.reason == exc.reason
-            continue
-        out = m.validate(topic, msg)
-        assert out == ref
-        assert [type(v) for v in out.values()] == [type(v) for v in ref.values()]
+        out, ref = _both_checks(topic, msg)
+        if out is not None:
+            assert [type(v) for v in out.values()] == [type(v) for v in ref.values()]
+
+
+def _both_checks(topic: str, msg: dict) -> tuple[dict | None, dict | None]:
+    """The fast check's and the full check's results, held equal: the same output, or the
+    same rejection reason (then ``(None, None)``)."""
+    try:
+        ref = _validate_slow(topic, msg)
+    except m.MessageError as exc:
+        with pytest.raises(m.MessageError) as got:
+            m.validate(topic, msg)
+        assert got.value.reason == exc.reason
+        return None, None
+    out = m.validate(topic, msg)
+    assert out == ref
+    return out, ref
 
 
 def test_validate_converts_ints_and_tuples_like_the_full_check():
@@ -202,12 +210,6 @@ def test_validate_converts_ints_and_tuples_like_the_full_check():
 def test_lists_of_numbers_take_the_same_path_as_the_full_check(topic, xs):
     msg = {"t": 5, "x": xs, "y": [0.0] * len(xs), "trajectory": "plan", "kind": "plan"}
     msg["speed"] = 0.1
-    try:
-        ref = _validate_slow(topic, msg)
-    except m.MessageError as exc:
-        with pytest.raises(m.MessageError) as got:
-            m.validate(topic, msg)
-        assert got.value.reason == exc.reason
-        return
-    out = m.validate(topic, msg)
-    assert out == ref and all(type(v) is float for v in out["x"])
+    out, _ = _both_checks(topic, msg)
+    if out is not None:
+        assert all(type(v) is float for v in out["x"])
