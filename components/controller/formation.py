@@ -135,31 +135,17 @@ class FormationLogic(ControllerLogic):
         return p, a, p_dot
 
     # ------------------------------------------------------------------ own estimates
+    def _hold(self, mono: float) -> str | None:
+        """Hold the wheels while a neighbour's estimate is stale (:attr:`holding` says which)."""
+        self.holding = self._stale_neighbour(mono)
+        return None if self.holding is None else f"holding: {self.holding}"
+
     def on_estimate(self, msg: dict, mono: float) -> tuple[dict, dict] | None:
         """Command and reference for this robot's own estimate (None if it cannot be used)."""
-        if msg.get("stale", False):
-            self._stop(mono, f"estimator reports a stale estimate (seq {msg['seq']})")
+        admitted = self._admit(msg, mono)
+        if admitted is None:
             return None
-        if self.actuator_down:
-            return None
-        why = self._stale_neighbour(mono)
-        if why is not None:
-            self.holding = why
-            self._stop(mono, f"holding: {why}")
-            return None
-        self.holding = None
-        tcap = int(msg["t_capture"])
-        if self.tracking:
-            dt = (tcap - self._last_tcap) / 1e9
-            if dt <= 0:
-                raise EstimateError(
-                    "order",
-                    f"estimate seq {msg['seq']} is not newer than the last one "
-                    f"(dt = {dt * 1e3:.3f} ms)",
-                )
-        else:
-            self._start(tcap)
-            dt = self._first_dt
+        tcap, dt = admitted
         if self.config.epoch_ns:
             t_ref = (tcap - self.config.epoch_ns) / 1e9
         else:

@@ -96,23 +96,10 @@ class ControllerLogic:
     # ------------------------------------------------------------------ estimates
     def on_estimate(self, msg: dict, mono: float) -> tuple[dict, dict] | None:
         """Command and reference for one ``estimate`` message (None if it cannot be used)."""
-        if msg.get("stale", False):
-            self._stop(mono, f"estimator reports a stale estimate (seq {msg['seq']})")
+        admitted = self._admit(msg, mono)
+        if admitted is None:
             return None
-        if self.actuator_down:
-            return None
-        tcap = int(msg["t_capture"])
-        if self.tracking:
-            dt = (tcap - self._last_tcap) / 1e9
-            if dt <= 0:
-                raise EstimateError(
-                    "order",
-                    f"estimate seq {msg['seq']} is not newer than the "
-                    f"last one (dt = {dt * 1e3:.3f} ms)",
-                )
-        else:
-            self._start(tcap)
-            dt = self._first_dt
+        tcap, dt = admitted
         t_ref = self._t_ref_base + (tcap - self._tcap_origin) / 1e9
         # the pose when this command will act (the measured one without delay compensation)
         px, py, theta = self.predictor.predict(t_ref, msg["p"], msg["theta"])
@@ -147,6 +134,36 @@ class ControllerLogic:
             "t_ref": t_act,
         }
         return command, reference
+
+    def _admit(self, msg: dict, mono: float) -> tuple[int, float] | None:
+        """The estimate's camera time and the step since the last one; None when it cannot be
+        used now (flagged stale, the actuator down, or :meth:`_hold`). The first fresh one
+        (re)starts tracking."""
+        if msg.get("stale", False):
+            self._stop(mono, f"estimator reports a stale estimate (seq {msg['seq']})")
+            return None
+        if self.actuator_down:
+            return None
+        why = self._hold(mono)
+        if why is not None:
+            self._stop(mono, why)
+            return None
+        tcap = int(msg["t_capture"])
+        if not self.tracking:
+            self._start(tcap)
+            return tcap, self._first_dt
+        dt = (tcap - self._last_tcap) / 1e9
+        if dt <= 0:
+            raise EstimateError(
+                "order",
+                f"estimate seq {msg['seq']} is not newer than the last one "
+                f"(dt = {dt * 1e3:.3f} ms)",
+            )
+        return tcap, dt
+
+    def _hold(self, mono: float) -> str | None:
+        """Why the wheels must be held before this estimate, or None (a lone robot: never)."""
+        return None
 
     def _start(self, tcap: int) -> None:
         self.tracker.reset()  # integrators restart at 0
