@@ -407,8 +407,8 @@ class CameraMapping:
     ``theta = -angle`` (then unwrapped). 300 px/m keeps the thesis's +-0.7 m circle and its
     (-0.7, 0.7) start inside the image (about 2.13 m x 1.60 m visible)."""
 
-    width_px: int = setting(640, help="image width", unit="px", minimum=1)
-    height_px: int = setting(480, help="image height", unit="px", minimum=1)
+    width_px: int = setting(640, help="image width", unit="px", minimum=1, flag=True)
+    height_px: int = setting(480, help="image height", unit="px", minimum=1, flag=True)
     h_a: float = setting(318.0, help="pixel column of the world origin", unit="px", flag=True)
     k_a: float = setting(225.0, help="pixel row of the world origin", unit="px", flag=True)
     px_per_m: float = setting(300.0, help="scale", unit="px/m", above=0, flag=True)

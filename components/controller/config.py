@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from components.contract import CONTROLLER_LAWS, TELEOP
+from components.core.consensus import ETA_MAX
 from components.core.formation import D_S
 from components.core.formation import TRAJECTORIES as FORMATION_TRAJECTORIES
 from components.core.laws import make_law
@@ -210,6 +211,12 @@ class ControllerConfig:
         maximum=1,
     )
     pinning: float = setting(3.0, help="formation mode: a leader's pinning gain b_i", above=0)
+    eta_max: float = setting(
+        ETA_MAX,
+        help="formation mode: the bound of the STA's integral (anti-windup)",
+        unit="m/s",
+        above=0,
+    )
     d_s: float = setting(
         D_S,
         help="formation mode: safety distance between points a",

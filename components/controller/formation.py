@@ -75,7 +75,12 @@ class FormationLogic(ControllerLogic):
         self.law = FormationLaw(
             self.formation,
             self.index,
-            make_law(config.tracking_law, L=config.L, **gains),
+            make_law(
+                config.tracking_law,
+                L=config.L,
+                eta_max=config.eta_max if config.tracking_law == "sta" else None,
+                **gains,
+            ),
             self.tracker.robot,
             feedforward=config.feedforward,
             pinning=config.pinning,

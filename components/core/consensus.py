@@ -57,6 +57,13 @@ __all__ = [
 FEEDFORWARD = 0.5
 #: A leader's pinning gain b_i (module doc).
 PINNING = 3.0
+#: The bound of the STA's integral in formation mode [m/s] (:class:`~components.core.laws.STA`,
+#: this project's choice): above the disturbances the formation rejects (the neighbours'
+#: velocity not fed forward, (1 - kappa) x a formation speed of 0.1 m/s; a drift of a few
+#: cm/s), well below the 0.5 m/s a wheel at its 11 rad/s under load gives point p. Without it
+#: a leader 3 m from its place winds eta up by k2 = 0.024 m/s^2 for 25 s, to 0.6 m/s, and
+#: overshoots its place by metres on the emulated stack.
+ETA_MAX = 0.1
 
 
 def formation_errors(p, formation: Formation, p_d, pinning: float = PINNING) -> np.ndarray:

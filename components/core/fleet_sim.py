@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from components.core.consensus import FormationLaw, Neighbour
+from components.core.consensus import ETA_MAX, FormationLaw, Neighbour
 from components.core.fleet_metrics import FleetMetrics
 from components.core.formation import BODY_RADIUS_M, CONTACT_M, Formation, centre_trajectory
 from components.core.laws import make_law
@@ -77,7 +77,10 @@ def simulate_fleet(
     params = SafetyParams(arena=formation.arena) if safety is None else safety
     if gains is None:
         gains = {"k1": 0.2, "k2": 0.024} if law == "sta" else {}
-    laws = [FormationLaw(formation, i, make_law(law, **gains), robot) for i in range(n)]
+    eta_max = ETA_MAX if law == "sta" else None
+    laws = [
+        FormationLaw(formation, i, make_law(law, eta_max=eta_max, **gains), robot) for i in range(n)
+    ]
     if laws and laws[0].kind != "velocity":
         raise ValueError(f"the offline fleet runs wheel-speed laws, not {law!r}")
     filters = [SafetyFilter(params, robot.h) for _ in range(n)]

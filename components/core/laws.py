@@ -178,11 +178,24 @@ class STAGains(Gains):
 
 
 class STA(Law):
-    """Super-Twisting Algorithm (eq. 3.17): nu = -K1 [e1]^(1/2) + eta, eta' = -K2 [e1]^0."""
+    """Super-Twisting Algorithm (eq. 3.17): nu = -K1 [e1]^(1/2) + eta, eta' = -K2 [e1]^0.
+
+    ``eta_max`` [m/s] (default: none) holds each channel's integral within +-eta_max, a
+    clamping anti-windup (this project's choice, for the formation mode): eta estimates the
+    bounded disturbance the law rejects, so a bound above that disturbance keeps eq. 3.17's
+    convergence, while a long phase of large error (metres, in a formation's first seconds)
+    would otherwise wind eta up by K2 per second and drive the robot past its point.
+    """
 
     name = "sta"
     relative_degree = 1
     gains_type = STAGains
+
+    def __init__(self, gains: STAGains | None = None, eta_max: float = math.inf) -> None:
+        if not eta_max > 0:
+            raise LawError(f"eta_max must be > 0, got {eta_max!r}")
+        self.eta_max = float(eta_max)
+        super().__init__(gains)
 
     def reset(self) -> None:
         self.eta_x = self.eta_y = 0.0
@@ -201,6 +214,11 @@ class STA(Law):
         # eq. 3.17: eta' = -K2 [e1]^0 (forward Euler)
         self.eta_x = eta_x - dt * k2x * sx
         self.eta_y = eta_y - dt * k2y * sy
+        if self.eta_max < math.inf:
+            # the anti-windup clamp (class doc): |eta| <= eta_max
+            m = self.eta_max
+            self.eta_x = np.clip(self.eta_x, -m, m)
+            self.eta_y = np.clip(self.eta_y, -m, m)
         return nux, nuy
 
     def _bound(self, i, a1, a2):
@@ -393,7 +411,7 @@ _LAWS = {cls.name: cls for cls in (STA, SGN, LIN, CTA, TWA, BER)}
 LAW_NAMES = contract.LAW_NAMES
 
 
-def make_law(name: str, L=None, **gains) -> Law:
+def make_law(name: str, L=None, eta_max: float | None = None, **gains) -> Law:
     """Build a law by name (sta|sgn|lin|cta|twa|ber) with optional gains.
 
     Parameters
@@ -404,6 +422,8 @@ def make_law(name: str, L=None, **gains) -> Law:
         Disturbance constant per channel; when given, the gains (defaults or the ones
         passed) are taken as the normalised gains of L = 1 and scaled homogeneously
         (section 4.2).
+    eta_max : float, optional
+        STA only: the bound of its integral [m/s] (:class:`STA`).
     **gains
         Gain fields of the law's gain class (e.g. ``k1=(1.0, 1.0)``); unknown names raise
         :class:`LawError`.
@@ -421,4 +441,8 @@ def make_law(name: str, L=None, **gains) -> Law:
     g = cls.gains_type(**gains)
     if L is not None:
         g = g.scaled(L)
-    return cls(g)
+    if eta_max is None:
+        return cls(g)
+    if cls is not STA:
+        raise LawError(f"eta_max bounds the STA's integral; {name!r} takes none")
+    return cls(g, eta_max=eta_max)

@@ -78,9 +78,11 @@ class BridgeConfig:
         check=_pair,
         flag=Flag("", parse=_pairs, metavar="ID=ROBOT,..."),
     )
-    width_px: int = setting(640, help="image width, for TUIO's normalised x", unit="px", minimum=1)
+    width_px: int = setting(
+        640, help="image width, for TUIO's normalised x", unit="px", minimum=1, flag=True
+    )
     height_px: int = setting(
-        480, help="image height, for TUIO's normalised y", unit="px", minimum=1
+        480, help="image height, for TUIO's normalised y", unit="px", minimum=1, flag=True
     )
     h_a: float = setting(318.0, help="centring h_a (appendix A.3.3)", unit="px", flag=True)
     k_a: float = setting(225.0, help="centring k_a (appendix A.3.3)", unit="px", flag=True)
