@@ -186,7 +186,7 @@ class FormationLogic(ControllerLogic):
             step = self.law.velocity(dt, (px, py), neighbours, ref)
         except ValueError as exc:
             raise EstimateError("formation", str(exc)) from None
-        safe = self.filter.filter(a_i, theta, step.q, others, msg["a_dot"])
+        safe = self.filter.filter(a_i, theta, step.q, others, msg["a_dot"], dt=dt)
         self.blocked += bool(safe.blocked_by)
         right, left = self.law.wheels(safe.q, theta)
         if not (math.isfinite(right) and math.isfinite(left)):

@@ -135,7 +135,7 @@ def simulate_fleet(
             q = step.q
             if use_safety:
                 others = [(j, a_m[j]) for j in range(n) if j != i]
-                safe = filters[i].filter(a_m[i], th_m[i], q, others, ad_m[i])
+                safe = filters[i].filter(a_m[i], th_m[i], q, others, ad_m[i], dt=dt)
                 q = safe.q
                 any_blocked = any_blocked or bool(safe.blocked_by)
             u[i] = fl.wheels(q, th_m[i])

@@ -31,6 +31,13 @@ Distances (this project's choices; the thesis has one robot):
 * the named shapes put neighbours :data:`SPACING_M` = 0.7 m apart. Offsets are points p; at
   the formation two points a can be up to 2 h = 0.2 m closer than their points p, so 0.7 m
   leaves 0.5 m >= D_s between bodies in any headings;
+* the hexagon's lattice is :data:`HEXAGON_SPACING_M` = 1.0 m (this project's choice): its
+  ring is closed, and a robot whose place is across it must pass between two robots already
+  at theirs. Between two points a 0.7 m apart a third is at most 0.35 m from both, inside
+  D_s, so the filter never lets it through: on the emulated stack seeds 2 and 5 of the
+  six-robot hexagon stayed boxed outside the ring for 60 s. A passer needs 2 D_s = 0.8 m
+  between the two points a, which 1.0 m between their points p keeps in any headings
+  (2 h = 0.2 m);
 * drawn start poses keep points a at least :data:`START_GAP_M` = 0.5 m apart, inside the arena
   with the body :data:`WALL_MARGIN_M` = 0.1 m clear of the walls.
 
@@ -54,6 +61,7 @@ __all__ = [
     "BODY_RADIUS_M",
     "CONTACT_M",
     "D_S",
+    "HEXAGON_SPACING_M",
     "SHAPES",
     "SPACING_M",
     "START_GAP_M",
@@ -71,6 +79,7 @@ BODY_RADIUS_M = 0.17
 CONTACT_M = 2 * BODY_RADIUS_M
 D_S = 0.40
 SPACING_M = 0.7
+HEXAGON_SPACING_M = 1.0
 START_GAP_M = 0.5
 WALL_MARGIN_M = 0.1
 #: Default arena (width, height) [m].
@@ -372,12 +381,13 @@ def named_formation(
     name: str,
     n: int,
     *,
-    spacing: float = SPACING_M,
+    spacing: float | None = None,
     trajectory: str = "static",
     leaders: Sequence[int] = (0,),
     arena: tuple[float, float] = ARENA,
 ) -> Formation:
-    """One of :data:`SHAPES` for ``n`` robots, neighbours ``spacing`` apart, centred.
+    """One of :data:`SHAPES` for ``n`` robots, neighbours ``spacing`` apart, centred
+    (default: :data:`HEXAGON_SPACING_M` for the hexagon, :data:`SPACING_M` for the others).
 
     * ``line``: robots along the x axis (the arena's long side), a chain of edges;
     * ``wedge``: robot 0 at the apex (+x), then the others alternately on the left and the
@@ -390,6 +400,8 @@ def named_formation(
     """
     if n < 1:
         raise FormationError(f"must be >= 1 (a fleet needs a robot), got {n}", "robots")
+    if spacing is None:
+        spacing = HEXAGON_SPACING_M if name == "hexagon" else SPACING_M
     s = float(spacing)
     if name == "line":
         pts = np.column_stack([s * np.arange(n), np.zeros(n)])

@@ -26,8 +26,12 @@ Deadlocks (two robots head-on, or a robot pressed against a pair): when another 
 constraint cuts the forward speed, the filter turns the robot right, adding
 -turn_gain |v_nominal - v| to the lateral part of q (a right-hand rule, this project's
 choice: both robots of a head-on pair turn right and pass each other left to left; the
-perturbation is deterministic, so a run is the same every time). The lateral part is then
-bounded by h omega_max.
+perturbation is deterministic, so a run is the same every time). A robot pressed between
+two others on both sides gets tangents that cancel: when other robots have cut its speed for
+:attr:`SafetyParams.stuck_s` without a break, it passes every robot on the other side for
+:attr:`SafetyParams.detour_s` (this project's choice, the filter's only state; on the
+emulated stack the right-hand rule alone left seeds 2 and 5 of the hexagon boxed in at the
+centre, one robot between a robot already at its place and a third).
 
 D_s and the camera's latency: see :data:`components.core.formation.D_S` (0.40 m = 0.34 m of
 contact + 2 v_max x 83 ms). The controller also moves each neighbour's point a forward to its
@@ -64,9 +68,11 @@ class SafetyParams:
     head_on: float = 0.2
     wall_gap: float = 0.05
     arena: tuple[float, float] = ARENA
+    stuck_s: float = 3.0
+    detour_s: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("d_s", "gamma", "v_max", "radius", "zone"):
+        for name in ("d_s", "gamma", "v_max", "radius", "zone", "stuck_s", "detour_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SafetyParams.{name} must be a finite number > 0, got {value!r}")
@@ -101,15 +107,36 @@ class SafetyFilter:
     def __init__(self, params: SafetyParams | None = None, h: float = 0.1) -> None:
         self.params = SafetyParams() if params is None else params
         self.h = float(h)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the time blocked and any detour."""
+        self.blocked_s = 0.0  # how long other robots have cut the speed, without a break
+        self.detour_left_s = 0.0  # time left on the other side (0: the right-hand rule)
+        self.detours = 0  # detours begun
+
+    def _pass_side(self, dt: float, blocked: bool) -> None:
+        """The deadlock rule's clock: blocked for ``stuck_s`` -> ``detour_s`` on the other side."""
+        P = self.params
+        if self.detour_left_s > 0:
+            self.detour_left_s = max(self.detour_left_s - dt, 0.0)
+            return
+        self.blocked_s = self.blocked_s + dt if blocked else 0.0
+        if self.blocked_s >= P.stuck_s:
+            self.blocked_s = 0.0
+            self.detour_left_s = P.detour_s
+            self.detours += 1
 
     def filter(
-        self, a, theta: float, q, others: Iterable[tuple[int, object]], a_dot=None
+        self, a, theta: float, q, others: Iterable[tuple[int, object]], a_dot=None, dt=0.0
     ) -> SafeCommand:
         """Filter the commanded point-p velocity ``q`` of a robot at point ``a``, heading
         ``theta``, among ``others``: (index, point a [x, y]) of the robots it knows of.
         ``a_dot``: point a's measured velocity; its part across the heading (a drift: a
-        slope, a slipping wheel, which no wheel command moves) enters the barriers."""
+        slope, a slipping wheel, which no wheel command moves) enters the barriers. ``dt``
+        [s]: the time since the last call, the deadlock rule's clock (module doc; 0: none)."""
         P = self.params
+        detour = self.detour_left_s > 0
         c, s = math.cos(theta), math.sin(theta)
         # the drift across the heading, d = (n . a') n, n = (-s, c)
         lat = 0.0 if a_dot is None else -s * float(a_dot[0]) + c * float(a_dot[1])
@@ -136,6 +163,8 @@ class SafetyFilter:
                 # the tangent on q's side of the other robot; nearly head-on, the right one
                 tx, ty = uy, -ux  # u turned by -90 degrees: the right tangent
                 if qx * tx + qy * ty < -P.head_on * toward:
+                    tx, ty = -tx, -ty
+                if detour:  # the deadlock rule: the other side
                     tx, ty = -tx, -ty
                 # q += w (q . u)(t - u)
                 qx += weight * toward * (tx - ux)
@@ -187,4 +216,6 @@ class SafetyFilter:
                     wall = wall or limit > v_nom
         v = 0.0 if lo > hi else min(max(v_nom, lo), hi)  # infeasible: turn in place
         out = np.array([c * v - s * lateral, s * v + c * lateral])
+        if dt > 0:
+            self._pass_side(dt, bool(blockers))
         return SafeCommand(out, v_nom, v, tuple(blockers), wall, closest)

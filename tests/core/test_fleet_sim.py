@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from components.core.fleet_sim import simulate_fleet
-from components.core.formation import D_S, named_formation, start_poses
+from components.core.formation import CONTACT_M, D_S, named_formation, start_poses
+from components.core.safety import V_MAX
+
+#: What D_s covers (components.core.formation): the filter keeps D_s on what it sees, 2 frames
+#: (67 ms) old here, so the true points a can close by up to 2 V_MAX x 67 ms more.
+DELAY_S = 2 / 30
 
 
 def hexagon_run(seed, leaders=(0,), duration=60.0, **kw):
@@ -18,7 +23,7 @@ def hexagon_run(seed, leaders=(0,), duration=60.0, **kw):
 def check(run):
     fig = run.figures
     assert run.contacts == []
-    assert fig["min_distance_m"] >= D_S
+    assert fig["min_distance_m"] >= D_S - 2 * V_MAX * DELAY_S > CONTACT_M
     assert fig["formation_error_m"]["final"] <= 0.01
     assert fig["reach_time_s"] is not None
 

@@ -12,6 +12,7 @@ import pytest
 from components.core.formation import (
     BODY_RADIUS_M,
     D_S,
+    HEXAGON_SPACING_M,
     SHAPES,
     SPACING_M,
     START_GAP_M,
@@ -130,7 +131,7 @@ def test_the_trajectory_can_be_replaced():
 def test_the_hexagon_of_six_is_the_regular_hexagon():
     f = named_formation("hexagon", 6)
     o = np.array(f.offsets)
-    np.testing.assert_allclose(np.hypot(*o.T), SPACING_M, atol=1e-9)  # circumradius = side
+    np.testing.assert_allclose(np.hypot(*o.T), HEXAGON_SPACING_M, atol=1e-9)  # circumradius
     angles = np.sort(np.mod(np.arctan2(o[:, 1], o[:, 0]), 2 * math.pi))
     np.testing.assert_allclose(np.diff(angles), math.pi / 3, atol=1e-9)
     assert len(f.edges) == 9  # the ring and the three diagonals
@@ -146,7 +147,8 @@ def test_every_shape_is_centred_spaced_and_led_for_any_n(name, n):
     np.testing.assert_allclose(o.mean(axis=0), 0.0, atol=1e-8)
     if n > 1:
         closest = min(math.dist(o[i], o[j]) for i, j in combinations(range(n), 2))
-        assert closest == pytest.approx(SPACING_M, abs=1e-6)
+        spacing = HEXAGON_SPACING_M if name == "hexagon" else SPACING_M
+        assert closest == pytest.approx(spacing, abs=1e-6)
         # offsets are points p: bodies at the formation are >= spacing - 2 h apart
         assert closest - 2 * 0.1 >= D_S
 
