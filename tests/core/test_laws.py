@@ -104,3 +104,28 @@ def test_relative_degree_2_needs_e2_and_bad_input_is_rejected():
         make_law("sta").update(0.0, [0.0, 0.0])
     with pytest.raises(LawError, match="shape"):
         make_law("sta").update(1e-3, [0.0, 0.0, 0.0])
+
+
+def test_sta_eta_max_holds_the_integral_and_changes_nothing_below_it():
+    free = make_law("sta", k1=0.2, k2=0.024)
+    held = make_law("sta", k1=0.2, k2=0.024, eta_max=0.1)
+    # 20 s of a constant error of +1 m at 30 Hz: eta' = -K2, so eta = -0.024 x 20 = -0.48
+    # m/s without the bound; with it, -0.1 (reached after 0.1 / 0.024 = 4.2 s)
+    for _ in range(600):
+        free.update(1 / 30, [1.0, -1.0])
+        held.update(1 / 30, [1.0, -1.0])
+    assert free.state["eta"] == pytest.approx((-0.48, 0.48))
+    assert held.state["eta"] == pytest.approx((-0.1, 0.1))
+    # nu = -K1 [e1]^(1/2) + eta: at e1 = -1 m the bounded law pushes back at once
+    assert held.update(1 / 30, [-1.0, 1.0]) == pytest.approx([0.2 - 0.1, -0.2 + 0.1])
+    # below the bound the two laws are the same law, sample for sample
+    a, b = make_law("sta", k1=0.2, k2=0.024), make_law("sta", k1=0.2, k2=0.024, eta_max=0.1)
+    for e in ([0.01, -0.02], [-0.03, 0.0], [0.02, 0.01]):
+        assert a.update(0.02, e) == pytest.approx(b.update(0.02, e), abs=0)
+
+
+def test_eta_max_is_the_sta_s_alone_and_must_be_positive():
+    with pytest.raises(LawError, match="eta_max bounds the STA's integral; 'lin' takes none"):
+        make_law("lin", eta_max=0.1)
+    with pytest.raises(LawError, match="eta_max must be > 0"):
+        make_law("sta", eta_max=0.0)

@@ -73,3 +73,24 @@ def test_twice_the_latency_still_keeps_the_bodies_apart():
     assert closest >= CONTACT_M + 0.05
     assert reached < 0.005
     assert contacts == []
+
+
+def test_a_robot_blocked_for_stuck_s_passes_on_the_other_side_for_detour_s():
+    # robot at the origin heading +x, asked straight at a robot D_s ahead: the right-hand
+    # rule turns it right (q_y < 0) while the barrier holds v = 0
+    f = SafetyFilter(SafetyParams(stuck_s=1.0, detour_s=0.5))
+    step = 0.125  # exact in binary: the counts below are the sample's
+    ahead = [(4, (D_S, 0.0))]
+    sides = []
+    for _ in range(16):
+        out = f.filter((0.0, 0.0), 0.0, (0.2, 0.0), ahead, dt=step)
+        sides.append(math.copysign(1.0, out.q[1]))
+    # 1.0 s blocked (samples 0..7), then 0.5 s on the left (8..11), then right again
+    assert sides[:8] == [-1.0] * 8
+    assert sides[8:12] == [1.0] * 4
+    assert sides[12] == -1.0
+    assert f.detours == 1
+    # without dt the filter keeps no time: the right-hand rule only
+    g = SafetyFilter(SafetyParams(stuck_s=1.0, detour_s=0.5))
+    assert all(g.filter((0.0, 0.0), 0.0, (0.2, 0.0), ahead).q[1] < 0 for _ in range(30))
+    assert g.detours == 0
