@@ -77,7 +77,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--duration",
         type=float,
         default=0.0,
-        help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
+        help="stop after S seconds once everything is ready (0 = until Ctrl-C; a fleet "
+        "profile: its [fleet].duration_s)",
     )
     p.add_argument(
         "--formation",
@@ -333,6 +334,8 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile, args.robots)
+    if profile.robots and not args.duration:
+        args.duration = profile.fleet.duration_s
     mcap = bool(args.record) and args.record.endswith(".mcap")
     if profile.robots and (mcap or args.foxglove is not None or args.faults or args.live):
         raise ConfigError(

@@ -115,12 +115,14 @@ class FleetSpec:
     ``robots``: N when the launcher's ``--robots`` is not given. ``host_groups``: the machines
     the robots are split over, round-robin (robot i runs on ``host_groups[i % len]``, this
     project's choice); empty: each per-robot process keeps its table's ``host_group``.
-    ``spacing_m``: the default start grid's spacing (:func:`grid_starts`).
+    ``spacing_m``: the default start grid's spacing (:func:`grid_starts`). ``duration_s``: a
+    run's length when the launcher's ``--duration`` is not given (0: until stopped).
     """
 
     robots: int = 3
     host_groups: tuple[str, ...] = ()
     spacing_m: float = 0.6
+    duration_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -184,7 +186,7 @@ class Profile:
 _PROFILE_KEYS = {"name", "description", "frames_component", "converge_bound_m", "vars_from"}
 _BUS_KEYS = {"mode", "listen", "connect", "zenoh_config"}
 _PROCESS_KEYS = {f for f in ProcessSpec.__dataclass_fields__} - {"robot_index"}
-_FLEET_KEYS = {"robots", "host_groups", "spacing_m"}
+_FLEET_KEYS = {"robots", "host_groups", "spacing_m", "duration_s"}
 _ROLE_KEYS = _PROCESS_KEYS - {"name"}
 
 
@@ -445,7 +447,10 @@ def _fleet(path: Path, raw: Any) -> FleetSpec:
     spacing = float(_typed(path, "[fleet].spacing_m", raw.get("spacing_m", 0.6), (int, float)))
     if not math.isfinite(spacing) or not spacing > 0:
         raise _err(path, "[fleet].spacing_m", f"must be > 0 and finite, got {spacing!r}")
-    return FleetSpec(robots=robots, host_groups=groups, spacing_m=spacing)
+    duration = float(_typed(path, "[fleet].duration_s", raw.get("duration_s", 0.0), (int, float)))
+    if not math.isfinite(duration) or duration < 0:
+        raise _err(path, "[fleet].duration_s", f"must be >= 0 and finite, got {duration!r}")
+    return FleetSpec(robots=robots, host_groups=groups, spacing_m=spacing, duration_s=duration)
 
 
 def expand_fleet(profile: Profile, robots: int | None) -> Profile:
