@@ -19,6 +19,7 @@
     [[occlusion]]            # the camera loses the fiducial
     at_s = 12.0
     for_s = 1.0
+    robot = "r03"            # a fleet: that robot's fiducial only (optional)
     [[disturbance]]          # the emulated world: firmware_sim/disturbance.py
     kind = "drift"           # drift | slope | slip_patch | push | payload | torque
     at_s = 10.0
@@ -88,7 +89,7 @@ _PROBABILITIES = ("loss", "duplicate", "reorder")
 _KEYS = {
     "link": ("name", *_LINK_PARAMS, "start_s", "stop_s"),
     "process": ("at_s", "action", "name", "freeze_s"),
-    "occlusion": ("at_s", "for_s", "every_s"),
+    "occlusion": ("at_s", "for_s", "every_s", "robot"),
     "disturbance": (),  # checked by firmware_sim.disturbance.parse
 }
 _MAX_S = 1e9  # longest time accepted (about 31 years); stop_s may also be inf
@@ -122,11 +123,12 @@ class ProcessFault:
 @dataclass(frozen=True)
 class Occlusion:
     """The camera loses the fiducial at ``at_s`` for ``for_s`` seconds (and again every
-    ``every_s`` seconds after, when set)."""
+    ``every_s`` seconds after, when set); in a fleet, ``robot``'s only when set."""
 
     at_s: float
     for_s: float
     every_s: float | None = None
+    robot: str | None = None
 
 
 @dataclass(frozen=True)
@@ -274,8 +276,13 @@ def _process(c: _Checker, i: int, raw: Any, names: Sequence[str]) -> ProcessFaul
 
 def _occlusion(c: _Checker, i: int, raw: Any) -> Occlusion:
     where = c.table("occlusion", i, raw, ("at_s", "for_s"))
+    robot = raw.get("robot")
+    if robot is not None and not (isinstance(robot, str) and robot):
+        raise c.error(f"{where}.robot", robot, "must be a robot id of the fleet (r01..rNN)")
     oc = Occlusion(
-        c.number(f"{where}.at_s", raw["at_s"]), c.positive(f"{where}.for_s", raw["for_s"])
+        c.number(f"{where}.at_s", raw["at_s"]),
+        c.positive(f"{where}.for_s", raw["for_s"]),
+        robot=robot,
     )
     if "every_s" not in raw:
         return oc
@@ -284,7 +291,7 @@ def _occlusion(c: _Checker, i: int, raw: Any) -> Occlusion:
         raise c.error(
             f"{where}.every_s", raw["every_s"], f"must be longer than for_s ({oc.for_s:g})"
         )
-    return Occlusion(oc.at_s, oc.for_s, every)
+    return Occlusion(oc.at_s, oc.for_s, every, robot)
 
 
 def load_faults(path: str | Path, process_names: Sequence[str]) -> FaultPlan:
@@ -454,6 +461,17 @@ class WallFaults:
                     "camera emulator"
                 )
             out["occlude_every"] = repr(oc.every_s)
+        if oc.robot is not None:
+            where = self._where("occlusion", 0, "robot", oc.robot)
+            ids = profile.robots
+            if not _users(profile, "occlude_robot", cams):
+                raise ConfigError(
+                    f"{where}: the camera-sim process of {profile.path} films one robot and "
+                    "does not pass {occlude_robot} on (a fleet profile does)"
+                )
+            if oc.robot not in ids:
+                raise ConfigError(f"{where}: must be a robot of the fleet ({ids[0]}..{ids[-1]})")
+            out["occlude_robot"] = oc.robot
         return out
 
     def disturbance_vars(self) -> dict[str, str]:

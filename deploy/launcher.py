@@ -337,11 +337,16 @@ def run(args: argparse.Namespace) -> int:
     if profile.robots and not args.duration:
         args.duration = profile.fleet.duration_s
     mcap = bool(args.record) and args.record.endswith(".mcap")
-    if profile.robots and (mcap or args.foxglove is not None or args.faults or args.live):
+    if profile.robots and (mcap or args.foxglove is not None or args.live):
         raise ConfigError(
-            f"{profile.path}: --record FILE.mcap, --foxglove, --faults and --live take one "
-            "robot's topics; the fleet profile does not offer them yet (--record FILE.jsonl "
-            "does)"
+            f"{profile.path}: --record FILE.mcap, --foxglove and --live take one robot's "
+            "topics; the fleet profile does not offer them yet (--record FILE.jsonl does)"
+        )
+    if profile.robots and args.faults and args.clock != "sim":
+        raise ConfigError(
+            f"{profile.path}: --faults {args.faults}: a fleet's faults run on the simulated "
+            "clock (--clock sim); on the wall clock each robot's wheel link would need its own "
+            "fault proxy, not offered yet"
         )
     if profile.robots and args.robot:
         raise ConfigError(

@@ -122,7 +122,7 @@ def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_p
         (["fleet", "--robots", "0"], "--robots must be >= 1, got 0"),
         (["sim", "--robots", "3"], "--robots 3: profile 'sim' runs one robot"),
         (["sim", "--formation", "hexagon"], "--formation needs a fleet profile"),
-        (["fleet", "--record", "x.mcap"], "--record FILE.mcap, --foxglove, --faults and --live"),
+        (["fleet", "--record", "x.mcap"], "--record FILE.mcap, --foxglove and --live"),
         (["fleet", "--robot", "ddr1"], "--robot ddr1: a fleet's robot ids follow the naming rule"),
         (
             ["fleet", "--robots", "5", "--formation", "deploy/formations/hexagon.toml"],
