@@ -58,3 +58,28 @@ def test_the_hexagon_survives_the_fleet_faults_on_the_simulated_clock(tmp_path):
     assert any(stopped["r04"])
     # the killed controller commands again within a second of its kill
     assert r03_after and min(r03_after) < 21.0
+
+
+def one_line_error(p: subprocess.CompletedProcess, message: str) -> None:
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], p.stderr
+
+
+def test_an_occlusion_of_a_robot_outside_the_fleet_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[occlusion]]\nat_s = 1.0\nfor_s = 1.0\nrobot = "r07"\n')
+    p = launch("fleet", "--robots", "6", "--clock", "sim", "--duration", "1", "--faults", str(bad))
+    one_line_error(p, "occlusion[0].robot = 'r07': must be a robot of the fleet (r01..r06)")
+
+
+def test_an_occlusion_of_a_robot_on_the_single_robot_profile_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[occlusion]]\nat_s = 1.0\nfor_s = 1.0\nrobot = "r01"\n')
+    p = launch("sim", "--clock", "sim", "--duration", "1", "--faults", str(bad))
+    one_line_error(p, "films one robot and does not pass {occlude_robot} on")
+
+
+def test_fleet_faults_on_the_wall_clock_are_refused_with_one_line():
+    p = launch("fleet", "--robots", "2", "--duration", "1", "--faults", str(FAULTS))
+    one_line_error(p, "a fleet's faults run on the simulated clock (--clock sim)")
