@@ -82,7 +82,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--duration",
         type=float,
         default=0.0,
-        help="stop after S seconds once everything is ready (0 = until Ctrl-C)",
+        help="stop after S seconds once everything is ready (0 = until Ctrl-C; a fleet "
+        "profile: its [fleet].duration_s)",
     )
     p.add_argument(
         "--formation",
@@ -341,10 +342,18 @@ def _bridge(args: argparse.Namespace, robot: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Launch, supervise, stop; see the module docstring."""
     profile = load_profile(args.profile, args.robots)
-    if profile.robots and (args.foxglove is not None or args.faults or args.live):
+    if profile.robots and not args.duration:
+        args.duration = profile.fleet.duration_s
+    if profile.robots and (args.foxglove is not None or args.live):
         raise ConfigError(
-            f"{profile.path}: --foxglove, --faults and --live take one robot's topics; the "
-            "fleet profile does not offer them yet (--record FILE.mcap|FILE.jsonl does)"
+            f"{profile.path}: --foxglove and --live take one robot's topics; the fleet "
+            "profile does not offer them yet (--record FILE.mcap|FILE.jsonl does)"
+        )
+    if profile.robots and args.faults and args.clock != "sim":
+        raise ConfigError(
+            f"{profile.path}: --faults {args.faults}: a fleet's faults run on the simulated "
+            "clock (--clock sim); on the wall clock each robot's wheel link would need its own "
+            "fault proxy, not offered yet"
         )
     if profile.robots and args.robot:
         raise ConfigError(

@@ -75,7 +75,12 @@ class FormationLogic(ControllerLogic):
         self.law = FormationLaw(
             self.formation,
             self.index,
-            make_law(config.tracking_law, L=config.L, **gains),
+            make_law(
+                config.tracking_law,
+                L=config.L,
+                eta_max=config.eta_max if config.tracking_law == "sta" else None,
+                **gains,
+            ),
             self.tracker.robot,
             feedforward=config.feedforward,
             pinning=config.pinning,
@@ -167,7 +172,7 @@ class FormationLogic(ControllerLogic):
             step = self.law.velocity(dt, (px, py), neighbours, ref)
         except ValueError as exc:
             raise EstimateError("formation", str(exc)) from None
-        safe = self.filter.filter(a_i, theta, step.q, others, msg["a_dot"])
+        safe = self.filter.filter(a_i, theta, step.q, others, msg["a_dot"], dt=dt)
         self.blocked += bool(safe.blocked_by)
         right, left = self.law.wheels(safe.q, theta)
         if not (math.isfinite(right) and math.isfinite(left)):
