@@ -77,6 +77,11 @@ def _pair(name: str, value) -> tuple[float, float]:
     return x, y
 
 
+def _sgn(v: float) -> float:
+    """[v]^0: the sign of ``v`` (0 at 0), as a float."""
+    return (v > 0) * 1.0 - (v < 0) * 1.0
+
+
 @dataclass(frozen=True)
 class Gains:
     """Base of the per-channel gain sets: every field is a pair (x channel, y channel).
@@ -206,7 +211,7 @@ class STA(Law):
 
     def _step(self, dt, ex, ey, vx, vy):
         k1x, k1y, k2x, k2y = self._k
-        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
+        sx, sy = _sgn(ex), _sgn(ey)  # [e1]^0
         eta_x, eta_y = self.eta_x, self.eta_y
         # eq. 3.17: nu = -K1 [e1]^(1/2) + eta
         nux = eta_x - k1x * abs(ex) ** 0.5 * sx
@@ -331,8 +336,8 @@ class CTA(Law):
 
     def _step(self, dt, ex, ey, vx, vy):
         k1x, k1y, k2x, k2y, k3x, k3y, k4x, k4y = self._k
-        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
-        svx, svy = (vx > 0) * 1.0 - (vx < 0) * 1.0, (vy > 0) * 1.0 - (vy < 0) * 1.0  # [e2]^0
+        sx, sy = _sgn(ex), _sgn(ey)  # [e1]^0
+        svx, svy = _sgn(vx), _sgn(vy)  # [e2]^0
         eta_x, eta_y = self.eta_x, self.eta_y
         # eq. 4.19: nu = -K1 [e1]^(1/3) - K2 [e2]^(1/2) + eta
         nux = eta_x - k1x * abs(ex) ** _THIRD * sx - k2x * abs(vx) ** 0.5 * svx
@@ -366,8 +371,8 @@ class TWA(Law):
 
     def _step(self, dt, ex, ey, vx, vy):
         k1x, k1y, k2x, k2y = self._k
-        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
-        svx, svy = (vx > 0) * 1.0 - (vx < 0) * 1.0, (vy > 0) * 1.0 - (vy < 0) * 1.0  # [e2]^0
+        sx, sy = _sgn(ex), _sgn(ey)  # [e1]^0
+        svx, svy = _sgn(vx), _sgn(vy)  # [e2]^0
         # eq. 4.33: nu = -K1 [e1]^0 - K2 [e2]^0
         return -k1x * sx - k2x * svx, -k1y * sy - k2y * svy
 
@@ -393,8 +398,8 @@ class BER(Law):
 
     def _step(self, dt, ex, ey, vx, vy):
         k1x, k1y, k2x, k2y = self._k
-        sx, sy = (ex > 0) * 1.0 - (ex < 0) * 1.0, (ey > 0) * 1.0 - (ey < 0) * 1.0  # [e1]^0
-        svx, svy = (vx > 0) * 1.0 - (vx < 0) * 1.0, (vy > 0) * 1.0 - (vy < 0) * 1.0  # [e2]^0
+        sx, sy = _sgn(ex), _sgn(ey)  # [e1]^0
+        svx, svy = _sgn(vx), _sgn(vy)  # [e2]^0
         # eq. 4.32: nu = -K1 [e1]^(1/3) - K2 [e2]^(1/2)
         nux = -k1x * abs(ex) ** _THIRD * sx - k2x * abs(vx) ** 0.5 * svx
         nuy = -k1y * abs(ey) ** _THIRD * sy - k2y * abs(vy) ** 0.5 * svy
