@@ -6,8 +6,8 @@ edge, every pair) and keeps three floats per sample, never the positions.
 * edge error of edge (i, j): |(p_i - p_j) - (c_i - c_j)| [m], point p against the offsets;
 * ``formation_error_m``: ``final``, the max over edges and over the last ``final_s`` (5 s) of
   the run; ``rms``, the rms over edges and samples of the run's second half;
-* ``reach_time_s``: from when the max edge error stays within ``reach_m`` (1 cm) to the end
-  (None when the last sample is outside);
+* ``reach_time_s``: the time, from the first sample, after which the max edge error stays
+  within ``reach_m`` (1 cm) to the end (None when the last sample is outside);
 * ``min_distance_m``: the min over pairs and samples of the distance between points a
   (the bodies' centres), and when and between whom.
 """
