@@ -12,6 +12,7 @@ import queue
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -38,6 +39,19 @@ def launch_argv(
         f"espino_port={espino or free_port(socket.SOCK_DGRAM)}",
         *extra,
     ]
+
+
+def run_launcher(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m deploy.launcher ARGS`` from the repository, to its end (output captured)."""
+    cmd = [sys.executable, "-m", "deploy.launcher", *args]
+    return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+
+
+def assert_one_line_error(p: subprocess.CompletedProcess, message: str) -> None:
+    """The process exited 2 with one line on stderr, which holds ``message``."""
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], p.stderr
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:

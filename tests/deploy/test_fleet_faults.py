@@ -7,18 +7,16 @@ controller restarts and the robot rejoins: the formation forms with no contact."
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-FAULTS = ROOT / "deploy" / "faults" / "fleet.toml"
-T0_NS = 1767225600 * 10**9  # the simulated clock's origin (components.clock.SimClock)
+from support import REPO, assert_one_line_error, run_launcher
+
+from components.clock import SIM_EPOCH_NS
+
+FAULTS = REPO / "deploy" / "faults" / "fleet.toml"
 
 
-def launch(*args: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "deploy.launcher", *args]
-    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+def launch(*args: str):
+    return run_launcher(*args, timeout=600)
 
 
 def test_the_hexagon_survives_the_fleet_faults_on_the_simulated_clock(tmp_path):
@@ -47,7 +45,7 @@ def test_the_hexagon_survives_the_fleet_faults_on_the_simulated_clock(tmp_path):
         rid, _, topic = m["key"].removeprefix("ddr/").partition("/")
         if topic != "cmd/wheels":
             continue
-        t = (m["msg"]["t"] - T0_NS) / 1e9
+        t = (m["msg"]["t"] - SIM_EPOCH_NS) / 1e9
         if rid in stopped and 30.5 <= t < 31.9:  # inside the occlusion, past its first frames
             stopped[rid].append(m["msg"]["stopped"])
         if rid == "r03" and t > 20.0 and not m["msg"]["stopped"]:
@@ -60,26 +58,20 @@ def test_the_hexagon_survives_the_fleet_faults_on_the_simulated_clock(tmp_path):
     assert r03_after and min(r03_after) < 21.0
 
 
-def one_line_error(p: subprocess.CompletedProcess, message: str) -> None:
-    assert p.returncode == 2, p.stderr
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], p.stderr
-
-
 def test_an_occlusion_of_a_robot_outside_the_fleet_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[[occlusion]]\nat_s = 1.0\nfor_s = 1.0\nrobot = "r07"\n')
     p = launch("fleet", "--robots", "6", "--clock", "sim", "--duration", "1", "--faults", str(bad))
-    one_line_error(p, "occlusion[0].robot = 'r07': must be a robot of the fleet (r01..r06)")
+    assert_one_line_error(p, "occlusion[0].robot = 'r07': must be a robot of the fleet (r01..r06)")
 
 
 def test_an_occlusion_of_a_robot_on_the_single_robot_profile_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[[occlusion]]\nat_s = 1.0\nfor_s = 1.0\nrobot = "r01"\n')
     p = launch("sim", "--clock", "sim", "--duration", "1", "--faults", str(bad))
-    one_line_error(p, "films one robot and does not pass {occlude_robot} on")
+    assert_one_line_error(p, "films one robot and does not pass {occlude_robot} on")
 
 
 def test_fleet_faults_on_the_wall_clock_are_refused_with_one_line():
     p = launch("fleet", "--robots", "2", "--duration", "1", "--faults", str(FAULTS))
-    one_line_error(p, "a fleet's faults run on the simulated clock (--clock sim)")
+    assert_one_line_error(p, "a fleet's faults run on the simulated clock (--clock sim)")

@@ -10,27 +10,15 @@ from __future__ import annotations
 import json
 import re
 import socket
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 from proc_util import pid_alive
-from support import free_port, wait_until
-
-ROOT = Path(__file__).resolve().parents[2]
-LAUNCH = [sys.executable, "-m", "deploy.launcher"]
-
-
-def launch(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*LAUNCH, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout
-    )
+from support import assert_one_line_error, free_port, run_launcher, wait_until
 
 
 def test_three_robots_each_close_their_loop_on_the_simulated_clock(tmp_path):
     out = tmp_path / "s.json"
-    p = launch(
+    p = run_launcher(
         "fleet", "--robots", "3", "--clock", "sim", "--duration", "5", "--summary", str(out),
         "--plots", str(tmp_path / "plots"), "--run-dir", str(tmp_path / "run"),
     )  # fmt: skip
@@ -59,7 +47,7 @@ def test_same_seed_same_fleet_summary(tmp_path):
     files = []
     for run in ("a", "b"):
         out = tmp_path / f"{run}.json"
-        p = launch(
+        p = run_launcher(
             "fleet", "--robots", "3", "--clock", "sim", "--duration", "3", "--seed", "4",
             "--summary", str(out), "--run-dir", str(tmp_path / run),
         )  # fmt: skip
@@ -70,7 +58,7 @@ def test_same_seed_same_fleet_summary(tmp_path):
 
 def test_record_holds_every_robots_topics(tmp_path):
     rec = tmp_path / "rec.jsonl"
-    p = launch(
+    p = run_launcher(
         "fleet", "--robots", "2", "--clock", "sim", "--duration", "2", "--record", str(rec),
         "--run-dir", str(tmp_path / "run"),
     )  # fmt: skip
@@ -90,7 +78,7 @@ def test_an_mcap_recording_holds_every_robots_channels_and_messages(tmp_path):
 
     recs = {ext: tmp_path / f"fleet.{ext}" for ext in ("mcap", "jsonl")}
     for ext, rec in recs.items():
-        p = launch(
+        p = run_launcher(
             "fleet", "--robots", "3", "--formation", "line", "--clock", "sim",
             "--duration", "3", "--seed", "4", "--record", str(rec),
             "--run-dir", str(tmp_path / ext),
@@ -128,7 +116,7 @@ def test_an_mcap_recording_holds_every_robots_channels_and_messages(tmp_path):
 
 def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):
     out = tmp_path / "s.json"
-    p = launch(
+    p = run_launcher(
         "fleet", "--robots", "2", "--clock", "sim", "--duration", "12", "--summary", str(out),
         "--set", "starts=-0.6,0,0;0.6,0,3.14159", "--set", "anchors=0.7,0;-0.7,0",
         "--run-dir", str(tmp_path / "run"),
@@ -142,7 +130,7 @@ def test_two_robots_swapping_places_collide_and_the_run_exits_1(tmp_path):
 
 def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_path):
     out = tmp_path / "s.json"
-    p = launch(
+    p = run_launcher(
         "fleet", "--robots", "6", "--formation", "hexagon", "--clock", "sim", "--duration", "30",
         "--seed", "1", "--summary", str(out), "--plots", str(tmp_path / "plots"),
         "--run-dir", str(tmp_path / "run"),
@@ -177,10 +165,8 @@ def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_p
     ],
 )
 def test_bad_fleet_options_exit_2_with_one_line(tmp_path, args, message):
-    p = launch(*args, "--clock", "sim", "--duration", "1", "--run-dir", str(tmp_path))
-    assert p.returncode == 2, p.stderr
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], p.stderr
+    p = run_launcher(*args, "--clock", "sim", "--duration", "1", "--run-dir", str(tmp_path))
+    assert_one_line_error(p, message)
 
 
 def free_udp_range(n: int) -> int:
@@ -204,7 +190,7 @@ def free_udp_range(n: int) -> int:
 
 def test_two_robots_as_processes_on_the_wall_clock(tmp_path):
     out = tmp_path / "s.json"
-    p = launch(
+    p = run_launcher(
         "fleet", "--robots", "2", "--duration", "6", "--port", str(free_port()),
         "--set", f"tuio_port={free_port(socket.SOCK_DGRAM)}",
         "--set", f"espino_port={free_udp_range(2)}",
