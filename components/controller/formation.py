@@ -140,6 +140,10 @@ class FormationLogic(ControllerLogic):
         return p, a, p_dot
 
     # ------------------------------------------------------------------ own estimates
+    @property
+    def law_name(self) -> str:
+        return self.law.law.name
+
     def _hold(self, mono: float) -> str | None:
         """Hold the wheels while a neighbour's estimate is stale (:attr:`holding` says which)."""
         self.holding = self._stale_neighbour(mono)
@@ -177,35 +181,14 @@ class FormationLogic(ControllerLogic):
         right, left = self.law.wheels(safe.q, theta)
         if not (math.isfinite(right) and math.isfinite(left)):
             raise EstimateError("tracking", f"non-finite command {right!r}, {left!r}")
-        self.predictor.record(t_ref, right, left, theta)
-        self._last_tcap = tcap
-        self._last_fresh = mono
-        self.t_ref = t_ref
-        self.last_seq = int(msg["seq"])
         target = step.target
-        command = {
-            "seq": self.last_seq,
-            "t_capture": tcap,
-            "kind": "velocity",
-            "right": right,
-            "left": left,
-            "law": self.law.law.name,
-            "e1": [float(v) for v in step.e1],
-            "e2": None,
-            "stopped": False,
-        }
+        command, reference = self._emit(
+            msg, mono, tcap, t_ref, theta, "velocity", (right, left), step.e1, None, target
+        )
         if safe.blocked_by:
             command["reason"] = "safety: slowed for " + ", ".join(
                 self.ids[j] for j in safe.blocked_by
             )
-        reference = {
-            "t": t_act_ns,
-            "p_d": [float(v) for v in target.p],
-            "p_d_dot": [float(v) for v in target.p_dot],
-            "p_d_ddot": [float(v) for v in target.p_ddot],
-            "trajectory": self.trajectory_name,
-            "t_ref": t_ref + tau,
-        }
         return command, reference
 
     # ------------------------------------------------------------------ watchdog

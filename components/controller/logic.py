@@ -24,6 +24,7 @@ the truth at that time.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 from components.controller.config import ControllerConfig
 from components.core.prediction import DelayPredictor
@@ -108,30 +109,56 @@ class ControllerLogic:
             cmd = self.tracker.update(t_act, dt, (px, py), theta, msg["p_dot"], msg["theta_dot"])
         except TrackingError as exc:
             raise EstimateError("tracking", str(exc)) from None
-        self.predictor.record(t_ref, cmd.right, cmd.left, theta)  # no-op without prediction
+        return self._emit(
+            msg, mono, tcap, t_ref, theta, cmd.kind, (cmd.right, cmd.left), cmd.e1, cmd.e2,
+            cmd.reference,
+        )  # fmt: skip
+
+    @property
+    def law_name(self) -> str:
+        """The law its commands name (``cmd/wheels.law``)."""
+        return self.tracker.law.name
+
+    def _emit(
+        self,
+        msg: dict,
+        mono: float,
+        tcap: int,
+        t_ref: float,
+        theta: float,
+        kind: str,
+        wheels: tuple[float, float],
+        e1: Any,
+        e2: Any,
+        target: Any,
+    ) -> tuple[dict, dict]:
+        """Note a command computed for estimate ``msg`` (captured at ``tcap``, reference time
+        ``t_ref``) and give its ``cmd/wheels`` body and the ``reference`` of ``target`` (its
+        ``p``, ``p_dot``, ``p_ddot``), due at ``tcap`` plus the prediction horizon."""
+        right, left = wheels
+        self.predictor.record(t_ref, right, left, theta)  # no-op without prediction
         self._last_tcap = tcap
         self._last_fresh = mono
         self.t_ref = t_ref
         self.last_seq = int(msg["seq"])
-        ref = cmd.reference
         command = {
             "seq": self.last_seq,
             "t_capture": tcap,
-            "kind": cmd.kind,
-            "right": cmd.right,
-            "left": cmd.left,
-            "law": self.tracker.law.name,
-            "e1": [float(v) for v in cmd.e1],
-            "e2": None if cmd.e2 is None else [float(v) for v in cmd.e2],
+            "kind": kind,
+            "right": right,
+            "left": left,
+            "law": self.law_name,
+            "e1": [float(v) for v in e1],
+            "e2": None if e2 is None else [float(v) for v in e2],
             "stopped": False,
         }
         reference = {
             "t": tcap + self._predict_ns,
-            "p_d": [float(v) for v in ref.p],
-            "p_d_dot": [float(v) for v in ref.p_dot],
-            "p_d_ddot": [float(v) for v in ref.p_ddot],
+            "p_d": [float(v) for v in target.p],
+            "p_d_dot": [float(v) for v in target.p_dot],
+            "p_d_ddot": [float(v) for v in target.p_ddot],
             "trajectory": self.trajectory_name,
-            "t_ref": t_act,
+            "t_ref": t_ref + self.predictor.delay,
         }
         return command, reference
 
