@@ -227,7 +227,9 @@ def run_resolved(
     profile's run watches and collects every robot (:class:`BusWatch` ``robots``) and
     measures ``formation``'s error (:func:`deploy.outcome.fleet_run_summary`).
     """
-    connect = [fill(e, values) for e in profile.bus.connect]
+    # An entry that resolves to "" is dropped: a variable that leaves the session one side
+    # (the fleet's bus_connect on the arena's machine, bus_listen on the other).
+    connect = [e for e in (fill(e, values) for e in profile.bus.connect) if e]
     why = router_unusable(connect, procs)
     if why:
         log.error("%s", why)
@@ -248,7 +250,7 @@ def run_resolved(
     watch = BusWatch(
         values["robot"],
         profile.bus.mode,
-        [fill(e, values) for e in profile.bus.listen],
+        [e for e in (fill(e, values) for e in profile.bus.listen) if e],
         connect,
         collector,
         zenoh_config=fill(profile.bus.zenoh_config, values),

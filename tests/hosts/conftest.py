@@ -11,7 +11,7 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
-from netns import GROUPS, Network, skip_reason  # noqa: E402
+from netns import FLEET_GROUPS, GROUPS, Network, skip_reason  # noqa: E402
 
 
 @pytest.fixture
@@ -21,6 +21,19 @@ def network():
     if reason is not None:
         pytest.skip(reason)
     net = Network(GROUPS)
+    try:
+        yield net
+    finally:
+        net.close()
+
+
+@pytest.fixture
+def fleet_network():
+    """The fleet's two hosts (a: the arena, b) on a bridge; everything removed afterwards."""
+    reason = skip_reason()
+    if reason is not None:
+        pytest.skip(reason)
+    net = Network(FLEET_GROUPS)
     try:
         yield net
     finally:

@@ -10,7 +10,9 @@ when the test fails.
 :func:`run_profile_on_hosts` runs one profile (``multihost`` or ``secure``) the way the README's
 "Several machines" section says: the ``control`` group first (router, estimator, controller,
 gateway), then ``vision`` and ``emulators``, each as ``deploy/launch <profile> --host-group G``
-in its own namespace, with only the address variables set.
+in its own namespace, with only the address variables set. :func:`run_fleet_on_hosts` runs
+the ``fleet`` profile the same way over its two host groups (``FLEET_GROUPS``): the README's
+"Fleet over two machines" commands.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "deploy" / "launch"
 #: The host groups of multihost and secure, in start order.
 GROUPS = ("control", "vision", "emulators")
+#: The fleet profile's host groups ([fleet].host_groups): the arena's machine first.
+FLEET_GROUPS = ("a", "b")
 
 
 def skip_reason() -> str | None:
@@ -275,3 +279,56 @@ def _tracking(record: Path) -> bool:
         return False
     with open(record) as f:
         return any('/reference"' in line for line in f)
+
+
+def fleet_address_sets(net: Network) -> dict[str, list[str]]:
+    """Each fleet group's ``--set`` words: the README's "Fleet over two machines" commands
+    (the arena's machine ``a`` holds the endpoint and the ESPinos; ``b`` joins it)."""
+    a = net.addr("a")
+    endpoint = f"endpoint=tcp/{a}:7447"
+    words = {
+        "a": [endpoint, "espino_bind=0.0.0.0"],
+        "b": [endpoint, "bus_listen=", f"bus_connect=tcp/{a}:7447", f"espino_host={a}"],
+    }
+    return {g: [w for s in sets for w in ("--set", s)] for g, sets in words.items()}
+
+
+def run_fleet_on_hosts(
+    net: Network, tmp: Path, duration: float, fleet: Sequence[str]
+) -> HostRun:
+    """Run ``deploy/launch fleet FLEET...`` (``--robots N --formation ...``) over ``net``'s
+    two hosts ``a`` and ``b``.
+
+    Both launchers start together (a peer keeps trying the endpoint until it is up). Group
+    ``a`` runs for ``duration`` seconds from its readiness with ``--summary`` and
+    ``--record``; ``b`` is given a longer run and is stopped (SIGTERM) after ``a`` exits.
+    """
+    sets = fleet_address_sets(net)
+    summary, record = tmp / "summary.json", tmp / "record.jsonl"
+    runs = {
+        "a": [
+            "--duration", str(duration), "--summary", str(summary), "--record", str(record),
+        ],
+        "b": ["--duration", str(duration + 600)],
+    }  # fmt: skip
+    procs = {
+        g: net.spawn(
+            g,
+            [
+                str(LAUNCH), "fleet", *fleet, "--host-group", g, *sets[g],
+                "--run-dir", str(tmp / g), *runs[g],
+            ],  # fmt: skip
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for g in FLEET_GROUPS
+    }
+    outputs: dict[str, str] = {}
+    outputs["a"], _ = procs["a"].communicate(timeout=duration + 240)
+    if procs["b"].poll() is None:
+        procs["b"].send_signal(signal.SIGTERM)
+    outputs["b"], _ = procs["b"].communicate(timeout=60)
+    codes = {g: p.returncode for g, p in procs.items()}
+    data = json.loads(summary.read_text()) if summary.exists() else {}
+    return HostRun(data, record, codes, outputs, tmp)
