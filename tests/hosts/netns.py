@@ -293,9 +293,7 @@ def fleet_address_sets(net: Network) -> dict[str, list[str]]:
     return {g: [w for s in sets for w in ("--set", s)] for g, sets in words.items()}
 
 
-def run_fleet_on_hosts(
-    net: Network, tmp: Path, duration: float, fleet: Sequence[str]
-) -> HostRun:
+def run_fleet_on_hosts(net: Network, tmp: Path, duration: float, fleet: Sequence[str]) -> HostRun:
     """Run ``deploy/launch fleet FLEET...`` (``--robots N --formation ...``) over ``net``'s
     two hosts ``a`` and ``b``.
 
@@ -311,13 +309,14 @@ def run_fleet_on_hosts(
         ],
         "b": ["--duration", str(duration + 600)],
     }  # fmt: skip
+    argv = {
+        g: [str(LAUNCH), "fleet", *fleet, "--host-group", g, *sets[g], "--run-dir", str(tmp / g)]
+        for g in FLEET_GROUPS
+    }
     procs = {
         g: net.spawn(
             g,
-            [
-                str(LAUNCH), "fleet", *fleet, "--host-group", g, *sets[g],
-                "--run-dir", str(tmp / g), *runs[g],
-            ],  # fmt: skip
+            [*argv[g], *runs[g]],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

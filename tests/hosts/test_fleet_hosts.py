@@ -12,9 +12,7 @@ pytestmark = pytest.mark.hosts
 
 
 def test_four_robot_wedge_forms_over_two_network_stacks(fleet_network: Network, tmp_path: Path):
-    run = run_fleet_on_hosts(
-        fleet_network, tmp_path, 60, ["--robots", "4", "--formation", "wedge"]
-    )
+    run = run_fleet_on_hosts(fleet_network, tmp_path, 60, ["--robots", "4", "--formation", "wedge"])
     assert run.returncodes == {"a": 0, "b": 0}, run.outputs
     s = run.summary
     e = s["formation_error_m"]
