@@ -198,6 +198,13 @@ class ControllerConfig:
         maximum=1,
     )
     pinning: float = setting(3.0, help="formation mode: a leader's pinning gain b_i", above=0)
+    neighbour_velocity_tau_ms: float = setting(
+        1000.0,
+        help="formation mode: time constant of the low-pass on the neighbours' velocities "
+        "(0: none)",
+        unit="ms",
+        minimum=0,
+    )
     eta_max: float = setting(
         ETA_MAX,
         help="formation mode: the bound of the STA's integral (anti-windup)",

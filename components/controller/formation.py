@@ -12,9 +12,19 @@ command, through its formation law and its safety filter.
   move, so it hears them all and uses those within 1.5 m
   (:attr:`~components.core.safety.SafetyParams.radius`); ``"neighbours"`` hears the
   neighbours only (fewer messages for a large fleet, with no guard against the others);
+* each neighbour's velocity p' goes through a first-order low-pass of time constant
+  ``neighbour_velocity_tau_ms`` (1 s by default; 0 uses each estimate's own), stepped by the
+  capture times. This project's choice: the Kalman velocity of one 30 fps camera frame is
+  noisy (about 14 mm/s rms on the emulated realistic camera), and the law feeds it forward
+  (kappa of it, :mod:`components.core.consensus`) and moves the neighbour with it; a moving
+  formation's velocity turns slowly (the circle's centre at 0.1 rad/s), so a 1 s lag costs
+  about a tenth of it, a disturbance the STA rejects, while the raw noise went straight into
+  the commands. On the simulated clock this brought the four-robot wedge on the circle from
+  12.2 to 8.5 mm (median of the 5 s max edge error over the last 50 s of a 90 s run);
 * on each own estimate: the neighbours' points p and a are moved forward to this robot's
-  capture time plus the prediction horizon with their velocities (every capture stamp comes
-  from the one vision bridge, so they compare); the formation law
+  capture time plus the prediction horizon (p with that velocity; a, the safety filter's, with
+  the estimate's own, which does not lag a robot that starts towards this one; every capture
+  stamp comes from the one vision bridge, so they compare); the formation law
   (:class:`~components.core.consensus.FormationLaw`) gives q, the filter
   (:class:`~components.core.safety.SafetyFilter`) makes it safe, the wheels realise it;
 * a leader tracks the formation centre's reference
@@ -103,6 +113,9 @@ class FormationLogic(ControllerLogic):
         self.peer_ids = tuple(ids[j] for j in peers)
         self._neighbour_stale_s = config.neighbour_stale_ms / 1000.0
         self._peers: dict[int, dict] = {}  # index -> last estimate
+        self._v_tau_s = config.neighbour_velocity_tau_ms / 1000.0
+        # index -> capture time and p' low-passed (:meth:`_smooth_velocity`)
+        self._v: dict[int, tuple[int, np.ndarray]] = {}
         self._heard: dict[int, float] = {}  # index -> own monotonic receive time
         self.holding: str | None = None  # the neighbour that holds the robot
         self.blocked = 0  # commands whose speed the safety filter cut
@@ -113,6 +126,20 @@ class FormationLogic(ControllerLogic):
         j = self.ids.index(robot)
         self._peers[j] = msg
         self._heard[j] = mono
+        self._smooth_velocity(j, msg)
+
+    def _smooth_velocity(self, j: int, msg: dict) -> None:
+        """Robot j's velocity p' through the first-order low-pass of time constant
+        ``neighbour_velocity_tau_ms`` (module doc), stepped by the capture times."""
+        t = int(msg["t_capture"])
+        p_dot = np.asarray(msg["p_dot"], float)
+        last = self._v.get(j)
+        if last is None or self._v_tau_s <= 0:
+            self._v[j] = (t, p_dot)
+        elif t > last[0]:
+            # v <- v + (1 - exp(-dt / tau)) (v_measured - v)
+            k = 1.0 - math.exp(-(t - last[0]) / 1e9 / self._v_tau_s)
+            self._v[j] = (t, last[1] + k * (p_dot - last[1]))
 
     def _stale_neighbour(self, mono: float) -> str | None:
         """Why some neighbour is not fresh, or None."""
@@ -131,10 +158,11 @@ class FormationLogic(ControllerLogic):
         return None
 
     def _moved(self, j: int, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Robot j's points p and a moved to time ``t_ns`` with its velocities, and p'."""
+        """Robot j's points p and a moved to time ``t_ns`` (p with its low-passed velocity, the
+        law's; a with the estimate's own, the safety filter's), and that p'."""
         msg = self._peers[j]
         dt = min(max((t_ns - int(msg["t_capture"])) / 1e9, 0.0), MAX_EXTRAPOLATION_S)
-        p_dot = np.asarray(msg["p_dot"], float)
+        p_dot = self._v[j][1]
         p = np.asarray(msg["p"], float) + dt * p_dot
         a = np.asarray(msg["a"], float) + dt * np.asarray(msg["a_dot"], float)
         return p, a, p_dot

@@ -83,6 +83,28 @@ def test_the_leader_tracks_the_centre_at_its_offset(tmp_path):
     assert ref["p_d"] == pytest.approx([-1.0, 0.0])
 
 
+def test_a_neighbours_velocity_is_low_passed_before_it_is_fed_forward(tmp_path):
+    logic = logic_for(tmp_path, robot="r03", neighbour_velocity_tau_ms=1000.0)
+    assert logic.neighbour_ids == ("r02",)
+    logic.on_peer("r02", est(0, (0.0, 0.0), p_dot=(0.2, 0.0)), 0.0)
+    logic.on_peer("r02", est(1, (0.0, 0.0), p_dot=(0.0, 0.0)), 0.01)
+    logic.on_peer("r02", est(1, (0.0, 0.0), p_dot=(-5.0, 0.0)), 0.01)  # same capture: ignored
+    _, ref = logic.on_estimate(est(2, (1.0, 0.3)), 0.02)
+    # v = 0.2 + (1 - exp(-10 ms / 1 s)) (0 - 0.2) = 0.2 exp(-0.01); r_3' = kappa v (kappa 0.5)
+    v = 0.2 * math.exp(-0.01)
+    assert ref["p_d_dot"] == pytest.approx([0.5 * v, 0.0])
+    # r_3 = p_2 moved from its capture (10 ms) to this one's (20 ms) with v, + c_3 - c_2
+    assert ref["p_d"] == pytest.approx([0.01 * v + 1.0, 0.0])
+
+
+def test_without_the_low_pass_each_estimates_velocity_is_fed_forward(tmp_path):
+    logic = logic_for(tmp_path, robot="r03", neighbour_velocity_tau_ms=0.0)
+    logic.on_peer("r02", est(0, (0.0, 0.0), p_dot=(0.2, 0.0)), 0.0)
+    logic.on_peer("r02", est(1, (0.0, 0.0), p_dot=(0.0, 0.1)), 0.01)
+    _, ref = logic.on_estimate(est(2, (1.0, 0.3)), 0.02)
+    assert ref["p_d_dot"] == pytest.approx([0.0, 0.05])
+
+
 def test_a_stale_neighbour_holds_the_robot(tmp_path):
     logic = logic_for(tmp_path)
     logic.on_peer("r01", est(0, (-1.0, 0.0)), 0.0)
