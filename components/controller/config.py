@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from components.contract import CONTROLLER_LAWS, TELEOP
-from components.core.consensus import ETA_MAX
+from components.core.consensus import ETA_MAX, ETA_MAX_CTA
 from components.core.formation import D_S
 from components.core.formation import TRAJECTORIES as FORMATION_TRAJECTORIES
 from components.core.laws import make_law
@@ -204,6 +204,12 @@ class ControllerConfig:
         unit="m/s",
         above=0,
     )
+    eta_max_cta: float = setting(
+        ETA_MAX_CTA,
+        help="formation mode: the bound of the CTA's integral (anti-windup)",
+        unit="m/s^2",
+        above=0,
+    )
     d_s: float = setting(
         D_S,
         help="formation mode: safety distance between points a",
@@ -234,10 +240,10 @@ class ControllerConfig:
                 where="controller",
             )
         if self.formation:
-            if tracker.kind != "velocity" or self.law == TELEOP.name:
+            if self.law == TELEOP.name:
                 raise ConfigError(
-                    f"formation mode commands wheel speeds through the safety filter: law "
-                    f"sta, sgn or lin, not {self.law!r}",
+                    "formation mode needs a tracking law (sta, sgn, lin, cta, twa, ber), "
+                    f"not {self.law!r}",
                     key="law",
                     where="controller",
                 )

@@ -43,6 +43,7 @@ from components.core.consensus import FormationLaw, Neighbour
 from components.core.formation import centre_trajectory
 from components.core.laws import make_law
 from components.core.safety import SafetyFilter, SafetyParams
+from components.core.tracking import voltage_transform
 from components.formation_file import load_formation
 from components.settings import ConfigError
 
@@ -78,10 +79,11 @@ class FormationLogic(ControllerLogic):
             make_law(
                 config.tracking_law,
                 L=config.L,
-                eta_max=config.eta_max if config.tracking_law == "sta" else None,
+                eta_max={"sta": config.eta_max, "cta": config.eta_max_cta}.get(config.tracking_law),
                 **gains,
             ),
             self.tracker.robot,
+            self.tracker.motor,
             feedforward=config.feedforward,
             pinning=config.pinning,
         )
@@ -173,23 +175,56 @@ class FormationLogic(ControllerLogic):
                 neighbours[j] = Neighbour((p_j[0], p_j[1]), (p_dot_j[0], p_dot_j[1]))
         ref = self.centre(max(t_ref + tau, 0.0))
         try:
-            step = self.law.velocity(dt, (px, py), neighbours, ref)
+            if self.law.kind == "velocity":
+                step = self.law.velocity(dt, (px, py), neighbours, ref)
+                safe = self.filter.filter(a_i, theta, step.q, others, msg["a_dot"], dt=dt)
+                right, left = self.law.wheels(safe.q, theta)
+            else:
+                step, safe, (right, left) = self._voltages(
+                    msg, dt, (px, py), theta, a_i, neighbours, others, ref
+                )
         except ValueError as exc:
             raise EstimateError("formation", str(exc)) from None
-        safe = self.filter.filter(a_i, theta, step.q, others, msg["a_dot"], dt=dt)
         self.blocked += bool(safe.blocked_by)
-        right, left = self.law.wheels(safe.q, theta)
         if not (math.isfinite(right) and math.isfinite(left)):
             raise EstimateError("tracking", f"non-finite command {right!r}, {left!r}")
-        target = step.target
         command, reference = self._emit(
-            msg, mono, tcap, t_ref, theta, "velocity", (right, left), step.e1, None, target
-        )
+            msg, mono, tcap, t_ref, theta, self.law.kind, (right, left), step.e1, step.e2,
+            step.target,
+        )  # fmt: skip
         if safe.blocked_by:
             command["reason"] = "safety: slowed for " + ", ".join(
                 self.ids[j] for j in safe.blocked_by
             )
         return command, reference
+
+    def _voltages(self, msg, dt, p, theta, a_i, neighbours, others, ref):
+        """A voltage law's sample (CTA, TWA, BER): its acceleration of point p through the
+        barriers' cascade (:meth:`~components.core.safety.SafetyFilter.accelerate`), then the
+        voltages that realise it (eq. 4.16-4.17) and the motor compensation of the single
+        robot's voltage laws at the velocity the robot is to hold."""
+        p_dot, theta_dot = msg["p_dot"], msg["theta_dot"]
+        law = self.law
+        _, _, step = law.voltage(dt, p, theta, p_dot, theta_dot, neighbours, ref)
+        acc = step.nu + step.target.p_ddot  # eq. 4.17: p'' = nu + r_i''
+        safe = self.filter.accelerate(a_i, theta, p_dot, acc, others, msg["a_dot"], dt=dt)
+        hold = step.target.p_dot
+        if safe.overridden:
+            # the barriers hold the robot back: the governed point starts again from where
+            # the robot is, rather than run on ahead of it
+            law.governor.reset()
+            hold = safe.command.q
+        c, s = math.cos(theta), math.sin(theta)
+        r, m = law.robot, law.motor
+        right, left = voltage_transform(
+            float(safe.acc[0]), float(safe.acc[1]), 0.0, 0.0, float(p_dot[0]), float(p_dot[1]),
+            c, s, float(theta_dot), r.a1, r.a2, r.h, m.d_right, m.d_left,
+        )  # fmt: skip
+        if m.emf or m.coulomb_v:
+            wr, wl = law.wheels(hold, theta)
+            right += m.emf * wr + m.coulomb_v * ((wr > 0) - (wr < 0))
+            left += m.emf * wl + m.coulomb_v * ((wl > 0) - (wl < 0))
+        return step, safe.command, (float(right), float(left))
 
     # ------------------------------------------------------------------ watchdog
     def on_tick(self, mono: float) -> dict | None:

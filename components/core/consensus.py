@@ -46,9 +46,12 @@ from components.core.tracking import MotorParams, velocity_transform, voltage_tr
 from components.core.trajectories import Reference
 
 __all__ = [
+    "ETA_MAX_CTA",
     "FEEDFORWARD",
+    "GOVERNOR_SPEED",
     "FormationLaw",
     "FormationStep",
+    "Governor",
     "Neighbour",
     "formation_errors",
 ]
@@ -64,6 +67,15 @@ PINNING = 3.0
 #: a leader 3 m from its place winds eta up by k2 = 0.024 m/s^2 for 25 s, to 0.6 m/s, and
 #: overshoots its place by metres on the emulated stack.
 ETA_MAX = 0.1
+
+#: The bound of the CTA's integral in formation mode [m/s^2 of eq. 4.5's model] (this
+#: project's choice, the voltage laws' counterpart of :data:`ETA_MAX`): through D_m = 187
+#: rad/s^2/V and a1 = r/2 (eq. 4.16) 5 m/s^2 is about 1 V a motor, above the EMG30's 0.58 V
+#: breakaway plus the 0.5 V a 0.05 N m load asks (deploy/config/README.md).
+ETA_MAX_CTA = 5.0
+#: The speed [m/s] at which the point a voltage law tracks closes on r_i (:class:`Governor`,
+#: this project's choice: the thesis circle's own speed, 2 pi 0.5 m / 30 s).
+GOVERNOR_SPEED = 0.1
 
 
 def formation_errors(p, formation: Formation, p_d, pinning: float = PINNING) -> np.ndarray:
@@ -100,6 +112,49 @@ class FormationStep:
     e2: np.ndarray | None
     nu: np.ndarray
     q: np.ndarray | None
+
+
+class Governor:
+    """The point a voltage law tracks: it starts at the robot's own point p and closes on r_i
+    at a bounded speed, then moves with it (this project's choice, a reference governor).
+
+    A voltage law commands an acceleration, and the motors' back-EMF damps every speed the
+    law has not asked for through its feedforward (the voltage laws' motor compensation at
+    the reference's speed, deploy/config/README.md; at the measured speed it closes a positive
+    feedback through the camera's delay). A formation's first seconds ask metres at once of
+    a point r_i at rest, and the law alone would push against that damping with its
+    integral. The governed point g moves with
+
+        g' = r_i' + speed (r_i - g) / |r_i - g|,   g(0) = p_i,
+
+    and is captured once within ``speed`` dt of r_i: from then on g = r_i and g' = r_i', the
+    law's reference of the module doc. So the law tracks a point that moves at most ``speed``
+    faster than r_i, whose speed the compensation knows, and the governor adds no lag once
+    captured; a jump of r_i by more than ``speed`` dt (a neighbour's estimate after a hold)
+    releases it until it closes again.
+    """
+
+    def __init__(self, speed: float = GOVERNOR_SPEED) -> None:
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"governor speed must be a finite number > 0, got {speed!r}")
+        self.speed = float(speed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start again from the robot's point at the next step."""
+        self.g: np.ndarray | None = None
+
+    def step(self, dt: float, p, target: Reference) -> Reference:
+        """The governed point, its velocity and r_i'' after ``dt`` [s], the robot at ``p``."""
+        g = np.asarray(p, dtype=float) if self.g is None else self.g
+        gap = target.p - g
+        dist = math.hypot(gap[0], gap[1])
+        if dist <= self.speed * dt:  # captured: r_i itself
+            self.g = np.array(target.p, dtype=float)
+            return target
+        g_dot = target.p_dot + (self.speed / dist) * gap
+        self.g = g + dt * g_dot
+        return Reference(self.g.copy(), g_dot, target.p_ddot)
 
 
 class FormationLaw:
@@ -147,10 +202,13 @@ class FormationLaw:
         self._offsets = {j: np.asarray(formation.offsets[j], dtype=float) for j in self.neighbours}
         self.weight = len(self.neighbours) + self.b
         self.kind = "velocity" if law.relative_degree == 1 else "voltage"
+        self.governor = Governor() if self.kind == "voltage" else None
 
     def reset(self) -> None:
-        """Restart the law's integrators."""
+        """Restart the law's integrators (and a voltage law's governor)."""
         self.law.reset()
+        if self.governor is not None:
+            self.governor.reset()
 
     def target(self, neighbours: Mapping[int, Neighbour], ref: Reference) -> Reference:
         """r_i, r_i', r_i'' (module doc) from every neighbour's point and velocity."""
@@ -201,8 +259,10 @@ class FormationLaw:
         neighbours: Mapping[int, Neighbour],
         ref: Reference,
     ) -> tuple[float, float, FormationStep]:
-        """A relative-degree-2 law's sample: voltages (right, left) [V] of eq. 4.16-4.17."""
-        target = self.target(neighbours, ref)
+        """A relative-degree-2 law's sample: voltages (right, left) [V] of eq. 4.16-4.17, the
+        law on the governed point (:class:`Governor`) in place of r_i."""
+        r_i = self.target(neighbours, ref)
+        target = self.governor.step(dt, p, r_i)
         e1 = np.asarray(p, float) - target.p
         e2 = np.asarray(p_dot, float) - target.p_dot
         nux, nuy = self.law.step(dt, float(e1[0]), float(e1[1]), float(e2[0]), float(e2[1]))
@@ -224,4 +284,5 @@ class FormationLaw:
             m.d_left,
         )
         nu = np.array([float(nux), float(nuy)])
-        return float(vr), float(vl), FormationStep(target, e1 * self.weight, e1, e2, nu, None)
+        e = (np.asarray(p, float) - r_i.p) * self.weight  # e_i: the formation's own error
+        return float(vr), float(vl), FormationStep(target, e, e1, e2, nu, None)

@@ -182,21 +182,18 @@ class STAGains(Gains):
     SCALE: ClassVar[dict[str, float]] = {"k1": 0.5, "k2": 1.0}
 
 
-class STA(Law):
-    """Super-Twisting Algorithm (eq. 3.17): nu = -K1 [e1]^(1/2) + eta, eta' = -K2 [e1]^0.
+class _Integral(Law):
+    """A law with an integral eta per channel (STA, CTA) and its optional clamp.
 
-    ``eta_max`` [m/s] (default: none) holds each channel's integral within +-eta_max, a
-    clamping anti-windup (this project's choice, for the formation mode): eta estimates the
-    bounded disturbance the law rejects, so a bound above that disturbance keeps eq. 3.17's
-    convergence, while a long phase of large error (metres, in a formation's first seconds)
-    would otherwise wind eta up by K2 per second and drive the robot past its point.
+    ``eta_max`` (default: none; m/s for STA, m/s^2 for CTA) holds each channel's integral
+    within +-eta_max, a clamping anti-windup (this project's choice, for the formation mode):
+    eta estimates the bounded disturbance the law rejects, so a bound above that disturbance
+    keeps the law's convergence, while a long phase of large error (metres, in a formation's
+    first seconds) would otherwise wind eta up by its gain every second and drive the robot
+    past its point.
     """
 
-    name = "sta"
-    relative_degree = 1
-    gains_type = STAGains
-
-    def __init__(self, gains: STAGains | None = None, eta_max: float = math.inf) -> None:
+    def __init__(self, gains: Gains | None = None, eta_max: float = math.inf) -> None:
         if not eta_max > 0:
             raise LawError(f"eta_max must be > 0, got {eta_max!r}")
         self.eta_max = float(eta_max)
@@ -209,6 +206,22 @@ class STA(Law):
     def state(self) -> dict:
         return {"eta": (self.eta_x, self.eta_y)}
 
+    def _clamp(self) -> None:
+        """The anti-windup clamp (class doc): |eta| <= eta_max."""
+        if self.eta_max < math.inf:
+            m = self.eta_max
+            self.eta_x = np.clip(self.eta_x, -m, m)
+            self.eta_y = np.clip(self.eta_y, -m, m)
+
+
+class STA(_Integral):
+    """Super-Twisting Algorithm (eq. 3.17): nu = -K1 [e1]^(1/2) + eta, eta' = -K2 [e1]^0;
+    ``eta_max`` [m/s]: :class:`_Integral`."""
+
+    name = "sta"
+    relative_degree = 1
+    gains_type = STAGains
+
     def _step(self, dt, ex, ey, vx, vy):
         k1x, k1y, k2x, k2y = self._k
         sx, sy = _sgn(ex), _sgn(ey)  # [e1]^0
@@ -219,11 +232,7 @@ class STA(Law):
         # eq. 3.17: eta' = -K2 [e1]^0 (forward Euler)
         self.eta_x = eta_x - dt * k2x * sx
         self.eta_y = eta_y - dt * k2y * sy
-        if self.eta_max < math.inf:
-            # the anti-windup clamp (class doc): |eta| <= eta_max
-            m = self.eta_max
-            self.eta_x = np.clip(self.eta_x, -m, m)
-            self.eta_y = np.clip(self.eta_y, -m, m)
+        self._clamp()
         return nux, nuy
 
     def _bound(self, i, a1, a2):
@@ -317,22 +326,16 @@ class CTAGains(Gains):
     SCALE: ClassVar[dict[str, float]] = {"k1": 2.0 / 3.0, "k2": 0.5, "k3": 1.0, "k4": 1.0}
 
 
-class CTA(Law):
+class CTA(_Integral):
     """Continuous Twisting Algorithm (eq. 4.19).
 
-    nu = -K1 [e1]^(1/3) - K2 [e2]^(1/2) + eta,  eta' = -K3 [e1]^0 - K4 [e2]^0.
+    nu = -K1 [e1]^(1/3) - K2 [e2]^(1/2) + eta,  eta' = -K3 [e1]^0 - K4 [e2]^0;
+    ``eta_max`` [m/s^2]: :class:`_Integral`.
     """
 
     name = "cta"
     relative_degree = 2
     gains_type = CTAGains
-
-    def reset(self) -> None:
-        self.eta_x = self.eta_y = 0.0
-
-    @property
-    def state(self) -> dict:
-        return {"eta": (self.eta_x, self.eta_y)}
 
     def _step(self, dt, ex, ey, vx, vy):
         k1x, k1y, k2x, k2y, k3x, k3y, k4x, k4y = self._k
@@ -345,6 +348,7 @@ class CTA(Law):
         # eq. 4.19: eta' = -K3 [e1]^0 - K4 [e2]^0 (forward Euler)
         self.eta_x = eta_x - dt * (k3x * sx + k4x * svx)
         self.eta_y = eta_y - dt * (k3y * sy + k4y * svy)
+        self._clamp()
         return nux, nuy
 
     def _bound(self, i, a1, a2):
@@ -428,7 +432,7 @@ def make_law(name: str, L=None, eta_max: float | None = None, **gains) -> Law:
         passed) are taken as the normalised gains of L = 1 and scaled homogeneously
         (section 4.2).
     eta_max : float, optional
-        STA only: the bound of its integral [m/s] (:class:`STA`).
+        STA and CTA only: the bound of the integral (:class:`_Integral`).
     **gains
         Gain fields of the law's gain class (e.g. ``k1=(1.0, 1.0)``); unknown names raise
         :class:`LawError`.
@@ -448,6 +452,6 @@ def make_law(name: str, L=None, eta_max: float | None = None, **gains) -> Law:
         g = g.scaled(L)
     if eta_max is None:
         return cls(g)
-    if cls is not STA:
-        raise LawError(f"eta_max bounds the STA's integral; {name!r} takes none")
+    if not issubclass(cls, _Integral):
+        raise LawError(f"eta_max bounds the STA's and the CTA's integral; {name!r} takes none")
     return cls(g, eta_max=eta_max)

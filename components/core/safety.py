@@ -33,6 +33,13 @@ two others on both sides gets tangents that cancel: when other robots have cut i
 emulated stack the right-hand rule alone left seeds 2 and 5 of the hexagon boxed in at the
 centre, one robot between a robot already at its place and a third).
 
+The voltage laws (CTA, TWA, BER: relative degree 2, eq. 4.16-4.17) command the acceleration
+of point p, not its velocity. :meth:`SafetyFilter.accelerate` filters them through the same
+barriers (this project's choice, a cascade rather than a second-order barrier): the velocity
+the law's acceleration would reach within a horizon T, q = p' + T p'', goes through
+:meth:`SafetyFilter.filter`; when the filter changes it, the acceleration becomes the one that
+reaches the safe velocity in T, (q_safe - p') / T, and otherwise it is the law's.
+
 D_s and the camera's latency: see :data:`components.core.formation.D_S` (0.40 m = 0.34 m of
 contact + 2 v_max x 83 ms). The controller also moves each neighbour's point a forward to its
 own estimate's capture time with the neighbour's velocity (all capture stamps come from the
@@ -49,11 +56,24 @@ import numpy as np
 
 from components.core.formation import ARENA, BODY_RADIUS_M, D_S
 
-__all__ = ["V_MAX", "SafeCommand", "SafetyFilter", "SafetyParams"]
+__all__ = [
+    "ACCEL_HORIZON_S",
+    "V_MAX",
+    "SafeAcceleration",
+    "SafeCommand",
+    "SafetyFilter",
+    "SafetyParams",
+]
 
 #: Speed bound of point a [m/s] (this project's choice: about a third of the EMG30s' 0.89 m/s
 #: at the wheel, 170 rpm x 0.05 m; the formation's transients need less).
 V_MAX = 0.3
+
+
+#: The horizon T of the voltage laws' cascade [s] (module doc; this project's choice: three
+#: camera frames, the time the MD25 and the EMG30s take to change a wheel's speed by a few
+#: rad/s at the emulated robot's voltages).
+ACCEL_HORIZON_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -99,6 +119,16 @@ class SafeCommand:
     @property
     def active(self) -> bool:
         return bool(self.blocked_by) or self.wall or self.v != self.v_nominal
+
+
+@dataclass(frozen=True)
+class SafeAcceleration:
+    """The filtered acceleration of point p ``acc`` [m/s^2]; ``overridden``: the barriers
+    replaced the law's; ``command``: the velocity filter's verdict on q = p' + T p''."""
+
+    acc: np.ndarray
+    overridden: bool
+    command: SafeCommand
 
 
 class SafetyFilter:
@@ -219,3 +249,24 @@ class SafetyFilter:
         if dt > 0:
             self._pass_side(dt, bool(blockers))
         return SafeCommand(out, v_nom, v, tuple(blockers), wall, closest)
+
+    def accelerate(
+        self,
+        a,
+        theta: float,
+        p_dot,
+        acc,
+        others: Iterable[tuple[int, object]],
+        a_dot=None,
+        dt=0.0,
+        horizon: float = ACCEL_HORIZON_S,
+    ) -> SafeAcceleration:
+        """Filter the commanded acceleration ``acc`` of point p, moving at ``p_dot``, through
+        the velocity barriers (module doc: the voltage laws' cascade, horizon T)."""
+        p_dot = np.asarray(p_dot, dtype=float)
+        acc = np.asarray(acc, dtype=float)
+        reach = p_dot + horizon * acc
+        safe = self.filter(a, theta, reach, others, a_dot, dt)
+        if np.allclose(safe.q, reach, rtol=0.0, atol=1e-9):
+            return SafeAcceleration(acc, False, safe)
+        return SafeAcceleration((safe.q - p_dot) / horizon, True, safe)

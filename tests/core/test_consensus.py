@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.core.consensus import FormationLaw, Neighbour, formation_errors
+from components.core.consensus import FormationLaw, Governor, Neighbour, formation_errors
 from components.core.formation import Formation
 from components.core.laws import make_law
 from components.core.robot import D
@@ -70,13 +70,40 @@ def test_the_sta_command_moves_point_p_by_nu_plus_the_target_velocity():
     np.testing.assert_allclose(D(theta, law.robot) @ np.array(u), step.q, atol=1e-12)
 
 
-def test_the_voltage_laws_use_the_velocity_error():
+def test_the_voltage_laws_track_the_governed_point():
     law = FormationLaw(CHAIN, 2, make_law("cta"))
-    vr, vl, step = law.voltage(0.01, P[2], 0.0, (0.0, 0.2), 0.0, neighbours(), REF)
-    # robot 2's only neighbour is robot 1, at rest: r_2' = 0, so e2 = p_2' = (0, 0.2)
-    np.testing.assert_allclose(step.e2, [0.0, 0.2])
+    dt = 0.01
+    vr, vl, step = law.voltage(dt, P[2], 0.0, (0.0, 0.2), 0.0, neighbours(), REF)
+    # robot 2's only neighbour is robot 1, at rest: r_2 = p_1 + c_2 - c_1 = (-1, 1), r_2' = 0.
+    # The governed point starts at p_2 = (2, 2) and closes on r_2 at 0.1 m/s:
+    g_dot = 0.1 * np.array([-3.0, -1.0]) / np.sqrt(10.0)
+    np.testing.assert_allclose(step.target.p, P[2] + dt * g_dot)
+    np.testing.assert_allclose(step.e1, -dt * g_dot, atol=1e-15)  # p_2 - g
+    np.testing.assert_allclose(step.e2, np.array([0.0, 0.2]) - g_dot)  # p_2' - g'
+    np.testing.assert_allclose(step.e, E_HAND[2])  # the formation's own error, e_2
     assert step.q is None
     assert np.isfinite(vr) and np.isfinite(vl) and vr != vl
+
+
+def test_the_governor_closes_at_its_speed_then_moves_with_its_target():
+    gov = Governor(speed=0.1)
+    target = Reference(np.array([0.3, 0.4]), np.array([0.0, 0.0]), np.zeros(2))
+    out = gov.step(0.5, (0.0, 0.0), target)  # 0.5 m away: 0.05 m closer after 0.5 s
+    np.testing.assert_allclose(out.p, [0.03, 0.04])
+    np.testing.assert_allclose(out.p_dot, [0.06, 0.08])
+    for _ in range(9):  # 0.45 m left at 0.05 m a step: reached, then captured
+        out = gov.step(0.5, (9.0, 9.0), target)  # the robot's point matters only at the start
+    np.testing.assert_allclose(out.p, [0.3, 0.4], atol=1e-12)
+    moving = Reference(np.array([0.31, 0.4]), np.array([0.02, 0.0]), np.zeros(2))
+    assert gov.step(0.5, (9.0, 9.0), moving) is moving  # captured: the target itself
+    gov.reset()
+    # released: from the robot's point, r' plus 0.1 m/s towards r: (0.02, -0.1) for 0.1 s
+    np.testing.assert_allclose(gov.step(0.1, (0.31, 0.5), moving).p, [0.312, 0.49])
+
+
+def test_a_governor_speed_must_be_positive():
+    with pytest.raises(ValueError, match="governor speed must be a finite number > 0"):
+        Governor(speed=0.0)
 
 
 def test_a_missing_neighbour_is_refused():

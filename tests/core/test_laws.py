@@ -124,8 +124,20 @@ def test_sta_eta_max_holds_the_integral_and_changes_nothing_below_it():
         assert a.update(0.02, e) == pytest.approx(b.update(0.02, e), abs=0)
 
 
-def test_eta_max_is_the_sta_s_alone_and_must_be_positive():
-    with pytest.raises(LawError, match="eta_max bounds the STA's integral; 'lin' takes none"):
+def test_cta_eta_max_holds_its_integral():
+    held = make_law("cta", k1=0.0, k2=0.0, k3=0.23, k4=0.11, eta_max=0.5)
+    # 10 s of e1 = +1 m, e2 = +0.1 m/s at 30 Hz: eta' = -(K3 + K4) = -0.34 m/s^3 would reach
+    # -3.4 m/s^2; the bound holds it at -0.5, and nu (K1 = K2 = 0) is the eta of the sample
+    for _ in range(300):
+        held.update(1 / 30, [1.0, -1.0], [0.1, -0.1])
+    assert held.state["eta"] == pytest.approx((-0.5, 0.5))
+    assert held.update(1 / 30, [1.0, -1.0], [0.1, -0.1]) == pytest.approx([-0.5, 0.5])
+
+
+def test_eta_max_is_the_sta_s_and_cta_s_alone_and_must_be_positive():
+    with pytest.raises(
+        LawError, match="eta_max bounds the STA's and the CTA's integral; 'lin' takes none"
+    ):
         make_law("lin", eta_max=0.1)
     with pytest.raises(LawError, match="eta_max must be > 0"):
         make_law("sta", eta_max=0.0)

@@ -9,7 +9,7 @@ import pytest
 
 from components.core.fleet_sim import simulate_fleet
 from components.core.formation import CONTACT_M, D_S, Formation
-from components.core.safety import SafetyFilter, SafetyParams
+from components.core.safety import ACCEL_HORIZON_S, SafetyFilter, SafetyParams
 
 
 def test_nobody_near_leaves_the_command_alone():
@@ -35,6 +35,24 @@ def test_the_bound_is_the_barrier_condition():
     out = f.filter((0.0, 0.0), 0.0, (0.3, 0.0), [(1, (d, 0.0))])
     # (Delta . e) v >= -(gamma / 4)(|Delta|^2 - D_s^2) with Delta . e = -d
     assert out.v == pytest.approx(gamma / 4 * (d * d - D_S * D_S) / d)
+
+
+def test_an_acceleration_that_stays_safe_is_the_laws():
+    f = SafetyFilter()
+    out = f.accelerate((0.0, 0.0), 0.3, (0.05, 0.0), (0.4, -0.2), [(1, (2.0, 0.0))])
+    np.testing.assert_allclose(out.acc, [0.4, -0.2], atol=1e-15)
+    assert not out.overridden
+
+
+def test_an_acceleration_past_the_barrier_brakes_to_the_bound_within_the_horizon():
+    gamma, d = 4.0, 0.5
+    f = SafetyFilter(SafetyParams(gamma=gamma, zone=1e-6))
+    # point a moving at 0.3 m/s towards a robot d ahead, the law still pushing forwards
+    out = f.accelerate((0.0, 0.0), 0.0, (0.3, 0.0), (0.5, 0.0), [(1, (d, 0.0))])
+    v_bound = gamma / 4 * (d * d - D_S * D_S) / d  # the velocity barrier: 0.18 m/s
+    assert out.overridden and out.command.blocked_by == (1,)
+    # the acceleration that reaches the bound in the horizon: (0.18 - 0.3) / T
+    np.testing.assert_allclose(out.acc, [(v_bound - 0.3) / ACCEL_HORIZON_S, 0.0], atol=1e-12)
 
 
 def test_a_wall_ahead_bounds_the_speed():

@@ -12,6 +12,7 @@ from components.controller.formation import FormationLogic
 from components.controller.main import build, main
 from components.core.formation import D_S
 from components.core.messages import encode
+from components.core.tracking import MotorParams
 from components.settings import ConfigError
 
 T0 = 5_000_000_000
@@ -153,9 +154,36 @@ def test_a_bad_formation_file_is_one_line_and_exit_2(tmp_path, capsys):
     ]
 
 
-def test_a_voltage_law_is_refused_in_formation_mode():
-    with pytest.raises(ConfigError, match=r"controller\.law formation mode commands wheel speeds"):
-        ControllerConfig(formation="line", robots=2, law="cta")
+def test_teleop_is_refused_in_formation_mode():
+    with pytest.raises(ConfigError, match=r"controller\.law formation mode needs a tracking law"):
+        ControllerConfig(formation="line", robots=2, law="teleop")
+
+
+def test_cta_commands_the_voltages_of_its_acceleration(tmp_path):
+    cfg = ControllerConfig(
+        formation=chain(tmp_path),
+        robots=3,
+        law="cta",
+        gains={"k1": 1.0, "k2": 0.0, "k3": 0.0, "k4": 0.0},
+        L=1.0,
+    )
+    logic = FormationLogic(cfg, "r02")
+    logic.on_peer("r01", est(0, (-1.0, 0.0)), 0.0)
+    logic.on_peer("r03", est(0, (1.0, 0.0)), 0.0)
+    # 0.512 mm from r_2 = (0, 0): within the governor's 0.1 m/s x 10 ms (the first sample's
+    # step), so the law tracks r_2 itself
+    cmd, ref = logic.on_estimate(est(1, (0.0, 0.000512)), 0.01)
+    assert cmd["kind"] == "voltage" and cmd["law"] == "cta"
+    assert ref["p_d"] == pytest.approx([0.0, 0.0])
+    assert cmd["e1"] == pytest.approx([0.0, 0.000512]) and cmd["e2"] == pytest.approx([0.0, 0.0])
+    # CTA (eq. 4.19), eta = 0, e2 = 0: nu = -k1 [e1]^(1/3) = (0, -0.08) m/s^2, at rest and
+    # heading 0 (f = 0): eq. 4.16, V = D_m^-1 D^-1 nu: no forward part, the turn
+    # omega' = nu_y / h split over the wheels by the motor gains d_m
+    m = MotorParams()
+    turn = -0.08 / (H * A2)
+    assert cmd["right"] == pytest.approx(0.5 * turn / m.d_right)
+    assert cmd["left"] == pytest.approx(-0.5 * turn / m.d_left)
+    assert "reason" not in cmd  # nothing near: the law's own acceleration
 
 
 def test_build_joins_the_fleet(tmp_path):
