@@ -28,15 +28,22 @@ gave the pose; the bridge numbers the poses it publishes 1, 2, ... in arrival or
 frame of seq s is the s-th frame it received (checked: the bridge's ``t_capture`` of seq s
 must lie between the sending of frame s and of frame s + 1 ... within the run).
 
-``--stages`` also subscribes to ``vision/pose``, ``estimate`` and ``cmd/wheels`` and prints the
-time between the stamps ``t`` of one frame's messages (each stage = one bus hop + one
-process's work); the extra subscribers cost each publisher one more delivery, so the
-end-to-end figures of such a run are slightly pessimistic.
+``--stages`` runs the stack's processes through ``bench/stage_probe.py``, which stamps each
+frame at every stage inside each process (receive, decode, validation, the hand-off to the
+component's loop, the logic, encoding, the put, the gateway's datagram) on the same wall clock
+as the bench, and prints the p50/p99 of each step of one frame's path at each rate, from the
+camera datagram to the wheel datagram (the steps add up to the whole). The stamps cost a few
+microseconds a frame, so the end-to-end figures of such a run are slightly pessimistic.
 
-Usage: ``python bench/bench_latency.py [--seconds S] [--rates 30,500] [--json OUT]``. Prints
-p50/p99/max per path and rate and the ratio to the UDP chain; the goals (p50 < 1 ms and
-p99 < 3 ms at 500 Hz, within 3x the UDP chain) are reported PASS/FAIL; exit status 1 on a
-failed goal only with ``--strict``.
+``--baseline DIR`` also runs the stack from another source tree (for example
+``git archive main``), its processes started the same way, and measures it right after this
+tree's stack at each rate: a change against the code before it, in the same call.
+
+Usage: ``python bench/bench_latency.py [--seconds S] [--rates 30,500] [--stages]
+[--baseline DIR] [--json OUT]``. Prints p50/p99/max per path and rate and the ratios to the
+bare zenoh and the UDP chains; the goals (p50 < 1 ms and p99 < 3 ms at 500 Hz, p50 at most
+1.6x the bare zenoh chain's) are reported PASS/FAIL; exit status 1 on a failed goal only with
+``--strict``.
 """
 
 from __future__ import annotations
@@ -70,7 +77,9 @@ from deploy.wallrun import BusWatch  # noqa: E402
 
 GOAL_P50_MS = 1.0
 GOAL_P99_MS = 3.0
-GOAL_RATIO = 3.0
+#: Goal on the stack's p50 over the bare zenoh chain's, measured in the same run.
+GOAL_RATIO = 1.6
+PROBE = Path(__file__).resolve().parent / "stage_probe.py"
 
 
 def forwarder(in_port: int, out_port: int) -> int:
@@ -237,19 +246,42 @@ def run_chain(
     return out
 
 
-#: Stages of one frame for ``--stages``: (name, from stamp, to stamp).
-_STAGES = (
-    ("camera -> bridge recv", "send", "capture"),
-    ("bridge recv -> pose put", "capture", bus.POSE),
-    ("pose put -> estimate put", bus.POSE, bus.ESTIMATE),
-    ("estimate put -> cmd put", bus.ESTIMATE, bus.CMD_WHEELS),
-    ("cmd put -> wheel sent", bus.CMD_WHEELS, "sent"),
-    ("sent stamp -> sink", "sent", "sink"),  # < 0: the gateway stamps after sendto
-)
-
-
 #: The processes under test, by their names in the ``sim`` profile.
 STACK_PROCESSES = ("vision-bridge", "estimator", "controller", "gateway")
+
+
+def _path() -> tuple[tuple[str, tuple[str, str], tuple[str, str]], ...]:
+    """One frame's path as (label, from stamp, to stamp), stamps (process, stage) of
+    :mod:`stage_probe`; consecutive, so the steps add up to the latency."""
+    steps = [("camera -> bridge recvfrom", ("camera", "send"), ("vision-bridge", "recv"))]
+    inner = (
+        ("recv", "unpacked", "unpack"),
+        ("unpacked", "decoded", "validate"),
+        ("decoded", "handler", "hand-off to the loop"),
+        ("handler", "put", "logic"),
+        ("put", "encoded", "validate + pack"),
+    )
+    for i, name in enumerate(STACK_PROCESSES):
+        short = name.removeprefix("vision-")
+        for a, b, what in inner:
+            if name == "vision-bridge" and a in ("recv", "unpacked"):
+                continue  # a datagram: parsed by the logic
+            if name == "vision-bridge" and a == "decoded":
+                a = "recv"
+            if name == "gateway" and a == "handler":
+                steps.append((f"{short}: logic", (name, "handler"), (name, "sendto")))
+                break
+            steps.append((f"{short}: {what}", (name, a), (name, b)))
+        if name != "gateway":
+            nxt = STACK_PROCESSES[i + 1]
+            label = f"zenoh put -> {nxt.removeprefix('vision-')} callback"
+            steps.append((label, (name, "encoded"), (nxt, "recv")))
+    steps.append(("gateway sendto -> sink", ("gateway", "sendto"), ("sink", "recv")))
+    return tuple(steps)
+
+
+#: One frame's path, camera datagram to wheel datagram, for ``--stages``.
+PATH = _path()
 
 
 class Stack:
@@ -261,21 +293,27 @@ class Stack:
     (this script's frames have no capture latency, so the bridge must not take the realistic
     camera's 30 ms off ``t_capture``). The profile's other processes (firmware-sim,
     camera-sim) are not started: this script plays the camera and the ESPino.
+
+    ``source`` is the source tree the processes run from (default this one: a baseline's
+    ``git archive``); ``stages`` runs each through :mod:`stage_probe`, whose records
+    :meth:`stage_records` reads once the stack is closed.
     """
 
-    def __init__(self, logs: Path, stages: bool = False) -> None:
+    def __init__(self, logs: Path, stages: bool = False, source: Path = REPO) -> None:
         self.sink = Sink()
         self.cam_port = free_port(socket.SOCK_DGRAM)
         self.sup: Supervisor | None = None
         self.watch: BusWatch | None = None
+        self.logs = logs
         self.frames_sent: list[int] = []  # send time of bridge seq s at index s - 1
+        self.frames: dict[float, list[tuple[int, int, int]]] = {}  # rate -> (seq, sent, sink)
         try:
-            self._start(logs, stages)
+            self._start(logs, stages, source)
         except BaseException:
             self.close()
             raise
 
-    def _start(self, logs: Path, stages: bool) -> None:
+    def _start(self, logs: Path, stages: bool, source: Path) -> None:
         profile = load_profile("sim")
         missing = sorted(set(STACK_PROCESSES) - {p.name for p in profile.processes})
         if missing:
@@ -296,7 +334,14 @@ class Stack:
                 "run_dir": str(logs.resolve()),
             },
         )
-        procs = resolve(profile, values, sys.executable)
+        procs = list(resolve(profile, values, sys.executable))
+        head = (sys.executable, "-m", "deploy.run")
+        for i, proc in enumerate(procs):
+            if proc.argv[:3] != head:
+                raise RuntimeError(f"{proc.name}: not an entry process: {proc.argv[:3]}")
+            # -P: the working directory does not go ahead of PYTHONPATH (``source`` decides)
+            run = (str(PROBE), str(self._stage_file(proc.name))) if stages else head[1:]
+            procs[i] = dataclasses.replace(proc, argv=(sys.executable, "-P", *run, *proc.argv[3:]))
         # The launcher's own session (the profile's [bus]): readiness, gateway/sent, status.
         self.watch = BusWatch(
             values["robot"],
@@ -309,16 +354,8 @@ class Stack:
         self.node = self.watch.node
         self.endpoint = self.watch.listen[0]  # where the bare zenoh chain meets too
         self.sent_q = self.node.inbox(bus.GATEWAY_SENT, maxsize=100000)
-        # --stages: (topic, seq) -> publication stamp t of the intermediate messages. These
-        # extra subscribers cost each publisher one more delivery, so they are off by default.
-        self.stamps: dict[tuple[str, int], int] = {}
-        if stages:
-            for topic in (bus.POSE, bus.ESTIMATE, bus.CMD_WHEELS):
-                self.node.subscribe(
-                    topic, lambda m, topic=topic: self.stamps.__setitem__((topic, m["seq"]), m["t"])
-                )
-        # As deploy/launch: the repository on the children's path, whatever the cwd.
-        path = [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])]
+        # As deploy/launch: the source tree on the children's path, whatever the cwd.
+        path = [str(source), *filter(None, [os.environ.get("PYTHONPATH")])]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
         self.sup = Supervisor(procs, logs, alive=self.watch.alive, env=env)
         try:
@@ -359,7 +396,7 @@ class Stack:
         n = min(len(msgs), len(arrivals))
         msgs, arrivals = msgs[len(msgs) - n :], arrivals[len(arrivals) - n :]
         lat, bad = [], 0
-        hops: dict[str, list[int]] = {name: [] for name, _, _ in _STAGES}
+        frames = self.frames.setdefault(rate, [])
         skip_before = first + int(rate * warmup)
         for m, (t_arr, data) in zip(msgs, arrivals, strict=True):
             if bytes(m["bytes"]) != data:
@@ -372,16 +409,10 @@ class Stack:
                 bad += 1
                 continue
             lat.append(t_arr - t_send)
-            times = {"send": t_send, "capture": m["t_capture"], "sent": m["t"], "sink": t_arr}
-            for topic in (bus.POSE, bus.ESTIMATE, bus.CMD_WHEELS):
-                times[topic] = self.stamps.get((topic, m["seq"]))
-            for name, a, b in _STAGES:
-                if times[a] is not None and times[b] is not None:
-                    hops[name].append(times[b] - times[a])
+            frames.append((m["seq"], t_send, t_arr))
         out = percentiles(lat)
         out["drops"] = self._drops()
         out["events"] = self.events()
-        out["stages"] = {name: percentiles(v) for name, v in hops.items() if v}
         out["lost"] = int(rate * seconds) - len(lat)
         out["mismatched"] = bad
         return out
@@ -402,6 +433,37 @@ class Stack:
             return []
         self.sup.poll()
         return self.sup.events[self._ready_events :]
+
+    def _stage_file(self, name: str) -> Path:
+        return self.logs / f"stages-{name}.json"
+
+    def stages(self) -> dict[float, dict[str, dict[str, float]]]:
+        """Per rate, the percentiles of each step of a frame's path (:data:`PATH`), from the
+        probe's records (``--stages``; read once the stack is closed and they are written)."""
+        records = {}
+        for name in STACK_PROCESSES:
+            by_seq = {}
+            for rec in json.loads(self._stage_file(name).read_text()):
+                marks: dict[str, int] = {}
+                for stage, t in rec["marks"]:
+                    marks.setdefault(stage, t)  # the first put: the frame's own output
+                if rec["seq"] is not None:
+                    by_seq[rec["seq"]] = marks
+            records[name] = by_seq
+        out = {}
+        for rate, frames in self.frames.items():
+            steps: dict[str, list[int]] = {label: [] for label, _, _ in PATH}
+            for seq, t_send, t_sink in frames:
+                times = {("camera", "send"): t_send, ("sink", "recv"): t_sink}
+                for name in STACK_PROCESSES:
+                    for stage, t in records[name].get(seq, {}).items():
+                        times[(name, stage)] = t
+                if not all(a in times and b in times for _, a, b in PATH):
+                    continue
+                for label, a, b in PATH:
+                    steps[label].append(times[b] - times[a])
+            out[rate] = {label: percentiles(v) for label, v in steps.items()}
+        return out
 
     def close(self) -> None:
         """Stop every process (SIGTERM, SIGKILL after 5 s), then the bus session and the sink."""
@@ -426,7 +488,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--stages",
         action="store_true",
-        help="also subscribe to the intermediate topics and print per-stage times",
+        help="stamp each frame at every stage inside the processes and print where its time goes",
+    )
+    p.add_argument(
+        "--baseline",
+        metavar="DIR",
+        help="also measure the stack run from the source tree DIR (e.g. git archive main)",
     )
     p.add_argument("--strict", action="store_true", help="exit 1 if a goal is missed")
     p.add_argument("--forwarder", nargs=2, type=int, metavar=("IN", "OUT"), help=argparse.SUPPRESS)
@@ -444,60 +511,100 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     logs = Path(args.logs)
     logs.mkdir(parents=True, exist_ok=True)
-    results: dict[str, dict] = {}
-    stack = Stack(logs, stages=args.stages)
+    started = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+    print(
+        f"bench_latency: {started}, {args.seconds:g} s per rate, load average "
+        f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+    )
+    results: dict[str, dict] = {"started": {"utc": started}}
+    stacks = {"stack": Stack(logs / "stack", stages=args.stages)}
+    stage_tables: dict[str, dict] = {}
     try:
-        stack.warm()
+        if args.baseline:
+            source = Path(args.baseline).resolve()
+            stacks["baseline"] = Stack(logs / "baseline", stages=args.stages, source=source)
+        for stack in stacks.values():
+            stack.warm()
         for rate in rates:
             results[f"udp_chain@{rate:g}"] = run_chain(rate, args.seconds, args.warmup, logs)
             results[f"zenoh_chain@{rate:g}"] = run_chain(
-                rate, args.seconds, args.warmup, logs, stack.endpoint
+                rate, args.seconds, args.warmup, logs, stacks["stack"].endpoint
             )
-            results[f"stack@{rate:g}"] = stack.measure(rate, args.seconds, args.warmup)
+            for name, stack in stacks.items():
+                results[f"{name}@{rate:g}"] = stack.measure(rate, args.seconds, args.warmup)
     finally:
-        stack.close()
+        for stack in stacks.values():
+            stack.close()
+    if args.stages:
+        stage_tables = {name: stack.stages() for name, stack in stacks.items()}
+        for name, table in stage_tables.items():
+            for rate, steps in table.items():
+                results[f"{name}@{rate:g}"]["stages"] = steps
 
-    print(f"{'path':<22}{'rate':>7}{'n':>7}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'lost':>6}")
+    labels = {
+        "udp_chain": "UDP chain",
+        "zenoh_chain": "zenoh chain",
+        "stack": "DDR stack",
+        "baseline": "baseline stack",
+    }
+    print(f"{'path':<26}{'rate':>7}{'n':>7}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'lost':>6}")
     for key, r in results.items():
+        if "@" not in key:
+            continue
         path, rate = key.split("@")
-        label = {"udp_chain": "UDP chain", "zenoh_chain": "zenoh chain", "stack": "DDR stack"}[
-            path
-        ] + " (4 procs)"
+        label = labels[path] + " (4 procs)"
         print(
-            f"{label:<22}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
+            f"{label:<26}{rate + ' Hz':>7}{r['n']:>7}{r['p50']:>9.3f}{r['p99']:>9.3f}"
             f"{r['max']:>9.3f}{r['lost']:>6}"
         )
     for key, r in results.items():
         if r.get("drops"):
             print(
-                f"  {key:<12} drop counters so far: "
+                f"  {key:<14} drop counters so far: "
                 + ", ".join(f"{k} {v}" for k, v in sorted(r["drops"].items()))
             )
         if r.get("events"):  # a process of the stack exited or restarted during the run
-            print(f"  {key:<12} process events so far: " + "; ".join(r["events"]))
-    for key, r in results.items() if args.stages else ():
-        for name, st in r.get("stages", {}).items():
-            print(f"  {key:<12} {name:<26} p50 {st['p50']:7.3f} ms  p99 {st['p99']:7.3f} ms")
+            print(f"  {key:<14} process events so far: " + "; ".join(r["events"]))
+    for name, table in stage_tables.items():
+        for rate, steps in table.items():
+            print(f"{labels[name]} at {rate:g} Hz: one frame's path, us (n = frames matched)")
+            total = 0.0
+            for label, st in steps.items():
+                total += st["p50"]
+                print(
+                    f"  {label:<38} p50 {st['p50'] * 1e3:8.1f}  p99 {st['p99'] * 1e3:8.1f}"
+                    f"  (n {st['n']})"
+                )
+            print(f"  {'sum of the p50s':<38}     {total * 1e3:8.1f}")
     ok = True
     for rate in rates:
-        s, c = results[f"stack@{rate:g}"], results[f"udp_chain@{rate:g}"]
-        ratio50, ratio99 = s["p50"] / c["p50"], s["p99"] / c["p99"]
-        results[f"ratio@{rate:g}"] = {"p50": ratio50, "p99": ratio99}
-        print(f"ratio stack / UDP chain at {rate:g} Hz: p50 {ratio50:.2f}x, p99 {ratio99:.2f}x")
-        z = results[f"zenoh_chain@{rate:g}"]
-        results[f"ratio_zenoh@{rate:g}"] = {"p50": s["p50"] / z["p50"], "p99": s["p99"] / z["p99"]}
-        print(
-            f"ratio stack / bare zenoh chain at {rate:g} Hz: p50 {s['p50'] / z['p50']:.2f}x, "
-            f"p99 {s['p99'] / z['p99']:.2f}x; zenoh chain / UDP chain p50 "
-            f"{z['p50'] / c['p50']:.2f}x"
-        )
+        c, z = results[f"udp_chain@{rate:g}"], results[f"zenoh_chain@{rate:g}"]
+        print(f"zenoh chain / UDP chain at {rate:g} Hz: p50 {z['p50'] / c['p50']:.2f}x")
+        for name in stacks:
+            s = results[f"{name}@{rate:g}"]
+            results[f"ratio_{name}@{rate:g}"] = {
+                "p50": s["p50"] / c["p50"],
+                "p99": s["p99"] / c["p99"],
+            }
+            ratio = {"p50": s["p50"] / z["p50"], "p99": s["p99"] / z["p99"]}
+            results[f"ratio_zenoh_{name}@{rate:g}"] = ratio
+            print(
+                f"ratio {labels[name]} / bare zenoh chain at {rate:g} Hz: p50 {ratio['p50']:.2f}x, "
+                f"p99 {ratio['p99']:.2f}x; / UDP chain p50 {s['p50'] / c['p50']:.2f}x"
+            )
+        if "baseline" in stacks:
+            s, b = results[f"stack@{rate:g}"], results[f"baseline@{rate:g}"]
+            print(
+                f"stack / baseline stack at {rate:g} Hz: p50 {s['p50'] / b['p50']:.2f}x, "
+                f"p99 {s['p99'] / b['p99']:.2f}x"
+            )
     if 500.0 in rates:
         s = results["stack@500"]
-        ratio = results["ratio@500"]["p50"]
+        ratio = results["ratio_zenoh_stack@500"]["p50"]
         goals = [
             (f"p50 {s['p50']:.3f} ms < {GOAL_P50_MS} ms at 500 Hz", s["p50"] < GOAL_P50_MS),
             (f"p99 {s['p99']:.3f} ms < {GOAL_P99_MS} ms at 500 Hz", s["p99"] < GOAL_P99_MS),
-            (f"p50 ratio {ratio:.2f}x <= {GOAL_RATIO}x the UDP chain", ratio <= GOAL_RATIO),
+            (f"p50 ratio {ratio:.2f}x <= {GOAL_RATIO}x the bare zenoh chain", ratio <= GOAL_RATIO),
         ]
         for text, passed in goals:
             print(f"{'PASS' if passed else 'FAIL'}  {text}")

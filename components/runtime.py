@@ -10,10 +10,11 @@ never reads :mod:`time`.
 
 Two runtimes drive the same component code:
 
-* :func:`run_wall`: one process, real time. Zenoh's threads and one reader thread per socket
-  hand what arrives to the component's loop (a bounded queue: past ``maxsize`` the oldest
-  event is dropped and counted as ``dropped``); the loop runs handlers one at a time and
-  sleeps until the next event or deadline.
+* :func:`run_wall`: one process, real time. A handler runs as a step on the thread its input
+  arrived on (zenoh's, or the socket's reader thread) when no other step is running, else
+  right after the running one (a bounded queue: past ``maxsize`` the oldest event is dropped
+  and counted as ``dropped``): steps never overlap. The loop thread sleeps until the next
+  deadline and runs it as a step.
 * :class:`SimRuntime`: every component of a profile in one process on a
   :class:`~components.clock.SimClock`, with the in-memory bus and links of
   :mod:`components.simbus`. It also plays the supervisor's part for faults: ``kill`` discards
@@ -210,29 +211,93 @@ _MAX_DGRAM = 65535
 
 
 class _WallContext(_NodeContext):
-    def __init__(self, node: Node, clock: WallClock, maxsize: int) -> None:
+    """The wall clock's context: it runs the component's steps one at a time.
+
+    A step (a handler and the tick after it) runs on the thread its input arrived on (zenoh's
+    callback thread, a socket's reader thread) when no other step is running: no hand-off to
+    another thread, whose wake-up was most of a process's latency at 500 Hz
+    (``bench/bench_latency.py --stages``). When a step is running, what arrives waits in a
+    bounded queue (past ``maxsize`` the oldest is dropped and counted as ``dropped``) and the
+    thread that holds the step runs it next, so no thread ever waits for a component. The
+    loop thread of :func:`run_wall` runs the deadlines (``tick``) the same way. This project's
+    choice, after the executors that run a task on the submitting thread when they can.
+    """
+
+    def __init__(self, node: Node, clock: WallClock, component: Component, maxsize: int) -> None:
         super().__init__(node, clock)
         self._wall = clock
+        self._component = component
         self._events: deque[tuple[Callable, tuple]] = deque()
-        self._cv = threading.Condition()
+        self._queue_lock = threading.Lock()  # guards _events
+        self._step_lock = threading.Lock()  # held while a step runs
         self._maxsize = maxsize
+        self._running = False  # steps run only between start and close
+        self.deadline: float | None = None  # the component's next deadline
+        self.error: BaseException | None = None  # what escaped a step on another thread
+        self.wake = threading.Event()  # the loop's deadline moved earlier, or a step failed
         self._sockets: list[socket.socket] = []
         self._readers: list[threading.Thread] = []
         self._stop = threading.Event()
 
     def post(self, fn: Callable, *args: Any) -> None:
-        with self._cv:
+        """Run ``fn(*args)`` as a step: now on this thread, or after the running step."""
+        with self._queue_lock:
             if len(self._events) >= self._maxsize:
                 self._events.popleft()
                 self._node.count("dropped")
             self._events.append((fn, args))
-            self._cv.notify()
+        self.drain()
 
-    def next_event(self, timeout: float) -> tuple[Callable, tuple] | None:
-        with self._cv:
-            if not self._events:
-                self._wall.wait(self._cv, timeout)
-            return self._events.popleft() if self._events else None
+    def drain(self) -> None:
+        """Run the queued steps unless another thread is running one (it runs them)."""
+        while self._step_lock.acquire(blocking=False):
+            try:
+                self._run_queued()
+            finally:
+                self._step_lock.release()
+            # An event queued between the last look and the release: its thread found the
+            # step taken, so it is this thread's to run.
+            with self._queue_lock:
+                if not self._events:
+                    return
+
+    def _run_queued(self) -> None:
+        while True:
+            with self._queue_lock:
+                if not self._events:
+                    return
+                fn, args = self._events.popleft()
+            if not self._running:
+                continue  # before start or after close: nothing to deliver to
+            try:
+                fn(*args)
+                self.tick()
+            except Exception as exc:  # the process dies of it, on the loop thread
+                self._running = False
+                self.error = exc
+                self.wake.set()
+                return
+
+    def tick(self) -> None:
+        """The component's tick (a step holds the step lock); wakes the loop if the deadline
+        moved earlier."""
+        before = self.deadline
+        self.deadline = self._component.tick(self._wall.monotonic())
+        if self.deadline is not None and (before is None or self.deadline < before):
+            self.wake.set()
+
+    def step(self, fn: Callable[..., Any], *args: Any) -> None:
+        """``fn(*args)`` as a step of this thread (start, the deadlines, close: what escapes
+        it is raised here), then what queued meanwhile."""
+        with self._step_lock:
+            fn(*args)
+        self.drain()
+
+    def open(self) -> None:
+        self._running = True
+
+    def shut(self) -> None:
+        self._running = False
 
     def subscribe(
         self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
@@ -297,32 +362,45 @@ def run_wall(
 ) -> int:
     """Run ``component`` in real time until ``stop`` is set (or ``duration`` seconds).
 
-    ``started`` is set once the component has started (its sockets are bound)."""
+    Its handlers run as steps where their input arrives (:class:`_WallContext`); this thread
+    starts it, runs its deadlines and stops it. ``started`` is set once the component has
+    started (its sockets are bound)."""
     clock = clock or WallClock()
-    ctx = _WallContext(node, clock, maxsize)
+    ctx = _WallContext(node, clock, component, maxsize)
     try:
-        component.start(ctx)
+        ctx.step(_start, component, ctx)
         if started is not None:
             started.set()
         end = None if duration is None else clock.monotonic() + duration
-        deadline = component.tick(clock.monotonic())
         while not stop.is_set():
             now = clock.monotonic()
             if end is not None and now >= end:
                 break
+            deadline = ctx.deadline
             timeout = _POLL_S if deadline is None else min(max(deadline - now, 0.0), _POLL_S)
-            event = ctx.next_event(timeout)
-            if event is not None:
-                fn, args = event
-                fn(*args)
-            deadline = component.tick(clock.monotonic())
+            clock.wait(ctx.wake, timeout)
+            ctx.wake.clear()
+            if ctx.error is not None:
+                raise ctx.error
+            ctx.step(ctx.tick)
             node.check_silence(clock.monotonic())
     finally:
         try:
-            component.close()
+            ctx.step(_close, component, ctx)
         finally:
             ctx.close()
     return 0
+
+
+def _start(component: Component, ctx: _WallContext) -> None:
+    component.start(ctx)
+    ctx.open()
+    ctx.tick()
+
+
+def _close(component: Component, ctx: _WallContext) -> None:
+    ctx.shut()
+    component.close()
 
 
 def offline_node(component: str, config: dict[str, Any] | None = None) -> Node:
