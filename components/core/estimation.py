@@ -156,7 +156,12 @@ class PoseKalman:
     :meth:`update` initialises the position to the measurement and the velocity to 0 with
     variance ``p0_velocity``. :meth:`update` predicts over ``dt`` then corrects; :meth:`coast`
     only predicts (a lost or held frame). F and Q are rewritten in place for each ``dt`` (the
-    frame intervals jitter), so a step costs filterpy's own predict and update only.
+    frame intervals jitter). A step runs filterpy's functional ``predict`` and ``update`` on
+    the ``KalmanFilter``'s matrices: the same equations as its methods, bit for bit (H only
+    selects entries), without the copies those keep of every intermediate (the prior, the
+    posterior, z, S, K, the innovation), about a third of the step (this project's choice;
+    ``bench/bench_latency.py --stages``). The gain :attr:`K` is computed from the prior when
+    asked.
     """
 
     def __init__(self, params: KalmanParams = KalmanParams()) -> None:
@@ -164,12 +169,14 @@ class PoseKalman:
         self._a = (float(params.a_xy), float(params.a_xy), float(params.a_theta))
         self._r = (float(params.r_xy), float(params.r_xy), float(params.r_theta))
         # imported here: filterpy imports scipy (about 1 s), which only the filter needs
-        from filterpy.kalman import KalmanFilter
+        from filterpy.kalman import KalmanFilter, predict, update
 
+        self._predict, self._update = predict, update
         self.kf = KalmanFilter(dim_x=6, dim_z=3)
         self.kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal    (3.53)
         self.kf.R = np.diag(self._r)
         self._dt = math.nan
+        self._prior: np.ndarray | None = None  # P- of the last correction
         self.reset()
 
     @property
@@ -183,8 +190,11 @@ class PoseKalman:
 
     @property
     def K(self) -> np.ndarray:
-        """The 6x3 Kalman gain of the last correction."""
-        return self.kf.K
+        """The 6x3 Kalman gain of the last correction: K = P- H' (H P- H' + R)^-1."""
+        if self._prior is None:
+            raise EstimationError("no correction yet")
+        kf, prior = self.kf, self._prior
+        return prior @ kf.H.T @ np.linalg.inv(kf.H @ prior @ kf.H.T + kf.R)
 
     def reset(self) -> None:
         self.kf.x = np.zeros((6, 1))
@@ -206,27 +216,33 @@ class PoseKalman:
             self._dt = dt
         return self.kf.F, self.kf.Q
 
+    def _predict_step(self, dt: float) -> None:
+        kf = self.kf
+        F, Q = self.model(dt)
+        kf.x, kf.P = self._predict(kf.x, kf.P, F, Q)  # x- = F x, P- = F P F' + Q
+
     def coast(self, dt: float) -> PoseEstimate:
         """Predict only over ``dt`` seconds (no measurement)."""
         if not self._initialised:
             raise EstimationError("coast() before the first measurement")
-        self.model(dt)
-        self.kf.predict()  # x- = F x, P- = F P F' + Q
+        self._predict_step(dt)
         return self.estimate()
 
     def update(self, dt: float, z) -> PoseEstimate:
         """Predict over ``dt`` seconds, then correct with z = [x, y, theta] (theta unwrapped)."""
         dt = _dt(dt)
         z = _finite3(z, "measurement [x, y, theta]")
+        kf = self.kf
         if not self._initialised:
-            self.kf.x = np.array([[z[0]], [0.0], [z[1]], [0.0], [z[2]], [0.0]])
+            kf.x = np.array([[z[0]], [0.0], [z[1]], [0.0], [z[2]], [0.0]])
             p0v = float(self.params.p0_velocity)
-            self.kf.P = np.diag([self._r[0], p0v, self._r[1], p0v, self._r[2], p0v])
+            kf.P = np.diag([self._r[0], p0v, self._r[1], p0v, self._r[2], p0v])
             self._initialised = True
             return self.estimate()
-        self.model(dt)
-        self.kf.predict()  # x- = F x, P- = F P F' + Q
-        self.kf.update(np.array([[z[0]], [z[1]], [z[2]]]))  # K = P- H' S^-1, x = x- + K (z - H x-)
+        self._predict_step(dt)
+        self._prior = kf.P
+        # K = P- H' S^-1, x = x- + K (z - H x-), P = (I - K H) P- (I - K H)' + K R K'
+        kf.x, kf.P = self._update(kf.x, kf.P, np.array([[z[0]], [z[1]], [z[2]]]), kf.R, kf.H)
         return self.estimate()
 
     def estimate(self) -> PoseEstimate:

@@ -60,6 +60,34 @@ def test_pose_kalman_agrees_with_pure_kf_step():
             assert kf.P[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] == pytest.approx(Ps[i], rel=1e-9)
 
 
+def test_pose_kalman_is_filterpys_kalman_filter_bit_for_bit():
+    # The functional predict/update path against filterpy's KalmanFilter methods on the same
+    # matrices: the same numbers exactly, and the gain of the last correction too.
+    from filterpy.kalman import KalmanFilter
+
+    rng = np.random.default_rng(7)
+    kf = PoseKalman(KalmanParams(a_xy=0.3, a_theta=2.0))
+    ref = KalmanFilter(dim_x=6, dim_z=3)
+    ref.H, ref.R = kf.kf.H, kf.kf.R
+    z0 = rng.normal(0, 0.1, 3)
+    kf.update(0.0, z0)
+    ref.x, ref.P = kf.kf.x.copy(), kf.kf.P.copy()
+    for k in range(200):
+        dt = float(rng.uniform(0.001, 0.05))
+        ref.F, ref.Q = (m.copy() for m in kf.model(dt))
+        ref.predict()
+        if k % 17 == 3:
+            est = kf.coast(dt)
+        else:
+            z = z0 + rng.normal(0, 0.01, 3) + 0.01 * k
+            est = kf.update(dt, z)
+            ref.update(z.reshape(3, 1))
+            assert np.array_equal(kf.K, ref.K)
+        assert np.array_equal(est.position, ref.x[0::2, 0])
+        assert np.array_equal(est.velocity, ref.x[1::2, 0])
+        assert np.array_equal(kf.P, ref.P)
+
+
 def test_ramp_is_tracked_without_error():
     # A constant-velocity model follows a ramp with zero steady-state error (type-2 loop).
     kf = PoseKalman()
