@@ -83,11 +83,18 @@ class DelayPredictor:
             h.popleft()
         if not h:
             return px, py, theta
-        ends = itertools.chain(itertools.islice(h, 1, None), ((t,),))  # held to the next one
-        for (tk, vx, vy, om), (t_end, *_) in zip(h, ends, strict=True):
-            span = min(t_end, t) - max(tk, lo)
+        # Each command is held from its time to the next one's, the last to t; the span of
+        # each within the window (lo, t] (conditional expressions rather than min() and max():
+        # the same operands, without two calls per command, this project's choice; at 500 Hz a
+        # 60 ms window holds 30 commands).
+        it = iter(h)
+        tk, vx, vy, om = next(it)
+        for nxt in itertools.chain(it, ((t, 0.0, 0.0, 0.0),)):
+            t_end = nxt[0]
+            span = (t if t < t_end else t_end) - (lo if lo > tk else tk)
             if span > 0:
                 px += vx * span
                 py += vy * span
                 theta += om * span
+            tk, vx, vy, om = nxt
         return px, py, theta
