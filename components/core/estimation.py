@@ -390,7 +390,7 @@ class GateResult(NamedTuple):
 
     @property
     def any_held(self) -> bool:
-        return bool(np.any(self.held))
+        return bool(self.held.any())  # the method: np.any's dispatch costs more than the test
 
 
 class OutlierGate:

@@ -103,7 +103,7 @@ class BridgeLogic:
             self.gate.reset()  # lost for long: may be elsewhere
         gated = self.gate.update((x, y, theta))  # fig. A.8
         self._last_valid_ns = t_ns
-        gx, gy, gt = (float(v) for v in gated.value)
+        gx, gy, gt = gated.value.tolist()  # Python floats
         self._last = (gx, gy, gt)
         return self._body(gx, gy, gt, n, True, gated.any_held, t_ns, extra)
 
