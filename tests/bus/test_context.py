@@ -91,3 +91,31 @@ def test_steps_never_overlap_and_keep_each_sources_order(zenoh_port):
     assert dict(ctx.settings) == config
     with pytest.raises(TypeError):
         ctx.settings["period_s"] = 2.0
+
+
+class Faulty(Reactive):
+    name = "faulty"
+
+    def start(self, ctx) -> None:
+        self.closed = False
+        sock = ctx.udp(bind=("127.0.0.1", 0), on_receive=self._datagram)
+        self.port = sock.getsockname()[1]
+
+    def _datagram(self, data: bytes, _source) -> None:
+        raise RuntimeError(f"bad datagram {data!r}")
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_an_exception_in_a_step_on_another_thread_ends_the_run_with_it():
+    # The handler runs on the socket's reader thread; the run still dies of its exception
+    # (as the process would), after the component's close.
+    faulty = Faulty()
+    host = WallThread(faulty).start()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        tx.sendto(b"x", ("127.0.0.1", faulty.port))
+    assert wait_until(lambda: not host._thread.is_alive(), 5)
+    with pytest.raises(RuntimeError, match="bad datagram b'x'"):
+        host.stop()
+    assert faulty.closed
