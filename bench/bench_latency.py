@@ -35,6 +35,9 @@ as the bench, and prints the p50/p99 of each step of one frame's path at each ra
 camera datagram to the wheel datagram (the steps add up to the whole). The stamps cost a few
 microseconds a frame, so the end-to-end figures of such a run are slightly pessimistic.
 
+Each stack run also prints the CPU time each process spent per frame while the frames were
+sent (all its threads, zenoh's included; Linux ``/proc``).
+
 ``--baseline DIR`` also runs the stack from another source tree (for example
 ``git archive main``), its processes started the same way, and measures it right after this
 tree's stack at each rate: a change against the code before it, in the same call.
@@ -382,12 +385,25 @@ class Stack:
                 return
         raise RuntimeError("no command came through the stack")
 
+    def _cpu_s(self) -> dict[str, float]:
+        """CPU seconds (user + system, every thread) of each process so far (Linux /proc)."""
+        out = {}
+        for child in self.sup.children if self.sup is not None else ():
+            try:
+                fields = Path(f"/proc/{child.pid}/stat").read_text().rpartition(")")[2].split()
+            except (OSError, TypeError):
+                continue
+            out[child.name] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        return out
+
     def measure(self, rate: float, seconds: float, warmup: float) -> dict:
         time.sleep(0.5)
         self._sent()
         self.sink.take()
         first = len(self.frames_sent) + 1
+        cpu0 = self._cpu_s()
         sent = send_frames(self.cam_port, rate, seconds + warmup, first)
+        cpu1 = self._cpu_s()
         self.frames_sent += sent
         time.sleep(1.0)
         msgs = self._sent()
@@ -411,6 +427,10 @@ class Stack:
             lat.append(t_arr - t_send)
             frames.append((m["seq"], t_send, t_arr))
         out = percentiles(lat)
+        # CPU per frame of each process while the frames were sent (its zenoh threads too)
+        out["cpu_us_per_frame"] = {
+            name: (cpu1[name] - cpu0[name]) / len(sent) * 1e6 for name in cpu1 if name in cpu0
+        }
         out["drops"] = self._drops()
         out["events"] = self.events()
         out["lost"] = int(rate * seconds) - len(lat)
@@ -565,6 +585,14 @@ def main(argv: list[str] | None = None) -> int:
             )
         if r.get("events"):  # a process of the stack exited or restarted during the run
             print(f"  {key:<14} process events so far: " + "; ".join(r["events"]))
+    for key, r in results.items():
+        if r.get("cpu_us_per_frame"):
+            cpu = r["cpu_us_per_frame"]
+            print(
+                f"  {key:<14} CPU us per frame: "
+                + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+                + f"; the four {sum(cpu.values()):.0f}"
+            )
     for name, table in stage_tables.items():
         for rate, steps in table.items():
             print(f"{labels[name]} at {rate:g} Hz: one frame's path, us (n = frames matched)")
