@@ -30,7 +30,7 @@ must lie between the sending of frame s and of frame s + 1 ... within the run).
 
 ``--stages`` runs the stack's processes through ``bench/stage_probe.py``, which stamps each
 frame at every stage inside each process (receive, decode, validation, the hand-off to the
-component's loop, the logic, encoding, the put, the gateway's datagram) on the same wall clock
+component's handler, the logic, encoding, the put, the gateway's datagram) on the same wall clock
 as the bench, and prints the p50/p99 of each step of one frame's path at each rate, from the
 camera datagram to the wheel datagram (the steps add up to the whole). The stamps cost a few
 microseconds a frame, so the end-to-end figures of such a run are slightly pessimistic.
@@ -260,7 +260,7 @@ def _path() -> tuple[tuple[str, tuple[str, str], tuple[str, str]], ...]:
     inner = (
         ("recv", "unpacked", "unpack"),
         ("unpacked", "decoded", "validate"),
-        ("decoded", "handler", "hand-off to the loop"),
+        ("decoded", "handler", "hand-off to the handler"),
         ("handler", "put", "logic"),
         ("put", "encoded", "validate + pack"),
     )

@@ -13,7 +13,7 @@ The stages, in the order a frame meets them:
 * ``recv``: the datagram left ``recvfrom`` (the bridge), or zenoh called the subscription's
   callback (the others);
 * ``unpacked``: MessagePack decoded, validation starts; ``decoded``: validated;
-* ``handler``: the component's handler starts (after the hand-off to the component's loop);
+* ``handler``: the component's handler starts (after any hand-off to another thread);
 * ``put``: the handler publishes its output (what it did before is its logic);
   ``encoded``: the output is validated and packed, the zenoh put starts; ``put_done``;
 * ``sendto`` / ``sendto_done``: the gateway's wheel datagram;
