@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -253,32 +254,36 @@ def run_chain(
 STACK_PROCESSES = ("vision-bridge", "estimator", "controller", "gateway")
 
 
+def _process_steps(name: str, first: str, last: str) -> list[tuple[str, tuple, tuple]]:
+    """The steps inside process ``name`` from its stamp ``first`` to ``last``: what it does
+    between receiving a frame's input and passing the frame on."""
+    short = name.removeprefix("vision-")
+    stages = {
+        "recv": "unpack",
+        "unpacked": "validate",
+        "decoded": "hand-off to the handler",
+        "handler": "logic",
+        "put": "validate + pack",
+    }
+    order = ["recv", "unpacked", "decoded", "handler", "put", "encoded", "sendto"]
+    if name == "vision-bridge":  # a datagram, parsed by the logic
+        order.remove("unpacked")
+        order.remove("decoded")
+        stages["recv"] = "hand-off to the handler"
+    marks = order[order.index(first) : order.index(last) + 1]
+    return [(f"{short}: {stages[a]}", (name, a), (name, b)) for a, b in itertools.pairwise(marks)]
+
+
 def _path() -> tuple[tuple[str, tuple[str, str], tuple[str, str]], ...]:
     """One frame's path as (label, from stamp, to stamp), stamps (process, stage) of
     :mod:`stage_probe`; consecutive, so the steps add up to the latency."""
     steps = [("camera -> bridge recvfrom", ("camera", "send"), ("vision-bridge", "recv"))]
-    inner = (
-        ("recv", "unpacked", "unpack"),
-        ("unpacked", "decoded", "validate"),
-        ("decoded", "handler", "hand-off to the handler"),
-        ("handler", "put", "logic"),
-        ("put", "encoded", "validate + pack"),
-    )
-    for i, name in enumerate(STACK_PROCESSES):
-        short = name.removeprefix("vision-")
-        for a, b, what in inner:
-            if name == "vision-bridge" and a in ("recv", "unpacked"):
-                continue  # a datagram: parsed by the logic
-            if name == "vision-bridge" and a == "decoded":
-                a = "recv"
-            if name == "gateway" and a == "handler":
-                steps.append((f"{short}: logic", (name, "handler"), (name, "sendto")))
-                break
-            steps.append((f"{short}: {what}", (name, a), (name, b)))
-        if name != "gateway":
-            nxt = STACK_PROCESSES[i + 1]
-            label = f"zenoh put -> {nxt.removeprefix('vision-')} callback"
-            steps.append((label, (name, "encoded"), (nxt, "recv")))
+    for name, nxt in itertools.pairwise(STACK_PROCESSES):
+        steps += _process_steps(name, "recv", "encoded")
+        label = f"zenoh put -> {nxt.removeprefix('vision-')} callback"
+        steps.append((label, (name, "encoded"), (nxt, "recv")))
+    steps += _process_steps("gateway", "recv", "handler")
+    steps.append(("gateway: logic", ("gateway", "handler"), ("gateway", "sendto")))
     steps.append(("gateway sendto -> sink", ("gateway", "sendto"), ("sink", "recv")))
     return tuple(steps)
 
@@ -463,7 +468,10 @@ class Stack:
         records = {}
         for name in STACK_PROCESSES:
             by_seq = {}
-            for rec in json.loads(self._stage_file(name).read_text()):
+            path = self._stage_file(name)
+            if not path.exists():  # the process did not exit cleanly (see its log)
+                raise RuntimeError(f"{name} wrote no stage records ({path})")
+            for rec in json.loads(path.read_text()):
                 marks: dict[str, int] = {}
                 for stage, t in rec["marks"]:
                     marks.setdefault(stage, t)  # the first put: the frame's own output
