@@ -10,11 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from components.experiment import disturbance, robust
+from components.experiment import disturbance, robust, robustness, tune
 from components.experiment.cli import main
 from components.experiment.robot import CONFIG_DIR, gains_path
 from components.settings import ConfigError
 from deploy.profile import load_profile, resolve_vars
+from firmware_sim.config import CameraConfig
 from firmware_sim.disturbance import parse
 
 LAWS = ("sta", "sgn", "lin", "cta", "twa", "ber")
@@ -51,6 +52,27 @@ def test_the_robust_set_is_nine_disturbances_and_the_drawn_robots():
     assert [j[0] for j in jobs].count("robot") == 3
     assert len(jobs) == 3 + 9
     assert [j[3]["index"] for j in jobs[:3]] == [0, 1, 2]
+    # the robots run as the robustness study runs them; the disturbances for --duration
+    assert [j[4] for j in jobs[:3]] == [robustness.DURATION_S] * 3 == [12.0] * 3
+    assert {j[-1] for j in jobs[3:]} == {20.0}
+
+
+def test_the_robust_score_is_the_worse_part_of_robots_and_disturbances():
+    robots = [float(v) for v in range(1, 21)]  # p95: 19
+    assert robust.score(robots, [3.0, 5.0]) == 19.0
+    assert robust.score(robots, [3.0, 30.0]) == 30.0  # nine runs: their worst
+    assert robust.score(robots, []) == 19.0
+    assert robust.score([1.0] * 18 + [math.inf] * 2, [1.0]) == math.inf
+
+
+def test_the_robust_header_says_where_the_nominal_gains_rank():
+    nominal = {"k1": 0.2, "k2": 0.024, "predict_ms": 60.0}  # controller-sim-sta.toml
+    other = {"k1": 0.3, "k2": 0.024, "predict_ms": 60.0}
+    (line,) = tune._nominal_line("sta", [(0.004, other), (0.005, nominal)])
+    assert line == "# The nominal gains (controller-sim-sta.toml): score 5.00 mm, rank 2 of 2."
+    (line,) = tune._nominal_line("sta", [(0.004, nominal), (0.005, other)])
+    assert line.endswith("score 4.00 mm, the robust optimum.")
+    assert tune._nominal_line("sta", [(0.004, other)]) == []
 
 
 def test_the_table_gives_each_case_and_its_ratio_to_the_undisturbed():
@@ -111,6 +133,9 @@ def test_a_short_sweep_writes_the_json_the_plots_and_the_table(tmp_path, capsys)
         ["tune", "--law", "sta", "--objective", "fastest"],
         ["tune", "--law", "sta", "--objective", "robust", "--setup", "thesis"],
         ["tune", "--law", "sta", "--objective", "robust", "--robots", "0"],
+        ["disturbance", "--camera", "ideal", "--latency-ms", "10"],
+        ["disturbance", "--latency-ms", "10,20"],
+        ["disturbance", "--latency-ms", "-5"],
     ],
 )
 def test_bad_arguments_exit_2_in_one_line(args, capsys):
@@ -138,3 +163,25 @@ def test_the_profiles_pick_the_gains_sim_nominal_and_real_robust():
     assert nominal_real.endswith("/controller-sim-sta.toml")
     with pytest.raises(ConfigError, match="gains = 'fast'"):
         resolve_vars(sim, {"gains": "fast"})
+
+
+def test_a_camera_latency_moves_the_bridge_and_the_prediction_with_it():
+    base = {"controller": {"predict_ms": 60.0, "gains": {"k1": 0.2}}}
+    out = disturbance.latency_settings(base, 60.0)
+    assert out["camera-sim"] == {"latency_s": 0.06}
+    assert out["vision-bridge"] == {"latency_ms": 60.0}
+    assert out["controller"] == {"predict_ms": 90.0, "gains": {"k1": 0.2}}  # 60 + (60 - 30)
+    assert base["controller"]["predict_ms"] == 60.0  # the caller's table is left alone
+    volts = disturbance.latency_settings({"controller": {"L": 8.0}}, 0.0)["controller"]
+    assert volts == {"L": 8.0}  # a law without prediction
+
+
+def test_the_presets_latency_is_the_run_without_latency_ms():
+    assert 1e3 * CameraConfig().latency_s == disturbance.CAMERA_LATENCY_MS
+    runs = [
+        disturbance.run_case("sta", "torque", 1.0, 0.0, "ddr-smc", 0, 8.0, latency_ms=lat)
+        for lat in (None, disturbance.CAMERA_LATENCY_MS, 0.0)
+    ]
+    assert all(r["converged"] for r in runs)
+    assert runs[0]["e_max"] == runs[1]["e_max"] and runs[0]["effort"] == runs[1]["effort"]
+    assert runs[2]["e_max"] != runs[0]["e_max"]  # the camera's latency reached the run

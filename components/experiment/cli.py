@@ -28,7 +28,7 @@ from typing import Any
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
-from components.experiment import disturbance, fleet, robot, tune
+from components.experiment import disturbance, fleet, robot, robustness, tune
 from components.experiment.estimated import ESTIMATORS
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
@@ -117,7 +117,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="draws and camera noise (default 0)")
     r.add_argument("--json", nargs="?", const="-", help="write the JSON here (alone: print it)")
     r.add_argument("--plots", type=Path, help="write PNG figures into this folder")
-    r.add_argument("--duration", type=_positive, default=12.0, help="seconds per run (default 12)")
+    r.add_argument(
+        "--duration",
+        type=_positive,
+        default=robustness.DURATION_S,
+        help=f"seconds per run (default {robustness.DURATION_S:g})",
+    )
     r.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     r.add_argument(
         "--gains", choices=robot.GAINS, default="nominal", help="nominal (default) | robust"

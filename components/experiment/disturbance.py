@@ -61,7 +61,17 @@ from components.experiment.robot import (
 )
 from components.settings import parse_toml, read_toml
 
-__all__ = ["KINDS", "THEORY", "Kind", "fault_text", "format_table", "run_case", "study"]
+__all__ = [
+    "CAMERA_LATENCY_MS",
+    "KINDS",
+    "THEORY",
+    "Kind",
+    "fault_text",
+    "format_table",
+    "latency_settings",
+    "run_case",
+    "study",
+]
 
 
 @dataclass(frozen=True)
@@ -146,6 +156,10 @@ THEORY = {
 #: Seconds into the judged window at which a push lands.
 PUSH_AFTER_S = 5.0
 
+#: The realistic camera preset's latency (``firmware_sim.config.CameraConfig.latency_s``), ms:
+#: the one the tuning files' prediction horizons were found with.
+CAMERA_LATENCY_MS = 30.0
+
 
 def fault_text(kind: str, magnitude: float, frequency: float, at_s: float) -> str:
     """The fault file of one case: ``[[disturbance]]`` of ``kind`` at ``magnitude`` times its
@@ -180,9 +194,15 @@ def run_case(
     gains: str = "nominal",
     camera: str = "realistic",
     table: dict | None = None,
+    latency_ms: float | None = None,
 ) -> dict[str, Any]:
     """One run (``kind`` None: undisturbed) with the ``gains`` tuning file, or the
-    ``[controller]`` ``table`` when given; never raises (a failure is a run not converged)."""
+    ``[controller]`` ``table`` when given; ``latency_ms`` (realistic camera only) is the
+    camera's capture-to-datagram latency, which the vision bridge takes off as well, and a
+    prediction horizon (``predict_ms``, counted from the capture) moves with it, so the
+    controller still predicts as far past the pose's arrival as its tuning did (None: the
+    preset's :data:`CAMERA_LATENCY_MS`, this project's choice). Never raises (a failure is a
+    run not converged)."""
     out: dict[str, Any] = {
         "law": law,
         "kind": kind,
@@ -193,14 +213,20 @@ def run_case(
     try:
         if table is None:
             table = _gains_table(law, setup, gains)
-        out.update(_simulate(law, kind, magnitude, frequency, setup, seed, duration, table, camera))
+        out.update(
+            _simulate(
+                law, kind, magnitude, frequency, setup, seed, duration, table, camera, latency_ms
+            )
+        )
     except Exception as exc:  # the sweep goes on: this run failed, and says why
         out.update(e_max=None, e_rms=None, effort=None, converged=False)
         out["reason"] = f"{type(exc).__name__}: {exc}"
     return out
 
 
-def _simulate(law, kind, magnitude, frequency, setup, seed, duration, table, camera) -> dict:
+def _simulate(
+    law, kind, magnitude, frequency, setup, seed, duration, table, camera, latency_ms
+) -> dict:
     from components.core.metrics import tracking_error_of
     from components.experiment.robot import CASES, overrides
     from deploy.simrun import run_profile
@@ -210,6 +236,8 @@ def _simulate(law, kind, magnitude, frequency, setup, seed, duration, table, cam
     if kind is not None:
         text = fault_text(kind, magnitude, frequency, duration / 2)
         settings["firmware-sim"] = {"disturbances": parse_toml(text, kind)["disturbance"]}
+    if latency_ms is not None:
+        settings = latency_settings(settings, latency_ms)
     over = {**overrides(case, setup, str(config_path(law, setup))), "camera": camera}
     res = run_profile("sim", over, duration=duration, seed=seed, settings=settings)
     s = res.summary
@@ -229,6 +257,19 @@ def _simulate(law, kind, magnitude, frequency, setup, seed, duration, table, cam
         "converged": bool(s.get("converged")) and finite and not s.get("down"),
         "reason": s.get("reason") or ("" if finite else "no finite tracking error"),
     }
+
+
+def latency_settings(settings: dict[str, dict], latency_ms: float) -> dict[str, dict]:
+    """``settings`` (process -> its table) with the camera's latency and the bridge's at
+    ``latency_ms``, and the controller's ``predict_ms``, counted from the capture, moved by as
+    much as the latency moved from :data:`CAMERA_LATENCY_MS`."""
+    out = {**settings, "camera-sim": {"latency_s": latency_ms / 1e3}}
+    out["vision-bridge"] = {"latency_ms": latency_ms}
+    ctrl = dict(settings.get("controller", {}))
+    if "predict_ms" in ctrl:
+        ctrl["predict_ms"] = ctrl["predict_ms"] + latency_ms - CAMERA_LATENCY_MS
+    out["controller"] = ctrl
+    return out
 
 
 def _gains_table(law: str, setup: str, gains: str) -> dict:
@@ -416,6 +457,10 @@ def add_parser(sub) -> None:
     p.add_argument("--setup", default="ddr-smc", help="ddr-smc (default) | thesis")
     p.add_argument("--gains", default="nominal", help="nominal (default) | robust")
     p.add_argument("--camera", default="realistic", help="realistic (default) | ideal")
+    p.add_argument(
+        "--latency-ms",
+        help="realistic camera: its latency and the bridge's, ms (default: the preset's 30)",
+    )
     p.add_argument("--duration", default="20", help="simulated seconds per run (default 20)")
     p.add_argument("--workers", default="0", help="processes (default: all cores)")
     p.add_argument("--json", type=Path, help="write the JSON here")
@@ -445,7 +490,15 @@ def main(args: argparse.Namespace) -> int:
         (gains,) = names(args.gains, list(GAINS), "gains")
         (camera,) = names(args.camera, ["realistic", "ideal"], "camera")
         duration = positive_float(args.duration, "--duration")
-        common = (setup, duration, gains, camera)
+        latency_ms = None
+        if args.latency_ms is not None:
+            if camera != "realistic":
+                raise UsageError("--latency-ms is the realistic camera's latency: not with ideal")
+            values = _numbers(args.latency_ms, "--latency-ms")
+            if len(values) != 1:
+                raise UsageError(f"--latency-ms takes one number, got {args.latency_ms!r}")
+            latency_ms = values[0]
+        common = (setup, duration, gains, camera, None, latency_ms)
         jobs = [(law, None, 0.0, 0.0, setup, s, *common[1:]) for law in laws for s in range(seeds)]
         for law in laws:
             for kind in kinds:
@@ -466,6 +519,9 @@ def main(args: argparse.Namespace) -> int:
         "window": "second half (the disturbance acts over all of it; a push 5 s into it)",
         "gains": gains,
         "camera": camera,
+        "camera_latency_ms": latency_ms
+        if latency_ms is not None
+        else (CAMERA_LATENCY_MS if camera == "realistic" else 0.0),
         "references": {
             k: {"value": v.reference, "unit": v.unit, "why": v.why} for k, v in KINDS.items()
         },

@@ -29,6 +29,7 @@ from components.experiment.pool import run_jobs
 
 __all__ = [
     "DEFAULT_LAWS",
+    "DURATION_S",
     "RANGES",
     "draw",
     "figures",
@@ -40,6 +41,8 @@ __all__ = [
 ]
 
 DEFAULT_LAWS = ("sta", "lin", "cta")
+#: Simulated seconds of a run (``--duration``; the judged window is the second half).
+DURATION_S = 12.0
 
 #: name -> (low, high, unit, reason). Multipliers apply to the emulator's nominal values
 #: (firmware_sim/config.py: r 0.05 m, d 0.275 m from the thesis's table A.1; the EMG30's
