@@ -67,7 +67,7 @@ robot-experiment: $(STAMP)
 # docs/RESULTS.md rendered from docs/results/RESULTS.in.md and the committed JSON of
 # docs/results/ (reruns nothing: a second). results-data reruns the experiments behind it first,
 # RESULTS_DATA of them (filters, precision, estimated and robot: minutes; add disturbance for the
-# hour-long map).
+# map, about five minutes more).
 RESULTS_DATA ?= filters,precision,estimated,robot
 results: $(STAMP)
 	$(PY) -m components.experiment.results

@@ -27,7 +27,14 @@ the wheels) and the sensor's sampling rate limits the precision. This project's 
 camera's 30 ms of latency and 33 ms frames make a delayed loop, on which a discontinuous or
 high-gain action oscillates at a frequency set by the delay, so the gains that stay stable
 are lower than the disturbance's bound asks. ``--camera ideal`` (200 Hz, no latency, no
-noise) is the delay sweep's other end.
+noise) is the delay sweep's other end, and ``--latency-ms`` a point between: the realistic
+camera (30 fps, its noise and losses) with another latency, which the bridge takes off and the
+prediction horizon follows.
+
+A run costs about 1.2 s of CPU (20 simulated seconds at about 17x real time; a worker's
+start-up, about 2 s, is paid once: the pool's processes are kept for every run), so the
+default sweep's 180 runs are about 4 minutes of two cores; it is the other sessions on a
+shared machine that stretch it.
 """
 
 from __future__ import annotations

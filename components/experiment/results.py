@@ -7,8 +7,8 @@ for the table :data:`RESULTS` renders from its JSON files, and the commands that
 Rendering reruns nothing: it reads the JSON and writes Markdown, so ``make results`` takes a
 second and the page cannot drift from the JSON (a test renders it and compares).
 ``--regenerate NAME,...`` reruns the named experiments to rewrite their JSON first (seconds
-for ``filters``, a minute or two each for ``precision``, ``estimated`` and ``robot``, about an
-hour of two cores for ``disturbance``).
+for ``filters``, a minute or two each for ``precision``, ``estimated`` and ``robot``, about five
+minutes of two cores for ``disturbance``).
 
 Usage (from the repository root)::
 
