@@ -10,8 +10,8 @@ found it, so ``deploy/config/controller-sim-<law>.toml`` can be regenerated (thi
 procedure; the thesis says only that its experimental gains "had to be scaled and adjusted",
 sec. 5.1).
 
-``--objective robust`` scores a point instead by the 95th percentile of e_max over a fixed set
-of robots the model does not know and of disturbances over time
+``--objective robust`` scores a point instead by the worse of two 95th percentiles of e_max,
+over a fixed set of robots the model does not know and over disturbances in time
 (:mod:`components.experiment.robust`), which gave ``deploy/config/controller-robust-<law>.toml``;
 ``--objective nominal`` (the default) is the score above.
 
@@ -198,8 +198,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--objective",
         default="nominal",
-        help="nominal (default: mean e_max on the undisturbed emulator) | robust (p95 e_max "
-        "over drawn robots and the disturbance set)",
+        help="nominal (default: mean e_max on the undisturbed emulator) | robust (the worse "
+        "p95 of e_max over drawn robots and over the disturbance set)",
     )
     p.add_argument(
         "--robots",
