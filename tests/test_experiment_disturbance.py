@@ -136,6 +136,9 @@ def test_a_short_sweep_writes_the_json_the_plots_and_the_table(tmp_path, capsys)
         ["disturbance", "--camera", "ideal", "--latency-ms", "10"],
         ["disturbance", "--latency-ms", "10,20"],
         ["disturbance", "--latency-ms", "-5"],
+        ["disturbance", "--point", "L=32"],
+        ["disturbance", "--laws", "cta", "--point", "k9=1"],
+        ["disturbance", "--laws", "cta", "--point", "L=8:16:2"],
     ],
 )
 def test_bad_arguments_exit_2_in_one_line(args, capsys):
@@ -185,3 +188,13 @@ def test_the_presets_latency_is_the_run_without_latency_ms():
     assert all(r["converged"] for r in runs)
     assert runs[0]["e_max"] == runs[1]["e_max"] and runs[0]["effort"] == runs[1]["effort"]
     assert runs[2]["e_max"] != runs[0]["e_max"]  # the camera's latency reached the run
+
+
+def test_a_point_sets_keys_over_the_gains_file():
+    cta = disturbance.point_over_gains(["cta"], "ddr-smc", "robust", "L=32")
+    robust_cta = tomllib.loads(gains_path("cta", "ddr-smc", "robust").read_text())["controller"]
+    assert cta == {**robust_cta, "L": 32.0}
+    sta = disturbance.point_over_gains(["sta"], "ddr-smc", "nominal", "k2=0.05")
+    nominal_sta = tomllib.loads(gains_path("sta", "ddr-smc").read_text())["controller"]
+    assert sta["gains"] == {**nominal_sta["gains"], "k2": 0.05}
+    assert sta["predict_ms"] == nominal_sta["predict_ms"]

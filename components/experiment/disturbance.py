@@ -279,6 +279,22 @@ def latency_settings(settings: dict[str, dict], latency_ms: float) -> dict[str, 
     return out
 
 
+def point_over_gains(laws: Sequence[str], setup: str, gains: str, text: str) -> dict:
+    """The ``[controller]`` table of ``--point``: the one law's ``gains`` file with the keys
+    of ``text`` (``KEY=VALUE,...``, the keys of ``tune --grid``) set; UsageError otherwise."""
+    from components.experiment.tune import parse_grid, point_table
+
+    if len(laws) != 1:
+        raise UsageError(f"--point sets one law's keys: give one --laws, got {','.join(laws)}")
+    grid = parse_grid(text, laws[0], setup)
+    if any(len(v) != 1 for v in grid.values()):
+        raise UsageError(f"--point {text!r}: one value per key (KEY=VALUE)")
+    over = point_table({k: v[0] for k, v in grid.items()})
+    table = _gains_table(laws[0], setup, gains)
+    gains_table = {**table.get("gains", {}), **over.pop("gains", {})}
+    return {**table, **over, **({"gains": gains_table} if gains_table else {})}
+
+
 def _gains_table(law: str, setup: str, gains: str) -> dict:
     return read_toml(gains_path(law, setup, gains)).get("controller", {})
 
@@ -465,6 +481,11 @@ def add_parser(sub) -> None:
     p.add_argument("--gains", default="nominal", help="nominal (default) | robust")
     p.add_argument("--camera", default="realistic", help="realistic (default) | ideal")
     p.add_argument(
+        "--point",
+        metavar="KEY=VALUE,...",
+        help="one law: its --gains file with these keys set (the keys of tune's --grid)",
+    )
+    p.add_argument(
         "--latency-ms",
         help="realistic camera: its latency and the bridge's, ms (default: the preset's 30)",
     )
@@ -505,7 +526,8 @@ def main(args: argparse.Namespace) -> int:
             if len(values) != 1:
                 raise UsageError(f"--latency-ms takes one number, got {args.latency_ms!r}")
             latency_ms = values[0]
-        common = (setup, duration, gains, camera, None, latency_ms)
+        table = None if args.point is None else point_over_gains(laws, setup, gains, args.point)
+        common = (setup, duration, gains, camera, table, latency_ms)
         jobs = [(law, None, 0.0, 0.0, setup, s, *common[1:]) for law in laws for s in range(seeds)]
         for law in laws:
             for kind in kinds:
@@ -525,6 +547,7 @@ def main(args: argparse.Namespace) -> int:
         "duration_s": duration,
         "window": "second half (the disturbance acts over all of it; a push 5 s into it)",
         "gains": gains,
+        "point": args.point,
         "camera": camera,
         "camera_latency_ms": latency_ms
         if latency_ms is not None
