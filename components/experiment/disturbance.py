@@ -53,6 +53,7 @@ import numpy as np
 from components import contract
 from components.clock import stopwatch
 from components.core.laws import LAW_NAMES
+from components.experiment.grid import parse_grid, point_table
 from components.experiment.pool import run_jobs
 from components.experiment.robot import (
     GAINS,
@@ -282,8 +283,6 @@ def latency_settings(settings: dict[str, dict], latency_ms: float) -> dict[str, 
 def point_over_gains(laws: Sequence[str], setup: str, gains: str, text: str) -> dict:
     """The ``[controller]`` table of ``--point``: the one law's ``gains`` file with the keys
     of ``text`` (``KEY=VALUE,...``, the keys of ``tune --grid``) set; UsageError otherwise."""
-    from components.experiment.tune import parse_grid, point_table
-
     if len(laws) != 1:
         raise UsageError(f"--point sets one law's keys: give one --laws, got {','.join(laws)}")
     grid = parse_grid(text, laws[0], setup)
