@@ -10,8 +10,8 @@ found it, so ``deploy/config/controller-sim-<law>.toml`` can be regenerated (thi
 procedure; the thesis says only that its experimental gains "had to be scaled and adjusted",
 sec. 5.1).
 
-``--objective robust`` scores a point instead by the 95th percentile of e_max over a fixed set
-of robots the model does not know and of disturbances over time
+``--objective robust`` scores a point instead by the worse of two 95th percentiles of e_max,
+over a fixed set of robots the model does not know and over disturbances in time
 (:mod:`components.experiment.robust`), which gave ``deploy/config/controller-robust-<law>.toml``;
 ``--objective nominal`` (the default) is the score above.
 
@@ -29,17 +29,18 @@ import itertools
 import math
 import shlex
 import sys
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
 from components import contract
-from components.core.laws import make_law
+from components.experiment import robust, robustness
+from components.experiment.grid import grid_keys, parse_grid, point_table
 from components.experiment.robot import (
     CASES,
     SETUPS,
     UsageError,
+    config_path,
     names,
     positive_float,
     positive_int,
@@ -47,6 +48,7 @@ from components.experiment.robot import (
     toml_text,
     workers_of,
 )
+from components.settings import read_toml
 
 __all__ = ["DEFAULT_GRIDS", "add_parser", "grid_keys", "parse_grid", "point_table", "score"]
 
@@ -64,9 +66,11 @@ DEFAULT_GRIDS = {
         "ber": "L=2:32:5:log,emf=0.5,coulomb_v=0.72",
     },
     # the robust objective's grids (ddr-smc setup): the nominal best point and higher gains;
-    # small, for a shared 2-core machine (STA and CTA with --robots 8, the others 4)
+    # small, for a shared 2-core machine (the files of CTA with --robots 8, of SGN, LIN, TWA
+    # and BER with 4, tuned with the earlier score; STA's around its nominal point, lower and
+    # higher gains and a longer prediction for the drawn cameras' latency, with --robots 40)
     "robust": {
-        "sta": "k1=0.2:0.4:2,k2=0.024:0.096:3:log,predict_ms=60",
+        "sta": "k1=0.1:0.3:3,k2=0.012:0.048:3:log,predict_ms=60:90:2",
         "sgn": "k1=0.01:0.04:2:log,predict_ms=60",
         "lin": "k1=2:4:2,k2=1,predict_ms=60",
         "cta": "L=2:16:4:log,emf=0.5,coulomb_v=0.72",
@@ -82,69 +86,6 @@ DEFAULT_GRIDS = {
         "ber": "L=50:400:4:log",
     },
 }
-
-
-#: Grid keys of the ``[controller]`` table itself; the others are ``[controller.gains]``.
-TABLE_KEYS = ("L", "predict_ms", "emf", "coulomb_v")
-
-
-def grid_keys(law: str, setup: str = "ddr-smc") -> list[str]:
-    """The keys a grid of ``law`` may set in ``setup`` (the thesis's loop has no prediction
-    and no motor compensation)."""
-    keys = [f.name for f in fields(type(make_law(law).gains))] + ["L"]
-    if setup == "thesis":
-        return keys
-    if contract.LAWS[law].command == "velocity":
-        keys.append("predict_ms")
-    else:
-        keys += ["emf", "coulomb_v"]
-    return keys
-
-
-def _values(key: str, text: str) -> list[float]:
-    parts = text.split(":")
-    bad = UsageError(f"grid {key}={text!r}: expected a:b:n, a:b:n:log or a number")
-    if len(parts) not in (1, 3, 4) or (len(parts) == 4 and parts[3] != "log"):
-        raise bad
-    try:
-        if len(parts) == 1:
-            return [float(parts[0])]
-        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-    except ValueError:
-        raise bad from None
-    if n < 1:
-        raise UsageError(f"grid {key}={text}: n = {n} gives no point")
-    if n == 1:
-        return [a]
-    if len(parts) == 4:
-        if a <= 0 or b <= 0:
-            raise UsageError(f"grid {key}={text}: a log grid needs a, b > 0")
-        return [float(v) for v in np.geomspace(a, b, n)]
-    return [float(v) for v in np.linspace(a, b, n)]
-
-
-def parse_grid(text: str, law: str, setup: str = "ddr-smc") -> dict[str, list[float]]:
-    """``k1=a:b:n,k2=...`` -> values per key; UsageError (one line) for a bad or empty grid."""
-    valid = grid_keys(law, setup)
-    grid: dict[str, list[float]] = {}
-    for item in (s.strip() for s in text.split(",")):
-        if not item:
-            continue
-        key, sep, spec = item.partition("=")
-        key = key.strip()
-        if not sep:
-            raise UsageError(f"grid item {item!r}: expected KEY=a:b:n")
-        if key not in valid:
-            raise UsageError(
-                f"unknown grid key {key!r} for {law} ({setup}); valid: {','.join(valid)}"
-            )
-        values = [round(v, 6) for v in _values(key, spec.strip())]
-        if any(not math.isfinite(v) or v < 0 for v in values):
-            raise UsageError(f"grid {item!r}: values must be finite and >= 0")
-        grid[key] = values
-    if not grid:
-        raise UsageError(f"empty grid {text!r}; keys for {law}: {','.join(valid)}")
-    return grid
 
 
 def score(runs: list[dict]) -> float:
@@ -193,10 +134,14 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--objective",
         default="nominal",
-        help="nominal (default: mean e_max on the undisturbed emulator) | robust (p95 e_max "
-        "over drawn robots and the disturbance set)",
+        help="nominal (default: mean e_max on the undisturbed emulator) | robust (the worse "
+        "p95 of e_max over drawn robots and over the disturbance set)",
     )
-    p.add_argument("--robots", default="8", help="robust: robots drawn (seed 0; default 8)")
+    p.add_argument(
+        "--robots",
+        default=str(robust.ROBOTS),
+        help=f"robust: robots drawn (seed 0; default {robust.ROBOTS})",
+    )
     p.set_defaults(func=main)
 
 
@@ -264,9 +209,10 @@ OBJECTIVES = ("nominal", "robust")
 
 
 def _robust(args, law, grid_text, points, robots, duration, workers) -> int:
-    """``--objective robust``: every point scored on the set of :mod:`robust`."""
+    """``--objective robust``: every point scored on the set of :mod:`robust`; the header
+    also says how the nominal gains (``controller-sim-<law>.toml``) score when they are a
+    point of the grid."""
     from components.clock import stopwatch
-    from components.experiment import robust
 
     elapsed = stopwatch()
     tables = [point_table(pt) for pt in points]
@@ -274,13 +220,19 @@ def _robust(args, law, grid_text, points, robots, duration, workers) -> int:
         law, tables, robots, duration, workers, lambda m: print(m, file=sys.stderr, flush=True)
     )
     ranked = sorted(zip(scored, points, strict=True), key=lambda row: (row[0][0], row[0][1]))
-    for (p95, mean, _), pt in ranked:
-        print(f"{p95 * 1e3:10.2f} mm p95  {mean * 1e3:8.2f} mm mean  {_text(pt)}", file=sys.stderr)
-    (best_p95, best_mean, _), best = ranked[0]
+    for (sc, mean, every), pt in ranked:
+        parts = f"robots p95 {robust.p95(every[:robots]) * 1e3:.2f}, disturbances p95 "
+        parts += f"{robust.p95(every[robots:]) * 1e3:.2f}"
+        print(
+            f"{sc * 1e3:10.2f} mm score ({parts})  {mean * 1e3:8.2f} mm mean  {_text(pt)}",
+            file=sys.stderr,
+        )
+    (best_score, best_mean, best_every), best = ranked[0]
     n = len(robust.jobs(law, {}, robots, duration))
     command = _command(
         args, law, ("--objective", "robust"), grid_text, ("--robots", str(robots)), duration
     )
+    nominal = _nominal_line(law, [(row[0][0], row[1]) for row in ranked])
     _write_best(
         args,
         best,
@@ -289,14 +241,32 @@ def _robust(args, law, grid_text, points, robots, duration, workers) -> int:
             "# generated by",
             f"#   {command}",
             f"# (components/experiment/tune.py, components/experiment/robust.py): {len(points)}",
-            f"# grid points x {n} runs ({robots} robots drawn with seed 0 and the disturbance",
-            f"# set), {duration:g} s each on the simulated clock, in {elapsed():.0f} s; score =",
-            "# p95 (nearest rank) of e_max over the runs (a run not converged: infinity).",
-            f"# Best: {_text(best)}: e_max p95 {best_p95 * 1e3:.2f} mm, mean "
-            f"{best_mean * 1e3:.2f} mm.",
+            f"# grid points x {n} runs ({robots} robots drawn with seed 0, "
+            f"{robustness.DURATION_S:g} s each, and the",
+            f"# disturbance set, {duration:g} s each) on the simulated clock, in "
+            f"{elapsed():.0f} s;",
+            "# score = the worse of the two parts' p95 (nearest rank) of e_max (a run not",
+            "# converged: infinity).",
+            f"# Best: {_text(best)}: score {best_score * 1e3:.2f} mm (robots p95 "
+            f"{robust.p95(best_every[:robots]) * 1e3:.2f} mm, disturbances p95 "
+            f"{robust.p95(best_every[robots:]) * 1e3:.2f} mm), mean {best_mean * 1e3:.2f} mm.",
+            *nominal,
         ],
     )
-    return 0 if math.isfinite(best_p95) else 1
+    return 0 if math.isfinite(best_score) else 1
+
+
+def _nominal_line(law: str, ranked: list[tuple[float, dict[str, float]]]) -> list[str]:
+    """The header's line on the nominal gains: their score and rank when the grid has them
+    (``ranked``: (score, point), best first), else nothing."""
+    nominal = read_toml(config_path(law, "ddr-smc")).get("controller", {})
+    flat = {**{k: v for k, v in nominal.items() if k != "gains"}, **nominal.get("gains", {})}
+    for rank, (sc, pt) in enumerate(ranked, 1):
+        if all(math.isclose(flat.get(k, math.nan), v) for k, v in pt.items()):
+            what = "the robust optimum" if rank == 1 else f"rank {rank} of {len(ranked)}"
+            file = f"controller-sim-{law}.toml"
+            return [f"# The nominal gains ({file}): score {sc * 1e3:.2f} mm, {what}."]
+    return []
 
 
 def _write(out: Path | None, text: str) -> None:
@@ -307,12 +277,3 @@ def _write(out: Path | None, text: str) -> None:
         print(f"wrote {out}", file=sys.stderr)
     else:
         sys.stdout.write(text)
-
-
-def point_table(point: dict[str, float]) -> dict:
-    """The ``[controller]`` table of a grid point (``L``, ``predict_ms`` and the gains)."""
-    table: dict = {k: point[k] for k in TABLE_KEYS if k in point}
-    gains = {k: v for k, v in point.items() if k not in TABLE_KEYS}
-    if gains:
-        table["gains"] = gains
-    return table
