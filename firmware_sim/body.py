@@ -32,7 +32,7 @@ from collections.abc import Sequence
 
 from firmware_sim.config import BatteryParams, SimConfig
 from firmware_sim.disturbance import Disturbance, Disturbances
-from firmware_sim.emg30 import EMG30, accelerations, integrate_speed
+from firmware_sim.emg30 import EMG30, TWO_PI, accelerations
 from firmware_sim.i2c import I2CBus
 from firmware_sim.md25 import MD25
 
@@ -136,42 +136,62 @@ class World:
 
     # --------------------------------------------------------------- physics
     def step(self, dt: float | None = None) -> None:
-        """One physics step of ``dt`` seconds (default 1 / physics_hz)."""
+        """One physics step of ``dt`` seconds (default 1 / physics_hz).
+
+        The hot path of the emulator, 1000 times a simulated second per robot: the EMG30s'
+        armature step (:meth:`EMG30.electrical_step`), the shafts' accelerations when both
+        wheels turn (:func:`accelerations`' first branch), the Euler step that stops at zero
+        (:func:`integrate_speed`) and the encoder edges (:meth:`EMG30.counts`) are written out
+        here with the same operations in the same order, so the floats are those of the calls
+        (this project's choice: the calls were half the step's cost, bench/bench_simclock.py);
+        ``tests/firmware_sim/test_body.py`` holds the step to them.
+        """
         dt = self.dt if dt is None else dt
         md, (m1, m2) = self.md25, self.motors
-        pol = self.polarity
+        pol0, pol1 = self.polarity
+        p1, p2 = m1.params, m2.params
         with self.lock:
             load, grip, drift = self._load, self._grip, None
             if self.disturb is not None:
                 load, grip, drift = self._disturbed(self.disturb)
-            md.sense(self.battery.voltage, (m1.current, m2.current), dt)
-            duty1, duty2 = md.step(self.t)
-            v_bat = self.battery.step(duty1 * m1.current + duty2 * m2.current, dt)
+            c1, c2 = m1.current, m2.current
+            duty1, duty2 = md.sense_and_step(self.battery.voltage, c1, c2, dt, self.t)
+            v_bat = self.battery.step(duty1 * c1 + duty2 * c2, dt)
             w_r, w_l = self.w
-            # motor sense speed = polarity * wheel speed
-            i1 = m1.electrical_step(duty1 * v_bat, pol[0] * w_r, dt)
-            i2 = m2.electrical_step(duty2 * v_bat, pol[1] * w_l, dt)
-            p1, p2 = m1.params, m2.params
-            t_r = pol[0] * p1.Kt * i1 - p1.b * w_r + load[0]
-            t_l = pol[1] * p2.Kt * i2 - p2.b * w_l + load[1]
-            a_r, a_l = accelerations(
-                self._m11,
-                self._m12,
-                self._m22,
-                t_r,
-                t_l,
-                w_r,
-                w_l,
-                self._coulomb[0],
-                self._coulomb[1],
-            )
-            w_r = integrate_speed(w_r, a_r, dt)
-            w_l = integrate_speed(w_l, a_l, dt)
+            # armature: i(t+dt) = i_ss + (i - i_ss) exp(-R dt / L), motor speed = polarity * w
+            volt1, volt2 = duty1 * v_bat, duty2 * v_bat
+            i_ss = (volt1 - p1.Ke * (pol0 * w_r)) / p1.R
+            i1 = m1.current = i_ss + (c1 - i_ss) * m1.decay(dt)
+            i_ss = (volt2 - p2.Ke * (pol1 * w_l)) / p2.R
+            i2 = m2.current = i_ss + (c2 - i_ss) * m2.decay(dt)
+            m1.voltage, m2.voltage = volt1, volt2
+            t_r = pol0 * p1.Kt * i1 - p1.b * w_r + load[0]
+            t_l = pol1 * p2.Kt * i2 - p2.b * w_l + load[1]
+            m11, m12, m22 = self._m11, self._m12, self._m22
+            c_r, c_l = self._coulomb
+            if (w_r > 0.0 or w_r < 0.0) and (w_l > 0.0 or w_l < 0.0):
+                # both wheels turning: M [a_r, a_l] = T - c sign(w)
+                r1, r2 = t_r - (c_r if w_r > 0.0 else -c_r), t_l - (c_l if w_l > 0.0 else -c_l)
+                det = m11 * m22 - m12 * m12
+                a_r, a_l = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+            else:  # a wheel at rest: stiction
+                a_r, a_l = accelerations(m11, m12, m22, t_r, t_l, w_r, w_l, c_r, c_l)
+            # Euler, stopping at zero rather than crossing it under friction
+            w_new = w_r + a_r * dt
+            w_r = 0.0 if w_r != 0.0 and w_new * w_r < 0.0 else w_new
+            w_new = w_l + a_l * dt
+            w_l = 0.0 if w_l != 0.0 and w_new * w_l < 0.0 else w_new
             self.w[0], self.w[1] = w_r, w_l
             angle = self.wheel_angle
             angle[0] += w_r * dt
             angle[1] += w_l * dt
-            md.update_encoders((m1.counts(pol[0] * angle[0]), m2.counts(pol[1] * angle[1])))
+            # encoder edges: floor(motor angle / 2 pi * counts per turn)
+            md.update_encoders(
+                (
+                    math.floor(pol0 * angle[0] * p1.counts_per_turn / TWO_PI + 1e-9),
+                    math.floor(pol1 * angle[1] * p2.counts_per_turn / TWO_PI + 1e-9),
+                )
+            )
             g_r, g_l = grip[0] * w_r, grip[1] * w_l
             r = self.r
             v = r * (g_r + g_l) / 2

@@ -34,13 +34,18 @@ class EMG30:
         """Advance the armature current over ``dt`` with terminal ``voltage`` and speed ``omega``
         held; returns the new current."""
         p = self.params
-        if dt != self._dt:
-            self._dt = dt
-            self._decay = math.exp(-p.R * dt / p.L)
         i_ss = (voltage - p.Ke * omega) / p.R
-        self.current = i_ss + (self.current - i_ss) * self._decay
+        self.current = i_ss + (self.current - i_ss) * self.decay(dt)
         self.voltage = voltage
         return self.current
+
+    def decay(self, dt: float) -> float:
+        """The current's decay over ``dt`` with the speed held, exp(-R dt / L) (kept for the
+        last dt: the physics step is fixed)."""
+        if dt != self._dt:
+            self._dt = dt
+            self._decay = math.exp(-self.params.R * dt / self.params.L)
+        return self._decay
 
     def torque(self) -> float:
         """Electromagnetic torque at the output shaft (N m), motor sense."""

@@ -75,8 +75,9 @@ def _mix_turn(speed: int, turn: int) -> tuple[int, int]:
 
 
 class MD25:
-    """The board. The world calls :meth:`sense` and :meth:`update_encoders` with the motors'
-    state and :meth:`step` every physics step; :meth:`step` returns the two motor duties."""
+    """The board. The world calls :meth:`sense_and_step` with the battery's and the motors'
+    state every physics step (it returns the two motor duties) and :meth:`update_encoders`
+    after it; :meth:`step` alone advances the timers of a board without motors."""
 
     def __init__(self, config: MD25Config | None = None) -> None:
         cfg = config or MD25Config()
@@ -119,13 +120,29 @@ class MD25:
         """Absolute encoder edge counts of motor 1 and 2 (motor sense, ints)."""
         self._enc_raw[0], self._enc_raw[1] = counts
 
-    def sense(self, battery_v: float, currents: tuple[float, float], dt: float) -> None:
-        """Battery terminal volts and the motors' currents (A) for the analogue registers."""
+    def sense_and_step(
+        self, battery_v: float, current1: float, current2: float, dt: float, t: float
+    ) -> tuple[float, float]:
+        """One physics step of the board: the battery's terminal volts and the motors' currents
+        (A) for the analogue registers (the currents averaged over ``current_tau_s``), then
+        :meth:`step` to time ``t``, whose duties it returns. One call at the physics rate,
+        :meth:`step` only when one of its timers is due (the same tests as its own)."""
         self.battery_v = battery_v
         a = min(1.0, dt / self.config.current_tau_s)
         avg = self._current_avg  # both motors unrolled: this runs at the physics rate
-        avg[0] += a * (abs(currents[0]) - avg[0])
-        avg[1] += a * (abs(currents[1]) - avg[1])
+        avg[0] += a * (abs(current1) - avg[0])
+        avg[1] += a * (abs(current2) - avg[1])
+        if (
+            t >= self._reg_next
+            or t >= self._ramp_next - 1e-12
+            or (
+                self.timeout_enabled
+                and not self.timed_out
+                and t - self.last_traffic > self.config.timeout_s
+            )
+        ):
+            return self.step(t)
+        return self.duty[0], self.duty[1]
 
     def encoder(self, k: int) -> int:
         """Live signed 32-bit count of motor k (0 = motor 1)."""
@@ -156,8 +173,32 @@ class MD25:
         return 0
 
     def snapshot(self) -> list[int]:
-        """The 17 registers as a read would see them (latches as they are; no capture)."""
-        return [self.register(r) for r in range(N_REGISTERS)]
+        """The 17 registers as a read would see them (latches as they are; no capture).
+
+        :meth:`register` for each of them, in one pass (it goes into every ``sim/truth``
+        message, 200 times a second: this project's choice, measured by
+        ``bench/bench_simclock.py``); a test holds the two to each other."""
+        e1, e2 = self._latch[0] & 0xFFFFFFFF, self._latch[1] & 0xFFFFFFFF
+        c1, c2 = self._current_avg
+        return [
+            self.speed[0],
+            self.speed[1],
+            e1 >> 24 & 0xFF,
+            e1 >> 16 & 0xFF,
+            e1 >> 8 & 0xFF,
+            e1 & 0xFF,
+            e2 >> 24 & 0xFF,
+            e2 >> 16 & 0xFF,
+            e2 >> 8 & 0xFF,
+            e2 & 0xFF,
+            max(0, min(255, round(10 * self.battery_v))),
+            max(0, min(255, round(10 * c1))),
+            max(0, min(255, round(10 * c2))),
+            self.revision,
+            self.accel,
+            self.mode,
+            self.last_command,
+        ]
 
     # ------------------------------------------------------------------ I2C device protocol
     def i2c_start(self, read: bool, t: float) -> bool:

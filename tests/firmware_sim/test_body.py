@@ -8,6 +8,7 @@ import pytest
 
 from firmware_sim.body import World
 from firmware_sim.config import BodyParams, DisturbanceParams, MD25Config, SimConfig
+from firmware_sim.emg30 import accelerations, integrate_speed
 
 ADDR = 0x58
 
@@ -77,3 +78,72 @@ def test_unequal_motors_curve_without_regulation_and_less_with_it():
     drive(on, 64, 64, 2.0)
     assert abs(off.theta) > 0.05
     assert abs(on.theta) < abs(off.theta) / 3
+
+
+def _reference_step(world: World) -> None:
+    """World.step as the composition of the parts' own calls (no disturbances): the readable
+    form that the written-out hot path must reproduce float for float."""
+    dt, md, (m1, m2), pol = world.dt, world.md25, world.motors, world.polarity
+    duty1, duty2 = md.sense_and_step(world.battery.voltage, m1.current, m2.current, dt, world.t)
+    v_bat = world.battery.step(duty1 * m1.current + duty2 * m2.current, dt)
+    w_r, w_l = world.w
+    i1 = m1.electrical_step(duty1 * v_bat, pol[0] * w_r, dt)
+    i2 = m2.electrical_step(duty2 * v_bat, pol[1] * w_l, dt)
+    p1, p2 = m1.params, m2.params
+    t_r = pol[0] * p1.Kt * i1 - p1.b * w_r + world._load[0]
+    t_l = pol[1] * p2.Kt * i2 - p2.b * w_l + world._load[1]
+    a_r, a_l = accelerations(
+        world._m11, world._m12, world._m22, t_r, t_l, w_r, w_l, *world._coulomb
+    )
+    w_r, w_l = integrate_speed(w_r, a_r, dt), integrate_speed(w_l, a_l, dt)
+    world.w = [w_r, w_l]
+    world.wheel_angle[0] += w_r * dt
+    world.wheel_angle[1] += w_l * dt
+    md.update_encoders(world.encoder_edges())
+    g_r, g_l = world._grip[0] * w_r, world._grip[1] * w_l
+    v = world.r * (g_r + g_l) / 2
+    omega = world.r * (g_r - g_l) / world.d
+    mid = world.theta + omega * dt / 2
+    world.x += v * dt * math.cos(mid)
+    world.y += v * dt * math.sin(mid)
+    world.theta += omega * dt
+    world.t += dt
+    world.steps += 1
+
+
+def _state(world: World) -> tuple:
+    m1, m2 = world.motors
+    return (
+        world.x, world.y, world.theta, *world.w, *world.wheel_angle, m1.current, m2.current,
+        m1.voltage, world.battery.voltage, world.md25.encoder(0), world.md25.encoder(1),
+        *world.md25.duty, *world.md25.snapshot(),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("regulation", [True, False])
+def test_step_is_float_for_float_the_parts_calls(regulation):
+    # from rest (stiction), ramps both ways, a reversal through zero, a spin, the timeout
+    config = SimConfig(
+        md25=MD25Config(regulation=regulation),
+        disturbance=DisturbanceParams(slip=(0.1, 0.0), rolling_resistance=(0.02, 0.0)),
+    )
+    fast, ref = World(config), World(config)
+    for b1, b2, seconds in ((100, 90, 0.6), (160, 200, 0.7), (60, 200, 0.5), (128, 128, 2.6)):
+        for world in (fast, ref):
+            world.bus.write_register(ADDR, 0, b1)
+            world.bus.write_register(ADDR, 1, b2)
+        for _ in range(round(seconds / fast.dt)):
+            fast.step()
+            _reference_step(ref)
+            assert _state(fast) == _state(ref)
+    assert fast.md25.counters["timeouts"] == 1 and fast.w == [0.0, 0.0]
+
+
+def test_md25_snapshot_is_each_register_as_read():
+    world = World(SimConfig(md25=MD25Config(regulation=False)))
+    drive(world, 30, 220, 1.0)  # encoders of both signs, currents, a mode-0 pair
+    world.bus.read_registers(ADDR, 2, 8)  # capture both encoders into the latches
+    world.bus.write_register(ADDR, 16, 0x31)
+    md = world.md25
+    assert md.snapshot() == [md.register(r) for r in range(17)]
+    assert md.snapshot()[2] == 0xFF and md.snapshot()[6] == 0x00  # negative, positive count
