@@ -4,7 +4,9 @@
 implements :class:`components.bus.Transport`, so a :class:`components.bus.Node` on it encodes,
 validates and counts exactly as over zenoh; each sample reaches each subscriber one hop later
 (``hop_s`` -+ ``jitter_s`` / 2, seeded; samples of one key keep their order), our stand-in
-for a zenoh hop on loopback plus the receiving process's wake-up and work.
+for a zenoh hop on loopback plus the receiving process's wake-up and work. A sample with
+several subscribers reaches them as one :class:`~components.core.messages.SharedPayload`:
+the first to decode it unpacks and validates it, the others get a copy of that map.
 Liveliness tokens and the status query work as zenoh's do (a watcher hears a token one hop
 after it appears or vanishes; a query is answered at once).
 
@@ -25,6 +27,7 @@ from dataclasses import dataclass
 
 from components.clock import SimClock, Timer
 from components.core.faults import FaultModel, FaultParams, FaultSchedule
+from components.core.messages import SharedPayload
 
 #: One bus hop as the live loop sees it: zenoh on loopback plus the receiving process's
 #: wake-up and work, which the simulated clock does not charge. Our calibration: on the wall
@@ -82,6 +85,8 @@ class MemoryBus:
             hop = self.hop_s + (self._rng.random() - 0.5) * self.jitter_s
             at = max(self.clock.monotonic() + hop, self._last.get(key, 0.0))  # in order
             self._last[key] = at
+            if len(route) > 1:  # decoded once for all of them
+                payload = SharedPayload(payload)
             self.clock.call_at(at, self._deliver, route, key, payload)
 
     @staticmethod

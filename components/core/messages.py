@@ -25,6 +25,7 @@ __all__ = [
     "SCHEMAS",
     "Field",
     "MessageError",
+    "SharedPayload",
     "decode",
     "encode",
     "validate",
@@ -231,12 +232,37 @@ def validate(topic: str, msg: Any) -> dict[str, Any]:
 
 def encode(topic: str, msg: dict[str, Any]) -> bytes:
     """Validate ``msg`` and pack it as a MessagePack map."""
-    checked = validate(topic, msg)
-    return msgpack.packb(checked, use_bin_type=True)
+    entry = _FAST.get(topic)
+    if entry is not None and type(msg) is dict and entry[1](msg):
+        return msgpack.packb(msg, use_bin_type=True)  # valid as it is: no checked copy
+    return msgpack.packb(validate(topic, msg), use_bin_type=True)
+
+
+class SharedPayload(bytes):
+    """A payload that several receivers decode: the first :func:`decode` of it for a topic
+    unpacks and validates it, the others get a copy of that result (a new map, whose vectors
+    are the first one's lists: no receiver changes a message in place). A payload that fails
+    is not kept, so that each receiver rejects it and counts it.
+
+    The simulated bus hands one to every subscriber of a sample
+    (:meth:`components.simbus.MemoryBus.put`): each one's decoding was a fifth of a run's
+    CPU (this project's choice, measured by ``bench/bench_simclock.py``)."""
+
+    def __init__(self, data: bytes) -> None:
+        self.decoded: tuple[str, dict[str, Any]] | None = None  # (topic, its checked map)
 
 
 def decode(topic: str, payload: bytes) -> dict[str, Any]:
     """Unpack and validate one payload received on ``topic``."""
+    if type(payload) is SharedPayload:
+        done = payload.decoded
+        if done is None or done[0] != topic:
+            done = payload.decoded = (topic, _decode(topic, payload))
+        return dict(done[1])
+    return _decode(topic, payload)
+
+
+def _decode(topic: str, payload: bytes) -> dict[str, Any]:
     if len(payload) > MAX_PAYLOAD:
         raise MessageError("size", f"{topic} payload of {len(payload)} B exceeds {MAX_PAYLOAD} B")
     try:

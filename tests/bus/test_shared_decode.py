@@ -1,0 +1,78 @@
+"""A sample with several subscribers on the simulated bus is decoded once: every subscriber
+gets its own map with the same content as a decode of its own, and a bad sample is rejected
+and counted by each of them."""
+
+from __future__ import annotations
+
+import msgpack
+import pytest
+
+from components.bus import Node
+from components.clock import SimClock
+from components.core import messages
+from components.simbus import MemoryBus
+
+POSE = {
+    "seq": 1,
+    "t_capture": 5,
+    "t": 6,
+    "x": 0.1,
+    "y": 0.2,
+    "theta": 0.3,
+    "n_fiducials": 1,
+    "valid": True,
+    "held": False,
+}
+KEY = "ddr/ddr1/vision/pose"
+
+
+def test_shared_payload_decodes_once_and_gives_each_receiver_its_own_map():
+    payload = messages.SharedPayload(messages.encode("vision/pose", POSE))
+    first = messages.decode("vision/pose", payload)
+    kept = payload.decoded
+    second = messages.decode("vision/pose", payload)
+    assert first == second == messages.decode("vision/pose", bytes(payload)) == POSE
+    assert first is not second  # a receiver may add keys to its map without the other seeing
+    assert payload.decoded is kept  # the second one did not unpack again
+
+
+def test_shared_payload_decoded_for_another_topic_is_checked_against_that_topic():
+    payload = messages.SharedPayload(messages.encode("vision/pose", POSE))
+    messages.decode("vision/pose", payload)
+    with pytest.raises(messages.MessageError) as err:
+        messages.decode("estimate", payload)
+    assert err.value.reason == "missing"
+
+
+def test_every_subscriber_gets_an_equal_map_of_one_sample():
+    clock = SimClock()
+    bus = MemoryBus(clock)
+    sender = Node("bridge", bus.transport(), clock=clock)
+    a = Node("estimator", bus.transport(), clock=clock)
+    b = Node("monitor", bus.transport(), clock=clock)
+    got_a: list[dict] = []
+    got_b: list[dict] = []
+    raw: list[bytes] = []
+    a.subscribe("vision/pose", got_a.append)
+    b.subscribe("vision/pose", got_b.append)
+    b.subscribe_raw("ddr/ddr1/**", lambda key, payload, t: raw.append(payload))
+    sender.publisher("vision/pose").put(POSE)
+    clock.run()
+    assert got_a == got_b == [POSE] and got_a[0] is not got_b[0]
+    assert type(raw[0]) is messages.SharedPayload and msgpack.unpackb(raw[0]) == POSE
+
+
+def test_a_bad_sample_is_rejected_and_counted_by_every_subscriber():
+    clock = SimClock()
+    bus = MemoryBus(clock)
+    a = Node("estimator", bus.transport(), clock=clock)
+    b = Node("monitor", bus.transport(), clock=clock)
+    got: list[dict] = []
+    a.subscribe("vision/pose", got.append)
+    b.subscribe("vision/pose", got.append)
+    bus.put(KEY, msgpack.packb({**POSE, "x": float("nan")}))
+    clock.run()
+    assert got == []
+    for node in (a, b):
+        counters = node.status()["counters"]
+        assert counters["rejected.nan"] == 1 and counters["received.vision/pose"] == 1
