@@ -32,7 +32,7 @@ from collections.abc import Sequence
 
 from firmware_sim.config import BatteryParams, SimConfig
 from firmware_sim.disturbance import Disturbance, Disturbances
-from firmware_sim.emg30 import EMG30, TWO_PI, accelerations
+from firmware_sim.emg30 import EMG30, accelerations
 from firmware_sim.i2c import I2CBus
 from firmware_sim.md25 import MD25
 
@@ -107,7 +107,7 @@ class World:
         )
         self._grip = (1.0 - dist.slip[0], 1.0 - dist.slip[1])
         self.disturb = Disturbances(disturbances, b.mass, b.r) if disturbances else None
-        self.md25.update_encoders(self.encoder_edges())
+        self.md25.read_encoders_from(self.encoder_edges)
 
     def _inertias(self, payload: float) -> None:
         """The wheels' inertia matrix with the body's mass and yaw inertia times ``payload``."""
@@ -140,11 +140,12 @@ class World:
 
         The hot path of the emulator, 1000 times a simulated second per robot: the EMG30s'
         armature step (:meth:`EMG30.electrical_step`), the shafts' accelerations when both
-        wheels turn (:func:`accelerations`' first branch), the Euler step that stops at zero
-        (:func:`integrate_speed`) and the encoder edges (:meth:`EMG30.counts`) are written out
-        here with the same operations in the same order, so the floats are those of the calls
-        (this project's choice: the calls were half the step's cost, bench/bench_simclock.py);
-        ``tests/firmware_sim/test_body.py`` holds the step to them.
+        wheels turn (:func:`accelerations`' first branch) and the Euler step that stops at zero
+        (:func:`integrate_speed`) are written out here with the same operations in the same
+        order, so the floats are those of the calls (this project's choice: the calls were a
+        third of the step's cost, bench/bench_simclock.py); ``tests/firmware_sim/test_body.py``
+        holds the step to them. The encoder edges are counted when the MD25 reads them
+        (:meth:`encoder_edges`, :meth:`MD25.read_encoders_from`).
         """
         dt = self.dt if dt is None else dt
         md, (m1, m2) = self.md25, self.motors
@@ -185,13 +186,6 @@ class World:
             angle = self.wheel_angle
             angle[0] += w_r * dt
             angle[1] += w_l * dt
-            # encoder edges: floor(motor angle / 2 pi * counts per turn)
-            md.update_encoders(
-                (
-                    math.floor(pol0 * angle[0] * p1.counts_per_turn / TWO_PI + 1e-9),
-                    math.floor(pol1 * angle[1] * p2.counts_per_turn / TWO_PI + 1e-9),
-                )
-            )
             g_r, g_l = grip[0] * w_r, grip[1] * w_l
             r = self.r
             v = r * (g_r + g_l) / 2

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from collections.abc import Callable
 
 from firmware_sim.config import MD25Config
 
@@ -76,8 +77,10 @@ def _mix_turn(speed: int, turn: int) -> tuple[int, int]:
 
 class MD25:
     """The board. The world calls :meth:`sense_and_step` with the battery's and the motors'
-    state every physics step (it returns the two motor duties) and :meth:`update_encoders`
-    after it; :meth:`step` alone advances the timers of a board without motors."""
+    state every physics step (it returns the two motor duties), and gives the motors' encoder
+    edges through :meth:`read_encoders_from` (or, for a board on its own, sets them with
+    :meth:`update_encoders`); :meth:`step` alone advances the timers of a board without
+    motors."""
 
     def __init__(self, config: MD25Config | None = None) -> None:
         cfg = config or MD25Config()
@@ -91,7 +94,8 @@ class MD25:
         self.timeout_enabled = cfg.timeout
         self.revision = cfg.revision
         self.last_command = 0
-        self._enc_raw = [0, 0]  # absolute edge counts from the motors (motor sense)
+        self._enc_raw = (0, 0)  # absolute edge counts from the motors (motor sense)
+        self._edges: Callable[[], tuple[int, int]] | None = None  # or read them from here
         self._enc_offset = [0, 0]
         self._latch = [0, 0]
         self.battery_v = 12.0
@@ -118,7 +122,17 @@ class MD25:
     # ------------------------------------------------------------------ sensing from the world
     def update_encoders(self, counts: tuple[int, int]) -> None:
         """Absolute encoder edge counts of motor 1 and 2 (motor sense, ints)."""
-        self._enc_raw[0], self._enc_raw[1] = counts
+        self._enc_raw = (counts[0], counts[1])
+
+    def read_encoders_from(self, edges: Callable[[], tuple[int, int]]) -> None:
+        """Read the absolute edge counts from ``edges()`` whenever the board looks at them
+        (a register read, the regulator, a snapshot): the world's encoders, a function of the
+        wheels' angles now, so they are counted when read rather than at every physics step
+        (the same integers; this project's choice, measured by ``bench/bench_fleet.py``)."""
+        self._edges = edges
+
+    def _raw_edges(self) -> tuple[int, int]:
+        return self._enc_raw if self._edges is None else self._edges()
 
     def sense_and_step(
         self, battery_v: float, current1: float, current2: float, dt: float, t: float
@@ -146,7 +160,7 @@ class MD25:
 
     def encoder(self, k: int) -> int:
         """Live signed 32-bit count of motor k (0 = motor 1)."""
-        v = (self._enc_raw[k] - self._enc_offset[k]) & 0xFFFFFFFF
+        v = (self._raw_edges()[k] - self._enc_offset[k]) & 0xFFFFFFFF
         return v - (1 << 32) if v >= 1 << 31 else v
 
     # ------------------------------------------------------------------ registers
@@ -282,7 +296,7 @@ class MD25:
                 return
             self.counters["address_sequence_aborted"] += 1
         if byte == CMD_RESET_ENCODERS:
-            self._enc_offset = list(self._enc_raw)
+            self._enc_offset = list(self._raw_edges())
         elif byte == CMD_REGULATION_OFF:
             self.regulation = False
         elif byte == CMD_REGULATION_ON:

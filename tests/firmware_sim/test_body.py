@@ -99,7 +99,6 @@ def _reference_step(world: World) -> None:
     world.w = [w_r, w_l]
     world.wheel_angle[0] += w_r * dt
     world.wheel_angle[1] += w_l * dt
-    md.update_encoders(world.encoder_edges())
     g_r, g_l = world._grip[0] * w_r, world._grip[1] * w_l
     v = world.r * (g_r + g_l) / 2
     omega = world.r * (g_r - g_l) / world.d
