@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
             capture_output=True, text=True, check=True,
         ).stdout.strip()  # fmt: skip
         print(
-            f"this tree against {args.against} ({rev}): least CPU of {args.rounds} alternated "
+            f"this tree against {rev}: least CPU of {args.rounds} alternated "
             f"rounds x {args.repeat} runs, {args.duration:g} simulated s per run"
         )
         units = {"sim": "ms / sim s", "physics": "us / robot-step"}
@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
                     "the same" if old[0]["summary"] == new[0]["summary"] else "DIFFERS"
                 )
             print(
-                f"  {kind:8s} {units.get(kind, 'ms / robot / sim s'):18s} {args.against} "
+                f"  {kind:8s} {units.get(kind, 'ms / robot / sim s'):18s} {rev} "
                 f"{a:7.2f}  this tree {b:7.2f}  ratio {b / a:.3f}{same}",
                 flush=True,
             )
