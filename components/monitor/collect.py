@@ -96,6 +96,9 @@ class Collector:
     expect_s : float, optional
         How long the run is set to last (s): a long one folds its settled errors as they
         come (:class:`components.monitor.summary.RunStream`).
+    plots : bool
+        With ``keep``, also collect the plots' series (a fleet's robots do not: the fleet's
+        figures are drawn from its own stream).
     """
 
     def __init__(
@@ -107,6 +110,7 @@ class Collector:
         sinks: Sequence[Sink] = (),
         messages: bool = False,
         expect_s: float | None = None,
+        plots: bool = True,
     ) -> None:
         from components.monitor.plots import PlotSeries
         from components.monitor.summary import RunStream
@@ -114,7 +118,7 @@ class Collector:
         self.robot = robot
         self.keep_messages = messages
         self.stream = RunStream(expect_s=expect_s) if keep else None
-        self.plots = PlotSeries() if keep else None
+        self.plots = PlotSeries() if keep and plots else None
         self.window_ns = int(window_s * 1e9)
         self._record = record
         self.sinks = list(sinks)
@@ -155,8 +159,9 @@ class Collector:
             times.append(t_recv)
             while times and times[0] < t_recv - self.window_ns:
                 times.popleft()
-            if self.stream is not None and self.plots is not None:
+            if self.stream is not None:
                 self.stream.add(t_recv, topic, msg)
+            if self.plots is not None:
                 self.plots.add(topic, msg)
             if self.keep_messages:
                 self.entries.append((t_recv, topic, msg))

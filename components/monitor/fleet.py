@@ -199,7 +199,9 @@ class FleetCollector:
         self.robots = tuple(robots)
         lines = None if record is None else _Lines(record)
         self.collectors = {
-            r: Collector(r, keep=keep, record=lines, sinks=[s.for_robot(r) for s in sinks])
+            r: Collector(
+                r, keep=keep, record=lines, sinks=[s.for_robot(r) for s in sinks], plots=False
+            )
             for r in self.robots
         }
         self.fleet = FleetStream(self.robots, formation)

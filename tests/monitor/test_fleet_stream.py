@@ -123,3 +123,16 @@ def test_fleet_summary_converges_without_contact_when_every_robot_does():
 def test_the_formation_must_have_one_robot_per_robot():
     with pytest.raises(ValueError, match="a formation of 2 robots for 3 robots"):
         FleetStream(("r01", "r02", "r03"), PAIR)
+
+
+def test_a_fleets_robots_keep_their_summary_streams_without_plot_series():
+    fleet = FleetCollector(("r01", "r02"), keep=True)
+    payload = messages.encode("sim/truth", {
+        "t": 5 * S, "x": 0.1, "y": 0.2, "theta": 0.0, "p": [0.2, 0.2], "wheel_speed": [0.0, 0.0],
+        "current": [0.0, 0.0], "voltage": [0.0, 0.0], "encoder": [0, 0], "md25": [128] * 17,
+    })  # fmt: skip
+    fleet.on_raw_of("r02")("ddr/r02/sim/truth", payload, 6 * S)
+    robot = fleet.collectors["r02"]
+    assert robot.plots is None  # the fleet's figures come from its own stream
+    assert robot.stream.counts["sim/truth"] == 1 and robot.counters["sim/truth"] == 1
+    assert fleet.fleet.points()[1].tolist() == [0.2, 0.2]
