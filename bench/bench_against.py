@@ -106,10 +106,14 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(child(args.child, args.duration, args.repeat)))
         return 0
     if args.against is None:
-        args.against = subprocess.run(
+        base = subprocess.run(
             ["git", "-C", str(ROOT), "merge-base", "HEAD", "main"],
-            capture_output=True, text=True, check=True,
-        ).stdout.strip()  # fmt: skip
+            capture_output=True, text=True, check=False,
+        )  # fmt: skip
+        if base.returncode != 0:  # not a checkout with a main branch: nothing to compare
+            print("bench_against: no --against given and no main branch here: nothing to compare")
+            return 0
+        args.against = base.stdout.strip()
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)
         archive = subprocess.run(
