@@ -125,10 +125,9 @@ class World:
         return self.polarity[k] * self.wheel_angle[k]
 
     def encoder_edges(self) -> tuple[int, int]:
-        return (
-            self.motors[0].counts(self.motor_angle(0)),
-            self.motors[1].counts(self.motor_angle(1)),
-        )
+        """Both motors' absolute encoder edges (:meth:`EMG30.counts` of the motor angles)."""
+        (m1, m2), (pol0, pol1), angle = self.motors, self.polarity, self.wheel_angle
+        return m1.counts(pol0 * angle[0]), m2.counts(pol1 * angle[1])
 
     def point_p(self) -> tuple[float, float]:
         h = self.config.body.h
@@ -242,7 +241,7 @@ class World:
                 "wheel_speed": [self.w[0], self.w[1]],
                 "current": [pol[0] * m1.current, pol[1] * m2.current],
                 "voltage": [pol[0] * m1.voltage, pol[1] * m2.voltage],
-                "encoder": [self.md25.encoder(0), self.md25.encoder(1)],
+                "encoder": list(self.md25.encoders()),
                 "md25": self.md25.snapshot(),
                 "sim_time": self.t,
             }

@@ -163,6 +163,12 @@ class MD25:
         v = (self._raw_edges()[k] - self._enc_offset[k]) & 0xFFFFFFFF
         return v - (1 << 32) if v >= 1 << 31 else v
 
+    def encoders(self) -> tuple[int, int]:
+        """:meth:`encoder` of both motors, their edges read once."""
+        raw, off = self._raw_edges(), self._enc_offset
+        v1, v2 = (raw[0] - off[0]) & 0xFFFFFFFF, (raw[1] - off[1]) & 0xFFFFFFFF
+        return v1 - (1 << 32) if v1 >= 1 << 31 else v1, v2 - (1 << 32) if v2 >= 1 << 31 else v2
+
     # ------------------------------------------------------------------ registers
     def register(self, reg: int) -> int:
         """Value a read of ``reg`` returns now (without side effects, for snapshots)."""
@@ -361,7 +367,7 @@ class MD25:
 
     def _regulate(self) -> None:
         cfg = self.config
-        counts = (self.encoder(0), self.encoder(1))
+        counts = self.encoders()
         self._reg_hist.append(counts)
         n = len(self._reg_hist) - 1
         full = cfg.full_rpm * 2 * math.pi / 60

@@ -314,3 +314,13 @@ def test_writes_auto_increment():
     board = Board()
     assert board.bus.write(ADDR, [0, 100, 150]) == OK
     assert board.read(0, 2) == bytes([100, 150])
+
+
+def test_both_encoders_read_together_are_each_read_alone():
+    board = Board()
+    for counts in ((0x01020304, -2), (-(1 << 31), (1 << 31) - 1), (5, 0)):
+        board.md25.update_encoders(counts)
+        assert board.md25.encoders() == (board.md25.encoder(0), board.md25.encoder(1))
+    board.write(16, 0x20)  # reset: the offsets apply to both
+    board.md25.update_encoders((7, -9))
+    assert board.md25.encoders() == (2, -9)
