@@ -200,8 +200,8 @@ class ControllerConfig:
     pinning: float = setting(3.0, help="formation mode: a leader's pinning gain b_i", above=0)
     neighbour_velocity_tau_ms: float = setting(
         1000.0,
-        help="formation mode: time constant of the low-pass on the neighbours' velocities "
-        "(0: none)",
+        help="formation mode, the wheel-speed laws: time constant of the low-pass on the "
+        "neighbours' velocities (0: none)",
         unit="ms",
         minimum=0,
     )

@@ -20,7 +20,11 @@ command, through its formation law and its safety filter.
   formation's velocity turns slowly (the circle's centre at 0.1 rad/s), so a 1 s lag costs
   about a tenth of it, a disturbance the STA rejects, while the raw noise went straight into
   the commands. On the simulated clock this brought the four-robot wedge on the circle from
-  12.2 to 8.5 mm (median of the 5 s max edge error over the last 50 s of a 90 s run);
+  12.2 to 8.5 mm (median of the 5 s max edge error over the last 50 s of a 90 s run). The
+  wheel-speed laws only: a voltage law (CTA, TWA, BER) takes each estimate's own velocity,
+  since with the 1 s lag its governed point and its neighbours' moved points ran behind the
+  robots it damps against (the four-robot wedge with CTA, seeds 1 and 3: 0.81 m off and
+  1.19 m off with 4 contacts, against 92 and 40 mm with no contact without it);
 * on each own estimate: the neighbours' points p and a are moved forward to this robot's
   capture time plus the prediction horizon (p with that velocity; a, the safety filter's, with
   the estimate's own, which does not lag a robot that starts towards this one; every capture
@@ -115,7 +119,8 @@ class FormationLogic(ControllerLogic):
         self.peer_ids = tuple(ids[j] for j in peers)
         self._neighbour_stale_s = config.neighbour_stale_ms / 1000.0
         self._peers: dict[int, dict] = {}  # index -> last estimate
-        self._v_tau_s = config.neighbour_velocity_tau_ms / 1000.0
+        velocity_law = self.law.kind == "velocity"  # the low-pass's laws (module doc)
+        self._v_tau_s = config.neighbour_velocity_tau_ms / 1000.0 if velocity_law else 0.0
         # index -> capture time and p' low-passed (:meth:`_smooth_velocity`)
         self._v: dict[int, tuple[int, np.ndarray]] = {}
         self._heard: dict[int, float] = {}  # index -> own monotonic receive time

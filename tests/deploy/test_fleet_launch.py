@@ -116,14 +116,16 @@ def test_an_mcap_recording_holds_every_robots_channels_and_messages(tmp_path):
 
 def test_cta_holds_the_wedge_on_voltages_without_contact_but_not_to_a_centimetre(tmp_path):
     # CTA in formation mode (motor voltages, the MD25's regulation off): four robots from
-    # seed 2's starts. Its bound is this project's: 0.1 m, the single robot's own CTA holding
-    # a point (`deploy/launch sim --clock sim --set law=cta --set trajectory=regulation`:
-    # e_max 77 mm) ; at rest the EMG30's breakaway and the camera's delay keep it from the
-    # fleet's 1 cm, so the run says so and exits 1.
+    # seed 3's starts (with the wheel-speed laws' 1 s low-pass on the neighbours' velocities
+    # this seed ended 1.19 m off with 4 contacts; without it 40 mm). Its bound is this
+    # project's: 0.1 m, the single robot's own CTA holding a point (`deploy/launch sim
+    # --clock sim --set law=cta --set trajectory=regulation`: e_max 77 mm); at rest the
+    # EMG30's breakaway and the camera's delay keep it from the fleet's 1 cm, so the run says
+    # so and exits 1.
     out = tmp_path / "s.json"
     p = run_launcher(
         "fleet", "--robots", "4", "--formation", "wedge", "--set", "law=cta", "--clock", "sim",
-        "--duration", "60", "--seed", "2", "--summary", str(out),
+        "--duration", "60", "--seed", "3", "--summary", str(out),
         "--run-dir", str(tmp_path / "run"),
     )  # fmt: skip
     s = json.loads(out.read_text())
