@@ -13,6 +13,7 @@ made from them (:func:`deploy.outcome.run_summary`), as on the simulated clock
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -144,8 +145,18 @@ def _fleet_name(key: str) -> str:
     return f"{parts[1]}/{parts[-1]}"
 
 
-def router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) -> str | None:
-    """Why the endpoints the launcher's session connects to (a router) cannot be used, or None.
+def _variable(template: str) -> str:
+    """The profile variable a ``[bus] connect`` entry is, ``"{router}"`` -> ``router`` ("" when
+    the entry is not one variable)."""
+    return template[1:-1] if re.fullmatch(r"\{\w+\}", template) else ""
+
+
+def router_unusable(
+    connect: Sequence[tuple[str, str]], procs: Sequence[ResolvedProcess], kind: str = "router"
+) -> str | None:
+    """Why the endpoints the launcher's session connects to (a router, or a peer: ``kind``)
+    cannot be used, or None. ``connect`` holds (endpoint, the profile variable it comes from,
+    "" when none), so the message names what to ``--set``.
 
     A host that does not resolve is refused at once. A router this launch does not start
     itself (another machine's host group) must accept connections within the readiness
@@ -160,23 +171,24 @@ def router_unusable(connect: Sequence[str], procs: Sequence[ResolvedProcess]) ->
 
     served = {port(p.ready_endpoint) for p in procs if p.spec.ready == "tcp"}
     timeout = procs[0].spec.ready_timeout_s if procs else 0.0
-    for ep in connect:
+    for ep, var in connect:
+        fix = f"--set {var or 'VAR'}=tcp/<host>:<port>"
         why = zenoh_transport.unresolved(ep)
         if why is not None:
-            return f"router {ep}: {why}; set its address with --set router=tcp/<host>:<port>"
+            return f"{kind} {ep}: {why}; set its address with {fix}"
         if port(ep) in served:
             continue
         deadline = time.monotonic() + timeout
         why = zenoh_transport.unreachable(ep)
         if why is not None:
-            log.info("waiting up to %g s for the router at %s: %s", timeout, ep, why)
+            log.info("waiting up to %g s for the %s at %s: %s", timeout, kind, ep, why)
         while why is not None and time.monotonic() < deadline:
             time.sleep(0.2)
             why = zenoh_transport.unreachable(ep)
         if why is not None:
             return (
-                f"router {ep} not reachable after {timeout:g} s: {why}; is the router's "
-                "host group running, and is --set router= its address?"
+                f"{kind} {ep} not reachable after {timeout:g} s: {why}; is the host group "
+                f"that listens there running, and is {fix} its address?"
             )
     return None
 
@@ -229,8 +241,9 @@ def run_resolved(
     """
     # An entry that resolves to "" is dropped: a variable that leaves the session one side
     # (the fleet's bus_connect on the arena's machine, bus_listen on the other).
-    connect = [e for e in (fill(e, values) for e in profile.bus.connect) if e]
-    why = router_unusable(connect, procs)
+    connect = [(fill(e, values), _variable(e)) for e in profile.bus.connect]
+    kind = "router" if profile.bus.mode == "client" else "peer"
+    why = router_unusable([(e, var) for e, var in connect if e], procs, kind)
     if why:
         log.error("%s", why)
         return Outcome(None, None, 0.0, error=why)

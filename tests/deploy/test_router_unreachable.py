@@ -98,3 +98,22 @@ def test_a_client_started_by_hand_says_it_cannot_reach_its_router(tmp_path):
         if p.poll() is None:
             p.kill()
             p.wait()
+
+
+def test_a_fleet_machine_whose_peer_is_not_up_names_the_variable_to_set(tmp_path):
+    # the fleet's second machine (group b) joins the arena machine's peer at bus_connect; with
+    # nobody listening there it says which peer and which variable, within the timeout
+    text = (REPO / "deploy" / "profiles" / "fleet.toml").read_text()
+    line = 'role = "gateway"\n'
+    assert line in text
+    path = tmp_path / "fleet.toml"
+    path.write_text(text.replace(line, f"{line}ready_timeout_s = {READY_TIMEOUT_S}\n", 1))
+    dead = f"tcp/127.0.0.1:{free_port()}"
+    rc, err, took = _launch(
+        path, tmp_path, "b", "robots=2", "bus_listen=", f"bus_connect={dead}", f"endpoint={dead}"
+    )
+    assert rc == 1, err
+    assert f"peer {dead} not reachable after {READY_TIMEOUT_S} s" in err
+    assert "--set bus_connect=tcp/<host>:<port> its address?" in err
+    assert "started pid" not in err
+    assert took < READY_TIMEOUT_S + 10
