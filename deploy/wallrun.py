@@ -241,9 +241,10 @@ def run_resolved(
     """
     # An entry that resolves to "" is dropped: a variable that leaves the session one side
     # (the fleet's bus_connect on the arena's machine, bus_listen on the other).
-    connect = [(fill(e, values), _variable(e)) for e in profile.bus.connect]
-    kind = "router" if profile.bus.mode == "client" else "peer"
-    why = router_unusable([(e, var) for e, var in connect if e], procs, kind)
+    named = [(fill(e, values), _variable(e)) for e in profile.bus.connect]
+    named = [(e, var) for e, var in named if e]
+    connect = [e for e, _ in named]
+    why = router_unusable(named, procs, "router" if profile.bus.mode == "client" else "peer")
     if why:
         log.error("%s", why)
         return Outcome(None, None, 0.0, error=why)
