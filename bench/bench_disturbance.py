@@ -16,29 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
-import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from plain_runs import plain_seconds, print_baseline, print_load, timed
 
 #: Runs of the default sweep: 6 laws x (1 undisturbed + 9 cases) x 3 seeds.
 DEFAULT_RUNS = 180
-
-
-def _plain(args: tuple[int, float]) -> float:
-    import logging
-
-    logging.disable(logging.WARNING)
-    from deploy.simrun import run_profile
-
-    seed, duration = args
-    return run_profile("sim", {"law": "sta"}, duration=duration, seed=seed).summary["e_max"]
 
 
 def main() -> int:
@@ -52,25 +37,17 @@ def main() -> int:
         cmd = [sys.executable, "-m", "components.experiment.cli", "disturbance"]
         cmd += ["--laws", args.laws, "--seeds", str(args.seeds), "--workers", "2"]
         cmd += ["--duration", str(args.duration), "--json", str(out)]
-        t0 = time.perf_counter()
-        subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
-        sweep_s = time.perf_counter() - t0
+        sweep_s = timed(cmd)
         doc = json.loads(out.read_text())
     runs = sum(c["seeds"] for c in doc["cases"]) + len(doc["undisturbed"]) * args.seeds
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        list(pool.map(_plain, [(k, args.duration) for k in range(runs)]))
-    plain_s = time.perf_counter() - t0
+    plain_s = plain_seconds(runs, args.duration)
     per_run = sweep_s / runs
     print(f"sweep: --laws {args.laws} --seeds {args.seeds}: {runs} runs of {args.duration:g} s")
     print(f"  {sweep_s:.1f} s wall (start-up included), {per_run:.2f} s per run on 2 workers")
-    print(
-        f"baseline: {runs} plain sim-profile runs, {plain_s:.1f} s, {plain_s / runs:.2f} s per run"
-    )
-    print(f"ratio sweep / baseline: {sweep_s / plain_s:.2f}")
+    print_baseline("sweep", sweep_s, plain_s, runs)
     projected = per_run * DEFAULT_RUNS
     print(f"projected default sweep ({DEFAULT_RUNS} runs): {projected:.0f} s (goal 600 s)")
-    print(f"load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    print_load()
     return 0
 
 

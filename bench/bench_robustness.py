@@ -13,26 +13,11 @@ Run: ``.venv/bin/python bench/bench_robustness.py [--samples 10] [--duration 12]
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import sys
 import tempfile
-import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-
-def _plain(args: tuple[int, float]) -> float:
-    import logging
-
-    logging.disable(logging.WARNING)
-    from deploy.simrun import run_profile
-
-    seed, duration = args
-    return run_profile("sim", {"law": "sta"}, duration=duration, seed=seed).summary["e_max"]
+from plain_runs import plain_seconds, print_baseline, print_load, timed
 
 
 def main() -> int:
@@ -45,23 +30,15 @@ def main() -> int:
         cmd = [sys.executable, "-m", "components.experiment.cli", "robustness"]
         cmd += ["--samples", str(args.samples), "--duration", str(args.duration)]
         cmd += ["--json", str(Path(tmp) / "r.json")]
-        t0 = time.perf_counter()
-        subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
-        study_s = time.perf_counter() - t0
+        study_s = timed(cmd)
     runs = args.samples * laws
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        list(pool.map(_plain, [(k, args.duration) for k in range(runs)]))
-    plain_s = time.perf_counter() - t0
+    plain_s = plain_seconds(runs, args.duration)
     per_run = study_s / runs
     print(f"study: {args.samples} samples x {laws} laws = {runs} runs of {args.duration:g} s")
     print(f"  {study_s:.1f} s wall, {per_run:.2f} s per run on 2 workers")
-    print(
-        f"baseline: {runs} plain sim-profile runs, {plain_s:.1f} s, {plain_s / runs:.2f} s per run"
-    )
-    print(f"ratio study / baseline: {study_s / plain_s:.2f}")
+    print_baseline("study", study_s, plain_s, runs)
     print(f"projected --samples 100: {per_run * 300:.0f} s (goal 600 s)")
-    print(f"load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    print_load()
     return 0
 
 
