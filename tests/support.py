@@ -97,6 +97,13 @@ def estimate(seq: int, t: int, step: float = 0.1) -> dict:
     }  # fmt: skip
 
 
+#: A valid ``vision/pose`` message: one fiducial seen, neither held nor invalid.
+VISION_POSE = {
+    "seq": 1, "t_capture": 5, "t": 6, "x": 0.1, "y": 0.2, "theta": 0.3, "n_fiducials": 1,
+    "valid": True, "held": False,
+}  # fmt: skip
+
+
 def first_match(inbox: queue.Queue, pred: Callable[[Any], object], timeout: float) -> tuple:
     """``(monotonic time, item)`` of the first item taken from ``inbox`` for which
     ``pred(item)`` is true, within ``timeout`` s; ``(None, None)`` if none came."""

@@ -3,21 +3,11 @@ and only that robot's."""
 
 from __future__ import annotations
 
+from support import VISION_POSE as POSE
+
 from components.bus import Node
 from components.clock import SimClock
 from components.simbus import MemoryBus
-
-POSE = {
-    "seq": 1,
-    "t_capture": 5,
-    "t": 6,
-    "x": 0.1,
-    "y": 0.2,
-    "theta": 0.3,
-    "n_fiducials": 1,
-    "valid": True,
-    "held": False,
-}
 
 
 def test_a_node_hears_a_neighbours_topic_and_counts_it_by_name():

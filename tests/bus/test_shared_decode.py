@@ -6,23 +6,13 @@ from __future__ import annotations
 
 import msgpack
 import pytest
+from support import VISION_POSE as POSE
 
 from components.bus import Node
 from components.clock import SimClock
 from components.core import messages
 from components.simbus import MemoryBus
 
-POSE = {
-    "seq": 1,
-    "t_capture": 5,
-    "t": 6,
-    "x": 0.1,
-    "y": 0.2,
-    "theta": 0.3,
-    "n_fiducials": 1,
-    "valid": True,
-    "held": False,
-}
 KEY = "ddr/ddr1/vision/pose"
 
 
