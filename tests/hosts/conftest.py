@@ -1,4 +1,5 @@
-"""The namespace harness's fixtures: ``network`` (three hosts, removed after the test)."""
+"""The namespace harness's fixtures: ``network`` (three hosts) and ``fleet_network`` (the
+fleet's two), each removed after the test."""
 
 from __future__ import annotations
 
@@ -14,27 +15,26 @@ if _HERE not in sys.path:
 from netns import FLEET_GROUPS, GROUPS, Network, skip_reason  # noqa: E402
 
 
-@pytest.fixture
-def network():
-    """Three hosts (control, vision, emulators) on a bridge; everything removed afterwards."""
+def _hosts(groups):
+    """A network of ``groups`` on a bridge (skipped where namespaces cannot be made), removed
+    afterwards."""
     reason = skip_reason()
     if reason is not None:
         pytest.skip(reason)
-    net = Network(GROUPS)
+    net = Network(groups)
     try:
         yield net
     finally:
         net.close()
+
+
+@pytest.fixture
+def network():
+    """Three hosts (control, vision, emulators) on a bridge; everything removed afterwards."""
+    yield from _hosts(GROUPS)
 
 
 @pytest.fixture
 def fleet_network():
     """The fleet's two hosts (a: the arena, b) on a bridge; everything removed afterwards."""
-    reason = skip_reason()
-    if reason is not None:
-        pytest.skip(reason)
-    net = Network(FLEET_GROUPS)
-    try:
-        yield net
-    finally:
-        net.close()
+    yield from _hosts(FLEET_GROUPS)
