@@ -57,7 +57,6 @@ from components.core.consensus import FormationLaw, Neighbour
 from components.core.formation import centre_trajectory
 from components.core.laws import make_law
 from components.core.safety import SafetyFilter, SafetyParams
-from components.core.tracking import voltage_transform
 from components.formation_file import load_formation
 from components.settings import ConfigError
 
@@ -236,9 +235,8 @@ class FormationLogic(ControllerLogic):
         barriers' cascade (:meth:`~components.core.safety.SafetyFilter.accelerate`), then the
         voltages that realise it (eq. 4.16-4.17) and the motor compensation of the single
         robot's voltage laws at the velocity the robot is to hold."""
-        p_dot, theta_dot = msg["p_dot"], msg["theta_dot"]
-        law = self.law
-        _, _, step = law.voltage(dt, p, theta, p_dot, theta_dot, neighbours, ref)
+        p_dot, law = msg["p_dot"], self.law
+        step = law.voltage_step(dt, p, p_dot, neighbours, ref)
         acc = step.nu + step.target.p_ddot  # eq. 4.17: p'' = nu + r_i''
         safe = self.filter.accelerate(a_i, theta, p_dot, acc, others, msg["a_dot"], dt=dt)
         hold = step.target.p_dot
@@ -247,17 +245,8 @@ class FormationLogic(ControllerLogic):
             # the robot is, rather than run on ahead of it
             law.governor.reset()
             hold = safe.command.q
-        c, s = math.cos(theta), math.sin(theta)
-        r, m = law.robot, law.motor
-        right, left = voltage_transform(
-            float(safe.acc[0]), float(safe.acc[1]), 0.0, 0.0, float(p_dot[0]), float(p_dot[1]),
-            c, s, float(theta_dot), r.a1, r.a2, r.h, m.d_right, m.d_left,
-        )  # fmt: skip
-        if m.emf or m.coulomb_v:
-            wr, wl = law.wheels(hold, theta)
-            right += m.emf * wr + m.coulomb_v * ((wr > 0) - (wr < 0))
-            left += m.emf * wl + m.coulomb_v * ((wl > 0) - (wl < 0))
-        return step, safe.command, (float(right), float(left))
+        wheels = law.voltages(safe.acc, theta, p_dot, msg["theta_dot"], hold)
+        return step, safe.command, wheels
 
     # ------------------------------------------------------------------ watchdog
     def on_tick(self, mono: float) -> dict | None:

@@ -249,6 +249,35 @@ class FormationLaw:
         )
         return float(right), float(left)
 
+    def voltage_step(
+        self, dt: float, p, p_dot, neighbours: Mapping[int, Neighbour], ref: Reference
+    ) -> FormationStep:
+        """A relative-degree-2 law's sample, the law on the governed point (:class:`Governor`)
+        in place of r_i: its nu, and p'' = nu + r_i'' (eq. 4.17) the acceleration it asks."""
+        r_i = self.target(neighbours, ref)
+        target = self.governor.step(dt, p, r_i)
+        e1 = np.asarray(p, float) - target.p
+        e2 = np.asarray(p_dot, float) - target.p_dot
+        nux, nuy = self.law.step(dt, float(e1[0]), float(e1[1]), float(e2[0]), float(e2[1]))
+        nu = np.array([float(nux), float(nuy)])
+        e = (np.asarray(p, float) - r_i.p) * self.weight  # e_i: the formation's own error
+        return FormationStep(target, e, e1, e2, nu, None)
+
+    def voltages(self, acc, theta: float, p_dot, theta_dot: float, hold) -> tuple[float, float]:
+        """The voltages (right, left) [V] that give point p the acceleration ``acc`` (eq.
+        4.16-4.17 with p'' = acc), plus the motor compensation
+        (:meth:`~components.core.tracking.MotorParams.compensate`) at the wheel speeds that
+        move p at ``hold``."""
+        r, m = self.robot, self.motor
+        vr, vl = voltage_transform(
+            float(acc[0]), float(acc[1]), 0.0, 0.0, float(p_dot[0]), float(p_dot[1]),
+            math.cos(theta), math.sin(theta), float(theta_dot), r.a1, r.a2, r.h,
+            m.d_right, m.d_left,
+        )  # fmt: skip
+        if m.emf or m.coulomb_v:
+            vr, vl = m.compensate(vr, vl, *self.wheels(hold, theta))
+        return float(vr), float(vl)
+
     def voltage(
         self,
         dt: float,
@@ -259,30 +288,8 @@ class FormationLaw:
         neighbours: Mapping[int, Neighbour],
         ref: Reference,
     ) -> tuple[float, float, FormationStep]:
-        """A relative-degree-2 law's sample: voltages (right, left) [V] of eq. 4.16-4.17, the
-        law on the governed point (:class:`Governor`) in place of r_i."""
-        r_i = self.target(neighbours, ref)
-        target = self.governor.step(dt, p, r_i)
-        e1 = np.asarray(p, float) - target.p
-        e2 = np.asarray(p_dot, float) - target.p_dot
-        nux, nuy = self.law.step(dt, float(e1[0]), float(e1[1]), float(e2[0]), float(e2[1]))
-        r, m = self.robot, self.motor
-        vr, vl = voltage_transform(
-            nux,
-            nuy,
-            target.p_ddot[0],
-            target.p_ddot[1],
-            float(p_dot[0]),
-            float(p_dot[1]),
-            math.cos(theta),
-            math.sin(theta),
-            theta_dot,
-            r.a1,
-            r.a2,
-            r.h,
-            m.d_right,
-            m.d_left,
-        )
-        nu = np.array([float(nux), float(nuy)])
-        e = (np.asarray(p, float) - r_i.p) * self.weight  # e_i: the formation's own error
-        return float(vr), float(vl), FormationStep(target, e, e1, e2, nu, None)
+        """:meth:`voltage_step` and the :meth:`voltages` of the law's own acceleration, the
+        compensation at the governed point's velocity."""
+        step = self.voltage_step(dt, p, p_dot, neighbours, ref)
+        acc = step.nu + step.target.p_ddot
+        return (*self.voltages(acc, theta, p_dot, theta_dot, step.target.p_dot), step)

@@ -56,6 +56,14 @@ class MotorParams:
         check_numbers(self, ("d_right", "d_left"), TrackingError)
         check_numbers(self, ("emf", "coulomb_v"), TrackingError, ">= 0", lambda v: v >= 0)
 
+    def compensate(self, right, left, wr, wl):
+        """The voltages (right, left) with ``emf w + coulomb_v sign(w)`` added at the wheel
+        speeds ``wr``, ``wl`` [rad/s] (class doc)."""
+        if self.emf or self.coulomb_v:
+            right += self.emf * wr + self.coulomb_v * ((wr > 0) - (wr < 0))
+            left += self.emf * wl + self.coulomb_v * ((wl > 0) - (wl < 0))
+        return right, left
+
 
 @dataclass(frozen=True)
 class Command:
@@ -208,8 +216,7 @@ class TrackingController:
                 wr, wl = velocity_transform(
                     float(ref.p_dot[0]), float(ref.p_dot[1]), c, s, r.a1, r.a2, r.h
                 )
-                right += m.emf * wr + m.coulomb_v * ((wr > 0) - (wr < 0))
-                left += m.emf * wl + m.coulomb_v * ((wl > 0) - (wl < 0))
+                right, left = m.compensate(right, left, wr, wl)
         return Command(
             kind=self.kind,
             right=float(right),
