@@ -4,7 +4,9 @@ For a fleet of N robots in the hexagon formation (named shape, robots 0.7 m apar
 controller's work in one simulated second at 30 estimates/s: its own 30 estimates through
 the formation law and the safety filter (``FormationLogic.on_estimate``), and the others'
 estimates it hears (decoded and validated as the bus does, ``messages.decode``, then
-``on_peer``): 30 (N - 1) with ``--safety-peers all``, 30 x neighbours with ``neighbours``.
+``on_peer``): 30 (N - 1) with ``--safety-peers all``, 30 x neighbours with ``neighbours``,
+and with ``nearby`` (the default) the bridge's frame of all N markers (decoded, then
+``on_frame``) and 30 x the robots it hears (its neighbours and those within 2 m).
 Printed as CPU ms per robot per simulated second and as a ratio against the single robot's
 controller (``ControllerLogic.on_estimate``, 30 estimates), timed in the same run; and the
 fleet's total against one simulated second (< 1: that much faster than real time, for the
@@ -66,17 +68,32 @@ def fleet(n: int, peers: str, seconds: float) -> tuple[float, int]:
         rid: encode(contract.ESTIMATE, estimate(0, formation.offsets[j], 0.0))
         for j, rid in enumerate(contract.fleet_robot_ids(n))
     }
+    ids = contract.fleet_robot_ids(n)
+    frame = encode(
+        contract.FLEET_POSES,
+        {
+            "seq": 1,
+            "t_capture": 1,
+            "t": 1,
+            "robots": list(ids),
+            "x": [float(o[0]) for o in formation.offsets],
+            "y": [float(o[1]) for o in formation.offsets],
+            "theta": [0.0] * n,
+        },
+    )
     steps = int(seconds * RATE_HZ)
     own = formation.offsets[0]
     t0 = time.process_time()
     for k in range(steps):
         mono = k / RATE_HZ
-        for rid in logic.peer_ids:
+        if logic.nearby:
+            logic.on_frame(decode(contract.FLEET_POSES, frame))
+        for rid in (ids[j] for j in sorted(logic.hearing)):
             msg = decode(contract.ESTIMATE, payloads[rid])
             msg["t_capture"] = msg["t"] = estimate(k, (0, 0), 0)["t"]
             logic.on_peer(rid, msg, mono)
         logic.on_estimate(estimate(k, (own[0] + 0.05, own[1]), 0.3), mono)
-    return time.process_time() - t0, len(logic.peer_ids)
+    return time.process_time() - t0, len(logic.hearing)
 
 
 def main() -> int:
@@ -90,7 +107,7 @@ def main() -> int:
         f"{'N':>4} {'peers':>10} {'heard':>5} {'ms/robot/s':>11} {'x single':>9} {'fleet s/s':>10}"
     )
     for n in (int(v) for v in args.sizes.split(",")):
-        for peers in ("all", "neighbours"):
+        for peers in ("nearby", "all", "neighbours"):
             cpu, heard = fleet(n, peers, args.seconds)
             per = cpu / args.seconds
             print(

@@ -71,7 +71,8 @@ class Transport(Protocol):
 
     def publisher(self, key: str, blocking: bool) -> Callable[[bytes], None]: ...
 
-    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None: ...
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Callable[[], None]:
+        """Deliver every sample on ``keyexpr``; returns the call that undeclares it."""
 
     def matched(self, key: str) -> bool: ...
 
@@ -240,11 +241,12 @@ class Node:
 
     def subscribe(
         self, topic: str, callback: Callable[[dict[str, Any]], None], robot: str | None = None
-    ) -> None:
+    ) -> Callable[[], None]:
         """Call ``callback(msg)`` for every valid message on ``topic`` of this robot (or of
         ``robot``: the fleet's camera films every robot's truth); count and drop the rest.
         The silence watch and the counters name ``topic``, or ``<robot>/<topic>`` for another
-        robot's.
+        robot's. Returns the call that ends the subscription and its silence watch (a formation
+        controller hears the robots near it, which change as they move).
 
         On zenoh the callback runs on a zenoh-owned thread, one per subscription: keep it short
         (:func:`components.runtime.run_wall` hands it to the component's loop).
@@ -269,7 +271,16 @@ class Node:
             "is its publisher running, and can it reach this process (same --robot, --connect "
             "to the profile's endpoint)?",
         )
-        self.transport.subscribe(key(source, topic), on_sample)
+        cancel = self.transport.subscribe(key(source, topic), on_sample)
+
+        def unsubscribe() -> None:
+            cancel()
+            with self._lock:
+                self._watched.pop(name, None)
+                self._heard.pop(name, None)
+                self._silent.discard(name)
+
+        return unsubscribe
 
     def watch(self, name: str, label: str, hint: str) -> None:
         """Watch input ``name`` for silence (:meth:`check_silence`): :meth:`subscribe` does it

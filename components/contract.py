@@ -45,8 +45,13 @@ FLEET = "fleet"
 #: ``ddr/fleet/sim/contact``: one message per start of an overlap between two bodies, or
 #: between a body and the arena's wall (the arena emulation, ``ddr-firmware-sim --robots N``).
 CONTACT = "sim/contact"
+#: ``ddr/fleet/vision/poses``: one message per camera frame from a fleet's vision bridge, every
+#: marker it saw in that frame (robot ids and poses as in their ``vision/pose``): how a
+#: formation controller finds the robots near it without hearing every robot's estimate
+#: (DESIGN.md section 5; this project's choice).
+FLEET_POSES = "vision/poses"
 #: The fleet-level topics (published on ``key(FLEET, topic)``).
-FLEET_TOPICS = (CONTACT,)
+FLEET_TOPICS = (CONTACT, FLEET_POSES)
 #: ``b`` of a contact with the arena's wall.
 WALL = "wall"
 
@@ -164,7 +169,8 @@ class Field:
 
     ``kind`` is one of ``int``, ``time`` (non-negative int ns), ``float`` (finite), ``vec2``
     (two finite floats), ``vec2_or_nil``, ``bool``, ``str``, ``bytes2`` (two ints 0-255),
-    ``ints`` (list of ints), ``floats`` (list of finite floats), ``map`` (any map).
+    ``ints`` (list of ints), ``floats`` (list of finite floats), ``strs`` (list of strings),
+    ``map`` (any map).
     """
 
     name: str
@@ -244,6 +250,15 @@ SCHEMAS: dict[str, tuple[Field, ...]] = {
         _f("encoder", "ints"),
         _f("md25", "ints"),
     ),
+    FLEET_POSES: (
+        _f("seq", "int"),
+        _f("t_capture", "time"),
+        _f("t", "time"),
+        _f("robots", "strs"),
+        _f("x", "floats"),
+        _f("y", "floats"),
+        _f("theta", "floats"),
+    ),
     CONTACT: (
         _f("t", "time"),
         _f("a", "str"),
@@ -275,6 +290,9 @@ SCHEMAS: dict[str, tuple[Field, ...]] = {
         _f("trajectory", "str"),
     ),
 }
+
+#: Per topic, list fields that must have one length: one entry per robot of the message.
+SAME_LENGTH: dict[str, tuple[str, ...]] = {FLEET_POSES: ("robots", "x", "y", "theta")}
 
 
 # ---------------------------------------------------------------- laws and trajectories

@@ -122,9 +122,10 @@ class Context(Protocol):
 
     def subscribe(
         self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
-    ) -> None:
+    ) -> Callable[[], None]:
         """``handler(msg)`` for every valid message of ``topic`` (of this robot, or of
-        ``robot``), run as one of the component's steps."""
+        ``robot``), run as one of the component's steps; returns the call that ends it (a
+        message already on its way may still arrive)."""
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         """``handler(component, alive)`` as the robot's components appear and vanish."""
@@ -301,8 +302,8 @@ class _WallContext(_NodeContext):
 
     def subscribe(
         self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
-    ) -> None:
-        self._node.subscribe(topic, lambda msg: self.post(handler, msg), robot)
+    ) -> Callable[[], None]:
+        return self._node.subscribe(topic, lambda msg: self.post(handler, msg), robot)
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         self._node.watch_alive(lambda comp, alive: self.post(handler, comp, alive))
@@ -476,8 +477,10 @@ class _SimContext(_NodeContext):
 
     def subscribe(
         self, topic: str, handler: Callable[[dict[str, Any]], None], robot: str | None = None
-    ) -> None:
-        self._node.subscribe(topic, lambda msg: self._rt.dispatch(self._inc, handler, msg), robot)
+    ) -> Callable[[], None]:
+        return self._node.subscribe(
+            topic, lambda msg: self._rt.dispatch(self._inc, handler, msg), robot
+        )
 
     def watch_alive(self, handler: Callable[[str, bool], None]) -> None:
         self._node.watch_alive(lambda c, alive: self._rt.dispatch(self._inc, handler, c, alive))

@@ -144,9 +144,18 @@ class MemoryTransport:
     def matched(self, key: str) -> bool:
         return any(matches(s[0], key) for s in self.bus._subs)
 
-    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None:
-        self.bus._subs.append((keyexpr, self, callback))
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Callable[[], None]:
+        entry = (keyexpr, self, callback)
+        self.bus._subs.append(entry)
         self.bus._subscriptions_changed()
+
+        def cancel() -> None:
+            # a sample already on its way still arrives, as on zenoh
+            bus = self.bus
+            bus._subs = [s for s in bus._subs if s is not entry]
+            bus._subscriptions_changed()
+
+        return cancel
 
     def declare_token(self, key: str) -> None:
         self._tokens.append(key)

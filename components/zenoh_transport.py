@@ -194,11 +194,20 @@ class ZenohTransport:
         zpub = self._publishers.get(key)
         return zpub is not None and zpub.matching_status.matching
 
-    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> None:
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Callable[[], None]:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        self._declared.append(self.session.declare_subscriber(keyexpr, on_sample))
+        sub = self.session.declare_subscriber(keyexpr, on_sample)
+        self._declared.append(sub)
+
+        def cancel() -> None:
+            kept = [d for d in self._declared if d is not sub]
+            if len(kept) < len(self._declared) and not self.session.is_closed():
+                self._declared = kept
+                sub.undeclare()
+
+        return cancel
 
     def declare_token(self, key: str) -> None:
         self._tokens.append(self.session.liveliness().declare_token(key))

@@ -186,9 +186,10 @@ class ControllerConfig:
         300.0, "formation mode: stop while a neighbour's estimate is older than this", flag=True
     )
     safety_peers: str = setting(
-        "all",
-        help="formation mode: the robots whose estimates the safety filter hears",
-        choices=("all", "neighbours"),
+        "nearby",
+        help="formation mode: the robots whose estimates the safety filter hears (nearby: "
+        "those within 2 m, from the bridge's ddr/fleet/vision/poses)",
+        choices=("nearby", "all", "neighbours"),
         flag=True,
     )
     feedforward: float = setting(

@@ -7,11 +7,18 @@ command, through its formation law and its safety filter.
   neighbours, offset and leadership come from the formation
   (:func:`components.formation_file.load_formation`);
 * it hears the ``estimate`` of its neighbours (the formation law needs their points p and
-  velocities) and, with ``safety_peers = "all"`` (default), of every other robot of the fleet:
-  the safety filter needs the bodies that are near, and which those are changes as the robots
-  move, so it hears them all and uses those within 1.5 m
-  (:attr:`~components.core.safety.SafetyParams.radius`); ``"neighbours"`` hears the
-  neighbours only (fewer messages for a large fleet, with no guard against the others);
+  velocities) and, with ``safety_peers = "nearby"`` (default), of the other robots near it:
+  the vision bridge's ``ddr/fleet/vision/poses`` (every marker of a camera frame) tells it
+  which robots are within :data:`HEAR_M` of its own marker; it subscribes to their
+  estimates, and ends a subscription when the robot is beyond :data:`HEAR_M` plus
+  :data:`HEAR_HYSTERESIS_M` (:meth:`FormationLogic.on_frame`). The safety filter uses those
+  within 1.5 m (:attr:`~components.core.safety.SafetyParams.radius`), so a robot is heard
+  0.5 m before the filter needs it: two robots closing at 2 v_max (0.6 m/s) take 0.83 s to
+  cover that, against a frame, a subscription and an estimate (about 0.1 s) to hear it
+  (this project's choice). A controller hears its neighbours and about the robots within
+  2 m rather than every robot of the fleet: its cost per robot no longer grows with N
+  (``bench/bench_fleet_control.py``). ``"all"`` hears every robot; ``"neighbours"`` the
+  neighbours only (no guard against the others);
 * each neighbour's velocity p' goes through a first-order low-pass of time constant
   ``neighbour_velocity_tau_ms`` (1 s by default; 0 uses each estimate's own), stepped by the
   capture times. This project's choice: the Kalman velocity of one 30 fps camera frame is
@@ -64,6 +71,12 @@ log = logging.getLogger("ddr.controller")
 
 #: The most a neighbour's estimate is moved forward in time with its velocity [s].
 MAX_EXTRAPOLATION_S = 0.3
+#: ``safety_peers = "nearby"``: a robot whose marker is this close to this robot's is heard
+#: (the safety filter's 1.5 m radius plus 0.5 m; module doc) [m].
+HEAR_M = 2.0
+#: ... and heard until it is this much farther than :data:`HEAR_M` (no subscription flapping
+#: on a robot at the edge) [m].
+HEAR_HYSTERESIS_M = 0.25
 
 
 class FormationLogic(ControllerLogic):
@@ -112,10 +125,15 @@ class FormationLogic(ControllerLogic):
         self.centre = centre_trajectory(self.formation.trajectory)
         self.trajectory_name = f"formation:{self.formation.trajectory}"
         self.neighbour_ids = tuple(ids[j] for j in self.law.neighbours)
+        self._index = {rid: j for j, rid in enumerate(ids)}
         others = [j for j in range(config.robots) if j != self.index]
-        peers = others if config.safety_peers == "all" else list(self.law.neighbours)
-        #: The robots whose estimates this controller subscribes to, in index order.
+        peers = others if config.safety_peers == "all" else sorted(self.law.neighbours)
+        #: The robots whose estimates this controller subscribes to from the start, in index
+        #: order (``"nearby"`` adds and drops the others as :meth:`on_frame` says).
         self.peer_ids = tuple(ids[j] for j in peers)
+        self.nearby = config.safety_peers == "nearby"
+        #: The robots heard now: :attr:`peer_ids` and, with ``"nearby"``, those near.
+        self.hearing: set[int] = set(peers)
         self._neighbour_stale_s = config.neighbour_stale_ms / 1000.0
         self._peers: dict[int, dict] = {}  # index -> last estimate
         velocity_law = self.law.kind == "velocity"  # the low-pass's laws (module doc)
@@ -128,11 +146,43 @@ class FormationLogic(ControllerLogic):
 
     # ------------------------------------------------------------------ the others
     def on_peer(self, robot: str, msg: dict, mono: float) -> None:
-        """An estimate of another robot of the fleet."""
-        j = self.ids.index(robot)
+        """An estimate of another robot of the fleet (one that arrives after its robot was
+        dropped from :attr:`hearing` was already on its way: it is left alone)."""
+        j = self._index[robot]
+        if j not in self.hearing:
+            return
         self._peers[j] = msg
         self._heard[j] = mono
         self._smooth_velocity(j, msg)
+
+    def on_frame(self, msg: dict) -> tuple[list[str], list[str]]:
+        """A camera frame of the whole fleet (``ddr/fleet/vision/poses``): the robots to start
+        hearing and those to stop hearing, by their markers' distance to this robot's
+        (:data:`HEAR_M`, :data:`HEAR_HYSTERESIS_M`). A frame without this robot's marker, or
+        with ``safety_peers`` other than ``"nearby"``, changes nothing; neighbours are always
+        heard."""
+        robots = msg["robots"]
+        me = self._index.get(self.robot_id)
+        if not self.nearby or self.robot_id not in robots:
+            return [], []
+        k = robots.index(self.robot_id)
+        x0, y0 = msg["x"][k], msg["y"][k]
+        near, far = HEAR_M * HEAR_M, (HEAR_M + HEAR_HYSTERESIS_M) ** 2
+        start, stop = [], []
+        for rid, x, y in zip(robots, msg["x"], msg["y"], strict=True):
+            j = self._index.get(rid)
+            if j is None or j == me or j in self.law.neighbours:
+                continue
+            d2 = (x - x0) ** 2 + (y - y0) ** 2
+            if j not in self.hearing and d2 <= near:
+                self.hearing.add(j)
+                start.append(rid)
+            elif j in self.hearing and d2 > far:
+                self.hearing.discard(j)
+                for state in (self._peers, self._v, self._heard):
+                    state.pop(j, None)
+                stop.append(rid)
+        return start, stop
 
     def _smooth_velocity(self, j: int, msg: dict) -> None:
         """Robot j's velocity p' through the first-order low-pass of time constant
@@ -273,7 +323,7 @@ class FormationLogic(ControllerLogic):
                 "neighbours": list(self.neighbour_ids),
                 "leader": self.law.leader,
                 "offset": [float(v) for v in self.law.offset],
-                "peers": len(self.peer_ids),
+                "hearing": [self.ids[j] for j in sorted(self.hearing)],
                 "holding": self.holding,
                 "safety_blocked": self.blocked,
             }

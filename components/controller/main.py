@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
 
 from components import bus, contract
 from components.controller.commands import Teleop, curve, plan_trajectory
 from components.controller.config import ControllerConfig
-from components.controller.formation import FormationLogic
+from components.controller.formation import HEAR_M, FormationLogic
 from components.controller.logic import ControllerLogic, EstimateError
 from components.core.robot import RobotParams
 from components.core.trajectories import TrajectoryError
@@ -113,25 +114,44 @@ class Controller:
         if fleet is not None:
             ctx.add_status(fleet.status)
             log.info(
-                "controller: formation %s as %s (robot %d of %d), neighbours %s, hears %d peer(s)",
+                "controller: formation %s as %s (robot %d of %d), neighbours %s, hears %s",
                 c.formation,
                 fleet.robot_id,
                 fleet.index,
                 c.robots,
                 ", ".join(fleet.neighbour_ids) or "none",
-                len(fleet.peer_ids),
+                f"the robots within {HEAR_M:g} m"
+                if fleet.nearby
+                else f"{len(fleet.peer_ids)} peer(s)",
             )
+            self._hearing: dict[str, Callable[[], None]] = {}
             for peer in fleet.peer_ids:
-                ctx.subscribe(
-                    bus.ESTIMATE,
-                    lambda msg, peer=peer: fleet.on_peer(peer, msg, self.clock.monotonic()),
-                    robot=peer,
-                )
+                self._hear(peer)
+            if fleet.nearby:
+                ctx.subscribe(contract.FLEET_POSES, self.on_frame, robot=contract.FLEET)
         # Every estimate is a sample of the discrete-time law: each is used, in order.
         ctx.subscribe(bus.ESTIMATE, self.on_estimate)
         ctx.subscribe(contract.CMD_VEL, self.on_cmd_vel)
         ctx.subscribe(contract.CMD_MODE, self.on_mode)
         ctx.subscribe(contract.CMD_PLAN, self.on_plan)
+
+    def _hear(self, peer: str) -> None:
+        fleet = self.fleet
+        self._hearing[peer] = self.ctx.subscribe(
+            bus.ESTIMATE,
+            lambda msg: fleet.on_peer(peer, msg, self.clock.monotonic()),
+            robot=peer,
+        )
+
+    def on_frame(self, msg: dict) -> None:
+        """The fleet's camera frame: hear the robots that came near, drop those gone far."""
+        start, stop = self.fleet.on_frame(msg)
+        for peer in start:
+            self._hear(peer)
+        for peer in stop:
+            self._hearing.pop(peer)()
+        if start or stop:
+            self.ctx.count("hearing.changed", len(start) + len(stop))
 
     def on_cmd_vel(self, msg: dict) -> None:
         if self.mode != "teleop":

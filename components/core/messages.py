@@ -16,7 +16,7 @@ from typing import Any
 
 import msgpack
 
-from components.contract import SCHEMAS, Field
+from components.contract import SAME_LENGTH, SCHEMAS, Field
 from components.core.checks import number_fault
 
 __all__ = [
@@ -124,6 +124,10 @@ def _check(topic: str, field: Field, value: Any) -> Any:
         if not isinstance(value, list | tuple):
             raise MessageError("type", f"{topic}.{name} must be a list of numbers, got {value!r}")
         return [_finite(topic, f"{name}[{i}]", v) for i, v in enumerate(value)]
+    if kind == "strs":
+        if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+            raise MessageError("type", f"{topic}.{name} must be a list of strings, got {value!r}")
+        return list(value)
     raise AssertionError(f"unknown field kind {kind!r}")  # a schema bug, not bad input
 
 
@@ -132,6 +136,15 @@ def _fast_ints(v: Any) -> bool:
         return False
     for x in v:  # noqa: SIM110 - a loop: faster than all() over a generator
         if type(x) is not int:
+            return False
+    return True
+
+
+def _fast_strs(v: Any) -> bool:
+    if type(v) is not list:
+        return False
+    for x in v:  # noqa: SIM110 - a loop: faster than all() over a generator
+        if type(x) is not str:
             return False
     return True
 
@@ -166,6 +179,7 @@ _FAST_EXPR = {
     "bytes2": _BYTES2,
     "ints": "_fast_ints(v)",
     "floats": "_fast_floats(v)",
+    "strs": "_fast_strs(v)",
 }
 
 
@@ -188,6 +202,12 @@ def _fast_check(topic: str, schema: tuple[Field, ...]) -> Callable[[dict[str, An
                 f"    if v is not _MISSING and not ({expr}):",
             ]
         lines.append("        return False")
+    same = SAME_LENGTH.get(topic)
+    if same:
+        lines += [
+            f"    if not ({' == '.join(f'len(m[{n!r}])' for n in same)}):",
+            "        return False",
+        ]
     lines.append("    return True")
     scope: dict[str, Any] = {
         "MAX_ABS": MAX_ABS,
@@ -195,6 +215,7 @@ def _fast_check(topic: str, schema: tuple[Field, ...]) -> Callable[[dict[str, An
         "_CHOICES": [f.choices for f in schema],
         "_fast_ints": _fast_ints,
         "_fast_floats": _fast_floats,
+        "_fast_strs": _fast_strs,
     }
     exec(compile("\n".join(lines), f"<validate {topic}>", "exec"), scope)
     return scope["fast"]
@@ -227,6 +248,11 @@ def validate(topic: str, msg: Any) -> dict[str, Any]:
                 raise MessageError("missing", f"{topic}.{name} is missing")
             continue
         out[name] = _check(topic, field, msg[name])
+    same = SAME_LENGTH.get(topic)
+    if same and len({len(out[n]) for n in same}) > 1:
+        lengths = ", ".join(f"{n} {len(out[n])}" for n in same)
+        names = ", ".join(same)
+        raise MessageError("shape", f"{topic}: {names} must have one length, got {lengths}")
     return out
 
 

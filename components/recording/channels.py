@@ -79,6 +79,7 @@ _JSON_KIND: dict[str, dict[str, Any]] = {
     },
     "ints": {"type": "array", "items": {"type": "integer"}},
     "floats": {"type": "array", "items": {"type": "number"}},
+    "strs": {"type": "array", "items": {"type": "string"}},
     "map": {"type": "object", "properties": {}},
 }
 

@@ -201,6 +201,23 @@ class FleetLogic:
             for fid, rid in mapping.items()
         }
         self.fiducials = frozenset(mapping)
+        self._frames = 0
+
+    def frame(self, poses: list[tuple[str, dict]], t_capture: int) -> dict | None:
+        """The frame's ``ddr/fleet/vision/poses``: every robot whose marker it saw (a valid
+        pose, held by the gate or not), in robot order; None when it saw none."""
+        seen = [(rid, b) for rid, b in poses if b["valid"]]
+        if not seen:
+            return None
+        self._frames += 1
+        return {
+            "seq": self._frames,
+            "t_capture": t_capture,
+            "robots": [rid for rid, _ in seen],
+            "x": [b["x"] for _, b in seen],
+            "y": [b["y"] for _, b in seen],
+            "theta": [b["theta"] for _, b in seen],
+        }
 
     def on_tuio(self, data: bytes, t_ns: int) -> tuple[list[tuple[str, dict]], list, list[int]]:
         """One TUIO datagram -> (robot, pose) pairs to publish, (robot, FrameError) pairs that

@@ -9,8 +9,9 @@ marker is lost. ``t_capture`` is the time the datagram was received minus the ca
 
 A fleet's bridge (``--robots N``: fiducial i+1 is robot r01..rNN; or ``--fiducials
 "1=r01,2=r02"``) reads one TUIO stream of several markers and publishes each fiducial's pose
-on its robot's ``ddr/<robot>/vision/pose``; a fiducial that no robot owns is counted
-(``rejected.unknown_fiducial``) and ignored.
+on its robot's ``ddr/<robot>/vision/pose``, and once per frame all the markers it saw on
+``ddr/fleet/vision/poses`` (how a formation controller finds the robots near it); a fiducial
+that no robot owns is counted (``rejected.unknown_fiducial``) and ignored.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import logging
 import sys
 
 from components import bus
+from components.contract import FLEET, FLEET_POSES
 from components.runtime import Context, Reactive
 from components.settings import Shell
 from components.shell import entry_points
@@ -46,6 +48,7 @@ class VisionBridge(Reactive, name="vision_bridge", logic=BridgeLogic):
         self._handle = self.logic.on_tuio if c.format == "tuio" else self.logic.on_m_frame
         mapping = c.fleet or {}
         self.pubs = {rid: ctx.publisher(bus.POSE, robot=rid) for rid in mapping.values()}
+        self.frame_pub = ctx.publisher(FLEET_POSES, robot=FLEET) if mapping else None
         host, port = sock.getsockname()[:2]
         fiducials = {str(fid): rid for fid, rid in mapping.items()}
         ctx.add_status(
@@ -119,6 +122,10 @@ class VisionBridge(Reactive, name="vision_bridge", logic=BridgeLogic):
             ctx.count("warned.nonfinite_unused", body.get("nonfinite_unused", 0))
             body["t"] = t
             self.pubs[rid].put(body)
+        frame = self.fleet.frame(poses, t_capture)
+        if frame is not None:
+            frame["t"] = t
+            self.frame_pub.put(frame)
 
 
 SHELL = Shell("ddr-vision-bridge", __doc__.splitlines()[0], BridgeConfig, VisionBridge.name)

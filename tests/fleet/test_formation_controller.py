@@ -147,15 +147,53 @@ def test_the_filter_keeps_a_body_at_d_s_ahead_from_coming_closer(tmp_path):
     assert cmd["right"] > cmd["left"]  # it turns left, round r03 on the side of its target
 
 
-def test_the_fleet_peers_are_every_other_robot_by_default(tmp_path):
+def test_the_fleet_peers_are_the_neighbours_then_the_robots_near_by_default(tmp_path):
     cfg = ControllerConfig(formation="hexagon", robots=6)
     logic = FormationLogic(cfg, "r01")
     assert logic.neighbour_ids == ("r02", "r04", "r06")  # the ring and the diagonal
-    assert logic.peer_ids == ("r02", "r03", "r04", "r05", "r06")
-    few = FormationLogic(
-        ControllerConfig(formation="hexagon", robots=6, safety_peers="neighbours"), "r01"
+    assert logic.peer_ids == ("r02", "r04", "r06")  # heard from the start
+    every = FormationLogic(
+        ControllerConfig(formation="hexagon", robots=6, safety_peers="all"), "r01"
     )
-    assert few.peer_ids == ("r02", "r04", "r06")
+    assert every.peer_ids == ("r02", "r03", "r04", "r05", "r06")
+    assert every.on_frame(frame({"r01": (0.0, 0.0), "r03": (9.0, 0.0)})) == ([], [])
+
+
+def frame(markers):
+    """A ``ddr/fleet/vision/poses`` of the markers ``{robot: (x, y)}``, as the bridge sends."""
+    msg = {
+        "seq": 1,
+        "t_capture": T0,
+        "t": T0,
+        "robots": list(markers),
+        "x": [float(x) for x, _ in markers.values()],
+        "y": [float(y) for _, y in markers.values()],
+        "theta": [0.0] * len(markers),
+    }
+    encode("vision/poses", msg)  # a valid frame of the contract
+    return msg
+
+
+def test_a_robot_is_heard_within_2_m_and_dropped_beyond_2_25_m():
+    logic = FormationLogic(ControllerConfig(formation="hexagon", robots=6), "r01")
+    # r03 at 1.9 m comes in; r05 at 2.1 m does not; r04, a neighbour, is heard however far
+    start, stop = logic.on_frame(
+        frame({"r01": (0.0, 0.0), "r03": (1.9, 0.0), "r04": (5.0, 0.0), "r05": (0.0, 2.1)})
+    )
+    assert (start, stop) == (["r03"], [])
+    logic.on_peer("r03", est(0, (1.9, 0.0)), 0.0)
+    logic.on_peer("r05", est(0, (0.0, 2.1)), 0.0)  # not heard: a late sample, left alone
+    assert set(logic._peers) == {2}
+    # at 2.2 m r03 stays (hysteresis); a frame without r01's marker changes nothing
+    assert logic.on_frame(frame({"r01": (0.0, 0.0), "r03": (2.2, 0.0)})) == ([], [])
+    assert logic.on_frame(frame({"r03": (9.0, 0.0)})) == ([], [])
+    # at 2.3 m it is dropped with what was kept of it; r04 stays a neighbour at 9 m
+    assert logic.on_frame(frame({"r01": (0.0, 0.0), "r03": (2.3, 0.0), "r04": (9.0, 0.0)})) == (
+        [],
+        ["r03"],
+    )
+    assert logic._peers == {} and logic.hearing == {1, 3, 5}
+    assert logic.status()["formation"]["hearing"] == ["r02", "r04", "r06"]
 
 
 def test_a_robot_outside_the_fleet_is_refused(tmp_path, capsys):

@@ -4,8 +4,10 @@ driving a kinematic robot that reports its own estimate: the hexagon forms, no c
 The robots here are this test's (a unicycle per robot, thesis eq. 2.1-2.2, its wheels held
 between commands, its estimate the truth 30 times a second); the emulated hardware of the
 fleet (firmware_sim) is the launcher's. What runs for real: each controller's ``build`` from
-its command line, its subscriptions to the other robots' ``estimate`` keys, the bus's
-encoding and validation, the watchdogs on the simulated clock.
+its command line, its subscriptions to its neighbours' ``estimate`` keys and to those of
+the robots near it, found from this test's fleet camera frames (``ddr/fleet/vision/poses``,
+as the vision bridge sends), the bus's encoding and validation, the watchdogs on the
+simulated clock.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from components import bus, contract
 from components.bus_options import BusOptions
 from components.clock import SimClock
+from components.controller.formation import HEAR_M
 from components.controller.main import build
 from components.core.fleet_metrics import edge_errors
 from components.core.formation import CONTACT_M, D_S, named_formation, start_poses
@@ -87,6 +90,43 @@ class Unicycle:
         pass
 
 
+class FleetCamera:
+    """Every robot's point a in one ``ddr/fleet/vision/poses`` per frame (module doc)."""
+
+    name = "vision_bridge"
+
+    def __init__(self, robots: dict[str, Unicycle]) -> None:
+        self.robots = robots
+        self.seq = 0
+
+    def start(self, ctx) -> None:
+        self.clock = ctx.clock
+        self.pub = ctx.publisher(contract.FLEET_POSES, robot=contract.FLEET)
+        self.next_frame = self.clock.monotonic()
+
+    def tick(self, mono: float) -> float:
+        if mono >= self.next_frame:
+            self.next_frame += FRAME_S
+            self.seq += 1
+            now = self.clock.now_ns()
+            bots = self.robots.values()
+            self.pub.put(
+                {
+                    "seq": self.seq,
+                    "t_capture": now,
+                    "t": now,
+                    "robots": list(self.robots),
+                    "x": [r.x for r in bots],
+                    "y": [r.y for r in bots],
+                    "theta": [r.theta for r in bots],
+                }
+            )
+        return self.next_frame
+
+    def close(self) -> None:
+        pass
+
+
 def test_six_controllers_form_the_hexagon_on_the_simulated_clock():
     formation = named_formation("hexagon", 6)
     poses = start_poses(formation, 1)
@@ -94,14 +134,17 @@ def test_six_controllers_form_the_hexagon_on_the_simulated_clock():
     clock = SimClock()
     rt = SimRuntime(clock, MemoryBus(clock), SimNetwork(clock))
     logs: dict[str, list] = {rid: [] for rid in ids}
+    robots: dict[str, Unicycle] = {}
     for rid, pose in zip(ids, poses, strict=True):
         argv = ["--formation", "hexagon", "--robots", "6", "--robot", rid, "--actuator", ""]
         argv += ["--gain", "k1=0.2", "--gain", "k2=0.024"]
         rt.add(f"{rid}/controller", lambda argv=argv: build(argv), RestartPolicy())
-        robot = Unicycle(pose, logs[rid])
+        robot = robots[rid] = Unicycle(pose, logs[rid])
         rt.add(
             f"{rid}/robot", lambda r=robot, rid=rid: Spec(r, BusOptions(robot=rid)), RestartPolicy()
         )
+    camera = FleetCamera(robots)
+    rt.add("camera", lambda: Spec(camera, BusOptions(robot=contract.FLEET)), RestartPolicy())
     for name in rt.processes:
         rt.start(name)
     clock.run(until=60.0)
@@ -120,3 +163,11 @@ def test_six_controllers_form_the_hexagon_on_the_simulated_clock():
     for rid in ids:
         status = rt.component(f"{rid}/controller").logic.status()["formation"]
         assert status["holding"] is None
+    # the start has robots farther apart than a controller hears: each came to be heard as it
+    # neared (and the safety filter above kept every pair apart with what was heard)
+    start = np.array([pose[:2] for pose in poses])
+    assert max(np.hypot(*(start[i] - start[j])) for i, j in combinations(range(6), 2)) > HEAR_M
+    changed = [
+        rt.processes[f"{rid}/controller"].current.node.counters["hearing.changed"] for rid in ids
+    ]
+    assert sum(changed) > 0

@@ -1,5 +1,6 @@
 """The fleet's vision bridge: one TUIO stream of several markers -> each fiducial's pose on its
-robot's ``ddr/<robot>/vision/pose``; a fiducial no robot owns is counted and ignored; the
+robot's ``ddr/<robot>/vision/pose`` and the frame's markers on ``ddr/fleet/vision/poses``; a
+fiducial no robot owns is counted and ignored; the
 mapping comes from --robots N (the naming rule) or --fiducials; a duplicate is an error.
 
 Hand mapping with the fleet's view (h_a = 320, k_a = 240, 100 px/m, flip_y): the world point
@@ -15,7 +16,7 @@ import pytest
 from support import free_port, wait_until
 
 from components import bus
-from components.contract import POSE
+from components.contract import FLEET, FLEET_POSES, POSE
 from components.core import wire
 from components.settings import ConfigError
 from components.vision_bridge.config import BridgeConfig
@@ -51,6 +52,20 @@ def test_each_fiducial_of_one_bundle_maps_to_its_robot_and_an_unknown_one_is_rep
     for (_rid, body), fid in zip(poses, (1, 2, 3), strict=True):
         assert (body["x"], body["y"], body["theta"]) == pytest.approx(WORLD[fid], abs=1e-5)
         assert body["valid"] and body["n_fiducials"] == 4 and body["t_capture"] == 5
+
+
+def test_the_frame_lists_the_markers_seen_in_robot_order():
+    logic = _logic()
+    poses, _, _ = logic.on_tuio(_stream(1), 5)
+    frame = logic.frame(poses, 5)
+    assert frame["robots"] == ["r01", "r02", "r03"] and frame["seq"] == 1
+    for k, fid in enumerate((1, 2, 3)):
+        got = (frame["x"][k], frame["y"][k], frame["theta"][k])
+        assert got == pytest.approx(WORLD[fid], abs=1e-5)
+    poses, _, _ = logic.on_tuio(_stream(2, fids=(3,)), 6)  # r01, r02 lost: not in the frame
+    assert logic.frame(poses, 6)["robots"] == ["r03"]
+    poses, _, _ = logic.on_tuio(_stream(3, fids=()), 7)
+    assert logic.frame(poses, 7) is None  # no marker seen: no frame
 
 
 def test_a_robot_whose_fiducial_left_the_alive_list_is_lost_while_the_others_are_seen():
@@ -126,6 +141,8 @@ def test_bridge_process_puts_three_fiducials_on_three_robots_keys(hub, procs):
     got: dict[str, list[dict]] = {"r01": [], "r02": [], "r03": []}
     for rid, bodies in got.items():
         hub.subscribe(POSE, bodies.append, robot=rid)
+    frames: list[dict] = []
+    hub.subscribe(FLEET_POSES, frames.append, robot=FLEET)
     assert bus.wait_alive(hub, ["vision_bridge"], timeout=20.0)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         fseq = [0]
@@ -133,13 +150,15 @@ def test_bridge_process_puts_three_fiducials_on_three_robots_keys(hub, procs):
         def send() -> bool:
             fseq[0] += 1
             s.sendto(_stream(fseq[0]), ("127.0.0.1", port))
-            return all(got.values())
+            return all(got.values()) and bool(frames)
 
         assert wait_until(send, timeout=20.0, interval=0.05)
     for fid, rid in ((1, "r01"), (2, "r02"), (3, "r03")):
         body = got[rid][-1]
         assert body["valid"]
         assert (body["x"], body["y"], body["theta"]) == pytest.approx(WORLD[fid], abs=1e-5)
+    assert frames[-1]["robots"] == ["r01", "r02", "r03"]
+    assert frames[-1]["x"] == pytest.approx([WORLD[f][0] for f in (1, 2, 3)], abs=1e-5)
     status = bus.query_status(hub, "vision_bridge")
     counters = status["counters"]
     assert counters["rejected.unknown_fiducial"] == counters["received"]  # one per bundle
