@@ -99,7 +99,9 @@ class Publisher:
     def put(self, msg: dict[str, Any]) -> None:
         """Publish ``msg``; raises :class:`messages.MessageError` if it breaks the schema."""
         self._put(messages.encode(self.topic, msg))
-        self._node.count("published")
+        node = self._node
+        with node._lock:  # Node.count inlined: a call less per message
+            node.counters["published"] += 1
 
 
 class Node:
@@ -251,16 +253,22 @@ class Node:
         """
         source = robot or self.robot
         name = topic if source == self.robot else f"{source}/{topic}"
+        received = f"received.{name}"
+        lock, counters, heard, clock = self._lock, self.counters, self._heard, self.clock
 
         def on_sample(_key: str, payload: bytes) -> None:
-            self.heard(name)
-            self.count(f"received.{name}")
+            # heard() and count() inlined, one lock for both: the bus's cost per delivery
+            now = clock.monotonic()
+            with lock:
+                heard[name] = now
+                counters[received] += 1
             try:
                 msg = messages.decode(topic, payload)
             except messages.MessageError as exc:
                 self.reject(exc.reason, str(exc))
                 return
-            self.count("received")
+            with lock:
+                counters["received"] += 1
             callback(msg)
 
         self.watch(

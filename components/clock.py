@@ -136,28 +136,36 @@ class SimClock:
     def run(self, until: float | None = None, stop: Callable[[], bool] | None = None) -> None:
         """Run events in time order up to monotonic time ``until`` (all of them if None).
 
-        ``stop()`` is asked between events. Time ends at ``until`` even when no event is
-        there, so a run of 60 s reads 60 s at the end.
+        ``stop()`` is asked between events; the event it stops before stays due for the next
+        run. Time ends at ``until`` even when no event is there, so a run of 60 s reads 60 s
+        at the end.
         """
         end_ns = None if until is None else round(until * 1e9)
         wall0 = time.perf_counter()
         sim0 = self._t_ns
-        heap = self._heap
-        while heap:
-            t_ns, _, timer = heap[0]
-            if end_ns is not None and t_ns > end_ns:
-                break
-            heapq.heappop(heap)
-            if timer.cancelled:
-                continue
-            if stop is not None and stop():
-                return
-            if self.speed is not None:
-                ahead = (t_ns - sim0) / 1e9 / self.speed - (time.perf_counter() - wall0)
-                if ahead > 0:
-                    time.sleep(ahead)
-            self._t_ns = t_ns
-            self.events += 1
-            timer.fn(*timer.args)
+        heap, pop, speed = self._heap, heapq.heappop, self.speed
+        # locals and one count at the end: this loop runs once per event of the run
+        last_ns = (1 << 63) if end_ns is None else end_ns
+        events = 0
+        try:
+            while heap:
+                if heap[0][0] > last_ns:
+                    break
+                entry = pop(heap)
+                t_ns, _, timer = entry
+                if timer.cancelled:
+                    continue
+                if stop is not None and stop():
+                    heapq.heappush(heap, entry)  # not run: still due for a later run
+                    return
+                if speed is not None:
+                    ahead = (t_ns - sim0) / 1e9 / speed - (time.perf_counter() - wall0)
+                    if ahead > 0:
+                        time.sleep(ahead)
+                self._t_ns = t_ns
+                events += 1
+                timer.fn(*timer.args)
+        finally:
+            self.events += events
         if end_ns is not None and end_ns > self._t_ns:
             self._t_ns = end_ns

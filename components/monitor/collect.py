@@ -40,6 +40,10 @@ log = logging.getLogger("ddr.monitor")
 #: Malformed messages logged one by one before the collector only counts them.
 _LOGGED_REJECTIONS = 10
 
+#: Keys whose topic a collector remembers (a robot's keys are a few dozen; a peer publishing
+#: under many more names cannot grow it without bound).
+_TOPIC_CACHE = 256
+
 #: Topics shown by the live line, with short labels.
 LIVE_TOPICS = (
     (POSE, "pose"),
@@ -127,10 +131,25 @@ class Collector:
         self.counters: Counter[str] = Counter()
         self.last: dict[str, dict[str, Any]] = {}
         self._times: dict[str, deque[int]] = {}
+        #: key -> its topic, None for a key not summarized (each key parsed once)
+        self._topics: dict[str, str | None] = {}
+
+    def topic(self, key: str) -> str | None:
+        """The topic of ``key`` that this collector summarizes: None for another robot's key
+        or a command topic (not the loop's)."""
+        try:
+            return self._topics[key]
+        except KeyError:
+            topic = topic_of(key, self.robot)
+            if topic in COMMAND_TOPICS:
+                topic = None
+            if len(self._topics) < _TOPIC_CACHE:
+                self._topics[key] = topic
+            return topic
 
     def on_raw(self, key: str, payload: bytes, t_recv: int) -> None:
-        topic = topic_of(key, self.robot)
-        if topic is None or topic in COMMAND_TOPICS:  # not the loop's: not summarized
+        topic = self.topic(key)
+        if topic is None:  # not the loop's: not summarized
             return
         try:
             if topic in messages.SCHEMAS:

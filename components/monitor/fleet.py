@@ -27,7 +27,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from components.contract import CONTACT, FLEET, TRUTH, VIEW_GRAPH, key, topic_of
+from components.contract import CONTACT, FLEET, TRUTH, VIEW_GRAPH, key
 from components.core import messages
 from components.core.fleet_metrics import FleetMetrics, min_pair_distance
 from components.core.formation import Formation
@@ -215,7 +215,7 @@ class FleetCollector:
 
         def on_raw(key: str, payload: bytes, t_recv: int) -> None:
             collector.on_raw(key, payload, t_recv)
-            if topic_of(key, robot) == TRUTH and collector.last.get(TRUTH) is not None:
+            if collector.topic(key) == TRUTH and collector.last.get(TRUTH) is not None:
                 self.fleet.add_truth(robot, collector.last[TRUTH])
                 self._graph(int(collector.last[TRUTH]["t"]), t_recv)
 

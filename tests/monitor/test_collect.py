@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from components.contract import CMD_VEL
 from components.core import messages
-from components.monitor.collect import Collector, RecordingError, load_recording
+from components.monitor.collect import _TOPIC_CACHE, Collector, RecordingError, load_recording
 from components.monitor.main import main as monitor_main
 from components.monitor.plots import make_plots
 
@@ -55,6 +56,17 @@ def test_valid_messages_are_kept_and_bad_ones_counted():
     assert c.counters["rejected"] == 2
     assert c.counters["rejected.nan"] == 1 and c.counters["rejected.msgpack"] == 1
     assert [t for t, _ in c.messages()] == ["cmd/wheels"]
+
+
+def test_topic_of_a_key_names_the_loops_topics_only_and_its_memory_is_bounded():
+    c = Collector("ddr1")
+    assert c.topic("ddr/ddr1/estimate") == "estimate"
+    assert c.topic("ddr/ddr1/estimate") == "estimate"  # the second time from memory
+    assert c.topic("ddr/ddr2/estimate") is None  # another robot's
+    assert c.topic(f"ddr/ddr1/{CMD_VEL}") is None  # a command topic: not the loop's
+    for i in range(1000):  # a peer publishing under many names
+        assert c.topic(f"ddr/ddr1/x{i}") == f"x{i}"
+    assert len(c._topics) <= _TOPIC_CACHE
 
 
 def test_rates_over_the_window_and_the_status_line():
