@@ -33,6 +33,7 @@ __all__ = [
     "PoseEstimate",
     "PoseKalman",
     "Unwrapper",
+    "inv_diagonal",
     "kf_step",
 ]
 
@@ -148,6 +149,17 @@ def kf_step(x, P, z, dt: float, a: float, r: float):
     return x, P
 
 
+def inv_diagonal(S: np.ndarray) -> np.ndarray:
+    """S^-1 of a square matrix: the reciprocals of its diagonal when S is diagonal with a
+    nonzero diagonal (the pose filter's innovation covariance), else ``numpy.linalg.inv``.
+    On a diagonal matrix LAPACK's LU solve divides 1 by each pivot and moves nothing else, so
+    the two agree bit for bit (``tests/core/test_estimation.py`` holds them to it)."""
+    d = np.diagonal(S)
+    if np.count_nonzero(S) == d.size and d.all():
+        return np.diag(1.0 / d)
+    return np.linalg.inv(S)
+
+
 class PoseKalman:
     """Eq. 3.53-3.54 applied to x, y and theta: one 6-state filterpy ``KalmanFilter``.
 
@@ -156,12 +168,12 @@ class PoseKalman:
     :meth:`update` initialises the position to the measurement and the velocity to 0 with
     variance ``p0_velocity``. :meth:`update` predicts over ``dt`` then corrects; :meth:`coast`
     only predicts (a lost or held frame). F and Q are rewritten in place for each ``dt`` (the
-    frame intervals jitter). A step runs filterpy's functional ``predict`` and ``update`` on
-    the ``KalmanFilter``'s matrices: the same equations as its methods, bit for bit (H only
-    selects entries), without the copies those keep of every intermediate (the prior, the
-    posterior, z, S, K, the innovation), about a third of the step (this project's choice;
-    ``bench/bench_latency.py --stages``). The gain :attr:`K` is computed from the prior when
-    asked.
+    frame intervals jitter). A step is the ``KalmanFilter``'s own ``predict`` and ``update``
+    with its ``inv`` option set to :func:`inv_diagonal`: S = H P- H' + R is diagonal here (the
+    three signals stay independent, so P is block-diagonal with exact zeros, and H picks one
+    entry of each block), and its inverse by reciprocals is LAPACK's bit for bit at a tenth
+    of ``numpy.linalg.inv``'s cost, about a quarter of the step (this project's choice;
+    ``bench/bench_fleet.py``). The gain :attr:`K` is computed from the prior when asked.
     """
 
     def __init__(self, params: KalmanParams = KalmanParams()) -> None:
@@ -169,10 +181,10 @@ class PoseKalman:
         self._a = (float(params.a_xy), float(params.a_xy), float(params.a_theta))
         self._r = (float(params.r_xy), float(params.r_xy), float(params.r_theta))
         # imported here: filterpy imports scipy (about 1 s), which only the filter needs
-        from filterpy.kalman import KalmanFilter, predict, update
+        from filterpy.kalman import KalmanFilter
 
-        self._predict, self._update = predict, update
         self.kf = KalmanFilter(dim_x=6, dim_z=3)
+        self.kf.inv = inv_diagonal  # S^-1 of the correction (filterpy's option)
         self.kf.H = np.kron(np.eye(3), [[1.0, 0.0]])  # z_k = [1 0] psi_k per signal    (3.53)
         self.kf.R = np.diag(self._r)
         self._dt = math.nan
@@ -217,9 +229,8 @@ class PoseKalman:
         return self.kf.F, self.kf.Q
 
     def _predict_step(self, dt: float) -> None:
-        kf = self.kf
         F, Q = self.model(dt)
-        kf.x, kf.P = self._predict(kf.x, kf.P, F, Q)  # x- = F x, P- = F P F' + Q
+        self.kf.predict(F=F, Q=Q)  # x- = F x, P- = F P F' + Q
 
     def coast(self, dt: float) -> PoseEstimate:
         """Predict only over ``dt`` seconds (no measurement)."""
@@ -242,7 +253,7 @@ class PoseKalman:
         self._predict_step(dt)
         self._prior = kf.P
         # K = P- H' S^-1, x = x- + K (z - H x-), P = (I - K H) P- (I - K H)' + K R K'
-        kf.x, kf.P = self._update(kf.x, kf.P, np.array([[z[0]], [z[1]], [z[2]]]), kf.R, kf.H)
+        kf.update(np.array([[z[0]], [z[1]], [z[2]]]))
         return self.estimate()
 
     def estimate(self) -> PoseEstimate:

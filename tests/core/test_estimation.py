@@ -14,6 +14,7 @@ from components.core.estimation import (
     OutlierGate,
     PoseKalman,
     Unwrapper,
+    inv_diagonal,
     kf_step,
 )
 
@@ -61,8 +62,9 @@ def test_pose_kalman_agrees_with_pure_kf_step():
 
 
 def test_pose_kalman_is_filterpys_kalman_filter_bit_for_bit():
-    # The functional predict/update path against filterpy's KalmanFilter methods on the same
-    # matrices: the same numbers exactly, and the gain of the last correction too.
+    # The filter (S^-1 by inv_diagonal) against a plain filterpy KalmanFilter (S^-1 by
+    # numpy.linalg.inv) on the same matrices: the same numbers exactly, and the gain of the
+    # last correction too.
     from filterpy.kalman import KalmanFilter
 
     rng = np.random.default_rng(7)
@@ -86,6 +88,18 @@ def test_pose_kalman_is_filterpys_kalman_filter_bit_for_bit():
         assert np.array_equal(est.position, ref.x[0::2, 0])
         assert np.array_equal(est.velocity, ref.x[1::2, 0])
         assert np.array_equal(kf.P, ref.P)
+
+
+def test_inv_diagonal_is_numpys_inverse_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for _ in range(2000):  # diagonal: reciprocals, the same bits as LAPACK's
+        S = np.diag(rng.uniform(0.1, 10.0, 3) * 10.0 ** rng.integers(-9, 4, 3))
+        assert np.array_equal(inv_diagonal(S).view(np.int64), np.linalg.inv(S).view(np.int64))
+    full = np.array([[2.0, 0.5, 0.0], [0.5, 3.0, 0.1], [0.0, 0.1, 4.0]])
+    assert np.array_equal(inv_diagonal(full), np.linalg.inv(full))  # not diagonal: numpy's
+    assert inv_diagonal(full) @ full == pytest.approx(np.eye(3), abs=1e-15)
+    with pytest.raises(np.linalg.LinAlgError):  # a zero pivot: singular, as numpy says
+        inv_diagonal(np.diag([1.0, 0.0, 2.0]))
 
 
 def test_ramp_is_tracked_without_error():
