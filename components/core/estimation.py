@@ -154,9 +154,12 @@ def inv_diagonal(S: np.ndarray) -> np.ndarray:
     nonzero diagonal (the pose filter's innovation covariance), else ``numpy.linalg.inv``.
     On a diagonal matrix LAPACK's LU solve divides 1 by each pivot and moves nothing else, so
     the two agree bit for bit (``tests/core/test_estimation.py`` holds them to it)."""
-    d = np.diagonal(S)
-    if np.count_nonzero(S) == d.size and d.all():
-        return np.diag(1.0 / d)
+    d = S.diagonal()
+    n = d.size
+    if np.count_nonzero(S) == n == np.count_nonzero(d):  # diagonal, no zero pivot
+        out = np.zeros((n, n))
+        out.flat[:: n + 1] = 1.0 / d
+        return out
     return np.linalg.inv(S)
 
 
@@ -171,9 +174,11 @@ class PoseKalman:
     frame intervals jitter). A step is the ``KalmanFilter``'s own ``predict`` and ``update``
     with its ``inv`` option set to :func:`inv_diagonal`: S = H P- H' + R is diagonal here (the
     three signals stay independent, so P is block-diagonal with exact zeros, and H picks one
-    entry of each block), and its inverse by reciprocals is LAPACK's bit for bit at a tenth
-    of ``numpy.linalg.inv``'s cost, about a quarter of the step (this project's choice;
-    ``bench/bench_fleet.py``). The gain :attr:`K` is computed from the prior when asked.
+    entry of each block), and its inverse by reciprocals is LAPACK's bit for bit for less;
+    with the methods' own copies, a step costs about three quarters of the functional
+    ``predict`` and ``update`` with ``numpy.linalg.inv`` (this project's choice, measured
+    side by side by ``bench/bench_against.py``). The gain :attr:`K` is computed from the
+    prior when asked.
     """
 
     def __init__(self, params: KalmanParams = KalmanParams()) -> None:
