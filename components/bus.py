@@ -95,10 +95,12 @@ class Publisher:
         self._node = node
         self.topic = topic
         self._put = put
+        #: How the transport wants its payloads (the memory bus: with their decoded map)
+        self._encode = getattr(node.transport, "encode", messages.encode)
 
     def put(self, msg: dict[str, Any]) -> None:
         """Publish ``msg``; raises :class:`messages.MessageError` if it breaks the schema."""
-        self._put(messages.encode(self.topic, msg))
+        self._put(self._encode(self.topic, msg))
         node = self._node
         with node._lock:  # Node.count inlined: a call less per message
             node.counters["published"] += 1

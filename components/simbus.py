@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from components.clock import SimClock, Timer
 from components.core.faults import FaultModel, FaultParams, FaultSchedule
-from components.core.messages import SharedPayload
+from components.core.messages import SharedPayload, encode_shared
 
 #: One bus hop as the live loop sees it: zenoh on loopback plus the receiving process's
 #: wake-up and work, which the simulated clock does not charge. Our calibration: on the wall
@@ -85,7 +85,7 @@ class MemoryBus:
             hop = self.hop_s + (self._rng.random() - 0.5) * self.jitter_s
             at = max(self.clock.monotonic() + hop, self._last.get(key, 0.0))  # in order
             self._last[key] = at
-            if len(route) > 1:  # decoded once for all of them
+            if len(route) > 1 and type(payload) is not SharedPayload:  # decoded once for all
                 payload = SharedPayload(payload)
             self.clock.call_at(at, self._deliver, route, key, payload)
 
@@ -116,7 +116,11 @@ class MemoryTransport:
     """One component's end of a :class:`MemoryBus` (see :class:`components.bus.Transport`).
 
     After :meth:`close` nothing more reaches this end's callbacks, and its tokens vanish.
+    Its node's publishers encode with :func:`~components.core.messages.encode_shared`: the
+    receivers, in this process, get the checked map with the bytes.
     """
+
+    encode = staticmethod(encode_shared)
 
     def __init__(self, bus: MemoryBus) -> None:
         self.bus = bus

@@ -28,6 +28,7 @@ __all__ = [
     "SharedPayload",
     "decode",
     "encode",
+    "encode_shared",
     "validate",
 ]
 
@@ -238,6 +239,47 @@ def encode(topic: str, msg: dict[str, Any]) -> bytes:
     return msgpack.packb(validate(topic, msg), use_bin_type=True)
 
 
+#: Value types that MessagePack gives back as the same type and value (floats as doubles,
+#: bit for bit): a map of these, or of flat lists of these, with string keys, unpacks to an
+#: equal map.
+_PLAIN = frozenset({int, float, str, bool, bytes, type(None)})
+
+
+def encode_shared(topic: str, msg: dict[str, Any]) -> bytes:
+    """:func:`encode`, for receivers in this process: when ``msg`` is valid as it is and
+    plain (string keys, values of :data:`_PLAIN` types or flat lists of them), the payload
+    is a :class:`SharedPayload` that already holds its decoded map, a copy of ``msg`` with
+    its own lists, which is exactly what unpacking and validating the bytes would give; so
+    :func:`decode` of it does neither. Anything else is :func:`encode`'s plain bytes.
+
+    The simulated bus's publishers use it (:class:`components.simbus.MemoryTransport`):
+    each message was unpacked and checked again by its first receiver, about a third of a
+    message's cost on that bus (this project's choice, measured by
+    ``bench/bench_against.py``)."""
+    entry = _FAST.get(topic)
+    if entry is None or type(msg) is not dict or not entry[1](msg):
+        return msgpack.packb(validate(topic, msg), use_bin_type=True)
+    payload = msgpack.packb(msg, use_bin_type=True)
+    if len(payload) > MAX_PAYLOAD:
+        return payload  # its receivers reject it, as they would the bytes
+    plain = _PLAIN
+    copy: dict[str, Any] = {}
+    for k, v in msg.items():
+        if type(k) is not str:
+            return payload
+        kind = type(v)
+        if kind is list:
+            if not set(map(type, v)) <= plain:
+                return payload
+            v = v[:]  # the receivers' own list: the publisher may reuse its own
+        elif kind not in plain:
+            return payload
+        copy[k] = v
+    shared = SharedPayload(payload)
+    shared.decoded = (topic, copy)
+    return shared
+
+
 class SharedPayload(bytes):
     """A payload that several receivers decode: the first :func:`decode` of it for a topic
     unpacks and validates it, the others get a copy of that result (a new map, whose vectors
@@ -246,7 +288,8 @@ class SharedPayload(bytes):
 
     The simulated bus hands one to every subscriber of a sample
     (:meth:`components.simbus.MemoryBus.put`): each one's decoding was a fifth of a run's
-    CPU (this project's choice, measured by ``bench/bench_simclock.py``)."""
+    CPU (this project's choice, measured by ``bench/bench_simclock.py``); its publishers
+    make one that already holds its map (:func:`encode_shared`), so none unpacks it."""
 
     def __init__(self, data: bytes) -> None:
         self.decoded: tuple[str, dict[str, Any]] | None = None  # (topic, its checked map)

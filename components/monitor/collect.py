@@ -171,12 +171,16 @@ class Collector:
     def add(self, t_recv: int, topic: str, msg: dict[str, Any], key: str | None = None) -> None:
         """Store one decoded message (also used when replaying a recording)."""
         with self._lock:
-            self.counters["received"] += 1
-            self.counters[topic] += 1
+            counters = self.counters
+            counters["received"] += 1
+            counters[topic] += 1
             self.last[topic] = msg
-            times = self._times.setdefault(topic, deque())
+            times = self._times.get(topic)
+            if times is None:
+                times = self._times[topic] = deque()
             times.append(t_recv)
-            while times and times[0] < t_recv - self.window_ns:
+            start = t_recv - self.window_ns
+            while times[0] < start:  # t_recv itself stays
                 times.popleft()
             if self.stream is not None:
                 self.stream.add(t_recv, topic, msg)

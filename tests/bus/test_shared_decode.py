@@ -5,8 +5,10 @@ and counted by each of them."""
 from __future__ import annotations
 
 import msgpack
+import numpy as np
 import pytest
 from support import VISION_POSE as POSE
+from support import estimate
 
 from components.bus import Node
 from components.clock import SimClock
@@ -66,3 +68,49 @@ def test_a_bad_sample_is_rejected_and_counted_by_every_subscriber():
     for node in (a, b):
         counters = node.status()["counters"]
         assert counters["rejected.nan"] == 1 and counters["received.vision/pose"] == 1
+
+
+def _types(msg: dict) -> dict:
+    return {k: [type(x) for x in v] if type(v) is list else type(v) for k, v in msg.items()}
+
+
+def test_a_published_map_travels_with_its_bytes_and_decodes_as_they_would():
+    msg = dict(estimate(7, 1_000_000_000), extra_note="kept", extra_list=[1, 2.5, None])
+    payload = messages.encode_shared("estimate", msg)
+    assert type(payload) is messages.SharedPayload
+    assert bytes(payload) == messages.encode("estimate", msg)  # the same bytes on the wire
+    unpacked = messages.decode("estimate", bytes(payload))  # unpacked and checked
+    got = messages.decode("estimate", payload)  # neither
+    assert got == unpacked == msg and _types(got) == _types(unpacked)
+    msg["p"][0] = 99.0  # the publisher reuses its list: what was sent stays as sent
+    assert messages.decode("estimate", payload)["p"] == unpacked["p"]
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"extra": (1.0, 2.0)},  # a tuple comes back as a list
+        {"extra": [[1.0]]},  # nested: not copied here
+        {"extra": np.float64(0.5)},  # a float subclass comes back as a float
+        {"theta": 1},  # an int in a float field: packed as the checked 1.0
+        {"extra": "x" * messages.MAX_PAYLOAD},  # too large: its receivers reject it
+    ],
+)
+def test_a_map_the_bytes_would_not_give_back_travels_as_plain_bytes(change):
+    msg = {**estimate(7, 1_000_000_000), **change}
+    payload = messages.encode_shared("estimate", msg)
+    assert type(payload) is bytes and payload == messages.encode("estimate", msg)
+
+
+def test_the_simulated_bus_hands_one_subscriber_the_published_map_without_unpacking():
+    clock = SimClock()
+    bus = MemoryBus(clock)
+    sender = Node("estimator", bus.transport(), clock=clock)
+    receiver = Node("controller", bus.transport(), clock=clock)
+    got: list[dict] = []
+    receiver.subscribe("estimate", got.append)
+    msg = estimate(3, 2_000_000_000)
+    sender.publisher("estimate").put(msg)
+    clock.run()
+    assert got == [msg] and got[0] is not msg and got[0]["p"] is not msg["p"]
+    assert receiver.counters["received"] == 1 and sender.counters["published"] == 1
