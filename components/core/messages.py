@@ -206,6 +206,18 @@ _MISSING = object()
 _FAST = {topic: (schema, _fast_check(topic, schema)) for topic, schema in SCHEMAS.items()}
 
 
+#: Field kinds whose checked values are lists (of plain numbers).
+_LIST_KINDS = frozenset({"vec2", "vec2_or_nil", "bytes2", "ints", "floats"})
+#: Per topic: its fields' names, and those whose checked values are lists.
+_SHAPE = {
+    topic: (
+        frozenset(f.name for f in schema),
+        tuple(f.name for f in schema if f.kind in _LIST_KINDS),
+    )
+    for topic, schema in SCHEMAS.items()
+}
+
+
 def validate(topic: str, msg: Any) -> dict[str, Any]:
     """Check ``msg`` against the schema of ``topic``; return it with vectors as lists.
 
@@ -262,19 +274,20 @@ def encode_shared(topic: str, msg: dict[str, Any]) -> bytes:
     payload = msgpack.packb(msg, use_bin_type=True)
     if len(payload) > MAX_PAYLOAD:
         return payload  # its receivers reject it, as they would the bytes
-    plain = _PLAIN
-    copy: dict[str, Any] = {}
-    for k, v in msg.items():
-        if type(k) is not str:
+    names, lists = _SHAPE[topic]
+    copy = dict(msg)
+    for k in msg.keys() - names:  # fields beyond the schema, which the check did not see
+        v = msg[k]
+        if type(k) is not str or not (
+            type(v) in _PLAIN or (type(v) is list and set(map(type, v)) <= _PLAIN)
+        ):
             return payload
-        kind = type(v)
-        if kind is list:
-            if not set(map(type, v)) <= plain:
-                return payload
-            v = v[:]  # the receivers' own list: the publisher may reuse its own
-        elif kind not in plain:
-            return payload
-        copy[k] = v
+        if type(v) is list:
+            copy[k] = v[:]
+    for k in lists:  # the receivers' own lists: the publisher may reuse its own
+        v = copy.get(k)
+        if v is not None:
+            copy[k] = v[:]
     shared = SharedPayload(payload)
     shared.decoded = (topic, copy)
     return shared
