@@ -428,6 +428,9 @@ class _Positions:
         self._t: list[np.ndarray] = []
         self._p: list[np.ndarray] = []
         self._fill = CHUNK  # rows used in the last chunk
+        # the last chunk's memory, written item by item (a numpy item assignment costs more)
+        self._tv: memoryview | None = None
+        self._pv: memoryview | None = None
 
     def __len__(self) -> int:
         return max(0, (len(self._t) - 1) * CHUNK + self._fill)
@@ -436,10 +439,12 @@ class _Positions:
         if self._fill == CHUNK:
             self._t.append(np.empty(CHUNK, np.int64))
             self._p.append(np.empty((CHUNK, 2)))
+            self._tv, self._pv = memoryview(self._t[-1]), memoryview(self._p[-1].reshape(-1))
             self._fill = 0
         k = self._fill
-        self._t[-1][k] = t
-        self._p[-1][k] = p[0], p[1]
+        self._tv[k] = t
+        self._pv[2 * k] = float(p[0])
+        self._pv[2 * k + 1] = float(p[1])
         self._fill = k + 1
 
     def times(self) -> np.ndarray:
@@ -567,30 +572,27 @@ class RunStream:
     def add(self, t_recv: int | None, topic: str, msg: Mapping[str, Any]) -> None:
         """One message of ``topic``; ``t_recv`` its receive time (ns), None if unknown."""
         self.counts[topic] += 1
-        t = msg.get("t")
         name = CLOCK_OF.get(topic)
-        if (
-            t_recv is not None
-            and name is not None
-            and not isinstance(t, bool)
-            and isinstance(t, int)
-        ):
-            d = int(t_recv) - t
-            if name not in self._lag or d < self._lag[name]:
-                self._lag[name] = d
-        if topic == REFERENCE:
+        if t_recv is not None and name is not None:
+            t = msg.get("t")
+            if type(t) is int or (isinstance(t, int) and not isinstance(t, bool)):
+                d = int(t_recv) - t
+                lag = self._lag.get(name)
+                if lag is None or d < lag:
+                    self._lag[name] = d
+        if topic == TRUTH:  # the most frequent first (the branches exclude each other)
+            if self.counts[TRUTH] == 1:
+                self._start = (msg["p"][0], msg["p"][1])
+                if self.use_truth:
+                    self.positions[ESTIMATE] = _Positions()  # truth is the source from now on
+            self._position(TRUTH, msg["t"], msg["p"], t_recv is not None)
+        elif topic == REFERENCE:
             self.references.add(msg["t"], msg["p_d"])
             if self._settled is not None:
                 self._settled.reference(msg["t"], msg["p_d"])
             elif self._expect_ns and self.use_truth and t_recv is not None:
                 t0 = msg["t"]
                 self._settled = _Settled(t0, t0 + self._expect_ns // 2 + PRUNE_MARGIN_NS)
-        elif topic == TRUTH:
-            if self.counts[TRUTH] == 1:
-                self._start = (msg["p"][0], msg["p"][1])
-                if self.use_truth:
-                    self.positions[ESTIMATE] = _Positions()  # truth is the source from now on
-            self._position(TRUTH, msg["t"], msg["p"], t_recv is not None)
         elif topic == ESTIMATE:
             if not (self.use_truth and self.counts[TRUTH]):
                 self._position(ESTIMATE, msg[POSITION_TIME[ESTIMATE]], msg["p"], t_recv is not None)
