@@ -79,6 +79,8 @@ class FleetStream:
         self.sample_ns = int(sample_s * 1e9)
         self._a = np.full((n, 2), np.nan)
         self._p = np.full((n, 2), np.nan)
+        # their memory, written item by item (a numpy row assignment costs more)
+        self._av, self._pv = memoryview(self._a.reshape(-1)), memoryview(self._p.reshape(-1))
         self._next: int | None = None
         self.t = array("d")  # sample times (s)
         self.min_d = array("d")  # min pair distance at each sample (plots)
@@ -109,8 +111,9 @@ class FleetStream:
         while t > self._next:
             self._sample(self._next)
             self._next += self.sample_ns
-        self._a[i] = (msg["x"], msg["y"])
-        self._p[i] = msg["p"]
+        a, p, p_i = self._av, self._pv, msg["p"]
+        a[2 * i], a[2 * i + 1] = float(msg["x"]), float(msg["y"])
+        p[2 * i], p[2 * i + 1] = float(p_i[0]), float(p_i[1])
 
     def add_contact(self, msg: Mapping[str, Any]) -> None:
         """One ``ddr/fleet/sim/contact`` of the arena (``t`` ns, robots ``a``, ``b`` (``wall``
