@@ -12,7 +12,8 @@ its own, and prints the least CPU time of each and their ratio:
   whether its summary is the same in both trees (the cut kept the simulated figures);
 * ``fleet N``: ``deploy/launch fleet --robots N --clock sim --seed 1``, CPU ms per robot per
   simulated second, and the same check;
-* ``physics``: the arena's physics step alone, 10 robots driving, microseconds per robot-step.
+* ``physics``: the arena's physics step alone, 10 robots driving, microseconds per robot-step;
+* ``estimator``: the estimator's logic alone (its Kalman filter), microseconds per pose frame.
 
 Run: ``.venv/bin/python bench/bench_against.py [--against REV] [--rounds 3] [--fleet 10]
 [--duration 10]``; without ``--against``, the revision where this branch left ``main``.
@@ -39,6 +40,8 @@ def child(kind: str, duration: float, repeat: int) -> dict:
     logging.disable(logging.INFO)
     if kind == "physics":
         return {"value": physics(repeat)}
+    if kind == "estimator":
+        return {"value": estimator(repeat)}
     from deploy.profile import load_profile
     from deploy.simrun import run_profile
 
@@ -79,6 +82,32 @@ def physics(repeat: int, n: int = 10, steps: int = 3000) -> float:
             arena.step()
         best = min(best, time.process_time() - t0)
     return 1e6 * best / (steps * n)
+
+
+def estimator(repeat: int, frames: int = 3000) -> float:
+    """Microseconds of CPU per pose frame of the estimator's logic (its Kalman filter, the
+    default): a 0.5 m circle seen at 30 Hz, every 10th frame held (a coast)."""
+    import math
+
+    from components.estimator.config import EstimatorConfig
+    from components.estimator.logic import EstimatorLogic
+
+    poses = []
+    for k in range(frames):
+        t = k / 30.0
+        poses.append({
+            "seq": k, "t_capture": 1_000_000_000 + k * 33_333_333, "valid": True,
+            "held": k % 10 == 9, "x": 0.5 * math.cos(t), "y": 0.5 * math.sin(t),
+            "theta": t + math.pi / 2,
+        })  # fmt: skip
+    best = float("inf")
+    for _ in range(repeat):
+        logic = EstimatorLogic(EstimatorConfig())
+        t0 = time.process_time()
+        for pose in poses:
+            logic.on_pose(pose)
+        best = min(best, time.process_time() - t0)
+    return 1e6 * best / frames
 
 
 def run_child(tree: Path, kind: str, duration: float, repeat: int) -> dict:
@@ -131,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             f"this tree against {rev}: least CPU of {args.rounds} alternated "
             f"rounds x {args.repeat} runs, {args.duration:g} simulated s per run"
         )
-        units = {"sim": "ms / sim s", "physics": "us / robot-step"}
-        for kind in ("physics", "sim", f"fleet{args.fleet}"):
+        units = {"sim": "ms / sim s", "physics": "us / robot-step", "estimator": "us / frame"}
+        for kind in ("physics", "estimator", "sim", f"fleet{args.fleet}"):
             old, new = [], []
             for _ in range(args.rounds):
                 old.append(run_child(base, kind, args.duration, args.repeat))
