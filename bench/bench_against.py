@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
                     "the same" if old[0]["summary"] == new[0]["summary"] else "DIFFERS"
                 )
             print(
-                f"  {kind:8s} {units.get(kind, 'ms / robot / sim s'):18s} {rev} "
+                f"  {kind:9s} {units.get(kind, 'ms / robot / sim s'):18s} {rev} "
                 f"{a:7.2f}  this tree {b:7.2f}  ratio {b / a:.3f}{same}",
                 flush=True,
             )
