@@ -59,14 +59,17 @@ def _dt(dt) -> float:
 
 def _finite3(z, what: str) -> tuple[float, float, float]:
     """Three finite numbers as a tuple of floats (plain-Python fast path of :func:`_finite`)."""
-    if (
-        (type(z) is tuple or type(z) is list)
-        and len(z) == 3
-        and all(type(v) is float or type(v) is int for v in z)
-    ):
-        a, b, c = float(z[0]), float(z[1]), float(z[2])
-        if math.isfinite(a) and math.isfinite(b) and math.isfinite(c):
-            return a, b, c
+    if (type(z) is tuple or type(z) is list) and len(z) == 3:
+        a, b, c = z
+        # each a float or an int (not a bool): written out, a generator costs more
+        if (
+            (type(a) is float or type(a) is int)
+            and (type(b) is float or type(b) is int)
+            and (type(c) is float or type(c) is int)
+        ):
+            a, b, c = float(a), float(b), float(c)
+            if math.isfinite(a) and math.isfinite(b) and math.isfinite(c):
+                return a, b, c
     arr = _finite(z, (3,), what)
     return float(arr[0]), float(arr[1]), float(arr[2])
 
@@ -234,8 +237,8 @@ class PoseKalman:
         return self.kf.F, self.kf.Q
 
     def _predict_step(self, dt: float) -> None:
-        F, Q = self.model(dt)
-        self.kf.predict(F=F, Q=Q)  # x- = F x, P- = F P F' + Q
+        self.model(dt)  # the filter's own F and Q, rewritten in place
+        self.kf.predict()  # x- = F x, P- = F P F' + Q
 
     def coast(self, dt: float) -> PoseEstimate:
         """Predict only over ``dt`` seconds (no measurement)."""

@@ -118,7 +118,14 @@ class EstimatorLogic:
             raise PoseError("estimation", str(exc)) from None
         self._last_tcap = tcap
         body = self._body(msg, pos, vel)
-        if not all(math.isfinite(v) for v in (*body["p"], *body["p_dot"], body["theta_dot"])):
+        (p0, p1), (v0, v1), isfinite = body["p"], body["p_dot"], math.isfinite
+        if not (
+            isfinite(p0)
+            and isfinite(p1)
+            and isfinite(v0)
+            and isfinite(v1)
+            and isfinite(body["theta_dot"])
+        ):
             self.filter.reset()
             self.stale = True
             raise PoseError("estimation", "filter diverged (non-finite estimate); reset")
