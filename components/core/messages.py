@@ -28,6 +28,7 @@ __all__ = [
     "SharedPayload",
     "decode",
     "encode",
+    "encode_shared",
     "validate",
 ]
 
@@ -226,6 +227,18 @@ _MISSING = object()
 _FAST = {topic: (schema, _fast_check(topic, schema)) for topic, schema in SCHEMAS.items()}
 
 
+#: Field kinds whose checked values are lists (of plain numbers).
+_LIST_KINDS = frozenset({"vec2", "vec2_or_nil", "bytes2", "ints", "floats"})
+#: Per topic: its fields' names, and those whose checked values are lists.
+_SHAPE = {
+    topic: (
+        frozenset(f.name for f in schema),
+        tuple(f.name for f in schema if f.kind in _LIST_KINDS),
+    )
+    for topic, schema in SCHEMAS.items()
+}
+
+
 def validate(topic: str, msg: Any) -> dict[str, Any]:
     """Check ``msg`` against the schema of ``topic``; return it with vectors as lists.
 
@@ -264,6 +277,48 @@ def encode(topic: str, msg: dict[str, Any]) -> bytes:
     return msgpack.packb(validate(topic, msg), use_bin_type=True)
 
 
+#: Value types that MessagePack gives back as the same type and value (floats as doubles,
+#: bit for bit): a map of these, or of flat lists of these, with string keys, unpacks to an
+#: equal map.
+_PLAIN = frozenset({int, float, str, bool, bytes, type(None)})
+
+
+def encode_shared(topic: str, msg: dict[str, Any]) -> bytes:
+    """:func:`encode`, for receivers in this process: when ``msg`` is valid as it is and
+    plain (string keys, values of :data:`_PLAIN` types or flat lists of them), the payload
+    is a :class:`SharedPayload` that already holds its decoded map, a copy of ``msg`` with
+    its own lists, which is exactly what unpacking and validating the bytes would give; so
+    :func:`decode` of it does neither. Anything else is :func:`encode`'s plain bytes.
+
+    The simulated bus's publishers use it (:class:`components.simbus.MemoryTransport`):
+    each message was unpacked and checked again by its first receiver, about a third of a
+    message's cost on that bus (this project's choice, measured by
+    ``bench/bench_against.py``)."""
+    entry = _FAST.get(topic)
+    if entry is None or type(msg) is not dict or not entry[1](msg):
+        return msgpack.packb(validate(topic, msg), use_bin_type=True)
+    payload = msgpack.packb(msg, use_bin_type=True)
+    if len(payload) > MAX_PAYLOAD:
+        return payload  # its receivers reject it, as they would the bytes
+    names, lists = _SHAPE[topic]
+    copy = dict(msg)
+    for k in msg.keys() - names:  # fields beyond the schema, which the check did not see
+        v = msg[k]
+        if type(k) is not str or not (
+            type(v) in _PLAIN or (type(v) is list and set(map(type, v)) <= _PLAIN)
+        ):
+            return payload
+        if type(v) is list:
+            copy[k] = v[:]
+    for k in lists:  # the receivers' own lists: the publisher may reuse its own
+        v = copy.get(k)
+        if v is not None:
+            copy[k] = v[:]
+    shared = SharedPayload(payload)
+    shared.decoded = (topic, copy)
+    return shared
+
+
 class SharedPayload(bytes):
     """A payload that several receivers decode: the first :func:`decode` of it for a topic
     unpacks and validates it, the others get a copy of that result (a new map, whose vectors
@@ -272,7 +327,8 @@ class SharedPayload(bytes):
 
     The simulated bus hands one to every subscriber of a sample
     (:meth:`components.simbus.MemoryBus.put`): each one's decoding was a fifth of a run's
-    CPU (this project's choice, measured by ``bench/bench_simclock.py``)."""
+    CPU (this project's choice, measured by ``bench/bench_simclock.py``); its publishers
+    make one that already holds its map (:func:`encode_shared`), so none unpacks it."""
 
     def __init__(self, data: bytes) -> None:
         self.decoded: tuple[str, dict[str, Any]] | None = None  # (topic, its checked map)

@@ -40,6 +40,10 @@ log = logging.getLogger("ddr.monitor")
 #: Malformed messages logged one by one before the collector only counts them.
 _LOGGED_REJECTIONS = 10
 
+#: Keys whose topic a collector remembers (a robot's keys are a few dozen; a peer publishing
+#: under many more names cannot grow it without bound).
+_TOPIC_CACHE = 256
+
 #: Topics shown by the live line, with short labels.
 LIVE_TOPICS = (
     (POSE, "pose"),
@@ -127,10 +131,25 @@ class Collector:
         self.counters: Counter[str] = Counter()
         self.last: dict[str, dict[str, Any]] = {}
         self._times: dict[str, deque[int]] = {}
+        #: key -> its topic, None for a key not summarized (each key parsed once)
+        self._topics: dict[str, str | None] = {}
+
+    def topic(self, key: str) -> str | None:
+        """The topic of ``key`` that this collector summarizes: None for another robot's key
+        or a command topic (not the loop's)."""
+        try:
+            return self._topics[key]
+        except KeyError:
+            topic = topic_of(key, self.robot)
+            if topic in COMMAND_TOPICS:
+                topic = None
+            if len(self._topics) < _TOPIC_CACHE:
+                self._topics[key] = topic
+            return topic
 
     def on_raw(self, key: str, payload: bytes, t_recv: int) -> None:
-        topic = topic_of(key, self.robot)
-        if topic is None or topic in COMMAND_TOPICS:  # not the loop's: not summarized
+        topic = self.topic(key)
+        if topic is None:  # not the loop's: not summarized
             return
         try:
             if topic in messages.SCHEMAS:
@@ -152,12 +171,16 @@ class Collector:
     def add(self, t_recv: int, topic: str, msg: dict[str, Any], key: str | None = None) -> None:
         """Store one decoded message (also used when replaying a recording)."""
         with self._lock:
-            self.counters["received"] += 1
-            self.counters[topic] += 1
+            counters = self.counters
+            counters["received"] += 1
+            counters[topic] += 1
             self.last[topic] = msg
-            times = self._times.setdefault(topic, deque())
+            times = self._times.get(topic)
+            if times is None:
+                times = self._times[topic] = deque()
             times.append(t_recv)
-            while times and times[0] < t_recv - self.window_ns:
+            start = t_recv - self.window_ns
+            while times[0] < start:  # t_recv itself stays
                 times.popleft()
             if self.stream is not None:
                 self.stream.add(t_recv, topic, msg)

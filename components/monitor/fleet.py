@@ -27,7 +27,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from components.contract import CONTACT, FLEET, TRUTH, VIEW_GRAPH, key, topic_of
+from components.contract import CONTACT, FLEET, TRUTH, VIEW_GRAPH, key
 from components.core import messages
 from components.core.fleet_metrics import FleetMetrics, min_pair_distance
 from components.core.formation import Formation
@@ -79,6 +79,8 @@ class FleetStream:
         self.sample_ns = int(sample_s * 1e9)
         self._a = np.full((n, 2), np.nan)
         self._p = np.full((n, 2), np.nan)
+        # their memory, written item by item (a numpy row assignment costs more)
+        self._av, self._pv = memoryview(self._a.reshape(-1)), memoryview(self._p.reshape(-1))
         self._next: int | None = None
         self.t = array("d")  # sample times (s)
         self.min_d = array("d")  # min pair distance at each sample (plots)
@@ -109,8 +111,9 @@ class FleetStream:
         while t > self._next:
             self._sample(self._next)
             self._next += self.sample_ns
-        self._a[i] = (msg["x"], msg["y"])
-        self._p[i] = msg["p"]
+        a, p, p_i = self._av, self._pv, msg["p"]
+        a[2 * i], a[2 * i + 1] = float(msg["x"]), float(msg["y"])
+        p[2 * i], p[2 * i + 1] = float(p_i[0]), float(p_i[1])
 
     def add_contact(self, msg: Mapping[str, Any]) -> None:
         """One ``ddr/fleet/sim/contact`` of the arena (``t`` ns, robots ``a``, ``b`` (``wall``
@@ -215,7 +218,7 @@ class FleetCollector:
 
         def on_raw(key: str, payload: bytes, t_recv: int) -> None:
             collector.on_raw(key, payload, t_recv)
-            if topic_of(key, robot) == TRUTH and collector.last.get(TRUTH) is not None:
+            if collector.topic(key) == TRUTH and collector.last.get(TRUTH) is not None:
                 self.fleet.add_truth(robot, collector.last[TRUTH])
                 self._graph(int(collector.last[TRUTH]["t"]), t_recv)
 
