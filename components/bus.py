@@ -259,11 +259,14 @@ class Node:
         name = topic if source == self.robot else f"{source}/{topic}"
         received = f"received.{name}"
         lock, counters, heard, clock = self._lock, self.counters, self._heard, self.clock
+        ended: list[bool] = []  # non-empty once the subscription ended (under the lock)
 
         def on_sample(_key: str, payload: bytes) -> None:
             # heard() and count() inlined, one lock for both: the bus's cost per delivery
             now = clock.monotonic()
             with lock:
+                if ended:  # on its way when the subscription ended: not heard
+                    return
                 heard[name] = now
                 counters[received] += 1
             try:
@@ -284,11 +287,12 @@ class Node:
         cancel = self.transport.subscribe(key(source, topic), on_sample)
 
         def unsubscribe() -> None:
-            cancel()
-            with self._lock:
+            with lock:
+                ended.append(True)
                 self._watched.pop(name, None)
                 self._heard.pop(name, None)
                 self._silent.discard(name)
+            cancel()
 
         return unsubscribe
 

@@ -44,11 +44,13 @@ def test_a_subscription_ends_with_its_watch_on_the_simulated_bus():
     pub = r01.publisher("vision/pose")
     pub.put(POSE)
     clock.run()
+    pub.put({**POSE, "seq": 2})  # on its way when the subscription ends: not heard
     stop()
-    pub.put({**POSE, "seq": 2})
+    pub.put({**POSE, "seq": 3})
     clock.run(until=10.0)
     assert got == [1]
-    assert list(r02.status()["silent"]) == ["r03/vision/pose"]  # the ended one is not watched
+    r02.check_silence(10.0)  # the ended input is not watched (nor heard again by seq 2)
+    assert list(r02.status()["silent"]) == ["r03/vision/pose"]
     assert r02.status()["counters"]["received.r01/vision/pose"] == 1
 
 
