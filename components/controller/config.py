@@ -198,6 +198,13 @@ class ControllerConfig:
         maximum=1,
     )
     pinning: float = setting(3.0, help="formation mode: a leader's pinning gain b_i", above=0)
+    child_weight: float = setting(
+        1.0,
+        help="formation mode: the weight a_ij of a neighbour farther from the leaders than "
+        "this robot (1: the undirected graph)",
+        minimum=0,
+        maximum=1,
+    )
     neighbour_velocity_tau_ms: float = setting(
         1000.0,
         help="formation mode, the wheel-speed laws: time constant of the low-pass on the "

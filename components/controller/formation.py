@@ -99,6 +99,7 @@ class FormationLogic(ControllerLogic):
             self.tracker.motor,
             feedforward=config.feedforward,
             pinning=config.pinning,
+            child_weight=config.child_weight,
         )
         self.filter = SafetyFilter(
             SafetyParams(

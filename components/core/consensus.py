@@ -54,6 +54,7 @@ __all__ = [
     "Governor",
     "Neighbour",
     "formation_errors",
+    "leader_hops",
 ]
 
 #: The share kappa of the neighbours' velocities fed forward (module doc).
@@ -76,6 +77,24 @@ ETA_MAX_CTA = 5.0
 #: The speed [m/s] at which the point a voltage law tracks closes on r_i (:class:`Governor`,
 #: this project's choice: the thesis circle's own speed, 2 pi 0.5 m / 30 s).
 GOVERNOR_SPEED = 0.1
+
+
+def leader_hops(formation: Formation) -> tuple[int, ...]:
+    """Each robot's number of edges to the nearest leader (breadth first from the leaders; all
+    0 for a leaderless formation, whose graph is connected)."""
+    if formation.leaderless:
+        return (0,) * formation.n
+    hops = {i: 0 for i in formation.leaders}
+    frontier = list(formation.leaders)
+    while frontier:
+        nxt = []
+        for i in frontier:
+            for j in formation.neighbours(i):
+                if j not in hops:
+                    hops[j] = hops[i] + 1
+                    nxt.append(j)
+        frontier = nxt
+    return tuple(hops[i] for i in range(formation.n))
 
 
 def formation_errors(p, formation: Formation, p_d, pinning: float = PINNING) -> np.ndarray:
@@ -184,6 +203,7 @@ class FormationLaw:
         motor: MotorParams | None = None,
         feedforward: float = FEEDFORWARD,
         pinning: float = PINNING,
+        child_weight: float = 1.0,
     ) -> None:
         if not 0 <= index < formation.n:
             raise ValueError(f"robot index {index} is not in a formation of {formation.n}")
@@ -191,6 +211,8 @@ class FormationLaw:
             raise ValueError(f"feedforward must be in [0, 1], got {feedforward!r}")
         if not (math.isfinite(pinning) and pinning > 0):
             raise ValueError(f"pinning must be a finite number > 0, got {pinning!r}")
+        if not 0.0 <= child_weight <= 1.0:
+            raise ValueError(f"child_weight must be in [0, 1], got {child_weight!r}")
         self.formation, self.index, self.law = formation, index, law
         self.robot = RobotParams() if robot is None else robot
         self.motor = MotorParams() if motor is None else motor
@@ -200,7 +222,10 @@ class FormationLaw:
         self.b = float(pinning) if self.leader else 0.0
         self.offset = np.asarray(formation.offsets[index], dtype=float)
         self._offsets = {j: np.asarray(formation.offsets[j], dtype=float) for j in self.neighbours}
-        self.weight = len(self.neighbours) + self.b
+        hops = leader_hops(formation)
+        #: a_ij of each neighbour j: ``child_weight`` for one farther from the leaders (module doc)
+        self.a = {j: child_weight if hops[j] > hops[index] else 1.0 for j in self.neighbours}
+        self.weight = sum(self.a.values()) + self.b
         self.kind = "velocity" if law.relative_degree == 1 else "voltage"
         self.governor = Governor() if self.kind == "voltage" else None
 
@@ -219,10 +244,10 @@ class FormationLaw:
         r_dot = np.zeros(2)
         r_ddot = np.zeros(2)
         for j in self.neighbours:
-            nb = neighbours[j]
-            # a_ij (p_j + c_i - c_j), a_ij p_j'
-            r += np.asarray(nb.p, float) + self.offset - self._offsets[j]
-            r_dot += self.feedforward * np.asarray(nb.p_dot, float)
+            nb, a = neighbours[j], self.a[j]
+            # a_ij (p_j + c_i - c_j), kappa a_ij p_j'
+            r += a * (np.asarray(nb.p, float) + self.offset - self._offsets[j])
+            r_dot += a * self.feedforward * np.asarray(nb.p_dot, float)
         if self.leader:
             # b_i (p_d + c_i), b_i p_d', b_i p_d''
             r += self.b * (np.asarray(ref.p, float) + self.offset)

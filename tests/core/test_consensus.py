@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.core.consensus import FormationLaw, Governor, Neighbour, formation_errors
-from components.core.formation import Formation
+from components.core.consensus import (
+    FormationLaw,
+    Governor,
+    Neighbour,
+    formation_errors,
+    leader_hops,
+)
+from components.core.formation import Formation, named_formation
 from components.core.laws import make_law
 from components.core.robot import D
 from components.core.trajectories import Reference
@@ -110,3 +116,44 @@ def test_a_missing_neighbour_is_refused():
     law = FormationLaw(CHAIN, 1, make_law("sta"))
     with pytest.raises(ValueError, match=r"no estimate of neighbour\(s\) \[2\]"):
         law.velocity(0.01, P[1], {0: neighbours()[0]}, REF)
+
+
+def test_hops_count_the_edges_to_the_nearest_leader():
+    hexagon = named_formation("hexagon", 6)
+    assert leader_hops(CHAIN) == (0, 1, 2)
+    assert leader_hops(named_formation("wedge", 4)) == (0, 1, 1, 2)
+    # the ring 0-1-2-3-4-5 with the diagonals 0-3, 1-4, 2-5, robot 0 leading
+    assert leader_hops(hexagon) == (0, 1, 2, 1, 2, 1)
+    assert leader_hops(Formation(CHAIN.offsets, CHAIN.edges, (), "static")) == (0, 0, 0)
+
+
+def test_a_neighbour_farther_from_the_leader_weighs_child_weight():
+    law = FormationLaw(CHAIN, 1, make_law("sta"), child_weight=0.5)
+    assert law.a == {0: 1.0, 2: 0.5} and law.weight == 1.5
+    target = law.target(neighbours(), REF)
+    # r_1 = ((p_0 + c_1 - c_0) + 0.5 (p_2 + c_1 - c_2)) / 1.5 = ((1.5, -0.75) + (1.5, 1)) / 1.5
+    np.testing.assert_allclose(target.p, [2.0, 0.25 / 1.5])
+    # r_1' = kappa (p_0' + 0.5 p_2') / 1.5 with kappa = 0.5
+    np.testing.assert_allclose(target.p_dot, [0.05 / 1.5, 0.05 / 1.5])
+
+
+def test_with_child_weight_0_each_robot_follows_its_parent_and_the_leader_the_reference():
+    follower = FormationLaw(CHAIN, 1, make_law("sta"), child_weight=0.0, feedforward=1.0)
+    target = follower.target(neighbours(), REF)
+    np.testing.assert_allclose(target.p, P[0] + np.array(CHAIN.offsets[1]) - CHAIN.offsets[0])
+    np.testing.assert_allclose(target.p_dot, [0.1, 0.0])  # its parent's whole velocity
+    leader = FormationLaw(CHAIN, 0, make_law("sta"), pinning=3.0, child_weight=0.0)
+    target = leader.target(neighbours(), REF)
+    np.testing.assert_allclose(target.p, P_D + np.array(CHAIN.offsets[0]))
+    np.testing.assert_allclose(target.p_dot, REF.p_dot)
+
+
+def test_a_leaderless_formation_keeps_every_weight():
+    ring = Formation(CHAIN.offsets, CHAIN.edges, (), "static")
+    law = FormationLaw(ring, 1, make_law("sta"), child_weight=0.0)
+    assert law.a == {0: 1.0, 2: 1.0}
+
+
+def test_a_child_weight_outside_0_1_is_refused():
+    with pytest.raises(ValueError, match=r"child_weight must be in \[0, 1\]"):
+        FormationLaw(CHAIN, 1, make_law("sta"), child_weight=1.5)
