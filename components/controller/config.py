@@ -59,6 +59,11 @@ def _gain(text: str) -> tuple[str, Any]:
     return name, vals[0] if len(vals) == 1 else vals
 
 
+def _gain_tuples(gains: dict[str, Any]) -> dict[str, Any]:
+    """Gain fields with each [x, y] list as the tuple the laws take."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in gains.items()}
+
+
 #: The trajectory flags (defaults: the thesis values) and the trajectory fields they set.
 TRAJECTORY_FLAGS = (
     Flag("--radius", ("radius",), float, metavar="X", help="circle/lemniscate radius R [m] (0.7)"),
@@ -114,6 +119,11 @@ class ControllerConfig:
             metavar="NAME=X[,Y]",
             help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)",
         ),
+    )
+    formation_gains: dict[str, Any] = setting(
+        help="formation mode: gain fields of the law that replace those of gains (the single "
+        "robot's tuning) in formation mode",
+        default_factory=dict,
     )
     L: float | None = setting(
         None,
@@ -239,6 +249,11 @@ class ControllerConfig:
     )
 
     @property
+    def law_gains(self) -> dict[str, Any]:
+        """The law's gain fields: ``gains``, and in formation mode ``formation_gains`` over them."""
+        return {**self.gains, **self.formation_gains} if self.formation else dict(self.gains)
+
+    @property
     def tracking_law(self) -> str:
         """The law used while tracking (``sta`` for a controller started in teleop)."""
         return "sta" if self.law == TELEOP.name else self.law
@@ -265,6 +280,10 @@ class ControllerConfig:
                 raise ConfigError(
                     "must be >= 1 with a formation (--robots N)", key="robots", where="controller"
                 )
+            try:
+                make_law(self.tracking_law, L=self.L, **_gain_tuples(self.law_gains))
+            except (ValueError, TypeError) as exc:
+                raise ConfigError(str(exc), key="formation_gains", where="controller") from None
         if (self.emf or self.coulomb_v) and tracker.kind != "voltage":
             raise ConfigError(
                 f"emf and coulomb_v apply to the voltage laws (cta, twa, ber), not to {self.law!r}",
@@ -274,8 +293,7 @@ class ControllerConfig:
     def make_tracker(self) -> TrackingController:
         """A fresh tracking controller for these parameters (ConfigError if they are bad)."""
         try:
-            gains = {k: tuple(v) if isinstance(v, list) else v for k, v in self.gains.items()}
-            law = make_law(self.tracking_law, L=self.L, **gains)
+            law = make_law(self.tracking_law, L=self.L, **_gain_tuples(self.gains))
             traj = make_trajectory(self.trajectory, **dict(self.trajectory_params))
             robot = RobotParams(r=self.r, d=self.d, h=self.h)
             motor = MotorParams(

@@ -85,7 +85,7 @@ class FormationLogic(ControllerLogic):
         self.formation = load_formation(
             config.formation, config.robots, trajectory=config.formation_trajectory or None
         )
-        gains = {k: tuple(v) if isinstance(v, list) else v for k, v in config.gains.items()}
+        gains = {k: tuple(v) if isinstance(v, list) else v for k, v in config.law_gains.items()}
         self.law = FormationLaw(
             self.formation,
             self.index,

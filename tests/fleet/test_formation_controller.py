@@ -227,3 +227,22 @@ def test_with_an_epoch_the_mission_time_survives_a_restart(tmp_path):
     _, ref0 = fresh.on_estimate(est(1, (-1.0, 0.0)), 0.01)
     assert ref0["t_ref"] == pytest.approx(0.0)
     assert ref["p_d"] != pytest.approx(ref0["p_d"])
+
+
+def test_formation_gains_replace_the_single_robots_in_formation_mode_only(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text(
+        "[controller]\n[controller.gains]\nk1 = 0.2\nk2 = 0.024\n"
+        "[controller.formation_gains]\nk2 = 0.012\n"
+    )
+    fleet = build(["--config", str(path), "--formation", chain(tmp_path), "--robots", "3",
+                   "--robot", "r02"]).component.fleet  # fmt: skip
+    assert fleet.law.law.gains.k1 == (0.2, 0.2) and fleet.law.law.gains.k2 == (0.012, 0.012)
+    alone = ControllerConfig(gains={"k1": 0.2, "k2": 0.024}, formation_gains={"k2": 0.012})
+    assert alone.law_gains == {"k1": 0.2, "k2": 0.024}
+    assert alone.make_tracker().law.gains.k2 == (0.024, 0.024)
+
+
+def test_a_bad_formation_gain_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match=r"controller\.formation_gains"):
+        ControllerConfig(formation=chain(tmp_path), robots=3, formation_gains={"k9": 1.0})
