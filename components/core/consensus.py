@@ -29,6 +29,14 @@ matrix), or an alternating one on a bipartite graph (eigenvalue -1), would never
 kappa < 1 both decay; the rest of the neighbours' velocity, (1 - kappa) sum_j a_ij p_j' / w_i,
 is a bounded disturbance with a bounded derivative, the kind the STA's integral term rejects
 (eq. 3.17).
+
+With leaders, a_ij of a neighbour j farther from the leaders than i (more edges to the nearest
+one, :func:`leader_hops`) is ``child_weight`` (this project's choice; 1 by default, the
+undirected graph). At 0 each robot follows only its neighbours nearer a leader and a leader
+the reference alone: the graph becomes a tree of followers, no velocity loop closes through
+it, so kappa = 1 is safe there, and a follower's lag no longer pulls back the robot it
+follows. With kappa = 1 on the undirected graph the four-robot wedge's chain (robots 1 and 3,
+each feeding the other's velocity forward) decayed for 50 s on the emulated stack.
 """
 
 from __future__ import annotations

@@ -232,3 +232,23 @@ def test_two_robots_as_processes_on_the_wall_clock(tmp_path):
         assert row["links"]["camera"]["received"] > 60, (rid, row["links"])
         assert row["links"]["wheels"]["received"] > 60, (rid, row["links"])
         assert row["e_max"] < 0.2, (rid, row)
+
+
+@pytest.mark.slow
+def test_four_robot_wedge_on_the_circle_on_the_wall_clock_within_a_centimetre(tmp_path):
+    # the fleet's done-when command on the wall clock (15 processes, the profile's 60 s)
+    out = tmp_path / "s.json"
+    p = run_launcher(
+        "fleet", "--robots", "4", "--formation", "wedge", "--set", "trajectory=circle",
+        "--port", str(free_port()), "--set", f"tuio_port={free_port(socket.SOCK_DGRAM)}",
+        "--set", f"espino_port={free_udp_range(4)}",
+        "--summary", str(out), "--run-dir", str(tmp_path / "run"),
+    )  # fmt: skip
+    pids = [int(v) for v in re.findall(r"started pid (\d+)", p.stderr)]
+    assert len(pids) == 3 + 4 * 3
+    assert wait_until(lambda: not any(pid_alive(v) for v in pids), 10), "a process survived"
+    s = json.loads(out.read_text())
+    assert (s["robots"], s["clock"], s["contacts"]) == (4, "wall", 0), s["contact_log"]
+    assert s["min_distance_m"] >= 0.34, s
+    assert s["formation_error_m"]["final"] <= 0.01, s["formation_error_m"]
+    assert p.returncode == 0, p.stderr
