@@ -9,12 +9,15 @@ ends. Printed per variant: that statistic's median, 90th percentile and maximum 
 edge's rms (mm), the summary's own ``final`` and the median as a ratio against the first
 variant's, measured in the same call.
 
-Variants: ``raw`` (each neighbour's estimated velocity as it comes,
-``neighbour_velocity_tau_ms = 0``), ``lowpass`` (the default: a 1 s low-pass), ``ideal``
-(the default with the ideal camera: 200 fps, no noise, no quantisation).
+Variants: ``undirected`` (the formation tuning before the shipped one: the undirected graph,
+``child_weight = 1``, half the neighbours' velocity fed forward, ``feedforward = 0.5``, the
+single robot's k1 = 0.2, k2 = 0.024), ``raw`` (that, with each neighbour's estimated velocity as it
+comes, ``neighbour_velocity_tau_ms = 0``), ``shipped`` (``deploy/config/controller-sim-sta.toml``
+as it is: its ``moving_formation``, ``child_weight = 0``, ``feedforward = 1``, k1 = 0.14,
+k2 = 0.012, and the 1 s low-pass), ``ideal`` (shipped, with the ideal camera: 200 fps, no noise, no quantisation).
 
-Run: ``.venv/bin/python bench/bench_fleet_wedge.py [--variants raw,lowpass,ideal] [--seed 0]
-[--duration 90] [--tail 50]``.
+Run: ``.venv/bin/python bench/bench_fleet_wedge.py [--variants undirected,raw,shipped,ideal]
+[--seed 0] [--duration 90] [--tail 50]``.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -37,22 +41,31 @@ from components.formation_file import load_formation  # noqa: E402
 FINAL_S = 5.0
 
 
-def raw_config(folder: Path) -> Path:
-    """The shipped STA tuning with the neighbours' velocity low-pass off."""
-    text = (ROOT / "deploy" / "config" / "controller-sim-sta.toml").read_text()
-    path = folder / "controller-raw.toml"
-    path.write_text(text.replace("[controller]\n", "[controller]\nneighbour_velocity_tau_ms = 0\n"))
+def undirected_config(folder: Path, name: str, **extra: float) -> Path:
+    """The shipped STA tuning with the formation settings before it (module doc), and
+    ``extra`` keys of ``[controller]``."""
+    with open(ROOT / "deploy" / "config" / "controller-sim-sta.toml", "rb") as f:
+        table = tomllib.load(f)["controller"]
+    table.pop("moving_formation", None)
+    table.update(child_weight=1.0, feedforward=0.5, **extra)
+    gains = table.pop("gains")
+    lines = ["[controller]", *(f"{k} = {v!r}" for k, v in table.items()), "[controller.gains]"]
+    path = folder / f"controller-{name}.toml"
+    path.write_text("\n".join([*lines, *(f"{k} = {v!r}" for k, v in gains.items())]) + "\n")
     return path
 
 
 def variant_args(name: str, folder: Path) -> list[str]:
+    if name == "undirected":
+        return ["--set", f"controller_config={undirected_config(folder, name)}"]
     if name == "raw":
-        return ["--set", f"controller_config={raw_config(folder)}"]
-    if name == "lowpass":
+        path = undirected_config(folder, name, neighbour_velocity_tau_ms=0.0)
+        return ["--set", f"controller_config={path}"]
+    if name == "shipped":
         return []
     if name == "ideal":
         return ["--camera", "ideal"]
-    raise SystemExit(f"--variants: unknown variant {name!r} (raw, lowpass, ideal)")
+    raise SystemExit(f"--variants: unknown variant {name!r} (undirected, raw, shipped, ideal)")
 
 
 def edge_errors(record: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +108,7 @@ def figures(ts: np.ndarray, e: np.ndarray, tail: float) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variants", default="raw,lowpass,ideal")
+    ap.add_argument("--variants", default="undirected,raw,shipped,ideal")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--duration", type=float, default=90.0)
     ap.add_argument("--tail", type=float, default=50.0)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from components.contract import CONTROLLER_LAWS, TELEOP
 from components.core.consensus import ETA_MAX, ETA_MAX_CTA
@@ -62,6 +62,14 @@ def _gain(text: str) -> tuple[str, Any]:
 def _gain_tuples(gains: dict[str, Any]) -> dict[str, Any]:
     """Gain fields with each [x, y] list as the tuple the laws take."""
     return {k: tuple(v) if isinstance(v, list) else v for k, v in gains.items()}
+
+
+class FormationTuning(NamedTuple):
+    """What the formation law takes of the configuration (``formation_tuning``)."""
+
+    gains: dict[str, Any]
+    feedforward: float
+    child_weight: float
 
 
 #: The trajectory flags (defaults: the thesis values) and the trajectory fields they set.
@@ -119,11 +127,6 @@ class ControllerConfig:
             metavar="NAME=X[,Y]",
             help="law gain, e.g. k1=1.5 or k2=0.5,0.6 (repeatable; overrides --config)",
         ),
-    )
-    formation_gains: dict[str, Any] = setting(
-        help="formation mode: gain fields of the law that replace those of gains (the single "
-        "robot's tuning) in formation mode",
-        default_factory=dict,
     )
     L: float | None = setting(
         None,
@@ -222,6 +225,12 @@ class ControllerConfig:
         unit="ms",
         minimum=0,
     )
+    moving_formation: dict[str, Any] = setting(
+        help="formation mode with a moving centre (a trajectory other than static): "
+        "child_weight, feedforward and gains (a table of the law's gain fields, over gains) "
+        "in place of the others",
+        default_factory=dict,
+    )
     eta_max: float = setting(
         ETA_MAX,
         help="formation mode: the bound of the STA's integral (anti-windup)",
@@ -248,10 +257,15 @@ class ControllerConfig:
         V_MAX, help="formation mode: speed bound of point a", unit="m/s", above=0
     )
 
-    @property
-    def law_gains(self) -> dict[str, Any]:
-        """The law's gain fields: ``gains``, and in formation mode ``formation_gains`` over them."""
-        return {**self.gains, **self.formation_gains} if self.formation else dict(self.gains)
+    def formation_tuning(self, trajectory: str) -> FormationTuning:
+        """The formation law's gains, kappa and child weight for a centre on ``trajectory``:
+        ``moving_formation``'s over the others when it moves."""
+        over = self.moving_formation if trajectory != "static" else {}
+        return FormationTuning(
+            {**self.gains, **over.get("gains", {})},
+            float(over.get("feedforward", self.feedforward)),
+            float(over.get("child_weight", self.child_weight)),
+        )
 
     @property
     def tracking_law(self) -> str:
@@ -280,15 +294,36 @@ class ControllerConfig:
                 raise ConfigError(
                     "must be >= 1 with a formation (--robots N)", key="robots", where="controller"
                 )
-            try:
-                make_law(self.tracking_law, L=self.L, **_gain_tuples(self.law_gains))
-            except (ValueError, TypeError) as exc:
-                raise ConfigError(str(exc), key="formation_gains", where="controller") from None
+            self._check_moving_formation()
         if (self.emf or self.coulomb_v) and tracker.kind != "voltage":
             raise ConfigError(
                 f"emf and coulomb_v apply to the voltage laws (cta, twa, ber), not to {self.law!r}",
                 where="controller",
             )
+
+    def _check_moving_formation(self) -> None:
+        """``moving_formation``: known keys, kappa and the weight in [0, 1], gains the law's."""
+        where, key = "controller", "moving_formation"
+        unknown = sorted(set(self.moving_formation) - {"child_weight", "feedforward", "gains"})
+        if unknown:
+            raise ConfigError(
+                f"unknown key(s) {unknown} (expected child_weight, feedforward, gains)",
+                key=key,
+                where=where,
+            )
+        for name in ("child_weight", "feedforward"):
+            value = self.moving_formation.get(name, 0.0)
+            if not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+                raise ConfigError(
+                    f"{name} must be a number in [0, 1], got {value!r}", key=key, where=where
+                )
+        gains = self.moving_formation.get("gains", {})
+        try:
+            if not isinstance(gains, dict):
+                raise TypeError(f"gains must be a table of gain fields, got {gains!r}")
+            make_law(self.tracking_law, L=self.L, **_gain_tuples({**self.gains, **gains}))
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc), key=key, where=where) from None
 
     def make_tracker(self) -> TrackingController:
         """A fresh tracking controller for these parameters (ConfigError if they are bad)."""

@@ -85,7 +85,8 @@ class FormationLogic(ControllerLogic):
         self.formation = load_formation(
             config.formation, config.robots, trajectory=config.formation_trajectory or None
         )
-        gains = {k: tuple(v) if isinstance(v, list) else v for k, v in config.law_gains.items()}
+        tuning = config.formation_tuning(self.formation.trajectory)
+        gains = {k: tuple(v) if isinstance(v, list) else v for k, v in tuning.gains.items()}
         self.law = FormationLaw(
             self.formation,
             self.index,
@@ -97,9 +98,9 @@ class FormationLogic(ControllerLogic):
             ),
             self.tracker.robot,
             self.tracker.motor,
-            feedforward=config.feedforward,
+            feedforward=tuning.feedforward,
             pinning=config.pinning,
-            child_weight=config.child_weight,
+            child_weight=tuning.child_weight,
         )
         self.filter = SafetyFilter(
             SafetyParams(

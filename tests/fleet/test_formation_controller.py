@@ -229,20 +229,30 @@ def test_with_an_epoch_the_mission_time_survives_a_restart(tmp_path):
     assert ref["p_d"] != pytest.approx(ref0["p_d"])
 
 
-def test_formation_gains_replace_the_single_robots_in_formation_mode_only(tmp_path):
+def test_a_moving_centre_takes_the_moving_formations_tuning(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(
         "[controller]\n[controller.gains]\nk1 = 0.2\nk2 = 0.024\n"
-        "[controller.formation_gains]\nk2 = 0.012\n"
+        "[controller.moving_formation]\nchild_weight = 0.0\nfeedforward = 1.0\n"
+        "[controller.moving_formation.gains]\nk2 = 0.012\n"
     )
-    fleet = build(["--config", str(path), "--formation", chain(tmp_path), "--robots", "3",
-                   "--robot", "r02"]).component.fleet  # fmt: skip
-    assert fleet.law.law.gains.k1 == (0.2, 0.2) and fleet.law.law.gains.k2 == (0.012, 0.012)
-    alone = ControllerConfig(gains={"k1": 0.2, "k2": 0.024}, formation_gains={"k2": 0.012})
-    assert alone.law_gains == {"k1": 0.2, "k2": 0.024}
-    assert alone.make_tracker().law.gains.k2 == (0.024, 0.024)
+    args = ["--config", str(path), "--formation", chain(tmp_path), "--robots", "3"]
+    moving = build([*args, "--robot", "r02", "--formation-trajectory", "circle"]).component.fleet
+    assert moving.law.law.gains.k1 == (0.2, 0.2) and moving.law.law.gains.k2 == (0.012, 0.012)
+    assert (moving.law.feedforward, moving.law.a) == (1.0, {0: 1.0, 2: 0.0})
+    static = build([*args, "--robot", "r02"]).component.fleet  # the chain's centre is static
+    assert static.law.law.gains.k2 == (0.024, 0.024)
+    assert (static.law.feedforward, static.law.a) == (0.5, {0: 1.0, 2: 1.0})
 
 
-def test_a_bad_formation_gain_is_a_config_error(tmp_path):
-    with pytest.raises(ConfigError, match=r"controller\.formation_gains"):
-        ControllerConfig(formation=chain(tmp_path), robots=3, formation_gains={"k9": 1.0})
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ({"k9": 1.0}, r"unknown key\(s\) \['k9'\]"),
+        ({"feedforward": 1.5}, r"feedforward must be a number in \[0, 1\], got 1.5"),
+        ({"gains": {"k9": 1.0}}, "k9"),
+    ],
+)
+def test_a_bad_moving_formation_table_is_a_config_error(tmp_path, table, message):
+    with pytest.raises(ConfigError, match=r"controller\.moving_formation .*" + message):
+        ControllerConfig(formation=chain(tmp_path), robots=3, moving_formation=table)
