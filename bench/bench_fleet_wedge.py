@@ -14,7 +14,8 @@ Variants: ``undirected`` (the formation tuning before the shipped one: the undir
 single robot's k1 = 0.2, k2 = 0.024), ``raw`` (that, with each neighbour's estimated velocity as it
 comes, ``neighbour_velocity_tau_ms = 0``), ``shipped`` (``deploy/config/controller-sim-sta.toml``
 as it is: its ``moving_formation``, ``child_weight = 0``, ``feedforward = 1``, k1 = 0.14,
-k2 = 0.012, and the 1 s low-pass), ``ideal`` (shipped, with the ideal camera: 200 fps, no noise, no quantisation).
+k2 = 0.012, and the 1 s low-pass), ``ideal`` (shipped, with the ideal camera: 200 fps, no
+noise, no quantisation).
 
 Run: ``.venv/bin/python bench/bench_fleet_wedge.py [--variants undirected,raw,shipped,ideal]
 [--seed 0] [--duration 90] [--tail 50]``.
