@@ -28,21 +28,33 @@ bounded by |dx| + |dy| of its step). Until twice the largest move per step, summ
 the pairs' margin or once that sum reaches the walls' margin, no check could begin a contact
 or move a body, so the result is the same as checking every step (this project's choice: the
 check's fixed cost per step was more than a small fleet's physics; bench/bench_fleet.py).
+
+The physics step of all the robots is one call of the compiled kernel
+(:mod:`firmware_sim.batch`, :mod:`firmware_sim.compiled`): the robots' states in rows of one
+array, the reference :meth:`World.step` in Python only for the robots whose MD25 has a timer
+due, or that have disturbances or battery sag; the same floats. Where numba cannot be imported
+every robot runs the reference step (said once in the log). :meth:`Arena.world` and
+:attr:`Arena.worlds` hand out the worlds with their latest state.
 """
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from components.contract import WALL
 from components.settings import ConfigError
+from firmware_sim.batch import Rows
 from firmware_sim.body import World
 from firmware_sim.config import SimConfig
 from firmware_sim.disturbance import Disturbance
+
+log = logging.getLogger("firmware_sim")
 
 #: Bodies this much farther apart than touching (m) end a contact (hysteresis, our choice).
 RELEASE_M = 0.001
@@ -95,16 +107,39 @@ def robot_disturbances(
     return tuple(d for d in items if not d.robot or d.robot == robot)
 
 
+@functools.cache
+def compiled_kernel() -> Callable | None:
+    """The compiled physics step (:func:`firmware_sim.compiled.step_rows`), or None (said
+    once) where numba cannot be imported."""
+    try:
+        from firmware_sim import compiled
+    except ImportError as exc:
+        log.warning(
+            "numba is not importable (%s): each robot runs the plain Python physics step "
+            "(the same floats, slower)",
+            exc,
+        )
+        return None
+    return compiled.step_rows
+
+
 class Arena:
-    """The robots ``ids`` and their contacts, stepped with one dt (no clock inside)."""
+    """The robots ``ids`` and their contacts, stepped with one dt (no clock inside).
+
+    ``compiled`` False steps each world with the reference :meth:`World.step` (as where
+    numba cannot be imported)."""
 
     def __init__(
-        self, config: SimConfig, ids: Sequence[str], disturbances: Sequence[Disturbance] = ()
+        self,
+        config: SimConfig,
+        ids: Sequence[str],
+        disturbances: Sequence[Disturbance] = (),
+        compiled: bool = True,
     ) -> None:
         self.config = config
         self.ids = tuple(ids)
         poses = start_poses(config)
-        self.worlds = tuple(
+        self._worlds = tuple(
             World(
                 replace(config, x=x, y=y, theta=theta, starts=(), robots=1),
                 robot_disturbances(disturbances, rid, self.ids),
@@ -113,12 +148,14 @@ class Arena:
         )
         self.radius = config.body_radius
         self.half = (config.arena_m[0] / 2, config.arena_m[1] / 2)
-        self.dt = self.worlds[0].dt
+        self.dt = self._worlds[0].dt
+        kernel = compiled_kernel() if compiled else None
+        self._rows = Rows(self._worlds, kernel) if kernel is not None else None
         self.steps = 0
         self.contacts: list[Contact] = []  # every contact so far, in order
         self._touching: set[tuple[int, int]] = set()  # pairs (i < j) in contact now
         self._at_wall: set[int] = set()
-        n = len(self.worlds)
+        n = len(self._worlds)
         self._pairs = np.triu_indices(n, 1) if n > 1 else None
         # a single robot farther than this from every wall has nothing to resolve
         self._clear = (
@@ -129,28 +166,37 @@ class Arena:
         self._pair_margin = self._wall_margin = self._moved = 0.0
 
     @property
+    def worlds(self) -> tuple[World, ...]:
+        """Every robot's world with its latest state (:meth:`world`)."""
+        if self._rows is None:
+            return self._worlds
+        return tuple(self._rows.world(i) for i in range(len(self._worlds)))
+
+    def world(self, i: int) -> World:
+        """Robot ``i``'s world with its latest state, to read or change until the next step."""
+        return self._worlds[i] if self._rows is None else self._rows.world(i)
+
+    def _xy(self, i: int) -> tuple[float, float]:
+        if self._rows is None:
+            w = self._worlds[i]
+            return w.x, w.y
+        return self._rows.xy(i)
+
+    @property
     def t(self) -> float:
-        return self.worlds[0].t
+        return self._worlds[0].t if self._rows is None else self._rows.time(0)
 
     def step(self) -> Sequence[Contact]:
         """One physics step of every robot, then the contacts; the contacts that began."""
+        moved = self._physics()
+        self.steps += 1
         if self._pairs is None:
-            w = self.worlds[0]
-            w.step()
-            self.steps += 1
             if not self._at_wall:  # the single robot's fast path
                 cx, cy = self._clear
-                if -cx < w.x < cx and -cy < w.y < cy:
+                x, y = self._xy(0)
+                if -cx < x < cx and -cy < y < cy:
                     return ()
             return self.resolve()
-        moved = 0.0
-        for world in self.worlds:
-            x, y = world.x, world.y
-            world.step()
-            d = abs(world.x - x) + abs(world.y - y)
-            if d > moved:
-                moved = d
-        self.steps += 1
         self._moved += moved
         total = self._moved + 1e-9  # rounding slack
         if (
@@ -162,30 +208,41 @@ class Arena:
             return ()
         return self.resolve()
 
+    def _physics(self) -> float:
+        """One physics step of every world; the largest move of a point a (|dx| + |dy|)."""
+        if self._rows is not None:
+            return self._rows.step()
+        moved = 0.0
+        for world in self._worlds:
+            x, y = world.x, world.y
+            world.step()
+            d = abs(world.x - x) + abs(world.y - y)
+            if d > moved:
+                moved = d
+        return moved
+
     def resolve(self) -> list[Contact]:
         """Detect the overlaps, push the bodies apart; the contacts that began now."""
         if self._pairs is None:
-            new = self._wall(0, self.worlds[0])
+            new = self._wall(0, self.world(0))
         else:
-            worlds = self.worlds
-            xs = np.fromiter((w.x for w in worlds), float, len(worlds))
-            ys = np.fromiter((w.y for w in worlds), float, len(worlds))
+            n = len(self._worlds)
+            xs, ys = (np.array(c) for c in zip(*(self._xy(i) for i in range(n)), strict=True))
             new = self._bodies(xs, ys)
             if new or self._touching:  # bodies moved: the walls see where they are now
-                xs = np.fromiter((w.x for w in worlds), float, len(worlds))
-                ys = np.fromiter((w.y for w in worlds), float, len(worlds))
+                xs, ys = (np.array(c) for c in zip(*(self._xy(i) for i in range(n)), strict=True))
             hw, hh = self.half
             gap = np.minimum(np.minimum(hw - xs, xs + hw), np.minimum(hh - ys, ys + hh))
             near = np.flatnonzero(gap < self.radius + RELEASE_M)
             self._wall_margin = float(gap.min()) - self.radius - RELEASE_M
             self._moved = 0.0
             for i in (*near.tolist(), *(self._at_wall - set(near.tolist()))):
-                new += self._wall(i, worlds[i])
+                new += self._wall(i, self.world(i))
         self.contacts += new
         return new
 
     def _bodies(self, xs: np.ndarray, ys: np.ndarray) -> list[Contact]:
-        worlds, touch = self.worlds, 2 * self.radius
+        touch = 2 * self.radius
         ii, jj = self._pairs
         d2 = (xs[ii] - xs[jj]) ** 2 + (ys[ii] - ys[jj]) ** 2
         release = (touch + RELEASE_M) ** 2
@@ -197,7 +254,7 @@ class Arena:
         still: set[tuple[int, int]] = set()
         for k in near.tolist():
             i, j = int(ii[k]), int(jj[k])
-            a, b = worlds[i], worlds[j]
+            a, b = self.world(i), self.world(j)
             dx, dy = b.x - a.x, b.y - a.y
             dist = math.hypot(dx, dy)
             if dist < touch:

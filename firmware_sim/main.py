@@ -155,7 +155,7 @@ class FirmwareSim:
             port = fleet_port(e.udp_port, i) if e.udp_port else 0
             sock = ctx.udp(
                 bind=(e.host, port),
-                on_receive=lambda data, source, fw=fw: self.on_datagram(fw, data, source),
+                on_receive=lambda data, source, i=i: self.on_datagram(i, data, source),
             )
             self.ports.append(sock.getsockname()[1])
         rids = self.arena.ids
@@ -215,9 +215,11 @@ class FirmwareSim:
             self.contact_errors += 1
             log.warning("contact publish failed: %s: %s", type(exc).__name__, exc)
 
-    def on_datagram(self, fw: EspinoFirmware, data: bytes, source: tuple[str, int]) -> None:
+    def on_datagram(self, i: int, data: bytes, source: tuple[str, int]) -> None:
+        """Robot ``i``'s wheel datagram, after its world is stepped to the present."""
         self._advance(self.clock.monotonic())
-        fw.handle_datagram(data, source)
+        self.arena.world(i)  # its latest state, for the MD25's I2C transactions
+        self.firmwares[i].handle_datagram(data, source)
 
     def tick(self, mono: float) -> float:
         due = self._next_truth_slot()

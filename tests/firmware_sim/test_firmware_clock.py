@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 
 import pytest
 
@@ -15,6 +16,7 @@ from components.contract import TRUTH
 from components.restart import RestartPolicy
 from components.runtime import SimRuntime, Spec
 from components.simbus import MemoryBus, SimNetwork
+from firmware_sim.arena import Arena, Contact
 from firmware_sim.body import World
 from firmware_sim.camera import LatestTruth
 from firmware_sim.config import EspinoConfig, SimConfig
@@ -62,16 +64,17 @@ def test_truth_stamps_are_the_step_slots_not_the_publication_times():
     assert st["max_late_ms"] == pytest.approx(27.5, abs=1e-6)  # slot 0.205 s handled at 0.2325 s
 
 
-def _trace_speeds(world: World) -> list[list[int]]:
-    """The MD25 speed registers each step of ``world`` starts from (index k: step k + 1)."""
+def _trace_speeds(arena: Arena) -> list[list[int]]:
+    """The MD25 speed registers each step of ``arena``'s robot 0 starts from (index k: step
+    k + 1)."""
     trace: list[list[int]] = []
-    step = world.step
+    step = arena.step
 
-    def traced(dt: float | None = None) -> None:
-        trace.append(list(world.md25.speed))
-        step(dt)
+    def traced() -> Sequence[Contact]:
+        trace.append(list(arena.world(0).md25.speed))
+        return step()
 
-    world.step = traced
+    arena.step = traced
     return trace
 
 
@@ -95,7 +98,7 @@ def test_a_wheel_datagram_mid_period_acts_from_the_next_physics_step():
     # sent at 12.3 ms, arrives 0.1 ms later (the unnamed link's delay): mid truth period, in
     # the slot of step 13 (12-13 ms)
     clock.call_at(0.0123, gateway.sendto, forward, ("127.0.0.1", fw.port))
-    trace = _trace_speeds(fw.world)
+    trace = _trace_speeds(fw.arena)
     seen = {}
     clock.call_at(0.01245, lambda: seen.update(steps=fw.world.steps, speed=fw.world.md25.speed))
     clock.run(until=0.06)

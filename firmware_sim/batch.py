@@ -1,0 +1,219 @@
+"""The arena's physics step for all its robots at once: their states in rows of one array.
+
+:func:`step_rows` is :meth:`firmware_sim.body.World.step` for every robot of an arena whose
+MD25 has no timer due and who has no disturbance and no battery sag, on a state array (one row
+per robot, columns :data:`STATE`) and a parameter array (:data:`PARAMS`), with the same
+operations in the same order, so the floats are the reference's bit for bit
+(``tests/firmware_sim/test_batch.py``). It lists the robots it left: those run the reference
+step in Python (the MD25's register logic, the disturbances, the battery's sag).
+:mod:`firmware_sim.compiled` compiles it with numba; this module is its plain Python source.
+
+:class:`Rows` copies a robot between its :class:`~firmware_sim.body.World` (with its MD25,
+EMG30s and battery) and its row. The rows hold the latest state of the robots the kernel
+steps; a world handed out by :meth:`Rows.world` is brought up to date first and holds the
+latest state until the next kernel call copies it back (so a caller may read or change it:
+truth, contacts, I2C transactions, tests). This project's choice, measured by
+``bench/bench_against.py`` (its ``physics`` workload) and ``bench/bench_fleet.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from firmware_sim.body import World
+from firmware_sim.emg30 import accelerations
+
+#: State columns: pose, wheel speeds and angles (robot sense), motor currents and volts (motor
+#: sense), the MD25's averaged currents and battery reading, the battery's current, time, steps,
+#: then the MD25's duties and timers (read only by the kernel).
+STATE = (
+    "x y theta w_r w_l angle_r angle_l i1 i2 v1 v2 avg1 avg2 md25_battery battery_i t steps "
+    "duty1 duty2 reg_next ramp_next last_traffic timeout_on"
+).split()
+#: Parameter columns, fixed for a robot the kernel steps.
+PARAMS = (
+    "v_bat ke1 r1 kt1 b1 decay1 ke2 r2 kt2 b2 decay2 pol0 pol1 m11 m12 m22 c_r c_l "
+    "load_r load_l grip_r grip_l r d avg_a timeout_s dt"
+).split()
+(X, Y, TH, WR, WL, AR, AL, I1, I2, V1, V2, AVG1, AVG2, MDB, BATI, T, STEPS) = range(17)
+(DUTY1, DUTY2, REG_NEXT, RAMP_NEXT, LAST_TRAFFIC, TIMEOUT_ON) = range(17, 23)
+(VBAT, KE1, R1, KT1, B1, DEC1, KE2, R2, KT2, B2, DEC2, POL0, POL1) = range(13)
+(M11, M12, M22, CR, CL, LOADR, LOADL, GRIPR, GRIPL, RAD, TRACK, AVGA, TOUT, DT) = range(13, 27)
+
+
+def step_rows(s, p, python, left):
+    """One physics step of every robot of ``s`` (rows) not flagged in ``python`` whose MD25 has
+    no timer due; the others' indices go to ``left``. Returns ``(len(left), largest move)``,
+    a move being |dx| + |dy| of point a over the step (the arena's contact margin)."""
+    n_left = 0
+    moved = 0.0
+    for i in range(s.shape[0]):
+        row, q = s[i], p[i]
+        t = row[T]
+        if (
+            python[i]
+            or t >= row[REG_NEXT]
+            or t >= row[RAMP_NEXT] - 1e-12
+            or (row[TIMEOUT_ON] != 0.0 and t - row[LAST_TRAFFIC] > q[TOUT])
+        ):  # MD25.sense_and_step's test: the board's register logic is due
+            left[n_left] = i
+            n_left += 1
+            continue
+        dt = q[DT]
+        # MD25.sense_and_step: the analogue readings, the duties unchanged
+        c1, c2 = row[I1], row[I2]
+        row[MDB] = q[VBAT]
+        a = q[AVGA]
+        row[AVG1] += a * (abs(c1) - row[AVG1])
+        row[AVG2] += a * (abs(c2) - row[AVG2])
+        duty1, duty2 = row[DUTY1], row[DUTY2]
+        row[BATI] = duty1 * c1 + duty2 * c2  # Battery.step without sag
+        v_bat = q[VBAT]
+        w_r, w_l = row[WR], row[WL]
+        # armature: i(t+dt) = i_ss + (i - i_ss) exp(-R dt / L), motor speed = polarity * w
+        volt1, volt2 = duty1 * v_bat, duty2 * v_bat
+        i_ss = (volt1 - q[KE1] * (q[POL0] * w_r)) / q[R1]
+        i1 = i_ss + (c1 - i_ss) * q[DEC1]
+        i_ss = (volt2 - q[KE2] * (q[POL1] * w_l)) / q[R2]
+        i2 = i_ss + (c2 - i_ss) * q[DEC2]
+        row[I1], row[I2], row[V1], row[V2] = i1, i2, volt1, volt2
+        t_r = q[POL0] * q[KT1] * i1 - q[B1] * w_r + q[LOADR]
+        t_l = q[POL1] * q[KT2] * i2 - q[B2] * w_l + q[LOADL]
+        m11, m12, m22 = q[M11], q[M12], q[M22]
+        c_r, c_l = q[CR], q[CL]
+        if (w_r > 0.0 or w_r < 0.0) and (w_l > 0.0 or w_l < 0.0):
+            # both wheels turning: M [a_r, a_l] = T - c sign(w)
+            r1, r2 = t_r - (c_r if w_r > 0.0 else -c_r), t_l - (c_l if w_l > 0.0 else -c_l)
+            det = m11 * m22 - m12 * m12
+            a_r, a_l = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+        else:  # a wheel at rest: stiction
+            a_r, a_l = accelerations(m11, m12, m22, t_r, t_l, w_r, w_l, c_r, c_l)
+        # Euler, stopping at zero rather than crossing it under friction
+        w_new = w_r + a_r * dt
+        w_r = 0.0 if w_r != 0.0 and w_new * w_r < 0.0 else w_new
+        w_new = w_l + a_l * dt
+        w_l = 0.0 if w_l != 0.0 and w_new * w_l < 0.0 else w_new
+        row[WR], row[WL] = w_r, w_l
+        row[AR] += w_r * dt
+        row[AL] += w_l * dt
+        g_r, g_l = q[GRIPR] * w_r, q[GRIPL] * w_l
+        r = q[RAD]
+        v = r * (g_r + g_l) / 2
+        omega = r * (g_r - g_l) / q[TRACK]
+        x, y, theta = row[X], row[Y], row[TH]
+        mid = theta + omega * dt / 2
+        row[X] = x + v * dt * math.cos(mid)
+        row[Y] = y + v * dt * math.sin(mid)
+        row[TH] = theta + omega * dt
+        row[T] = t + dt
+        row[STEPS] += 1.0
+        d = abs(row[X] - x) + abs(row[Y] - y)
+        if d > moved:
+            moved = d
+    return n_left, moved
+
+
+def _params(w: World) -> list[float]:
+    """``w``'s row of :data:`PARAMS`."""
+    (m1, m2), md = w.motors, w.md25
+    p1, p2 = m1.params, m2.params
+    return [
+        w.battery.voltage,
+        *(p1.Ke, p1.R, p1.Kt, p1.b, m1.decay(w.dt)),
+        *(p2.Ke, p2.R, p2.Kt, p2.b, m2.decay(w.dt)),
+        *w.polarity,
+        *(w._m11, w._m12, w._m22),
+        *w._coulomb,
+        *w._load,
+        *w._grip,
+        w.r,
+        w.d,
+        min(1.0, w.dt / md.config.current_tau_s),  # as MD25.sense_and_step
+        md.config.timeout_s,
+        w.dt,
+    ]
+
+
+class Rows:
+    """The worlds of an arena and their rows, stepped by ``kernel`` (:func:`step_rows` or its
+    compiled form). A world with disturbances or battery sag always runs the reference step."""
+
+    def __init__(self, worlds: Sequence[World], kernel: Callable) -> None:
+        self.worlds = tuple(worlds)
+        n = len(self.worlds)
+        self.kernel = kernel
+        self.python = np.array(
+            [w.disturb is not None or w.battery.params.sag for w in self.worlds], np.bool_
+        )
+        self._python = {i for i in range(n) if self.python[i]}
+        self.s = np.zeros((n, len(STATE)))
+        self.p = np.array([_params(w) for w in self.worlds], dtype=float)
+        self._left = np.zeros(n, np.int64)
+        self._held = set(range(n))  # worlds that hold the latest state (their rows are stale)
+        self.lock = threading.RLock()  # a world handed out on another thread (tests, status)
+
+    def world(self, i: int) -> World:
+        """Robot ``i``'s world with its latest state (its row copied back at the next step)."""
+        with self.lock:
+            if i not in self._held:
+                self._pull(i)
+                self._held.add(i)
+            return self.worlds[i]
+
+    def xy(self, i: int) -> tuple[float, float]:
+        """Robot ``i``'s point a now (without handing its world out)."""
+        if i in self._held:
+            w = self.worlds[i]
+            return w.x, w.y
+        row = self.s[i]
+        return float(row[X]), float(row[Y])
+
+    def time(self, i: int) -> float:
+        """Robot ``i``'s sim time now (without handing its world out)."""
+        return self.worlds[i].t if i in self._held else float(self.s[i, T])
+
+    def step(self) -> float:
+        """One physics step of every world; the largest move of point a (|dx| + |dy|)."""
+        with self.lock:
+            held = self._held
+            if len(held) > len(self._python):
+                for i in held - self._python:
+                    self._push(i)
+                held.intersection_update(self._python)
+            n, moved = self.kernel(self.s, self.p, self.python, self._left)
+            for k in range(n):
+                w = self.world(int(self._left[k]))
+                x, y = w.x, w.y
+                w.step()
+                d = abs(w.x - x) + abs(w.y - y)
+                if d > moved:
+                    moved = d
+            return moved
+
+    def _push(self, i: int) -> None:
+        w = self.worlds[i]
+        (m1, m2), md, (w_r, w_l), (a_r, a_l) = w.motors, w.md25, w.w, w.wheel_angle
+        avg1, avg2 = md._current_avg
+        timeout_on = md.timeout_enabled and not md.timed_out
+        self.s[i] = (
+            *(w.x, w.y, w.theta, w_r, w_l, a_r, a_l),
+            *(m1.current, m2.current, m1.voltage, m2.voltage, avg1, avg2, md.battery_v),
+            *(w.battery.current, w.t, w.steps, md.duty[0], md.duty[1]),
+            *(md._reg_next, md._ramp_next, md.last_traffic, 1.0 if timeout_on else 0.0),
+        )
+
+    def _pull(self, i: int) -> None:
+        w = self.worlds[i]
+        (x, y, th, w_r, w_l, a_r, a_l, i1, i2, v1, v2, avg1, avg2, mdb, bat_i, t, steps) = (
+            self.s[i, :DUTY1].tolist()
+        )
+        (m1, m2), md = w.motors, w.md25
+        w.x, w.y, w.theta, w.t, w.steps = x, y, th, t, int(steps)
+        w.w[0], w.w[1], w.wheel_angle[0], w.wheel_angle[1] = w_r, w_l, a_r, a_l
+        m1.current, m2.current, m1.voltage, m2.voltage = i1, i2, v1, v2
+        md._current_avg[0], md._current_avg[1], md.battery_v = avg1, avg2, mdb
+        w.battery.current = bat_i

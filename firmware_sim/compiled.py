@@ -1,0 +1,43 @@
+"""The arena's physics step compiled by numba: :func:`firmware_sim.batch.step_rows`.
+
+Importing this module needs numba (``ImportError`` otherwise; the arena then steps each world
+with the plain :meth:`firmware_sim.body.World.step`). It compiles the *same* function,
+``batch.step_rows``, with ``cache=True`` (machine code kept beside the source in
+``__pycache__``, so only the first run on a machine compiles), and gives the stiction branch's
+:func:`firmware_sim.emg30.accelerations` (and its ``_sign``) their numba implementations: the
+same Python functions, compiled. The world's step stays the readable reference; a test holds
+this kernel to it bit for bit.
+"""
+
+from __future__ import annotations
+
+import numba
+from numba.extending import overload
+
+from firmware_sim import batch, emg30
+
+__all__ = ["step_rows"]
+
+
+# the implementation's signature, annotations included, as numba's overload requires
+@overload(emg30._sign)
+def _sign(x: float):
+    return emg30._sign
+
+
+@overload(emg30.accelerations)
+def _accelerations(
+    m11: float,
+    m12: float,
+    m22: float,
+    t1: float,
+    t2: float,
+    w1: float,
+    w2: float,
+    c1: float,
+    c2: float,
+):
+    return emg30.accelerations
+
+
+step_rows = numba.njit(cache=True)(batch.step_rows)
