@@ -2,7 +2,7 @@
 
 :func:`step_rows` is :meth:`firmware_sim.body.World.step` for every robot of an arena whose
 MD25 has no timer due and who has no disturbance and no battery sag, on a state array (one row
-per robot, columns :data:`STATE`) and a parameter array (:data:`PARAMS`), with the same
+per robot) and a parameter array (one row per robot), with the same
 operations in the same order, so the floats are the reference's bit for bit
 (``tests/firmware_sim/test_batch.py``). It lists the robots it left: those run the reference
 step in Python (the MD25's register logic, the disturbances, the battery's sag).
@@ -27,18 +27,10 @@ import numpy as np
 from firmware_sim.body import World
 from firmware_sim.emg30 import accelerations
 
-#: State columns: pose, wheel speeds and angles (robot sense), motor currents and volts (motor
-#: sense), the MD25's averaged currents and battery reading, the battery's current, time, steps,
-#: then the MD25's duties and timers (read only by the kernel).
-STATE = (
-    "x y theta w_r w_l angle_r angle_l i1 i2 v1 v2 avg1 avg2 md25_battery battery_i t steps "
-    "duty1 duty2 reg_next ramp_next last_traffic timeout_on"
-).split()
-#: Parameter columns, fixed for a robot the kernel steps.
-PARAMS = (
-    "v_bat ke1 r1 kt1 b1 decay1 ke2 r2 kt2 b2 decay2 pol0 pol1 m11 m12 m22 c_r c_l "
-    "load_r load_l grip_r grip_l r d avg_a timeout_s dt"
-).split()
+# State columns: pose, wheel speeds and angles (robot sense), motor currents and volts (motor
+# sense), the MD25's averaged currents and battery reading, the battery's current, time, steps;
+# then the MD25's duties and timers (read only by the kernel). Parameter columns: fixed for a
+# robot the kernel steps.
 (X, Y, TH, WR, WL, AR, AL, I1, I2, V1, V2, AVG1, AVG2, MDB, BATI, T, STEPS) = range(17)
 (DUTY1, DUTY2, REG_NEXT, RAMP_NEXT, LAST_TRAFFIC, TIMEOUT_ON) = range(17, 23)
 (VBAT, KE1, R1, KT1, B1, DEC1, KE2, R2, KT2, B2, DEC2, POL0, POL1) = range(13)
@@ -118,7 +110,7 @@ def step_rows(s, p, python, left):
 
 
 def _params(w: World) -> list[float]:
-    """``w``'s row of :data:`PARAMS`."""
+    """``w``'s row of parameters (columns VBAT ... DT)."""
     (m1, m2), md = w.motors, w.md25
     p1, p2 = m1.params, m2.params
     return [
@@ -150,7 +142,7 @@ class Rows:
             [w.disturb is not None or w.battery.params.sag for w in self.worlds], np.bool_
         )
         self._python = {i for i in range(n) if self.python[i]}
-        self.s = np.zeros((n, len(STATE)))
+        self.s = np.zeros((n, TIMEOUT_ON + 1))
         self.p = np.array([_params(w) for w in self.worlds], dtype=float)
         self._left = np.zeros(n, np.int64)
         self._held = set(range(n))  # worlds that hold the latest state (their rows are stale)
@@ -208,9 +200,9 @@ class Rows:
 
     def _pull(self, i: int) -> None:
         w = self.worlds[i]
-        (x, y, th, w_r, w_l, a_r, a_l, i1, i2, v1, v2, avg1, avg2, mdb, bat_i, t, steps) = (
-            self.s[i, :DUTY1].tolist()
-        )
+        (x, y, th, w_r, w_l, a_r, a_l, i1, i2, v1, v2, avg1, avg2, mdb, bat_i, t, steps) = self.s[
+            i, :DUTY1
+        ].tolist()
         (m1, m2), md = w.motors, w.md25
         w.x, w.y, w.theta, w.t, w.steps = x, y, th, t, int(steps)
         w.w[0], w.w[1], w.wheel_angle[0], w.wheel_angle[1] = w_r, w_l, a_r, a_l

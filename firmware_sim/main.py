@@ -151,7 +151,7 @@ class FirmwareSim:
         e, n = self.config.espino, len(self.firmwares)
         if n == 1:
             self.arena.ids = (ctx.status()["robot"],)
-        for i, fw in enumerate(self.firmwares):
+        for i in range(n):
             port = fleet_port(e.udp_port, i) if e.udp_port else 0
             sock = ctx.udp(
                 bind=(e.host, port),
