@@ -108,9 +108,9 @@ def robot_disturbances(
 
 
 @functools.cache
-def compiled_kernel() -> Callable | None:
-    """The compiled physics step (:func:`firmware_sim.compiled.step_rows`), or None (said
-    once) where numba cannot be imported."""
+def compiled_kernels() -> tuple[Callable, Callable] | None:
+    """The compiled physics (:func:`firmware_sim.compiled.step_rows`, ``advance_rows``), or
+    None (said once) where numba cannot be imported."""
     try:
         from firmware_sim import compiled
     except ImportError as exc:
@@ -120,7 +120,7 @@ def compiled_kernel() -> Callable | None:
             exc,
         )
         return None
-    return compiled.step_rows
+    return compiled.step_rows, compiled.advance_rows
 
 
 class Arena:
@@ -149,8 +149,8 @@ class Arena:
         self.radius = config.body_radius
         self.half = (config.arena_m[0] / 2, config.arena_m[1] / 2)
         self.dt = self._worlds[0].dt
-        kernel = compiled_kernel() if compiled else None
-        self._rows = Rows(self._worlds, kernel) if kernel is not None else None
+        kernels = compiled_kernels() if compiled else None
+        self._rows = Rows(self._worlds, kernels) if kernels is not None else None
         self.steps = 0
         self.contacts: list[Contact] = []  # every contact so far, in order
         self._touching: set[tuple[int, int]] = set()  # pairs (i < j) in contact now
@@ -207,6 +207,35 @@ class Arena:
         ):
             return ()
         return self.resolve()
+
+    def advance(self, n: int) -> tuple[int, list[Contact]]:
+        """Up to ``n`` calls of :meth:`step`, stopping after one where contacts began: the
+        steps done and those contacts. The compiled kernel takes the steps where no robot needs
+        Python in one call (:func:`firmware_sim.batch.advance_rows`), with the same test of
+        the contacts after each of them; :meth:`step` takes the others."""
+        done = 0
+        while done < n:
+            if self._rows is not None:
+                one = self._pairs is None
+                flagged = bool(self._at_wall) if one else bool(self._touching or self._at_wall)
+                margins = self._clear if one else (self._pair_margin, self._wall_margin)
+                k, moved, why = self._rows.advance(n - done, self._moved, flagged, margins)
+                self.steps += k
+                done += k
+                if not one:
+                    self._moved = moved
+                if why == 2:
+                    new = self.resolve()
+                    if new:
+                        return done, new
+                    continue
+                if why == 0:
+                    break
+            new = list(self.step())
+            done += 1
+            if new:
+                return done, new
+        return done, []
 
     def _physics(self) -> float:
         """One physics step of every world; the largest move of a point a (|dx| + |dy|)."""

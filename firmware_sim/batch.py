@@ -37,76 +37,119 @@ from firmware_sim.emg30 import accelerations
 (M11, M12, M22, CR, CL, LOADR, LOADL, GRIPR, GRIPL, RAD, TRACK, AVGA, TOUT, DT) = range(13, 27)
 
 
+def due(row, q):
+    """Whether the robot of ``row`` (its parameters ``q``) needs the MD25's register logic in
+    this step: :meth:`MD25.sense_and_step`'s test of the board's timers."""
+    t = row[T]
+    return (
+        t >= row[REG_NEXT]
+        or t >= row[RAMP_NEXT] - 1e-12
+        or (row[TIMEOUT_ON] != 0.0 and t - row[LAST_TRAFFIC] > q[TOUT])
+    )
+
+
+def step_row(row, q):
+    """:meth:`World.step` of the robot of ``row`` (no timer due, no disturbance, no sag);
+    returns the move of point a, |dx| + |dy|."""
+    t = row[T]
+    dt = q[DT]
+    # MD25.sense_and_step: the analogue readings, the duties unchanged
+    c1, c2 = row[I1], row[I2]
+    row[MDB] = q[VBAT]
+    a = q[AVGA]
+    row[AVG1] += a * (abs(c1) - row[AVG1])
+    row[AVG2] += a * (abs(c2) - row[AVG2])
+    duty1, duty2 = row[DUTY1], row[DUTY2]
+    row[BATI] = duty1 * c1 + duty2 * c2  # Battery.step without sag
+    v_bat = q[VBAT]
+    w_r, w_l = row[WR], row[WL]
+    # armature: i(t+dt) = i_ss + (i - i_ss) exp(-R dt / L), motor speed = polarity * w
+    volt1, volt2 = duty1 * v_bat, duty2 * v_bat
+    i_ss = (volt1 - q[KE1] * (q[POL0] * w_r)) / q[R1]
+    i1 = i_ss + (c1 - i_ss) * q[DEC1]
+    i_ss = (volt2 - q[KE2] * (q[POL1] * w_l)) / q[R2]
+    i2 = i_ss + (c2 - i_ss) * q[DEC2]
+    row[I1], row[I2], row[V1], row[V2] = i1, i2, volt1, volt2
+    t_r = q[POL0] * q[KT1] * i1 - q[B1] * w_r + q[LOADR]
+    t_l = q[POL1] * q[KT2] * i2 - q[B2] * w_l + q[LOADL]
+    m11, m12, m22 = q[M11], q[M12], q[M22]
+    c_r, c_l = q[CR], q[CL]
+    if (w_r > 0.0 or w_r < 0.0) and (w_l > 0.0 or w_l < 0.0):
+        # both wheels turning: M [a_r, a_l] = T - c sign(w)
+        r1, r2 = t_r - (c_r if w_r > 0.0 else -c_r), t_l - (c_l if w_l > 0.0 else -c_l)
+        det = m11 * m22 - m12 * m12
+        a_r, a_l = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+    else:  # a wheel at rest: stiction
+        a_r, a_l = accelerations(m11, m12, m22, t_r, t_l, w_r, w_l, c_r, c_l)
+    # Euler, stopping at zero rather than crossing it under friction
+    w_new = w_r + a_r * dt
+    w_r = 0.0 if w_r != 0.0 and w_new * w_r < 0.0 else w_new
+    w_new = w_l + a_l * dt
+    w_l = 0.0 if w_l != 0.0 and w_new * w_l < 0.0 else w_new
+    row[WR], row[WL] = w_r, w_l
+    row[AR] += w_r * dt
+    row[AL] += w_l * dt
+    g_r, g_l = q[GRIPR] * w_r, q[GRIPL] * w_l
+    r = q[RAD]
+    v = r * (g_r + g_l) / 2
+    omega = r * (g_r - g_l) / q[TRACK]
+    x, y, theta = row[X], row[Y], row[TH]
+    mid = theta + omega * dt / 2
+    row[X] = x + v * dt * math.cos(mid)
+    row[Y] = y + v * dt * math.sin(mid)
+    row[TH] = theta + omega * dt
+    row[T] = t + dt
+    row[STEPS] += 1.0
+    return abs(row[X] - x) + abs(row[Y] - y)
+
+
 def step_rows(s, p, python, left):
-    """One physics step of every robot of ``s`` (rows) not flagged in ``python`` whose MD25 has
-    no timer due; the others' indices go to ``left``. Returns ``(len(left), largest move)``,
+    """One physics step of every robot of ``s`` (rows) not flagged in ``python`` and not
+    :func:`due`; the others' indices go to ``left``. Returns ``(len(left), largest move)``,
     a move being |dx| + |dy| of point a over the step (the arena's contact margin)."""
     n_left = 0
     moved = 0.0
     for i in range(s.shape[0]):
-        row, q = s[i], p[i]
-        t = row[T]
-        if (
-            python[i]
-            or t >= row[REG_NEXT]
-            or t >= row[RAMP_NEXT] - 1e-12
-            or (row[TIMEOUT_ON] != 0.0 and t - row[LAST_TRAFFIC] > q[TOUT])
-        ):  # MD25.sense_and_step's test: the board's register logic is due
+        if python[i] or due(s[i], p[i]):
             left[n_left] = i
             n_left += 1
             continue
-        dt = q[DT]
-        # MD25.sense_and_step: the analogue readings, the duties unchanged
-        c1, c2 = row[I1], row[I2]
-        row[MDB] = q[VBAT]
-        a = q[AVGA]
-        row[AVG1] += a * (abs(c1) - row[AVG1])
-        row[AVG2] += a * (abs(c2) - row[AVG2])
-        duty1, duty2 = row[DUTY1], row[DUTY2]
-        row[BATI] = duty1 * c1 + duty2 * c2  # Battery.step without sag
-        v_bat = q[VBAT]
-        w_r, w_l = row[WR], row[WL]
-        # armature: i(t+dt) = i_ss + (i - i_ss) exp(-R dt / L), motor speed = polarity * w
-        volt1, volt2 = duty1 * v_bat, duty2 * v_bat
-        i_ss = (volt1 - q[KE1] * (q[POL0] * w_r)) / q[R1]
-        i1 = i_ss + (c1 - i_ss) * q[DEC1]
-        i_ss = (volt2 - q[KE2] * (q[POL1] * w_l)) / q[R2]
-        i2 = i_ss + (c2 - i_ss) * q[DEC2]
-        row[I1], row[I2], row[V1], row[V2] = i1, i2, volt1, volt2
-        t_r = q[POL0] * q[KT1] * i1 - q[B1] * w_r + q[LOADR]
-        t_l = q[POL1] * q[KT2] * i2 - q[B2] * w_l + q[LOADL]
-        m11, m12, m22 = q[M11], q[M12], q[M22]
-        c_r, c_l = q[CR], q[CL]
-        if (w_r > 0.0 or w_r < 0.0) and (w_l > 0.0 or w_l < 0.0):
-            # both wheels turning: M [a_r, a_l] = T - c sign(w)
-            r1, r2 = t_r - (c_r if w_r > 0.0 else -c_r), t_l - (c_l if w_l > 0.0 else -c_l)
-            det = m11 * m22 - m12 * m12
-            a_r, a_l = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-        else:  # a wheel at rest: stiction
-            a_r, a_l = accelerations(m11, m12, m22, t_r, t_l, w_r, w_l, c_r, c_l)
-        # Euler, stopping at zero rather than crossing it under friction
-        w_new = w_r + a_r * dt
-        w_r = 0.0 if w_r != 0.0 and w_new * w_r < 0.0 else w_new
-        w_new = w_l + a_l * dt
-        w_l = 0.0 if w_l != 0.0 and w_new * w_l < 0.0 else w_new
-        row[WR], row[WL] = w_r, w_l
-        row[AR] += w_r * dt
-        row[AL] += w_l * dt
-        g_r, g_l = q[GRIPR] * w_r, q[GRIPL] * w_l
-        r = q[RAD]
-        v = r * (g_r + g_l) / 2
-        omega = r * (g_r - g_l) / q[TRACK]
-        x, y, theta = row[X], row[Y], row[TH]
-        mid = theta + omega * dt / 2
-        row[X] = x + v * dt * math.cos(mid)
-        row[Y] = y + v * dt * math.sin(mid)
-        row[TH] = theta + omega * dt
-        row[T] = t + dt
-        row[STEPS] += 1.0
-        d = abs(row[X] - x) + abs(row[Y] - y)
+        d = step_row(s[i], p[i])
         if d > moved:
             moved = d
     return n_left, moved
+
+
+def advance_rows(s, p, n, moved_sum, flagged, margins):
+    """Up to ``n`` physics steps of every robot (none flagged Python), as many calls of
+    :func:`step_rows` with nothing left and the arena's test after each of them.
+
+    The arena's test (:meth:`firmware_sim.arena.Arena.step`): with one robot, ``margins`` =
+    (cx, cy) the box where point a has no wall to resolve; with several, ``moved_sum`` is the
+    largest moves summed since the last check and ``margins`` = (pair margin, wall margin);
+    ``flagged``: a contact is on (the arena resolves after every step). Returns ``(steps done,
+    moved_sum, why)``: ``why`` 0 for all ``n``, 1 when the next step has a robot :func:`due`
+    (not taken), 2 when the arena must resolve after the last step."""
+    one = s.shape[0] == 1
+    for k in range(n):
+        for i in range(s.shape[0]):
+            if due(s[i], p[i]):
+                return k, moved_sum, 1
+        moved = 0.0
+        for i in range(s.shape[0]):
+            d = step_row(s[i], p[i])
+            if d > moved:
+                moved = d
+        if one:
+            x, y = s[0, X], s[0, Y]
+            if flagged or not (-margins[0] < x < margins[0] and -margins[1] < y < margins[1]):
+                return k + 1, moved_sum, 2
+            continue
+        moved_sum += moved
+        total = moved_sum + 1e-9  # rounding slack
+        if flagged or not (2 * total < margins[0] and total < margins[1]):
+            return k + 1, moved_sum, 2
+    return n, moved_sum, 0
 
 
 def _params(w: World) -> list[float]:
@@ -131,13 +174,14 @@ def _params(w: World) -> list[float]:
 
 
 class Rows:
-    """The worlds of an arena and their rows, stepped by ``kernel`` (:func:`step_rows` or its
-    compiled form). A world with disturbances or battery sag always runs the reference step."""
+    """The worlds of an arena and their rows, stepped by ``kernels``: (:func:`step_rows`,
+    :func:`advance_rows`) or their compiled forms. A world with disturbances or battery sag
+    always runs the reference step."""
 
-    def __init__(self, worlds: Sequence[World], kernel: Callable) -> None:
+    def __init__(self, worlds: Sequence[World], kernels: tuple[Callable, Callable]) -> None:
         self.worlds = tuple(worlds)
         n = len(self.worlds)
-        self.kernel = kernel
+        self.kernel, self._advance = kernels
         self.python = np.array(
             [w.disturb is not None or w.battery.params.sag for w in self.worlds], np.bool_
         )
@@ -171,11 +215,7 @@ class Rows:
     def step(self) -> float:
         """One physics step of every world; the largest move of point a (|dx| + |dy|)."""
         with self.lock:
-            held = self._held
-            if len(held) > len(self._python):
-                for i in held - self._python:
-                    self._push(i)
-                held.intersection_update(self._python)
+            self._push_held()
             n, moved = self.kernel(self.s, self.p, self.python, self._left)
             for k in range(n):
                 w = self.world(int(self._left[k]))
@@ -185,6 +225,23 @@ class Rows:
                 if d > moved:
                     moved = d
             return moved
+
+    def advance(
+        self, n: int, moved_sum: float, flagged: bool, margins: tuple[float, float]
+    ) -> tuple[int, float, int]:
+        """:func:`advance_rows` (none runs it while a world runs the reference step)."""
+        if self._python:
+            return 0, moved_sum, 1
+        with self.lock:
+            self._push_held()
+            return self._advance(self.s, self.p, n, moved_sum, flagged, margins)
+
+    def _push_held(self) -> None:
+        held = self._held
+        if len(held) > len(self._python):
+            for i in held - self._python:
+                self._push(i)
+            held.intersection_update(self._python)
 
     def _push(self, i: int) -> None:
         w = self.worlds[i]

@@ -1,10 +1,12 @@
-"""The arena's physics step compiled by numba: :func:`firmware_sim.batch.step_rows`.
+"""The arena's physics compiled by numba: :func:`firmware_sim.batch.step_rows` and
+:func:`firmware_sim.batch.advance_rows`.
 
 Importing this module needs numba (``ImportError`` otherwise; the arena then steps each world
-with the plain :meth:`firmware_sim.body.World.step`). It compiles the *same* function,
-``batch.step_rows``, with ``cache=True`` (machine code kept beside the source in
-``__pycache__``, so only the first run on a machine compiles), and gives the stiction branch's
-:func:`firmware_sim.emg30.accelerations` (and its ``_sign``) their numba implementations: the
+with the plain :meth:`firmware_sim.body.World.step`). It compiles the *same* functions
+with ``cache=True`` (machine code kept beside the source in
+``__pycache__``, so only the first run on a machine compiles), and gives the functions they
+call (``batch.due``, ``batch.step_row``, the stiction branch's
+:func:`firmware_sim.emg30.accelerations` and its ``_sign``) their numba implementations: the
 same Python functions, compiled. The world's step stays the readable reference; a test holds
 this kernel to it bit for bit.
 """
@@ -16,7 +18,7 @@ from numba.extending import overload
 
 from firmware_sim import batch, emg30
 
-__all__ = ["step_rows"]
+__all__ = ["advance_rows", "step_rows"]
 
 
 # the implementation's signature, annotations included, as numba's overload requires
@@ -40,4 +42,15 @@ def _accelerations(
     return emg30.accelerations
 
 
+@overload(batch.due)
+def _due(row, q):
+    return batch.due
+
+
+@overload(batch.step_row)
+def _step_row(row, q):
+    return batch.step_row
+
+
 step_rows = numba.njit(cache=True)(batch.step_rows)
+advance_rows = numba.njit(cache=True)(batch.advance_rows)

@@ -182,13 +182,17 @@ class FirmwareSim:
         return self._t0 + (k + every - k % every) * self.arena.dt
 
     def _advance(self, mono: float) -> None:
-        # the hot path of the emulator: the slot arithmetic inline
+        # the hot path of the emulator: the slot arithmetic inline, the steps up to the next
+        # truth period (or contact) in one call of the arena
         arena, t0, dt, every = self.arena, self._t0, self.arena.dt, self.truth_every
-        k = arena.steps
-        while t0 + (k + 1) * dt <= mono + _SLOT_TOL_S:  # the end of step k + 1 has come
-            for contact in arena.step():
+        k = end = arena.steps
+        while t0 + (end + 1) * dt <= mono + _SLOT_TOL_S:  # the end of step end + 1 has come
+            end += 1
+        while k < end:
+            done, contacts = arena.advance(min(end, k + every - k % every) - k)
+            for contact in contacts:
                 self._contact(contact)
-            k += 1
+            k += done
             if k % every == 0:
                 self._publish(self._wall0_ns + round((t0 + k * dt) * 1e9))
 

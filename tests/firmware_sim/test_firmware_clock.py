@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
 
 import pytest
 
@@ -66,15 +65,18 @@ def test_truth_stamps_are_the_step_slots_not_the_publication_times():
 
 def _trace_speeds(arena: Arena) -> list[list[int]]:
     """The MD25 speed registers each step of ``arena``'s robot 0 starts from (index k: step
-    k + 1)."""
+    k + 1): those at the start of each :meth:`Arena.advance`, for each of its steps (only an
+    I2C transaction, between two calls, writes them)."""
     trace: list[list[int]] = []
-    step = arena.step
+    advance = arena.advance
 
-    def traced() -> Sequence[Contact]:
-        trace.append(list(arena.world(0).md25.speed))
-        return step()
+    def traced(n: int) -> tuple[int, list[Contact]]:
+        speed = list(arena.world(0).md25.speed)
+        done, contacts = advance(n)
+        trace.extend([speed] * done)
+        return done, contacts
 
-    arena.step = traced
+    arena.advance = traced
     return trace
 
 
