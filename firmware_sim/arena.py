@@ -108,8 +108,9 @@ def robot_disturbances(
 
 
 @functools.cache
-def compiled_kernels() -> tuple[Callable, Callable] | None:
-    """The compiled physics (:func:`firmware_sim.compiled.step_rows`, ``advance_rows``), or
+def compiled_kernels() -> tuple[Callable, Callable, Callable] | None:
+    """The compiled physics (:mod:`firmware_sim.compiled`: ``step_rows``, ``step_listed``,
+    ``advance_rows``), or
     None (said once) where numba cannot be imported."""
     try:
         from firmware_sim import compiled
@@ -120,7 +121,7 @@ def compiled_kernels() -> tuple[Callable, Callable] | None:
             exc,
         )
         return None
-    return compiled.step_rows, compiled.advance_rows
+    return compiled.step_rows, compiled.step_listed, compiled.advance_rows
 
 
 class Arena:

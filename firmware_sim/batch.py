@@ -18,6 +18,7 @@ truth, contacts, I2C transactions, tests). This project's choice, measured by
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from collections.abc import Callable, Sequence
@@ -120,6 +121,17 @@ def step_rows(s, p, python, left):
     return n_left, moved
 
 
+def step_listed(s, p, listed, n):
+    """:func:`step_row` of the robots ``listed[:n]``; the largest move."""
+    moved = 0.0
+    for k in range(n):
+        i = listed[k]
+        d = step_row(s[i], p[i])
+        if d > moved:
+            moved = d
+    return moved
+
+
 def advance_rows(s, p, n, moved_sum, flagged, margins):
     """Up to ``n`` physics steps of every robot (none flagged Python), as many calls of
     :func:`step_rows` with nothing left and the arena's test after each of them.
@@ -175,13 +187,17 @@ def _params(w: World) -> list[float]:
 
 class Rows:
     """The worlds of an arena and their rows, stepped by ``kernels``: (:func:`step_rows`,
-    :func:`advance_rows`) or their compiled forms. A world with disturbances or battery sag
-    always runs the reference step."""
+    :func:`step_listed`, :func:`advance_rows`) or their compiled forms. A world with
+    disturbances or battery sag always runs the reference step; a robot whose MD25 has a timer
+    due runs :meth:`MD25.step` in Python (its encoders read from the row), then its physics in
+    the kernel."""
 
-    def __init__(self, worlds: Sequence[World], kernels: tuple[Callable, Callable]) -> None:
+    def __init__(
+        self, worlds: Sequence[World], kernels: tuple[Callable, Callable, Callable]
+    ) -> None:
         self.worlds = tuple(worlds)
         n = len(self.worlds)
-        self.kernel, self._advance = kernels
+        self.kernel, self._listed, self._advance = kernels
         self.python = np.array(
             [w.disturb is not None or w.battery.params.sag for w in self.worlds], np.bool_
         )
@@ -189,8 +205,20 @@ class Rows:
         self.s = np.zeros((n, TIMEOUT_ON + 1))
         self.p = np.array([_params(w) for w in self.worlds], dtype=float)
         self._left = np.zeros(n, np.int64)
+        self._due = np.zeros(n, np.int64)
         self._held = set(range(n))  # worlds that hold the latest state (their rows are stale)
         self.lock = threading.RLock()  # a world handed out on another thread (tests, status)
+        for i, w in enumerate(self.worlds):
+            if not self.python[i]:
+                w.md25.read_encoders_from(functools.partial(self._edges, i))
+
+    def _edges(self, i: int) -> tuple[int, int]:
+        """Robot ``i``'s encoder edges (:meth:`World.encoder_edges`) from its latest angles."""
+        w = self.worlds[i]
+        if i in self._held:
+            return w.encoder_edges()
+        (m1, m2), (pol0, pol1), row = w.motors, w.polarity, self.s[i]
+        return m1.counts(pol0 * float(row[AR])), m2.counts(pol1 * float(row[AL]))
 
     def world(self, i: int) -> World:
         """Robot ``i``'s world with its latest state (its row copied back at the next step)."""
@@ -216,14 +244,24 @@ class Rows:
         """One physics step of every world; the largest move of point a (|dx| + |dy|)."""
         with self.lock:
             self._push_held()
-            n, moved = self.kernel(self.s, self.p, self.python, self._left)
-            for k in range(n):
-                w = self.world(int(self._left[k]))
-                x, y = w.x, w.y
-                w.step()
-                d = abs(w.x - x) + abs(w.y - y)
+            s, n_due = self.s, 0
+            n, moved = self.kernel(s, self.p, self.python, self._left)
+            for i in self._left[:n].tolist():
+                if i in self._python:
+                    w = self.worlds[i]
+                    x, y = w.x, w.y
+                    w.step()
+                    d = abs(w.x - x) + abs(w.y - y)
+                else:  # MD25.sense_and_step's call of the board's step, then the physics
+                    md = self.worlds[i].md25
+                    s[i, DUTY1:] = (*md.step(float(s[i, T])), *md.timers())
+                    self._due[n_due] = i
+                    n_due += 1
+                    continue
                 if d > moved:
                     moved = d
+            if n_due:
+                moved = max(moved, self._listed(s, self.p, self._due, n_due))
             return moved
 
     def advance(
@@ -247,12 +285,10 @@ class Rows:
         w = self.worlds[i]
         (m1, m2), md, (w_r, w_l), (a_r, a_l) = w.motors, w.md25, w.w, w.wheel_angle
         avg1, avg2 = md._current_avg
-        timeout_on = md.timeout_enabled and not md.timed_out
         self.s[i] = (
             *(w.x, w.y, w.theta, w_r, w_l, a_r, a_l),
             *(m1.current, m2.current, m1.voltage, m2.voltage, avg1, avg2, md.battery_v),
-            *(w.battery.current, w.t, w.steps, md.duty[0], md.duty[1]),
-            *(md._reg_next, md._ramp_next, md.last_traffic, 1.0 if timeout_on else 0.0),
+            *(w.battery.current, w.t, w.steps, md.duty[0], md.duty[1], *md.timers()),
         )
 
     def _pull(self, i: int) -> None:

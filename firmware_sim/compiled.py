@@ -1,5 +1,5 @@
-"""The arena's physics compiled by numba: :func:`firmware_sim.batch.step_rows` and
-:func:`firmware_sim.batch.advance_rows`.
+"""The arena's physics compiled by numba: :func:`firmware_sim.batch.step_rows`,
+:func:`firmware_sim.batch.step_listed` and :func:`firmware_sim.batch.advance_rows`.
 
 Importing this module needs numba (``ImportError`` otherwise; the arena then steps each world
 with the plain :meth:`firmware_sim.body.World.step`). It compiles the *same* functions
@@ -18,7 +18,7 @@ from numba.extending import overload
 
 from firmware_sim import batch, emg30
 
-__all__ = ["advance_rows", "step_rows"]
+__all__ = ["advance_rows", "step_listed", "step_rows"]
 
 
 # the implementation's signature, annotations included, as numba's overload requires
@@ -53,4 +53,5 @@ def _step_row(row, q):
 
 
 step_rows = numba.njit(cache=True)(batch.step_rows)
+step_listed = numba.njit(cache=True)(batch.step_listed)
 advance_rows = numba.njit(cache=True)(batch.advance_rows)

@@ -158,6 +158,12 @@ class MD25:
             return self.step(t)
         return self.duty[0], self.duty[1]
 
+    def timers(self) -> tuple[float, float, float, float]:
+        """What :meth:`sense_and_step` tests: the next regulation and ramp instants (s; inf:
+        no ramp), the last traffic (s), and 1.0 while the timeout can fire (else 0.0)."""
+        armed = self.timeout_enabled and not self.timed_out
+        return self._reg_next, self._ramp_next, self.last_traffic, 1.0 if armed else 0.0
+
     def encoder(self, k: int) -> int:
         """Live signed 32-bit count of motor k (0 = motor 1)."""
         v = (self._raw_edges()[k] - self._enc_offset[k]) & 0xFFFFFFFF

@@ -1,0 +1,121 @@
+"""The compiled physics (firmware_sim/batch.py, compiled.py) against the reference step:
+the same floats, bit for bit, for one robot over thousands of steps (both wheels turning, a
+wheel at rest, a reversal) and for an arena whose robots collide, one of them disturbed."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from components.contract import fleet_robot_ids
+from firmware_sim.arena import Arena, compiled_kernels
+from firmware_sim.body import World
+from firmware_sim.config import SimConfig
+from firmware_sim.disturbance import Disturbance
+
+pytest.importorskip("numba")
+
+# MD25 speed bytes (mode 0: 128 stops, above it the motor turns one way, below the other)
+# from each step on: both wheels turning at different speeds, the right one stopped (it
+# comes to rest and stays there, held by stiction), then both reversed
+SCHEDULE = {0: (150, 170), 1500: (128, 170), 3000: (90, 100)}
+STEPS = 4500
+
+
+def _command(world: World, speeds: tuple[int, int]) -> None:
+    world.bus.write_register(world.md25.address, 0, speeds[0])
+    world.bus.write_register(world.md25.address, 1, speeds[1])
+
+
+def _state(world: World) -> dict:
+    """The truth message and what it leaves out (battery current, the MD25's duties)."""
+    return {
+        **world.truth(0),
+        "steps": world.steps,
+        "battery_current": world.battery.current,
+        "duty": list(world.md25.duty),
+    }
+
+
+def test_compiled_kernel_is_importable_where_numba_is():
+    assert compiled_kernels() is not None
+
+
+def test_compiled_steps_match_the_world_step_bit_for_bit():
+    reference, arena = World(SimConfig()), Arena(SimConfig(), ("ddr1",))
+    assert arena._rows is not None  # the compiled path
+    seen = {"right_at_rest": 0, "reversed": 0, "compared": 0}
+    chunks = (7, 13, 1, 20)  # uneven advances: the kernel stops between them
+    k, c = 0, 0
+    while k < STEPS:
+        if k in SCHEDULE:
+            _command(reference, SCHEDULE[k])
+            _command(arena.world(0), SCHEDULE[k])
+        n = min(chunks[c % len(chunks)], STEPS - k, *(s - k for s in SCHEDULE if s > k))
+        c += 1
+        for _ in range(n):
+            reference.step()
+        done, contacts = arena.advance(n)
+        assert (done, contacts) == (n, [])
+        k += n
+        if c % 2 == 0 or k == STEPS:
+            got = _state(arena.world(0))
+            assert got == _state(reference), f"after step {k}"
+            seen["compared"] += 1
+            w_r, w_l = got["wheel_speed"]
+            seen["right_at_rest"] += w_r == 0.0 and w_l != 0.0 and k > 1500
+            seen["reversed"] += k > 3000 and w_r > 0.0 and w_l > 0.0
+    # the run went through the three regimes (the first two bytes > 128 drive it backwards)
+    assert seen["compared"] > 200 and seen["right_at_rest"] > 20 and seen["reversed"] > 20
+    assert reference.x != 0.0 and reference.md25.counters["timeouts"] == 0
+
+
+def test_compiled_arena_matches_the_plain_one_with_contacts_and_a_disturbed_robot():
+    # r01 and r02 drive into each other, r03 drifts towards the wall, r04 drives alone
+    starts = ((-1.0, 0.0, 0.0), (-0.3, 0.05, math.pi), (2.0, 1.0, 0.0), (0.0, -1.2, 0.0))
+    cfg = SimConfig(robots=4, starts=starts)
+    ids = fleet_robot_ids(4)
+    drift = (Disturbance("drift", robot="r03", speed_mps=0.4, direction_deg=90.0),)
+    compiled, plain = Arena(cfg, ids, drift), Arena(cfg, ids, drift, compiled=False)
+    speeds = ((100, 100), (100, 100), (140, 140), (110, 150))
+    for arena in (compiled, plain):
+        for i, s in enumerate(speeds):
+            _command(arena.world(i), s)
+    for k in range(150):
+        got = [compiled.advance(20), plain.advance(20)]
+        assert got[0] == got[1], f"call {k}"
+        if k % 10 == 0:
+            assert [_state(w) for w in compiled.worlds] == [_state(w) for w in plain.worlds]
+    walls = [c for c in plain.contacts if c.b == "wall"]
+    assert compiled.contacts == plain.contacts and len(plain.contacts) > len(walls) > 0
+    assert compiled.steps == plain.steps > 2900 and compiled.t == plain.t
+
+
+def test_without_numba_each_robot_runs_the_plain_step_and_says_so_once():
+    # numba made unimportable in a child interpreter: two arenas, one warning, the same floats
+    code = """
+import logging, sys
+sys.modules["numba"] = None
+logging.basicConfig(level=logging.WARNING, format="%(message)s")
+from firmware_sim.arena import Arena
+from firmware_sim.body import World
+from firmware_sim.config import SimConfig
+arenas = [Arena(SimConfig(), ("ddr1",)), Arena(SimConfig(), ("ddr1",))]
+world = World(SimConfig())
+for w in (arenas[0].world(0), world):
+    w.bus.write_register(w.md25.address, 0, 150)
+    w.bus.write_register(w.md25.address, 1, 170)
+arenas[0].advance(500)
+for _ in range(500):
+    world.step()
+print(arenas[0]._rows is None, arenas[0].world(0).truth(0) == world.truth(0))
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert out.stdout.split() == ["True", "True"]
+    warnings = [line for line in out.stderr.splitlines() if "numba is not importable" in line]
+    assert len(warnings) == 1 and "plain Python physics step" in warnings[0]
