@@ -203,6 +203,7 @@ class Rows:
         )
         self._python = {i for i in range(n) if self.python[i]}
         self.s = np.zeros((n, TIMEOUT_ON + 1))
+        self._m = memoryview(self.s)  # its items as Python floats, faster than numpy's
         self.p = np.array([_params(w) for w in self.worlds], dtype=float)
         self._left = np.zeros(n, np.int64)
         self._due = np.zeros(n, np.int64)
@@ -217,8 +218,8 @@ class Rows:
         w = self.worlds[i]
         if i in self._held:
             return w.encoder_edges()
-        (m1, m2), (pol0, pol1), row = w.motors, w.polarity, self.s[i]
-        return m1.counts(pol0 * float(row[AR])), m2.counts(pol1 * float(row[AL]))
+        (m1, m2), (pol0, pol1), m = w.motors, w.polarity, self._m
+        return m1.counts(pol0 * m[i, AR]), m2.counts(pol1 * m[i, AL])
 
     def world(self, i: int) -> World:
         """Robot ``i``'s world with its latest state (its row copied back at the next step)."""
@@ -233,18 +234,17 @@ class Rows:
         if i in self._held:
             w = self.worlds[i]
             return w.x, w.y
-        row = self.s[i]
-        return float(row[X]), float(row[Y])
+        return self._m[i, X], self._m[i, Y]
 
     def time(self, i: int) -> float:
         """Robot ``i``'s sim time now (without handing its world out)."""
-        return self.worlds[i].t if i in self._held else float(self.s[i, T])
+        return self.worlds[i].t if i in self._held else self._m[i, T]
 
     def step(self) -> float:
         """One physics step of every world; the largest move of point a (|dx| + |dy|)."""
         with self.lock:
             self._push_held()
-            s, n_due = self.s, 0
+            s, m, n_due = self.s, self._m, 0
             n, moved = self.kernel(s, self.p, self.python, self._left)
             for i in self._left[:n].tolist():
                 if i in self._python:
@@ -254,7 +254,10 @@ class Rows:
                     d = abs(w.x - x) + abs(w.y - y)
                 else:  # MD25.sense_and_step's call of the board's step, then the physics
                     md = self.worlds[i].md25
-                    s[i, DUTY1:] = (*md.step(float(s[i, T])), *md.timers())
+                    m[i, DUTY1], m[i, DUTY2] = md.step(m[i, T])
+                    m[i, REG_NEXT], m[i, RAMP_NEXT], m[i, LAST_TRAFFIC], m[i, TIMEOUT_ON] = (
+                        md.timers()
+                    )
                     self._due[n_due] = i
                     n_due += 1
                     continue
