@@ -53,6 +53,7 @@ from firmware_sim.batch import Rows
 from firmware_sim.body import World
 from firmware_sim.config import SimConfig
 from firmware_sim.disturbance import Disturbance
+from firmware_sim.md25 import MD25
 
 log = logging.getLogger("firmware_sim")
 
@@ -176,6 +177,22 @@ class Arena:
     def world(self, i: int) -> World:
         """Robot ``i``'s world with its latest state, to read or change until the next step."""
         return self._worlds[i] if self._rows is None else self._rows.world(i)
+
+    def observe(self, i: int) -> World:
+        """Robot ``i``'s world with its latest state, to read, or for I2C transactions with its
+        MD25 followed by :meth:`board_changed` (cheaper than :meth:`world`: nothing to copy
+        back at the next step)."""
+        return self._worlds[i] if self._rows is None else self._rows.observe(i)
+
+    def board_changed(self, i: int) -> None:
+        """Robot ``i``'s MD25 took I2C transactions since :meth:`observe`."""
+        if self._rows is not None:
+            self._rows.board_changed(i)
+
+    def boards(self) -> tuple[MD25, ...]:
+        """The robots' MD25s, for their own flags and counters (``timed_out``, ``counters``;
+        their analogue registers are those of :meth:`observe`)."""
+        return tuple(w.md25 for w in self._worlds)
 
     def _xy(self, i: int) -> tuple[float, float]:
         if self._rows is None:

@@ -12,7 +12,9 @@ step in Python (the MD25's register logic, the disturbances, the battery's sag).
 EMG30s and battery) and its row. The rows hold the latest state of the robots the kernel
 steps; a world handed out by :meth:`Rows.world` is brought up to date first and holds the
 latest state until the next kernel call copies it back (so a caller may read or change it:
-truth, contacts, I2C transactions, tests). This project's choice, measured by
+contacts, tests); one handed out by :meth:`Rows.observe` is brought up to date to be read
+(truth, status) or to take I2C transactions (:meth:`Rows.board_changed` then copies the MD25's
+duties and timers to the row). This project's choice, measured by
 ``bench/bench_against.py`` (its ``physics`` workload) and ``bench/bench_fleet.py``.
 """
 
@@ -228,6 +230,23 @@ class Rows:
                 self._pull(i)
                 self._held.add(i)
             return self.worlds[i]
+
+    def observe(self, i: int) -> World:
+        """Robot ``i``'s world with its latest state, to read (its row stays the latest: a
+        change to the world is lost, except the MD25's, kept by :meth:`board_changed`)."""
+        with self.lock:
+            if i not in self._held:
+                self._pull(i)
+            return self.worlds[i]
+
+    def board_changed(self, i: int) -> None:
+        """Robot ``i``'s MD25 took I2C transactions: its duties and timers to its row (the
+        rest of its state in the row is unchanged by them)."""
+        with self.lock:
+            if i not in self._held:
+                md, m = self.worlds[i].md25, self._m
+                m[i, DUTY1], m[i, DUTY2] = md.duty
+                m[i, REG_NEXT], m[i, RAMP_NEXT], m[i, LAST_TRAFFIC], m[i, TIMEOUT_ON] = md.timers()
 
     def xy(self, i: int) -> tuple[float, float]:
         """Robot ``i``'s point a now (without handing its world out)."""

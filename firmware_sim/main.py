@@ -197,9 +197,9 @@ class FirmwareSim:
                 self._publish(self._wall0_ns + round((t0 + k * dt) * 1e9))
 
     def _publish(self, t_ns: int) -> None:
-        for world, pub in zip(self.arena.worlds, self.pubs, strict=True):
+        for i, pub in enumerate(self.pubs):
             try:
-                pub.put(world.truth(t_ns))
+                pub.put(self.arena.observe(i).truth(t_ns))
                 self.truth_published += 1
             except (ValueError, RuntimeError, OSError) as exc:  # must not stop physics
                 self.truth_errors += 1
@@ -222,8 +222,11 @@ class FirmwareSim:
     def on_datagram(self, i: int, data: bytes, source: tuple[str, int]) -> None:
         """Robot ``i``'s wheel datagram, after its world is stepped to the present."""
         self._advance(self.clock.monotonic())
-        self.arena.world(i)  # its latest state, for the MD25's I2C transactions
-        self.firmwares[i].handle_datagram(data, source)
+        self.arena.observe(i)  # its latest state, for the MD25's I2C transactions
+        try:
+            self.firmwares[i].handle_datagram(data, source)
+        finally:
+            self.arena.board_changed(i)
 
     def tick(self, mono: float) -> float:
         due = self._next_truth_slot()
@@ -234,11 +237,11 @@ class FirmwareSim:
             if late > 0.005:
                 self.late_5ms += 1
         self._advance(mono)
-        for i, world in enumerate(self.arena.worlds):
-            timed_out = world.md25.timed_out
+        for i, md25 in enumerate(self.arena.boards()):
+            timed_out = md25.timed_out
             if timed_out != self._md25_timed_out[i]:
                 self._md25_timed_out[i] = timed_out
-                who = f"{self.arena.ids[i]} " if len(self.arena.worlds) > 1 else ""
+                who = f"{self.arena.ids[i]} " if len(self.firmwares) > 1 else ""
                 if timed_out:
                     log.warning(
                         "%sMD25 timeout: no I2C traffic for %.1f s, motors stopped",
@@ -253,7 +256,7 @@ class FirmwareSim:
         log.info("stopped: %s", self.stats())
 
     def stats(self) -> dict[str, Any]:
-        worlds = self.arena.worlds
+        boards = self.arena.boards()
         return {
             "steps": self.arena.steps,
             "sim_time_s": self.arena.steps * self.arena.dt,
@@ -261,7 +264,7 @@ class FirmwareSim:
             "truth_errors": self.truth_errors,
             "late_5ms": self.late_5ms,
             "max_late_ms": 1e3 * self.max_late_s,
-            "md25_timeouts": sum(w.md25.counters["timeouts"] for w in worlds),
+            "md25_timeouts": sum(md25.counters["timeouts"] for md25 in boards),
             "contacts": len(self.arena.contacts),
         }
 

@@ -13,7 +13,7 @@ import pytest
 from components.contract import fleet_robot_ids
 from firmware_sim.arena import Arena, compiled_kernels
 from firmware_sim.body import World
-from firmware_sim.config import SimConfig
+from firmware_sim.config import MD25Config, SimConfig
 from firmware_sim.disturbance import Disturbance
 
 pytest.importorskip("numba")
@@ -21,7 +21,7 @@ pytest.importorskip("numba")
 # MD25 speed bytes (mode 0: 128 stops, above it the motor turns one way, below the other)
 # from each step on: both wheels turning at different speeds, the right one stopped (it
 # comes to rest and stays there, held by stiction), then both reversed
-SCHEDULE = {0: (150, 170), 1500: (128, 170), 3000: (90, 100)}
+SCHEDULE = {0: (150, 170), 1503: (128, 170), 3007: (90, 100)}  # off the regulator grid
 STEPS = 4500
 
 
@@ -44,8 +44,11 @@ def test_compiled_kernel_is_importable_where_numba_is():
     assert compiled_kernels() is not None
 
 
-def test_compiled_steps_match_the_world_step_bit_for_bit():
-    reference, arena = World(SimConfig()), Arena(SimConfig(), ("ddr1",))
+@pytest.mark.parametrize("reg_period_s", [0.01, 0.05])
+def test_compiled_steps_match_the_world_step_bit_for_bit(reg_period_s):
+    # a regulator period longer than the ramp's 25 ms: the ramp's timer alone is due
+    cfg = SimConfig(md25=MD25Config(reg_period_s=reg_period_s))
+    reference, arena = World(cfg), Arena(cfg, ("ddr1",))
     assert arena._rows is not None  # the compiled path
     seen = {"right_at_rest": 0, "reversed": 0, "compared": 0}
     chunks = (7, 13, 1, 20)  # uneven advances: the kernel stops between them
@@ -53,7 +56,8 @@ def test_compiled_steps_match_the_world_step_bit_for_bit():
     while k < STEPS:
         if k in SCHEDULE:
             _command(reference, SCHEDULE[k])
-            _command(arena.world(0), SCHEDULE[k])
+            _command(arena.observe(0), SCHEDULE[k])  # as a wheel datagram does
+            arena.board_changed(0)
         n = min(chunks[c % len(chunks)], STEPS - k, *(s - k for s in SCHEDULE if s > k))
         c += 1
         for _ in range(n):
@@ -62,7 +66,7 @@ def test_compiled_steps_match_the_world_step_bit_for_bit():
         assert (done, contacts) == (n, [])
         k += n
         if c % 2 == 0 or k == STEPS:
-            got = _state(arena.world(0))
+            got = _state(arena.observe(0))
             assert got == _state(reference), f"after step {k}"
             seen["compared"] += 1
             w_r, w_l = got["wheel_speed"]
@@ -102,7 +106,7 @@ sys.modules["numba"] = None
 logging.basicConfig(level=logging.WARNING, format="%(message)s")
 from firmware_sim.arena import Arena
 from firmware_sim.body import World
-from firmware_sim.config import SimConfig
+from firmware_sim.config import MD25Config, SimConfig
 arenas = [Arena(SimConfig(), ("ddr1",)), Arena(SimConfig(), ("ddr1",))]
 world = World(SimConfig())
 for w in (arenas[0].world(0), world):
