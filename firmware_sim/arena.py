@@ -122,6 +122,7 @@ def compiled_kernels() -> tuple[Callable, Callable, Callable] | None:
             exc,
         )
         return None
+    compiled.load()
     return compiled.step_rows, compiled.step_listed, compiled.advance_rows
 
 

@@ -14,11 +14,12 @@ this kernel to it bit for bit.
 from __future__ import annotations
 
 import numba
+import numpy as np
 from numba.extending import overload
 
 from firmware_sim import batch, emg30
 
-__all__ = ["advance_rows", "step_listed", "step_rows"]
+__all__ = ["advance_rows", "load", "step_listed", "step_rows"]
 
 
 # the implementation's signature, annotations included, as numba's overload requires
@@ -55,3 +56,13 @@ def _step_row(row, q):
 step_rows = numba.njit(cache=True)(batch.step_rows)
 step_listed = numba.njit(cache=True)(batch.step_listed)
 advance_rows = numba.njit(cache=True)(batch.advance_rows)
+
+
+def load() -> None:
+    """Load (or compile) the three kernels now, with the types of the arena's calls and no
+    physics done, so that a process's first physics step is not the one that waits for them."""
+    s, p = np.zeros((1, batch.TIMEOUT_ON + 1)), np.zeros((1, batch.DT + 1))
+    left = np.zeros(1, np.int64)
+    step_rows(s, p, np.ones(1, np.bool_), left)
+    step_listed(s, p, left, 0)
+    advance_rows(s, p, 0, 0.0, False, (1.0, 1.0))
