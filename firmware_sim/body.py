@@ -137,9 +137,11 @@ class World:
     def step(self, dt: float | None = None) -> None:
         """One physics step of ``dt`` seconds (default 1 / physics_hz).
 
-        The hot path of the emulator, 1000 times a simulated second per robot: the EMG30s'
-        armature step (:meth:`EMG30.electrical_step`), the shafts' accelerations when both
-        wheels turn (:func:`accelerations`' first branch) and the Euler step that stops at zero
+        The reference of the arena's compiled step (:mod:`firmware_sim.batch`, the same
+        operations; the arena runs this one for a robot with disturbances or battery sag, or
+        everywhere when numba cannot be imported). The EMG30s' armature step
+        (:meth:`EMG30.electrical_step`), the shafts' accelerations when both wheels turn
+        (:func:`accelerations`' first branch) and the Euler step that stops at zero
         (:func:`integrate_speed`) are written out here with the same operations in the same
         order, so the floats are those of the calls (this project's choice: the calls were a
         third of the step's cost, bench/bench_simclock.py); ``tests/firmware_sim/test_body.py``
