@@ -31,10 +31,12 @@ check's fixed cost per step was more than a small fleet's physics; bench/bench_f
 
 The physics step of all the robots is one call of the compiled kernel
 (:mod:`firmware_sim.batch`, :mod:`firmware_sim.compiled`): the robots' states in rows of one
-array, the reference :meth:`World.step` in Python only for the robots whose MD25 has a timer
-due, or that have disturbances or battery sag; the same floats. Where numba cannot be imported
-every robot runs the reference step (said once in the log). :meth:`Arena.world` and
-:attr:`Arena.worlds` hand out the worlds with their latest state.
+array; in Python only the MD25 register logic of a robot whose board has a timer due, and the
+reference :meth:`World.step` of a robot with disturbances or battery sag; the same floats.
+:meth:`Arena.advance` takes the steps up to the next one that needs Python (or a contact
+check) in one call. Where numba cannot be imported every robot runs the reference step (said
+once in the log). :meth:`Arena.world`, :attr:`Arena.worlds` and :meth:`Arena.observe` hand
+out the worlds with their latest state.
 """
 
 from __future__ import annotations
@@ -111,8 +113,7 @@ def robot_disturbances(
 @functools.cache
 def compiled_kernels() -> tuple[Callable, Callable, Callable] | None:
     """The compiled physics (:mod:`firmware_sim.compiled`: ``step_rows``, ``step_listed``,
-    ``advance_rows``), or
-    None (said once) where numba cannot be imported."""
+    ``advance_rows``), loaded; None (said once) where numba cannot be imported."""
     try:
         from firmware_sim import compiled
     except ImportError as exc:
