@@ -196,6 +196,13 @@ class Arena:
         their analogue registers are those of :meth:`observe`)."""
         return tuple(w.md25 for w in self._worlds)
 
+    def _positions(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._rows is None:
+            worlds = self._worlds
+            xs = np.fromiter((w.x for w in worlds), float, len(worlds))
+            return xs, np.fromiter((w.y for w in worlds), float, len(worlds))
+        return self._rows.positions()
+
     def _xy(self, i: int) -> tuple[float, float]:
         if self._rows is None:
             w = self._worlds[i]
@@ -275,11 +282,10 @@ class Arena:
         if self._pairs is None:
             new = self._wall(0, self.world(0))
         else:
-            n = len(self._worlds)
-            xs, ys = (np.array(c) for c in zip(*(self._xy(i) for i in range(n)), strict=True))
+            xs, ys = self._positions()
             new = self._bodies(xs, ys)
             if new or self._touching:  # bodies moved: the walls see where they are now
-                xs, ys = (np.array(c) for c in zip(*(self._xy(i) for i in range(n)), strict=True))
+                xs, ys = self._positions()
             hw, hh = self.half
             gap = np.minimum(np.minimum(hw - xs, xs + hw), np.minimum(hh - ys, ys + hh))
             near = np.flatnonzero(gap < self.radius + RELEASE_M)

@@ -255,6 +255,14 @@ class Rows:
             return w.x, w.y
         return self._m[i, X], self._m[i, Y]
 
+    def positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every robot's point a now: the x and the y of each (without handing out worlds)."""
+        xs, ys = self.s[:, X].copy(), self.s[:, Y].copy()
+        for i in self._held:
+            w = self.worlds[i]
+            xs[i], ys[i] = w.x, w.y
+        return xs, ys
+
     def time(self, i: int) -> float:
         """Robot ``i``'s sim time now (without handing its world out)."""
         return self.worlds[i].t if i in self._held else self._m[i, T]
