@@ -152,6 +152,7 @@ class Arena:
         )
         self.radius = config.body_radius
         self.half = (config.arena_m[0] / 2, config.arena_m[1] / 2)
+        self._boards = tuple(w.md25 for w in self._worlds)
         self.dt = self._worlds[0].dt
         kernels = compiled_kernels() if compiled else None
         self._rows = Rows(self._worlds, kernels) if kernels is not None else None
@@ -194,7 +195,7 @@ class Arena:
     def boards(self) -> tuple[MD25, ...]:
         """The robots' MD25s, for their own flags and counters (``timed_out``, ``counters``;
         their analogue registers are those of :meth:`observe`)."""
-        return tuple(w.md25 for w in self._worlds)
+        return self._boards
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray]:
         if self._rows is None:
