@@ -1,12 +1,14 @@
 """The arena's physics step for all its robots at once: their states in rows of one array.
 
 :func:`step_rows` is :meth:`firmware_sim.body.World.step` for every robot of an arena whose
-MD25 has no timer due and who has no disturbance and no battery sag, on a state array (one row
-per robot) and a parameter array (one row per robot), with the same
-operations in the same order, so the floats are the reference's bit for bit
-(``tests/firmware_sim/test_batch.py``). It lists the robots it left: those run the reference
-step in Python (the MD25's register logic, the disturbances, the battery's sag).
-:mod:`firmware_sim.compiled` compiles it with numba; this module is its plain Python source.
+MD25 has no timer due and who has no disturbance and no battery sag, on a state array and a
+parameter array (one row per robot each), with the same operations in the same order, so the
+floats are the reference's bit for bit (``tests/firmware_sim/test_batch.py``). It lists the
+robots it left: a robot with a timer due runs :meth:`MD25.step` in Python, then its physics in
+:func:`step_listed`; one with disturbances or sag runs the reference step. :func:`advance_rows`
+takes many steps in one call while no robot needs Python and no contact check is due.
+:mod:`firmware_sim.compiled` compiles them with numba; this module is their plain Python
+source.
 
 :class:`Rows` copies a robot between its :class:`~firmware_sim.body.World` (with its MD25,
 EMG30s and battery) and its row. The rows hold the latest state of the robots the kernel
