@@ -151,11 +151,11 @@ class FirmwareSim:
         e, n = self.config.espino, len(self.firmwares)
         if n == 1:
             self.arena.ids = (ctx.status()["robot"],)
-        for i, fw in enumerate(self.firmwares):
+        for i in range(n):
             port = fleet_port(e.udp_port, i) if e.udp_port else 0
             sock = ctx.udp(
                 bind=(e.host, port),
-                on_receive=lambda data, source, fw=fw: self.on_datagram(fw, data, source),
+                on_receive=lambda data, source, i=i: self.on_datagram(i, data, source),
             )
             self.ports.append(sock.getsockname()[1])
         rids = self.arena.ids
@@ -182,20 +182,24 @@ class FirmwareSim:
         return self._t0 + (k + every - k % every) * self.arena.dt
 
     def _advance(self, mono: float) -> None:
-        # the hot path of the emulator: the slot arithmetic inline
+        # the hot path of the emulator: the slot arithmetic inline, the steps up to the next
+        # truth period (or contact) in one call of the arena
         arena, t0, dt, every = self.arena, self._t0, self.arena.dt, self.truth_every
-        k = arena.steps
-        while t0 + (k + 1) * dt <= mono + _SLOT_TOL_S:  # the end of step k + 1 has come
-            for contact in arena.step():
+        k = end = arena.steps
+        while t0 + (end + 1) * dt <= mono + _SLOT_TOL_S:  # the end of step end + 1 has come
+            end += 1
+        while k < end:
+            done, contacts = arena.advance(min(end, k + every - k % every) - k)
+            for contact in contacts:
                 self._contact(contact)
-            k += 1
+            k += done
             if k % every == 0:
                 self._publish(self._wall0_ns + round((t0 + k * dt) * 1e9))
 
     def _publish(self, t_ns: int) -> None:
-        for world, pub in zip(self.arena.worlds, self.pubs, strict=True):
+        for i, pub in enumerate(self.pubs):
             try:
-                pub.put(world.truth(t_ns))
+                pub.put(self.arena.observe(i).truth(t_ns))
                 self.truth_published += 1
             except (ValueError, RuntimeError, OSError) as exc:  # must not stop physics
                 self.truth_errors += 1
@@ -215,9 +219,14 @@ class FirmwareSim:
             self.contact_errors += 1
             log.warning("contact publish failed: %s: %s", type(exc).__name__, exc)
 
-    def on_datagram(self, fw: EspinoFirmware, data: bytes, source: tuple[str, int]) -> None:
+    def on_datagram(self, i: int, data: bytes, source: tuple[str, int]) -> None:
+        """Robot ``i``'s wheel datagram, after its world is stepped to the present."""
         self._advance(self.clock.monotonic())
-        fw.handle_datagram(data, source)
+        self.arena.observe(i)  # its latest state, for the MD25's I2C transactions
+        try:
+            self.firmwares[i].handle_datagram(data, source)
+        finally:
+            self.arena.board_changed(i)
 
     def tick(self, mono: float) -> float:
         due = self._next_truth_slot()
@@ -228,11 +237,11 @@ class FirmwareSim:
             if late > 0.005:
                 self.late_5ms += 1
         self._advance(mono)
-        for i, world in enumerate(self.arena.worlds):
-            timed_out = world.md25.timed_out
+        for i, md25 in enumerate(self.arena.boards()):
+            timed_out = md25.timed_out
             if timed_out != self._md25_timed_out[i]:
                 self._md25_timed_out[i] = timed_out
-                who = f"{self.arena.ids[i]} " if len(self.arena.worlds) > 1 else ""
+                who = f"{self.arena.ids[i]} " if len(self.firmwares) > 1 else ""
                 if timed_out:
                     log.warning(
                         "%sMD25 timeout: no I2C traffic for %.1f s, motors stopped",
@@ -247,7 +256,7 @@ class FirmwareSim:
         log.info("stopped: %s", self.stats())
 
     def stats(self) -> dict[str, Any]:
-        worlds = self.arena.worlds
+        boards = self.arena.boards()
         return {
             "steps": self.arena.steps,
             "sim_time_s": self.arena.steps * self.arena.dt,
@@ -255,7 +264,7 @@ class FirmwareSim:
             "truth_errors": self.truth_errors,
             "late_5ms": self.late_5ms,
             "max_late_ms": 1e3 * self.max_late_s,
-            "md25_timeouts": sum(w.md25.counters["timeouts"] for w in worlds),
+            "md25_timeouts": sum(md25.counters["timeouts"] for md25 in boards),
             "contacts": len(self.arena.contacts),
         }
 

@@ -15,6 +15,7 @@ from components.contract import TRUTH
 from components.restart import RestartPolicy
 from components.runtime import SimRuntime, Spec
 from components.simbus import MemoryBus, SimNetwork
+from firmware_sim.arena import Arena, Contact
 from firmware_sim.body import World
 from firmware_sim.camera import LatestTruth
 from firmware_sim.config import EspinoConfig, SimConfig
@@ -62,16 +63,20 @@ def test_truth_stamps_are_the_step_slots_not_the_publication_times():
     assert st["max_late_ms"] == pytest.approx(27.5, abs=1e-6)  # slot 0.205 s handled at 0.2325 s
 
 
-def _trace_speeds(world: World) -> list[list[int]]:
-    """The MD25 speed registers each step of ``world`` starts from (index k: step k + 1)."""
+def _trace_speeds(arena: Arena) -> list[list[int]]:
+    """The MD25 speed registers each step of ``arena``'s robot 0 starts from (index k: step
+    k + 1): those at the start of each :meth:`Arena.advance`, for each of its steps (only an
+    I2C transaction, between two calls, writes them)."""
     trace: list[list[int]] = []
-    step = world.step
+    advance = arena.advance
 
-    def traced(dt: float | None = None) -> None:
-        trace.append(list(world.md25.speed))
-        step(dt)
+    def traced(n: int) -> tuple[int, list[Contact]]:
+        speed = list(arena.world(0).md25.speed)
+        done, contacts = advance(n)
+        trace.extend([speed] * done)
+        return done, contacts
 
-    world.step = traced
+    arena.advance = traced
     return trace
 
 
@@ -95,7 +100,7 @@ def test_a_wheel_datagram_mid_period_acts_from_the_next_physics_step():
     # sent at 12.3 ms, arrives 0.1 ms later (the unnamed link's delay): mid truth period, in
     # the slot of step 13 (12-13 ms)
     clock.call_at(0.0123, gateway.sendto, forward, ("127.0.0.1", fw.port))
-    trace = _trace_speeds(fw.world)
+    trace = _trace_speeds(fw.arena)
     seen = {}
     clock.call_at(0.01245, lambda: seen.update(steps=fw.world.steps, speed=fw.world.md25.speed))
     clock.run(until=0.06)
