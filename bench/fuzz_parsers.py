@@ -242,6 +242,7 @@ _SAMPLE_VALUES = (
 
 def _valid_message(rng: random.Random, topic: str) -> dict:
     msg: dict = {}
+    n = rng.choice((1, 5))  # one length for the lists of a message (contract.SAME_LENGTH)
     for f in messages.SCHEMAS[topic]:
         if not f.required and rng.random() < 0.5:
             continue
@@ -255,7 +256,8 @@ def _valid_message(rng: random.Random, topic: str) -> dict:
             "str": rng.choice(f.choices) if f.choices else rng.choice(("sta", "kf", "circle")),
             "bytes2": [rng.randrange(256), rng.randrange(256)],
             "ints": [rng.randrange(-(2**31), 2**31) for _ in range(rng.choice((2, 17)))],
-            "floats": [rng.uniform(-5, 5) for _ in range(rng.choice((1, 5)))],
+            "floats": [rng.uniform(-5, 5) for _ in range(n)],
+            "strs": [rng.choice(("r01", "r02", "fleet")) for _ in range(n)],
         }[f.kind]
     return msg
 
