@@ -41,6 +41,8 @@ DEFAULT_JITTER_S = 0.0004
 def matches(keyexpr: str, key: str) -> bool:
     """Zenoh key-expression matching for the forms the stack uses: literal chunks, ``*`` (one
     chunk) and a trailing ``**`` (any number of chunks, none included)."""
+    if "*" not in keyexpr:
+        return keyexpr == key
     pat, parts = keyexpr.split("/"), key.split("/")
     for i, chunk in enumerate(pat):
         if chunk == "**":
@@ -94,8 +96,24 @@ class MemoryBus:
         for _, owner, callback in route:
             owner.deliver(callback, key, payload)
 
-    def _subscriptions_changed(self) -> None:
-        self._routes.clear()
+    def _subscribed(self, entry: tuple) -> None:
+        """A new subscription (the last of ``_subs``) joins the cached routes it matches: a
+        formation controller subscribes and unsubscribes as robots come near, and rebuilding
+        every key's route each time scanned every subscription of the fleet (this project's
+        choice, measured by bench/bench_fleet.py). A route is replaced, not changed in place,
+        so a sample already on its way goes to the subscribers of its put."""
+        routes = self._routes
+        for key, route in routes.items():
+            if matches(entry[0], key):
+                routes[key] = [*route, entry]
+
+    def _unsubscribed(self, gone: Callable[[tuple], bool]) -> None:
+        """Subscriptions for which ``gone(entry)`` leave ``_subs`` and the cached routes."""
+        self._subs = [s for s in self._subs if not gone(s)]
+        routes = self._routes
+        for key, route in routes.items():
+            if any(gone(s) for s in route):
+                routes[key] = [s for s in route if not gone(s)]
 
     def _token(self, key: str, alive: bool) -> None:
         n = self._tokens.get(key, 0) + (1 if alive else -1)
@@ -151,13 +169,11 @@ class MemoryTransport:
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Callable[[], None]:
         entry = (keyexpr, self, callback)
         self.bus._subs.append(entry)
-        self.bus._subscriptions_changed()
+        self.bus._subscribed(entry)
 
         def cancel() -> None:
             # a sample already on its way still arrives, as on zenoh
-            bus = self.bus
-            bus._subs = [s for s in bus._subs if s is not entry]
-            bus._subscriptions_changed()
+            self.bus._unsubscribed(lambda s: s is entry)
 
         return cancel
 
@@ -186,8 +202,7 @@ class MemoryTransport:
             return
         self.closed = True
         bus = self.bus
-        bus._subs = [s for s in bus._subs if s[1] is not self]
-        bus._subscriptions_changed()
+        bus._unsubscribed(lambda s: s[1] is self)
         bus._watchers = [w for w in bus._watchers if w[1] is not self]
         for key in self._queryables:
             bus._queryables.pop(key, None)

@@ -73,3 +73,27 @@ def test_a_subscription_ends_on_zenoh():
     finally:
         b.close()
         a.close()
+
+
+def test_the_simulated_bus_routes_follow_subscriptions_as_they_come_and_go():
+    clock = SimClock()
+    mem = MemoryBus(clock)
+    src = Node("bridge", mem.transport(), clock=clock, robot="r01")
+    pub = src.publisher("vision/pose")
+    got: list[str] = []
+    ends = {}
+    for name, robot in (("a", "r01"), ("b", "r01"), ("c", "r02")):
+        node = Node("controller", mem.transport(), clock=clock, robot="r09")
+        ends[name] = node.subscribe("vision/pose", lambda m, n=name: got.append(n), robot=robot)
+    pub.put(POSE)  # builds r01's route: a then b (c hears r02)
+    clock.run()
+    wild = mem.transport()
+    wild.subscribe("ddr/*/vision/pose", lambda k, p: got.append("w"))  # joins the cached route
+    ends["a"]()
+    pub.put({**POSE, "seq": 2})
+    clock.run()
+    assert got == ["a", "b", "b", "w"]  # in subscription order, a gone
+    wild.close()
+    pub.put({**POSE, "seq": 3})
+    clock.run()
+    assert got[4:] == ["b"]
