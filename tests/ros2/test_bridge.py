@@ -173,7 +173,11 @@ def stack_port(stack: Stack) -> int:
 
 def test_a_late_subscriber_still_gets_tf_static_and_reference_path(stack, procs, tmp_path):
     path = {"t": time.time_ns(), "x": [0.0, 0.5, 1.0], "y": [0.0, 0.25, 0.0], "trajectory": "plan"}
-    stack.ours.publisher(contract.REFERENCE_PATH).put(path)
+    pub = stack.ours.publisher(contract.REFERENCE_PATH)
+    # one sample, sent once the bridge's subscription reaches this publisher (a put before
+    # that is lost, as on any zenoh bus)
+    assert wait_until(lambda: stack.ours.matched(contract.REFERENCE_PATH), 10)
+    pub.put(path)
     assert wait_until(lambda: stack.status()["ros_sent"]["reference_path"] == 1, 10)
     time.sleep(0.5)  # nobody was subscribed when they went out
     out = tmp_path / "tf_static.jsonl"
