@@ -132,20 +132,12 @@ def _check(topic: str, field: Field, value: Any) -> Any:
     raise AssertionError(f"unknown field kind {kind!r}")  # a schema bug, not bad input
 
 
-def _fast_ints(v: Any) -> bool:
+def _fast_list(v: Any, item: type) -> bool:
+    """``v`` is a list whose items are all exactly of type ``item`` (ints, strings)."""
     if type(v) is not list:
         return False
     for x in v:  # noqa: SIM110 - a loop: faster than all() over a generator
-        if type(x) is not int:
-            return False
-    return True
-
-
-def _fast_strs(v: Any) -> bool:
-    if type(v) is not list:
-        return False
-    for x in v:  # noqa: SIM110 - a loop: faster than all() over a generator
-        if type(x) is not str:
+        if type(x) is not item:
             return False
     return True
 
@@ -178,9 +170,9 @@ _FAST_EXPR = {
     "vec2": _VEC2,
     "vec2_or_nil": f"v is None or ({_VEC2})",
     "bytes2": _BYTES2,
-    "ints": "_fast_ints(v)",
+    "ints": "_fast_list(v, int)",
     "floats": "_fast_floats(v)",
-    "strs": "_fast_strs(v)",
+    "strs": "_fast_list(v, str)",
 }
 
 
@@ -214,9 +206,8 @@ def _fast_check(topic: str, schema: tuple[Field, ...]) -> Callable[[dict[str, An
         "MAX_ABS": MAX_ABS,
         "_MISSING": _MISSING,
         "_CHOICES": [f.choices for f in schema],
-        "_fast_ints": _fast_ints,
+        "_fast_list": _fast_list,
         "_fast_floats": _fast_floats,
-        "_fast_strs": _fast_strs,
     }
     exec(compile("\n".join(lines), f"<validate {topic}>", "exec"), scope)
     return scope["fast"]
