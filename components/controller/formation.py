@@ -164,7 +164,6 @@ class FormationLogic(ControllerLogic):
         with ``safety_peers`` other than ``"nearby"``, changes nothing; neighbours are always
         heard."""
         robots = msg["robots"]
-        me = self._index.get(self.robot_id)
         if not self.nearby or self.robot_id not in robots:
             return [], []
         k = robots.index(self.robot_id)
@@ -173,7 +172,7 @@ class FormationLogic(ControllerLogic):
         start, stop = [], []
         for rid, x, y in zip(robots, msg["x"], msg["y"], strict=True):
             j = self._index.get(rid)
-            if j is None or j == me or j in self.law.neighbours:
+            if j is None or j == self.index or j in self.law.neighbours:
                 continue
             d2 = (x - x0) ** 2 + (y - y0) ** 2
             if j not in self.hearing and d2 <= near:
