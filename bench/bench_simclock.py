@@ -18,7 +18,8 @@
    the heavy libraries among it.
 
 Every time is printed raw and scaled to the reference workload's quiet time (``reference.py``,
-timed in the same run), as ``raw [scaled]``. Run:
+timed in the same run), as ``raw [scaled]``; the goals are judged on the raw figures (the
+scaled ones say how a quieter minute of the machine would have read). Run:
 ``.venv/bin/python bench/bench_simclock.py [--duration 60] [--repeat 2]``.
 """
 
@@ -188,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     for camera in ("realistic", "ideal"):
         r = whole_process(args.duration, camera, args.repeat)
         sim_cpu = r["cpu_speed_without_startup"]
-        met = sim_cpu / scale >= 50.0 if camera == "realistic" else True
+        met = sim_cpu >= 50.0 if camera == "realistic" else True  # raw: the scale only informs
         print(
             f"1. {camera:9s} camera: {args.duration:.0f} simulated s in "
             f"{', '.join(f'{w:.2f}' for w in r['wall_s'])} s wall, {r['cpu_s']:.2f} CPU s "
@@ -209,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         total_scaled += ms * scale
         print(f"   {name:30s} {ms:7.1f} {ms * scale:9.1f} {BUDGET_MS.get(name, 0.0):7.1f}")
     total = sum(w["ms_per_sim_s"].values())
-    met = total_scaled <= sum(BUDGET_MS.values())
+    met = total <= sum(BUDGET_MS.values())  # raw, as the speed goal
     ok &= met
     print(
         f"   {'total':30s} {total:7.1f} {total_scaled:9.1f} {sum(BUDGET_MS.values()):7.1f}"

@@ -24,9 +24,12 @@ from components.core.trajectories import make_trajectory
 __all__ = ["QUIET_STEP_S", "REFERENCE", "numpy_loop", "reference_step"]
 
 INITIAL = (-0.7, 0.7, 0.0)
-#: CPU seconds per CTA step of :func:`numpy_loop` on this 2-core machine when quiet: 20.7 s
-#: for the 660 000 steps of the 60 s circle at tau 1e-3 then 1e-4 (measured 2026-12-15).
-QUIET_STEP_S = 20.7 / 660_000
+#: CPU seconds per CTA step of :func:`reference_step` on this 2-core machine when quiet: the
+#: best of ten calls, 2026-12-18 08:14 UTC, nothing else running (162 us; the other nine
+#: 163-213). The value before it, 31.4 us (20.7 s for the 660 000 steps of the 60 s circle,
+#: 2026-12-15), was an earlier loop's: this one never ran near it, so every scaled figure read
+#: about five times too good.
+QUIET_STEP_S = 162e-6
 #: The reference workload: CTA on the circle at tau 1e-4 for this many simulated seconds.
 REFERENCE = 1.0
 

@@ -118,6 +118,15 @@ def first_match(inbox: queue.Queue, pred: Callable[[Any], object], timeout: floa
     return None, None
 
 
+def truth_hz(camera: str = "realistic") -> float:
+    """The ``sim/truth`` rate of the single robot's profiles with ``camera``'s preset
+    (``deploy/config/firmware-sim-<camera>.toml``)."""
+    import tomllib
+
+    path = REPO / "deploy" / "config" / f"firmware-sim-{camera}.toml"
+    return float(tomllib.loads(path.read_text())["firmware_sim"]["truth_hz"])
+
+
 def record_sim_run(path: Path, duration: float, *sinks: Any) -> None:
     """The ``sim`` profile on the simulated clock for ``duration`` s, its messages recorded to
     the MCAP file ``path`` (robot ``ddr1``) and fed to ``sinks``; the run's INFO logs muted."""

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import SeekingReader
 from proc_util import pid_alive
-from support import REPO, free_port, wait_until
+from support import REPO, free_port, truth_hz, wait_until
 
 from components.recording.mcap_file import read_contents
 
@@ -89,7 +89,7 @@ def test_sigkilled_recorders_leave_files_that_replay_and_recover(tmp_path: Path)
         assert rp.returncode == 0, rp.stderr
         assert rp.stderr.count("unfinished recording") == 1 and "Traceback" not in rp.stderr
         assert f"published {topics} messages" in rp.stdout, (rp.stdout, topics)
-        assert topics > 20 * 200  # 20 s of sim/truth alone is 4000
+        assert topics > 20 * truth_hz()  # more than 20 s of sim/truth alone
 
         fixed = tmp_path / f"fixed-{path.name}"
         rc = subprocess.run(

@@ -13,7 +13,7 @@ import sys
 import time
 
 import pytest
-from support import REPO
+from support import REPO, truth_hz
 
 LAUNCH = [sys.executable, "-m", "deploy.launcher"]
 
@@ -37,7 +37,7 @@ def test_same_seed_same_summary_file_and_within_the_wall_bound(tmp_path):
     assert files[0] == files[1]
     s = json.loads(files[0])
     assert (s["clock"], s["seed"], s["duration"], s["restarts"]) == ("sim", 3, 60.0, 0)
-    assert s["error_source"] == "sim/truth" and s["samples"] > 5000
+    assert s["error_source"] == "sim/truth" and s["samples"] >= 0.99 * truth_hz() * 30
     assert s["e_max"] < 0.020
     assert "simulated 60.0 s in" in p.stderr
     assert (tmp_path / "a" / "logs" / "sim.log").stat().st_size > 0

@@ -10,7 +10,7 @@ import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import launch_argv, wait_until
+from support import launch_argv, truth_hz, wait_until
 
 COMPONENTS = {"firmware-sim", "gateway", "camera-sim", "vision-bridge", "estimator", "controller"}
 
@@ -52,8 +52,9 @@ def test_sim_profile_runs_the_whole_loop_and_writes_the_summary(tmp_path: Path):
     assert (s["law"], s["trajectory"], s["restarts"]) == ("sta", "circle", 0)
     assert s["duration"] >= 10.0
     assert s["error_source"] == "sim/truth"
-    # sim/truth at 200 Hz over the second half (>= 5 s): at least several hundred samples.
-    assert s["samples"] > 300
+    # Every sim/truth of the second half (>= 5 s): 250 or more at 50 Hz (wall clock: a few
+    # may be late or lost).
+    assert s["samples"] > 0.8 * truth_hz() * 5
     # The profile starts the robot on the circle's start with the live STA gains
     # (deploy/config): the realistic-camera bound (20 mm) holds through the launcher too
     # (measured 5-8 mm max over 5-10 s; a sign error anywhere drives the robot metres off).

@@ -12,7 +12,7 @@ import threading
 import time
 
 import pytest
-from support import REPO, free_port, record_sim_run
+from support import REPO, free_port, record_sim_run, truth_hz
 from websockets.sync.client import connect
 
 from components import bus, contract
@@ -142,7 +142,7 @@ def test_bridge_as_a_sink_of_a_simulated_run_serves_the_recording_channels(tmp_p
             time.sleep(0.2)  # the subscription reaches the server
             record_sim_run(tmp_path / "run.mcap", 0.5, bridge)
             frames = []
-            while len(frames) < 100:  # truth at 200 Hz for 0.5 simulated seconds
+            while len(frames) < round(truth_hz() * 0.5):  # every truth of 0.5 simulated seconds
                 frame = ws.recv(timeout=5)
                 if isinstance(frame, bytes) and frame[0] == 0x01:
                     frames.append(frame)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from support import truth_hz
 
 from deploy.simrun import run_profile
 
@@ -56,7 +57,7 @@ def test_every_law_tracks_the_circle_on_the_simulated_clock(law, camera, bound):
     )
     assert s["error_source"] == "sim/truth"
     duration = DURATION_S[camera]
-    assert s["samples"] >= 0.9 * 200 * duration / 2  # truth at 200 Hz over the second half
+    assert s["samples"] >= 0.9 * truth_hz(camera) * duration / 2  # truth over the second half
     assert s["frames"]["received"] > 0.9 * duration * (30 if camera == "realistic" else 200)
     assert s["e_max"] < bound
 

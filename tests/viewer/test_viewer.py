@@ -47,7 +47,8 @@ EPOCH = "2026-01-01T00:00:{:02d}Z"
 #: Alerts the viewer may show, by title, with why each one stays.
 KEPT_ALERTS = {
     "High frequency topics detected": (
-        "`sim/truth` is the emulator's truth at its physics output rate, 200 Hz, and the "
+        "`sim/truth` is the emulator's truth (50 Hz with the realistic camera, 200 Hz with the "
+        "ideal one), and the "
         "recording and the live view carry it whole (replay and the summary need every "
         "sample); the layout's panels use `view/truth`, thinned to 25 Hz, instead."
     ),
