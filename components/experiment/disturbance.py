@@ -236,14 +236,17 @@ def _simulate(
     law, kind, magnitude, frequency, setup, seed, duration, table, camera, latency_ms
 ) -> dict:
     from components.core.metrics import tracking_error_of
-    from components.experiment.robot import CASES, overrides
+    from components.experiment.robot import CASES, firmware_table, overrides
     from deploy.simrun import run_profile
 
     case = next(c for c in CASES.values() if c.law == law and c.trajectory == "circle")
     settings: dict[str, dict] = {"controller": controller_table(law, setup, table)}
     if kind is not None:
         text = fault_text(kind, magnitude, frequency, duration / 2)
-        settings["firmware-sim"] = {"disturbances": parse_toml(text, kind)["disturbance"]}
+        settings["firmware-sim"] = {
+            **firmware_table(camera),
+            "disturbances": parse_toml(text, kind)["disturbance"],
+        }
     if latency_ms is not None:
         settings = latency_settings(settings, latency_ms)
     over = {**overrides(case, setup, str(config_path(law, setup))), "camera": camera}

@@ -135,6 +135,13 @@ def config_path(law: str, setup: str) -> Path:
     return CONFIG_DIR / f"controller-sim-{law}.toml"
 
 
+def firmware_table(camera: str) -> dict:
+    """The emulated robot's table in the sim profile with ``camera``'s preset
+    (``firmware-sim-<camera>.toml``: its truth rate), for a run that gives the firmware more
+    keys: a process's ``settings`` replace its ``--config`` file's table."""
+    return dict(read_toml(CONFIG_DIR / f"firmware-sim-{camera}.toml")["firmware_sim"])
+
+
 #: ``--gains``: the tuning files found on the undisturbed emulator (``nominal``:
 #: :func:`config_path`), or those of ``ddr-experiment tune --objective robust``
 #: (``controller-robust-<law>.toml``).

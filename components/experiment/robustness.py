@@ -172,6 +172,7 @@ def run_sample(
 
 
 def _simulate(law: str, robot: dict, seed: int, duration: float, table: dict | None) -> dict:
+    from components.experiment.robot import firmware_table
     from deploy.profile import load_profile, resolve, resolve_vars, with_settings
     from deploy.simrun import check_simulable, run_resolved
 
@@ -187,7 +188,8 @@ def _simulate(law: str, robot: dict, seed: int, duration: float, table: dict | N
     check_simulable(profile, procs)
     if table is not None:
         procs = with_settings(procs, "controller", table)
-    procs = with_settings(procs, "firmware-sim", _firmware_params(robot))
+    firmware = {**firmware_table(values["camera"]), **_firmware_params(robot)}
+    procs = with_settings(procs, "firmware-sim", firmware)
     procs = with_args(procs, "camera-sim", ["--latency", f"{robot['camera_latency_s']:.4f}"])
     return run_resolved(profile, values, quiet(procs), duration=duration).summary
 
