@@ -118,8 +118,10 @@ def run_filters(
     values = resolve_vars(profile, start)
     keep = {"firmware-sim", "camera-sim", "vision-bridge"}
     procs = [p for p in resolve(profile, values, sys.executable) if p.spec.name in keep]
-    slip = ["--slip", "0", f"{LEFT_SLIP:g}"]
-    procs = quiet(with_args(procs, "firmware-sim", slip))
+    # truth at 200 Hz whatever the camera's preset: the reference the filters are measured
+    # against, interpolated at each capture instant (this project's choice)
+    args = ["--slip", "0", f"{LEFT_SLIP:g}", "--truth-hz", "200"]
+    procs = quiet(with_args(procs, "firmware-sim", args))
     sim = SimRun(procs, values["robot"], seed, speed=None)
     addr = (values["espino_host"], int(values["espino_port"]))
 
