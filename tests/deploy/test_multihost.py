@@ -9,7 +9,7 @@ import subprocess
 from pathlib import Path
 
 from proc_util import pid_alive
-from support import launch_argv, wait_until
+from support import launch_argv, truth_hz, wait_until
 
 
 def test_three_host_groups_meet_through_the_router(tmp_path: Path):
@@ -44,7 +44,8 @@ def test_three_host_groups_meet_through_the_router(tmp_path: Path):
     assert len(pids) == 7
     assert wait_until(lambda: not any(pid_alive(p) for p in pids), 10)
     s = json.loads(summary.read_text())
-    assert s["messages"]["sim/truth"] > 100 and s["messages"]["gateway/sent"] > 100
+    # truth for 2 s or more (the emulators join after the router is up), the loop for 3 s
+    assert s["messages"]["sim/truth"] > 2 * truth_hz() and s["messages"]["gateway/sent"] > 100
     assert s["frames"]["received"] > 100  # from the bridge's status, through the router
     # The same tuning as sim (deploy/config/emulated.toml): STA on the circle within 20 mm.
     assert s["converged"] is True, s["reason"]
