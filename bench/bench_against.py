@@ -10,13 +10,17 @@ its own, and prints the least CPU time of each and their ratio:
 * ``sim``: ``deploy/launch sim --clock sim --seed 3`` as a function (the default scenario,
   realistic camera), CPU ms per simulated second (imports and a 0.2 s warm-up excluded), and
   whether its summary is the same in both trees (the cut kept the simulated figures);
+* ``sim50``: the same with ``sim/truth`` at 50 Hz (``truth_hz = 50`` in the firmware's
+  settings: the realistic camera films at 30 fps and moves the latest truth on to its
+  capture instant, so it needs no more), and the same check;
 * ``fleet N``: ``deploy/launch fleet --robots N --clock sim --seed 1``, CPU ms per robot per
   simulated second, and the same check;
 * ``physics``: the arena's physics step alone, 10 robots driving, microseconds per robot-step;
 * ``estimator``: the estimator's logic alone (its Kalman filter), microseconds per pose frame.
 
 Run: ``.venv/bin/python bench/bench_against.py [--against REV] [--rounds 3] [--fleet 10]
-[--duration 10]``; without ``--against``, the revision where this branch left ``main``.
+[--duration 10] [--only sim50 ...]``; without ``--against``, the revision where this branch
+left ``main``.
 """
 
 from __future__ import annotations
@@ -45,8 +49,10 @@ def child(kind: str, duration: float, repeat: int) -> dict:
     from deploy.profile import load_profile
     from deploy.simrun import run_profile
 
-    if kind == "sim":
+    if kind in ("sim", "sim50"):
         args, kw, n = ("sim", {"camera": "realistic"}), {"seed": 3}, 1
+        if kind == "sim50":
+            kw["settings"] = {"firmware-sim": {"truth_hz": 50}}
     else:
         n = int(kind.removeprefix("fleet"))
         args, kw = (load_profile("fleet", robots=n),), {"seed": 1, "keep_messages": False}
@@ -129,6 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="runs per child, least kept (2)")
     ap.add_argument("--duration", type=float, default=10.0, help="simulated s per run (10)")
     ap.add_argument("--fleet", type=int, default=10, help="robots of the fleet workload (10)")
+    ap.add_argument(
+        "--only", nargs="+", metavar="WORKLOAD",
+        help="these workloads only (physics, estimator, sim, sim50, fleetN; default all)",
+    )  # fmt: skip
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -160,8 +170,13 @@ def main(argv: list[str] | None = None) -> int:
             f"this tree against {rev}: least CPU of {args.rounds} alternated "
             f"rounds x {args.repeat} runs, {args.duration:g} simulated s per run"
         )
-        units = {"sim": "ms / sim s", "physics": "us / robot-step", "estimator": "us / frame"}
-        for kind in ("physics", "estimator", "sim", f"fleet{args.fleet}"):
+        units = {
+            "sim": "ms / sim s",
+            "sim50": "ms / sim s",
+            "physics": "us / robot-step",
+            "estimator": "us / frame",
+        }
+        for kind in args.only or ("physics", "estimator", "sim", "sim50", f"fleet{args.fleet}"):
             old, new = [], []
             for _ in range(args.rounds):
                 old.append(run_child(base, kind, args.duration, args.repeat))
