@@ -63,9 +63,9 @@ class WallClock:
         return event.wait(timeout)
 
 
-def cpu_seconds() -> float:
-    """CPU seconds of the calling thread (for per-component cost figures)."""
-    return time.thread_time()
+#: CPU seconds of the calling thread (for per-component cost figures): the function itself,
+#: not a wrapper, as the runtime's meter reads it twice per metered step.
+cpu_seconds: Callable[[], float] = time.thread_time
 
 
 def stopwatch() -> Callable[[], float]:
@@ -121,7 +121,14 @@ class SimClock:
     # -- scheduling -------------------------------------------------------------------------
     def call_at(self, mono: float, fn: Callable[..., Any], *args: Any) -> Timer:
         """Run ``fn(*args)`` at monotonic time ``mono`` (now if it is in the past)."""
-        return self._push(max(self._t_ns, round(mono * 1e9)), fn, args)
+        # _push inlined: the runtime calls this after most events
+        t_ns = round(mono * 1e9)
+        if t_ns < self._t_ns:
+            t_ns = self._t_ns
+        timer = Timer(t_ns, fn, args)
+        heapq.heappush(self._heap, (t_ns, self._seq, timer))
+        self._seq += 1
+        return timer
 
     def call_later(self, delay: float, fn: Callable[..., Any], *args: Any) -> Timer:
         """Run ``fn(*args)`` ``delay`` seconds from now."""

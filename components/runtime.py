@@ -24,6 +24,7 @@ Two runtimes drive the same component code:
 
 from __future__ import annotations
 
+import functools
 import logging
 import socket
 import threading
@@ -495,9 +496,7 @@ class _SimContext(_NodeContext):
         self._inc.sockets.append(sock)
         if on_receive is not None:
             rt, inc = self._rt, self._inc
-            sock.on_receive = lambda data, src: rt.metered(
-                inc.name, rt.dispatch, inc, on_receive, data, src
-            )
+            sock.on_receive = functools.partial(rt.metered, inc.name, rt.dispatch, inc, on_receive)
         return sock
 
 
@@ -533,14 +532,15 @@ class SimRuntime:
 
     def metered(self, name: str, fn: Callable, *args: Any) -> None:
         """``fn(*args)``, its CPU time charged to ``name`` when metering."""
-        if self.cpu_s is None:
+        cpu_s = self.cpu_s
+        if cpu_s is None:
             fn(*args)
             return
         t0 = cpu_seconds()
         try:
             fn(*args)
         finally:
-            self.cpu_s[name] = self.cpu_s.get(name, 0.0) + cpu_seconds() - t0
+            cpu_s[name] = cpu_s.get(name, 0.0) + cpu_seconds() - t0
 
     def add(self, name: str, build: Callable[[], Spec], policy: RestartPolicy) -> None:
         if name in self.processes:
@@ -553,7 +553,7 @@ class SimRuntime:
         robot = spec.options.robot if spec.options is not None else None
         transport = self.bus.transport()
         if self.cpu_s is not None:
-            transport.run = lambda fn, *args: self.metered(name, fn, *args)
+            transport.run = functools.partial(self.metered, name)
         node = Node(spec.component.name, transport, spec.config, clock=self.clock, robot=robot)
         inc = _Incarnation(name, spec.component, node)
         proc.current = inc
@@ -579,18 +579,21 @@ class SimRuntime:
             self._crash(inc)
 
     def _reschedule(self, inc: _Incarnation) -> None:
-        now = self.clock.monotonic()
+        clock = self.clock
+        now = clock.monotonic()
         deadline = inc.component.tick(now)
         timer = inc.timer
-        if deadline is not None:
-            deadline = max(deadline, now + _MIN_STEP_S)
-            if timer is not None and timer.t_ns == round(deadline * 1e9):
-                return  # already due then
+        if deadline is None:
+            if timer is not None:
+                timer.cancel()
+                inc.timer = None
+            return
+        deadline = max(deadline, now + _MIN_STEP_S)
         if timer is not None:
+            if timer.t_ns == round(deadline * 1e9):
+                return  # already due then
             timer.cancel()
-            inc.timer = None
-        if deadline is not None:
-            inc.timer = self.clock.call_at(deadline, self._due, inc)
+        inc.timer = clock.call_at(deadline, self._due, inc)
 
     def _due(self, inc: _Incarnation) -> None:
         inc.timer = None
