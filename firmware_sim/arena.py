@@ -31,8 +31,9 @@ check's fixed cost per step was more than a small fleet's physics; bench/bench_f
 
 The physics step of all the robots is one call of the compiled kernel
 (:mod:`firmware_sim.batch`, :mod:`firmware_sim.compiled`): the robots' states in rows of one
-array; in Python only the MD25 register logic of a robot whose board has a timer due, and the
-reference :meth:`World.step` of a robot with disturbances or battery sag; the same floats.
+array, the MD25's ramp and regulator included; in Python only the MD25's register logic in
+the step where its timeout fires, and the reference :meth:`World.step` of a robot with
+disturbances or battery sag; the same floats.
 :meth:`Arena.advance` takes the steps up to the next one that needs Python (or a contact
 check) in one call. Where numba cannot be imported every robot runs the reference step (said
 once in the log). :meth:`Arena.world`, :attr:`Arena.worlds` and :meth:`Arena.observe` hand

@@ -1,14 +1,16 @@
 """The arena's physics step for all its robots at once: their states in rows of one array.
 
 :func:`step_rows` is :meth:`firmware_sim.body.World.step` for every robot of an arena whose
-MD25 has no timer due and who has no disturbance and no battery sag, on a state array and a
-parameter array (one row per robot each), with the same operations in the same order, so the
-floats are the reference's bit for bit (``tests/firmware_sim/test_batch.py``). It lists the
-robots it left: a robot with a timer due runs :meth:`MD25.step` in Python, then its physics in
-:func:`step_listed`; one with disturbances or sag runs the reference step. :func:`advance_rows`
-takes many steps in one call while no robot needs Python and no contact check is due.
-:mod:`firmware_sim.compiled` compiles them with numba; this module is their plain Python
-source.
+MD25's timeout is not due and who has no disturbance and no battery sag, on a state array and
+a parameter array (one row per robot each), with the same operations in the same order, so the
+floats are the reference's bit for bit (``tests/firmware_sim/test_batch.py``). The MD25's
+acceleration ramp and speed regulator (:meth:`MD25.step` while its timeout does not fire) run
+in the kernel too (:func:`board_step`: the board's demand, integrals, measured rates and
+encoder history are columns of the row). It lists the robots it left: a robot whose timeout
+fires runs :meth:`MD25.step` in Python, then its physics in :func:`step_listed`; one with
+disturbances or sag runs the reference step. :func:`advance_rows` takes many steps in one call
+while no robot needs Python and no contact check is due. :mod:`firmware_sim.compiled`
+compiles them with numba; this module is their plain Python source.
 
 :class:`Rows` copies a robot between its :class:`~firmware_sim.body.World` (with its MD25,
 EMG30s and battery) and its row. The rows hold the latest state of the robots the kernel
@@ -16,8 +18,9 @@ steps; a world handed out by :meth:`Rows.world` is brought up to date first and 
 latest state until the next kernel call copies it back (so a caller may read or change it:
 contacts, tests); one handed out by :meth:`Rows.observe` is brought up to date to be read
 (truth, status) or to take I2C transactions (:meth:`Rows.board_changed` then copies the MD25's
-duties and timers to the row). This project's choice, measured by
-``bench/bench_against.py`` (its ``physics`` workload) and ``bench/bench_fleet.py``.
+registers, timers and regulator to the row). This project's choice, measured by
+``bench/bench_against.py`` (its ``physics`` and ``sim50`` workloads) and
+``bench/bench_fleet.py``.
 """
 
 from __future__ import annotations
@@ -30,40 +33,102 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from firmware_sim.body import World
-from firmware_sim.emg30 import accelerations
+from firmware_sim.emg30 import TWO_PI, accelerations
+from firmware_sim.md25 import RAMP_STEP_S
 
 # State columns: pose, wheel speeds and angles (robot sense), motor currents and volts (motor
 # sense), the MD25's averaged currents and battery reading, the battery's current, time, steps;
-# then the MD25's duties and timers (read only by the kernel). Parameter columns: fixed for a
-# robot the kernel steps.
+# then the MD25's duties and timers; then its ramp (demand, target, accel), its regulator
+# (on/off, integrals, measured rates), its encoder offsets and the regulator's encoder history
+# (HIST_N pairs of counts from column HIST on, the oldest first). Parameter columns: fixed for
+# a robot the kernel steps.
 (X, Y, TH, WR, WL, AR, AL, I1, I2, V1, V2, AVG1, AVG2, MDB, BATI, T, STEPS) = range(17)
 (DUTY1, DUTY2, REG_NEXT, RAMP_NEXT, LAST_TRAFFIC, TIMEOUT_ON) = range(17, 23)
+(DEMAND1, DEMAND2, TARGET1, TARGET2, ACCEL, REGULATE, INT1, INT2) = range(23, 31)
+(RATE1, RATE2, OFF1, OFF2, HIST_N, HIST) = range(31, 37)
 (VBAT, KE1, R1, KT1, B1, DEC1, KE2, R2, KT2, B2, DEC2, POL0, POL1) = range(13)
 (M11, M12, M22, CR, CL, LOADR, LOADL, GRIPR, GRIPL, RAD, TRACK, AVGA, TOUT, DT) = range(13, 27)
+(CPT1, CPT2, KP, KI, REG_PERIOD, FULL, HIST_MAX) = range(27, 34)
 
 
 def due(row, q):
     """Whether the robot of ``row`` (its parameters ``q``) needs the MD25's register logic in
-    this step: :meth:`MD25.sense_and_step`'s test of the board's timers."""
+    Python in this step: its timeout fires (:meth:`MD25.step`'s first test)."""
+    return row[TIMEOUT_ON] != 0.0 and row[T] - row[LAST_TRAFFIC] > q[TOUT]
+
+
+def board_step(row, q):
+    """:meth:`MD25.step` of the robot of ``row`` at its time, its timeout not due: the ramp
+    (:meth:`MD25._ramp`) and the regulator (:meth:`MD25._regulate`) when their timers are."""
     t = row[T]
-    return (
-        t >= row[REG_NEXT]
-        or t >= row[RAMP_NEXT] - 1e-12
-        or (row[TIMEOUT_ON] != 0.0 and t - row[LAST_TRAFFIC] > q[TOUT])
-    )
+    if t >= row[RAMP_NEXT] - 1e-12:
+        accel = row[ACCEL]
+        while t >= row[RAMP_NEXT] - 1e-12:
+            for k in range(2):
+                delta = row[TARGET1 + k] - row[DEMAND1 + k]
+                step = delta if delta < accel else accel  # max(-accel, min(accel, delta))
+                row[DEMAND1 + k] += step if step > -accel else -accel
+            if row[DEMAND1] == row[TARGET1] and row[DEMAND2] == row[TARGET2]:
+                row[RAMP_NEXT] = math.inf
+            else:
+                row[RAMP_NEXT] += RAMP_STEP_S
+    if t >= row[REG_NEXT]:
+        later = row[REG_NEXT] + q[REG_PERIOD]
+        row[REG_NEXT] = t if t > later else later  # max(reg_next + period, t)
+        regulate(row, q)
+
+
+def regulate(row, q):
+    """:meth:`MD25._regulate` on the row: the encoders into the history, then each motor's
+    duty."""
+    n = int(row[HIST_N])
+    if n == int(q[HIST_MAX]):  # the deque is full: its oldest pair goes
+        for j in range(HIST, HIST + 2 * (n - 1)):
+            row[j] = row[j + 2]
+    else:
+        n += 1
+        row[HIST_N] = n
+    last = HIST + 2 * (n - 1)
+    for k in range(2):  # MD25.encoders: edges less offset, as a signed 32-bit count
+        edges = math.floor(q[POL0 + k] * row[AR + k] * q[CPT1 + k] / TWO_PI + 1e-9)
+        v = (edges - int(row[OFF1 + k])) & 0xFFFFFFFF
+        row[last + k] = v - 4294967296 if v >= 2147483648 else v
+    period = q[REG_PERIOD]
+    for k in range(2):
+        if n > 1:
+            rate = (row[last + k] - row[HIST + k]) / ((n - 1) * period)  # counts/s
+            row[RATE1 + k] = rate * 2 * math.pi / 360
+        demand = row[DEMAND1 + k]
+        ff = demand / 128
+        if row[REGULATE] == 0.0:
+            row[DUTY1 + k] = ff
+            continue
+        if demand == 0.0:
+            row[INT1 + k] = 0.0
+            row[DUTY1 + k] = 0.0
+            continue
+        err = ff * q[FULL] - row[RATE1 + k]
+        i_new = row[INT1 + k] + q[KI] * err * period
+        duty = ff + q[KP] * err + i_new
+        if -1.0 <= duty <= 1.0 and demand == row[TARGET1 + k]:
+            row[INT1 + k] = i_new  # anti-windup: only when not saturated and not ramping
+        duty = duty if duty < 1.0 else 1.0  # max(-1.0, min(1.0, duty))
+        row[DUTY1 + k] = duty if duty > -1.0 else -1.0
 
 
 def step_row(row, q):
-    """:meth:`World.step` of the robot of ``row`` (no timer due, no disturbance, no sag);
-    returns the move of point a, |dx| + |dy|."""
+    """:meth:`World.step` of the robot of ``row`` (its MD25's timeout not due, no disturbance,
+    no sag); returns the move of point a, |dx| + |dy|."""
     t = row[T]
     dt = q[DT]
-    # MD25.sense_and_step: the analogue readings, the duties unchanged
+    # MD25.sense_and_step: the analogue readings, then the board's timers
     c1, c2 = row[I1], row[I2]
     row[MDB] = q[VBAT]
     a = q[AVGA]
     row[AVG1] += a * (abs(c1) - row[AVG1])
     row[AVG2] += a * (abs(c2) - row[AVG2])
+    if t >= row[REG_NEXT] or t >= row[RAMP_NEXT] - 1e-12:
+        board_step(row, q)
     duty1, duty2 = row[DUTY1], row[DUTY2]
     row[BATI] = duty1 * c1 + duty2 * c2  # Battery.step without sag
     v_bat = q[VBAT]
@@ -186,15 +251,19 @@ def _params(w: World) -> list[float]:
         min(1.0, w.dt / md.config.current_tau_s),  # as MD25.sense_and_step
         md.config.timeout_s,
         w.dt,
+        *(p1.counts_per_turn, p2.counts_per_turn),
+        *(md.config.kp, md.config.ki, md.config.reg_period_s),
+        md.config.full_rpm * 2 * math.pi / 60,  # as MD25._regulate
+        md.config.reg_window + 1,
     ]
 
 
 class Rows:
     """The worlds of an arena and their rows, stepped by ``kernels``: (:func:`step_rows`,
     :func:`step_listed`, :func:`advance_rows`) or their compiled forms. A world with
-    disturbances or battery sag always runs the reference step; a robot whose MD25 has a timer
-    due runs :meth:`MD25.step` in Python (its encoders read from the row), then its physics in
-    the kernel."""
+    disturbances or battery sag always runs the reference step; a robot whose MD25's timeout
+    fires runs :meth:`MD25.step` in Python (its encoders read from the row), then its physics
+    in the kernel."""
 
     def __init__(
         self, worlds: Sequence[World], kernels: tuple[Callable, Callable, Callable]
@@ -206,7 +275,8 @@ class Rows:
             [w.disturb is not None or w.battery.params.sag for w in self.worlds], np.bool_
         )
         self._python = {i for i in range(n) if self.python[i]}
-        self.s = np.zeros((n, TIMEOUT_ON + 1))
+        hist = max(w.md25.config.reg_window + 1 for w in self.worlds)
+        self.s = np.zeros((n, HIST + 2 * hist))
         self._m = memoryview(self.s)  # its items as Python floats, faster than numpy's
         self.p = np.array([_params(w) for w in self.worlds], dtype=float)
         self._left = np.zeros(n, np.int64)
@@ -242,13 +312,41 @@ class Rows:
             return self.worlds[i]
 
     def board_changed(self, i: int) -> None:
-        """Robot ``i``'s MD25 took I2C transactions: its duties and timers to its row (the
-        rest of its state in the row is unchanged by them)."""
+        """Robot ``i``'s MD25 took I2C transactions: its registers, timers and regulator to
+        its row (the rest of its state in the row is unchanged by them)."""
         with self.lock:
             if i not in self._held:
-                md, m = self.worlds[i].md25, self._m
-                m[i, DUTY1], m[i, DUTY2] = md.duty
-                m[i, REG_NEXT], m[i, RAMP_NEXT], m[i, LAST_TRAFFIC], m[i, TIMEOUT_ON] = md.timers()
+                self._board_to_row(i)
+
+    def _board_to_row(self, i: int) -> None:
+        """Robot ``i``'s MD25: what the kernel reads and changes of it, to its row."""
+        md, m = self.worlds[i].md25, self._m
+        m[i, DUTY1], m[i, DUTY2] = md.duty
+        m[i, REG_NEXT], m[i, RAMP_NEXT], m[i, LAST_TRAFFIC], m[i, TIMEOUT_ON] = md.timers()
+        m[i, DEMAND1], m[i, DEMAND2] = md.demand
+        m[i, TARGET1], m[i, TARGET2] = md.target
+        m[i, ACCEL], m[i, REGULATE] = md.accel, 1.0 if md.regulation else 0.0
+        m[i, INT1], m[i, INT2] = md._integral
+        m[i, RATE1], m[i, RATE2] = md.measured_rate
+        m[i, OFF1], m[i, OFF2] = md._enc_offset
+        hist = md._reg_hist
+        m[i, HIST_N] = len(hist)
+        for j, (c1, c2) in enumerate(hist):
+            m[i, HIST + 2 * j], m[i, HIST + 2 * j + 1] = c1, c2
+
+    def _board_from_row(self, i: int) -> None:
+        """What the kernel changes of robot ``i``'s MD25 (its ramp, regulator and timers),
+        from its row."""
+        md, m = self.worlds[i].md25, self._m
+        md.duty[0], md.duty[1] = m[i, DUTY1], m[i, DUTY2]
+        md._reg_next, md._ramp_next = m[i, REG_NEXT], m[i, RAMP_NEXT]
+        md.demand[0], md.demand[1] = int(m[i, DEMAND1]), int(m[i, DEMAND2])
+        md._integral[0], md._integral[1] = m[i, INT1], m[i, INT2]
+        md.measured_rate[0], md.measured_rate[1] = m[i, RATE1], m[i, RATE2]
+        hist = md._reg_hist
+        hist.clear()
+        for j in range(HIST, HIST + 2 * int(m[i, HIST_N]), 2):
+            hist.append((int(m[i, j]), int(m[i, j + 1])))
 
     def xy(self, i: int) -> tuple[float, float]:
         """Robot ``i``'s point a now (without handing its world out)."""
@@ -282,11 +380,9 @@ class Rows:
                     w.step()
                     d = abs(w.x - x) + abs(w.y - y)
                 else:  # MD25.sense_and_step's call of the board's step, then the physics
-                    md = self.worlds[i].md25
-                    m[i, DUTY1], m[i, DUTY2] = md.step(m[i, T])
-                    m[i, REG_NEXT], m[i, RAMP_NEXT], m[i, LAST_TRAFFIC], m[i, TIMEOUT_ON] = (
-                        md.timers()
-                    )
+                    self._board_from_row(i)
+                    self.worlds[i].md25.step(m[i, T])
+                    self._board_to_row(i)
                     self._due[n_due] = i
                     n_due += 1
                     continue
@@ -317,11 +413,12 @@ class Rows:
         w = self.worlds[i]
         (m1, m2), md, (w_r, w_l), (a_r, a_l) = w.motors, w.md25, w.w, w.wheel_angle
         avg1, avg2 = md._current_avg
-        self.s[i] = (
+        self.s[i, :DUTY1] = (
             *(w.x, w.y, w.theta, w_r, w_l, a_r, a_l),
             *(m1.current, m2.current, m1.voltage, m2.voltage, avg1, avg2, md.battery_v),
-            *(w.battery.current, w.t, w.steps, md.duty[0], md.duty[1], *md.timers()),
+            *(w.battery.current, w.t, w.steps),
         )
+        self._board_to_row(i)
 
     def _pull(self, i: int) -> None:
         w = self.worlds[i]
@@ -334,3 +431,4 @@ class Rows:
         m1.current, m2.current, m1.voltage, m2.voltage = i1, i2, v1, v2
         md._current_avg[0], md._current_avg[1], md.battery_v = avg1, avg2, mdb
         w.battery.current = bat_i
+        self._board_from_row(i)

@@ -5,7 +5,8 @@ Importing this module needs numba (``ImportError`` otherwise; the arena then ste
 with the plain :meth:`firmware_sim.body.World.step`). It compiles the *same* functions
 with ``cache=True`` (machine code kept beside the source in
 ``__pycache__``, so only the first run on a machine compiles), and gives the functions they
-call (``batch.due``, ``batch.step_row``, the stiction branch's
+call (``batch.due``, ``batch.step_row``, the MD25's ``batch.board_step`` and
+``batch.regulate``, the stiction branch's
 :func:`firmware_sim.emg30.accelerations` and its ``_sign``) their numba implementations: the
 same Python functions, compiled. The world's step stays the readable reference; a test holds
 this kernel to it bit for bit.
@@ -48,6 +49,16 @@ def _due(row, q):
     return batch.due
 
 
+@overload(batch.board_step)
+def _board_step(row, q):
+    return batch.board_step
+
+
+@overload(batch.regulate)
+def _regulate(row, q):
+    return batch.regulate
+
+
 @overload(batch.step_row)
 def _step_row(row, q):
     return batch.step_row
@@ -61,7 +72,7 @@ advance_rows = numba.njit(cache=True)(batch.advance_rows)
 def load() -> None:
     """Load (or compile) the three kernels now, with the types of the arena's calls and no
     physics done, so that a process's first physics step is not the one that waits for them."""
-    s, p = np.zeros((1, batch.TIMEOUT_ON + 1)), np.zeros((1, batch.DT + 1))
+    s, p = np.zeros((1, batch.HIST + 2)), np.zeros((1, batch.HIST_MAX + 1))
     left = np.zeros(1, np.int64)
     step_rows(s, p, np.ones(1, np.bool_), left)
     step_listed(s, p, left, 0)

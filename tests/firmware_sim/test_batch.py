@@ -1,6 +1,7 @@
 """The compiled physics (firmware_sim/batch.py, compiled.py) against the reference step:
 the same floats, bit for bit, for one robot over thousands of steps (both wheels turning, a
-wheel at rest, a reversal) and for an arena whose robots collide, one of them disturbed."""
+wheel at rest, a reversal; the MD25's ramp, its regulator on and off, its timeout) and for an
+arena whose robots collide, one of them disturbed."""
 
 from __future__ import annotations
 
@@ -23,6 +24,17 @@ pytest.importorskip("numba")
 # comes to rest and stays there, held by stiction), then both reversed
 SCHEDULE = {0: (150, 170), 1503: (128, 170), 3007: (90, 100)}  # off the regulator grid
 STEPS = 4500
+# I2C writes (register, byte) from each step on, for the MD25's ramp, regulator and timeout:
+# a slow ramp (accel 1: a step of 1 every 25 ms), regulation off (command 0x30) with new
+# speeds, regulation on again (0x31: integrals reset), then 2 s of silence (the timeout stops
+# the motors and sets the speed registers to 128), and traffic again
+BOARD_SCHEDULE = {
+    0: ((14, 1), (0, 160), (1, 175)),
+    1211: ((16, 0x30), (0, 100), (1, 140)),
+    2333: ((16, 0x31), (0, 170), (1, 165)),
+    5100: ((14, 10), (0, 120), (1, 90)),
+}
+BOARD_STEPS = 6300
 
 
 def _command(world: World, speeds: tuple[int, int]) -> None:
@@ -30,13 +42,27 @@ def _command(world: World, speeds: tuple[int, int]) -> None:
     world.bus.write_register(world.md25.address, 1, speeds[1])
 
 
+def _writes(world: World, writes: tuple[tuple[int, int], ...]) -> None:
+    for register, byte in writes:
+        world.bus.write_register(world.md25.address, register, byte)
+
+
 def _state(world: World) -> dict:
-    """The truth message and what it leaves out (battery current, the MD25's duties)."""
+    """The truth message and what it leaves out (battery current, the MD25's duties, its ramp,
+    regulator and timers)."""
+    md = world.md25
     return {
         **world.truth(0),
         "steps": world.steps,
         "battery_current": world.battery.current,
-        "duty": list(world.md25.duty),
+        "duty": list(md.duty),
+        "demand": list(md.demand),
+        "integral": list(md._integral),
+        "measured_rate": list(md.measured_rate),
+        "reg_hist": list(md._reg_hist),
+        "timers": md.timers(),
+        "timed_out": md.timed_out,
+        "counters": dict(md.counters),
     }
 
 
@@ -75,6 +101,38 @@ def test_compiled_steps_match_the_world_step_bit_for_bit(reg_period_s):
     # the run went through the three regimes (the first two bytes > 128 drive it backwards)
     assert seen["compared"] > 200 and seen["right_at_rest"] > 20 and seen["reversed"] > 20
     assert reference.x != 0.0 and reference.md25.counters["timeouts"] == 0
+
+
+@pytest.mark.parametrize("reg_window", [5, 1])
+def test_compiled_md25_ramp_regulator_and_timeout_match_the_reference_bit_for_bit(reg_window):
+    cfg = SimConfig(md25=MD25Config(reg_window=reg_window))
+    reference, arena = World(cfg), Arena(cfg, ("ddr1",))
+    assert arena._rows is not None  # the compiled path
+    seen = {"ramping": 0, "regulation_off": 0, "timed_out": 0, "compared": 0}
+    chunks = (11, 3, 29, 1)
+    k, c = 0, 0
+    while k < BOARD_STEPS:
+        if k in BOARD_SCHEDULE:
+            _writes(reference, BOARD_SCHEDULE[k])
+            _writes(arena.observe(0), BOARD_SCHEDULE[k])
+            arena.board_changed(0)
+        n = min(chunks[c % len(chunks)], BOARD_STEPS - k, *(s - k for s in BOARD_SCHEDULE if s > k))
+        c += 1
+        for _ in range(n):
+            reference.step()
+        assert arena.advance(n) == (n, [])
+        k += n
+        got = _state(arena.observe(0))
+        assert got == _state(reference), f"after step {k}"
+        seen["compared"] += 1
+        md = reference.md25
+        seen["ramping"] += md.demand != md.target
+        seen["regulation_off"] += not md.regulation and md.demand != [0, 0]
+        seen["timed_out"] += md.timed_out
+    md = reference.md25
+    assert seen["ramping"] > 50 and seen["regulation_off"] > 20 and seen["timed_out"] > 20
+    assert md.counters["timeouts"] == 1 and not md.timed_out and md.demand == md.target
+    assert len(md._reg_hist) == reg_window + 1
 
 
 def test_compiled_arena_matches_the_plain_one_with_contacts_and_a_disturbed_robot():
