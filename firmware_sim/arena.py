@@ -188,6 +188,12 @@ class Arena:
         back at the next step)."""
         return self._worlds[i] if self._rows is None else self._rows.observe(i)
 
+    def truth(self, i: int, t_ns: int) -> dict:
+        """Robot ``i``'s ``sim/truth`` message now, stamped ``t_ns`` (:meth:`World.truth`)."""
+        if self._rows is None:
+            return self._worlds[i].truth(t_ns)
+        return self._rows.observe(i, board=False).truth(t_ns)
+
     def board_changed(self, i: int) -> None:
         """Robot ``i``'s MD25 took I2C transactions since :meth:`observe`."""
         if self._rows is not None:

@@ -303,12 +303,14 @@ class Rows:
                 self._held.add(i)
             return self.worlds[i]
 
-    def observe(self, i: int) -> World:
+    def observe(self, i: int, board: bool = True) -> World:
         """Robot ``i``'s world with its latest state, to read (its row stays the latest: a
-        change to the world is lost, except the MD25's, kept by :meth:`board_changed`)."""
+        change to the world is lost, except the MD25's, kept by :meth:`board_changed`).
+        ``board`` False leaves out what only the kernel changes of its MD25 (duties, timers,
+        ramp, regulator), for a reader of the rest: its ``sim/truth``."""
         with self.lock:
             if i not in self._held:
-                self._pull(i)
+                self._pull(i, board)
             return self.worlds[i]
 
     def board_changed(self, i: int) -> None:
@@ -337,16 +339,17 @@ class Rows:
     def _board_from_row(self, i: int) -> None:
         """What the kernel changes of robot ``i``'s MD25 (its ramp, regulator and timers),
         from its row."""
-        md, m = self.worlds[i].md25, self._m
-        md.duty[0], md.duty[1] = m[i, DUTY1], m[i, DUTY2]
-        md._reg_next, md._ramp_next = m[i, REG_NEXT], m[i, RAMP_NEXT]
-        md.demand[0], md.demand[1] = int(m[i, DEMAND1]), int(m[i, DEMAND2])
-        md._integral[0], md._integral[1] = m[i, INT1], m[i, INT2]
-        md.measured_rate[0], md.measured_rate[1] = m[i, RATE1], m[i, RATE2]
-        hist = md._reg_hist
-        hist.clear()
-        for j in range(HIST, HIST + 2 * int(m[i, HIST_N]), 2):
-            hist.append((int(m[i, j]), int(m[i, j + 1])))
+        md = self.worlds[i].md25
+        n = int(self._m[i, HIST_N])
+        (duty1, duty2, reg_next, ramp_next, _, _, demand1, demand2, _, _, _, _, int1, int2,
+         rate1, rate2, _, _, _, *hist) = self.s[i, DUTY1 : HIST + 2 * n].tolist()  # fmt: skip
+        md.duty[0], md.duty[1] = duty1, duty2
+        md._reg_next, md._ramp_next = reg_next, ramp_next
+        md.demand[0], md.demand[1] = int(demand1), int(demand2)
+        md._integral[0], md._integral[1] = int1, int2
+        md.measured_rate[0], md.measured_rate[1] = rate1, rate2
+        md._reg_hist.clear()
+        md._reg_hist.extend(zip(map(int, hist[::2]), map(int, hist[1::2]), strict=True))
 
     def xy(self, i: int) -> tuple[float, float]:
         """Robot ``i``'s point a now (without handing its world out)."""
@@ -420,7 +423,7 @@ class Rows:
         )
         self._board_to_row(i)
 
-    def _pull(self, i: int) -> None:
+    def _pull(self, i: int, board: bool = True) -> None:
         w = self.worlds[i]
         (x, y, th, w_r, w_l, a_r, a_l, i1, i2, v1, v2, avg1, avg2, mdb, bat_i, t, steps) = self.s[
             i, :DUTY1
@@ -431,4 +434,5 @@ class Rows:
         m1.current, m2.current, m1.voltage, m2.voltage = i1, i2, v1, v2
         md._current_avg[0], md._current_avg[1], md.battery_v = avg1, avg2, mdb
         w.battery.current = bat_i
-        self._board_from_row(i)
+        if board:
+            self._board_from_row(i)

@@ -199,7 +199,7 @@ class FirmwareSim:
     def _publish(self, t_ns: int) -> None:
         for i, pub in enumerate(self.pubs):
             try:
-                pub.put(self.arena.observe(i).truth(t_ns))
+                pub.put(self.arena.truth(i, t_ns))
                 self.truth_published += 1
             except (ValueError, RuntimeError, OSError) as exc:  # must not stop physics
                 self.truth_errors += 1

@@ -122,6 +122,7 @@ def test_compiled_md25_ramp_regulator_and_timeout_match_the_reference_bit_for_bi
             reference.step()
         assert arena.advance(n) == (n, [])
         k += n
+        assert arena.truth(0, k) == reference.truth(k), f"after step {k}"
         got = _state(arena.observe(0))
         assert got == _state(reference), f"after step {k}"
         seen["compared"] += 1
