@@ -226,6 +226,9 @@ class Link:
     rng: random.Random
     wake: Timer | None = None  # the pending release of held or delayed datagrams
     last: float = 0.0  # arrival time of the last datagram released (kept in order)
+    #: No fault can happen on it (no loss, duplication, reordering, delay or jitter, and no
+    #: phase): each datagram is released at once, counted as the model counts it.
+    faultless: bool = False
 
 
 class SimSocket:
@@ -296,7 +299,11 @@ class SimNetwork:
             seed = zlib.crc32(f"{self.seed}/{name}".encode())
             model = FaultModel(schedule or FaultParams(), seed=seed)
             rng = random.Random(seed + 1)
-            link = Link(name, self.delay_s, self.jitter_s, model, rng)
+            base, phases = model.schedule.base, model.schedule.phases
+            faultless = not phases and not (
+                base.loss or base.dup or base.reorder or base.delay_ms or base.jitter_ms
+            )
+            link = Link(name, self.delay_s, self.jitter_s, model, rng, faultless=faultless)
             self.links[name] = link
         return link
 
@@ -324,6 +331,14 @@ class SimNetwork:
             self.clock.call_later(self.DEFAULT_DELAY_S, self._arrive, address, data, sender.address)
             return
         link = self.link(sender.link)
+        if link.faultless:  # what the model and _release would do, without their calls
+            counters = link.model.counters
+            counters["received"] += 1
+            counters["forwarded"] += 1
+            at = self.clock.monotonic() + link.delay_s + link.rng.random() * link.jitter_s
+            link.last = max(at, link.last)
+            self.clock.call_at(link.last, self._arrive, address, data, sender.address)
+            return
         # The fault model treats a datagram as an opaque item: it carries its addresses along.
         link.model.on_packet(self.clock.monotonic(), (address, data, sender.address))
         self._release(link)
