@@ -108,6 +108,7 @@ class CameraModel:
         self.rng = random.Random(c.seed)
         self.fseq = 0
         self.session_id = 0  # the last session id handed out
+        self._alive: tuple[tuple[int, ...], bytes] = ((), _alive(()))  # the last one built
         self.frames = 0
         self.lost_frames = 0
         self.occluded_frames = 0
@@ -245,7 +246,10 @@ class CameraModel:
         seen = [o for o in frame if o.visible]
         if not seen and not first_lost and self.config.empty_bundles == "once":
             return []
-        alive = _alive(o.session_id for o in seen)
+        ids = tuple(o.session_id for o in seen)
+        if ids != self._alive[0]:  # the same sessions from frame to frame, as a rule
+            self._alive = (ids, _alive(ids))
+        alive = self._alive[1]
         head = [_BUNDLE_HEAD, self._source, _INT.pack(len(alive)), alive]
         fseq = (_FSEQ_HEAD, _INT.pack(frame[0].fseq))
         room = self.config.max_datagram - len(_FSEQ_HEAD) - _INT.size

@@ -114,7 +114,7 @@ def test_loss_rate_and_burst_length_are_as_set():
 def test_lost_fiducial_sends_one_empty_bundle_then_nothing_and_a_new_session():
     cam = CameraModel(CameraConfig.from_preset("ideal"))
     seen = cam.capture(0.0, (0.0, 0.0, 0.0))
-    assert seen.session_id == 1
+    assert seen.session_id == 1 and parse(cam.tuio_bundle(seen))[1] == ["alive", 1]
     gone = cam.capture(0.01, None)
     assert parse(cam.tuio_bundle(gone, first_lost=True)) == [
         ["source", "rtv@127.0.0.1"],
@@ -124,6 +124,7 @@ def test_lost_fiducial_sends_one_empty_bundle_then_nothing_and_a_new_session():
     assert cam.tuio_bundle(cam.capture(0.02, None), first_lost=False) is None
     back = cam.capture(0.03, (0.0, 0.0, 0.0))
     assert back.session_id == 2 and back.fseq == 4  # fseq counts every camera frame
+    assert parse(cam.tuio_bundle(back))[1] == ["alive", 2]  # the new session's alive
     out = CameraModel(CameraConfig.from_preset("ideal")).capture(0.0, (5.0, 0.0, 0.0))
     assert not out.visible  # outside the image
 
