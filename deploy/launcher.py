@@ -551,6 +551,7 @@ def _run_sim(
         speed=args.speed,
         faults=None if faults is None else faults.plan,
         keep=bool(args.summary or args.plots),
+        plots=bool(args.plots),
         record=record,
         sinks=sinks,
         should_stop=stop.is_set,

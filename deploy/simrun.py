@@ -252,12 +252,14 @@ def run_resolved(
     meter: bool = False,
     keep_messages: bool = False,
     formation: Any = None,
+    plots: bool = False,
 ) -> Outcome:
     """Run resolved processes on the simulated clock for ``duration`` simulated seconds (0:
     until ``should_stop()``); the seed is ``values["seed"]``. The caller has checked them
-    (:func:`check_simulable`). ``keep``: the summary's figures and the plots' series, in
-    bounded memory; ``keep_messages``: also every message (``collector.snapshot()``). A fleet
-    profile's run (:func:`_run_fleet`) measures ``formation``'s error (a
+    (:func:`check_simulable`). ``keep``: the summary's figures, in bounded memory, and with
+    ``plots`` the plots' series (``collector.plots``: ``--plots``; a run without them skips
+    their cost per message); ``keep_messages``: also every message (``collector.snapshot()``).
+    A fleet profile's run (:func:`_run_fleet`) measures ``formation``'s error (a
     :class:`~components.core.formation.Formation`, or None)."""
     from components.monitor.collect import Collector
     from components.monitor.summary import ask_status, frames_from_status
@@ -286,6 +288,7 @@ def run_resolved(
         sinks=sinks,
         messages=keep_messages,
         expect_s=duration,
+        plots=plots,
     )
     sim = SimRun(
         procs, values["robot"], seed, speed, faults=faults, collector=collector, meter=meter
