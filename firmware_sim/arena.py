@@ -31,8 +31,9 @@ check's fixed cost per step was more than a small fleet's physics; bench/bench_f
 
 The physics step of all the robots is one call of the compiled kernel
 (:mod:`firmware_sim.batch`, :mod:`firmware_sim.compiled`): the robots' states in rows of one
-array; in Python only the MD25 register logic of a robot whose board has a timer due, and the
-reference :meth:`World.step` of a robot with disturbances or battery sag; the same floats.
+array, the MD25's ramp and regulator included; in Python only the MD25's register logic in
+the step where its timeout fires, and the reference :meth:`World.step` of a robot with
+disturbances or battery sag; the same floats.
 :meth:`Arena.advance` takes the steps up to the next one that needs Python (or a contact
 check) in one call. Where numba cannot be imported every robot runs the reference step (said
 once in the log). :meth:`Arena.world`, :attr:`Arena.worlds` and :meth:`Arena.observe` hand
@@ -186,6 +187,12 @@ class Arena:
         MD25 followed by :meth:`board_changed` (cheaper than :meth:`world`: nothing to copy
         back at the next step)."""
         return self._worlds[i] if self._rows is None else self._rows.observe(i)
+
+    def truth(self, i: int, t_ns: int) -> dict:
+        """Robot ``i``'s ``sim/truth`` message now, stamped ``t_ns`` (:meth:`World.truth`)."""
+        if self._rows is None:
+            return self._worlds[i].truth(t_ns)
+        return self._rows.observe(i, board=False).truth(t_ns)
 
     def board_changed(self, i: int) -> None:
         """Robot ``i``'s MD25 took I2C transactions since :meth:`observe`."""
