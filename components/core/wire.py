@@ -50,7 +50,9 @@ __all__ = [
     "decode_wheel_packet",
     "encode_m_frame",
     "encode_wheel_packet",
+    "parse_plain_tuio",
     "parse_tuio",
+    "parse_tuio_general",
     "parse_tuio_osc",
 ]
 
@@ -411,13 +413,23 @@ def parse_tuio(dgram) -> TuioBundle | None:
     The OSC framing is decoded here with ``struct`` (about 4x faster than python-osc's
     ``OscBundle``, which the bridge paid on every camera frame); :func:`parse_tuio_osc` is the
     same parser on python-osc, and the tests check that both agree, on valid bundles and on
-    mutated ones.
+    mutated ones. The common layout takes a one-pass fast path, :func:`parse_plain_tuio`
+    (about 4x cheaper again), and every other datagram :func:`parse_tuio_general`.
 
     Raises
     ------
     WireError
         For anything else; never another exception, whatever the bytes.
     """
+    if type(dgram) is bytes:
+        bundle = parse_plain_tuio(dgram)
+        if bundle is not None:
+            return bundle
+    return parse_tuio_general(dgram)
+
+
+def parse_tuio_general(dgram) -> TuioBundle | None:
+    """:func:`parse_tuio` without its fast path (:func:`parse_plain_tuio`): any layout."""
     heads = _check_heads(dgram)
     if heads is None:
         return None
@@ -426,6 +438,92 @@ def parse_tuio(dgram) -> TuioBundle | None:
     except (UnicodeDecodeError, struct.error) as exc:
         raise WireError("osc_parse", f"OSC arguments: {exc}") from exc
     return _interpret(params, heads)
+
+
+_ADDR = TUIO_2DOBJ.encode() + b"\x00"  # 12 bytes: no padding
+_SOURCE_HEAD = _ADDR + b",ss\x00source\x00\x00"
+_ALIVE_ARG = b"alive\x00\x00\x00"
+_SET_HEAD = _ADDR + b",siiffffffff\x00\x00\x00\x00set\x00"
+_SET_LEN = len(_SET_HEAD) + _SET_ARGS.size
+_FSEQ_HEAD = _ADDR + b",si\x00fseq\x00\x00\x00\x00"
+_FSEQ_LEN = len(_FSEQ_HEAD) + 4
+_SIZE = struct.Struct(">i")
+
+
+def parse_plain_tuio(d: bytes) -> TuioBundle | None:
+    """The common datagram's bundle in one pass, or None: :func:`parse_tuio`'s fast path.
+
+    Takes only a bundle of ``/tuio/2Dobj`` messages ``[source] alive set* fseq`` laid out as
+    reacTIVision and the camera emulator send them (each element's address, type tags and
+    command with zero padding, every check of :func:`parse_tuio` passed). Anything else,
+    valid or not, gives None and :func:`parse_tuio` takes its general route, which gives the
+    same bundle or the error (this project's choice: the general route stays the reference,
+    and ``tests/core/test_wire_properties.py`` holds the two to the same result, on valid,
+    mutated and random datagrams).
+    """
+    n = len(d)
+    if n > TUIO_MAX_DGRAM or n % 4 or not d.startswith(_BUNDLE_PREFIX):
+        return None
+    unpack, starts = _SIZE.unpack_from, d.startswith
+    i, state = 16, 0  # state: 0 before alive, 1 after it, 2 after fseq
+    source: str | None = None
+    alive: tuple[int, ...] = ()
+    alive_set: frozenset[int] = frozenset()
+    objects: dict[int, TuioObject] = {}
+    nonfinite: list[int] = []
+    fseq = -1
+    while i < n:
+        if i + 4 > n or state == 2:
+            return None
+        (size,) = unpack(d, i)
+        i += 4
+        end = i + size
+        if size <= 0 or size % 4 or end > n or not starts(_ADDR, i):
+            return None
+        if state == 1 and size == _SET_LEN and starts(_SET_HEAD, i):
+            sid, cid, x, y, angle, *rest = _SET_ARGS.unpack_from(d, i + len(_SET_HEAD))
+            if sid not in alive_set or sid in objects:
+                return None
+            try:
+                obj, bad = _make_object(["set", sid, cid, x, y, angle, *rest])
+            except WireError:
+                return None
+            objects[sid] = obj
+            if bad:
+                nonfinite.append(sid)
+        elif state == 1 and size == _FSEQ_LEN and starts(_FSEQ_HEAD, i):
+            (fseq,) = unpack(d, i + len(_FSEQ_HEAD))
+            state = 2
+        elif state == 0 and starts(b",s", i + 12) and d[i + 14 : i + 15] in (b"i", b"\x00"):
+            tags_end = d.find(b"\x00", i + 14, end)
+            k = tags_end - (i + 14)  # the number of ids
+            if k < 0 or d[i + 14 : tags_end] != b"i" * k:
+                return None
+            argpos = i + 12 + (k + 2) // 4 * 4 + 4
+            if d[tags_end:argpos].count(0) != argpos - tags_end or not starts(_ALIVE_ARG, argpos):
+                return None
+            if argpos + 8 + 4 * k != end:
+                return None
+            alive = struct.unpack_from(f">{k}i", d, argpos + 8)
+            alive_set = frozenset(alive)
+            if len(alive_set) != k:
+                return None
+            state = 1
+        elif state == 0 and source is None and starts(_SOURCE_HEAD, i):
+            pos = i + len(_SOURCE_HEAD)
+            zero = d.find(b"\x00", pos, end)
+            if zero < 0 or pos + ((zero - pos) // 4 + 1) * 4 != end:
+                return None
+            try:
+                source = d[pos:zero].decode("utf-8")
+            except UnicodeDecodeError:
+                return None
+        else:
+            return None
+        i = end
+    if state != 2:
+        return None
+    return TuioBundle(source, alive, objects, fseq, tuple(nonfinite))
 
 
 def parse_tuio_osc(dgram) -> TuioBundle | None:

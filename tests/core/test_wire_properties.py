@@ -18,6 +18,8 @@ from components.core.wire import (
     encode_m_frame,
     encode_wheel_packet,
     parse_tuio,
+    parse_plain_tuio,
+    parse_tuio_general,
     parse_tuio_osc,
 )
 
@@ -244,3 +246,64 @@ def test_struct_tuio_parser_agrees_with_python_osc_on_valid_bundles(source, objs
     data = build_tuio(source, objs, fseq)
     assert parse_tuio(data) == parse_tuio_osc(data)
     assert parse_tuio(data).objects.keys() == {o.session_id for o in objs}
+
+
+# ---------------------------------------------------------------- the TUIO fast path
+
+
+def _fast_agrees(data: bytes) -> bool:
+    """parse_plain_tuio gives None or exactly the general route's bundle; True if it took it."""
+    fast = parse_plain_tuio(data)
+    if fast is None:
+        return False
+    assert fast == parse_tuio_general(data), data
+    assert parse_tuio(data) is not None
+    return True
+
+
+@given(sources, st.lists(objects, max_size=8, unique_by=lambda o: o.session_id), i32)
+def test_fast_tuio_path_takes_every_built_bundle_and_agrees(source, objs, fseq):
+    assert _fast_agrees(build_tuio(source, objs, fseq))
+
+
+def test_fast_tuio_path_takes_the_camera_emulators_bundles():
+    # the bundles the bridge meets: the emulated reacTIVision's, marker seen and lost
+    from firmware_sim.camera import CameraModel, Observation
+
+    cam = CameraModel()
+    seen = Observation(0.1, 7, True, 3, x_n=0.4, y_n=0.6, angle=1.0, X=0.1, class_id=1)
+    lost = Observation(0.2, 8, False, 3)
+    other = Observation(0.1, 7, True, 4, x_n=0.2, y_n=0.3, angle=6.0, class_id=2)
+    for frame in ((seen,), (seen, other), (lost,), (lost, other)):
+        for data in cam.tuio_bundles(frame):
+            assert _fast_agrees(data)
+
+
+def test_fast_tuio_path_agrees_with_the_general_route_on_fuzzed_input():
+    # the fuzz script's generator (valid bundles, mutations, reshuffled messages, random
+    # OSC), fixed seed: the fast path never gives another bundle than the general route
+    import importlib.util
+    import random
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "bench" / "fuzz_parsers.py"
+    spec = importlib.util.spec_from_file_location("fuzz_parsers", script)
+    fuzz = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fuzz)
+    rng = random.Random(2018)
+    taken = sum(_fast_agrees(fuzz.gen_tuio(rng)) for _ in range(5000))
+    assert taken > 500  # it takes a good part of them
+
+
+@settings(max_examples=500)
+@given(
+    st.lists(objects, min_size=1, max_size=3, unique_by=lambda o: o.session_id),
+    st.lists(st.tuples(st.integers(0, 10_000), u8), min_size=1, max_size=6),
+    st.integers(0, 10_000),
+)
+def test_fast_tuio_path_agrees_on_mutated_bundles(objs, flips, cut):
+    data = bytearray(build_tuio("rtv@127.0.0.1", objs, 1))
+    for pos, value in flips:
+        data[pos % len(data)] = value
+    _fast_agrees(bytes(data))
+    _fast_agrees(bytes(data[: cut % (len(data) + 1)]))
