@@ -78,8 +78,8 @@ def record(law: str, duration: float) -> dict:
 def replayer(name: str, r: dict):
     """A function that feeds component ``name`` all its recorded inputs from a fresh logic
     object and returns the bodies it gave (or the reason it rejected a frame)."""
-    from components.core import wire
     from components.controller.logic import ControllerLogic
+    from components.core import wire
     from components.estimator.logic import EstimatorLogic
     from components.gateway.logic import GatewayLogic
     from components.vision_bridge.logic import BridgeLogic
@@ -176,9 +176,7 @@ def run_child(tree: Path, args: argparse.Namespace, profile: bool) -> dict:
 
 
 def best_of(runs: list[dict]) -> dict:
-    return {
-        name: {**runs[0][name], "us": min(r[name]["us"] for r in runs)} for name in COMPONENTS
-    }
+    return {name: {**runs[0][name], "us": min(r[name]["us"] for r in runs)} for name in COMPONENTS}
 
 
 def print_profile(label: str, res: dict) -> None:

@@ -17,8 +17,8 @@ from components.core.wire import (
     decode_wheel_packet,
     encode_m_frame,
     encode_wheel_packet,
-    parse_tuio,
     parse_plain_tuio,
+    parse_tuio,
     parse_tuio_general,
     parse_tuio_osc,
 )
