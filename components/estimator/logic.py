@@ -17,9 +17,8 @@ import numpy as np
 from components.core.estimation import (
     EstimationError,
     LevantDifferentiator,
-    PoseKalman,
+    PlainPoseKalman,
 )
-from components.core.robot import p_dot, point_p
 from components.estimator.config import EstimatorConfig
 
 
@@ -56,8 +55,11 @@ class _Levant:
 
 
 class _Kalman:
+    """The eq. 3.53-3.54 filter's plain-float form (:class:`PlainPoseKalman`, held to the
+    filterpy filter of record within 1e-12), a fifth of its cost per frame."""
+
     def __init__(self, config: EstimatorConfig) -> None:
-        self.kf = PoseKalman(config.kalman)
+        self.kf = PlainPoseKalman(config.kalman)
 
     @property
     def initialised(self) -> bool:
@@ -66,13 +68,11 @@ class _Kalman:
     def reset(self) -> None:
         self.kf.reset()
 
-    def update(self, dt: float, z) -> tuple[np.ndarray, np.ndarray]:
-        est = self.kf.update(dt, z)
-        return est.position, est.velocity
+    def update(self, dt: float, z) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        return self.kf.update(dt, z)
 
-    def coast(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        est = self.kf.coast(dt)
-        return est.position, est.velocity
+    def coast(self, dt: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        return self.kf.coast(dt)
 
 
 class EstimatorLogic:
@@ -134,19 +134,20 @@ class EstimatorLogic:
 
     def _body(self, msg: dict, pos, vel) -> dict:
         h = self.config.h
-        a, theta = pos[:2], float(pos[2])
-        a_dot, theta_dot = vel[:2], float(vel[2])
-        p = point_p(a, theta, h)  # eq. 3.1
-        pd = p_dot(a_dot, theta, theta_dot, h)  # eq. 3.2
+        ax, ay, theta = float(pos[0]), float(pos[1]), float(pos[2])
+        vx, vy, theta_dot = float(vel[0]), float(vel[1]), float(vel[2])
+        c, s = math.cos(theta), math.sin(theta)
+        # plain floats: the same expressions as robot.point_p and robot.p_dot, which
+        # tests/estimator hold this body to
         return {
             "seq": int(msg["seq"]),
             "t_capture": int(msg["t_capture"]),
-            "a": [float(a[0]), float(a[1])],
+            "a": [ax, ay],
             "theta": theta,
-            "a_dot": [float(a_dot[0]), float(a_dot[1])],
+            "a_dot": [vx, vy],
             "theta_dot": theta_dot,
-            "p": [float(p[0]), float(p[1])],
-            "p_dot": [float(pd[0]), float(pd[1])],
+            "p": [ax + h * c, ay + h * s],  # eq. 3.1: p = a + h [cos, sin]
+            "p_dot": [vx - h * theta_dot * s, vy + h * theta_dot * c],  # eq. 3.2
             "method": self.config.method,
             "stale": False,
         }

@@ -68,6 +68,22 @@ def test_rotation_enters_p_dot():
     )
 
 
+@pytest.mark.parametrize("method", ["kf", "levant"])
+def test_body_is_robot_point_p_and_p_dot_of_its_a_and_theta(method):
+    # the body's plain-float p and p' against the core's eq. 3.1-3.2, on a turning robot
+    from components.core.robot import p_dot, point_p
+
+    logic = EstimatorLogic(EstimatorConfig(method=method))
+    for k in range(120):
+        t = k * DT_NS / 1e9
+        body, _ = logic.on_pose(_pose(k, 0.2 + 0.1 * t, -0.1, 1.0 + 0.8 * t))
+        h = logic.config.h
+        assert body["p"] == pytest.approx(point_p(body["a"], body["theta"], h).tolist(), abs=1e-12)
+        assert body["p_dot"] == pytest.approx(
+            p_dot(body["a_dot"], body["theta"], body["theta_dot"], h).tolist(), abs=1e-12
+        )
+
+
 def test_coasts_then_flags_stale_then_restarts():
     logic = EstimatorLogic(EstimatorConfig(coast_ms=200))
     _run(logic, 100)
