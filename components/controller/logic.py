@@ -105,14 +105,14 @@ class ControllerLogic:
         # the pose when this command will act (the measured one without delay compensation)
         px, py, theta = self.predictor.predict(t_ref, msg["p"], msg["theta"])
         t_act = t_ref + self.predictor.delay
+        vx, vy = msg["p_dot"]
         try:
-            cmd = self.tracker.update(t_act, dt, (px, py), theta, msg["p_dot"], msg["theta_dot"])
+            right, left, e1, e2, target, _ = self.tracker.step(
+                t_act, dt, px, py, theta, vx, vy, msg["theta_dot"]
+            )
         except TrackingError as exc:
             raise EstimateError("tracking", str(exc)) from None
-        return self._emit(
-            msg, mono, tcap, t_ref, theta, cmd.kind, (cmd.right, cmd.left), cmd.e1, cmd.e2,
-            cmd.reference,
-        )  # fmt: skip
+        return self._emit(msg, mono, tcap, t_ref, theta, self.kind, (right, left), e1, e2, target)
 
     @property
     def law_name(self) -> str:
@@ -134,7 +134,8 @@ class ControllerLogic:
     ) -> tuple[dict, dict]:
         """Note a command computed for estimate ``msg`` (captured at ``tcap``, reference time
         ``t_ref``) and give its ``cmd/wheels`` body and the ``reference`` of ``target`` (its
-        ``p``, ``p_dot``, ``p_ddot``), due at ``tcap`` plus the prediction horizon."""
+        ``p``, ``p_dot``, ``p_ddot``: pairs of floats or arrays), due at ``tcap`` plus the
+        prediction horizon."""
         right, left = wheels
         self.predictor.record(t_ref, right, left, theta)  # no-op without prediction
         self._last_tcap = tcap

@@ -522,6 +522,12 @@ class OutlierGate:
         self._count = [0] * self._thr.size
 
     def update(self, z) -> GateResult:
+        """The gated signal and which of its components were held."""
+        acc, held = self.step(z)
+        return GateResult(np.array(acc), np.array(held))
+
+    def step(self, z) -> tuple[list[float], list[bool]]:
+        """:meth:`update` in plain lists (the bridge's per-frame form): (gated, held)."""
         n = self._thr.size
         if (
             (type(z) is tuple or type(z) is list)
@@ -533,7 +539,7 @@ class OutlierGate:
             zs = [float(v) for v in _finite(z, self._thr.shape, "gate input")]
         if self._accepted is None:
             self._accepted = zs
-            return GateResult(np.array(zs), np.zeros(n, dtype=bool))
+            return list(zs), [False] * n
         held = [False] * n
         thr, acc, count, max_hold = (
             self._thr_list,
@@ -549,4 +555,4 @@ class OutlierGate:
             else:
                 count[i] = 0
                 acc[i] = zs[i]
-        return GateResult(np.array(acc), np.array(held))
+        return list(acc), held

@@ -120,7 +120,10 @@ def _vec(name: str, value) -> np.ndarray:
 
 
 def _num(name: str, value) -> float:
-    value = float(value)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TrackingError(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(value):
         raise TrackingError(f"{name} must be finite, got {value!r}")
     return value
@@ -166,41 +169,61 @@ class TrackingController:
 
         ``p`` [m] and ``theta`` [rad] are the measured point p and heading; the voltage
         case also needs ``p_dot`` [m/s] (``theta_dot`` [rad/s] defaults to the rate that
-        ``p_dot`` implies, eq. 3.23).
+        ``p_dot`` implies, eq. 3.23). :meth:`step` in arrays.
         """
+        px, py = _vec("p", p)
+        vx = vy = None
+        if p_dot is not None:
+            vx, vy = _vec("p_dot", p_dot)
+        right, left, e1, e2, ref, nu = self.step(
+            t, dt, float(px), float(py), theta, vx, vy, theta_dot
+        )
+        return Command(
+            kind=self.kind,
+            right=right,
+            left=left,
+            e1=np.array(e1),
+            e2=None if e2 is None else np.array(e2),
+            reference=Reference(*(np.array(v) for v in ref)),
+            nu=np.array(nu),
+        )
+
+    def step(self, t, dt, px: float, py: float, theta, vx=None, vy=None, theta_dot=None):
+        """:meth:`update` in plain floats, the controller's per-frame form: (right, left, e1,
+        e2 or None, (p_d, p_d', p_d''), nu), each vector a pair of floats."""
         t, dt, theta = _num("t", t), _num("dt", dt), _num("theta", theta)
         if dt <= 0:
             raise TrackingError(f"dt must be > 0, got {dt!r}")
-        p = _vec("p", p)
-        ref = self.trajectory(t)
+        px, py = _num("p", px), _num("p", py)
+        ref = (pd, pd_dot, pd_ddot) = self.trajectory.at(t)
         r = self.robot
         c, s = math.cos(theta), math.sin(theta)
         # eq. 3.13: e1 = p - p_d
-        e1 = p - ref.p
+        ex, ey = px - pd[0], py - pd[1]
         if self.kind == "velocity":
-            nux, nuy = self.law.step(dt, float(e1[0]), float(e1[1]))
+            nux, nuy = self.law.step(dt, ex, ey)
             # eq. 3.15: u = D^-1 (nu + p_d')
             right, left = velocity_transform(
-                nux + ref.p_dot[0], nuy + ref.p_dot[1], c, s, r.a1, r.a2, r.h
+                nux + pd_dot[0], nuy + pd_dot[1], c, s, r.a1, r.a2, r.h
             )
             e2 = None
         else:
-            if p_dot is None:
+            if vx is None or vy is None:
                 raise TrackingError(f"law {self.law.name} (relative degree 2) needs p_dot")
-            p_dot = _vec("p_dot", p_dot)
+            vx, vy = _num("p_dot", vx), _num("p_dot", vy)
             if theta_dot is None:
-                theta_dot = (c * p_dot[1] - s * p_dot[0]) / r.h
+                theta_dot = (c * vy - s * vx) / r.h
             theta_dot = _num("theta_dot", theta_dot)
             # eq. 4.14: e2 = p' - p_d'
-            e2 = p_dot - ref.p_dot
-            nux, nuy = self.law.step(dt, float(e1[0]), float(e1[1]), float(e2[0]), float(e2[1]))
+            e2 = (vx - pd_dot[0], vy - pd_dot[1])
+            nux, nuy = self.law.step(dt, ex, ey, e2[0], e2[1])
             right, left = voltage_transform(
                 nux,
                 nuy,
-                ref.p_ddot[0],
-                ref.p_ddot[1],
-                p_dot[0],
-                p_dot[1],
+                pd_ddot[0],
+                pd_ddot[1],
+                vx,
+                vy,
                 c,
                 s,
                 theta_dot,
@@ -213,16 +236,6 @@ class TrackingController:
             m = self.motor
             if m.emf or m.coulomb_v:
                 # the wheel speeds that move p along the reference: D^-1(theta) p_d' (eq. 3.15)
-                wr, wl = velocity_transform(
-                    float(ref.p_dot[0]), float(ref.p_dot[1]), c, s, r.a1, r.a2, r.h
-                )
+                wr, wl = velocity_transform(pd_dot[0], pd_dot[1], c, s, r.a1, r.a2, r.h)
                 right, left = m.compensate(right, left, wr, wl)
-        return Command(
-            kind=self.kind,
-            right=float(right),
-            left=float(left),
-            e1=e1,
-            e2=e2,
-            reference=ref,
-            nu=np.array([float(nux), float(nuy)]),
-        )
+        return float(right), float(left), (ex, ey), e2, ref, (float(nux), float(nuy))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -35,11 +35,13 @@ class TrajectoryError(ValueError):
 
 
 class Reference(NamedTuple):
-    """Desired output and its derivatives: p_d [m], p_d' [m/s], p_d'' [m/s^2]."""
+    """Desired output and its derivatives: p_d [m], p_d' [m/s], p_d'' [m/s^2]; arrays of
+    shape (2, ...) from :meth:`Trajectory.__call__`, pairs of floats from
+    :meth:`Trajectory.at`."""
 
-    p: np.ndarray
-    p_dot: np.ndarray
-    p_ddot: np.ndarray
+    p: Any
+    p_dot: Any
+    p_ddot: Any
 
 
 def _finite(name: str, value) -> float:
@@ -73,6 +75,15 @@ class Trajectory:
             np.broadcast_to(p, shape).copy(),
             np.broadcast_to(v, shape).copy(),
             np.broadcast_to(a, shape).copy(),
+        )
+
+    def at(self, t: float) -> Reference:
+        """p_d, p_d', p_d'' at one instant ``t`` [s] as pairs of floats (a controller's step):
+        :meth:`__call__`'s numbers, without its arrays. Subclasses with a closed form write it
+        in plain floats (``tests/core/test_trajectories.py`` holds them to ``__call__``)."""
+        p, v, a = self(t)
+        return Reference(
+            (float(p[0]), float(p[1])), (float(v[0]), float(v[1])), (float(a[0]), float(a[1]))
         )
 
     def _eval(self, t: np.ndarray):  # pragma: no cover - abstract
@@ -167,6 +178,16 @@ class Circle(_Periodic):
         a = np.array([-R * w * w * c, -R * w * w * s])
         return p, v, a
 
+    def at(self, t: float) -> Reference:
+        R, w = self.radius, 2.0 * math.pi / self.period
+        c, s = math.cos(w * (t - self.t0)), math.sin(w * (t - self.t0))
+        # eq. 4.34, as _eval
+        return Reference(
+            (R * c + self.center[0], R * s + self.center[1]),
+            (-R * w * s, R * w * c),
+            (-R * w * w * c, -R * w * w * s),
+        )
+
 
 @dataclass(frozen=True)
 class Lemniscate(_Periodic):
@@ -189,6 +210,18 @@ class Lemniscate(_Periodic):
         v = np.array([-R * w * s1, R * w * c2])
         a = np.array([-R * w * w * c1, -2.0 * R * w * w * s2])
         return p, v, a
+
+    def at(self, t: float) -> Reference:
+        R, w = self.radius, 2.0 * math.pi / self.period
+        tt = t - self.t0
+        c1, s1 = math.cos(w * tt), math.sin(w * tt)
+        c2, s2 = math.cos(2 * w * tt), math.sin(2 * w * tt)
+        # eq. 3.55 and its derivatives, as _eval
+        return Reference(
+            (R * c1 + self.center[0], 0.5 * R * s2 + self.center[1]),
+            (-R * w * s1, R * w * c2),
+            (-R * w * w * c1, -2.0 * R * w * w * s2),
+        )
 
 
 @dataclass(frozen=True)

@@ -101,11 +101,10 @@ class BridgeLogic:
         theta = self.unwrap.update(theta_raw)  # fig. A.7
         if self._last_valid_ns is not None and t_ns - self._last_valid_ns > self._reset_ns:
             self.gate.reset()  # lost for long: may be elsewhere
-        gated = self.gate.update((x, y, theta))  # fig. A.8
+        (gx, gy, gt), held = self.gate.step((x, y, theta))  # fig. A.8
         self._last_valid_ns = t_ns
-        gx, gy, gt = gated.value.tolist()  # Python floats
         self._last = (gx, gy, gt)
-        return self._body(gx, gy, gt, n, True, gated.any_held, t_ns, extra)
+        return self._body(gx, gy, gt, n, True, any(held), t_ns, extra)
 
     def _lost(self, n: int, t_ns: int, extra: dict) -> dict:
         x, y, theta = self._last if self._last is not None else (0.0, 0.0, 0.0)

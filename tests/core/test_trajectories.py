@@ -66,3 +66,18 @@ def test_unknown_name_or_parameter_is_an_error():
         make_trajectory("circle", radius=-1.0)
     with pytest.raises(TrajectoryError):
         make_trajectory("circle", period=math.nan)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_at_is_call_at_one_instant(name):
+    # the plain-float form a controller's step uses, held to the array form: within 1e-12
+    # (math's and numpy's cos and sin may round apart; on most machines they are equal)
+    kwargs = {} if name in ("regulation", "line") else {"center": (0.3, -0.2), "t0": 1.5}
+    traj = make_trajectory(name, **kwargs)
+    for t in np.linspace(-3.0, 130.0, 401):
+        got, ref = traj.at(float(t)), traj(float(t))
+        for pair, arr in zip(got, ref, strict=True):
+            assert all(type(v) is float for v in pair)
+            assert pair == pytest.approx(arr.tolist(), rel=1e-12, abs=1e-12)
+    offset = traj.offset(0.1, -0.4)  # Sum: the general route through __call__
+    assert offset.at(2.0).p == pytest.approx(np.add(traj(2.0).p, (0.1, -0.4)).tolist(), abs=1e-12)
