@@ -77,11 +77,17 @@ class GatewayLogic:
         :class:`CommandError`."""
         kind = msg.get("kind")
         right, left = msg.get("right"), msg.get("left")
-        for name, v in (("right", right), ("left", left)):
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                raise CommandError("type", f"{name} must be a number, got {v!r}")
-            if not math.isfinite(v):
-                raise CommandError("nan", f"{name} is not finite: {v!r}")
+        if not (
+            type(right) is float
+            and type(left) is float
+            and math.isfinite(right)
+            and math.isfinite(left)
+        ):  # the checks in full only off the common case: two finite floats
+            for name, v in (("right", right), ("left", left)):
+                if isinstance(v, bool) or not isinstance(v, int | float):
+                    raise CommandError("type", f"{name} must be a number, got {v!r}")
+                if not math.isfinite(v):
+                    raise CommandError("nan", f"{name} is not finite: {v!r}")
         late = self._age.excess_s(int(msg.get("t", 0)), mono)
         if self._max_age_s and late > self._max_age_s:
             raise CommandError(
