@@ -18,8 +18,10 @@ config, ``--repeat`` times; the least time per frame is printed:
 With ``--profile``, cProfile's top frames (own time) of each component's replay are printed
 too. With ``--against REV``, the same is run in ``git archive REV`` (each tree in a child
 process of its own, alternated ``--rounds`` times, least kept) and the two trees are printed
-side by side with their ratio, and whether each component's outputs (a digest of every body
-it returned) are the same in both: a cut that changes no published number keeps them.
+side by side with their ratio, and whether each component's outputs (every body it returned)
+are the same in both, else the largest difference of their numbers (relative to max(1, |x|);
+each tree's component is fed its own run's inputs, so a difference upstream shows downstream
+too): a cut that changes no published number keeps them the same.
 
 Run: ``.venv/bin/python bench/bench_frame.py [--law sta] [--duration 60] [--repeat 5]
 [--profile] [--against REV] [--rounds 3]``.
@@ -132,6 +134,29 @@ def digest(outputs: list) -> str:
     return hashlib.sha256(repr(outputs).encode()).hexdigest()[:12]
 
 
+def numbers(value, out: list[float]) -> list[float]:
+    """Every number in ``value`` (bodies, tuples, packets), in order, as floats."""
+    if isinstance(value, bool | int | float):
+        out.append(float(value))
+    elif isinstance(value, dict):
+        for v in value.values():
+            numbers(v, out)
+    elif isinstance(value, list | tuple):
+        for v in value:
+            numbers(v, out)
+    elif hasattr(value, "__dataclass_fields__"):
+        numbers([getattr(value, f) for f in value.__dataclass_fields__], out)
+    return out
+
+
+def largest_difference(a: list[float], b: list[float]) -> float | None:
+    """The largest |a - b| relative to max(1, |a|) of two trees' numbers (None: they
+    differ in kind or count)."""
+    if len(a) != len(b):
+        return None
+    return max((abs(x - y) / max(1.0, abs(x)) for x, y in zip(a, b, strict=True)), default=0.0)
+
+
 def child(law: str, duration: float, repeat: int, profile: bool) -> dict:
     """Record, then time each component's replay in this process (the tree on PYTHONPATH)."""
     import logging
@@ -149,6 +174,7 @@ def child(law: str, duration: float, repeat: int, profile: bool) -> dict:
             run()
             best = min(best, time.perf_counter_ns() - t0)
         entry = {"frames": n, "us": best / 1e3 / n, "digest": digest(outputs)}
+        entry["numbers"] = numbers(outputs, [])
         if profile:
             prof = cProfile.Profile()
             prof.runcall(run)
@@ -228,7 +254,11 @@ def main(argv: list[str] | None = None) -> int:
         a, b = best_of(old), best_of(new)
     print(f"  {'component':14s} {'frames':>6s}  {args.against:>10s}  this tree  ratio  outputs")
     for name in COMPONENTS:
-        same = "the same" if a[name]["digest"] == b[name]["digest"] else "DIFFER"
+        if a[name]["digest"] == b[name]["digest"]:
+            same = "the same"
+        else:
+            diff = largest_difference(a[name]["numbers"], b[name]["numbers"])
+            same = "DIFFER" if diff is None else f"differ by at most {diff:.1e} (relative)"
         print(
             f"  {name:14s} {b[name]['frames']:6d}  {a[name]['us']:7.2f} us  {b[name]['us']:7.2f} "
             f"us  {b[name]['us'] / a[name]['us']:.3f}  {same}"
