@@ -192,6 +192,8 @@ WHEEL_PACKET_LEN = 2
 
 def encode_wheel_packet(m1: int, m2: int) -> bytes:
     """Two MD25 speed bytes ``[motor1 (right), motor2 (left)]``, each 0..255."""
+    if type(m1) is int and type(m2) is int and 0 <= m1 <= 255 and 0 <= m2 <= 255:
+        return bytes((m1, m2))  # the common case, without the checks' calls
     return bytes((_check_int(m1, 0, 255, "motor1"), _check_int(m2, 0, 255, "motor2")))
 
 
