@@ -105,10 +105,12 @@ class ControllerLogic:
         # the pose when this command will act (the measured one without delay compensation)
         px, py, theta = self.predictor.predict(t_ref, msg["p"], msg["theta"])
         t_act = t_ref + self.predictor.delay
-        vx, vy = msg["p_dot"]
+        p_dot = msg["p_dot"]
+        if not (type(p_dot) is list or type(p_dot) is tuple) or len(p_dot) != 2:
+            raise EstimateError("tracking", f"p_dot must be 2 numbers, got {p_dot!r}")
         try:
             right, left, e1, e2, target, _ = self.tracker.step(
-                t_act, dt, px, py, theta, vx, vy, msg["theta_dot"]
+                t_act, dt, px, py, theta, p_dot[0], p_dot[1], msg["theta_dot"]
             )
         except TrackingError as exc:
             raise EstimateError("tracking", str(exc)) from None

@@ -112,6 +112,22 @@ def test_out_of_order_estimate_is_rejected():
     assert err.value.reason == "order"
 
 
+@pytest.mark.parametrize("law", ["sta", "cta"])
+@pytest.mark.parametrize("p_dot", [[0.1], [0.1, 0.2, 0.3], "ab", [0.1, math.nan]])
+def test_estimate_with_a_bad_p_dot_is_rejected(law, p_dot):
+    # a p' that is not a pair is a counted rejection whatever the law, never another
+    # exception; a non-finite one only for the laws that use it (the voltage laws)
+    logic = ControllerLogic(ControllerConfig(law=law))
+    msg = _est(0)
+    msg["p_dot"] = p_dot
+    if law == "sta" and p_dot == [0.1, math.nan]:
+        assert logic.on_estimate(msg, 0.0) is not None  # not read by a velocity law
+        return
+    with pytest.raises(EstimateError) as err:
+        logic.on_estimate(msg, 0.0)
+    assert err.value.reason == "tracking"
+
+
 @pytest.mark.parametrize(
     "bad",
     [
