@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from numbers import Integral, Real
 from typing import NamedTuple
 
@@ -246,18 +246,18 @@ class TuioObject(NamedTuple):
     rot_accel: float = 0.0
 
 
-@dataclass(frozen=True)
-class TuioBundle:
+class TuioBundle(NamedTuple):
     """One ``/tuio/2Dobj`` bundle: source (or None), alive ids, updated objects, frame id.
 
     ``nonfinite`` lists the session ids whose ``set`` carried a NaN or inf in a velocity or
     acceleration (X, Y, A, m, r), read as 0.0: the reference TuioServer sends them when two
-    frames share a time (0/0, x/0), e.g. on a fiducial's first frames.
+    frames share a time (0/0, x/0), e.g. on a fiducial's first frames. A named tuple, as
+    :class:`TuioObject` (one per camera frame).
     """
 
     source: str | None
     alive: tuple[int, ...]
-    objects: dict[int, TuioObject] = field(default_factory=dict)
+    objects: dict[int, TuioObject]
     fseq: int = -1
     nonfinite: tuple[int, ...] = ()
 
