@@ -22,8 +22,9 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from numbers import Integral, Real
+from typing import NamedTuple
 
 from pythonosc import osc_message
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
@@ -50,7 +51,9 @@ __all__ = [
     "decode_wheel_packet",
     "encode_m_frame",
     "encode_wheel_packet",
+    "parse_plain_tuio",
     "parse_tuio",
+    "parse_tuio_general",
     "parse_tuio_osc",
 ]
 
@@ -189,6 +192,8 @@ WHEEL_PACKET_LEN = 2
 
 def encode_wheel_packet(m1: int, m2: int) -> bytes:
     """Two MD25 speed bytes ``[motor1 (right), motor2 (left)]``, each 0..255."""
+    if type(m1) is int and type(m2) is int and 0 <= m1 <= 255 and 0 <= m2 <= 255:
+        return bytes((m1, m2))  # the common case, without the checks' calls
     return bytes((_check_int(m1, 0, 255, "motor1"), _check_int(m2, 0, 255, "motor2")))
 
 
@@ -220,12 +225,13 @@ _SET_TAGS = "siiffffffff"
 _BUNDLE_PREFIX = b"#bundle\x00"
 
 
-@dataclass(frozen=True)
-class TuioObject:
+class TuioObject(NamedTuple):
     """A ``/tuio/2Dobj set`` message (TUIO 1.1 spec, table 1).
 
     session_id s, class_id i (fiducial id), x, y (0..1), angle (rad, 0..2pi), vx, vy (axis
-    lengths per second), va (turns per second), accel m, rot_accel r.
+    lengths per second), va (turns per second), accel m, rot_accel r. A named tuple (this
+    project's choice): built once per object of every camera frame, at a sixth of a frozen
+    dataclass's cost.
     """
 
     session_id: int
@@ -240,18 +246,18 @@ class TuioObject:
     rot_accel: float = 0.0
 
 
-@dataclass(frozen=True)
-class TuioBundle:
+class TuioBundle(NamedTuple):
     """One ``/tuio/2Dobj`` bundle: source (or None), alive ids, updated objects, frame id.
 
     ``nonfinite`` lists the session ids whose ``set`` carried a NaN or inf in a velocity or
     acceleration (X, Y, A, m, r), read as 0.0: the reference TuioServer sends them when two
-    frames share a time (0/0, x/0), e.g. on a fiducial's first frames.
+    frames share a time (0/0, x/0), e.g. on a fiducial's first frames. A named tuple, as
+    :class:`TuioObject` (one per camera frame).
     """
 
     source: str | None
     alive: tuple[int, ...]
-    objects: dict[int, TuioObject] = field(default_factory=dict)
+    objects: dict[int, TuioObject]
     fseq: int = -1
     nonfinite: tuple[int, ...] = ()
 
@@ -411,13 +417,23 @@ def parse_tuio(dgram) -> TuioBundle | None:
     The OSC framing is decoded here with ``struct`` (about 4x faster than python-osc's
     ``OscBundle``, which the bridge paid on every camera frame); :func:`parse_tuio_osc` is the
     same parser on python-osc, and the tests check that both agree, on valid bundles and on
-    mutated ones.
+    mutated ones. The common layout takes a one-pass fast path, :func:`parse_plain_tuio`
+    (about 4x cheaper again), and every other datagram :func:`parse_tuio_general`.
 
     Raises
     ------
     WireError
         For anything else; never another exception, whatever the bytes.
     """
+    if type(dgram) is bytes:
+        bundle = parse_plain_tuio(dgram)
+        if bundle is not None:
+            return bundle
+    return parse_tuio_general(dgram)
+
+
+def parse_tuio_general(dgram) -> TuioBundle | None:
+    """:func:`parse_tuio` without its fast path (:func:`parse_plain_tuio`): any layout."""
     heads = _check_heads(dgram)
     if heads is None:
         return None
@@ -426,6 +442,92 @@ def parse_tuio(dgram) -> TuioBundle | None:
     except (UnicodeDecodeError, struct.error) as exc:
         raise WireError("osc_parse", f"OSC arguments: {exc}") from exc
     return _interpret(params, heads)
+
+
+_ADDR = TUIO_2DOBJ.encode() + b"\x00"  # 12 bytes: no padding
+_SOURCE_HEAD = _ADDR + b",ss\x00source\x00\x00"
+_ALIVE_ARG = b"alive\x00\x00\x00"
+_SET_HEAD = _ADDR + b",siiffffffff\x00\x00\x00\x00set\x00"
+_SET_LEN = len(_SET_HEAD) + _SET_ARGS.size
+_FSEQ_HEAD = _ADDR + b",si\x00fseq\x00\x00\x00\x00"
+_FSEQ_LEN = len(_FSEQ_HEAD) + 4
+_SIZE = struct.Struct(">i")
+
+
+def parse_plain_tuio(d: bytes) -> TuioBundle | None:
+    """The common datagram's bundle in one pass, or None: :func:`parse_tuio`'s fast path.
+
+    Takes only a bundle of ``/tuio/2Dobj`` messages ``[source] alive set* fseq`` laid out as
+    reacTIVision and the camera emulator send them (each element's address, type tags and
+    command with zero padding, every check of :func:`parse_tuio` passed). Anything else,
+    valid or not, gives None and :func:`parse_tuio` takes its general route, which gives the
+    same bundle or the error (this project's choice: the general route stays the reference,
+    and ``tests/core/test_wire_properties.py`` holds the two to the same result, on valid,
+    mutated and random datagrams).
+    """
+    n = len(d)
+    if n > TUIO_MAX_DGRAM or n % 4 or not d.startswith(_BUNDLE_PREFIX):
+        return None
+    unpack, starts = _SIZE.unpack_from, d.startswith
+    i, state = 16, 0  # state: 0 before alive, 1 after it, 2 after fseq
+    source: str | None = None
+    alive: tuple[int, ...] = ()
+    alive_set: frozenset[int] = frozenset()
+    objects: dict[int, TuioObject] = {}
+    nonfinite: list[int] = []
+    fseq = -1
+    while i < n:
+        if i + 4 > n or state == 2:
+            return None
+        (size,) = unpack(d, i)
+        i += 4
+        end = i + size
+        if size <= 0 or size % 4 or end > n or not starts(_ADDR, i):
+            return None
+        if state == 1 and size == _SET_LEN and starts(_SET_HEAD, i):
+            sid, cid, x, y, angle, *rest = _SET_ARGS.unpack_from(d, i + len(_SET_HEAD))
+            if sid not in alive_set or sid in objects:
+                return None
+            try:
+                obj, bad = _make_object(["set", sid, cid, x, y, angle, *rest])
+            except WireError:
+                return None
+            objects[sid] = obj
+            if bad:
+                nonfinite.append(sid)
+        elif state == 1 and size == _FSEQ_LEN and starts(_FSEQ_HEAD, i):
+            (fseq,) = unpack(d, i + len(_FSEQ_HEAD))
+            state = 2
+        elif state == 0 and starts(b",s", i + 12) and d[i + 14 : i + 15] in (b"i", b"\x00"):
+            tags_end = d.find(b"\x00", i + 14, end)
+            k = tags_end - (i + 14)  # the number of ids
+            if k < 0 or d[i + 14 : tags_end] != b"i" * k:
+                return None
+            argpos = i + 12 + (k + 2) // 4 * 4 + 4
+            if d[tags_end:argpos].count(0) != argpos - tags_end or not starts(_ALIVE_ARG, argpos):
+                return None
+            if argpos + 8 + 4 * k != end:
+                return None
+            alive = struct.unpack_from(f">{k}i", d, argpos + 8)
+            alive_set = frozenset(alive)
+            if len(alive_set) != k:
+                return None
+            state = 1
+        elif state == 0 and source is None and starts(_SOURCE_HEAD, i):
+            pos = i + len(_SOURCE_HEAD)
+            zero = d.find(b"\x00", pos, end)
+            if zero < 0 or pos + ((zero - pos) // 4 + 1) * 4 != end:
+                return None
+            try:
+                source = d[pos:zero].decode("utf-8")
+            except UnicodeDecodeError:
+                return None
+        else:
+            return None
+        i = end
+    if state != 2:
+        return None
+    return TuioBundle(source, alive, objects, fseq, tuple(nonfinite))
 
 
 def parse_tuio_osc(dgram) -> TuioBundle | None:
