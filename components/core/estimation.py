@@ -30,7 +30,6 @@ __all__ = [
     "LevantDifferentiator",
     "LevantParams",
     "OutlierGate",
-    "PlainPoseKalman",
     "PoseEstimate",
     "PoseKalman",
     "Unwrapper",
@@ -268,92 +267,6 @@ class PoseKalman:
     def estimate(self) -> PoseEstimate:
         x = self.kf.x[:, 0]
         return PoseEstimate(position=x[0::2].copy(), velocity=x[1::2].copy())
-
-
-class PlainPoseKalman:
-    """:class:`PoseKalman`'s filter in plain floats: the estimator's per-frame fast path.
-
-    The same eq. 3.53-3.54 filter, written per signal (the three are independent: each is a
-    2-state filter with its own 2x2 covariance [[p00, p01], [p10, p11]]), with filterpy's
-    predict and Joseph-form update in the same order of operations, without a 6x6 matrix
-    product per step (about a fifth of the cost). Only the rounding of the products may
-    differ from filterpy's BLAS (fused multiply-adds), so the two agree within 1e-12, not bit
-    for bit; ``tests/core/test_estimation.py`` holds them to it over a long run of lost
-    and held frames. :class:`PoseKalman` stays the filter of record.
-    """
-
-    def __init__(self, params: KalmanParams = KalmanParams()) -> None:
-        self.params = params
-        self._a = (float(params.a_xy), float(params.a_xy), float(params.a_theta))
-        self._r = (float(params.r_xy), float(params.r_xy), float(params.r_theta))
-        self.reset()
-
-    @property
-    def initialised(self) -> bool:
-        return self._initialised
-
-    @property
-    def P(self) -> np.ndarray:
-        """The 6x6 state covariance, state [x, x', y, y', theta, theta']."""
-        out = np.zeros((6, 6))
-        for i, (p00, p01, p10, p11) in enumerate(self._P):
-            out[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = ((p00, p01), (p10, p11))
-        return out
-
-    def reset(self) -> None:
-        self._x = [(0.0, 0.0)] * 3  # (position, velocity) per signal
-        self._P = [(1.0, 0.0, 0.0, 1.0)] * 3
-        self._initialised = False
-
-    def _predict(self, dt: float) -> None:
-        xs, Ps = self._x, self._P
-        dt2, dt3 = dt**2, dt**3
-        for i in range(3):
-            (x0, x1), (p00, p01, p10, p11), a = xs[i], Ps[i], self._a[i]
-            xs[i] = (x0 + dt * x1, x1)  # x- = F x, F = [[1, dt], [0, 1]]                 (3.53)
-            f00, f01 = p00 + dt * p10, p01 + dt * p11  # F P
-            # P- = F P F' + Q, Q = a [[dt^3/3, dt^2/2], [dt^2/2, dt]]                       (3.54)
-            q01 = a * dt2 / 2.0
-            Ps[i] = (f00 + f01 * dt + a * dt3 / 3.0, f01 + q01, p10 + p11 * dt + q01, p11 + a * dt)
-
-    def coast(self, dt: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Predict only over ``dt`` seconds: ((x, y, theta), their rates)."""
-        if not self._initialised:
-            raise EstimationError("coast() before the first measurement")
-        self._predict(_dt(dt))
-        return self.estimate()
-
-    def update(self, dt: float, z) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Predict over ``dt`` seconds, then correct with z = [x, y, theta] (theta unwrapped)."""
-        dt = _dt(dt)
-        z = _finite3(z, "measurement [x, y, theta]")
-        if not self._initialised:
-            p0v = float(self.params.p0_velocity)
-            self._x = [(v, 0.0) for v in z]
-            self._P = [(r, 0.0, 0.0, p0v) for r in self._r]
-            self._initialised = True
-            return self.estimate()
-        self._predict(dt)
-        xs, Ps = self._x, self._P
-        for i in range(3):
-            (x0, x1), (p00, p01, p10, p11), r = xs[i], Ps[i], self._r[i]
-            si = 1.0 / (p00 + r)  # S^-1, S = H P- H' + R, H = [1 0]
-            k0, k1 = p00 * si, p10 * si  # K = P- H' S^-1
-            y = z[i] - x0  # z - H x-
-            xs[i] = (x0 + k0 * y, x1 + k1 * y)  # x = x- + K (z - H x-)
-            # P = (I - K H) P- (I - K H)' + K R K' (Joseph form, as filterpy)
-            g = 1.0 - k0
-            a00, a01 = g * p00, g * p01
-            a10, a11 = p10 - k1 * p00, p11 - k1 * p01
-            kr0, kr1 = k0 * r, k1 * r
-            Ps[i] = (a00 * g + kr0 * k0, a01 - a00 * k1 + kr0 * k1, a10 * g + kr1 * k0,
-                     a11 - a10 * k1 + kr1 * k1)  # fmt: skip
-        return self.estimate()
-
-    def estimate(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """((x, y, theta), (x', y', theta'))."""
-        (x, vx), (y, vy), (t, vt) = self._x
-        return (x, y, t), (vx, vy, vt)
 
 
 # --------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ import numpy as np
 from components.core.estimation import (
     EstimationError,
     LevantDifferentiator,
-    PlainPoseKalman,
+    PoseKalman,
 )
 from components.estimator.config import EstimatorConfig
 
@@ -55,11 +55,8 @@ class _Levant:
 
 
 class _Kalman:
-    """The eq. 3.53-3.54 filter's plain-float form (:class:`PlainPoseKalman`, held to the
-    filterpy filter of record within 1e-12), a fifth of its cost per frame."""
-
     def __init__(self, config: EstimatorConfig) -> None:
-        self.kf = PlainPoseKalman(config.kalman)
+        self.kf = PoseKalman(config.kalman)
 
     @property
     def initialised(self) -> bool:
@@ -68,11 +65,13 @@ class _Kalman:
     def reset(self) -> None:
         self.kf.reset()
 
-    def update(self, dt: float, z) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        return self.kf.update(dt, z)
+    def update(self, dt: float, z) -> tuple[np.ndarray, np.ndarray]:
+        est = self.kf.update(dt, z)
+        return est.position, est.velocity
 
-    def coast(self, dt: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        return self.kf.coast(dt)
+    def coast(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        est = self.kf.coast(dt)
+        return est.position, est.velocity
 
 
 class EstimatorLogic:

@@ -12,7 +12,6 @@ from components.core.estimation import (
     LevantDifferentiator,
     LevantParams,
     OutlierGate,
-    PlainPoseKalman,
     PoseKalman,
     Unwrapper,
     inv_diagonal,
@@ -89,41 +88,6 @@ def test_pose_kalman_is_filterpys_kalman_filter_bit_for_bit():
         assert np.array_equal(est.position, ref.x[0::2, 0])
         assert np.array_equal(est.velocity, ref.x[1::2, 0])
         assert np.array_equal(kf.P, ref.P)
-
-
-def test_plain_pose_kalman_agrees_with_the_filterpy_filter_within_1e_12():
-    # The fast path against the filter of record over 3000 frames of a circle seen at about
-    # 30 Hz with jittered steps, noise, coasts (lost frames) and a restart: estimates and
-    # covariance within 1e-12 (only the rounding of products may differ).
-    rng = np.random.default_rng(11)
-    params = KalmanParams(a_xy=0.3, a_theta=2.0)
-    ref, fast = PoseKalman(params), PlainPoseKalman(params)
-    worst = 0.0
-    for k in range(3000):
-        if k == 1500:
-            ref.reset()
-            fast.reset()
-        dt = float(rng.uniform(0.02, 0.05))
-        t = k / 30.0
-        z = [0.7 * math.cos(t / 9.5), 0.7 * math.sin(t / 9.5), t / 9.5 + math.pi / 2]
-        z = [float(v) for v in np.asarray(z) + rng.normal(0, 0.002, 3)]
-        if k % 13 == 5 and k != 1500:
-            est, (pos, vel) = ref.coast(dt), fast.coast(dt)
-        else:
-            est, (pos, vel) = ref.update(dt, z), fast.update(dt, z)
-        worst = max(
-            worst,
-            float(np.max(np.abs(est.position - pos))),
-            float(np.max(np.abs(est.velocity - vel))),
-            float(np.max(np.abs(ref.P - fast.P))),
-        )
-    assert worst <= 1e-12
-    assert fast.P[0, 0] == pytest.approx(ref.P[0, 0], rel=1e-12)  # a covariance, not zeros
-    for kf in (PlainPoseKalman(), PoseKalman()):  # the same rejections
-        with pytest.raises(EstimationError):
-            kf.coast(DT)
-        with pytest.raises(EstimationError):
-            kf.update(DT, [0.0, math.nan, 0.0])
 
 
 def test_inv_diagonal_is_numpys_inverse_bit_for_bit():
