@@ -4,9 +4,11 @@
    --summary F`` (the default ``make run`` scenario: STA, circle, realistic camera) and the
    same with ``--camera ideal`` (200 Hz), as child processes, timed by the wall and by their
    CPU time (user + system: the robust figure on a shared machine). The figure is simulated
-   seconds per second, with and without the startup floor (a process that only imports what
-   the run imports, timed in the same run). Goal: the simulated part at 50x real time or more
-   for the realistic camera.
+   seconds per second: by the wall, startup included, and for the simulated part alone by
+   CPU time (the difference of this run and a 5 s one over the difference of their
+   durations, so every one-time cost cancels; the startup is what remains of the 5 s run, and
+   the imports' share of it a process that only imports what the run imports). Goal: the
+   simulated part at 50x real time or more for the realistic camera.
 2. Where the time goes: the same scenario in this process with the runtime's CPU meter
    (``SimRuntime(meter=True)``): CPU milliseconds per simulated second of each component (its
    deliveries with their decoding, its datagrams, its deadlines) and the rest (the event
@@ -84,28 +86,37 @@ def _run(cmd: list[str]) -> tuple[float, float]:
 
 
 def whole_process(duration: float, camera: str, repeat: int) -> dict:
+    """The run of ``duration`` simulated seconds and a short one, each ``repeat`` times: the
+    simulated part's CPU per simulated second is the difference of the two runs' least CPU
+    over the difference of their durations, so every one-time cost (imports, the compiled
+    kernels' load, building the components) cancels; the startup is what remains of the
+    short run. The import floor is timed apart, for the startup's split."""
+    short = min(5.0, duration / 4)
     with tempfile.TemporaryDirectory() as tmp:
         summary = Path(tmp) / "summary.json"
-        cmd = [
-            sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim",
-            "--duration", str(duration), "--seed", "3", "--camera", camera,
-            "--summary", str(summary), "--run-dir", tmp,
-        ]  # fmt: skip
-        runs = [_run(cmd) for _ in range(repeat)]
+
+        def cmd(seconds: float) -> list[str]:
+            return [
+                sys.executable, "-m", "deploy.launcher", "sim", "--clock", "sim",
+                "--duration", str(seconds), "--seed", "3", "--camera", camera,
+                "--summary", str(summary), "--run-dir", tmp,
+            ]  # fmt: skip
+
+        shorts = [_run(cmd(short)) for _ in range(repeat)]
+        runs = [_run(cmd(duration)) for _ in range(repeat)]
         result = json.loads(summary.read_text())
     floors = [_run([sys.executable, "-c", IMPORTS]) for _ in range(repeat)]
     wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
-    floor_wall = statistics.median(f[0] for f in floors)
-    floor_cpu = statistics.median(f[1] for f in floors)
+    short_cpu = min(r[1] for r in shorts)
+    per_s = max(cpu - short_cpu, 1e-9) / (duration - short)
     return {
         "camera": camera,
         "wall_s": [r[0] for r in runs],
         "cpu_s": cpu,
         "speed": duration / wall,
-        "startup_floor_s": floor_wall,
-        "startup_floor_cpu_s": floor_cpu,
-        "speed_without_startup": duration / max(wall - floor_wall, 1e-9),
-        "cpu_speed_without_startup": duration / max(cpu - floor_cpu, 1e-9),
+        "startup_cpu_s": short_cpu - short * per_s,
+        "import_floor_cpu_s": statistics.median(f[1] for f in floors),
+        "cpu_speed_without_startup": 1.0 / per_s,
         "e_max_mm": result["e_max"] * 1e3,
     }
 
@@ -116,7 +127,9 @@ def where(duration: float, camera: str) -> dict:
     logging.disable(logging.INFO)
     run_profile("sim", {"camera": camera}, duration=0.1, seed=3)  # imports out of the figures
     t0 = time.process_time()
-    out = run_profile("sim", {"camera": camera}, duration=duration, seed=3, meter=True)
+    out = run_profile(
+        "sim", {"camera": camera}, duration=duration, seed=3, meter=True, keep_messages=False
+    )  # the launcher's observer: the summary's figures, not every message
     total = time.process_time() - t0
     cpu = dict(out.sim.rt.cpu_s or {})
     cpu["(event loop, bus, observer)"] = total - sum(cpu.values())
@@ -132,7 +145,7 @@ def profile(duration: float, camera: str) -> pstats.Stats:
 
     prof = cProfile.Profile()
     prof.enable()
-    run_profile("sim", {"camera": camera}, duration=duration, seed=3)
+    run_profile("sim", {"camera": camera}, duration=duration, seed=3, keep_messages=False)
     prof.disable()
     return pstats.Stats(prof)
 
@@ -193,9 +206,9 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"1. {camera:9s} camera: {args.duration:.0f} simulated s in "
             f"{', '.join(f'{w:.2f}' for w in r['wall_s'])} s wall, {r['cpu_s']:.2f} CPU s "
-            f"[{r['cpu_s'] * scale:.2f}]: {r['speed']:.1f}x real time by the wall; startup floor "
-            f"{r['startup_floor_s']:.2f} s wall, {r['startup_floor_cpu_s']:.2f} CPU s "
-            f"[{r['startup_floor_cpu_s'] * scale:.2f}]; the simulated part by CPU time "
+            f"[{r['cpu_s'] * scale:.2f}]: {r['speed']:.1f}x real time by the wall; startup "
+            f"{r['startup_cpu_s']:.2f} CPU s [{r['startup_cpu_s'] * scale:.2f}], of which imports "
+            f"{r['import_floor_cpu_s']:.2f}; the simulated part by CPU time "
             f"{sim_cpu:.1f}x [{sim_cpu / scale:.1f}x] real time"
             + (f" (goal 50x: {'met' if met else 'NOT met'})" if camera == "realistic" else "")
             + f"; e_max {r['e_max_mm']:.2f} mm",
