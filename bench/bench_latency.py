@@ -174,8 +174,7 @@ def percentiles(values_ns: list[int]) -> dict[str, float]:
 def zenoh_forwarder(endpoint: str, stage: int, in_port: int, out_port: int) -> int:
     """Stage 0..3 of the bare zenoh chain: 0 reads UDP ``in_port`` and puts, 1-2 forward,
     3 sends UDP to ``out_port``. Sessions and publishers as :mod:`components.bus` makes them
-    (peer, explicit loopback endpoints, express, real-time priority, zenoh's runtimes on one
-    thread: :data:`components.zenoh_transport.ONE_THREAD`)."""
+    (peer, explicit loopback endpoints, express, real-time priority)."""
     import zenoh
 
     stop = threading.Event()

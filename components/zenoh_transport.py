@@ -22,28 +22,14 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import socket
 from collections.abc import Callable, Iterable
 from typing import Any
 
+import zenoh
+
 from components.bus_options import BusError, BusOptions
 from components.clock import WallClock
-
-#: zenoh's runtimes (receive, transmit, accept, network) handed over to its one application
-#: worker thread, unless ``ZENOH_RUNTIME`` is already set (zenoh reads it once, when its
-#: runtimes start; the syntax is zenoh-runtime's): a frame then crosses no thread inside
-#: zenoh between the socket and the callback, nor between a put and its socket. Each process
-#: here has a few topics at 30-500 Hz, so one thread carries them; on two cores the stack's
-#: 500 Hz p50 fell from 1.02-1.28 to 0.94-0.97 ms (``bench/bench_latency.py``, this project's
-#: choice).
-ONE_THREAD = (
-    "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), "
-    "app: (worker_threads: 1))"
-)
-os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD)
-
-import zenoh  # noqa: E402 (after its runtime's setting)
 
 log = logging.getLogger(__name__)
 
