@@ -8,7 +8,8 @@
 2. A whole process: ``ddr-experiment precision --laws cta --taus 1e-3,1e-4 --plots DIR``
    (60 s circle, CTA, tau 1e-3 then 1e-4, figures), its CPU seconds (user + system of the
    child) against the numpy loop's for the same 660 000 steps.
-3. The default ``precision`` experiment with figures (12 runs), CPU and wall seconds.
+3. The default ``precision`` experiment with figures (12 runs), CPU and wall seconds (its goal,
+   under 5 s, by the wall: its runs and its two groups of figures use every core).
 
 Every time is printed raw and scaled to the reference workload's quiet time
 (``reference.py``), timed in the same run. Run: ``.venv/bin/python bench/bench_simulate.py``.
@@ -118,7 +119,8 @@ def main(argv=None) -> int:
         cpu, wall = _child([*cli, "--plots", f"{tmp}/p", "--json", f"{tmp}/p.json"])
         print(
             f"3. default precision experiment with figures (12 runs): {cpu:.2f} CPU s "
-            f"({cpu * scale:.2f} scaled), {wall:.2f} wall s (goal < 5 s)"
+            f"({cpu * scale:.2f} scaled), {wall:.2f} wall s (goal < 5 s by the wall: "
+            f"{'met' if wall < 5.0 else 'not met'})"
         )
     return 0
 

@@ -20,6 +20,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +31,7 @@ from components.core.laws import LAW_NAMES
 from components.core.trajectories import TRAJECTORY_NAMES
 from components.experiment import disturbance, fleet, robot, robustness, tune
 from components.experiment.estimated import ESTIMATORS
+from components.experiment.pool import run_jobs
 from components.experiment.runs import Case, precision_summary, run_cases
 from components.experiment.tables import RD1, RD2, format_estimation, format_tables
 from components.settings import number_type
@@ -169,18 +171,26 @@ def _precision(args) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
     if args.plots:
-        from components.experiment.plots import precision_figure, scenario_figures
-
-        for group, tag in ((RD1, "rd1"), (RD2, "rd2")):
-            sel = [r for c, r in zip(cases, results, strict=True) if c.law in group]
-            if not sel:
-                continue
-            prefix = f"{tag}_{args.trajectory}"
-            coarse = max(r.tau for r in sel)
-            scenario_figures([r for r in sel if r.tau == coarse], args.plots, prefix)
-            precision_figure(sel, args.plots, prefix)
+        groups = [
+            ([r for c, r in zip(cases, results, strict=True) if c.law in group], tag)
+            for group, tag in ((RD1, "rd1"), (RD2, "rd2"))
+        ]
+        jobs = [(sel, args.plots, f"{tag}_{args.trajectory}") for sel, tag in groups if sel]
+        # each group's figures in a process of its own: a second of wall time on two cores
+        run_jobs(
+            _precision_figures, jobs, workers=min(len(jobs), args.workers or os.cpu_count() or 1)
+        )
         print(f"figures in {args.plots}", file=sys.stderr)
     return 0
+
+
+def _precision_figures(results: list, out: Path, prefix: str) -> None:
+    """The scenario figures of one group's coarsest step and its precision figure."""
+    from components.experiment.plots import precision_figure, scenario_figures
+
+    coarse = max(r.tau for r in results)
+    scenario_figures([r for r in results if r.tau == coarse], out, prefix)
+    precision_figure(results, out, prefix)
 
 
 def _scenario(args) -> int:

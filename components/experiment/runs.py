@@ -18,7 +18,7 @@ import numpy as np
 from components.clock import stopwatch
 from components.contract import LAWS
 from components.core.laws import make_law
-from components.core.simulate import SimResult, compiled_available, simulate, thesis_initial
+from components.core.simulate import SimResult, simulate, thesis_initial
 from components.core.trajectories import make_trajectory
 from components.experiment.estimated import make_estimator
 from components.experiment.pool import run_jobs
@@ -78,10 +78,11 @@ def run_cases(
             print(msg, file=sys.stderr, flush=True)
 
     if not workers:
-        # the compiled loop runs an exact-p' case in well under a second: fewer than a
-        # worker's start-up (imports, loading the compiled code), so those run here
-        plain = any(c.estimator != "exact" for c in cases) or not compiled_available()
-        workers = (os.cpu_count() or 1) if plain else 1
+        # every core, even for the compiled loop's exact-p' cases (each well under a second):
+        # the workers' start-up costs less than they save, the default precision experiment
+        # taking 5.4-5.8 s of wall time on 2 workers against 6.2-7.0 s in this process alone
+        # (this project's choice, measured 2026-12-18 on 2 cores)
+        workers = os.cpu_count() or 1
     workers = min(len(cases), workers)
     order = sorted(range(len(cases)), key=lambda i: -cases[i].cost())
     results: list[SimResult | None] = [None] * len(cases)
