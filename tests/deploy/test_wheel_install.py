@@ -21,6 +21,7 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+from support import truth_hz
 
 pytestmark = pytest.mark.slow
 
@@ -125,7 +126,8 @@ def test_launch_and_robot_experiment_run_from_outside_the_repository(venv: Path,
     assert launch.returncode == 0, launch.stderr
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["converged"] is True, summary["reason"]
-    assert summary["samples"] > 500 and summary["e_max"] < 0.02
+    # every truth of the second half (5 s), within a few
+    assert summary["samples"] > 0.9 * truth_hz() * 5 and summary["e_max"] < 0.02
     assert (tmp_path / "out" / "logs").is_dir()  # the run's files go to the current folder
 
     robot = _run(

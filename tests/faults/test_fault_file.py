@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import REPO, free_port, launch_argv, stop, wait_until
+from support import REPO, free_port, launch_argv, stop, truth_hz, wait_until
 
 from components.core.faults import FaultModel, FaultParams, FaultSchedule, Phase
 from deploy.faultproxy import FaultProxy
@@ -489,6 +489,7 @@ def test_sim_with_camera_loss_and_a_controller_kill(tmp_path):
         f"({pre.samples}), last second e_max {end.e_max * 1000:.1f} mm ({end.samples}); "
         f"camera proxy {dropped} of {n} dropped"
     )
-    assert pre.samples > 200 and end.samples > 50
+    # the truth of most of the 5 s before the kill, and of the last second
+    assert pre.samples > 0.8 * truth_hz() * 5 and end.samples > 0.8 * truth_hz()
     assert pre.e_max <= 2.0 * STA_CIRCLE_BOUND_M
     assert end.e_max <= 2.0 * STA_CIRCLE_BOUND_M
