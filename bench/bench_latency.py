@@ -45,8 +45,8 @@ tree's stack at each rate: a change against the code before it, in the same call
 Usage: ``python bench/bench_latency.py [--seconds S] [--rates 30,500] [--stages]
 [--baseline DIR] [--json OUT]``. Prints p50/p99/max per path and rate and the ratios to the
 bare zenoh and the UDP chains; the goals (p50 < 1 ms and p99 < 3 ms at 500 Hz, p50 at most
-1.6x the bare zenoh chain's) are reported PASS/FAIL; exit status 1 on a failed goal only with
-``--strict``.
+1.6x the bare zenoh chain's, each on a run that matched 90 % of its frames to their wheel
+datagrams) are reported PASS/FAIL; exit status 1 on a failed goal only with ``--strict``.
 """
 
 from __future__ import annotations
@@ -102,6 +102,33 @@ def forwarder(in_port: int, out_port: int) -> int:
 #: CLOCK_REALTIME, the clock of time.time_ns() (not exported by Python's socket module).
 _SO_TIMESTAMPNS = 35
 _TIMESPEC = struct.Struct("@qq")
+
+
+#: A gateway stamps its ``gateway/sent`` just after the ``sendto``; the sink's kernel stamps
+#: the datagram at that ``sendto`` (loopback). A datagram counts as a message's when it came
+#: from this long before the message's stamp on, and before the next message's (this
+#: project's choice: a tenth of a frame at 500 Hz, a stamp late by more loses its frame).
+MATCH_SLACK_NS = 200_000
+
+
+def match_arrivals(msgs: list[dict], arrivals: list[tuple[int, bytes]]) -> list[tuple]:
+    """Each ``gateway/sent`` with the sink's ``(t_arr, data)`` of its datagram, or
+    ``(None, None)`` when none came in its window (:data:`MATCH_SLACK_NS`): by time, not by
+    position, so a message or a datagram lost on the way costs its own frame only (matched by
+    position, one lost message had shifted every later pair, and a run matched 4 frames of
+    4000)."""
+    out, j = [], 0
+    for k, m in enumerate(msgs):
+        start = m["t"] - MATCH_SLACK_NS
+        end = msgs[k + 1]["t"] - MATCH_SLACK_NS if k + 1 < len(msgs) else math.inf
+        while j < len(arrivals) and arrivals[j][0] < start:
+            j += 1  # the datagram of a message that did not come
+        if j < len(arrivals) and arrivals[j][0] < end:
+            out.append((m, arrivals[j]))
+            j += 1
+        else:
+            out.append((m, (None, None)))
+    return out
 
 
 class Sink(UdpSink):
@@ -413,14 +440,11 @@ class Stack:
         time.sleep(1.0)
         msgs = self._sent()
         arrivals = self.sink.take()
-        # k-th datagram at the sink <-> k-th gateway/sent (same order); align on the tail
-        n = min(len(msgs), len(arrivals))
-        msgs, arrivals = msgs[len(msgs) - n :], arrivals[len(arrivals) - n :]
         lat, bad = [], 0
         frames = self.frames.setdefault(rate, [])
         skip_before = first + int(rate * warmup)
-        for m, (t_arr, data) in zip(msgs, arrivals, strict=True):
-            if bytes(m["bytes"]) != data:
+        for m, (t_arr, data) in match_arrivals(msgs, arrivals):
+            if data is None or bytes(m["bytes"]) != data:
                 bad += 1
                 continue
             if m["stopped"] or m["seq"] < skip_before:
@@ -637,7 +661,12 @@ def main(argv: list[str] | None = None) -> int:
     if 500.0 in rates:
         s = results["stack@500"]
         ratio = results["ratio_zenoh_stack@500"]["p50"]
+        expected = round(500.0 * args.seconds)
         goals = [
+            (
+                f"{s['n']} of {expected} frames matched at 500 Hz (a run needs 90 %)",
+                s["n"] >= 0.9 * expected,
+            ),
             (f"p50 {s['p50']:.3f} ms < {GOAL_P50_MS} ms at 500 Hz", s["p50"] < GOAL_P50_MS),
             (f"p99 {s['p99']:.3f} ms < {GOAL_P99_MS} ms at 500 Hz", s["p99"] < GOAL_P99_MS),
             (f"p50 ratio {ratio:.2f}x <= {GOAL_RATIO}x the bare zenoh chain", ratio <= GOAL_RATIO),
