@@ -207,6 +207,18 @@ def test_fuzz_script_runs_clean_on_a_small_sample():
 # ---------------------------------------------------------------- struct vs python-osc TUIO
 
 
+def _fuzz_script():
+    """``bench/fuzz_parsers.py`` as a module: its generator of TUIO datagrams."""
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "bench" / "fuzz_parsers.py"
+    spec = importlib.util.spec_from_file_location("fuzz_parsers", script)
+    fuzz = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fuzz)
+    return fuzz
+
+
 def _outcome(parse, data: bytes):
     try:
         return parse(data)
@@ -218,15 +230,10 @@ def test_struct_tuio_parser_agrees_with_python_osc_on_fuzzed_input():
     # parse_tuio decodes with struct, parse_tuio_osc with python-osc: same bundle or same
     # rejection reason, on the fuzz script's generator (valid bundles, mutations, reshuffled
     # messages, random OSC) with a fixed seed.
-    import importlib.util
     import logging
     import random
-    from pathlib import Path
 
-    script = Path(__file__).resolve().parents[2] / "bench" / "fuzz_parsers.py"
-    spec = importlib.util.spec_from_file_location("fuzz_parsers", script)
-    fuzz = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(fuzz)
+    fuzz = _fuzz_script()
     rng = random.Random(2017)
     logging.disable(logging.WARNING)  # python-osc warns on unknown type tags
     try:
@@ -282,14 +289,9 @@ def test_fast_tuio_path_takes_the_camera_emulators_bundles():
 def test_fast_tuio_path_agrees_with_the_general_route_on_fuzzed_input():
     # the fuzz script's generator (valid bundles, mutations, reshuffled messages, random
     # OSC), fixed seed: the fast path never gives another bundle than the general route
-    import importlib.util
     import random
-    from pathlib import Path
 
-    script = Path(__file__).resolve().parents[2] / "bench" / "fuzz_parsers.py"
-    spec = importlib.util.spec_from_file_location("fuzz_parsers", script)
-    fuzz = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(fuzz)
+    fuzz = _fuzz_script()
     rng = random.Random(2018)
     taken = sum(_fast_agrees(fuzz.gen_tuio(rng)) for _ in range(5000))
     assert taken > 500  # it takes a good part of them
