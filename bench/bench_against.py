@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from trees import unpack_revision
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -155,13 +157,10 @@ def main(argv: list[str] | None = None) -> int:
         args.against = base.stdout.strip()
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)
-        archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", args.against], capture_output=True, check=False
-        )
-        if archive.returncode != 0:
-            print(f"bench_against: --against {args.against}: {archive.stderr.decode().strip()}")
+        error = unpack_revision(ROOT, args.against, tmp)
+        if error is not None:
+            print(f"bench_against: --against {args.against}: {error}")
             return 2
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
         rev = subprocess.run(
             ["git", "-C", str(ROOT), "rev-parse", "--short", args.against],
             capture_output=True, text=True, check=True,

@@ -41,6 +41,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from trees import unpack_revision
+
 ROOT = Path(__file__).resolve().parent.parent
 COMPONENTS = ("vision_bridge", "estimator", "controller", "gateway")
 
@@ -239,13 +241,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)
-        archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", args.against], capture_output=True, check=False
-        )
-        if archive.returncode != 0:
-            print(f"bench_frame: --against {args.against}: {archive.stderr.decode().strip()}")
+        error = unpack_revision(ROOT, args.against, tmp)
+        if error is not None:
+            print(f"bench_frame: --against {args.against}: {error}")
             return 2
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
         old, new = [], []
         for i in range(args.rounds):
             profile = args.profile and i == 0
