@@ -121,10 +121,9 @@ def first_match(inbox: queue.Queue, pred: Callable[[Any], object], timeout: floa
 def truth_hz(camera: str = "realistic") -> float:
     """The ``sim/truth`` rate of the single robot's profiles with ``camera``'s preset
     (``deploy/config/firmware-sim-<camera>.toml``)."""
-    import tomllib
+    from components.experiment.robot import firmware_table
 
-    path = REPO / "deploy" / "config" / f"firmware-sim-{camera}.toml"
-    return float(tomllib.loads(path.read_text())["firmware_sim"]["truth_hz"])
+    return float(firmware_table(camera)["truth_hz"])
 
 
 def record_sim_run(path: Path, duration: float, *sinks: Any) -> None:

@@ -161,12 +161,13 @@ def test_any_bytes_give_tuio_bundle_or_wire_error(data):
     st.lists(st.tuples(st.integers(0, 10_000), u8), min_size=1, max_size=6),
     st.integers(0, 10_000),
 )
-def test_mutated_tuio_gives_bundle_or_wire_error(objs, flips, cut):
+def test_mutated_tuio_gives_bundle_or_wire_error_and_the_fast_path_agrees(objs, flips, cut):
     data = bytearray(build_tuio("rtv@127.0.0.1", objs, 1))
     for pos, value in flips:
         data[pos % len(data)] = value
-    _check_tuio(bytes(data))
-    _check_tuio(bytes(data[: cut % (len(data) + 1)]))
+    for dgram in (bytes(data), bytes(data[: cut % (len(data) + 1)])):
+        _check_tuio(dgram)
+        _fast_agrees(dgram)  # parse_plain_tuio: None or the general route's bundle
 
 
 # ---------------------------------------------------------------- eq. A.1
@@ -295,17 +296,3 @@ def test_fast_tuio_path_agrees_with_the_general_route_on_fuzzed_input():
     rng = random.Random(2018)
     taken = sum(_fast_agrees(fuzz.gen_tuio(rng)) for _ in range(5000))
     assert taken > 500  # it takes a good part of them
-
-
-@settings(max_examples=500)
-@given(
-    st.lists(objects, min_size=1, max_size=3, unique_by=lambda o: o.session_id),
-    st.lists(st.tuples(st.integers(0, 10_000), u8), min_size=1, max_size=6),
-    st.integers(0, 10_000),
-)
-def test_fast_tuio_path_agrees_on_mutated_bundles(objs, flips, cut):
-    data = bytearray(build_tuio("rtv@127.0.0.1", objs, 1))
-    for pos, value in flips:
-        data[pos % len(data)] = value
-    _fast_agrees(bytes(data))
-    _fast_agrees(bytes(data[: cut % (len(data) + 1)]))
