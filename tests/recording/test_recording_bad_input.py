@@ -186,7 +186,9 @@ def test_window_rate_and_remap(good, capsys):
         assert wait_until(lambda: len(got) >= 10, 3.0)
     assert {k for k, _, _ in got} == {contract.key("r2", contract.ESTIMATE)}
     assert [m["seq"] for _, m, _ in got] == list(range(20, 30))  # [0.2 s, 0.3 s)
-    # 90 ms of recording at half speed: 180 ms between the first and the last
-    assert 0.17 <= got[-1][2] - got[0][2] < 1.0 and elapsed >= 0.17
+    # 90 ms of recording at half speed: the replay paces 180 ms from the first to the last. The
+    # receiver's stamps carry the bus's delivery jitter (a late first delivery once gave 169 ms),
+    # so they are held to more than the 135 ms midway between full speed (90) and half (180).
+    assert elapsed >= 0.17 and 0.135 < got[-1][2] - got[0][2] < 1.0
     assert got[-1][1]["t"] - got[0][1]["t"] == pytest.approx(0.18e9, rel=0.01)  # restamped
     assert "published 10 messages" in capsys.readouterr().out
