@@ -30,11 +30,10 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-from trees import unpack_revision
+from trees import revision_tree
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -155,12 +154,7 @@ def main(argv: list[str] | None = None) -> int:
             print("bench_against: no --against given and no main branch here: nothing to compare")
             return 0
         args.against = base.stdout.strip()
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp)
-        error = unpack_revision(ROOT, args.against, tmp)
-        if error is not None:
-            print(f"bench_against: --against {args.against}: {error}")
-            return 2
+    with revision_tree(ROOT, args.against, "bench_against") as base:
         rev = subprocess.run(
             ["git", "-C", str(ROOT), "rev-parse", "--short", args.against],
             capture_output=True, text=True, check=True,

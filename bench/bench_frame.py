@@ -37,11 +37,10 @@ import os
 import pstats
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-from trees import unpack_revision
+from trees import revision_tree
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPONENTS = ("vision_bridge", "estimator", "controller", "gateway")
@@ -239,12 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.profile:
             print_profile("this tree", res)
         return 0
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp)
-        error = unpack_revision(ROOT, args.against, tmp)
-        if error is not None:
-            print(f"bench_frame: --against {args.against}: {error}")
-            return 2
+    with revision_tree(ROOT, args.against, "bench_frame") as base:
         old, new = [], []
         for i in range(args.rounds):
             profile = args.profile and i == 0
