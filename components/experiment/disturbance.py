@@ -363,7 +363,7 @@ def summarize(runs: Sequence[dict], setup: str) -> dict[str, Any]:
 
 
 def format_table(doc: dict) -> str:
-    """The README's table: e_max mean per law and case, and its ratio to the law's undisturbed
+    """docs/RESULTS.md's table: e_max mean per law and case, and its ratio to the law's undisturbed
     e_max (``x2.0``); ``!`` marks a case with a run not converged."""
     laws = list(doc["undisturbed"])
     head = "| disturbance | " + " | ".join(law.upper() for law in laws) + " |"

@@ -371,7 +371,7 @@ def _line(i: int, n: int, r: dict, seconds: float) -> str:
 
 
 def format_table(cases: Sequence[dict]) -> str:
-    """The README's table: both setups per case next to the thesis's figure."""
+    """docs/RESULTS.md's table: both setups per case next to the thesis's figure."""
     lines = [
         "| case | setup | e_max mean / max [mm] | e_rms mean [mm] | chatter mean | converged "
         "| thesis |",

@@ -150,6 +150,6 @@ def test_launch_and_robot_experiment_run_from_outside_the_repository(venv: Path,
         ("circle-sta", "thesis"),
         ("circle-sta", "ddr-smc"),
     }
-    for c in cases:  # both setups track within the README's figures (3-7 mm), with margin
+    for c in cases:  # both setups track within docs/RESULTS.md's figures (3.1-6.3 mm), with margin
         assert c["converged"] and c["e_max_mm"]["max"] < 20.0, c
     assert _files(site / "deploy") | _files(site / "components") == before

@@ -282,7 +282,7 @@ def _tracking(record: Path) -> bool:
 
 
 def fleet_address_sets(net: Network) -> dict[str, list[str]]:
-    """Each fleet group's ``--set`` words: the README's "Fleet over two machines" commands
+    """Each fleet group's ``--set`` words: the README's "Two machines" commands (section "Fleet")
     (the arena's machine ``a`` holds the endpoint and the ESPinos; ``b`` joins it)."""
     a = net.addr("a")
     endpoint = f"endpoint=tcp/{a}:7447"

@@ -1,7 +1,7 @@
 """``ddr-experiment robot`` and ``tune`` on the emulated stack (simulated clock), and bad input.
 
 Short runs (one case, a few simulated seconds) so the whole file stays within a few seconds;
-the full experiment (`ddr-experiment robot --seeds 2`) is the README's table.
+the full experiment (`ddr-experiment robot --seeds 2`) is docs/RESULTS.md's table.
 """
 
 from __future__ import annotations

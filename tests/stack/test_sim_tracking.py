@@ -10,8 +10,8 @@ starts on the path, so the second half is settled either way).
 
 Bounds (this project's, on the wall clock): STA and LIN with the realistic camera < 20 mm; STA
 with an ideal camera at 200 Hz < 2 mm; CTA through voltages < 12 mm. The measured figures
-(``-s`` prints them; seed 0, deterministic) are the README's table in "The distributed stack
-on the emulated robot". The tuning (``ddr-experiment tune``, deploy/config/README.md)
+(``-s`` prints them; seed 0, deterministic) are docs/RESULTS.md's table in "The distributed
+stack on the emulated robot". The tuning (``ddr-experiment tune``, deploy/config/README.md)
 brought SGN from 120-160 mm to a few mm and made TWA and BER track (before it they never moved:
 their volts stayed below the motors' breakaway): SGN, TWA and BER < 20 mm, the bound of the
 robot experiment (`ddr-experiment robot`).
