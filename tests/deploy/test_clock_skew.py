@@ -69,8 +69,8 @@ CASES = [
 #: libfaketime itself stalls the processes it is loaded into (our inference: through the timed
 #: waits and polls it intercepts, e.g. zenoh's blocking puts), so under load the controller
 #: stops on "no fresh estimate" and the camera misses frames. Measured (20 s runs): at load 2,
-#: e_max 3.3-4.4 mm in all four cases (one clock, `make run`: 3.5 mm); at load 4-9 on 2 cores, 6-41
-#: such stops and e_max 4-110 mm with libfaketime, 0 stops and 3.2 mm without it.
+#: e_max 3.3-4.4 mm in all four cases (one clock, `make run` then: 3.5 mm); at load 4-9 on 2
+#: cores, 6-41 such stops and e_max 4-110 mm with libfaketime, 0 stops and 3.2 mm without it.
 BOUND_M = 0.2
 
 
