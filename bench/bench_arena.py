@@ -1,18 +1,18 @@
 """Benchmark of the fleet's world side on the simulated clock: the arena, the camera, the bridge.
 
 For N robots (default 1, 5, 10, 20, 50) it builds, from the command lines a fleet profile
-gives, one ``ddr-firmware-sim --robots N`` (1 kHz physics, truth at 200 Hz for every robot,
-contacts), one ``ddr-camera-sim --robots N`` (realistic, 30 fps, one TUIO stream) and one
-``ddr-vision-bridge --robots N`` on the simulated clock with the runtime's CPU meter, drives
-every robot with 30 Hz wheel packets on its own port (the gateways' rate) for ``--seconds``
-simulated seconds, and prints per N: the simulated-to-wall ratio of the three together, each
-one's CPU milliseconds per robot per simulated second, and that cost against N = 1's (the
-baseline run in the same call: 1.0 means the per-robot work does not grow with the fleet).
-The fleet's target is N = 50 at >= 1x real time with every robot's whole stack (estimator,
-controller, gateway too), so this world side should stay well under 20 ms per robot per
-simulated second (the budget of ``bench/bench_simclock.py``).
+gives, one ``ddr-firmware-sim --robots N`` (1 kHz physics, every robot's truth at the fleet
+profile's ``truth_hz``, contacts), one ``ddr-camera-sim --robots N`` (realistic, 30 fps, one
+TUIO stream) and one ``ddr-vision-bridge --robots N`` on the simulated clock with the runtime's
+CPU meter, drives every robot with 30 Hz wheel packets on its own port (the gateways' rate) for
+``--seconds`` simulated seconds, and prints per N: the simulated-to-wall ratio of the three
+together, each one's CPU milliseconds per robot per simulated second, and that cost against N =
+1's (the baseline run in the same call: 1.0 means the per-robot work does not grow with the
+fleet). The fleet's target is N = 50 at >= 1x real time with every robot's whole stack
+(estimator, controller, gateway too), so this world side should stay well under 20 ms per robot
+per simulated second (the budget of ``bench/bench_simclock.py``).
 
-    .venv/bin/python bench/bench_arena.py [--seconds 5] [--robots 1,5,10,20,50] [--truth-hz 200]
+    .venv/bin/python bench/bench_arena.py [--seconds 5] [--robots 1,5,10,20,50] [--truth-hz HZ]
 """
 
 from __future__ import annotations
@@ -21,8 +21,10 @@ import argparse
 import math
 import time
 
+from deploy.profile import load_profile
 
-def run(n: int, seconds: float, truth_hz: float = 200.0) -> dict[str, float]:
+
+def run(n: int, seconds: float, truth_hz: float) -> dict[str, float]:
     from components.clock import SimClock
     from components.restart import RestartPolicy
     from components.runtime import SimRuntime
@@ -75,7 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--robots", default="1,5,10,20,50")
-    ap.add_argument("--truth-hz", type=float, default=200.0, help="the arena's truth rate")
+    ap.add_argument(
+        "--truth-hz", type=float, default=float(load_profile("fleet").vars["truth_hz"]),
+        help="the arena's truth rate (default: the fleet profile's)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     counts = [int(v) for v in args.robots.split(",")]
     if counts[0] != 1:
