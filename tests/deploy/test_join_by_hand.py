@@ -35,7 +35,7 @@ def test_emulators_started_by_hand_join_a_running_profile(tmp_path: Path):
             "--set",
             "espino_host=127.0.0.1",
             "--duration",
-            "3",
+            "6",  # counted from the profile's own processes: the two by hand start inside it
             "--summary",
             str(summary),
             "--run-dir",
