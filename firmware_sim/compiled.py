@@ -18,7 +18,8 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from firmware_sim import batch, emg30
+from components.core import kernel_cache
+from firmware_sim import batch, emg30, md25
 
 __all__ = ["advance_rows", "load", "step_listed", "step_rows"]
 
@@ -64,6 +65,9 @@ def _step_row(row, q):
     return batch.step_row
 
 
+# the kernels' cache follows every file they compile in (components.core.kernel_cache): these
+# overloads, the EMG30's accelerations and TWO_PI, the MD25's RAMP_STEP_S
+kernel_cache.depend(batch.__file__, __file__, emg30.__file__, md25.__file__)
 step_rows = numba.njit(cache=True)(batch.step_rows)
 step_listed = numba.njit(cache=True)(batch.step_listed)
 advance_rows = numba.njit(cache=True)(batch.advance_rows)

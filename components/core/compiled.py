@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 from numba.extending import overload
 
-from components.core import closed_loop
+from components.core import closed_loop, kernel_cache
 
 __all__ = ["law_kernel", "loop_rd1", "loop_rd2"]
 
@@ -72,5 +72,7 @@ def _law_step(code, gains, state, dt, ex, ey, vx, vy):
     return law_kernel
 
 
+# the loops' cache follows the law kernel above (components.core.kernel_cache)
+kernel_cache.depend(closed_loop.__file__, __file__)
 loop_rd1 = numba.njit(cache=True)(closed_loop.loop_rd1)
 loop_rd2 = numba.njit(cache=True)(closed_loop.loop_rd2)
