@@ -3,8 +3,9 @@
 numba keys a cached function on its own source file only: a change to a function it calls from
 another module, or to a constant it imports (numba freezes globals into the machine code), is
 not seen, and the cache keeps serving the old code (numba's documentation, "Notes on Caching",
-"Cache limitations"). The project's kernels live in one file and compile in others: the arena's
-step (``firmware_sim/batch.py``) calls the EMG30's ``accelerations`` and reads the MD25's ramp
+its limitations; numba/numba#9563, which would have stamped the other files, was closed). The
+project's kernels live in one file and compile in others: the arena's step
+(``firmware_sim/batch.py``) calls the EMG30's ``accelerations`` and reads the MD25's ramp
 period, the offline loop (``components/core/closed_loop.py``) calls the law kernel of
 ``components/core/compiled.py``. :func:`depend` names those files; the cache of the kernel's
 functions is then stamped with the contents of all of them, so editing any one compiles anew.
