@@ -47,11 +47,12 @@ def run_launcher(*args: str, timeout: float = 300) -> subprocess.CompletedProces
     return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
 
 
-def assert_one_line_error(p: subprocess.CompletedProcess, message: str) -> None:
-    """The process exited 2 with one line on stderr, which holds ``message``."""
+def one_line_error(p: subprocess.CompletedProcess) -> str:
+    """The one line on stderr of a process that exited 2 (asserted), for the test to check."""
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], p.stderr
+    assert len(lines) == 1, p.stderr
+    return lines[0]
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 
-from support import REPO, assert_one_line_error, run_launcher
+from support import REPO, one_line_error, run_launcher
 
 from components.clock import SIM_EPOCH_NS
 
@@ -62,16 +62,17 @@ def test_an_occlusion_of_a_robot_outside_the_fleet_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[[occlusion]]\nat_s = 1.0\nfor_s = 1.0\nrobot = "r07"\n')
     p = launch("fleet", "--robots", "6", "--clock", "sim", "--duration", "1", "--faults", str(bad))
-    assert_one_line_error(p, "occlusion[0].robot = 'r07': must be a robot of the fleet (r01..r06)")
+    error = one_line_error(p)
+    assert "occlusion[0].robot = 'r07': must be a robot of the fleet (r01..r06)" in error
 
 
 def test_an_occlusion_of_a_robot_on_the_single_robot_profile_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[[occlusion]]\nat_s = 1.0\nfor_s = 1.0\nrobot = "r01"\n')
     p = launch("sim", "--clock", "sim", "--duration", "1", "--faults", str(bad))
-    assert_one_line_error(p, "films one robot and does not pass {occlude_robot} on")
+    assert "films one robot and does not pass {occlude_robot} on" in one_line_error(p)
 
 
 def test_fleet_faults_on_the_wall_clock_are_refused_with_one_line():
     p = launch("fleet", "--robots", "2", "--duration", "1", "--faults", str(FAULTS))
-    assert_one_line_error(p, "a fleet's faults run on the simulated clock (--clock sim)")
+    assert "a fleet's faults run on the simulated clock (--clock sim)" in one_line_error(p)

@@ -13,7 +13,7 @@ import socket
 
 import pytest
 from proc_util import pid_alive
-from support import assert_one_line_error, free_port, run_launcher, wait_until
+from support import free_port, one_line_error, run_launcher, wait_until
 
 
 def test_three_robots_each_close_their_loop_on_the_simulated_clock(tmp_path):
@@ -187,7 +187,7 @@ def test_six_formation_controllers_close_in_on_the_hexagon_without_contact(tmp_p
 )
 def test_bad_fleet_options_exit_2_with_one_line(tmp_path, args, message):
     p = run_launcher(*args, "--clock", "sim", "--duration", "1", "--run-dir", str(tmp_path))
-    assert_one_line_error(p, message)
+    assert message in one_line_error(p)
 
 
 def free_udp_range(n: int) -> int:
